@@ -1,0 +1,36 @@
+cmake_minimum_required(VERSION 3.25)
+project(treeray VERSION 0.1 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
+option(TREERAY_WERROR "Treat compiler warnings as errors (on in CI)" OFF)
+add_library(treeray_warnings INTERFACE)
+target_compile_options(treeray_warnings INTERFACE -Wall -Wextra -Wpedantic
+  $<$<BOOL:${TREERAY_WERROR}>:-Werror>)
+
+find_package(Threads REQUIRED)
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+find_package(absl CONFIG REQUIRED)
+find_package(glm CONFIG REQUIRED)
+find_package(embree 3 CONFIG REQUIRED)
+find_package(nlohmann_json CONFIG REQUIRED)
+find_package(assimp CONFIG REQUIRED)
+find_package(tinyobjloader CONFIG REQUIRED)
+find_package(GTest REQUIRED)
+# OpenImageIO's CMake config names OpenCV's include dir; pkg-config does not.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
+
+enable_testing()
+add_subdirectory(proto)
+add_subdirectory(common)
+add_subdirectory(node)
+add_subdirectory(coordinator)
+add_subdirectory(tests)

@@ -1,0 +1,22 @@
+add_library(treeray_common
+  camera.cc
+  embree_device.cc
+  geometry.cc
+  image.cc
+  intersector.cc
+  mesh_loader.cc
+  optics.cc
+  primitives.cc
+  ray.cc
+  sampling.cc
+  scene.cc
+  scene_loader.cc
+  shading.cc
+  thread_pool.cc
+)
+target_include_directories(treeray_common PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(treeray_common
+  PUBLIC absl::status absl::statusor absl::strings absl::str_format absl::synchronization
+         absl::flat_hash_map absl::flat_hash_set glm::glm embree Threads::Threads
+  PRIVATE treeray_warnings nlohmann_json::nlohmann_json assimp::assimp tinyobjloader::tinyobjloader
+          PkgConfig::OIIO)

@@ -1,0 +1,46 @@
+#include "common/geometry.h"
+
+#include "absl/strings/str_format.h"
+
+namespace treeray {
+
+std::string ToString(const Vec3& v) {
+  return absl::StrFormat("[%.9g, %.9g, %.9g]", v.x, v.y, v.z);
+}
+
+std::string Box::ToString() const {
+  if (Empty()) return "Box{empty}";
+  return absl::StrFormat("Box{%s..%s}", treeray::ToString(lo),
+                         treeray::ToString(hi));
+}
+
+SlabResult IntersectSlabs(const Box& box, const Vec3& origin, const Vec3& dir,
+                          double tmin, double tmax) {
+  SlabResult r;
+  double t0 = -kInfinity, t1 = kInfinity;
+  for (int a = 0; a < 3; ++a) {
+    if (dir[a] == 0.0) {
+      // Parallel to this slab: inside it for all t, or never.
+      if (origin[a] < box.lo[a] || origin[a] > box.hi[a]) return r;
+      continue;
+    }
+    const double inv = 1.0 / dir[a];
+    double ta = (box.lo[a] - origin[a]) * inv;
+    double tb = (box.hi[a] - origin[a]) * inv;
+    if (ta > tb) std::swap(ta, tb);
+    if (ta > t0) {
+      t0 = ta;
+      r.enter_axis = a;
+    }
+    if (tb < t1) {
+      t1 = tb;
+      r.exit_axis = a;
+    }
+  }
+  r.t_enter = t0;
+  r.t_exit = t1;
+  r.hit = t0 <= t1 && t1 >= tmin && t0 <= tmax;
+  return r;
+}
+
+}  // namespace treeray

@@ -1,0 +1,46 @@
+// A linear-RGB image (the film a frame is assembled into) and its output
+// through OpenImageIO: PNG/JPEG as 8-bit sRGB, EXR/PFM as linear float.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "common/geometry.h"
+
+namespace treeray {
+
+struct Image {
+  int width = 0;
+  int height = 0;
+  std::vector<Vec3> pixels;  // row-major, row 0 at the top
+
+  Image() = default;
+  Image(int w, int h) : width(w), height(h), pixels(static_cast<size_t>(w) * h, Vec3(0)) {}
+  Vec3& at(int x, int y) { return pixels[static_cast<size_t>(y) * width + x]; }
+  const Vec3& at(int x, int y) const { return pixels[static_cast<size_t>(y) * width + x]; }
+};
+
+// The 8-bit value the spec asks for: round(255 * sRGB(clamp(L, 0, 1))).
+unsigned char EncodeSrgb8(double linear);
+
+// Checks that `path` has an extension we can write, before any work.
+absl::Status CheckOutputPath(const std::string& path);
+absl::Status WriteImage(const Image& image, const std::string& path);
+// Reads an image back as linear RGB (8-bit files are decoded from sRGB).
+absl::StatusOr<Image> ReadImage(const std::string& path);
+
+struct ImageDifference {
+  double rmse = 0;            // over all channels, linear
+  double psnr = 0;            // dB, peak 1.0
+  double max_abs = 0;         // largest channel difference
+  double differing_fraction = 0;  // pixels with any channel differing by > threshold
+};
+absl::StatusOr<ImageDifference> CompareImages(const Image& a, const Image& b,
+                                              double threshold = 1.0 / 255);
+// Compares after clamping to [0,1] (what an 8-bit file can show).
+absl::StatusOr<ImageDifference> CompareImagesClamped(const Image& a, const Image& b,
+                                                     double threshold = 1.0 / 255);
+
+}  // namespace treeray

@@ -1,0 +1,194 @@
+#include "common/mesh_loader.h"
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include <assimp/Importer.hpp>
+#include <assimp/scene.h>
+#include <tiny_obj_loader.h>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+
+namespace treeray {
+namespace {
+
+// What a PLY header declares. Only the header lines are read here: they
+// tell how many vertices and faces the body must hold, so that a file that
+// assimp reads short (truncated) is reported instead of silently cut.
+struct PlyHeader {
+  size_t vertices = 0;
+  size_t faces = 0;
+  bool has_face_list = false;
+};
+
+absl::StatusOr<PlyHeader> ReadPlyHeader(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file"));
+  PlyHeader h;
+  std::string line, current;
+  std::getline(in, line);
+  if (absl::StripAsciiWhitespace(line) != "ply")
+    return absl::InvalidArgumentError(absl::StrCat(path, ":1: not a PLY file (no 'ply' magic)"));
+  for (int lineno = 2; std::getline(in, line); ++lineno) {
+    std::vector<std::string> tok = absl::StrSplit(
+        absl::StripAsciiWhitespace(line), ' ', absl::SkipEmpty());
+    if (tok.empty()) continue;
+    if (tok[0] == "end_header") return h;
+    if (tok[0] == "element" && tok.size() == 3) {
+      current = tok[1];
+      size_t count = 0;
+      if (!absl::SimpleAtoi(tok[2], &count))
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ":", lineno, ": bad element count '", tok[2], "'"));
+      if (current == "vertex") h.vertices = count;
+      if (current == "face") h.faces = count;
+    } else if (tok[0] == "property" && current == "face" && tok.size() == 5 &&
+               tok[1] == "list" &&
+               (tok[4] == "vertex_indices" || tok[4] == "vertex_index")) {
+      h.has_face_list = true;
+    }
+    if (lineno > 10000) break;
+  }
+  return absl::InvalidArgumentError(absl::StrCat(path, ": PLY header has no end_header"));
+}
+
+absl::Status AddFan(const std::string& path, size_t face_number,
+                    const std::vector<Vec3>& p, const std::vector<Vec3>* n,
+                    MeshData& out) {
+  if (p.size() < 3)
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": face ", face_number, " has ", p.size(),
+        " vertices; a face needs at least three"));
+  for (size_t k = 1; k + 1 < p.size(); ++k) {
+    MeshTriangle t;
+    t.p = {p[0], p[k], p[k + 1]};
+    if (n != nullptr) {
+      t.n = {(*n)[0], (*n)[k], (*n)[k + 1]};
+      t.has_normals = true;
+    }
+    out.triangles.push_back(t);
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<MeshData> LoadPly(const std::string& path) {
+  auto header = ReadPlyHeader(path);
+  if (!header.ok()) return header.status();
+  Assimp::Importer importer;
+  // No post-processing: faces stay in file order and are not re-indexed.
+  const aiScene* scene = importer.ReadFile(path, 0);
+  if (scene == nullptr)
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": malformed PLY: ", importer.GetErrorString()));
+  MeshData out;
+  out.vertex_count = header->vertices;
+  out.face_count = header->faces;
+  size_t faces_read = 0;
+  std::vector<Vec3> p, n;
+  for (unsigned m = 0; m < scene->mNumMeshes; ++m) {
+    const aiMesh* mesh = scene->mMeshes[m];
+    for (unsigned f = 0; f < mesh->mNumFaces; ++f) {
+      const aiFace& face = mesh->mFaces[f];
+      ++faces_read;
+      p.clear();
+      n.clear();
+      bool normals = mesh->HasNormals();
+      for (unsigned k = 0; k < face.mNumIndices; ++k) {
+        unsigned idx = face.mIndices[k];
+        if (idx >= mesh->mNumVertices)
+          return absl::InvalidArgumentError(absl::StrCat(
+              path, ": face ", faces_read, ": vertex index out of range"));
+        const aiVector3D& v = mesh->mVertices[idx];
+        Vec3 q(v.x, v.y, v.z);
+        if (!IsFinite(q))
+          return absl::InvalidArgumentError(absl::StrCat(
+              path, ": face ", faces_read, ": non-finite vertex coordinate"));
+        p.push_back(q);
+        if (normals) {
+          const aiVector3D& nv = mesh->mNormals[idx];
+          Vec3 nn(nv.x, nv.y, nv.z);
+          if (!IsFinite(nn)) normals = false;
+          n.push_back(nn);
+        }
+      }
+      auto st = AddFan(path, faces_read, p, normals ? &n : nullptr, out);
+      if (!st.ok()) return st;
+    }
+  }
+  if (header->has_face_list && faces_read < header->faces)
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": truncated file: header declares ", header->faces,
+        " faces but face ", faces_read + 1, " is missing"));
+  return out;
+}
+
+absl::StatusOr<MeshData> LoadObj(const std::string& path) {
+  std::ifstream probe(path);
+  if (!probe) return absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file"));
+  tinyobj::ObjReaderConfig config;
+  config.triangulate = false;  // we fan faces ourselves, in file order
+  config.vertex_color = false;
+  config.mtl_search_path = "/nonexistent/";  // .mtl files are not read
+  tinyobj::ObjReader reader;
+  if (!reader.ParseFromFile(path, config))
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": malformed OBJ: ", reader.Error()));
+  const tinyobj::attrib_t& attrib = reader.GetAttrib();
+  MeshData out;
+  out.vertex_count = attrib.vertices.size() / 3;
+  for (size_t i = 0; i < attrib.vertices.size(); ++i)
+    if (!std::isfinite(attrib.vertices[i]))
+      return absl::InvalidArgumentError(absl::StrCat(
+          path, ": vertex ", i / 3 + 1, ": non-finite coordinate"));
+  const size_t nv = attrib.vertices.size() / 3;
+  const size_t nn = attrib.normals.size() / 3;
+  std::vector<Vec3> p, n;
+  size_t face_number = 0;
+  for (const tinyobj::shape_t& shape : reader.GetShapes()) {
+    size_t offset = 0;
+    for (unsigned char count : shape.mesh.num_face_vertices) {
+      ++face_number;
+      p.clear();
+      n.clear();
+      bool normals = true;
+      for (size_t k = 0; k < count; ++k) {
+        const tinyobj::index_t& idx = shape.mesh.indices[offset + k];
+        if (idx.vertex_index < 0 || static_cast<size_t>(idx.vertex_index) >= nv)
+          return absl::InvalidArgumentError(absl::StrCat(
+              path, ": face ", face_number, ": vertex index out of range"));
+        const float* v = &attrib.vertices[3 * idx.vertex_index];
+        p.emplace_back(v[0], v[1], v[2]);
+        if (idx.normal_index < 0 || static_cast<size_t>(idx.normal_index) >= nn) {
+          normals = false;
+        } else {
+          const float* q = &attrib.normals[3 * idx.normal_index];
+          Vec3 nq(q[0], q[1], q[2]);
+          if (!IsFinite(nq)) normals = false;
+          n.push_back(nq);
+        }
+      }
+      offset += count;
+      auto st = AddFan(path, face_number, p, normals ? &n : nullptr, out);
+      if (!st.ok()) return st;
+    }
+  }
+  out.face_count = face_number;
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<MeshData> LoadMesh(const std::string& path) {
+  std::string lower = absl::AsciiStrToLower(path);
+  if (absl::EndsWith(lower, ".ply")) return LoadPly(path);
+  if (absl::EndsWith(lower, ".obj")) return LoadObj(path);
+  return absl::InvalidArgumentError(
+      absl::StrCat(path, ": unsupported mesh format (expected .ply or .obj)"));
+}
+
+}  // namespace treeray

@@ -1,0 +1,38 @@
+// A ray as a self-contained work item: everything a node needs to trace it
+// and to credit what it finds, with no reference to where it came from.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "common/geometry.h"
+#include "common/scene.h"
+
+namespace treeray {
+
+enum class RayType : uint8_t { kPrimary = 0, kShadow = 1, kReflected = 2, kRefracted = 3 };
+inline constexpr int kRayTypeCount = 4;
+const char* RayTypeName(RayType t);
+
+struct RayWork {
+  RayType type = RayType::kPrimary;
+  uint8_t depth = 0;
+  uint32_t pixel = 0;   // row * width + column
+  uint32_t sample = 0;  // sample index within the pixel
+  uint64_t path = 1;    // bounce path code (1, then 3p+1 reflect / 3p+2 refract)
+  ElementId skip = 0xFFFFFFFFu;  // element the ray leaves
+  Vec3 origin{0};
+  Vec3 dir{0};          // unit
+  double tmin = 0;
+  double tmax = kInfinity;
+  // Radiance rays: the path weight (product of reflect'/transmit' factors
+  // from the camera). Shadow rays: the weighted contribution if unoccluded.
+  Vec3 weight{1};
+  // This bounce's own factor: reflect'/transmit' for radiance rays, the
+  // unweighted light term for shadow rays (used by `return` mode).
+  Vec3 factor{1};
+
+  std::string ToString() const;
+};
+
+}  // namespace treeray

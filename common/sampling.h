@@ -1,0 +1,31 @@
+// Deterministic sampling: every random number is a hash of where it is used
+// (seed, pixel, sample, bounce path, purpose), never of order or timing, so
+// any cluster layout draws the same samples.
+#pragma once
+
+#include <cstdint>
+
+#include <glm/glm.hpp>
+
+namespace treeray {
+
+// A 64-bit mix of its inputs (splitmix64 finaliser chained).
+uint64_t HashKey(uint64_t a, uint64_t b = 0, uint64_t c = 0, uint64_t d = 0,
+                 uint64_t e = 0);
+
+// Uniform double in [0, 1) from a hash.
+inline double UnitFromHash(uint64_t h) {
+  return static_cast<double>(h >> 11) * 0x1.0p-53;
+}
+
+// Sample `index` of `count` stratified points in [0,1)^2: a jittered k x k
+// grid when count = k^2; otherwise rows of ceil(sqrt(count)) cells with the
+// last row spread over its remaining cells. `key` scrambles the jitter.
+glm::dvec2 StratifiedSample(uint32_t index, uint32_t count, uint64_t key);
+
+// The sub-pixel position of sample `index` of `spp` for pixel (i, j):
+// (0.5, 0.5) when spp = 1.
+glm::dvec2 PixelSampleOffset(uint32_t seed, uint32_t pixel, uint32_t index,
+                             uint32_t spp);
+
+}  // namespace treeray

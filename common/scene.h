@@ -1,0 +1,113 @@
+// The scene model: what a scene file describes once it is loaded and
+// validated (SCENE_FORMAT.md v1). Elements are the unit the tree stores.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "common/geometry.h"
+
+namespace treeray {
+
+using ElementId = uint32_t;
+using MaterialId = uint32_t;
+
+struct ImageSize {
+  int width = 0;
+  int height = 0;
+};
+
+struct CameraSpec {
+  Vec3 position{0};
+  Vec3 look_at{0, 0, -1};
+  Vec3 up{0, 1, 0};
+  double vfov_deg = 40;
+};
+
+struct RenderSettings {
+  int max_depth = 5;
+  int spp = 1;
+  uint32_t seed = 0;
+  Vec3 background{0};
+  Vec3 ambient{0};
+  double min_weight = 0;
+};
+
+struct Material {
+  std::string name;
+  Vec3 diffuse{0.8};
+  Vec3 specular{0};
+  double shininess = 32;
+  Vec3 reflect{0};
+  Vec3 transmit{0};
+  double ior = 1.5;
+  bool fresnel = false;
+  Vec3 emission{0};
+
+  bool HasDirectLighting() const {
+    return diffuse != Vec3(0) || specular != Vec3(0);
+  }
+};
+
+enum class Falloff : uint8_t { kNone, kInverseSquare };
+
+struct Light {
+  enum class Type : uint8_t { kPoint, kDirectional, kQuad };
+  Type type = Type::kPoint;
+  Vec3 color{1};
+  Falloff falloff = Falloff::kNone;
+  Vec3 position{0};   // point
+  Vec3 direction{0};  // directional: the way the light travels (unit)
+  Vec3 corner{0}, edge1{0}, edge2{0};  // quad
+  int samples = 16;                    // quad
+};
+
+enum class ElementKind : uint8_t { kTriangle, kSphere, kBox };
+
+// One sphere, one box or one triangle. Triangle vertices are already
+// transformed; `flip_normal` marks triangles of meshes whose transform has
+// a negative determinant, so that the geometric normal keeps the outside.
+struct Element {
+  ElementKind kind = ElementKind::kTriangle;
+  bool smooth = false;
+  bool flip_normal = false;
+  MaterialId material = 0;
+  uint32_t object = 0;     // index into Scene::objects
+  std::array<Vec3, 3> v{}; // triangle: vertices; sphere: v[0] centre; box: v[0] min, v[1] max
+  double radius = 0;       // sphere
+  std::array<Vec3, 3> n{}; // smooth triangle: unit vertex normals (zero = none)
+
+  Box Bounds() const;
+  std::string ToString() const;
+};
+
+// A named or anonymous object of the file; its elements are contiguous.
+struct ObjectInfo {
+  std::string name;  // empty when the file gave none
+  std::string type;
+  ElementId first = 0;
+  uint32_t count = 0;
+  uint32_t degenerate_dropped = 0;
+};
+
+struct Scene {
+  ImageSize image;
+  CameraSpec camera;
+  RenderSettings render;
+  std::vector<Material> materials;  // index 0 is the default material
+  std::vector<Light> lights;
+  std::vector<ObjectInfo> objects;
+  std::vector<Element> elements;  // index = element id (file order)
+
+  uint64_t DegenerateDropped() const;
+  bool HasTransmission() const;
+  Box Bounds() const;
+};
+
+// Translates every position of the scene by -origin (in double), so that
+// geometry far from the world origin is stored relative to a nearby one.
+void Recenter(Scene& scene, Vec3 origin);
+
+}  // namespace treeray

@@ -1,0 +1,525 @@
+#include "common/scene_loader.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/container/flat_hash_set.h"
+#include "absl/strings/str_cat.h"
+#include "common/mesh_loader.h"
+#include "common/status_macros.h"
+
+namespace treeray {
+namespace {
+
+using Json = nlohmann::json;
+
+absl::Status PathError(const std::string& path, const std::string& what) {
+  return absl::InvalidArgumentError(absl::StrCat(path, ": ", what));
+}
+
+// Tracks the JSON path while nlohmann parses, to report a key given twice
+// in one object with its path (nlohmann itself keeps the last silently).
+class DuplicateKeyGuard {
+ public:
+  bool operator()(int /*depth*/, Json::parse_event_t event, Json& parsed) {
+    switch (event) {
+      case Json::parse_event_t::object_start:
+        frames_.push_back({false, 0, "", {}});
+        break;
+      case Json::parse_event_t::array_start:
+        frames_.push_back({true, 0, "", {}});
+        break;
+      case Json::parse_event_t::key: {
+        Frame& f = frames_.back();
+        f.key = parsed.get<std::string>();
+        if (!f.keys.insert(f.key).second && error_.empty())
+          error_ = absl::StrCat(Path(), ": key given twice");
+        break;
+      }
+      case Json::parse_event_t::object_end:
+      case Json::parse_event_t::array_end:
+        frames_.pop_back();
+        ElementDone();
+        break;
+      case Json::parse_event_t::value:
+        ElementDone();
+        break;
+    }
+    return true;
+  }
+  const std::string& error() const { return error_; }
+
+ private:
+  struct Frame {
+    bool is_array;
+    int index;
+    std::string key;
+    std::set<std::string> keys;
+  };
+  void ElementDone() {
+    if (!frames_.empty() && frames_.back().is_array) ++frames_.back().index;
+  }
+  std::string Path() const {
+    std::string p;
+    for (const Frame& f : frames_) {
+      if (f.is_array) {
+        absl::StrAppend(&p, "[", f.index, "]");
+      } else if (!f.key.empty()) {
+        absl::StrAppend(&p, p.empty() ? "" : ".", f.key);
+      }
+    }
+    return p.empty() ? "(root)" : p;
+  }
+  std::vector<Frame> frames_;
+  std::string error_;
+};
+
+std::string Join(const std::string& path, const std::string& key) {
+  return path.empty() ? key : absl::StrCat(path, ".", key);
+}
+
+// A JSON object being read, with its path; remembers which keys are allowed.
+class ObjectReader {
+ public:
+  static absl::StatusOr<ObjectReader> Make(const Json& j, std::string path,
+                                           const std::vector<const char*>& allowed) {
+    if (!j.is_object()) return PathError(path.empty() ? "(root)" : path, "expected an object");
+    for (auto it = j.begin(); it != j.end(); ++it) {
+      bool ok = false;
+      for (const char* a : allowed) ok = ok || it.key() == a;
+      if (!ok) return PathError(Join(path, it.key()), "unknown field");
+    }
+    return ObjectReader(j, std::move(path));
+  }
+
+  bool Has(const char* key) const { return j_->contains(key); }
+  const Json& Get(const char* key) const { return (*j_)[key]; }
+  std::string PathOf(const char* key) const { return Join(path_, key); }
+  const std::string& path() const { return path_; }
+
+  absl::Status Require(const char* key) const {
+    if (!Has(key)) return PathError(PathOf(key), "required field missing");
+    return absl::OkStatus();
+  }
+
+  absl::StatusOr<double> Number(const char* key, double def) const {
+    if (!Has(key)) return def;
+    return NumberAt(Get(key), PathOf(key));
+  }
+
+  // Integral count within [lo, hi].
+  absl::StatusOr<int64_t> Integer(const char* key, int64_t def, int64_t lo,
+                                  int64_t hi) const {
+    if (!Has(key)) return def;
+    const Json& v = Get(key);
+    std::string p = PathOf(key);
+    TR_ASSIGN_OR_RETURN(double d, NumberAt(v, p));
+    if (d != std::floor(d)) return PathError(p, "must be an integer");
+    if (d < static_cast<double>(lo) || d > static_cast<double>(hi))
+      return PathError(p, absl::StrCat("out of range: ", d, " (allowed ", lo,
+                                       "..", hi, ")"));
+    return static_cast<int64_t>(d);
+  }
+
+  absl::StatusOr<Vec3> Vector(const char* key, Vec3 def) const {
+    if (!Has(key)) return def;
+    return VectorAt(Get(key), PathOf(key));
+  }
+
+  absl::StatusOr<Vec3> Color(const char* key, Vec3 def) const {
+    TR_ASSIGN_OR_RETURN(Vec3 c, Vector(key, def));
+    for (int i = 0; i < 3; ++i)
+      if (c[i] < 0)
+        return PathError(absl::StrCat(PathOf(key), "[", i, "]"),
+                         "colour components must be >= 0");
+    return c;
+  }
+
+  absl::StatusOr<std::string> String(const char* key, std::string def) const {
+    if (!Has(key)) return def;
+    const Json& v = Get(key);
+    if (!v.is_string()) return PathError(PathOf(key), "expected a string");
+    return v.get<std::string>();
+  }
+
+  absl::StatusOr<bool> Bool(const char* key, bool def) const {
+    if (!Has(key)) return def;
+    const Json& v = Get(key);
+    if (!v.is_boolean()) return PathError(PathOf(key), "expected true or false");
+    return v.get<bool>();
+  }
+
+  static absl::StatusOr<double> NumberAt(const Json& v, const std::string& p) {
+    if (!v.is_number()) return PathError(p, "expected a number");
+    double d = v.get<double>();
+    if (!std::isfinite(d)) return PathError(p, "number is not finite");
+    return d;
+  }
+
+  static absl::StatusOr<Vec3> VectorAt(const Json& v, const std::string& p) {
+    if (!v.is_array() || v.size() != 3)
+      return PathError(p, "expected an array of 3 numbers");
+    Vec3 r;
+    for (int i = 0; i < 3; ++i) {
+      TR_ASSIGN_OR_RETURN(r[i], NumberAt(v[i], absl::StrCat(p, "[", i, "]")));
+    }
+    return r;
+  }
+
+ private:
+  ObjectReader(const Json& j, std::string path) : j_(&j), path_(std::move(path)) {}
+  const Json* j_;
+  std::string path_;
+};
+
+absl::StatusOr<Falloff> ReadFalloff(const ObjectReader& r) {
+  TR_ASSIGN_OR_RETURN(std::string f, r.String("falloff", "none"));
+  if (f == "none") return Falloff::kNone;
+  if (f == "inverse_square") return Falloff::kInverseSquare;
+  return PathError(r.PathOf("falloff"),
+                   absl::StrCat("unknown falloff '", f, "' (none or inverse_square)"));
+}
+
+absl::Status ReadImage(const Json& root, Scene& s) {
+  TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(root["image"], "image", {"width", "height"}));
+  TR_RETURN_IF_ERROR(r.Require("width"));
+  TR_RETURN_IF_ERROR(r.Require("height"));
+  TR_ASSIGN_OR_RETURN(s.image.width, r.Integer("width", 0, 1, 16384));
+  TR_ASSIGN_OR_RETURN(s.image.height, r.Integer("height", 0, 1, 16384));
+  return absl::OkStatus();
+}
+
+absl::Status ReadCamera(const Json& root, Scene& s) {
+  TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(root["camera"], "camera",
+                                                         {"position", "look_at", "up", "vfov_deg"}));
+  for (const char* k : {"position", "look_at", "vfov_deg"}) TR_RETURN_IF_ERROR(r.Require(k));
+  CameraSpec& c = s.camera;
+  TR_ASSIGN_OR_RETURN(c.position, r.Vector("position", {}));
+  TR_ASSIGN_OR_RETURN(c.look_at, r.Vector("look_at", {}));
+  TR_ASSIGN_OR_RETURN(c.up, r.Vector("up", Vec3(0, 1, 0)));
+  TR_ASSIGN_OR_RETURN(c.vfov_deg, r.Number("vfov_deg", 0));
+  if (c.look_at == c.position) return PathError("camera.look_at", "must differ from camera.position");
+  Vec3 f = glm::normalize(c.look_at - c.position);
+  if (!IsFinite(f)) return PathError("camera.look_at", "viewing direction is not finite");
+  if (glm::length(c.up) == 0 || glm::length(glm::cross(f, glm::normalize(c.up))) == 0)
+    return PathError("camera.up", "must not be parallel to the viewing direction");
+  if (!(c.vfov_deg > 0 && c.vfov_deg < 180))
+    return PathError("camera.vfov_deg", absl::StrCat("out of range: ", c.vfov_deg, " (allowed (0, 180))"));
+  return absl::OkStatus();
+}
+
+absl::Status ReadRender(const Json& root, Scene& s) {
+  if (!root.contains("render")) return absl::OkStatus();
+  TR_ASSIGN_OR_RETURN(ObjectReader r,
+                      ObjectReader::Make(root["render"], "render",
+                                         {"max_depth", "spp", "seed", "background", "ambient", "min_weight"}));
+  RenderSettings& st = s.render;
+  TR_ASSIGN_OR_RETURN(st.max_depth, r.Integer("max_depth", 5, 0, 64));
+  TR_ASSIGN_OR_RETURN(st.spp, r.Integer("spp", 1, 1, 65536));
+  TR_ASSIGN_OR_RETURN(int64_t seed, r.Integer("seed", 0, 0, 4294967295LL));
+  st.seed = static_cast<uint32_t>(seed);
+  TR_ASSIGN_OR_RETURN(st.background, r.Color("background", Vec3(0)));
+  TR_ASSIGN_OR_RETURN(st.ambient, r.Color("ambient", Vec3(0)));
+  TR_ASSIGN_OR_RETURN(st.min_weight, r.Number("min_weight", 0));
+  if (st.min_weight < 0) return PathError("render.min_weight", "must be >= 0");
+  return absl::OkStatus();
+}
+
+absl::Status ReadMaterials(const Json& root, Scene& s,
+                           absl::flat_hash_map<std::string, MaterialId>& by_name) {
+  s.materials.push_back(Material{.name = "(default)"});
+  if (!root.contains("materials")) return absl::OkStatus();
+  const Json& mats = root["materials"];
+  if (!mats.is_object()) return PathError("materials", "expected an object (name -> material)");
+  for (auto it = mats.begin(); it != mats.end(); ++it) {
+    std::string path = absl::StrCat("materials.", it.key());
+    TR_ASSIGN_OR_RETURN(ObjectReader r,
+                        ObjectReader::Make(it.value(), path,
+                                           {"diffuse", "specular", "shininess", "reflect", "transmit",
+                                            "ior", "fresnel", "emission"}));
+    Material m;
+    m.name = it.key();
+    TR_ASSIGN_OR_RETURN(m.diffuse, r.Color("diffuse", Vec3(0.8)));
+    TR_ASSIGN_OR_RETURN(m.specular, r.Color("specular", Vec3(0)));
+    TR_ASSIGN_OR_RETURN(m.shininess, r.Number("shininess", 32));
+    if (m.shininess < 0) return PathError(r.PathOf("shininess"), "must be >= 0");
+    TR_ASSIGN_OR_RETURN(m.reflect, r.Color("reflect", Vec3(0)));
+    TR_ASSIGN_OR_RETURN(m.transmit, r.Color("transmit", Vec3(0)));
+    TR_ASSIGN_OR_RETURN(m.ior, r.Number("ior", 1.5));
+    if (!(m.ior > 0)) return PathError(r.PathOf("ior"), "must be > 0");
+    TR_ASSIGN_OR_RETURN(m.fresnel, r.Bool("fresnel", false));
+    TR_ASSIGN_OR_RETURN(m.emission, r.Color("emission", Vec3(0)));
+    by_name[m.name] = static_cast<MaterialId>(s.materials.size());
+    s.materials.push_back(std::move(m));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ReadLights(const Json& root, Scene& s) {
+  if (!root.contains("lights")) return absl::OkStatus();
+  const Json& lights = root["lights"];
+  if (!lights.is_array()) return PathError("lights", "expected an array");
+  for (size_t i = 0; i < lights.size(); ++i) {
+    std::string path = absl::StrCat("lights[", i, "]");
+    const Json& j = lights[i];
+    if (!j.is_object()) return PathError(path, "expected an object");
+    if (!j.contains("type")) return PathError(path + ".type", "required field missing");
+    if (!j["type"].is_string()) return PathError(path + ".type", "expected a string");
+    std::string type = j["type"].get<std::string>();
+    Light l;
+    if (type == "point") {
+      TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(j, path, {"type", "position", "color", "falloff"}));
+      TR_RETURN_IF_ERROR(r.Require("position"));
+      l.type = Light::Type::kPoint;
+      TR_ASSIGN_OR_RETURN(l.position, r.Vector("position", {}));
+      TR_ASSIGN_OR_RETURN(l.color, r.Color("color", Vec3(1)));
+      TR_ASSIGN_OR_RETURN(l.falloff, ReadFalloff(r));
+    } else if (type == "directional") {
+      TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(j, path, {"type", "direction", "color"}));
+      TR_RETURN_IF_ERROR(r.Require("direction"));
+      l.type = Light::Type::kDirectional;
+      TR_ASSIGN_OR_RETURN(Vec3 d, r.Vector("direction", {}));
+      if (d == Vec3(0)) return PathError(r.PathOf("direction"), "must be non-zero");
+      l.direction = glm::normalize(d);
+      TR_ASSIGN_OR_RETURN(l.color, r.Color("color", Vec3(1)));
+    } else if (type == "quad") {
+      TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(j, path, {"type", "corner", "edge1", "edge2", "color",
+                                                                       "samples", "falloff"}));
+      for (const char* k : {"corner", "edge1", "edge2"}) TR_RETURN_IF_ERROR(r.Require(k));
+      l.type = Light::Type::kQuad;
+      TR_ASSIGN_OR_RETURN(l.corner, r.Vector("corner", {}));
+      TR_ASSIGN_OR_RETURN(l.edge1, r.Vector("edge1", {}));
+      TR_ASSIGN_OR_RETURN(l.edge2, r.Vector("edge2", {}));
+      if (glm::cross(l.edge1, l.edge2) == Vec3(0))
+        return PathError(r.PathOf("edge2"), "edge1 x edge2 must be non-zero");
+      TR_ASSIGN_OR_RETURN(l.color, r.Color("color", Vec3(1)));
+      TR_ASSIGN_OR_RETURN(l.samples, r.Integer("samples", 16, 1, 4096));
+      TR_ASSIGN_OR_RETURN(l.falloff, ReadFalloff(r));
+    } else {
+      return PathError(path + ".type", absl::StrCat("unknown light type '", type,
+                                                    "' (point, directional or quad)"));
+    }
+    s.lights.push_back(l);
+  }
+  return absl::OkStatus();
+}
+
+// Reads a 4x4 row-major transform; returns it as a glm column-major dmat4.
+absl::StatusOr<glm::dmat4> ReadTransform(const ObjectReader& r) {
+  if (!r.Has("transform")) return glm::dmat4(1.0);
+  const Json& t = r.Get("transform");
+  std::string p = r.PathOf("transform");
+  if (!t.is_array() || t.size() != 16) return PathError(p, "expected an array of 16 numbers");
+  double m[16];
+  for (int i = 0; i < 16; ++i) {
+    TR_ASSIGN_OR_RETURN(m[i], ObjectReader::NumberAt(t[i], absl::StrCat(p, "[", i, "]")));
+  }
+  if (m[12] != 0 || m[13] != 0 || m[14] != 0 || m[15] != 1)
+    return PathError(p, "last row must be [0, 0, 0, 1]");
+  glm::dmat4 g(1.0);
+  for (int row = 0; row < 4; ++row)
+    for (int col = 0; col < 4; ++col) g[col][row] = m[row * 4 + col];
+  if (glm::determinant(g) == 0) return PathError(p, "determinant must be non-zero");
+  return g;
+}
+
+bool IsDegenerate(const Vec3& v0, const Vec3& v1, const Vec3& v2) {
+  double e = std::max({glm::dot(v1 - v0, v1 - v0), glm::dot(v2 - v1, v2 - v1),
+                       glm::dot(v0 - v2, v0 - v2)});
+  return glm::length(glm::cross(v1 - v0, v2 - v0)) <= 1e-12 * e;
+}
+
+Vec3 SafeNormalize(const Vec3& n) {
+  double len = glm::length(n);
+  return len > 0 && std::isfinite(len) ? n / len : Vec3(0);
+}
+
+// Adds a triangle element unless it is degenerate; returns whether added.
+bool AddTriangle(Scene& s, ObjectInfo& obj, MaterialId mat, uint32_t object_index,
+                 const std::array<Vec3, 3>& v, const std::array<Vec3, 3>* normals, bool flip) {
+  if (IsDegenerate(v[0], v[1], v[2])) {
+    ++obj.degenerate_dropped;
+    return false;
+  }
+  Element e;
+  e.kind = ElementKind::kTriangle;
+  e.material = mat;
+  e.object = object_index;
+  e.v = v;
+  e.flip_normal = flip;
+  if (normals != nullptr) {
+    e.smooth = true;
+    for (int k = 0; k < 3; ++k) e.n[k] = SafeNormalize((*normals)[k]);
+  }
+  s.elements.push_back(e);
+  ++obj.count;
+  return true;
+}
+
+absl::Status ReadObjects(const Json& root, const std::string& base_dir, Scene& s,
+                         const absl::flat_hash_map<std::string, MaterialId>& materials) {
+  if (!root.contains("objects")) return absl::OkStatus();
+  const Json& objects = root["objects"];
+  if (!objects.is_array()) return PathError("objects", "expected an array");
+  absl::flat_hash_map<std::string, size_t> names;
+  for (size_t i = 0; i < objects.size(); ++i) {
+    std::string path = absl::StrCat("objects[", i, "]");
+    const Json& j = objects[i];
+    if (!j.is_object()) return PathError(path, "expected an object");
+    if (!j.contains("type")) return PathError(path + ".type", "required field missing");
+    if (!j["type"].is_string()) return PathError(path + ".type", "expected a string");
+    std::string type = j["type"].get<std::string>();
+    std::vector<const char*> keys;
+    if (type == "sphere") keys = {"type", "name", "material", "center", "radius"};
+    else if (type == "triangle") keys = {"type", "name", "material", "vertices", "normals"};
+    else if (type == "box") keys = {"type", "name", "material", "min", "max"};
+    else if (type == "mesh") keys = {"type", "name", "material", "file", "transform"};
+    else
+      return PathError(path + ".type",
+                       absl::StrCat("unknown object type '", type, "' (sphere, triangle, box or mesh)"));
+    TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(j, path, keys));
+
+    ObjectInfo obj;
+    obj.type = type;
+    obj.first = static_cast<ElementId>(s.elements.size());
+    TR_ASSIGN_OR_RETURN(obj.name, r.String("name", ""));
+    if (!obj.name.empty()) {
+      auto [it, fresh] = names.emplace(obj.name, i);
+      if (!fresh)
+        return PathError(r.PathOf("name"), absl::StrCat("name '", obj.name,
+                                                        "' already used by objects[", it->second, "]"));
+    }
+    MaterialId mat = 0;
+    if (r.Has("material")) {
+      TR_ASSIGN_OR_RETURN(std::string mname, r.String("material", ""));
+      auto it = materials.find(mname);
+      if (it == materials.end())
+        return PathError(r.PathOf("material"), absl::StrCat("no material named '", mname, "'"));
+      mat = it->second;
+    }
+    const uint32_t object_index = static_cast<uint32_t>(s.objects.size());
+
+    if (type == "sphere") {
+      for (const char* k : {"center", "radius"}) TR_RETURN_IF_ERROR(r.Require(k));
+      Element e;
+      e.kind = ElementKind::kSphere;
+      e.material = mat;
+      e.object = object_index;
+      TR_ASSIGN_OR_RETURN(e.v[0], r.Vector("center", {}));
+      TR_ASSIGN_OR_RETURN(e.radius, r.Number("radius", 0));
+      if (!(e.radius > 0)) return PathError(r.PathOf("radius"), "must be > 0");
+      s.elements.push_back(e);
+      obj.count = 1;
+    } else if (type == "box") {
+      for (const char* k : {"min", "max"}) TR_RETURN_IF_ERROR(r.Require(k));
+      Element e;
+      e.kind = ElementKind::kBox;
+      e.material = mat;
+      e.object = object_index;
+      TR_ASSIGN_OR_RETURN(e.v[0], r.Vector("min", {}));
+      TR_ASSIGN_OR_RETURN(e.v[1], r.Vector("max", {}));
+      for (int a = 0; a < 3; ++a)
+        if (!(e.v[0][a] < e.v[1][a]))
+          return PathError(absl::StrCat(r.PathOf("min"), "[", a, "]"), "min must be < max in every axis");
+      s.elements.push_back(e);
+      obj.count = 1;
+    } else if (type == "triangle") {
+      TR_RETURN_IF_ERROR(r.Require("vertices"));
+      const Json& vs = r.Get("vertices");
+      std::string vp = r.PathOf("vertices");
+      if (!vs.is_array() || vs.size() != 3) return PathError(vp, "expected an array of 3 points");
+      std::array<Vec3, 3> v, n;
+      for (int k = 0; k < 3; ++k) {
+        TR_ASSIGN_OR_RETURN(v[k], ObjectReader::VectorAt(vs[k], absl::StrCat(vp, "[", k, "]")));
+      }
+      bool smooth = r.Has("normals");
+      if (smooth) {
+        const Json& ns = r.Get("normals");
+        std::string np = r.PathOf("normals");
+        if (!ns.is_array() || ns.size() != 3) return PathError(np, "expected an array of 3 vectors");
+        for (int k = 0; k < 3; ++k) {
+          TR_ASSIGN_OR_RETURN(n[k], ObjectReader::VectorAt(ns[k], absl::StrCat(np, "[", k, "]")));
+        }
+      }
+      AddTriangle(s, obj, mat, object_index, v, smooth ? &n : nullptr, false);
+    } else {  // mesh
+      TR_RETURN_IF_ERROR(r.Require("file"));
+      TR_ASSIGN_OR_RETURN(std::string file, r.String("file", ""));
+      TR_ASSIGN_OR_RETURN(glm::dmat4 xf, ReadTransform(r));
+      std::filesystem::path full = std::filesystem::path(base_dir) / file;
+      if (!std::filesystem::exists(full))
+        return absl::NotFoundError(absl::StrCat(r.PathOf("file"), ": mesh file not found: ", full.string()));
+      auto mesh = LoadMesh(full.string());
+      if (!mesh.ok())
+        return absl::Status(mesh.status().code(),
+                            absl::StrCat(r.PathOf("file"), ": ", mesh.status().message()));
+      const glm::dmat3 lin(xf);
+      const glm::dmat3 normal_xf = glm::transpose(glm::inverse(lin));
+      const bool flip = glm::determinant(lin) < 0;
+      s.elements.reserve(s.elements.size() + mesh->triangles.size());
+      for (const MeshTriangle& t : mesh->triangles) {
+        std::array<Vec3, 3> v, n;
+        for (int k = 0; k < 3; ++k) {
+          v[k] = Vec3(xf * glm::dvec4(t.p[k], 1.0));
+          if (t.has_normals) n[k] = normal_xf * t.n[k];
+        }
+        AddTriangle(s, obj, mat, object_index, v, t.has_normals ? &n : nullptr, flip);
+      }
+    }
+    s.objects.push_back(std::move(obj));
+  }
+  if (s.elements.size() > 0xFFFFFFF0u) return PathError("objects", "too many elements");
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<Scene> ParseScene(const std::string& json_text, const std::string& base_dir) {
+  DuplicateKeyGuard guard;
+  Json root = Json::parse(json_text, std::ref(guard), /*allow_exceptions=*/false);
+  if (root.is_discarded()) {
+    // Re-parse with exceptions only to get nlohmann's position message.
+    try {
+      Json again = Json::parse(json_text);
+      (void)again;
+    } catch (const Json::parse_error& e) {
+      return absl::InvalidArgumentError(absl::StrCat("(root): malformed JSON: ", e.what()));
+    }
+    return absl::InvalidArgumentError("(root): malformed JSON");
+  }
+  if (!guard.error().empty()) return absl::InvalidArgumentError(guard.error());
+  TR_ASSIGN_OR_RETURN(ObjectReader top, ObjectReader::Make(root, "",
+                                                           {"image", "camera", "render", "materials",
+                                                            "lights", "objects"}));
+  TR_RETURN_IF_ERROR(top.Require("image"));
+  TR_RETURN_IF_ERROR(top.Require("camera"));
+  Scene s;
+  absl::flat_hash_map<std::string, MaterialId> materials;
+  TR_RETURN_IF_ERROR(ReadImage(root, s));
+  TR_RETURN_IF_ERROR(ReadCamera(root, s));
+  TR_RETURN_IF_ERROR(ReadRender(root, s));
+  TR_RETURN_IF_ERROR(ReadMaterials(root, s, materials));
+  TR_RETURN_IF_ERROR(ReadLights(root, s));
+  TR_RETURN_IF_ERROR(ReadObjects(root, base_dir, s, materials));
+  return s;
+}
+
+absl::StatusOr<Scene> LoadSceneFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open scene file"));
+  std::stringstream buf;
+  buf << in.rdbuf();
+  auto scene = ParseScene(buf.str(), std::filesystem::path(path).parent_path().string());
+  if (!scene.ok())
+    return absl::Status(scene.status().code(), absl::StrCat(path, ": ", scene.status().message()));
+  return scene;
+}
+
+}  // namespace treeray

@@ -1,0 +1,144 @@
+// The treeray CLI: `treeray render SCENE -o OUT [flags]`.
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "coordinator/frame_renderer.h"
+#include "coordinator/progress_bar.h"
+#include "common/scene_loader.h"
+
+ABSL_FLAG(std::string, o, "", "output image (.png, .jpg, .exr, .pfm)");
+ABSL_FLAG(std::string, output, "", "same as -o");
+ABSL_FLAG(int, width, 0, "override image.width");
+ABSL_FLAG(int, height, 0, "override image.height");
+ABSL_FLAG(int, spp, 0, "override render.spp");
+ABSL_FLAG(int, threads, 0, "worker threads (0 = all cores)");
+ABSL_FLAG(std::string, stats, "", "write run statistics as JSON to this file");
+ABSL_FLAG(std::string, mode, "accumulate", "recursion mode: accumulate or return");
+
+namespace treeray {
+namespace {
+
+// Exit codes: 2 for bad input (scene, flags), 1 for anything else.
+constexpr int kExitBadInput = 2;
+constexpr int kExitFailure = 1;
+
+int Fail(const absl::Status& st) {
+  std::fprintf(stderr, "treeray: error: %s\n", std::string(st.message()).c_str());
+  const bool bad_input = st.code() == absl::StatusCode::kInvalidArgument ||
+                         st.code() == absl::StatusCode::kNotFound ||
+                         st.code() == absl::StatusCode::kOutOfRange;
+  return bad_input ? kExitBadInput : kExitFailure;
+}
+
+absl::Status ApplyOverrides(Scene& scene) {
+  auto check = [](const char* name, int v, int lo, int hi) -> absl::Status {
+    if (v != 0 && (v < lo || v > hi))
+      return absl::InvalidArgumentError(absl::StrCat("--", name, ": ", v, " out of range ", lo, "..", hi));
+    return absl::OkStatus();
+  };
+  const int w = absl::GetFlag(FLAGS_width), h = absl::GetFlag(FLAGS_height), spp = absl::GetFlag(FLAGS_spp);
+  if (auto st = check("width", w, 1, 16384); !st.ok()) return st;
+  if (auto st = check("height", h, 1, 16384); !st.ok()) return st;
+  if (auto st = check("spp", spp, 1, 65536); !st.ok()) return st;
+  if (w) scene.image.width = w;
+  if (h) scene.image.height = h;
+  if (spp) scene.render.spp = spp;
+  if (absl::GetFlag(FLAGS_threads) < 0) return absl::InvalidArgumentError("--threads: must be >= 0");
+  return absl::OkStatus();
+}
+
+nlohmann::json StatsJson(const Scene& scene, const FrameResult& r, RecursionMode mode, double load_s,
+                         double wall_s) {
+  const TraceCounters& c = r.stats.counters;
+  nlohmann::json j;
+  j["image"] = {{"width", scene.image.width}, {"height", scene.image.height}, {"spp", scene.render.spp}};
+  j["mode"] = RecursionModeName(mode);
+  j["nodes"] = 1;
+  j["threads"] = r.stats.threads;
+  j["elements"] = r.stats.elements;
+  j["degenerate_dropped"] = scene.DegenerateDropped();
+  j["seconds"] = {{"wall", wall_s}, {"load", load_s}, {"setup", r.stats.setup_seconds},
+                  {"trace", r.stats.trace_seconds}};
+  nlohmann::json rays;
+  for (int t = 0; t < kRayTypeCount; ++t) rays[RayTypeName(static_cast<RayType>(t))] = c.rays[t];
+  rays["total"] = c.TotalRays();
+  j["rays"] = rays;
+  j["hits"] = c.hits;
+  j["misses"] = c.misses;
+  j["shadow_blocked"] = c.shadow_blocked;
+  j["mrays_per_second"] = r.stats.trace_seconds > 0 ? c.TotalRays() / r.stats.trace_seconds / 1e6 : 0;
+  return j;
+}
+
+int RunRender(const std::vector<char*>& args) {
+  if (args.size() != 3) {
+    std::fprintf(stderr, "usage: treeray render SCENE.json -o OUT.png [flags]\n");
+    return kExitBadInput;
+  }
+  std::string out = absl::GetFlag(FLAGS_o);
+  if (out.empty()) out = absl::GetFlag(FLAGS_output);
+  if (out.empty()) return Fail(absl::InvalidArgumentError("-o OUT is required"));
+  if (auto st = CheckOutputPath(out); !st.ok()) return Fail(st);
+  auto mode = ParseRecursionMode(absl::GetFlag(FLAGS_mode));
+  if (!mode.ok()) return Fail(mode.status());
+
+  const auto t0 = std::chrono::steady_clock::now();
+  auto scene = LoadSceneFile(args[2]);
+  if (!scene.ok()) return Fail(scene.status());
+  if (auto st = ApplyOverrides(*scene); !st.ok()) return Fail(st);
+  const double load_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  ProgressBar bar("rendering");
+  RenderOptions options;
+  options.threads = absl::GetFlag(FLAGS_threads);
+  options.mode = *mode;
+  options.progress = [&bar](uint64_t done, uint64_t total) { bar.Update(done, total); };
+  auto result = RenderFrame(*scene, options);
+  bar.Finish();
+  if (!result.ok()) return Fail(result.status());
+  if (auto st = WriteImage(result->image, out); !st.ok()) return Fail(st);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  const TraceCounters& c = result->stats.counters;
+  std::printf("treeray: %s %dx%d spp %d: %.3f s wall; rays primary %llu, shadow %llu, reflected %llu, "
+              "refracted %llu; %.2f Mrays/s; %zu elements (%llu degenerate dropped)\n",
+              out.c_str(), scene->image.width, scene->image.height, scene->render.spp, wall_s,
+              static_cast<unsigned long long>(c.rays[0]), static_cast<unsigned long long>(c.rays[1]),
+              static_cast<unsigned long long>(c.rays[2]), static_cast<unsigned long long>(c.rays[3]),
+              result->stats.trace_seconds > 0 ? c.TotalRays() / result->stats.trace_seconds / 1e6 : 0.0,
+              scene->elements.size(), static_cast<unsigned long long>(scene->DegenerateDropped()));
+  const std::string stats_path = absl::GetFlag(FLAGS_stats);
+  if (!stats_path.empty()) {
+    std::ofstream f(stats_path);
+    f << StatsJson(*scene, *result, *mode, load_s, wall_s).dump(2) << "\n";
+    if (!f) return Fail(absl::InternalError(absl::StrCat(stats_path, ": cannot write stats")));
+  }
+  return 0;
+}
+
+}  // namespace
+}  // namespace treeray
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage("treeray render SCENE.json -o OUT.png [--width W] [--height H] [--spp N] "
+                               "[--threads T] [--stats FILE.json] [--mode accumulate|return]");
+  std::vector<char*> args = absl::ParseCommandLine(argc, argv);
+  if (args.size() < 2) {
+    std::fprintf(stderr, "usage: treeray render SCENE.json -o OUT.png [flags]\n");
+    return 2;
+  }
+  const std::string cmd = args[1];
+  if (cmd == "render") return treeray::RunRender(args);
+  std::fprintf(stderr, "treeray: unknown command '%s' (expected: render)\n", cmd.c_str());
+  return 2;
+}
