@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
@@ -29,6 +30,21 @@ double SrgbToLinear(double s) {
   return s <= 0.04045 ? s / 12.92 : std::pow((s + 0.055) / 1.055, 2.4);
 }
 
+// OpenImageIO 2.4 reads PFM but has no PFM writer, so this one is ours:
+// "PF", size, scale -1 (little-endian), rows bottom to top, RGB float.
+absl::Status WritePfm(const Image& image, const std::string& path) {
+  std::ofstream out(path, std::ios::binary);
+  out << "PF\n" << image.width << " " << image.height << "\n-1.0\n";
+  std::vector<float> row(3 * static_cast<size_t>(image.width));
+  for (int y = image.height - 1; y >= 0; --y) {
+    for (int x = 0; x < image.width; ++x)
+      for (int c = 0; c < 3; ++c) row[3 * x + c] = static_cast<float>(image.at(x, y)[c]);
+    out.write(reinterpret_cast<const char*>(row.data()), static_cast<std::streamsize>(row.size() * sizeof(float)));
+  }
+  if (!out) return absl::InternalError(absl::StrCat(path, ": cannot write PFM"));
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 unsigned char EncodeSrgb8(double linear) {
@@ -46,6 +62,7 @@ absl::Status CheckOutputPath(const std::string& path) {
 absl::Status WriteImage(const Image& image, const std::string& path) {
   const Kind kind = KindOf(path);
   if (kind == Kind::kUnknown) return CheckOutputPath(path);
+  if (absl::EndsWith(absl::AsciiStrToLower(path), ".pfm")) return WritePfm(image, path);
   auto out = OIIO::ImageOutput::create(path);
   if (!out) return absl::InternalError(absl::StrCat(path, ": ", OIIO::geterror()));
   const size_t n = image.pixels.size();

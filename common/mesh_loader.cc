@@ -24,6 +24,10 @@ struct PlyHeader {
   size_t vertices = 0;
   size_t faces = 0;
   bool has_face_list = false;
+  bool ascii = false;
+  // Element names and counts in header order (ASCII: one line each).
+  std::vector<std::pair<std::string, size_t>> elements;
+  std::streampos body_start = 0;
 };
 
 absl::StatusOr<PlyHeader> ReadPlyHeader(const std::string& path) {
@@ -38,13 +42,18 @@ absl::StatusOr<PlyHeader> ReadPlyHeader(const std::string& path) {
     std::vector<std::string> tok = absl::StrSplit(
         absl::StripAsciiWhitespace(line), ' ', absl::SkipEmpty());
     if (tok.empty()) continue;
-    if (tok[0] == "end_header") return h;
+    if (tok[0] == "end_header") {
+      h.body_start = in.tellg();
+      return h;
+    }
+    if (tok[0] == "format" && tok.size() >= 2) h.ascii = tok[1] == "ascii";
     if (tok[0] == "element" && tok.size() == 3) {
       current = tok[1];
       size_t count = 0;
       if (!absl::SimpleAtoi(tok[2], &count))
         return absl::InvalidArgumentError(
             absl::StrCat(path, ":", lineno, ": bad element count '", tok[2], "'"));
+      h.elements.emplace_back(current, count);
       if (current == "vertex") h.vertices = count;
       if (current == "face") h.faces = count;
     } else if (tok[0] == "property" && current == "face" && tok.size() == 5 &&
@@ -55,6 +64,57 @@ absl::StatusOr<PlyHeader> ReadPlyHeader(const std::string& path) {
     if (lineno > 10000) break;
   }
   return absl::InvalidArgumentError(absl::StrCat(path, ": PLY header has no end_header"));
+}
+
+// assimp fills a short ASCII body with copies instead of failing, so the
+// body's line count is checked against the header: one line per element.
+absl::Status CheckAsciiPlyLength(const std::string& path, const PlyHeader& h) {
+  std::ifstream in(path, std::ios::binary);
+  in.seekg(h.body_start);
+  size_t lines = 0;
+  std::string line;
+  while (std::getline(in, line))
+    if (!absl::StripAsciiWhitespace(line).empty()) ++lines;
+  size_t seen = 0;
+  for (const auto& [name, count] : h.elements) {
+    if (lines < seen + count)
+      return absl::InvalidArgumentError(absl::StrCat(path, ": truncated file: ", name, " ",
+                                                     lines - seen + 1, " of ", count, " is missing"));
+    seen += count;
+  }
+  return absl::OkStatus();
+}
+
+// tinyobjloader reads "nan" as 0 and drops faces of fewer than three
+// vertices with a warning that has no position, so v and f statements are
+// checked line by line first to name the vertex or face (counted from 1).
+absl::Status CheckObjStatements(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string line;
+  size_t vertices = 0, faces = 0;
+  for (int lineno = 1; std::getline(in, line); ++lineno) {
+    std::vector<absl::string_view> tok =
+        absl::StrSplit(absl::StripAsciiWhitespace(line), absl::ByAnyChar(" \t"), absl::SkipEmpty());
+    if (tok.empty()) continue;
+    if (tok[0] == "v") {
+      ++vertices;
+      if (tok.size() < 4)
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ":", lineno, ": vertex ", vertices, " has fewer than 3 coordinates"));
+      for (int k = 1; k <= 3; ++k) {
+        double d = 0;
+        if (!absl::SimpleAtod(tok[k], &d) || !std::isfinite(d))
+          return absl::InvalidArgumentError(absl::StrCat(path, ":", lineno, ": vertex ", vertices,
+                                                         ": non-finite coordinate '", tok[k], "'"));
+      }
+    } else if (tok[0] == "f") {
+      ++faces;
+      if (tok.size() < 4)
+        return absl::InvalidArgumentError(absl::StrCat(path, ":", lineno, ": face ", faces, " has ",
+                                                       tok.size() - 1, " vertices; a face needs at least three"));
+    }
+  }
+  return absl::OkStatus();
 }
 
 absl::Status AddFan(const std::string& path, size_t face_number,
@@ -79,6 +139,9 @@ absl::Status AddFan(const std::string& path, size_t face_number,
 absl::StatusOr<MeshData> LoadPly(const std::string& path) {
   auto header = ReadPlyHeader(path);
   if (!header.ok()) return header.status();
+  if (header->ascii) {
+    if (auto st = CheckAsciiPlyLength(path, *header); !st.ok()) return st;
+  }
   Assimp::Importer importer;
   // No post-processing: faces stay in file order and are not re-indexed.
   const aiScene* scene = importer.ReadFile(path, 0);
@@ -130,6 +193,7 @@ absl::StatusOr<MeshData> LoadPly(const std::string& path) {
 absl::StatusOr<MeshData> LoadObj(const std::string& path) {
   std::ifstream probe(path);
   if (!probe) return absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file"));
+  if (auto st = CheckObjStatements(path); !st.ok()) return st;
   tinyobj::ObjReaderConfig config;
   config.triangulate = false;  // we fan faces ourselves, in file order
   config.vertex_color = false;

@@ -55,6 +55,9 @@ class DuplicateKeyGuard {
     return true;
   }
   const std::string& error() const { return error_; }
+  // Where the parser was when it stopped (for number overflow and syntax
+  // errors, which nlohmann reports with a byte offset only).
+  std::string Where() const { return Path(); }
 
  private:
   struct Frame {
@@ -485,14 +488,19 @@ absl::StatusOr<Scene> ParseScene(const std::string& json_text, const std::string
   DuplicateKeyGuard guard;
   Json root = Json::parse(json_text, std::ref(guard), /*allow_exceptions=*/false);
   if (root.is_discarded()) {
-    // Re-parse with exceptions only to get nlohmann's position message.
+    // Re-parse with exceptions only to get nlohmann's message; the guard
+    // still knows the JSON path where parsing stopped.
+    std::string what = "malformed JSON";
     try {
       Json again = Json::parse(json_text);
       (void)again;
-    } catch (const Json::parse_error& e) {
-      return absl::InvalidArgumentError(absl::StrCat("(root): malformed JSON: ", e.what()));
+    } catch (const Json::exception& e) {
+      what = e.what();
     }
-    return absl::InvalidArgumentError("(root): malformed JSON");
+    const std::string where = guard.Where();
+    if (what.find("number overflow") != std::string::npos)
+      return absl::InvalidArgumentError(absl::StrCat(where, ": number is not finite (", what, ")"));
+    return absl::InvalidArgumentError(absl::StrCat(where, ": malformed JSON: ", what));
   }
   if (!guard.error().empty()) return absl::InvalidArgumentError(guard.error());
   TR_ASSIGN_OR_RETURN(ObjectReader top, ObjectReader::Make(root, "",

@@ -1,1 +1,28 @@
-# Tests are added below.
+include(GoogleTest)
+
+# Shared fixtures: paths to the project's scenes, scratch files, renders.
+add_library(treeray_testing testing/test_support.cc)
+target_include_directories(treeray_testing PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_definitions(treeray_testing PUBLIC TREERAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(treeray_testing PUBLIC treeray_coordinator GTest::gtest PRIVATE treeray_warnings)
+
+function(treeray_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE treeray_testing GTest::gtest_main treeray_warnings)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+endfunction()
+
+treeray_test(common_test
+  common/camera_test.cc
+  common/geometry_test.cc
+  common/intersector_test.cc
+  common/mesh_loader_test.cc
+  common/optics_test.cc
+  common/primitives_test.cc
+  common/sampling_test.cc
+  common/scene_loader_test.cc
+  common/shading_test.cc
+)
+treeray_test(render_test coordinator/golden_test.cc coordinator/cli_test.cc)
+add_dependencies(render_test treeray)
+target_compile_definitions(render_test PRIVATE TREERAY_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")

@@ -1,0 +1,178 @@
+#include "common/mesh_loader.h"
+
+#include <gtest/gtest.h>
+
+#include <cstring>
+
+#include "absl/strings/str_cat.h"
+#include "tests/testing/test_support.h"
+
+namespace treeray {
+namespace {
+
+using ::treeray::testing::ScratchDir;
+
+std::string PlyHeader(const std::string& format, const std::string& coord_type, int nv, int nf,
+                      const std::string& list = "vertex_indices", bool normals = false,
+                      const std::string& index_type = "int") {
+  std::string h = absl::StrCat("ply\nformat ", format, " 1.0\ncomment test\nelement vertex ", nv, "\n");
+  for (const char* c : {"x", "y", "z"}) absl::StrAppend(&h, "property ", coord_type, " ", c, "\n");
+  if (normals)
+    for (const char* c : {"nx", "ny", "nz"}) absl::StrAppend(&h, "property float ", c, "\n");
+  absl::StrAppend(&h, "property uchar red\n");  // ignored
+  absl::StrAppend(&h, "element face ", nf, "\nproperty list uchar ", index_type, " ", list, "\n");
+  absl::StrAppend(&h, "end_header\n");
+  return h;
+}
+
+template <typename T>
+void Put(std::string& out, T v, bool big_endian) {
+  char b[sizeof(T)];
+  std::memcpy(b, &v, sizeof(T));
+  if (big_endian) std::reverse(b, b + sizeof(T));
+  out.append(b, sizeof(T));
+}
+
+// A unit quad (4 vertices, 1 quad face) and one triangle, as binary PLY.
+std::string BinaryPly(bool big_endian, bool doubles) {
+  std::string s = PlyHeader(big_endian ? "binary_big_endian" : "binary_little_endian",
+                            doubles ? "double" : "float", 4, 2, "vertex_index");
+  const double v[4][3] = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}};
+  for (auto& p : v) {
+    for (double c : p) {
+      if (doubles) Put<double>(s, c, big_endian);
+      else Put<float>(s, static_cast<float>(c), big_endian);
+    }
+    Put<uint8_t>(s, 255, big_endian);
+  }
+  Put<uint8_t>(s, 4, big_endian);
+  for (int32_t i : {0, 1, 2, 3}) Put<int32_t>(s, i, big_endian);
+  Put<uint8_t>(s, 3, big_endian);
+  for (int32_t i : {0, 2, 3}) Put<int32_t>(s, i, big_endian);
+  return s;
+}
+
+TEST(MeshLoader, AsciiPlyWithNormalsFansQuads) {
+  ScratchDir dir;
+  std::string s = PlyHeader("ascii", "float", 4, 1, "vertex_indices", true);
+  absl::StrAppend(&s, "0 0 0 0 0 1 1\n1 0 0 0 0 1 1\n1 1 0 0 0 1 1\n0 1 0 0 0 1 1\n4 0 1 2 3\n");
+  auto m = LoadMesh(dir.Write("q.ply", s));
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->triangles.size(), 2u);
+  EXPECT_EQ(m->triangles[0].p[2], Vec3(1, 1, 0));
+  EXPECT_EQ(m->triangles[1].p[0], Vec3(0, 0, 0));  // fanned from the first vertex
+  EXPECT_EQ(m->triangles[1].p[2], Vec3(0, 1, 0));
+  EXPECT_TRUE(m->triangles[0].has_normals);
+  EXPECT_EQ(m->triangles[0].n[0], Vec3(0, 0, 1));
+}
+
+TEST(MeshLoader, BinaryPlyBothEndiansFloatAndDouble) {
+  for (bool be : {false, true}) {
+    for (bool dbl : {false, true}) {
+      ScratchDir dir;
+      auto m = LoadMesh(dir.Write("b.PLY", BinaryPly(be, dbl)));
+      ASSERT_TRUE(m.ok()) << m.status() << " be=" << be << " double=" << dbl;
+      ASSERT_EQ(m->triangles.size(), 3u);
+      EXPECT_EQ(m->triangles[0].p[1], Vec3(1, 0, 0));
+      EXPECT_EQ(m->triangles[2].p[1], Vec3(1, 1, 0));  // the second face, in file order
+      EXPECT_FALSE(m->triangles[0].has_normals);
+    }
+  }
+}
+
+TEST(MeshLoader, PlyFaceWithTwoVerticesIsAnError) {
+  ScratchDir dir;
+  std::string s = PlyHeader("ascii", "float", 3, 2);
+  absl::StrAppend(&s, "0 0 0 1\n1 0 0 1\n0 1 0 1\n3 0 1 2\n2 0 1\n");
+  auto m = LoadMesh(dir.Write("bad.ply", s));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("bad.ply"), std::string::npos) << m.status();
+  EXPECT_NE(m.status().message().find("face 2"), std::string::npos) << m.status();
+}
+
+TEST(MeshLoader, PlyIndexOutOfRangeIsAnError) {
+  ScratchDir dir;
+  std::string s = PlyHeader("ascii", "float", 3, 1);
+  absl::StrAppend(&s, "0 0 0 1\n1 0 0 1\n0 1 0 1\n3 0 1 7\n");
+  auto m = LoadMesh(dir.Write("oor.ply", s));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("oor.ply"), std::string::npos) << m.status();
+}
+
+TEST(MeshLoader, TruncatedBinaryPlyIsAnError) {
+  ScratchDir dir;
+  std::string s = BinaryPly(false, false);
+  s.resize(s.size() - 7);
+  auto m = LoadMesh(dir.Write("cut.ply", s));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("cut.ply"), std::string::npos) << m.status();
+}
+
+TEST(MeshLoader, TruncatedAsciiPlyIsAnError) {
+  ScratchDir dir;
+  std::string s = PlyHeader("ascii", "float", 3, 3);
+  absl::StrAppend(&s, "0 0 0 1\n1 0 0 1\n0 1 0 1\n3 0 1 2\n");
+  auto m = LoadMesh(dir.Write("short.ply", s));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("short.ply"), std::string::npos) << m.status();
+}
+
+TEST(MeshLoader, ObjFaceFormsAndNegativeIndices) {
+  ScratchDir dir;
+  const std::string obj =
+      "# test\r\nv 0 0 0\r\nv 1 0 0\r\nv 1 1 0\r\nv 0 1 0\r\nvt 0 0\r\nvn 0 0 1\r\n"
+      "o a\r\nusemtl red\r\nf 1 2 3\r\nf 1/1 3/1 4/1\r\nusemtl blue\r\n"
+      "f 1//1 2//1 3//1\r\nf 1/1/1 2/1/1 3/1/1 4/1/1\r\ng b\r\nf -4 -3 -2\r\n";
+  auto m = LoadMesh(dir.Write("m.obj", obj));
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->triangles.size(), 6u);
+  EXPECT_FALSE(m->triangles[0].has_normals);
+  EXPECT_FALSE(m->triangles[1].has_normals);
+  EXPECT_EQ(m->triangles[1].p[2], Vec3(0, 1, 0));
+  EXPECT_TRUE(m->triangles[2].has_normals);
+  EXPECT_TRUE(m->triangles[3].has_normals);
+  EXPECT_EQ(m->triangles[4].p[1], Vec3(1, 1, 0));  // second fan triangle of the quad
+  EXPECT_EQ(m->triangles[4].p[2], Vec3(0, 1, 0));
+  EXPECT_EQ(m->triangles[5].p[0], Vec3(0, 0, 0));  // -4 of 4 vertices = vertex 1
+  EXPECT_EQ(m->triangles[5].p[2], Vec3(1, 1, 0));
+}
+
+TEST(MeshLoader, ObjIndexOutOfRangeIsAnError) {
+  ScratchDir dir;
+  auto m = LoadMesh(dir.Write("oor.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n"));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("oor.obj"), std::string::npos) << m.status();
+}
+
+TEST(MeshLoader, ObjFaceWithTwoVerticesIsAnError) {
+  ScratchDir dir;
+  auto m = LoadMesh(dir.Write("two.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2\n"));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("face 2"), std::string::npos) << m.status();
+}
+
+TEST(MeshLoader, ObjNonFiniteCoordinateIsAnError) {
+  ScratchDir dir;
+  auto m = LoadMesh(dir.Write("inf.obj", "v 0 0 0\nv 1e999 0 0\nv 0 1 0\nf 1 2 3\n"));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("vertex 2"), std::string::npos) << m.status();
+}
+
+TEST(MeshLoader, UnknownExtensionIsAnError) {
+  ScratchDir dir;
+  auto m = LoadMesh(dir.Write("x.stl", "solid"));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("x.stl"), std::string::npos);
+}
+
+TEST(MeshLoader, SharedMeshesLoadWithTheirFaceCounts) {
+  auto bunny = LoadMesh(::treeray::testing::ScenePath("meshes/bun_zipper_res4.ply"));
+  ASSERT_TRUE(bunny.ok()) << bunny.status();
+  EXPECT_EQ(bunny->triangles.size(), 948u);
+  auto be = LoadMesh(::treeray::testing::ScenePath("meshes/bun_zipper_res2_be.ply"));
+  ASSERT_TRUE(be.ok()) << be.status();
+  EXPECT_EQ(be->triangles.size(), 16301u);
+}
+
+}  // namespace
+}  // namespace treeray

@@ -1,0 +1,95 @@
+// The treeray CLI as a user runs it: exit codes, the summary line, no
+// output file on bad input, the stats file.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_cat.h"
+#include "tests/testing/test_support.h"
+
+namespace treeray {
+namespace {
+
+using ::treeray::testing::ScratchDir;
+
+struct RunResult {
+  int exit_code;
+  std::string output;
+};
+
+RunResult RunCli(const std::string& args) {
+  const std::string cmd = absl::StrCat(TREERAY_BIN_DIR, "/treeray ", args, " 2>&1");
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[4096];
+  while (size_t n = fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+  const int status = pclose(p);
+  return {WEXITSTATUS(status), out};
+}
+
+TEST(Cli, RendersWithSummaryAndStats) {
+  ScratchDir dir;
+  const std::string out = dir.path() + "/c.png", stats = dir.path() + "/s.json";
+  RunResult r = RunCli(absl::StrCat("render ", ::treeray::testing::ScenePath("cornell.json"), " -o ", out,
+                                 " --width 40 --height 30 --spp 2 --threads 2 --stats ", stats));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("Mrays/s"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("shadow"), std::string::npos) << r.output;
+  EXPECT_TRUE(std::filesystem::exists(out));
+  std::ifstream f(stats);
+  nlohmann::json j = nlohmann::json::parse(f);
+  EXPECT_EQ(j["image"]["width"], 40);
+  EXPECT_EQ(j["image"]["spp"], 2);
+  EXPECT_EQ(j["rays"]["primary"], 40 * 30 * 2);
+  EXPECT_GT(j["rays"]["shadow"].get<int>(), 0);
+}
+
+TEST(Cli, BadSceneExitsTwoAndWritesNothing) {
+  ScratchDir dir;
+  const std::string scene = dir.Write("bad.json", R"({"image": {"width": 4, "height": 4},
+    "camera": {"position": [0,0,0], "look_at": [0,0,-1], "vfov_deg": 40},
+    "objects": [{"type": "sphere", "center": [0,0,-3], "radus": 1}]})");
+  const std::string out = dir.path() + "/never.png";
+  RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", out));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("objects[0].radus: unknown field"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(out));
+}
+
+TEST(Cli, MissingMeshExitsTwo) {
+  ScratchDir dir;
+  const std::string scene = dir.Write("m.json", R"({"image": {"width": 4, "height": 4},
+    "camera": {"position": [0,0,0], "look_at": [0,0,-1], "vfov_deg": 40},
+    "objects": [{"type": "mesh", "file": "gone.ply"}]})");
+  RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/x.png"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("objects[0].file"), std::string::npos) << r.output;
+}
+
+TEST(Cli, FloatOutputsKeepLinearValues) {
+  ScratchDir dir;
+  for (const char* ext : {"exr", "pfm"}) {
+    const std::string out = absl::StrCat(dir.path(), "/c.", ext);
+    RunResult r = RunCli(absl::StrCat("render ", ::treeray::testing::ScenePath("cornell.json"), " -o ", out,
+                                   " --width 20 --height 20"));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    auto img = ReadImage(out);
+    ASSERT_TRUE(img.ok()) << img.status();
+    double peak = 0;
+    for (const Vec3& p : img->pixels) peak = std::max(peak, p.x);
+    EXPECT_GT(peak, 0.0);
+  }
+}
+
+TEST(Cli, UnsupportedOutputExtensionExitsTwo) {
+  RunResult r = RunCli(absl::StrCat("render ", ::treeray::testing::ScenePath("cornell.json"), " -o /tmp/x.bmpx"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+}
+
+}  // namespace
+}  // namespace treeray

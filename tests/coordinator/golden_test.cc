@@ -1,0 +1,118 @@
+// Golden images and invariance: renders compared with an image-difference
+// tolerance, never byte for byte.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+
+#include "common/image.h"
+#include "common/scene_loader.h"
+#include "tests/testing/test_support.h"
+
+namespace treeray {
+namespace {
+
+using ::treeray::testing::RenderProjectScene;
+
+std::string GoldenPath(const std::string& name) {
+  return std::string(TREERAY_SOURCE_DIR) + "/tests/golden/" + name + ".png";
+}
+
+struct GoldenCase {
+  std::string scene;
+  int width, height;
+};
+
+class GoldenTest : public ::testing::TestWithParam<GoldenCase> {};
+
+// Golden PNGs live in tests/golden; TREERAY_UPDATE_GOLDEN=1 rewrites them.
+TEST_P(GoldenTest, MatchesGoldenWithinTolerance) {
+  const GoldenCase& c = GetParam();
+  auto r = RenderProjectScene(c.scene + ".json", c.width, c.height);
+  ASSERT_TRUE(r.ok()) << r.status();
+  const std::string golden = GoldenPath(c.scene);
+  if (std::getenv("TREERAY_UPDATE_GOLDEN") != nullptr) {
+    ASSERT_TRUE(WriteImage(r->image, golden).ok());
+    GTEST_SKIP() << "rewrote " << golden;
+  }
+  auto want = ReadImage(golden);
+  ASSERT_TRUE(want.ok()) << want.status();
+  auto d = CompareImagesClamped(r->image, *want, 2.0 / 255);
+  ASSERT_TRUE(d.ok()) << d.status();
+  // 8-bit quantisation alone gives RMSE ~1e-3; edges may flip by a pixel.
+  EXPECT_LT(d->rmse, 0.01) << c.scene;
+  EXPECT_LT(d->differing_fraction, 0.01) << c.scene;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Scenes, GoldenTest,
+    ::testing::Values(GoldenCase{"cornell", 96, 96}, GoldenCase{"cornell-obj", 96, 96},
+                      GoldenCase{"spheres", 96, 72}, GoldenCase{"suzanne", 96, 72},
+                      GoldenCase{"stiff-base", 96, 72}, GoldenCase{"stiff-grazing", 96, 72},
+                      GoldenCase{"stiff-samebox", 96, 72}, GoldenCase{"stiff-degenerate", 96, 72},
+                      GoldenCase{"spot", 96, 72}),
+    [](const ::testing::TestParamInfo<GoldenCase>& i) {
+      std::string n = i.param.scene;
+      std::replace(n.begin(), n.end(), '-', '_');
+      return n;
+    });
+
+// stiff-far and stiff-tiny must render like stiff-base.
+TEST(Invariance, FarAndTinyRenderLikeBase) {
+  auto base = RenderProjectScene("stiff-base.json", 160, 120);
+  ASSERT_TRUE(base.ok()) << base.status();
+  for (const char* other : {"stiff-far.json", "stiff-tiny.json"}) {
+    auto r = RenderProjectScene(other, 160, 120);
+    ASSERT_TRUE(r.ok()) << r.status();
+    auto d = CompareImagesClamped(base->image, r->image, 1.0 / 255);
+    ASSERT_TRUE(d.ok());
+    EXPECT_LT(d->rmse, 2e-3) << other;
+    EXPECT_LT(d->differing_fraction, 2e-3) << other;
+  }
+}
+
+TEST(Invariance, AccumulateAndReturnModesAgree) {
+  for (const char* scene : {"cornell.json", "stiff-base.json", "suzanne.json"}) {
+    auto a = RenderProjectScene(scene, 64, 48, RecursionMode::kAccumulate);
+    auto b = RenderProjectScene(scene, 64, 48, RecursionMode::kReturn);
+    ASSERT_TRUE(a.ok() && b.ok());
+    auto d = CompareImages(a->image, b->image);
+    ASSERT_TRUE(d.ok());
+    EXPECT_LE(d->max_abs, 1e-5) << scene;
+  }
+}
+
+TEST(Invariance, ThreadCountDoesNotChangeTheImage) {
+  auto one = RenderProjectScene("spheres.json", 64, 48, RecursionMode::kAccumulate, 1);
+  auto two = RenderProjectScene("spheres.json", 64, 48, RecursionMode::kAccumulate, 2);
+  ASSERT_TRUE(one.ok() && two.ok());
+  EXPECT_EQ(one->image.pixels, two->image.pixels);
+}
+
+TEST(Invariance, SameBoxTiesGoToTheFirstElement) {
+  // 200 identical spheres, red first: every sphere pixel must be red-led.
+  auto r = RenderProjectScene("stiff-samebox.json", 80, 60);
+  ASSERT_TRUE(r.ok()) << r.status();
+  const Vec3 centre = r->image.at(40, 30);
+  EXPECT_GT(centre.x, 2 * centre.y);
+  EXPECT_GT(centre.x, 2 * centre.z);
+}
+
+TEST(Sampling, HigherSppConvergesTowardsReference) {
+  auto scene = LoadSceneFile(::treeray::testing::ScenePath("cornell.json"));
+  ASSERT_TRUE(scene.ok());
+  scene->image = {48, 48};
+  auto render = [&](int spp) {
+    Scene s = *scene;
+    s.render.spp = spp;
+    return RenderFrame(s, RenderOptions{});
+  };
+  auto ref = render(64), low = render(1), mid = render(16);
+  ASSERT_TRUE(ref.ok() && low.ok() && mid.ok());
+  const double e1 = CompareImages(low->image, ref->image)->rmse;
+  const double e16 = CompareImages(mid->image, ref->image)->rmse;
+  EXPECT_LT(e16, e1);
+}
+
+}  // namespace
+}  // namespace treeray

@@ -1,0 +1,52 @@
+#include "tests/testing/test_support.h"
+
+#include <atomic>
+#include <filesystem>
+#include <fstream>
+
+#include <unistd.h>
+
+#include "absl/strings/str_cat.h"
+#include "common/scene_loader.h"
+
+namespace treeray::testing {
+
+std::string SceneDir() { return std::string(TREERAY_SOURCE_DIR) + "/scenes"; }
+std::string ScenePath(const std::string& name) { return SceneDir() + "/" + name; }
+
+ScratchDir::ScratchDir() {
+  static std::atomic<int> counter{0};
+  const char* tmp = std::getenv("TEST_TMPDIR");
+  std::filesystem::path base = tmp ? tmp : std::filesystem::temp_directory_path();
+  path_ = (base / absl::StrCat("treeray-test-", getpid(), "-", counter++)).string();
+  std::filesystem::create_directories(path_);
+}
+
+ScratchDir::~ScratchDir() {
+  std::error_code ec;
+  std::filesystem::remove_all(path_, ec);
+}
+
+std::string ScratchDir::Write(const std::string& name, const std::string& content) const {
+  const std::string p = path_ + "/" + name;
+  std::ofstream(p, std::ios::binary) << content;
+  return p;
+}
+
+absl::StatusOr<Scene> SceneFromJson(const std::string& json, const std::string& base_dir) {
+  return ParseScene(json, base_dir);
+}
+
+absl::StatusOr<FrameResult> RenderProjectScene(const std::string& name, int width, int height,
+                                               RecursionMode mode, int threads) {
+  auto scene = LoadSceneFile(ScenePath(name));
+  if (!scene.ok()) return scene.status();
+  if (width > 0) scene->image.width = width;
+  if (height > 0) scene->image.height = height;
+  RenderOptions options;
+  options.mode = mode;
+  options.threads = threads;
+  return RenderFrame(*std::move(scene), options);
+}
+
+}  // namespace treeray::testing

@@ -1,0 +1,39 @@
+// Test fixtures shared by every test binary: where the project's scenes
+// are, scratch files that clean up after themselves, and small renders.
+#pragma once
+
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "common/image.h"
+#include "common/scene.h"
+#include "coordinator/frame_renderer.h"
+
+namespace treeray::testing {
+
+// The project's own copy of the scenes (tests never read ../shared).
+std::string SceneDir();
+std::string ScenePath(const std::string& name);
+
+// A fresh directory under the test temp dir, removed on destruction.
+class ScratchDir {
+ public:
+  ScratchDir();
+  ~ScratchDir();
+  const std::string& path() const { return path_; }
+  // Writes `content` to `name` inside the directory; returns its path.
+  std::string Write(const std::string& name, const std::string& content) const;
+
+ private:
+  std::string path_;
+};
+
+// Parses a scene given as JSON text, meshes relative to `base_dir`.
+absl::StatusOr<Scene> SceneFromJson(const std::string& json, const std::string& base_dir = ".");
+
+// Loads a project scene and renders it at the given size (0 = file's).
+absl::StatusOr<FrameResult> RenderProjectScene(const std::string& name, int width, int height,
+                                               RecursionMode mode = RecursionMode::kAccumulate,
+                                               int threads = 0);
+
+}  // namespace treeray::testing
