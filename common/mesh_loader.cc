@@ -117,20 +117,16 @@ absl::Status CheckObjStatements(const std::string& path) {
   return absl::OkStatus();
 }
 
-absl::Status AddFan(const std::string& path, size_t face_number,
-                    const std::vector<Vec3>& p, const std::vector<Vec3>* n,
-                    MeshData& out) {
-  if (p.size() < 3)
-    return absl::InvalidArgumentError(absl::StrCat(
-        path, ": face ", face_number, " has ", p.size(),
-        " vertices; a face needs at least three"));
-  for (size_t k = 1; k + 1 < p.size(); ++k) {
+absl::Status AddFan(const std::string& path, size_t face_number, const std::vector<uint32_t>& v,
+                    const std::vector<int32_t>& n, MeshData& out) {
+  if (v.size() < 3)
+    return absl::InvalidArgumentError(absl::StrCat(path, ": face ", face_number, " has ", v.size(),
+                                                   " vertices; a face needs at least three"));
+  const bool smooth = n.size() == v.size();
+  for (size_t k = 1; k + 1 < v.size(); ++k) {
     MeshTriangle t;
-    t.p = {p[0], p[k], p[k + 1]};
-    if (n != nullptr) {
-      t.n = {(*n)[0], (*n)[k], (*n)[k + 1]};
-      t.has_normals = true;
-    }
+    t.v = {v[0], v[k], v[k + 1]};
+    t.n = smooth ? std::array<int32_t, 3>{n[0], n[k], n[k + 1]} : std::array<int32_t, 3>{-1, -1, -1};
     out.triangles.push_back(t);
   }
   return absl::OkStatus();
@@ -149,38 +145,41 @@ absl::StatusOr<MeshData> LoadPly(const std::string& path) {
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": malformed PLY: ", importer.GetErrorString()));
   MeshData out;
-  out.vertex_count = header->vertices;
   out.face_count = header->faces;
+  out.triangles.reserve(header->faces);
   size_t faces_read = 0;
-  std::vector<Vec3> p, n;
+  std::vector<uint32_t> v;
+  std::vector<int32_t> n;
   for (unsigned m = 0; m < scene->mNumMeshes; ++m) {
     const aiMesh* mesh = scene->mMeshes[m];
+    const uint32_t base = static_cast<uint32_t>(out.positions.size());
+    bool normals = mesh->HasNormals();
+    for (unsigned i = 0; i < mesh->mNumVertices; ++i) {
+      const aiVector3D& p = mesh->mVertices[i];
+      out.positions.emplace_back(p.x, p.y, p.z);
+      if (normals) {
+        const aiVector3D& q = mesh->mNormals[i];
+        out.normals.emplace_back(q.x, q.y, q.z);
+      }
+    }
+    if (!normals) out.normals.resize(out.positions.size(), Vec3(0));
     for (unsigned f = 0; f < mesh->mNumFaces; ++f) {
       const aiFace& face = mesh->mFaces[f];
       ++faces_read;
-      p.clear();
+      v.clear();
       n.clear();
-      bool normals = mesh->HasNormals();
       for (unsigned k = 0; k < face.mNumIndices; ++k) {
-        unsigned idx = face.mIndices[k];
+        const unsigned idx = face.mIndices[k];
         if (idx >= mesh->mNumVertices)
-          return absl::InvalidArgumentError(absl::StrCat(
-              path, ": face ", faces_read, ": vertex index out of range"));
-        const aiVector3D& v = mesh->mVertices[idx];
-        Vec3 q(v.x, v.y, v.z);
-        if (!IsFinite(q))
-          return absl::InvalidArgumentError(absl::StrCat(
-              path, ": face ", faces_read, ": non-finite vertex coordinate"));
-        p.push_back(q);
-        if (normals) {
-          const aiVector3D& nv = mesh->mNormals[idx];
-          Vec3 nn(nv.x, nv.y, nv.z);
-          if (!IsFinite(nn)) normals = false;
-          n.push_back(nn);
-        }
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": face ", faces_read, ": vertex index out of range"));
+        if (!IsFinite(out.positions[base + idx]))
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": face ", faces_read, ": non-finite vertex coordinate"));
+        v.push_back(base + idx);
+        if (normals && IsFinite(out.normals[base + idx])) n.push_back(static_cast<int32_t>(base + idx));
       }
-      auto st = AddFan(path, faces_read, p, normals ? &n : nullptr, out);
-      if (!st.ok()) return st;
+      if (auto st = AddFan(path, faces_read, v, n, out); !st.ok()) return st;
     }
   }
   if (header->has_face_list && faces_read < header->faces)
@@ -204,41 +203,38 @@ absl::StatusOr<MeshData> LoadObj(const std::string& path) {
         absl::StrCat(path, ": malformed OBJ: ", reader.Error()));
   const tinyobj::attrib_t& attrib = reader.GetAttrib();
   MeshData out;
-  out.vertex_count = attrib.vertices.size() / 3;
-  for (size_t i = 0; i < attrib.vertices.size(); ++i)
-    if (!std::isfinite(attrib.vertices[i]))
-      return absl::InvalidArgumentError(absl::StrCat(
-          path, ": vertex ", i / 3 + 1, ": non-finite coordinate"));
   const size_t nv = attrib.vertices.size() / 3;
   const size_t nn = attrib.normals.size() / 3;
-  std::vector<Vec3> p, n;
+  for (size_t i = 0; i < nv; ++i) {
+    const Vec3 p(attrib.vertices[3 * i], attrib.vertices[3 * i + 1], attrib.vertices[3 * i + 2]);
+    if (!IsFinite(p))
+      return absl::InvalidArgumentError(absl::StrCat(path, ": vertex ", i + 1, ": non-finite coordinate"));
+    out.positions.push_back(p);
+  }
+  for (size_t i = 0; i < nn; ++i)
+    out.normals.emplace_back(attrib.normals[3 * i], attrib.normals[3 * i + 1], attrib.normals[3 * i + 2]);
+  std::vector<uint32_t> v;
+  std::vector<int32_t> n;
   size_t face_number = 0;
   for (const tinyobj::shape_t& shape : reader.GetShapes()) {
     size_t offset = 0;
+    out.triangles.reserve(out.triangles.size() + shape.mesh.num_face_vertices.size());
     for (unsigned char count : shape.mesh.num_face_vertices) {
       ++face_number;
-      p.clear();
+      v.clear();
       n.clear();
-      bool normals = true;
       for (size_t k = 0; k < count; ++k) {
         const tinyobj::index_t& idx = shape.mesh.indices[offset + k];
         if (idx.vertex_index < 0 || static_cast<size_t>(idx.vertex_index) >= nv)
           return absl::InvalidArgumentError(absl::StrCat(
               path, ": face ", face_number, ": vertex index out of range"));
-        const float* v = &attrib.vertices[3 * idx.vertex_index];
-        p.emplace_back(v[0], v[1], v[2]);
-        if (idx.normal_index < 0 || static_cast<size_t>(idx.normal_index) >= nn) {
-          normals = false;
-        } else {
-          const float* q = &attrib.normals[3 * idx.normal_index];
-          Vec3 nq(q[0], q[1], q[2]);
-          if (!IsFinite(nq)) normals = false;
-          n.push_back(nq);
-        }
+        v.push_back(static_cast<uint32_t>(idx.vertex_index));
+        if (idx.normal_index >= 0 && static_cast<size_t>(idx.normal_index) < nn &&
+            IsFinite(out.normals[idx.normal_index]))
+          n.push_back(idx.normal_index);
       }
       offset += count;
-      auto st = AddFan(path, face_number, p, normals ? &n : nullptr, out);
-      if (!st.ok()) return st;
+      if (auto st = AddFan(path, face_number, v, n, out); !st.ok()) return st;
     }
   }
   out.face_count = face_number;

@@ -12,15 +12,18 @@
 
 namespace treeray {
 
+// One triangle as indices into MeshData's arrays; normal indices are -1
+// unless every corner has a vertex normal (then the face is smooth).
 struct MeshTriangle {
-  std::array<Vec3, 3> p;
-  std::array<Vec3, 3> n;  // meaningful only when has_normals
-  bool has_normals = false;
+  std::array<uint32_t, 3> v;
+  std::array<int32_t, 3> n;
+  bool has_normals() const { return n[0] >= 0; }
 };
 
 struct MeshData {
+  std::vector<Vec3> positions;
+  std::vector<Vec3> normals;
   std::vector<MeshTriangle> triangles;
-  size_t vertex_count = 0;
   size_t face_count = 0;  // faces in the file, before fanning
 };
 

@@ -466,14 +466,18 @@ absl::Status ReadObjects(const Json& root, const std::string& base_dir, Scene& s
       const glm::dmat3 lin(xf);
       const glm::dmat3 normal_xf = glm::transpose(glm::inverse(lin));
       const bool flip = glm::determinant(lin) < 0;
+      // Transform each vertex and normal once, in double.
+      std::vector<Vec3> positions(mesh->positions.size()), normals(mesh->normals.size());
+      for (size_t k = 0; k < positions.size(); ++k) positions[k] = Vec3(xf * glm::dvec4(mesh->positions[k], 1.0));
+      for (size_t k = 0; k < normals.size(); ++k) normals[k] = normal_xf * mesh->normals[k];
       s.elements.reserve(s.elements.size() + mesh->triangles.size());
+      std::array<Vec3, 3> v, n;
       for (const MeshTriangle& t : mesh->triangles) {
-        std::array<Vec3, 3> v, n;
         for (int k = 0; k < 3; ++k) {
-          v[k] = Vec3(xf * glm::dvec4(t.p[k], 1.0));
-          if (t.has_normals) n[k] = normal_xf * t.n[k];
+          v[k] = positions[t.v[k]];
+          if (t.has_normals()) n[k] = normals[t.n[k]];
         }
-        AddTriangle(s, obj, mat, object_index, v, t.has_normals ? &n : nullptr, flip);
+        AddTriangle(s, obj, mat, object_index, v, t.has_normals() ? &n : nullptr, flip);
       }
     }
     s.objects.push_back(std::move(obj));

@@ -26,3 +26,4 @@ treeray_test(common_test
 treeray_test(render_test coordinator/golden_test.cc coordinator/cli_test.cc)
 add_dependencies(render_test treeray)
 target_compile_definitions(render_test PRIVATE TREERAY_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+add_subdirectory(bench)

@@ -12,6 +12,9 @@ namespace {
 
 using ::treeray::testing::ScratchDir;
 
+Vec3 P(const MeshData& m, int tri, int corner) { return m.positions[m.triangles[tri].v[corner]]; }
+Vec3 N(const MeshData& m, int tri, int corner) { return m.normals[m.triangles[tri].n[corner]]; }
+
 std::string PlyHeader(const std::string& format, const std::string& coord_type, int nv, int nf,
                       const std::string& list = "vertex_indices", bool normals = false,
                       const std::string& index_type = "int") {
@@ -59,11 +62,11 @@ TEST(MeshLoader, AsciiPlyWithNormalsFansQuads) {
   auto m = LoadMesh(dir.Write("q.ply", s));
   ASSERT_TRUE(m.ok()) << m.status();
   ASSERT_EQ(m->triangles.size(), 2u);
-  EXPECT_EQ(m->triangles[0].p[2], Vec3(1, 1, 0));
-  EXPECT_EQ(m->triangles[1].p[0], Vec3(0, 0, 0));  // fanned from the first vertex
-  EXPECT_EQ(m->triangles[1].p[2], Vec3(0, 1, 0));
-  EXPECT_TRUE(m->triangles[0].has_normals);
-  EXPECT_EQ(m->triangles[0].n[0], Vec3(0, 0, 1));
+  EXPECT_EQ(P(*m, 0, 2), Vec3(1, 1, 0));
+  EXPECT_EQ(P(*m, 1, 0), Vec3(0, 0, 0));  // fanned from the first vertex
+  EXPECT_EQ(P(*m, 1, 2), Vec3(0, 1, 0));
+  EXPECT_TRUE(m->triangles[0].has_normals());
+  EXPECT_EQ(N(*m, 0, 0), Vec3(0, 0, 1));
 }
 
 TEST(MeshLoader, BinaryPlyBothEndiansFloatAndDouble) {
@@ -73,9 +76,9 @@ TEST(MeshLoader, BinaryPlyBothEndiansFloatAndDouble) {
       auto m = LoadMesh(dir.Write("b.PLY", BinaryPly(be, dbl)));
       ASSERT_TRUE(m.ok()) << m.status() << " be=" << be << " double=" << dbl;
       ASSERT_EQ(m->triangles.size(), 3u);
-      EXPECT_EQ(m->triangles[0].p[1], Vec3(1, 0, 0));
-      EXPECT_EQ(m->triangles[2].p[1], Vec3(1, 1, 0));  // the second face, in file order
-      EXPECT_FALSE(m->triangles[0].has_normals);
+      EXPECT_EQ(P(*m, 0, 1), Vec3(1, 0, 0));
+      EXPECT_EQ(P(*m, 2, 1), Vec3(1, 1, 0));  // the second face, in file order
+      EXPECT_FALSE(m->triangles[0].has_normals());
     }
   }
 }
@@ -126,15 +129,15 @@ TEST(MeshLoader, ObjFaceFormsAndNegativeIndices) {
   auto m = LoadMesh(dir.Write("m.obj", obj));
   ASSERT_TRUE(m.ok()) << m.status();
   ASSERT_EQ(m->triangles.size(), 6u);
-  EXPECT_FALSE(m->triangles[0].has_normals);
-  EXPECT_FALSE(m->triangles[1].has_normals);
-  EXPECT_EQ(m->triangles[1].p[2], Vec3(0, 1, 0));
-  EXPECT_TRUE(m->triangles[2].has_normals);
-  EXPECT_TRUE(m->triangles[3].has_normals);
-  EXPECT_EQ(m->triangles[4].p[1], Vec3(1, 1, 0));  // second fan triangle of the quad
-  EXPECT_EQ(m->triangles[4].p[2], Vec3(0, 1, 0));
-  EXPECT_EQ(m->triangles[5].p[0], Vec3(0, 0, 0));  // -4 of 4 vertices = vertex 1
-  EXPECT_EQ(m->triangles[5].p[2], Vec3(1, 1, 0));
+  EXPECT_FALSE(m->triangles[0].has_normals());
+  EXPECT_FALSE(m->triangles[1].has_normals());
+  EXPECT_EQ(P(*m, 1, 2), Vec3(0, 1, 0));
+  EXPECT_TRUE(m->triangles[2].has_normals());
+  EXPECT_TRUE(m->triangles[3].has_normals());
+  EXPECT_EQ(P(*m, 4, 1), Vec3(1, 1, 0));  // second fan triangle of the quad
+  EXPECT_EQ(P(*m, 4, 2), Vec3(0, 1, 0));
+  EXPECT_EQ(P(*m, 5, 0), Vec3(0, 0, 0));  // -4 of 4 vertices = vertex 1
+  EXPECT_EQ(P(*m, 5, 2), Vec3(1, 1, 0));
 }
 
 TEST(MeshLoader, ObjIndexOutOfRangeIsAnError) {

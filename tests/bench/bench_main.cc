@@ -1,0 +1,310 @@
+// treeray_bench: the core issue's benchmarks, each measured in one run so
+// that its ratios compare like with like. Not a test; never run by CTest.
+//   treeray_bench error-time SCENE OUT.csv [--spps 1,2,...] [--ref 256]
+//   treeray_bench embree-raw SCENE OUT.csv [--repeat R]
+//   treeray_bench export-pov SCENE OUT.pov
+//   treeray_bench compare A.png B.png
+#include <embree3/rtcore.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <numeric>
+#include <string>
+#include <vector>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+#include "common/camera.h"
+#include "common/image.h"
+#include "common/scene_loader.h"
+#include "coordinator/frame_renderer.h"
+#include "node/processor.h"
+
+namespace treeray {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+int Die(const absl::Status& st) {
+  std::fprintf(stderr, "treeray_bench: %s\n", std::string(st.message()).c_str());
+  return 1;
+}
+
+// Error against run time: spp 1..64 against an spp-`ref` render.
+int ErrorTime(const std::string& scene_path, const std::string& csv, std::vector<int> spps, int ref) {
+  auto scene = LoadSceneFile(scene_path);
+  if (!scene.ok()) return Die(scene.status());
+  auto render = [&](int spp) {
+    Scene s = *scene;
+    s.render.spp = spp;
+    const auto t = Clock::now();
+    auto r = RenderFrame(s, RenderOptions{});
+    return std::make_pair(std::move(r), Since(t));
+  };
+  auto [reference, ref_s] = render(ref);
+  if (!reference.ok()) return Die(reference.status());
+  std::ofstream out(csv);
+  // rmse/psnr on the displayed range [0,1]; rmse_linear unclamped.
+  out << "scene,spp,seconds,rmse,psnr_db,rmse_linear,rays,ref_spp,ref_seconds\n";
+  for (int spp : spps) {
+    auto [r, s] = render(spp);
+    if (!r.ok()) return Die(r.status());
+    auto d = CompareImagesClamped(r->image, reference->image);
+    auto lin = CompareImages(r->image, reference->image);
+    out << absl::StrFormat("%s,%d,%.4f,%.6g,%.3f,%.6g,%d,%d,%.3f\n", scene_path, spp, s, d->rmse, d->psnr,
+                           lin->rmse, r->stats.counters.TotalRays(), ref, ref_s);
+    std::printf("%s spp %d: %.3f s, RMSE %.5f, PSNR %.2f dB\n", scene_path.c_str(), spp, s, d->rmse, d->psnr);
+  }
+  return 0;
+}
+
+// Intersection throughput: the same primary and shadow rays through the
+// node's intersection layer and through raw Embree rtcIntersect1 /
+// rtcOccluded1 on a scene of the same triangles, single thread, one run.
+int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat) {
+  auto loaded = LoadSceneFile(scene_path);
+  if (!loaded.ok()) return Die(loaded.status());
+  Scene scene = *loaded;
+  Recenter(scene, scene.camera.position);
+  for (const Element& e : scene.elements)
+    if (e.kind != ElementKind::kTriangle)
+      return Die(absl::InvalidArgumentError("embree-raw needs a triangles-only scene"));
+  auto device = EmbreeDevice::Create();
+  if (!device.ok()) return Die(device.status());
+  std::vector<ElementId> ids(scene.elements.size());
+  std::iota(ids.begin(), ids.end(), 0);
+  ShadingContext shading{&scene.materials, &scene.lights, scene.render};
+  auto proc = Processor::Create(*device, scene.elements, ids, shading);
+  if (!proc.ok()) return Die(proc.status());
+  const ElementIntersector& ours = (*proc)->intersector();
+
+  // Rays from a real render: primary rays, and the shadow rays their hits spawn.
+  const Camera cam(scene.camera, scene.image);
+  std::vector<RayQuery> primary, shadow;
+  std::vector<RayWork> spawned;
+  for (int y = 0; y < scene.image.height; ++y)
+    for (int x = 0; x < scene.image.width; ++x) {
+      RayWork r;
+      r.pixel = y * scene.image.width + x;
+      r.origin = cam.position();
+      r.dir = cam.Direction(x + 0.5, y + 0.5);
+      primary.push_back({r.origin, r.dir});
+      Hit h = ours.Nearest(primary.back());
+      if (!h.valid()) continue;
+      spawned.clear();
+      Shade(shading, r, scene.elements[h.element], h, spawned);
+      for (const RayWork& s : spawned)
+        if (s.type == RayType::kShadow) shadow.push_back({s.origin, s.dir, s.tmin, s.tmax, s.skip});
+    }
+
+  // The raw scene: the same float triangles, robust, no filter.
+  RTCScene raw = rtcNewScene((*device)->get());
+  rtcSetSceneFlags(raw, RTC_SCENE_FLAG_ROBUST);
+  rtcSetSceneBuildQuality(raw, RTC_BUILD_QUALITY_HIGH);
+  RTCGeometry g = rtcNewGeometry((*device)->get(), RTC_GEOMETRY_TYPE_TRIANGLE);
+  const size_t n = scene.elements.size();
+  auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                                        3 * sizeof(float), 3 * n));
+  auto* ix = static_cast<unsigned*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                                            3 * sizeof(unsigned), n));
+  for (size_t i = 0; i < n; ++i)
+    for (int k = 0; k < 3; ++k) {
+      for (int a = 0; a < 3; ++a) v[9 * i + 3 * k + a] = static_cast<float>(scene.elements[i].v[k][a]);
+      ix[3 * i + k] = static_cast<unsigned>(3 * i + k);
+    }
+  rtcCommitGeometry(g);
+  rtcAttachGeometry(raw, g);
+  rtcReleaseGeometry(g);
+  rtcCommitScene(raw);
+
+  auto to_ray = [](const RayQuery& q, RTCRay& r) {
+    r.org_x = static_cast<float>(q.origin.x);
+    r.org_y = static_cast<float>(q.origin.y);
+    r.org_z = static_cast<float>(q.origin.z);
+    r.dir_x = static_cast<float>(q.dir.x);
+    r.dir_y = static_cast<float>(q.dir.y);
+    r.dir_z = static_cast<float>(q.dir.z);
+    r.tnear = static_cast<float>(q.tmin);
+    r.tfar = std::isinf(q.tmax) ? INFINITY : static_cast<float>(q.tmax);
+    r.mask = 0xFFFFFFFFu;
+    r.time = 0;
+    r.flags = 0;
+  };
+  uint64_t sink = 0;
+  double ours_p = 0, raw_p = 0, ours_s = 0, raw_s = 0;
+  // Interleave the two so that machine noise hits both alike.
+  for (int rep = 0; rep < repeat; ++rep) {
+    auto t = Clock::now();
+    for (const RayQuery& q : primary) sink += ours.Nearest(q).element;
+    ours_p += Since(t);
+    t = Clock::now();
+    for (const RayQuery& q : primary) {
+      RTCIntersectContext ctx;
+      rtcInitIntersectContext(&ctx);
+      RTCRayHit rh;
+      to_ray(q, rh.ray);
+      rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+      rtcIntersect1(raw, &ctx, &rh);
+      sink += rh.hit.primID;
+    }
+    raw_p += Since(t);
+    t = Clock::now();
+    for (const RayQuery& q : shadow) sink += ours.Occluded(q);
+    ours_s += Since(t);
+    t = Clock::now();
+    for (const RayQuery& q : shadow) {
+      RTCIntersectContext ctx;
+      rtcInitIntersectContext(&ctx);
+      RTCRay r;
+      to_ray(q, r);
+      rtcOccluded1(raw, &ctx, &r);
+      sink += r.tfar < 0;
+    }
+    raw_s += Since(t);
+  }
+  rtcReleaseScene(raw);
+  const double np = static_cast<double>(primary.size()) * repeat, ns = static_cast<double>(shadow.size()) * repeat;
+  std::ofstream out(csv);
+  out << "scene,kind,rays,treeray_mrays_s,raw_embree_mrays_s,ratio\n";
+  out << absl::StrFormat("%s,primary,%d,%.3f,%.3f,%.3f\n", scene_path, primary.size(), np / ours_p / 1e6,
+                         np / raw_p / 1e6, raw_p / ours_p);
+  out << absl::StrFormat("%s,shadow,%d,%.3f,%.3f,%.3f\n", scene_path, shadow.size(), ns / ours_s / 1e6,
+                         ns / raw_s / 1e6, raw_s / ours_s);
+  std::printf("%s primary: treeray %.2f Mrays/s, raw %.2f Mrays/s, ratio %.3f\n", scene_path.c_str(),
+              np / ours_p / 1e6, np / raw_p / 1e6, raw_p / ours_p);
+  std::printf("%s shadow:  treeray %.2f Mrays/s, raw %.2f Mrays/s, ratio %.3f (checksum %llu)\n",
+              scene_path.c_str(), ns / ours_s / 1e6, ns / raw_s / 1e6, raw_s / ours_s,
+              static_cast<unsigned long long>(sink % 1000));
+  return 0;
+}
+
+// A POV-Ray 3.7 scene with the same geometry (every element exported from
+// our loader, so meshes are identical), camera, lights and materials as
+// close as POV-Ray's model allows.
+int ExportPov(const std::string& scene_path, const std::string& pov) {
+  auto s = LoadSceneFile(scene_path);
+  if (!s.ok()) return Die(s.status());
+  std::ofstream o(pov);
+  auto vec = [](const Vec3& v) { return absl::StrFormat("<%.9g, %.9g, %.9g>", v.x, v.y, v.z); };
+  const CameraSpec& c = s->camera;
+  const double aspect = static_cast<double>(s->image.width) / s->image.height;
+  // Explicit camera vectors: POV-Ray then needs no handedness change.
+  auto p = [&](const Vec3& v) { return vec(v); };
+  o << "#version 3.7;\nglobal_settings { assumed_gamma 1.0 max_trace_level " << s->render.max_depth + 1
+    << " ambient_light rgb " << vec(Vec3(1)) << " }\n";
+  o << "background { color rgb " << vec(s->render.background) << " }\n";
+  const Vec3 f = glm::normalize(c.look_at - c.position);
+  const Vec3 r = glm::normalize(glm::cross(f, c.up));
+  const Vec3 u = glm::cross(r, f);
+  const double h = std::tan(glm::radians(c.vfov_deg) / 2);
+  o << "camera { perspective location " << p(c.position) << " direction " << p(f) << " right "
+    << p(r * (2 * h * aspect)) << " up " << p(u * (2 * h)) << " }\n";
+  for (const Light& l : s->lights) {
+    const std::string fade = l.falloff == Falloff::kInverseSquare ? " fade_distance 1e-9 fade_power 2" : "";
+    if (l.type == Light::Type::kPoint) {
+      // POV-Ray's fade is 2/(1+(d/fd)^2); scaled to 1/d^2 with fd -> 0.
+      if (l.falloff == Falloff::kInverseSquare)
+        o << "light_source { " << p(l.position) << " color rgb " << vec(l.color * 0.5e18)
+          << " fade_distance 1e-9 fade_power 2 }\n";
+      else
+        o << "light_source { " << p(l.position) << " color rgb " << vec(l.color) << " }\n";
+    } else if (l.type == Light::Type::kDirectional) {
+      o << "light_source { " << p(-l.direction * 1e6) << " color rgb " << vec(l.color) << " parallel point_at "
+        << p(Vec3(0)) << " }\n";
+    } else {
+      const int k = std::max(2, static_cast<int>(std::lround(std::sqrt(l.samples))));
+      const Vec3 centre = l.corner + 0.5 * (l.edge1 + l.edge2);
+      o << "light_source { " << p(centre) << " color rgb "
+        << vec(l.falloff == Falloff::kInverseSquare ? l.color * 0.5e18 : l.color) << " area_light "
+        << p(l.edge1) << ", " << p(l.edge2) << ", " << k << ", " << k << " jitter" << fade << " }\n";
+    }
+  }
+  auto finish = [&](const Material& m) {
+    // POV-Ray's emission scales the pigment, so an emitter without diffuse
+    // colour carries its emission as pigment.
+    const bool emitter = m.emission != Vec3(0) && m.diffuse == Vec3(0);
+    std::string fin = absl::StrFormat(
+        "texture { pigment { color rgb %s %s } finish { ambient %s diffuse %d emission %s",
+        vec(emitter ? m.emission : m.diffuse),
+        m.transmit != Vec3(0) ? absl::StrFormat("transmit %.6g", (m.transmit.x + m.transmit.y + m.transmit.z) / 3)
+                              : "",
+        vec(s->render.ambient), emitter ? 0 : 1, emitter ? vec(Vec3(1)) : vec(m.emission));
+    if (m.specular != Vec3(0))
+      fin += absl::StrFormat(" phong %.6g phong_size %.6g", m.specular.x, std::max(1.0, m.shininess));
+    if (m.reflect != Vec3(0) || m.fresnel)
+      fin += m.fresnel ? absl::StrFormat(" reflection { %s, 1 fresnel on } conserve_energy", vec(m.reflect))
+                       : absl::StrFormat(" reflection { %s }", vec(m.reflect));
+    fin += " }}";
+    if (m.transmit != Vec3(0)) fin += absl::StrFormat(" interior { ior %.6g }", m.ior);
+    return fin;
+  };
+  // Triangles of one material go into one mesh2 (POV-Ray's fast mesh).
+  for (MaterialId mid = 0; mid < s->materials.size(); ++mid) {
+    std::vector<const Element*> tris;
+    for (const Element& e : s->elements)
+      if (e.material == mid && e.kind == ElementKind::kTriangle) tris.push_back(&e);
+    if (!tris.empty()) {
+      o << "mesh2 { vertex_vectors { " << 3 * tris.size();
+      for (const Element* e : tris)
+        for (const Vec3& v : e->v) o << ", " << p(v);
+      o << " }\n face_indices { " << tris.size();
+      for (size_t i = 0; i < tris.size(); ++i) o << ", <" << 3 * i << "," << 3 * i + 1 << "," << 3 * i + 2 << ">";
+      o << " }\n " << finish(s->materials[mid]) << " }\n";
+    }
+    for (const Element& e : s->elements) {
+      if (e.material != mid) continue;
+      if (e.kind == ElementKind::kSphere)
+        o << "sphere { " << p(e.v[0]) << ", " << e.radius << " " << finish(s->materials[mid]) << " }\n";
+      if (e.kind == ElementKind::kBox)
+        o << "box { " << p(e.v[0]) << ", " << p(e.v[1]) << " " << finish(s->materials[mid]) << " }\n";
+    }
+  }
+  return o ? 0 : Die(absl::InternalError(absl::StrCat(pov, ": cannot write")));
+}
+
+// Image difference of two image files (linear, clamped to [0,1]).
+int CompareFiles(const std::string& a, const std::string& b) {
+  auto x = ReadImage(a);
+  if (!x.ok()) return Die(x.status());
+  auto y = ReadImage(b);
+  if (!y.ok()) return Die(y.status());
+  auto d = CompareImagesClamped(*x, *y, 2.0 / 255);
+  if (!d.ok()) return Die(d.status());
+  std::printf("rmse=%.6f psnr_db=%.3f differing_fraction=%.4f\n", d->rmse, d->psnr, d->differing_fraction);
+  return 0;
+}
+
+}  // namespace
+}  // namespace treeray
+
+int main(int argc, char** argv) {
+  std::vector<std::string> a(argv + 1, argv + argc);
+  if (a.size() >= 3 && a[0] == "error-time") {
+    std::vector<int> spps = {1, 2, 4, 8, 16, 32, 64};
+    int ref = 256;
+    for (size_t i = 3; i + 1 < a.size(); i += 2) {
+      if (a[i] == "--ref") (void)absl::SimpleAtoi(a[i + 1], &ref);
+      if (a[i] == "--spps") {
+        spps.clear();
+        for (absl::string_view t : absl::StrSplit(a[i + 1], ',')) {
+          int v = 0;
+          if (absl::SimpleAtoi(t, &v)) spps.push_back(v);
+        }
+      }
+    }
+    return treeray::ErrorTime(a[1], a[2], spps, ref);
+  }
+  if (a.size() >= 3 && a[0] == "embree-raw") {
+    int repeat = 5;
+    if (a.size() >= 5 && a[3] == "--repeat") (void)absl::SimpleAtoi(a[4], &repeat);
+    return treeray::EmbreeRaw(a[1], a[2], repeat);
+  }
+  if (a.size() == 3 && a[0] == "compare") return treeray::CompareFiles(a[1], a[2]);
+  if (a.size() == 3 && a[0] == "export-pov") return treeray::ExportPov(a[1], a[2]);
+  std::fprintf(stderr, "usage: treeray_bench error-time|embree-raw|export-pov SCENE OUT [...]\n");
+  return 2;
+}
