@@ -23,16 +23,20 @@ uint64_t HashKey(uint64_t a, uint64_t b, uint64_t c, uint64_t d, uint64_t e) {
 }
 
 glm::dvec2 StratifiedSample(uint32_t index, uint32_t count, uint64_t key) {
-  const uint32_t cols = static_cast<uint32_t>(std::ceil(std::sqrt(static_cast<double>(count))));
-  const uint32_t rows = (count + cols - 1) / cols;
-  const uint32_t row = index / cols;
-  // The last row may be short: its cells are widened to fill [0,1).
-  const uint32_t in_row = (row + 1 == rows) ? count - row * cols : cols;
-  const uint32_t col = index % cols;
+  const uint32_t k = static_cast<uint32_t>(std::lround(std::sqrt(static_cast<double>(count))));
   const uint64_t h = HashKey(key, index);
   const double jx = UnitFromHash(h);
   const double jy = UnitFromHash(Mix(h));
-  return {(col + jx) / in_row, (row + jy) / rows};
+  if (k * k == count) {  // jittered k x k grid: one point per cell
+    return {(index % k + jx) / k, (index / k + jy) / k};
+  }
+  // Any other count: a jittered rank-1 (Fibonacci-like) lattice, one point
+  // per column, rows spread by the golden ratio, rotated per key.
+  constexpr double kGolden = 0.6180339887498949;
+  const double shift = UnitFromHash(HashKey(key, 0x524f54ULL));
+  double y = index * kGolden + shift + (jy - 0.5) / count;
+  y -= std::floor(y);
+  return {(index + jx) / count, y};
 }
 
 glm::dvec2 PixelSampleOffset(uint32_t seed, uint32_t pixel, uint32_t index,

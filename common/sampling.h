@@ -19,8 +19,8 @@ inline double UnitFromHash(uint64_t h) {
 }
 
 // Sample `index` of `count` stratified points in [0,1)^2: a jittered k x k
-// grid when count = k^2; otherwise rows of ceil(sqrt(count)) cells with the
-// last row spread over its remaining cells. `key` scrambles the jitter.
+// grid when count = k^2; otherwise a jittered rank-1 lattice (one point per
+// column, rows spread by the golden ratio). `key` scrambles the jitter.
 glm::dvec2 StratifiedSample(uint32_t index, uint32_t count, uint64_t key);
 
 // The sub-pixel position of sample `index` of `spp` for pixel (i, j):

@@ -6,6 +6,7 @@
 //   treeray_bench compare A.png B.png
 #include <embree3/rtcore.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -251,8 +252,20 @@ int ExportPov(const std::string& scene_path, const std::string& pov) {
       o << "mesh2 { vertex_vectors { " << 3 * tris.size();
       for (const Element* e : tris)
         for (const Vec3& v : e->v) o << ", " << p(v);
+      const bool smooth = std::any_of(tris.begin(), tris.end(), [](const Element* e) { return e->smooth; });
+      if (smooth) {  // flat triangles among smooth ones get their face normal thrice
+        o << " }\n normal_vectors { " << 3 * tris.size();
+        for (const Element* e : tris) {
+          const Vec3 ng = glm::normalize(glm::cross(e->v[1] - e->v[0], e->v[2] - e->v[0]));
+          for (const Vec3& n : e->n) o << ", " << p(e->smooth && n != Vec3(0) ? n : ng);
+        }
+      }
       o << " }\n face_indices { " << tris.size();
       for (size_t i = 0; i < tris.size(); ++i) o << ", <" << 3 * i << "," << 3 * i + 1 << "," << 3 * i + 2 << ">";
+      if (smooth) {
+        o << " }\n normal_indices { " << tris.size();
+        for (size_t i = 0; i < tris.size(); ++i) o << ", <" << 3 * i << "," << 3 * i + 1 << "," << 3 * i + 2 << ">";
+      }
       o << " }\n " << finish(s->materials[mid]) << " }\n";
     }
     for (const Element& e : s->elements) {

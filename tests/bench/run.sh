@@ -44,7 +44,7 @@ tail -q -n +2 "$out/embree_bunny.csv" "$out/embree_dragon.csv" >> "$out/embree_r
 
 echo "== against POV-Ray ($threads threads)"
 echo "scene,width,height,threads,treeray_s,povray_s,speedup,rmse,psnr_db" > "$out/povray.csv"
-for s in bunny cornell; do
+for s in bunny stanford-dragon cornell; do
   "$bin/treeray_bench" export-pov "$root/scenes/$s.json" "$out/$s.pov"
   read -r W H < <(python3 -c "import json,sys; i=json.load(open('$root/scenes/$s.json'))['image']; print(i['width'], i['height'])")
   for scale in 1 4; do
