@@ -3,6 +3,8 @@ add_library(treeray_common
   embree_device.cc
   geometry.cc
   image.cc
+  interval_rules.cc
+  interval_tree.cc
   intersector.cc
   mesh_loader.cc
   optics.cc
@@ -13,10 +15,11 @@ add_library(treeray_common
   scene_loader.cc
   shading.cc
   thread_pool.cc
+  tree_slots.cc
 )
 target_include_directories(treeray_common PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(treeray_common
   PUBLIC absl::status absl::statusor absl::strings absl::str_format absl::synchronization
-         absl::flat_hash_map absl::flat_hash_set glm::glm embree Threads::Threads
+         absl::flat_hash_map absl::flat_hash_set absl::btree glm::glm embree Threads::Threads
   PRIVATE treeray_warnings nlohmann_json::nlohmann_json assimp::assimp tinyobjloader::tinyobjloader
           PkgConfig::OIIO)

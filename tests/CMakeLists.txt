@@ -16,12 +16,15 @@ treeray_test(common_test
   common/camera_test.cc
   common/geometry_test.cc
   common/intersector_test.cc
+  common/interval_rules_test.cc
+  common/interval_tree_test.cc
   common/mesh_loader_test.cc
   common/optics_test.cc
   common/primitives_test.cc
   common/sampling_test.cc
   common/scene_loader_test.cc
   common/shading_test.cc
+  common/tree_slots_test.cc
 )
 treeray_test(render_test coordinator/golden_test.cc coordinator/cli_test.cc)
 add_dependencies(render_test treeray)

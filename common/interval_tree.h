@@ -1,0 +1,165 @@
+// The tree of processors as a model (no networking): SlotState is what one
+// node keeps and decides for its own slot — its elements ordered on its
+// dividing axis, its children's subtree summaries, the balancing choice and
+// the "where may this element be" test; IntervalTree wires N slots together
+// in memory (for the embedded renderer, the tests and `treeray tree`) and
+// runs balancing, live edits, repairs and the invariant check.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/container/btree_set.h"
+#include "absl/container/flat_hash_map.h"
+#include "absl/status/status.h"
+#include "common/geometry.h"
+#include "common/interval_rules.h"
+#include "common/scene.h"
+#include "common/tree_slots.h"
+
+namespace treeray {
+
+// An element as the tree sees it: its id and its padded bounding box.
+struct TreeElement {
+  ElementId id;
+  Box box;
+};
+
+enum Side : int { kLeftSide = 0, kRightSide = 1 };
+
+class SlotState {
+ public:
+  SlotState(Slot slot, Slot slot_count);
+
+  Slot slot() const { return slot_; }
+  int axis() const { return axis_; }
+  bool HasChild(int side) const { return child_slots_[side] > 0; }
+
+  // Own elements (the C area).
+  void Accept(const TreeElement& e);
+  bool Remove(ElementId id);
+  const Box* BoxOf(ElementId id) const;
+  size_t size() const { return boxes_.size(); }
+  const absl::flat_hash_map<ElementId, Box>& elements() const { return boxes_; }
+
+  // C, L, R on the dividing axis. C is exact at all times; L and R are the
+  // children's last reported subtree hulls.
+  Interval C() const;
+  Interval ChildInterval(int side) const { return AxisInterval(child_box_[side], axis_); }
+  const Box& CBox() const;
+  Box SubtreeBox() const;
+  uint64_t SubtreeCount() const { return size() + child_count_[0] + child_count_[1]; }
+
+  // What a child reports after it changed: its subtree's box and count.
+  void SetChildSummary(int side, const Box& box, uint64_t count);
+  const Box& ChildBox(int side) const { return child_box_[side]; }
+  uint64_t ChildCount(int side) const { return child_count_[side]; }
+  // Child subtree fill: elements held / (capacity x slots in it).
+  double ChildFill(int side, uint64_t capacity) const;
+
+  struct Move {
+    ElementId id;
+    int side;
+  };
+  // The paper's balancing step. When this node holds more than `capacity`:
+  // the leftmost element (least hi) towards the left subtree or the
+  // rightmost (greatest lo) towards the right, the less full side first,
+  // and only a move after which every rule still holds. nullopt when
+  // nothing is to move or nothing may.
+  std::optional<Move> ChooseMove(uint64_t capacity) const;
+  bool MoveKeepsRules(ElementId id, int side) const;
+
+  // Which parts may hold an element with padded box `b`, by the rules.
+  struct Where {
+    bool centre = false, left = false, right = false;
+  };
+  Where MayHold(const Box& b) const;
+
+  // The first rule that fails at this node with its current intervals.
+  std::string Violation() const { return RuleViolation(C(), ChildInterval(0), ChildInterval(1)); }
+
+  // Own element with the least lo (or greatest hi) on `axis`; O(n).
+  std::optional<TreeElement> Extreme(int axis, bool least_lo) const;
+
+  std::string ToString() const;
+
+ private:
+  Interval CWithout(ElementId id, const Interval& e) const;
+
+  Slot slot_;
+  int axis_;
+  uint64_t child_slots_[2];
+  absl::flat_hash_map<ElementId, Box> boxes_;
+  absl::btree_set<std::pair<double, ElementId>> by_lo_, by_hi_;
+  mutable Box c_box_;
+  mutable bool c_box_stale_ = false;
+  Box child_box_[2];
+  uint64_t child_count_[2] = {0, 0};
+};
+
+struct TreeBalance {
+  uint64_t elements = 0;
+  uint64_t max_per_slot = 0;
+  double mean_per_slot = 0;
+  double max_over_mean = 0;
+  uint64_t empty_slots = 0;
+  uint64_t over_capacity = 0;          // elements held above capacity, summed
+  std::vector<double> depth_share;     // share of elements at each depth
+  std::vector<uint64_t> per_slot;      // index = slot - 1
+};
+
+class IntervalTree {
+ public:
+  IntervalTree(Slot slot_count, uint64_t capacity);
+
+  // A capacity that spreads `elements` over `slots` slots: ceil(E / N).
+  static uint64_t DefaultCapacity(uint64_t elements, Slot slots);
+
+  Slot slot_count() const { return n_; }
+  uint64_t capacity() const { return capacity_; }
+  const SlotState& slot(Slot k) const { return slots_[k]; }
+
+  // Every element enters the root's C area; then the root balances and its
+  // children in turn.
+  void InsertAll(const std::vector<TreeElement>& elements);
+  absl::Status Insert(const TreeElement& e);
+  absl::Status Remove(ElementId id, const Box& box);
+  // Keeps the element where it is when the rules hold with its new box,
+  // else removes and inserts it again. Returns the slots it moved between
+  // (0 when it stayed) through `moved_from`/`moved_to` when given.
+  absl::Status Move(ElementId id, const Box& old_box, const Box& new_box);
+
+  // Walks the interval rules from the root; `visited` counts nodes seen.
+  std::optional<Slot> Locate(ElementId id, const Box& box, int* visited = nullptr) const;
+
+  // Every rule at every slot on true hulls, stored summaries equal to the
+  // true hulls and counts, each element stored exactly once.
+  absl::Status CheckInvariants() const;
+
+  // Share of slot k's subtree box that overlaps no ancestor's C box.
+  double PrivateShare(Slot k) const;
+  // Must a segment p0->p1 inside k's subtree check an ancestor's elements?
+  bool SegmentNeedsAncestors(Slot k, const Vec3& p0, const Vec3& p1) const;
+
+  TreeBalance Balance() const;
+  // Elements moved between slots since construction (balancing and edits).
+  uint64_t transfers() const { return transfers_; }
+
+ private:
+  void BalanceFrom(Slot k);
+  void Report(Slot k);  // k's summary into its parent
+  void ReportUp(Slot k);
+  void Repair(Slot k);
+  // Takes the element with the least lo (or greatest hi) on `axis` out of
+  // the subtree rooted at `k`.
+  std::optional<TreeElement> TakeExtreme(Slot k, int axis, bool least_lo);
+
+  Slot n_;
+  uint64_t capacity_;
+  std::vector<SlotState> slots_;  // index = slot; [0] unused
+  uint64_t transfers_ = 0;
+};
+
+}  // namespace treeray
