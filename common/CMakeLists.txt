@@ -13,6 +13,7 @@ add_library(treeray_common
   sampling.cc
   scene.cc
   scene_loader.cc
+  scene_tree.cc
   shading.cc
   thread_pool.cc
   tree_slots.cc

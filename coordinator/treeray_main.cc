@@ -15,6 +15,8 @@
 #include "coordinator/frame_renderer.h"
 #include "coordinator/progress_bar.h"
 #include "common/scene_loader.h"
+#include "common/scene_tree.h"
+#include "coordinator/tree_report.h"
 
 ABSL_FLAG(std::string, o, "", "output image (.png, .jpg, .exr, .pfm)");
 ABSL_FLAG(std::string, output, "", "same as -o");
@@ -24,6 +26,11 @@ ABSL_FLAG(int, spp, 0, "override render.spp");
 ABSL_FLAG(int, threads, 0, "worker threads (0 = all cores)");
 ABSL_FLAG(std::string, stats, "", "write run statistics as JSON to this file");
 ABSL_FLAG(std::string, mode, "accumulate", "recursion mode: accumulate or return");
+ABSL_FLAG(int, nodes, 7, "tree: number of slots (nodes) to spread the scene over");
+ABSL_FLAG(int64_t, capacity, 0, "tree: elements a node holds before it balances (0 = ceil(E/N))");
+ABSL_FLAG(int, edits, 0, "tree: random edits to apply first");
+ABSL_FLAG(uint32_t, seed, 1, "tree: seed for --edits");
+ABSL_FLAG(bool, json, false, "tree: print one JSON object");
 
 namespace treeray {
 namespace {
@@ -126,6 +133,36 @@ int RunRender(const std::vector<char*>& args) {
   return 0;
 }
 
+int RunTree(const std::vector<char*>& args) {
+  if (args.size() != 3) {
+    std::fprintf(stderr, "usage: treeray tree SCENE.json --nodes N [--capacity K] [--edits M --seed S] [--json]\n");
+    return kExitBadInput;
+  }
+  const int nodes = absl::GetFlag(FLAGS_nodes);
+  const int64_t capacity = absl::GetFlag(FLAGS_capacity);
+  const int edits = absl::GetFlag(FLAGS_edits);
+  if (nodes < 1 || nodes > 1 << 20) return Fail(absl::InvalidArgumentError("--nodes: must be 1..1048576"));
+  if (capacity < 0) return Fail(absl::InvalidArgumentError("--capacity: must be >= 0"));
+  if (edits < 0) return Fail(absl::InvalidArgumentError("--edits: must be >= 0"));
+  auto scene = LoadSceneFile(args[2]);
+  if (!scene.ok()) return Fail(scene.status());
+  SceneTree tree(*scene, static_cast<Slot>(nodes), static_cast<uint64_t>(capacity));
+  uint64_t transfers = 0;
+  if (edits > 0) {
+    auto moved = tree.RandomEdits(edits, absl::GetFlag(FLAGS_seed));
+    if (!moved.ok()) return Fail(moved.status());
+    transfers = *moved;
+  }
+  const absl::Status invariants = tree.tree().CheckInvariants();
+  const nlohmann::json report = TreeReportJson(tree, invariants, transfers, edits);
+  if (absl::GetFlag(FLAGS_json)) {
+    std::printf("%s\n", report.dump(2).c_str());
+  } else {
+    std::printf("%s", TreeReportText(report).c_str());
+  }
+  return invariants.ok() ? 0 : 1;
+}
+
 }  // namespace
 }  // namespace treeray
 
@@ -139,6 +176,7 @@ int main(int argc, char** argv) {
   }
   const std::string cmd = args[1];
   if (cmd == "render") return treeray::RunRender(args);
-  std::fprintf(stderr, "treeray: unknown command '%s' (expected: render)\n", cmd.c_str());
+  if (cmd == "tree") return treeray::RunTree(args);
+  std::fprintf(stderr, "treeray: unknown command '%s' (expected: render or tree)\n", cmd.c_str());
   return 2;
 }

@@ -91,5 +91,30 @@ TEST(Cli, UnsupportedOutputExtensionExitsTwo) {
   EXPECT_EQ(r.exit_code, 2) << r.output;
 }
 
+TEST(Cli, TreeJsonReportsEveryShareScene) {
+  for (const char* scene : {"cornell.json", "bunny.json", "spheres.json", "stiff-samebox.json", "stiff-far.json"}) {
+    RunResult r = RunCli(absl::StrCat("tree ", ::treeray::testing::ScenePath(scene), " --nodes 15 --edits 300 --seed 4 --json"));
+    ASSERT_EQ(r.exit_code, 0) << scene << ": " << r.output;
+    nlohmann::json j = nlohmann::json::parse(r.output);
+    EXPECT_TRUE(j["invariants_ok"].get<bool>()) << scene;
+    ASSERT_EQ(j["slots"].size(), 15u);
+    uint64_t sum = 0;
+    for (const auto& s : j["slots"]) sum += s["elements"].get<uint64_t>();
+    EXPECT_EQ(sum, j["elements"].get<uint64_t>());
+    EXPECT_EQ(j["slots"][4]["code"], "LRC");
+    for (const char* key : {"max_over_mean", "empty_slots", "over_capacity"}) EXPECT_TRUE(j.contains(key)) << key;
+  }
+}
+
+TEST(Cli, TreeTextShowsSlotsAndBalance) {
+  RunResult r = RunCli(absl::StrCat("tree ", ::treeray::testing::ScenePath("suzanne.json"), " --nodes 7 --capacity 300"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("LLC"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("invariants: ok"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("max/mean"), std::string::npos) << r.output;
+  EXPECT_EQ(RunCli("tree /nonexistent.json --nodes 3").exit_code, 2);
+  EXPECT_EQ(RunCli(absl::StrCat("tree ", ::treeray::testing::ScenePath("suzanne.json"), " --nodes 0")).exit_code, 2);
+}
+
 }  // namespace
 }  // namespace treeray
