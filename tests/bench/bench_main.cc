@@ -4,12 +4,14 @@
 //   treeray_bench embree-raw SCENE OUT.csv [--repeat R]
 //   treeray_bench export-pov SCENE OUT.pov
 //   treeray_bench compare A.png B.png
+//   treeray_bench tree CSV_PREFIX [--elements N] [SCENE...]
 #include <embree3/rtcore.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <numeric>
 #include <string>
 #include <vector>
@@ -23,6 +25,9 @@
 #include "common/scene_loader.h"
 #include "coordinator/frame_renderer.h"
 #include "node/processor.h"
+#include "common/interval_tree.h"
+#include "common/scene_tree.h"
+#include <random>
 
 namespace treeray {
 namespace {
@@ -291,6 +296,140 @@ int CompareFiles(const std::string& a, const std::string& b) {
   return 0;
 }
 
+// Generated elements: spheres of radius 0.02..0.1 in a 10-unit cube
+// (uniform, as gen_spheres.py), or in 8 tight clusters.
+std::vector<TreeElement> GeneratedElements(size_t n, bool clustered, uint32_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> g(0, 0.3);
+  std::vector<TreeElement> out;
+  out.reserve(n);
+  for (size_t i = 0; i < n; ++i) {
+    Vec3 c;
+    if (clustered) {
+      const int k = static_cast<int>(i % 8);
+      c = Vec3(k & 1 ? 8 : 2, k & 2 ? 8 : 2, k & 4 ? 8 : 2) + Vec3(g(rng), g(rng), g(rng));
+    } else {
+      c = Vec3(u(rng), u(rng), u(rng)) * 10.0;
+    }
+    const double r = 0.02 + 0.08 * u(rng);
+    out.push_back({static_cast<ElementId>(i), PaddedBox(Box{c - Vec3(r), c + Vec3(r)})});
+  }
+  return out;
+}
+
+// A median-split k-d partition of the same elements into n parts (by box
+// centre, axes cycling, parts split in proportion): its balance, and how
+// many elements straddle a splitting plane (to be split or duplicated).
+struct KdResult {
+  double max_over_mean = 0;
+  uint64_t straddling = 0;
+};
+KdResult MedianSplit(std::vector<TreeElement> els, uint64_t parts) {
+  KdResult r;
+  std::vector<uint64_t> sizes;
+  std::function<void(std::vector<TreeElement>::iterator, std::vector<TreeElement>::iterator, uint64_t, int)> split =
+      [&](auto b, auto e, uint64_t p, int axis) {
+        const size_t n = e - b;
+        if (p <= 1 || n == 0) {
+          sizes.push_back(n);
+          for (uint64_t i = 1; i < p; ++i) sizes.push_back(0);
+          return;
+        }
+        const uint64_t pl = p / 2;
+        auto mid = b + static_cast<ptrdiff_t>(n * pl / p);
+        std::nth_element(b, mid, e, [axis](const TreeElement& x, const TreeElement& y) {
+          return x.box.Center()[axis] < y.box.Center()[axis];
+        });
+        const double plane = mid == e ? 0 : mid->box.Center()[axis];
+        for (auto it = b; it != e; ++it) r.straddling += it->box.lo[axis] < plane && it->box.hi[axis] > plane;
+        split(b, mid, pl, (axis + 1) % 3);
+        split(mid, e, p - pl, (axis + 1) % 3);
+      };
+  split(els.begin(), els.end(), parts, 0);
+  const double mean = static_cast<double>(els.size()) / parts;
+  r.max_over_mean = *std::max_element(sizes.begin(), sizes.end()) / mean;
+  return r;
+}
+
+int TreeBench(const std::string& csv_prefix, const std::vector<std::string>& scenes, size_t big) {
+  // 1. Build time: `big` generated elements into 63 and 1023 slots, one core.
+  {
+    std::ofstream out(csv_prefix + "_build.csv");
+    out << "elements,distribution,slots,seconds,transfers,max_over_mean,invariants_ok\n";
+    for (bool clustered : {false, true})
+      for (Slot n : {63u, 1023u}) {
+        auto els = GeneratedElements(big, clustered, 7);
+        const auto t = Clock::now();
+        IntervalTree tree(n, IntervalTree::DefaultCapacity(els.size(), n));
+        tree.InsertAll(els);
+        const double s = Since(t);
+        const bool ok = tree.CheckInvariants().ok();
+        out << absl::StrFormat("%d,%s,%d,%.3f,%d,%.4f,%d\n", big, clustered ? "clustered" : "uniform", n, s,
+                               tree.transfers(), tree.Balance().max_over_mean, ok);
+        std::printf("build %zu %s into %u slots: %.3f s, %llu transfers, max/mean %.3f, invariants %s\n", big,
+                    clustered ? "clustered" : "uniform", n, s, static_cast<unsigned long long>(tree.transfers()),
+                    tree.Balance().max_over_mean, ok ? "ok" : "VIOLATED");
+      }
+  }
+  // 2. Balance against a median-split k-d partition of the same elements.
+  {
+    std::ofstream out(csv_prefix + "_balance.csv");
+    out << "input,elements,slots,tree_max_over_mean,tree_empty_slots,tree_over_capacity,kd_max_over_mean,"
+           "kd_split_or_duplicated,tree_split_or_duplicated\n";
+    auto row = [&](const std::string& name, const std::vector<TreeElement>& els) {
+      for (Slot n : {7u, 63u, 255u}) {
+        IntervalTree tree(n, IntervalTree::DefaultCapacity(els.size(), n));
+        tree.InsertAll(els);
+        const TreeBalance b = tree.Balance();
+        const KdResult kd = MedianSplit(els, n);
+        out << absl::StrFormat("%s,%d,%d,%.4f,%d,%d,%.4f,%d,0\n", name, els.size(), n, b.max_over_mean,
+                               b.empty_slots, b.over_capacity, kd.max_over_mean, kd.straddling);
+        std::printf("balance %-22s N=%3u: tree max/mean %.3f (empty %llu), k-d %.3f with %llu split/duplicated\n",
+                    name.c_str(), n, b.max_over_mean, static_cast<unsigned long long>(b.empty_slots),
+                    kd.max_over_mean, static_cast<unsigned long long>(kd.straddling));
+      }
+    };
+    row("generated-uniform-100k", GeneratedElements(100000, false, 3));
+    row("generated-clustered-100k", GeneratedElements(100000, true, 3));
+    for (const std::string& path : scenes) {
+      auto s = LoadSceneFile(path);
+      if (!s.ok()) return Die(s.status());
+      std::vector<TreeElement> els;
+      for (ElementId i = 0; i < s->elements.size(); ++i) els.push_back({i, PaddedBox(s->elements[i].Bounds())});
+      const std::string name = path.substr(path.find_last_of('/') + 1);
+      row(name, els);
+    }
+  }
+  // 3. Edit throughput: random moves on a `big`-element tree of 1023 slots.
+  {
+    std::ofstream out(csv_prefix + "_edits.csv");
+    out << "elements,slots,moves,seconds,moves_per_second,transfers_per_move,invariants_ok\n";
+    auto els = GeneratedElements(big, false, 11);
+    IntervalTree tree(1023, IntervalTree::DefaultCapacity(els.size(), 1023));
+    tree.InsertAll(els);
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<double> u(-0.25, 0.25);
+    const int moves = 20000;
+    const uint64_t before = tree.transfers();
+    const auto t = Clock::now();
+    for (int i = 0; i < moves; ++i) {
+      TreeElement& e = els[std::uniform_int_distribution<size_t>(0, els.size() - 1)(rng)];
+      const Vec3 d(u(rng), u(rng), u(rng));
+      const Box nb{e.box.lo + d, e.box.hi + d};
+      if (auto st = tree.Move(e.id, e.box, nb); !st.ok()) return Die(st);
+      e.box = nb;
+    }
+    const double s = Since(t);
+    const double per = static_cast<double>(tree.transfers() - before) / moves;
+    const bool ok = tree.CheckInvariants().ok();
+    out << absl::StrFormat("%d,1023,%d,%.3f,%.0f,%.3f,%d\n", big, moves, s, moves / s, per, ok);
+    std::printf("edits: %d random moves on %zu elements / 1023 slots: %.0f moves/s, %.3f transfers per move, "
+                "invariants %s\n", moves, big, moves / s, per, ok ? "ok" : "VIOLATED");
+  }
+  return 0;
+}
+
 }  // namespace
 }  // namespace treeray
 
@@ -315,6 +454,18 @@ int main(int argc, char** argv) {
     int repeat = 5;
     if (a.size() >= 5 && a[3] == "--repeat") (void)absl::SimpleAtoi(a[4], &repeat);
     return treeray::EmbreeRaw(a[1], a[2], repeat);
+  }
+  if (a.size() >= 2 && a[0] == "tree") {
+    size_t big = 1000000;
+    std::vector<std::string> scenes;
+    for (size_t i = 2; i < a.size(); ++i) {
+      if (a[i] == "--elements" && i + 1 < a.size()) {
+        (void)absl::SimpleAtoi(a[++i], &big);
+      } else {
+        scenes.push_back(a[i]);
+      }
+    }
+    return treeray::TreeBench(a[1], scenes, big);
   }
   if (a.size() == 3 && a[0] == "compare") return treeray::CompareFiles(a[1], a[2]);
   if (a.size() == 3 && a[0] == "export-pov") return treeray::ExportPov(a[1], a[2]);
