@@ -24,6 +24,23 @@ void SlotState::Accept(const TreeElement& e) {
   if (!c_box_stale_) c_box_.Extend(e.box);
 }
 
+void SlotState::AcceptBatch(const std::vector<TreeElement>& batch) {
+  boxes_.reserve(boxes_.size() + batch.size());
+  std::vector<std::pair<double, ElementId>> lo, hi;
+  lo.reserve(batch.size());
+  hi.reserve(batch.size());
+  for (const TreeElement& e : batch) {
+    boxes_[e.id] = e.box;
+    lo.push_back({e.box.lo[axis_], e.id});
+    hi.push_back({e.box.hi[axis_], e.id});
+    if (!c_box_stale_) c_box_.Extend(e.box);
+  }
+  std::sort(lo.begin(), lo.end());
+  std::sort(hi.begin(), hi.end());
+  by_lo_.insert(lo.begin(), lo.end());
+  by_hi_.insert(hi.begin(), hi.end());
+}
+
 bool SlotState::Remove(ElementId id) {
   auto it = boxes_.find(id);
   if (it == boxes_.end()) return false;
@@ -179,9 +196,99 @@ void IntervalTree::BalanceFrom(Slot k) {
   if (sent[kRightSide]) BalanceFrom(RightSlot(k));
 }
 
-void IntervalTree::InsertAll(const std::vector<TreeElement>& elements) {
+void IntervalTree::InsertAll(std::vector<TreeElement> elements) {
+  if (slots_[kRootSlot].SubtreeCount() == 0) {
+    BalanceBatch(kRootSlot, std::move(elements));
+    return;
+  }
   for (const TreeElement& e : elements) slots_[kRootSlot].Accept(e);
   BalanceFrom(kRootSlot);
+}
+
+// The same balancing as BalanceFrom (SlotState::ChooseMove), for a node
+// that receives its whole batch at once: the least-hi and greatest-lo
+// candidates come from two sorted arrays instead of ordered sets, and what
+// moves is handed to the children as their batches.
+void IntervalTree::BalanceBatch(Slot k, std::vector<TreeElement> batch) {
+  SlotState& s = slots_[k];
+  const bool has[2] = {s.HasChild(kLeftSide), s.HasChild(kRightSide)};
+  if (batch.size() <= capacity_ || (!has[0] && !has[1])) {
+    s.AcceptBatch(batch);
+    return;
+  }
+  const int a = s.axis();
+  const size_t n = batch.size();
+  std::vector<std::pair<double, uint32_t>> by_lo(n), by_hi(n);  // (key, index)
+  for (uint32_t i = 0; i < n; ++i) {
+    by_lo[i] = {batch[i].box.lo[a], i};
+    by_hi[i] = {batch[i].box.hi[a], i};
+  }
+  // Ties in the key fall to the element id, as in SlotState's sets.
+  auto less = [&](const std::pair<double, uint32_t>& x, const std::pair<double, uint32_t>& y) {
+    return x.first < y.first || (x.first == y.first && batch[x.second].id < batch[y.second].id);
+  };
+  std::sort(by_lo.begin(), by_lo.end(), less);
+  std::sort(by_hi.begin(), by_hi.end(), less);
+  std::vector<char> moved(n, 0);
+  size_t lo_front = 0, lo_back = n - 1, hi_front = 0, hi_back = n - 1;  // live ends
+  auto settle = [&] {
+    while (moved[by_lo[lo_front].second]) ++lo_front;
+    while (moved[by_lo[lo_back].second]) --lo_back;
+    while (moved[by_hi[hi_front].second]) ++hi_front;
+    while (moved[by_hi[hi_back].second]) --hi_back;
+  };
+  // C without element i: the next live entry at each end.
+  auto c_without = [&](uint32_t i, size_t live) -> Interval {
+    if (live <= 1) return {};
+    size_t f = lo_front, b = hi_back;
+    if (by_lo[f].second == i) do ++f; while (moved[by_lo[f].second]);
+    if (by_hi[b].second == i) do --b; while (moved[by_hi[b].second]);
+    return {by_lo[f].first, by_hi[b].first};
+  };
+  std::vector<TreeElement> out[2];
+  Box out_box[2];
+  Interval child[2];
+  size_t live = n;
+  const uint64_t slots_below[2] = {has[0] ? SubtreeSlotCount(LeftSlot(k), n_) : 0,
+                                   has[1] ? SubtreeSlotCount(RightSlot(k), n_) : 0};
+  auto fill = [&](int side) {
+    return has[side] ? static_cast<double>(out[side].size()) / (static_cast<double>(capacity_) * slots_below[side])
+                     : kInfinity;
+  };
+  while (live > capacity_) {
+    settle();
+    const int first = fill(kLeftSide) <= fill(kRightSide) ? kLeftSide : kRightSide;
+    bool done = false;
+    for (int side : {first, 1 - first}) {
+      if (!has[side]) continue;
+      const uint32_t cand = side == kLeftSide ? by_hi[hi_front].second : by_lo[lo_back].second;
+      const Interval e = AxisInterval(batch[cand].box, a);
+      Interval l = child[0], r = child[1];
+      (side == kLeftSide ? l : r).Extend(e);
+      if (!RulesHold(c_without(cand, live), l, r)) continue;
+      moved[cand] = 1;
+      --live;
+      child[side].Extend(e);
+      out[side].push_back(batch[cand]);
+      out_box[side].Extend(batch[cand].box);
+      ++transfers_;
+      done = true;
+      break;
+    }
+    if (!done) break;
+  }
+  std::vector<TreeElement> keep;
+  keep.reserve(live);
+  for (uint32_t i = 0; i < n; ++i)
+    if (!moved[i]) keep.push_back(batch[i]);
+  batch.clear();
+  batch.shrink_to_fit();
+  s.AcceptBatch(keep);
+  for (int side = 0; side < 2; ++side) {
+    if (out[side].empty()) continue;
+    s.SetChildSummary(side, out_box[side], out[side].size());
+    BalanceBatch(side == kLeftSide ? LeftSlot(k) : RightSlot(k), std::move(out[side]));
+  }
 }
 
 absl::Status IntervalTree::Insert(const TreeElement& e) {

@@ -39,6 +39,7 @@ class SlotState {
 
   // Own elements (the C area).
   void Accept(const TreeElement& e);
+  void AcceptBatch(const std::vector<TreeElement>& batch);
   bool Remove(ElementId id);
   const Box* BoxOf(ElementId id) const;
   size_t size() const { return boxes_.size(); }
@@ -122,8 +123,9 @@ class IntervalTree {
   const SlotState& slot(Slot k) const { return slots_[k]; }
 
   // Every element enters the root's C area; then the root balances and its
-  // children in turn.
-  void InsertAll(const std::vector<TreeElement>& elements);
+  // children in turn. Into an empty tree this runs as a batch (each node
+  // sorts what it was given once), making the same choices as one-by-one.
+  void InsertAll(std::vector<TreeElement> elements);
   absl::Status Insert(const TreeElement& e);
   absl::Status Remove(ElementId id, const Box& box);
   // Keeps the element where it is when the rules hold with its new box,
@@ -149,6 +151,7 @@ class IntervalTree {
 
  private:
   void BalanceFrom(Slot k);
+  void BalanceBatch(Slot k, std::vector<TreeElement> batch);
   void Report(Slot k);  // k's summary into its parent
   void ReportUp(Slot k);
   void Repair(Slot k);

@@ -296,8 +296,8 @@ int CompareFiles(const std::string& a, const std::string& b) {
   return 0;
 }
 
-// Generated elements: spheres of radius 0.02..0.1 in a 10-unit cube
-// (uniform, as gen_spheres.py), or in 8 tight clusters.
+// Generated elements as gen_spheres.py makes them: spheres of radius
+// 0.3 L / n^(1/3) (+-30%) in an L = 10 cube, uniform or in 8 tight clusters.
 std::vector<TreeElement> GeneratedElements(size_t n, bool clustered, uint32_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(0, 1);
@@ -312,7 +312,7 @@ std::vector<TreeElement> GeneratedElements(size_t n, bool clustered, uint32_t se
     } else {
       c = Vec3(u(rng), u(rng), u(rng)) * 10.0;
     }
-    const double r = 0.02 + 0.08 * u(rng);
+    const double r = 0.3 * 10.0 / std::cbrt(static_cast<double>(n)) * (0.7 + 0.6 * u(rng));
     out.push_back({static_cast<ElementId>(i), PaddedBox(Box{c - Vec3(r), c + Vec3(r)})});
   }
   return out;
@@ -375,23 +375,27 @@ int TreeBench(const std::string& csv_prefix, const std::vector<std::string>& sce
   // 2. Balance against a median-split k-d partition of the same elements.
   {
     std::ofstream out(csv_prefix + "_balance.csv");
-    out << "input,elements,slots,tree_max_over_mean,tree_empty_slots,tree_over_capacity,kd_max_over_mean,"
-           "kd_split_or_duplicated,tree_split_or_duplicated\n";
+    // root_share: the root's elements over the mean; elements crossing the
+    // root's cut can go to neither child, so no valid tree beats it.
+    out << "input,elements,slots,tree_max_over_mean,root_over_mean,tree_empty_slots,tree_over_capacity,"
+           "kd_max_over_mean,kd_split_or_duplicated,tree_split_or_duplicated\n";
     auto row = [&](const std::string& name, const std::vector<TreeElement>& els) {
       for (Slot n : {7u, 63u, 255u}) {
         IntervalTree tree(n, IntervalTree::DefaultCapacity(els.size(), n));
         tree.InsertAll(els);
         const TreeBalance b = tree.Balance();
         const KdResult kd = MedianSplit(els, n);
-        out << absl::StrFormat("%s,%d,%d,%.4f,%d,%d,%.4f,%d,0\n", name, els.size(), n, b.max_over_mean,
+        const double root = b.per_slot[0] / b.mean_per_slot;
+        out << absl::StrFormat("%s,%d,%d,%.4f,%.4f,%d,%d,%.4f,%d,0\n", name, els.size(), n, b.max_over_mean, root,
                                b.empty_slots, b.over_capacity, kd.max_over_mean, kd.straddling);
-        std::printf("balance %-22s N=%3u: tree max/mean %.3f (empty %llu), k-d %.3f with %llu split/duplicated\n",
-                    name.c_str(), n, b.max_over_mean, static_cast<unsigned long long>(b.empty_slots),
-                    kd.max_over_mean, static_cast<unsigned long long>(kd.straddling));
+        std::printf("balance %-24s N=%3u: tree max/mean %.3f (root %.3f, empty %llu), k-d %.3f with %llu "
+                    "split/duplicated\n", name.c_str(), n, b.max_over_mean, root,
+                    static_cast<unsigned long long>(b.empty_slots), kd.max_over_mean,
+                    static_cast<unsigned long long>(kd.straddling));
       }
     };
-    row("generated-uniform-100k", GeneratedElements(100000, false, 3));
-    row("generated-clustered-100k", GeneratedElements(100000, true, 3));
+    row("generated-uniform-1M", GeneratedElements(1000000, false, 3));
+    row("generated-clustered-1M", GeneratedElements(1000000, true, 3));
     for (const std::string& path : scenes) {
       auto s = LoadSceneFile(path);
       if (!s.ok()) return Die(s.status());

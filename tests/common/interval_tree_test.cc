@@ -254,6 +254,30 @@ INSTANTIATE_TEST_SUITE_P(Shapes, TreeProperty, ::testing::ValuesIn(PropertyCases
                                   : std::string(ShapeName(i.param.shape)) + "_N" + std::to_string(i.param.slots);
                          });
 
+// The batch build of an empty tree makes the same choices as balancing
+// one node at a time with ordered sets.
+TEST(IntervalTree, BatchBuildEqualsIncrementalBalancing) {
+  for (Shape shape : {Shape::kUniform, Shape::kClustered, Shape::kFlat, Shape::kSameBox}) {
+    for (Slot n : {3u, 10u, 63u}) {
+      Generator gen(shape, 77 + n);
+      std::vector<TreeElement> els;
+      for (ElementId i = 0; i < 2000; ++i) els.push_back({i, PaddedBox(gen.Next(i))});
+      const uint64_t cap = IntervalTree::DefaultCapacity(els.size(), n);
+      IntervalTree batch(n, cap), incremental(n, cap);
+      batch.InsertAll(els);
+      ASSERT_TRUE(incremental.Insert(els[0]).ok());  // non-empty: one-by-one path
+      incremental.InsertAll(std::vector<TreeElement>(els.begin() + 1, els.end()));
+      ASSERT_TRUE(batch.CheckInvariants().ok());
+      ASSERT_TRUE(incremental.CheckInvariants().ok());
+      for (Slot k = 1; k <= n; ++k) {
+        ASSERT_EQ(batch.slot(k).size(), incremental.slot(k).size()) << ShapeName(shape) << " N=" << n << " slot " << k;
+        for (const auto& [id, b] : batch.slot(k).elements())
+          ASSERT_NE(incremental.slot(k).BoxOf(id), nullptr) << "element " << id << " slot " << k;
+      }
+    }
+  }
+}
+
 // Every slot count from 1 to 255 builds a valid tree.
 TEST(TreeProperty, EverySlotCountFrom1To255) {
   for (Slot n = 1; n <= 255; ++n) {
