@@ -1,5 +1,6 @@
 // The treeray CLI: `treeray render SCENE -o OUT [flags]`.
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <iostream>
 #include <string>
@@ -10,6 +11,8 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "coordinator/frame_renderer.h"
@@ -27,7 +30,9 @@ ABSL_FLAG(int, threads, 0, "worker threads (0 = all cores)");
 ABSL_FLAG(std::string, stats, "", "write run statistics as JSON to this file");
 ABSL_FLAG(std::string, mode, "accumulate", "recursion mode: accumulate or return");
 ABSL_FLAG(int, nodes, 7, "tree: number of slots (nodes) to spread the scene over");
-ABSL_FLAG(int64_t, capacity, 0, "tree: elements a node holds before it balances (0 = ceil(E/N))");
+ABSL_FLAG(std::string, capacity, "0",
+          "tree: what a node holds before it balances: an element count, or bytes with a B/KiB/MiB/GiB "
+          "suffix (0 = ceil(E/N) elements)");
 ABSL_FLAG(int, edits, 0, "tree: random edits to apply first");
 ABSL_FLAG(uint32_t, seed, 1, "tree: seed for --edits");
 ABSL_FLAG(bool, json, false, "tree: print one JSON object");
@@ -133,20 +138,38 @@ int RunRender(const std::vector<char*>& args) {
   return 0;
 }
 
+// "1000" is 1000 elements; "64MiB" is as many elements as fit in 64 MiB of
+// a node's element records (sizeof(Element) bytes each).
+absl::StatusOr<uint64_t> ParseCapacity(const std::string& text) {
+  static const std::pair<const char*, uint64_t> kUnits[] = {{"GiB", 1ull << 30}, {"MiB", 1ull << 20},
+                                                            {"KiB", 1ull << 10}, {"B", 1}};
+  for (const auto& [suffix, scale] : kUnits) {
+    if (!absl::EndsWith(text, suffix)) continue;
+    uint64_t n = 0;
+    if (!absl::SimpleAtoi(text.substr(0, text.size() - std::strlen(suffix)), &n) || n == 0)
+      return absl::InvalidArgumentError(absl::StrCat("--capacity: '", text, "' is not a positive byte size"));
+    return std::max<uint64_t>(1, n * scale / sizeof(Element));
+  }
+  uint64_t n = 0;
+  if (!absl::SimpleAtoi(text, &n))
+    return absl::InvalidArgumentError(absl::StrCat("--capacity: '", text, "' is not an element count or byte size"));
+  return n;
+}
+
 int RunTree(const std::vector<char*>& args) {
   if (args.size() != 3) {
     std::fprintf(stderr, "usage: treeray tree SCENE.json --nodes N [--capacity K] [--edits M --seed S] [--json]\n");
     return kExitBadInput;
   }
   const int nodes = absl::GetFlag(FLAGS_nodes);
-  const int64_t capacity = absl::GetFlag(FLAGS_capacity);
+  auto capacity = ParseCapacity(absl::GetFlag(FLAGS_capacity));
+  if (!capacity.ok()) return Fail(capacity.status());
   const int edits = absl::GetFlag(FLAGS_edits);
   if (nodes < 1 || nodes > 1 << 20) return Fail(absl::InvalidArgumentError("--nodes: must be 1..1048576"));
-  if (capacity < 0) return Fail(absl::InvalidArgumentError("--capacity: must be >= 0"));
   if (edits < 0) return Fail(absl::InvalidArgumentError("--edits: must be >= 0"));
   auto scene = LoadSceneFile(args[2]);
   if (!scene.ok()) return Fail(scene.status());
-  SceneTree tree(*scene, static_cast<Slot>(nodes), static_cast<uint64_t>(capacity));
+  SceneTree tree(*scene, static_cast<Slot>(nodes), *capacity);
   uint64_t transfers = 0;
   if (edits > 0) {
     auto moved = tree.RandomEdits(edits, absl::GetFlag(FLAGS_seed));

@@ -190,6 +190,8 @@ struct PropertyCase {
   Slot slots;
 };
 
+void PrintTo(const PropertyCase& c, std::ostream* os) { *os << ShapeName(c.shape) << " N=" << c.slots; }
+
 class TreeProperty : public ::testing::TestWithParam<PropertyCase> {};
 
 TEST_P(TreeProperty, RandomEditSequencesKeepEveryInvariant) {

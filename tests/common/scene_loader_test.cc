@@ -146,6 +146,13 @@ TEST(SceneLoader, CountsMustBeIntegral) {
   j = Base();
   j["render"] = {{"seed", 0.5}};
   ExpectError(j, "render.seed: must be an integer");
+  j = Base();
+  j["render"] = {{"max_depth", 1.5}};
+  ExpectError(j, "render.max_depth: must be an integer");
+  j = Base();
+  j["lights"][0] = Json::parse(R"({"type": "quad", "corner": [0,3,0], "edge1": [1,0,0],
+                                   "edge2": [0,0,1], "samples": 4.5})");
+  ExpectError(j, "lights[0].samples: must be an integer");
 }
 
 TEST(SceneLoader, RangesOfCounts) {

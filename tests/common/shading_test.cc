@@ -182,5 +182,43 @@ TEST(Shading, SelfIntersectionAvoidedAtLargeAndTinyScales) {
   }
 }
 
+TEST(Shading, MissReturnsBackgroundAndQuadLightIsInvisible) {
+  Json j = FloorScene();
+  j["objects"] = Json::array();
+  j["render"] = {{"background", {0.1, 0.2, 0.3}}};
+  // The camera looks straight at a quad light: it is not geometry.
+  j["lights"] = {{{"type", "quad"}, {"corner", {-1, -1, -1}}, {"edge1", {2, 0, 0}}, {"edge2", {0, 2, 0}}}};
+  j["camera"] = {{"position", {0, 0, 5}}, {"look_at", {0, 0, 0}}, {"vfov_deg", 30}};
+  FrameResult r = Render(j);
+  for (const Vec3& p : r.image.pixels) EXPECT_EQ(p, Vec3(0.1, 0.2, 0.3));
+  EXPECT_EQ(r.stats.counters.hits, 0u);
+}
+
+TEST(Shading, SurfacesAreTwoSided) {
+  // The floor seen from below, lit from below: lit exactly like from above.
+  Json above = FloorScene(), below = FloorScene();
+  above["image"] = below["image"] = {{"width", 1}, {"height", 1}};
+  above["camera"] = {{"position", {0, 2, 0}}, {"look_at", {0, 0, 0}}, {"up", {0, 0, -1}}, {"vfov_deg", 10}};
+  below["camera"] = {{"position", {0, -2, 0}}, {"look_at", {0, 0, 0}}, {"up", {0, 0, -1}}, {"vfov_deg", 10}};
+  above["lights"] = {{{"type", "point"}, {"position", {0, 2, 0}}}};
+  below["lights"] = {{{"type", "point"}, {"position", {0, -2, 0}}}};
+  const Vec3 a = Render(above).image.pixels[0], b = Render(below).image.pixels[0];
+  EXPECT_GT(a.x, 0.4);
+  EXPECT_NEAR(a.x, b.x, 1e-12);
+}
+
+TEST(Shading, TransmissiveElementsBlockLight) {
+  // A glass sphere between the light and the floor casts a full shadow.
+  Json j = FloorScene();
+  j["image"] = {{"width", 1}, {"height", 1}};
+  j["camera"] = {{"position", {0, 0.5, 3}}, {"look_at", {0, 0, 0}}, {"vfov_deg", 1}};
+  j["materials"]["glass"] = {{"diffuse", {0, 0, 0}}, {"transmit", {1, 1, 1}}, {"ior", 1.0}};
+  j["objects"].push_back({{"type", "sphere"}, {"center", {0, 2, 0}}, {"radius", 0.5}, {"material", "glass"}});
+  j["lights"] = {{{"type", "directional"}, {"direction", {0, -1, 0}}}};
+  FrameResult r = Render(j);
+  EXPECT_EQ(r.image.pixels[0], Vec3(0));
+  EXPECT_EQ(r.stats.counters.shadow_blocked, 1u);
+}
+
 }  // namespace
 }  // namespace treeray

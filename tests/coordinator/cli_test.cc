@@ -82,7 +82,7 @@ TEST(Cli, FloatOutputsKeepLinearValues) {
     ASSERT_TRUE(img.ok()) << img.status();
     double peak = 0;
     for (const Vec3& p : img->pixels) peak = std::max(peak, p.x);
-    EXPECT_GT(peak, 0.0);
+    EXPECT_GT(peak, 1.0) << ext << ": float output must keep values above 1 (the lamp's hot spot)";
   }
 }
 
@@ -113,6 +113,11 @@ TEST(Cli, TreeTextShowsSlotsAndBalance) {
   EXPECT_NE(r.output.find("invariants: ok"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("max/mean"), std::string::npos) << r.output;
   EXPECT_EQ(RunCli("tree /nonexistent.json --nodes 3").exit_code, 2);
+  // Capacity in bytes: 64 KiB of element records per node.
+  RunResult bytes = RunCli(absl::StrCat("tree ", ::treeray::testing::ScenePath("suzanne.json"), " --nodes 7 --capacity 64KiB --json"));
+  ASSERT_EQ(bytes.exit_code, 0) << bytes.output;
+  EXPECT_EQ(nlohmann::json::parse(bytes.output)["capacity"].get<uint64_t>(), 65536 / sizeof(Element));
+  EXPECT_EQ(RunCli(absl::StrCat("tree ", ::treeray::testing::ScenePath("suzanne.json"), " --capacity 12XB")).exit_code, 2);
   EXPECT_EQ(RunCli(absl::StrCat("tree ", ::treeray::testing::ScenePath("suzanne.json"), " --nodes 0")).exit_code, 2);
 }
 

@@ -23,6 +23,8 @@ struct GoldenCase {
   int width, height;
 };
 
+void PrintTo(const GoldenCase& c, std::ostream* os) { *os << c.scene << " " << c.width << "x" << c.height; }
+
 class GoldenTest : public ::testing::TestWithParam<GoldenCase> {};
 
 // Golden PNGs live in tests/golden; TREERAY_UPDATE_GOLDEN=1 rewrites them.
