@@ -167,6 +167,20 @@ void ElementIntersector::AnalyticOccluded(const RTCOccludedFunctionNArguments* a
   if (t) reinterpret_cast<RTCRay*>(args->ray)->tfar = -INFINITY;
 }
 
+void FillRtcRay(const RayQuery& q, RTCRay& ray) {
+  ray.org_x = static_cast<float>(q.origin.x);
+  ray.org_y = static_cast<float>(q.origin.y);
+  ray.org_z = static_cast<float>(q.origin.z);
+  ray.dir_x = static_cast<float>(q.dir.x);
+  ray.dir_y = static_cast<float>(q.dir.y);
+  ray.dir_z = static_cast<float>(q.dir.z);
+  ray.tnear = static_cast<float>(q.tmin);
+  ray.tfar = std::isinf(q.tmax) ? INFINITY : RoundUp(q.tmax);
+  ray.mask = 0xFFFFFFFFu;
+  ray.time = 0;
+  ray.flags = 0;
+}
+
 Hit ElementIntersector::Nearest(const RayQuery& q) const {
   Hit hit;
   if (ids_.empty()) return hit;
@@ -178,17 +192,7 @@ Hit ElementIntersector::Nearest(const RayQuery& q) const {
   ctx.best = kNoElement;
   ctx.best_t_exact = kInfinity;
   RTCRayHit rh;
-  rh.ray.org_x = static_cast<float>(q.origin.x);
-  rh.ray.org_y = static_cast<float>(q.origin.y);
-  rh.ray.org_z = static_cast<float>(q.origin.z);
-  rh.ray.dir_x = static_cast<float>(q.dir.x);
-  rh.ray.dir_y = static_cast<float>(q.dir.y);
-  rh.ray.dir_z = static_cast<float>(q.dir.z);
-  rh.ray.tnear = static_cast<float>(q.tmin);
-  rh.ray.tfar = std::isinf(q.tmax) ? INFINITY : RoundUp(q.tmax);
-  rh.ray.mask = 0xFFFFFFFFu;
-  rh.ray.time = 0;
-  rh.ray.flags = 0;
+  FillRtcRay(q, rh.ray);
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
 
@@ -214,17 +218,7 @@ bool ElementIntersector::Occluded(const RayQuery& q) const {
   ctx.self = this;
   ctx.query = &q;
   RTCRay ray;
-  ray.org_x = static_cast<float>(q.origin.x);
-  ray.org_y = static_cast<float>(q.origin.y);
-  ray.org_z = static_cast<float>(q.origin.z);
-  ray.dir_x = static_cast<float>(q.dir.x);
-  ray.dir_y = static_cast<float>(q.dir.y);
-  ray.dir_z = static_cast<float>(q.dir.z);
-  ray.tnear = static_cast<float>(q.tmin);
-  ray.tfar = std::isinf(q.tmax) ? INFINITY : static_cast<float>(q.tmax);
-  ray.mask = 0xFFFFFFFFu;
-  ray.time = 0;
-  ray.flags = 0;
+  FillRtcRay(q, ray);
   rtcOccluded1(scene_, &ctx.rtc, &ray);
   return ray.tfar < 0;
 }

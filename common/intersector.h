@@ -51,6 +51,9 @@ struct RayQuery {
   ElementId skip = kNoElement;
 };
 
+// Embree's float ray for `q` (tfar rounded up so the interval is kept).
+void FillRtcRay(const RayQuery& q, RTCRay& ray);
+
 class ElementIntersector {
  public:
   // Builds over `ids` of `elements`; `elements` must outlive the result.

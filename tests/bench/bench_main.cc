@@ -127,19 +127,7 @@ int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat)
   rtcReleaseGeometry(g);
   rtcCommitScene(raw);
 
-  auto to_ray = [](const RayQuery& q, RTCRay& r) {
-    r.org_x = static_cast<float>(q.origin.x);
-    r.org_y = static_cast<float>(q.origin.y);
-    r.org_z = static_cast<float>(q.origin.z);
-    r.dir_x = static_cast<float>(q.dir.x);
-    r.dir_y = static_cast<float>(q.dir.y);
-    r.dir_z = static_cast<float>(q.dir.z);
-    r.tnear = static_cast<float>(q.tmin);
-    r.tfar = std::isinf(q.tmax) ? INFINITY : static_cast<float>(q.tmax);
-    r.mask = 0xFFFFFFFFu;
-    r.time = 0;
-    r.flags = 0;
-  };
+
   uint64_t sink = 0;
   double ours_p = 0, raw_p = 0, ours_s = 0, raw_s = 0;
   // Interleave the two so that machine noise hits both alike.
@@ -152,7 +140,7 @@ int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat)
       RTCIntersectContext ctx;
       rtcInitIntersectContext(&ctx);
       RTCRayHit rh;
-      to_ray(q, rh.ray);
+      FillRtcRay(q, rh.ray);
       rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
       rtcIntersect1(raw, &ctx, &rh);
       sink += rh.hit.primID;
@@ -166,7 +154,7 @@ int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat)
       RTCIntersectContext ctx;
       rtcInitIntersectContext(&ctx);
       RTCRay r;
-      to_ray(q, r);
+      FillRtcRay(q, r);
       rtcOccluded1(raw, &ctx, &r);
       sink += r.tfar < 0;
     }
