@@ -29,7 +29,9 @@ ABSL_FLAG(int, spp, 0, "override render.spp");
 ABSL_FLAG(int, threads, 0, "worker threads (0 = all cores)");
 ABSL_FLAG(std::string, stats, "", "write run statistics as JSON to this file");
 ABSL_FLAG(std::string, mode, "accumulate", "recursion mode: accumulate or return");
-ABSL_FLAG(int, nodes, 7, "tree: number of slots (nodes) to spread the scene over");
+ABSL_FLAG(int, nodes, 0,
+          "slots (nodes) of the tree to spread the scene over; 0 = the default: 1 for render (one machine's "
+          "cores are used best by one slot), 7 for tree");
 ABSL_FLAG(std::string, capacity, "0",
           "tree: what a node holds before it balances: an element count, or bytes with a B/KiB/MiB/GiB "
           "suffix (0 = ceil(E/N) elements)");
@@ -75,7 +77,8 @@ nlohmann::json StatsJson(const Scene& scene, const FrameResult& r, RecursionMode
   nlohmann::json j;
   j["image"] = {{"width", scene.image.width}, {"height", scene.image.height}, {"spp", scene.render.spp}};
   j["mode"] = RecursionModeName(mode);
-  j["nodes"] = 1;
+  j["nodes"] = r.stats.nodes;
+  j["camera_slot"] = r.stats.camera_slot;
   j["threads"] = r.stats.threads;
   j["elements"] = r.stats.elements;
   j["degenerate_dropped"] = scene.DegenerateDropped();
@@ -88,8 +91,39 @@ nlohmann::json StatsJson(const Scene& scene, const FrameResult& r, RecursionMode
   j["hits"] = c.hits;
   j["misses"] = c.misses;
   j["shadow_blocked"] = c.shadow_blocked;
+  const SlotCounters& t = r.stats.totals;
+  const double total_rays = std::max<double>(1, c.TotalRays());
+  j["node_visits_per_ray"] = t.visits / total_rays;
+  j["hops_per_ray"] = t.forwards / total_rays;
+  j["return_packets"] = t.returns;
+  j["peak_waiting"] = t.peak_waiting;
+  nlohmann::json slots = nlohmann::json::array();
+  for (size_t k = 0; k < r.stats.per_slot.size(); ++k) {
+    const SlotCounters& s = r.stats.per_slot[k];
+    slots.push_back({{"slot", k + 1}, {"visits", s.visits}, {"forwards", s.forwards}, {"returns", s.returns},
+                     {"rays_started", s.trace.TotalRays()}, {"hits_shaded", s.trace.hits}});
+  }
+  j["slots"] = slots;
   j["mrays_per_second"] = r.stats.trace_seconds > 0 ? c.TotalRays() / r.stats.trace_seconds / 1e6 : 0;
   return j;
+}
+
+// "1000" is 1000 elements; "64MiB" is as many elements as fit in 64 MiB of
+// a node's element records (sizeof(Element) bytes each).
+absl::StatusOr<uint64_t> ParseCapacity(const std::string& text) {
+  static const std::pair<const char*, uint64_t> kUnits[] = {{"GiB", 1ull << 30}, {"MiB", 1ull << 20},
+                                                            {"KiB", 1ull << 10}, {"B", 1}};
+  for (const auto& [suffix, scale] : kUnits) {
+    if (!absl::EndsWith(text, suffix)) continue;
+    uint64_t n = 0;
+    if (!absl::SimpleAtoi(text.substr(0, text.size() - std::strlen(suffix)), &n) || n == 0)
+      return absl::InvalidArgumentError(absl::StrCat("--capacity: '", text, "' is not a positive byte size"));
+    return std::max<uint64_t>(1, n * scale / sizeof(Element));
+  }
+  uint64_t n = 0;
+  if (!absl::SimpleAtoi(text, &n))
+    return absl::InvalidArgumentError(absl::StrCat("--capacity: '", text, "' is not an element count or byte size"));
+  return n;
 }
 
 int RunRender(const std::vector<char*>& args) {
@@ -114,6 +148,11 @@ int RunRender(const std::vector<char*>& args) {
   RenderOptions options;
   options.threads = absl::GetFlag(FLAGS_threads);
   options.mode = *mode;
+  options.nodes = absl::GetFlag(FLAGS_nodes) > 0 ? absl::GetFlag(FLAGS_nodes) : 1;
+  if (options.nodes > 4096) return Fail(absl::InvalidArgumentError("--nodes: at most 4096 in one process"));
+  auto capacity = ParseCapacity(absl::GetFlag(FLAGS_capacity));
+  if (!capacity.ok()) return Fail(capacity.status());
+  options.capacity = *capacity;
   options.progress = [&bar](uint64_t done, uint64_t total) { bar.Update(done, total); };
   auto result = RenderFrame(*scene, options);
   bar.Finish();
@@ -138,30 +177,12 @@ int RunRender(const std::vector<char*>& args) {
   return 0;
 }
 
-// "1000" is 1000 elements; "64MiB" is as many elements as fit in 64 MiB of
-// a node's element records (sizeof(Element) bytes each).
-absl::StatusOr<uint64_t> ParseCapacity(const std::string& text) {
-  static const std::pair<const char*, uint64_t> kUnits[] = {{"GiB", 1ull << 30}, {"MiB", 1ull << 20},
-                                                            {"KiB", 1ull << 10}, {"B", 1}};
-  for (const auto& [suffix, scale] : kUnits) {
-    if (!absl::EndsWith(text, suffix)) continue;
-    uint64_t n = 0;
-    if (!absl::SimpleAtoi(text.substr(0, text.size() - std::strlen(suffix)), &n) || n == 0)
-      return absl::InvalidArgumentError(absl::StrCat("--capacity: '", text, "' is not a positive byte size"));
-    return std::max<uint64_t>(1, n * scale / sizeof(Element));
-  }
-  uint64_t n = 0;
-  if (!absl::SimpleAtoi(text, &n))
-    return absl::InvalidArgumentError(absl::StrCat("--capacity: '", text, "' is not an element count or byte size"));
-  return n;
-}
-
 int RunTree(const std::vector<char*>& args) {
   if (args.size() != 3) {
     std::fprintf(stderr, "usage: treeray tree SCENE.json --nodes N [--capacity K] [--edits M --seed S] [--json]\n");
     return kExitBadInput;
   }
-  const int nodes = absl::GetFlag(FLAGS_nodes);
+  const int nodes = absl::GetFlag(FLAGS_nodes) > 0 ? absl::GetFlag(FLAGS_nodes) : 7;
   auto capacity = ParseCapacity(absl::GetFlag(FLAGS_capacity));
   if (!capacity.ok()) return Fail(capacity.status());
   const int edits = absl::GetFlag(FLAGS_edits);
@@ -191,7 +212,8 @@ int RunTree(const std::vector<char*>& args) {
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("treeray render SCENE.json -o OUT.png [--width W] [--height H] [--spp N] "
-                               "[--threads T] [--stats FILE.json] [--mode accumulate|return]");
+                               "[--threads T] [--stats FILE.json] [--mode accumulate|return] [--nodes N] [--capacity K]\n"
+                               "       treeray tree SCENE.json --nodes N [--capacity K] [--edits M --seed S] [--json]");
   std::vector<char*> args = absl::ParseCommandLine(argc, argv);
   if (args.size() < 2) {
     std::fprintf(stderr, "usage: treeray render SCENE.json -o OUT.png [flags]\n");

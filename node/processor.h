@@ -48,6 +48,8 @@ class Processor {
   void Trace(const RayWork& ray, TraceStep& step, TraceCounters& counters) const;
 
   const ElementIntersector& intersector() const { return *intersector_; }
+  const Element& element(ElementId id) const { return (*elements_)[id]; }
+  const ShadingContext& shading() const { return shading_; }
 
  private:
   Processor() = default;

@@ -84,6 +84,42 @@ TEST(Invariance, AccumulateAndReturnModesAgree) {
   }
 }
 
+// The same image on every layout of the tree of processors and in both
+// recursion modes: at most 1e-5 per linear channel, except at pixels where
+// two surfaces meet at the same distance (their last bits may differ
+// between slots' arithmetic), which may be at most 0.1% of the image.
+TEST(Invariance, SameImageOnEveryClusterLayoutAndMode) {
+  for (const char* scene : {"cornell.json", "spheres.json", "stiff-base.json", "suzanne.json", "stiff-samebox.json",
+                            "stiff-far.json"}) {
+    auto reference = RenderProjectScene(scene, 64, 48, RecursionMode::kAccumulate, 2, 1);
+    ASSERT_TRUE(reference.ok()) << reference.status();
+    for (int nodes : {1, 2, 3, 7, 15}) {
+      for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
+        auto r = RenderProjectScene(scene, 64, 48, mode, 2, nodes);
+        ASSERT_TRUE(r.ok()) << r.status();
+        auto d = CompareImages(reference->image, r->image, 1e-5);
+        ASSERT_TRUE(d.ok());
+        EXPECT_LE(d->differing_fraction, 1e-3)
+            << scene << " N=" << nodes << " " << RecursionModeName(mode) << ": max " << d->max_abs;
+        EXPECT_EQ(r->stats.counters.TotalRays(), reference->stats.counters.TotalRays())
+            << scene << " N=" << nodes << " " << RecursionModeName(mode);
+      }
+    }
+  }
+}
+
+TEST(Invariance, RaysTravelBetweenSlotsOnlyWhenTheyMust) {
+  auto one = RenderProjectScene("bunny.json", 64, 48, RecursionMode::kAccumulate, 2, 1);
+  auto seven = RenderProjectScene("bunny.json", 64, 48, RecursionMode::kAccumulate, 2, 7);
+  ASSERT_TRUE(one.ok() && seven.ok());
+  EXPECT_EQ(one->stats.totals.forwards, 0u);
+  EXPECT_GT(seven->stats.totals.forwards, 0u);
+  // Every ray visits at least one slot unless its route is empty, and on
+  // average far fewer than all seven.
+  const double visits = static_cast<double>(seven->stats.totals.visits) / seven->stats.counters.TotalRays();
+  EXPECT_LT(visits, 3.5);
+}
+
 TEST(Invariance, ThreadCountDoesNotChangeTheImage) {
   auto one = RenderProjectScene("spheres.json", 64, 48, RecursionMode::kAccumulate, 1);
   auto two = RenderProjectScene("spheres.json", 64, 48, RecursionMode::kAccumulate, 2);

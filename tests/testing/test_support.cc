@@ -38,7 +38,7 @@ absl::StatusOr<Scene> SceneFromJson(const std::string& json, const std::string& 
 }
 
 absl::StatusOr<FrameResult> RenderProjectScene(const std::string& name, int width, int height,
-                                               RecursionMode mode, int threads) {
+                                               RecursionMode mode, int threads, int nodes) {
   auto scene = LoadSceneFile(ScenePath(name));
   if (!scene.ok()) return scene.status();
   if (width > 0) scene->image.width = width;
@@ -46,6 +46,7 @@ absl::StatusOr<FrameResult> RenderProjectScene(const std::string& name, int widt
   RenderOptions options;
   options.mode = mode;
   options.threads = threads;
+  options.nodes = nodes;
   return RenderFrame(*std::move(scene), options);
 }
 

@@ -34,6 +34,6 @@ absl::StatusOr<Scene> SceneFromJson(const std::string& json, const std::string& 
 // Loads a project scene and renders it at the given size (0 = file's).
 absl::StatusOr<FrameResult> RenderProjectScene(const std::string& name, int width, int height,
                                                RecursionMode mode = RecursionMode::kAccumulate,
-                                               int threads = 0);
+                                               int threads = 0, int nodes = 1);
 
 }  // namespace treeray::testing

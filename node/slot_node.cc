@@ -1,0 +1,211 @@
+#include "node/slot_node.h"
+
+#include <algorithm>
+
+namespace treeray {
+namespace {
+
+// Float (Embree) hits may lie a rounding past the exact box entry of the
+// element's own box; routing looks a little beyond t_best so that the
+// node holding such a hit is never skipped (a visit too many is harmless).
+double RouteLimit(double t_best, double tmax, const Vec3& o) {
+  if (std::isinf(t_best)) return tmax;
+  return std::min(tmax, t_best + 0x1p-18 * (t_best + MaxAbsComponent(o)));
+}
+
+}  // namespace
+
+const char* RecursionModeName(RecursionMode m) {
+  return m == RecursionMode::kAccumulate ? "accumulate" : "return";
+}
+
+void SlotCounters::Add(const SlotCounters& o) {
+  trace.Add(o.trace);
+  visits += o.visits;
+  forwards += o.forwards;
+  returns += o.returns;
+  peak_waiting = std::max(peak_waiting, o.peak_waiting);
+}
+
+SlotNode::SlotNode(Slot slot, std::unique_ptr<Processor> processor, const RoutingTable* routing,
+                   ShadingContext shading, RecursionMode mode)
+    : slot_(slot), processor_(std::move(processor)), routing_(routing), shading_(shading), mode_(mode) {}
+
+size_t SlotNode::waiting() const {
+  absl::MutexLock lock(&mu_);
+  return waiting_.size();
+}
+
+void SlotNode::SendOn(RayPacket p, double t_here, Outbox& out, SlotCounters& c) {
+  const RayWork& r = p.ray;
+  const double limit = r.type == RayType::kShadow ? r.tmax : RouteLimit(p.t_best, r.tmax, r.origin);
+  const auto next = routing_->Next(r.origin, r.dir, r.tmin, limit, t_here, slot_);
+  if (next) {
+    if (next->slot == slot_) {  // the next stop is here: no packet needed
+      HandleRay(std::move(p), out, c);
+      return;
+    }
+    ++c.forwards;
+    out.SendRay(next->slot, std::move(p));
+    return;
+  }
+  // The route is done: the hit (if any) is final.
+  if (r.type == RayType::kShadow) {
+    Finish(p, r.factor, out, c);  // nothing blocked it
+    return;
+  }
+  if (p.best == kNoElement) {
+    ++c.trace.misses;
+    Finish(p, shading_.settings.background, out, c);
+    return;
+  }
+  p.phase = RayPacket::Phase::kShade;
+  if (p.best_slot == slot_) {
+    Shade(std::move(p), out, c);
+    return;
+  }
+  ++c.forwards;
+  out.SendRay(p.best_slot, std::move(p));
+}
+
+void SlotNode::StartRay(RayPacket p, Outbox& out, SlotCounters& c) {
+  ++c.trace.rays[static_cast<int>(p.ray.type)];
+  p.phase = RayPacket::Phase::kSearch;
+  p.t_best = kInfinity;
+  p.best = kNoElement;
+  p.best_slot = 0;
+  SendOn(std::move(p), -kInfinity, out, c);
+}
+
+void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
+  if (p.phase == RayPacket::Phase::kShade) {
+    Shade(std::move(p), out, c);
+    return;
+  }
+  ++c.visits;
+  const RayWork& r = p.ray;
+  const double limit = r.type == RayType::kShadow ? r.tmax : RouteLimit(p.t_best, r.tmax, r.origin);
+  const double t_here = routing_->Entry(slot_, r.origin, r.dir, r.tmin, limit).value_or(r.tmin);
+  const ElementIntersector& x = processor_->intersector();
+  if (r.type == RayType::kShadow) {
+    if (x.Occluded({r.origin, r.dir, r.tmin, r.tmax, r.skip})) {
+      ++c.trace.shadow_blocked;
+      Finish(p, Vec3(0), out, c);
+      return;
+    }
+  } else {
+    const Hit h = x.Nearest({r.origin, r.dir, r.tmin, std::min(r.tmax, p.t_best), r.skip});
+    if (h.valid() && (h.t < p.t_best || (h.t == p.t_best && h.element < p.best))) {
+      p.t_best = h.t;
+      p.best = h.element;
+      p.best_slot = slot_;
+      p.best_u = h.u;
+      p.best_v = h.v;
+    }
+  }
+  SendOn(std::move(p), t_here, out, c);
+}
+
+void SlotNode::Shade(RayPacket p, Outbox& out, SlotCounters& c) {
+  ++c.trace.hits;
+  Hit h;
+  h.t = p.t_best;
+  h.element = p.best;
+  h.u = p.best_u;
+  h.v = p.best_v;
+  // Children are started before this frame returns, so each depth of the
+  // (local, depth-first) recursion needs its own list.
+  thread_local std::vector<std::vector<RayWork>> scratch;
+  thread_local size_t depth = 0;
+  if (scratch.size() <= depth) scratch.resize(depth + 1);
+  std::vector<RayWork>& spawned = scratch[depth];
+  spawned.clear();
+  struct DepthGuard {
+    size_t& d;
+    explicit DepthGuard(size_t& x) : d(++x) {}
+    ~DepthGuard() { --d; }
+  } guard(depth);
+  const Vec3 local = treeray::Shade(shading_, p.ray, processor_->element(p.best), h, spawned);
+  if (mode_ == RecursionMode::kAccumulate) {
+    out.AddToPixel({p.ray.pixel, p.ray.weight * local});
+    for (RayWork& child : spawned) {
+      RayPacket cp;
+      cp.ray = child;
+      StartRay(std::move(cp), out, c);
+    }
+    return;
+  }
+  if (spawned.empty()) {
+    Finish(p, local, out, c);
+    return;
+  }
+  uint64_t id;
+  {
+    absl::MutexLock lock(&mu_);
+    id = next_wait_id_++;
+    Waiting& w = waiting_[id];
+    w.total.Add(local);
+    w.factor = p.ray.type == RayType::kPrimary ? Vec3(1) : p.ray.factor;
+    w.remaining = static_cast<uint32_t>(spawned.size());
+    w.pixel = p.ray.pixel;
+    w.ret = p.ret;
+    c.peak_waiting = std::max<uint64_t>(c.peak_waiting, waiting_.size());
+  }
+  for (RayWork& child : spawned) {
+    RayPacket cp;
+    cp.ray = child;
+    cp.ret = {slot_, id};
+    StartRay(std::move(cp), out, c);
+  }
+}
+
+void SlotNode::Finish(const RayPacket& p, const Vec3& value, Outbox& out, SlotCounters& c) {
+  const RayWork& r = p.ray;
+  if (mode_ == RecursionMode::kAccumulate) {
+    if (r.type == RayType::kShadow) {
+      if (value != Vec3(0)) out.AddToPixel({r.pixel, r.weight});
+    } else {
+      out.AddToPixel({r.pixel, r.weight * value});
+    }
+    return;
+  }
+  // Return mode: the ray's total, weighted by its own factor, goes back to
+  // the ray that spawned it (or to the pixel, for a primary).
+  const Vec3 returned = r.type == RayType::kShadow || r.type == RayType::kPrimary ? value : r.factor * value;
+  if (p.ret.slot == 0) {
+    out.AddToPixel({r.pixel, returned});
+    return;
+  }
+  ++c.returns;
+  if (p.ret.slot == slot_) {
+    HandleReturn(ReturnPacket{p.ret, returned, r.pixel}, out, c);
+    return;
+  }
+  out.SendReturn(p.ret.slot, ReturnPacket{p.ret, returned, r.pixel});
+}
+
+void SlotNode::HandleReturn(const ReturnPacket& rp, Outbox& out, SlotCounters& c) {
+  Waiting done;
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = waiting_.find(rp.to.wait_id);
+    if (it == waiting_.end()) return;  // unknown: dropped (validated upstream)
+    it->second.total.Add(rp.value);
+    if (--it->second.remaining > 0) return;
+    done = it->second;
+    waiting_.erase(it);
+  }
+  const Vec3 returned = done.factor * done.total.Value();
+  if (done.ret.slot == 0) {
+    out.AddToPixel({done.pixel, returned});
+    return;
+  }
+  ++c.returns;
+  if (done.ret.slot == slot_) {
+    HandleReturn(ReturnPacket{done.ret, returned, done.pixel}, out, c);
+    return;
+  }
+  out.SendReturn(done.ret.slot, ReturnPacket{done.ret, returned, done.pixel});
+}
+
+}  // namespace treeray

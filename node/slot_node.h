@@ -1,0 +1,111 @@
+// One slot's part in tracing a frame: a ray packet that reaches this node
+// is tested against its own elements and sent on along its route; when the
+// route is done the hit node shades it and spawns the secondary rays; in
+// `return` mode the hit node keeps the ray waiting until its secondary rays
+// have sent back their totals. Transport-agnostic: what leaves goes to an
+// Outbox (in-memory queues here, gRPC streams in the cluster).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/synchronization/mutex.h"
+#include "common/exact_sum.h"
+#include "node/processor.h"
+#include "node/routing.h"
+
+namespace treeray {
+
+enum class RecursionMode { kAccumulate, kReturn };
+const char* RecursionModeName(RecursionMode m);
+
+// Where a return packet goes: the slot and the waiting ray there. Slot 0
+// is the pixel collector (the camera's node in the cluster).
+struct ReturnAddress {
+  Slot slot = 0;
+  uint64_t wait_id = 0;
+};
+
+// A ray in flight between slots, with its search state.
+struct RayPacket {
+  enum class Phase : uint8_t { kSearch, kShade };
+  RayWork ray;
+  Phase phase = Phase::kSearch;
+  // Best hit so far on the route.
+  double t_best = kInfinity;
+  ElementId best = kNoElement;
+  Slot best_slot = 0;
+  float best_u = 0, best_v = 0;
+  ReturnAddress ret;  // return mode
+};
+
+// A return packet (return mode): factor ⊙ L of a finished ray.
+struct ReturnPacket {
+  ReturnAddress to;
+  Vec3 value{0};
+  uint32_t pixel = 0;
+};
+
+// A contribution to a pixel (accumulate mode, and finished primaries in
+// return mode).
+struct PixelContribution {
+  uint32_t pixel = 0;
+  Vec3 value{0};
+};
+
+class Outbox {
+ public:
+  virtual ~Outbox() = default;
+  virtual void SendRay(Slot to, RayPacket packet) = 0;
+  virtual void SendReturn(Slot to, ReturnPacket packet) = 0;
+  virtual void AddToPixel(PixelContribution c) = 0;
+};
+
+struct SlotCounters {
+  TraceCounters trace;       // rays traced here by type, hits, misses
+  uint64_t visits = 0;       // search steps run here (a node visit)
+  uint64_t forwards = 0;     // packets sent to another slot
+  uint64_t returns = 0;      // return packets sent
+  uint64_t peak_waiting = 0; // most rays waiting at once (return mode)
+  void Add(const SlotCounters& o);
+};
+
+class SlotNode {
+ public:
+  SlotNode(Slot slot, std::unique_ptr<Processor> processor, const RoutingTable* routing,
+           ShadingContext shading, RecursionMode mode);
+
+  Slot slot() const { return slot_; }
+  // Starts a new ray here (a primary from the camera's node, or a secondary
+  // at its hit): sends it to the first slot on its route.
+  void StartRay(RayPacket packet, Outbox& out, SlotCounters& c);
+  void HandleRay(RayPacket packet, Outbox& out, SlotCounters& c);
+  void HandleReturn(const ReturnPacket& packet, Outbox& out, SlotCounters& c);
+  size_t waiting() const;
+
+ private:
+  void Finish(const RayPacket& p, const Vec3& radiance_or_factor, Outbox& out, SlotCounters& c);
+  void Shade(RayPacket packet, Outbox& out, SlotCounters& c);
+  void SendOn(RayPacket packet, double t_here, Outbox& out, SlotCounters& c);
+
+  struct Waiting {
+    ExactSum total;  // order-independent: children return in any order
+    Vec3 factor{1};
+    uint32_t remaining = 0;
+    uint32_t pixel = 0;
+    ReturnAddress ret;
+  };
+
+  const Slot slot_;
+  std::unique_ptr<Processor> processor_;
+  const RoutingTable* routing_;
+  ShadingContext shading_;
+  const RecursionMode mode_;
+  mutable absl::Mutex mu_;
+  absl::flat_hash_map<uint64_t, Waiting> waiting_ ABSL_GUARDED_BY(mu_);
+  uint64_t next_wait_id_ ABSL_GUARDED_BY(mu_) = 1;
+};
+
+}  // namespace treeray
