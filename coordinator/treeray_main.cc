@@ -148,6 +148,7 @@ int RunRender(const std::vector<char*>& args) {
   RenderOptions options;
   options.threads = absl::GetFlag(FLAGS_threads);
   options.mode = *mode;
+  if (absl::GetFlag(FLAGS_nodes) < 0) return Fail(absl::InvalidArgumentError("--nodes: must be >= 1"));
   options.nodes = absl::GetFlag(FLAGS_nodes) > 0 ? absl::GetFlag(FLAGS_nodes) : 1;
   if (options.nodes > 4096) return Fail(absl::InvalidArgumentError("--nodes: at most 4096 in one process"));
   auto capacity = ParseCapacity(absl::GetFlag(FLAGS_capacity));
@@ -182,6 +183,7 @@ int RunTree(const std::vector<char*>& args) {
     std::fprintf(stderr, "usage: treeray tree SCENE.json --nodes N [--capacity K] [--edits M --seed S] [--json]\n");
     return kExitBadInput;
   }
+  if (absl::GetFlag(FLAGS_nodes) < 0) return Fail(absl::InvalidArgumentError("--nodes: must be >= 1"));
   const int nodes = absl::GetFlag(FLAGS_nodes) > 0 ? absl::GetFlag(FLAGS_nodes) : 7;
   auto capacity = ParseCapacity(absl::GetFlag(FLAGS_capacity));
   if (!capacity.ok()) return Fail(capacity.status());

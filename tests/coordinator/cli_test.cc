@@ -118,7 +118,7 @@ TEST(Cli, TreeTextShowsSlotsAndBalance) {
   ASSERT_EQ(bytes.exit_code, 0) << bytes.output;
   EXPECT_EQ(nlohmann::json::parse(bytes.output)["capacity"].get<uint64_t>(), 65536 / sizeof(Element));
   EXPECT_EQ(RunCli(absl::StrCat("tree ", ::treeray::testing::ScenePath("suzanne.json"), " --capacity 12XB")).exit_code, 2);
-  EXPECT_EQ(RunCli(absl::StrCat("tree ", ::treeray::testing::ScenePath("suzanne.json"), " --nodes 0")).exit_code, 2);
+  EXPECT_EQ(RunCli(absl::StrCat("tree ", ::treeray::testing::ScenePath("suzanne.json"), " --nodes -1")).exit_code, 2);
 }
 
 }  // namespace
