@@ -1,6 +1,7 @@
 #include "node/slot_node.h"
 
 #include <algorithm>
+#include <deque>
 
 namespace treeray {
 namespace {
@@ -114,8 +115,9 @@ void SlotNode::Shade(RayPacket p, Outbox& out, SlotCounters& c) {
   h.u = p.best_u;
   h.v = p.best_v;
   // Children are started before this frame returns, so each depth of the
-  // (local, depth-first) recursion needs its own list.
-  thread_local std::vector<std::vector<RayWork>> scratch;
+  // (local, depth-first) recursion needs its own list; a deque keeps the
+  // outer frames' lists in place while inner frames add theirs.
+  thread_local std::deque<std::vector<RayWork>> scratch;
   thread_local size_t depth = 0;
   if (scratch.size() <= depth) scratch.resize(depth + 1);
   std::vector<RayWork>& spawned = scratch[depth];
