@@ -11,7 +11,9 @@ SceneTree::SceneTree(const Scene& scene, Slot slots, uint64_t capacity)
     : tree_(slots, capacity > 0 ? capacity : IntervalTree::DefaultCapacity(scene.elements.size(), slots)) {
   std::vector<TreeElement> elements;
   elements.reserve(scene.elements.size());
-  boxes_.reserve(scene.elements.size());
+  boxes_.resize(scene.elements.size());
+  live_.assign(scene.elements.size(), 1);
+  live_count_ = scene.elements.size();
   for (ElementId id = 0; id < scene.elements.size(); ++id) {
     const Box b = PaddedBox(scene.elements[id].Bounds());
     elements.push_back({id, b});
@@ -24,34 +26,36 @@ SceneTree::SceneTree(const Scene& scene, Slot slots, uint64_t capacity)
 }
 
 const Box* SceneTree::BoxOf(ElementId id) const {
-  auto it = boxes_.find(id);
-  return it == boxes_.end() ? nullptr : &it->second;
+  return id < live_.size() && live_[id] ? &boxes_[id] : nullptr;
 }
 
 absl::Status SceneTree::RemoveElement(ElementId id) {
-  auto it = boxes_.find(id);
-  if (it == boxes_.end()) return absl::NotFoundError(absl::StrCat("element ", id, ": not in the scene"));
-  TR_RETURN_IF_ERROR(tree_.Remove(id, it->second));
-  removed_[id] = it->second;
-  boxes_.erase(it);
+  if (BoxOf(id) == nullptr) return absl::NotFoundError(absl::StrCat("element ", id, ": not in the scene"));
+  TR_RETURN_IF_ERROR(tree_.Remove(id, boxes_[id]));
+  live_[id] = 0;
+  --live_count_;
   return absl::OkStatus();
 }
 
 absl::Status SceneTree::InsertElement(ElementId id, const Box& box) {
-  if (boxes_.contains(id)) return absl::AlreadyExistsError(absl::StrCat("element ", id, ": already in the scene"));
+  if (BoxOf(id) != nullptr) return absl::AlreadyExistsError(absl::StrCat("element ", id, ": already in the scene"));
   const Box b = PaddedBox(box);
   TR_RETURN_IF_ERROR(tree_.Insert({id, b}));
+  if (id >= boxes_.size()) {
+    boxes_.resize(id + 1);
+    live_.resize(id + 1, 0);
+  }
   boxes_[id] = b;
-  removed_.erase(id);
+  live_[id] = 1;
+  ++live_count_;
   return absl::OkStatus();
 }
 
 absl::Status SceneTree::MoveElement(ElementId id, const Box& new_box) {
-  auto it = boxes_.find(id);
-  if (it == boxes_.end()) return absl::NotFoundError(absl::StrCat("element ", id, ": not in the scene"));
+  if (BoxOf(id) == nullptr) return absl::NotFoundError(absl::StrCat("element ", id, ": not in the scene"));
   const Box b = PaddedBox(new_box);
-  TR_RETURN_IF_ERROR(tree_.Move(id, it->second, b));
-  it->second = b;
+  TR_RETURN_IF_ERROR(tree_.Move(id, boxes_[id], b));
+  boxes_[id] = b;
   return absl::OkStatus();
 }
 
@@ -76,7 +80,7 @@ absl::Status SceneTree::TranslateObject(const std::string& name, const Vec3& off
 absl::Status SceneTree::RemoveObject(const std::string& name) {
   TR_ASSIGN_OR_RETURN(std::vector<ElementId> ids, ObjectElements(name));
   for (ElementId id : ids)
-    if (boxes_.contains(id)) TR_RETURN_IF_ERROR(RemoveElement(id));
+    if (BoxOf(id) != nullptr) TR_RETURN_IF_ERROR(RemoveElement(id));
   return absl::OkStatus();
 }
 
@@ -85,9 +89,9 @@ absl::StatusOr<uint64_t> SceneTree::RandomEdits(int count, uint32_t seed) {
   std::uniform_real_distribution<double> u(-1, 1);
   const Vec3 extent = scene_bounds_.Empty() ? Vec3(1) : scene_bounds_.hi - scene_bounds_.lo;
   std::vector<ElementId> ids;
-  ids.reserve(boxes_.size());
-  for (const auto& [id, b] : boxes_) ids.push_back(id);
-  std::sort(ids.begin(), ids.end());  // independent of hash order
+  ids.reserve(live_count_);
+  for (ElementId id = 0; id < live_.size(); ++id)
+    if (live_[id]) ids.push_back(id);
   std::vector<std::string> names;
   for (const auto& [name, range] : objects_)
     if (range.second <= 1000) names.push_back(name);
@@ -102,10 +106,10 @@ absl::StatusOr<uint64_t> SceneTree::RandomEdits(int count, uint32_t seed) {
       const Vec3 d = Vec3(u(rng), u(rng), u(rng)) * extent * 0.05;
       TR_RETURN_IF_ERROR(MoveElement(id, Box{b->lo + d, b->hi + d}));
     } else if (kind < 8) {  // remove, or put back a removed one
-      if (boxes_.contains(id)) {
+      if (live_[id]) {
         TR_RETURN_IF_ERROR(RemoveElement(id));
       } else {
-        TR_RETURN_IF_ERROR(InsertElement(id, removed_.at(id)));
+        TR_RETURN_IF_ERROR(InsertElement(id, boxes_[id]));
       }
     } else if (!names.empty()) {  // move a whole object
       const std::string& name = names[std::uniform_int_distribution<size_t>(0, names.size() - 1)(rng)];

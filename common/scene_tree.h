@@ -20,7 +20,7 @@ class SceneTree {
   SceneTree(const Scene& scene, Slot slots, uint64_t capacity);
 
   const IntervalTree& tree() const { return tree_; }
-  size_t live_elements() const { return boxes_.size(); }
+  size_t live_elements() const { return live_count_; }
   const Box* BoxOf(ElementId id) const;
 
   absl::Status RemoveElement(ElementId id);
@@ -39,8 +39,10 @@ class SceneTree {
 
   IntervalTree tree_;
   Box scene_bounds_;
-  absl::flat_hash_map<ElementId, Box> boxes_;     // live elements, padded boxes
-  absl::flat_hash_map<ElementId, Box> removed_;   // removed, for re-insertion
+  // Element ids are dense (file order), so boxes are kept by index.
+  std::vector<Box> boxes_;   // padded; valid where live_[id]
+  std::vector<char> live_;   // 1 = in the tree; 0 = removed (box kept for re-insertion)
+  size_t live_count_ = 0;
   absl::flat_hash_map<std::string, std::pair<ElementId, uint32_t>> objects_;  // name -> first, count
 };
 

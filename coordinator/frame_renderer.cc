@@ -71,18 +71,45 @@ class Inboxes {
   std::atomic<int64_t> queued_{0};
 };
 
-// One worker's view of the transport: packets go to the inboxes, pixel
-// contributions into an order-independent sum.
-class LocalOutbox : public Outbox {
+// The frame's pixels as order-independent sums, shared by all workers,
+// which hand in their contributions in batches.
+class Film {
  public:
-  LocalOutbox(Inboxes& inboxes, std::vector<ExactSum>& film) : inboxes_(inboxes), film_(film) {}
-  void SendRay(Slot to, RayPacket p) override { inboxes_.Push(to, std::move(p)); }
-  void SendReturn(Slot to, ReturnPacket p) override { inboxes_.Push(to, std::move(p)); }
-  void AddToPixel(PixelContribution c) override { film_[c.pixel].Add(c.value); }
+  explicit Film(size_t pixels) : sums_(pixels) {}
+  void AddAll(const std::vector<PixelContribution>& batch) {
+    absl::MutexLock lock(&mu_);
+    for (const PixelContribution& c : batch) sums_[c.pixel].Add(c.value);
+  }
+  Vec3 Value(size_t pixel) const { return sums_[pixel].Value(); }
 
  private:
+  absl::Mutex mu_;
+  std::vector<ExactSum> sums_;  // written under mu_, read after the frame
+};
+
+// One worker's view of the transport: packets go to the inboxes, pixel
+// contributions to the film (batched, as a stream to the collector would).
+class LocalOutbox : public Outbox {
+ public:
+  LocalOutbox(Inboxes& inboxes, Film& film) : inboxes_(inboxes), film_(film) { pending_.reserve(kBatch); }
+  ~LocalOutbox() override { Flush(); }
+  void SendRay(Slot to, RayPacket p) override { inboxes_.Push(to, std::move(p)); }
+  void SendReturn(Slot to, ReturnPacket p) override { inboxes_.Push(to, std::move(p)); }
+  void AddToPixel(PixelContribution c) override {
+    pending_.push_back(c);
+    if (pending_.size() >= kBatch) Flush();
+  }
+  void Flush() {
+    if (pending_.empty()) return;
+    film_.AddAll(pending_);
+    pending_.clear();
+  }
+
+ private:
+  static constexpr size_t kBatch = 4096;
   Inboxes& inboxes_;
-  std::vector<ExactSum>& film_;
+  Film& film_;
+  std::vector<PixelContribution> pending_;
 };
 
 // The camera sits in the deepest slot whose subtree box contains the eye.
@@ -146,7 +173,7 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
   result.stats.threads = threads;
 
   Inboxes inboxes(n);
-  std::vector<std::vector<ExactSum>> films(threads, std::vector<ExactSum>(static_cast<size_t>(w) * h));
+  Film film(static_cast<size_t>(w) * h);
   std::vector<std::vector<SlotCounters>> counters(threads, std::vector<SlotCounters>(n + 1));
   const uint64_t pixels_total = static_cast<uint64_t>(w) * h;
   std::atomic<uint64_t> next_pixel{0};
@@ -154,7 +181,7 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
   const auto t1 = std::chrono::steady_clock::now();
 
   ParallelFor(threads, threads, [&](int, int worker) {
-    LocalOutbox out(inboxes, films[worker]);
+    LocalOutbox out(inboxes, film);
     std::vector<SlotCounters>& c = counters[worker];
     std::deque<Message> batch;
     Slot slot = 0;
@@ -201,11 +228,8 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
   result.stats.trace_seconds = Seconds(t1);
 
   result.image = Image(w, h);
-  for (size_t i = 0; i < result.image.pixels.size(); ++i) {
-    ExactSum sum;
-    for (int t = 0; t < threads; ++t) sum.Add(films[t][i]);
-    result.image.pixels[i] = sum.Value() / static_cast<double>(rs.spp);
-  }
+  for (size_t i = 0; i < result.image.pixels.size(); ++i)
+    result.image.pixels[i] = film.Value(i) / static_cast<double>(rs.spp);
   result.stats.per_slot.resize(n);
   for (int t = 0; t < threads; ++t)
     for (Slot k = 1; k <= n; ++k) result.stats.per_slot[k - 1].Add(counters[t][k]);

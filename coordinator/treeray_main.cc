@@ -11,6 +11,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -216,6 +217,10 @@ int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("treeray render SCENE.json -o OUT.png [--width W] [--height H] [--spp N] "
                                "[--threads T] [--stats FILE.json] [--mode accumulate|return] [--nodes N] [--capacity K]\n"
                                "       treeray tree SCENE.json --nodes N [--capacity K] [--edits M --seed S] [--json]");
+  // Debian's Abseil checks every Mutex acquisition for lock-order cycles
+  // (GraphCycles), which costs more than the tracing it guards; the tests
+  // keep it on.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   std::vector<char*> args = absl::ParseCommandLine(argc, argv);
   if (args.size() < 2) {
     std::fprintf(stderr, "usage: treeray render SCENE.json -o OUT.png [flags]\n");

@@ -111,6 +111,31 @@ TEST(IntervalTree, AMoveThatBreaksARuleDoesNotHappen) {
   EXPECT_GE(t.slot(1).size(), 18u);
 }
 
+TEST(IntervalTree, RulesApplyInTheDividingAxisOnly) {
+  // Elements that overlap completely in y and z but are apart in x: the
+  // root (axis x) splits them, and the children's boxes may overlap each
+  // other and the root's C box in y and z as much as they like.
+  IntervalTree t(3, 2);
+  std::vector<TreeElement> els;
+  for (ElementId i = 0; i < 6; ++i) els.push_back(El(i, Vec3(i * 2.0, -5, -5), Vec3(i * 2.0 + 1, 5, 5)));
+  t.InsertAll(els);
+  ASSERT_TRUE(t.CheckInvariants().ok()) << t.CheckInvariants();
+  EXPECT_GT(t.slot(2).size(), 0u);
+  EXPECT_GT(t.slot(3).size(), 0u);
+  const Box l = t.slot(1).ChildBox(kLeftSide), r = t.slot(1).ChildBox(kRightSide);
+  EXPECT_EQ(l.lo.y, r.lo.y);  // identical in y and z
+  EXPECT_EQ(l.hi.z, r.hi.z);
+  EXPECT_LT(l.hi.x, r.lo.x);  // apart in x, the root's axis
+  // The same elements stacked in y instead cannot be split at the root:
+  // their x extents are identical, so C.hi > L.hi can never hold.
+  IntervalTree u(3, 2);
+  std::vector<TreeElement> stacked;
+  for (ElementId i = 0; i < 6; ++i) stacked.push_back(El(i, Vec3(-5, i * 2.0, -5), Vec3(5, i * 2.0 + 1, 5)));
+  u.InsertAll(stacked);
+  ASSERT_TRUE(u.CheckInvariants().ok());
+  EXPECT_GE(u.slot(1).size(), 5u);
+}
+
 TEST(IntervalTree, OnlyLeftChildWhenSlotCountIsEven) {
   IntervalTree t(2, 3);
   std::vector<TreeElement> els;
