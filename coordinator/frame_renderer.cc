@@ -5,7 +5,6 @@
 #include <chrono>
 #include <deque>
 #include <thread>
-#include <variant>
 
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
@@ -14,6 +13,7 @@
 #include "common/sampling.h"
 #include "common/scene_tree.h"
 #include "common/thread_pool.h"
+#include "node/wire.h"
 
 namespace treeray {
 namespace {
@@ -27,7 +27,13 @@ double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
 }
 
-using Message = std::variant<RayPacket, ReturnPacket>;
+// A packet between slots as it crosses the wire: a serialized wire::Ray or
+// wire::Return, parsed and validated by the receiving slot.
+struct Message {
+  bool is_return = false;
+  Slot from = 0;
+  std::string bytes;
+};
 
 // The slots' inboxes: one queue per slot; workers take from any slot.
 class Inboxes {
@@ -87,14 +93,37 @@ class Film {
   std::vector<ExactSum> sums_;  // written under mu_, read after the frame
 };
 
-// One worker's view of the transport: packets go to the inboxes, pixel
-// contributions to the film (batched, as a stream to the collector would).
+// Per-worker traffic figures: packets and bytes per (from, to) link.
+struct LinkTraffic {
+  uint64_t packets = 0;
+  uint64_t bytes = 0;
+};
+
+// One worker's view of the transport: packets are serialized to the wire
+// format into the inboxes, pixel contributions go to the film (batched, as
+// a stream to the collector would).
 class LocalOutbox : public Outbox {
  public:
-  LocalOutbox(Inboxes& inboxes, Film& film) : inboxes_(inboxes), film_(film) { pending_.reserve(kBatch); }
+  LocalOutbox(Inboxes& inboxes, Film& film, std::vector<LinkTraffic>& ray_links, std::vector<LinkTraffic>& return_links,
+              Slot n)
+      : inboxes_(inboxes), film_(film), ray_links_(ray_links), return_links_(return_links), n_(n) {
+    pending_.reserve(kBatch);
+  }
   ~LocalOutbox() override { Flush(); }
-  void SendRay(Slot to, RayPacket p) override { inboxes_.Push(to, std::move(p)); }
-  void SendReturn(Slot to, ReturnPacket p) override { inboxes_.Push(to, std::move(p)); }
+  void SendRay(Slot from, Slot to, RayPacket p) override {
+    ray_.Clear();
+    ToWire(p, ray_);
+    Message m{false, from, ray_.SerializeAsString()};
+    Count(ray_links_, from, to, m.bytes.size());
+    inboxes_.Push(to, std::move(m));
+  }
+  void SendReturn(Slot from, Slot to, ReturnPacket p) override {
+    ret_.Clear();
+    ToWire(p, ret_);
+    Message m{true, from, ret_.SerializeAsString()};
+    Count(return_links_, from, to, m.bytes.size());
+    inboxes_.Push(to, std::move(m));
+  }
   void AddToPixel(PixelContribution c) override {
     pending_.push_back(c);
     if (pending_.size() >= kBatch) Flush();
@@ -106,9 +135,19 @@ class LocalOutbox : public Outbox {
   }
 
  private:
+  void Count(std::vector<LinkTraffic>& links, Slot from, Slot to, size_t bytes) {
+    LinkTraffic& l = links[static_cast<size_t>(from) * (n_ + 1) + to];
+    ++l.packets;
+    l.bytes += bytes;
+  }
   static constexpr size_t kBatch = 4096;
   Inboxes& inboxes_;
   Film& film_;
+  std::vector<LinkTraffic>& ray_links_;
+  std::vector<LinkTraffic>& return_links_;
+  const Slot n_;
+  wire::Ray ray_;
+  wire::Return ret_;
   std::vector<PixelContribution> pending_;
 };
 
@@ -178,21 +217,45 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
   const uint64_t pixels_total = static_cast<uint64_t>(w) * h;
   std::atomic<uint64_t> next_pixel{0};
   std::atomic<int> issuing{0};  // workers issuing primaries right now
+  std::vector<std::vector<LinkTraffic>> ray_links(threads, std::vector<LinkTraffic>((n + 1) * (n + 1)));
+  std::vector<std::vector<LinkTraffic>> return_links(threads, std::vector<LinkTraffic>((n + 1) * (n + 1)));
+  const WireLimits limits{n, static_cast<uint32_t>(pixels_total), static_cast<uint32_t>(scene.elements.size()),
+                          rs.max_depth};
+  std::atomic<uint64_t> rejected{0};
+  absl::Mutex error_mu;
+  absl::Status first_error;
   const auto t1 = std::chrono::steady_clock::now();
 
   ParallelFor(threads, threads, [&](int, int worker) {
-    LocalOutbox out(inboxes, film);
+    LocalOutbox out(inboxes, film, ray_links[worker], return_links[worker], n);
     std::vector<SlotCounters>& c = counters[worker];
+    wire::Ray ray_msg;
+    wire::Return return_msg;
     std::deque<Message> batch;
     Slot slot = 0;
     for (;;) {
       if (inboxes.PopBatch(static_cast<Slot>(worker), slot, batch)) {
         const int64_t taken = static_cast<int64_t>(batch.size());
         for (Message& m : batch) {
-          if (auto* ray = std::get_if<RayPacket>(&m)) {
-            nodes[slot]->HandleRay(std::move(*ray), out, c[slot]);
+          // What arrives is parsed and validated, never trusted.
+          absl::Status st;
+          if (!m.is_return) {
+            auto p = ray_msg.ParseFromString(m.bytes) ? FromWire(ray_msg, limits)
+                                                      : absl::InvalidArgumentError("unparsable ray");
+            if (p.ok()) nodes[slot]->HandleRay(*std::move(p), out, c[slot]);
+            st = p.status();
           } else {
-            nodes[slot]->HandleReturn(std::get<ReturnPacket>(m), out, c[slot]);
+            auto p = return_msg.ParseFromString(m.bytes) ? FromWire(return_msg, limits)
+                                                         : absl::InvalidArgumentError("unparsable return");
+            if (p.ok()) nodes[slot]->HandleReturn(*p, out, c[slot]);
+            st = p.status();
+          }
+          if (!st.ok()) {
+            rejected.fetch_add(1);
+            absl::MutexLock lock(&error_mu);
+            if (first_error.ok())
+              first_error = absl::InternalError(absl::StrCat("slot ", slot, ": packet from slot ", m.from,
+                                                             " rejected: ", st.message()));
           }
         }
         batch.clear();
@@ -235,6 +298,16 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
     for (Slot k = 1; k <= n; ++k) result.stats.per_slot[k - 1].Add(counters[t][k]);
   for (const SlotCounters& s : result.stats.per_slot) result.stats.totals.Add(s);
   result.stats.counters = result.stats.totals.trace;
+  result.stats.links.resize(static_cast<size_t>(n + 1) * (n + 1));
+  for (int t = 0; t < threads; ++t)
+    for (size_t i = 0; i < result.stats.links.size(); ++i) {
+      result.stats.links[i].ray_packets += ray_links[t][i].packets;
+      result.stats.links[i].ray_bytes += ray_links[t][i].bytes;
+      result.stats.links[i].return_packets += return_links[t][i].packets;
+      result.stats.links[i].return_bytes += return_links[t][i].bytes;
+    }
+  // A packet a slot rejected means a wrong image: the frame fails.
+  if (!first_error.ok()) return first_error;
   return result;
 }
 

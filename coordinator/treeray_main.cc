@@ -105,6 +105,24 @@ nlohmann::json StatsJson(const Scene& scene, const FrameResult& r, RecursionMode
                      {"rays_started", s.trace.TotalRays()}, {"hits_shaded", s.trace.hits}});
   }
   j["slots"] = slots;
+  uint64_t ray_packets = 0, ray_bytes = 0, return_packets = 0, return_bytes = 0;
+  nlohmann::json links = nlohmann::json::array();
+  const size_t n1 = r.stats.per_slot.size() + 1;
+  for (size_t i = 0; i < r.stats.links.size(); ++i) {
+    const LinkStats& l = r.stats.links[i];
+    if (l.ray_packets + l.return_packets == 0) continue;
+    ray_packets += l.ray_packets;
+    ray_bytes += l.ray_bytes;
+    return_packets += l.return_packets;
+    return_bytes += l.return_bytes;
+    links.push_back({{"from", i / n1}, {"to", i % n1}, {"ray_packets", l.ray_packets}, {"ray_bytes", l.ray_bytes},
+                     {"return_packets", l.return_packets}, {"return_bytes", l.return_bytes}});
+  }
+  j["links"] = links;
+  j["forwarded_rays"] = ray_packets;
+  j["bytes_per_forwarded_ray"] = ray_packets ? static_cast<double>(ray_bytes) / ray_packets : 0.0;
+  j["return_packets_sent"] = return_packets;
+  j["bytes_per_return_packet"] = return_packets ? static_cast<double>(return_bytes) / return_packets : 0.0;
   j["mrays_per_second"] = r.stats.trace_seconds > 0 ? c.TotalRays() / r.stats.trace_seconds / 1e6 : 0;
   return j;
 }

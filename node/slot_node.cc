@@ -47,7 +47,7 @@ void SlotNode::SendOn(RayPacket p, double t_here, Outbox& out, SlotCounters& c) 
       return;
     }
     ++c.forwards;
-    out.SendRay(next->slot, std::move(p));
+    out.SendRay(slot_, next->slot, std::move(p));
     return;
   }
   // The route is done: the hit (if any) is final.
@@ -66,7 +66,7 @@ void SlotNode::SendOn(RayPacket p, double t_here, Outbox& out, SlotCounters& c) 
     return;
   }
   ++c.forwards;
-  out.SendRay(p.best_slot, std::move(p));
+  out.SendRay(slot_, p.best_slot, std::move(p));
 }
 
 void SlotNode::StartRay(RayPacket p, Outbox& out, SlotCounters& c) {
@@ -183,7 +183,7 @@ void SlotNode::Finish(const RayPacket& p, const Vec3& value, Outbox& out, SlotCo
     HandleReturn(ReturnPacket{p.ret, returned, r.pixel}, out, c);
     return;
   }
-  out.SendReturn(p.ret.slot, ReturnPacket{p.ret, returned, r.pixel});
+  out.SendReturn(slot_, p.ret.slot, ReturnPacket{p.ret, returned, r.pixel});
 }
 
 void SlotNode::HandleReturn(const ReturnPacket& rp, Outbox& out, SlotCounters& c) {
@@ -207,7 +207,7 @@ void SlotNode::HandleReturn(const ReturnPacket& rp, Outbox& out, SlotCounters& c
     HandleReturn(ReturnPacket{done.ret, returned, done.pixel}, out, c);
     return;
   }
-  out.SendReturn(done.ret.slot, ReturnPacket{done.ret, returned, done.pixel});
+  out.SendReturn(slot_, done.ret.slot, ReturnPacket{done.ret, returned, done.pixel});
 }
 
 }  // namespace treeray

@@ -58,8 +58,8 @@ struct PixelContribution {
 class Outbox {
  public:
   virtual ~Outbox() = default;
-  virtual void SendRay(Slot to, RayPacket packet) = 0;
-  virtual void SendReturn(Slot to, ReturnPacket packet) = 0;
+  virtual void SendRay(Slot from, Slot to, RayPacket packet) = 0;
+  virtual void SendReturn(Slot from, Slot to, ReturnPacket packet) = 0;
   virtual void AddToPixel(PixelContribution c) = 0;
 };
 

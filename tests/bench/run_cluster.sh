@@ -13,7 +13,7 @@ out="$here/results"
 mkdir -p "$out"
 big="$out/spheres_$count.json"
 [ -f "$big" ] || python3 "$root/scenes/gen_spheres.py" --count "$count" --seed 1 -o "$big"
-echo "scene,nodes,mode,wall_s,trace_s,mrays_s,visits_per_ray,hops_per_ray,peak_waiting,throughput_vs_n1" > "$out/cluster.csv"
+echo "scene,nodes,mode,wall_s,trace_s,mrays_s,visits_per_ray,hops_per_ray,bytes_per_forwarded_ray,peak_waiting,throughput_vs_n1" > "$out/cluster.csv"
 for scene in "$root/scenes/bunny.json" "$root/scenes/spheres.json" "$big"; do
   for mode in accumulate return; do
     base=""
@@ -26,7 +26,7 @@ j = json.load(open(path))
 m = j["mrays_per_second"]
 ratio = m / float(base) if base else 1.0
 print(f"{os.path.basename(scene)},{n},{mode},{j['seconds']['wall']:.3f},{j['seconds']['trace']:.3f},{m:.3f},"
-      f"{j['node_visits_per_ray']:.3f},{j['hops_per_ray']:.3f},{j['peak_waiting']},{ratio:.3f}")
+      f"{j['node_visits_per_ray']:.3f},{j['hops_per_ray']:.3f},{j['bytes_per_forwarded_ray']:.1f},{j['peak_waiting']},{ratio:.3f}")
 PY
       [ -n "$base" ] || base=$(tail -1 "$out/cluster.csv" | cut -d, -f6)
     done

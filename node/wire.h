@@ -1,0 +1,33 @@
+// Conversion between the ray protocol's packets (node/slot_node.h) and
+// their wire messages (proto/treeray.proto), with the validation a node
+// applies to whatever a peer sends: nothing from the wire is trusted.
+#pragma once
+
+#include <cstdint>
+
+#include "absl/status/statusor.h"
+#include "node/slot_node.h"
+#include "proto/treeray.pb.h"
+
+namespace treeray {
+
+// What a packet may refer to, for validation.
+struct WireLimits {
+  Slot slot_count = 1;
+  uint32_t pixel_count = 0;
+  uint32_t element_count = 0;
+  int max_depth = 64;
+  size_t max_batch = 1 << 16;  // packets in one batch
+};
+
+void ToWire(const RayPacket& p, wire::Ray& out);
+void ToWire(const ReturnPacket& p, wire::Return& out);
+
+// Errors name the field and, through the caller, the peer.
+absl::StatusOr<RayPacket> FromWire(const wire::Ray& in, const WireLimits& limits);
+absl::StatusOr<ReturnPacket> FromWire(const wire::Return& in, const WireLimits& limits);
+// Checks a batch's addressing and size, then every packet; `self` is the
+// receiving slot.
+absl::Status ValidateBatch(const wire::RayBatch& batch, Slot self, const WireLimits& limits);
+
+}  // namespace treeray

@@ -1,0 +1,123 @@
+#include "node/wire.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace treeray {
+namespace {
+
+RayPacket Sample() {
+  RayPacket p;
+  p.ray.type = RayType::kReflected;
+  p.ray.depth = 2;
+  p.ray.pixel = 17;
+  p.ray.sample = 3;
+  p.ray.path = 14;
+  p.ray.skip = 5;
+  p.ray.origin = Vec3(1e5 + 0.125, -3, 1e-9);
+  p.ray.dir = glm::normalize(Vec3(1, 2, -3));
+  p.ray.tmin = 0;
+  p.ray.tmax = 7.5;
+  p.ray.weight = Vec3(0.5, 0.25, 0.125);
+  p.ray.factor = Vec3(0.9, 0.8, 0.7);
+  p.t_best = 3.25;
+  p.best = 41;
+  p.best_slot = 3;
+  p.best_u = 0.25f;
+  p.best_v = 0.5f;
+  p.ret = {2, 99};
+  return p;
+}
+
+const WireLimits kLimits{7, 100, 50, 5};
+
+TEST(Wire, RayRoundTripIsExact) {
+  wire::Ray m;
+  ToWire(Sample(), m);
+  wire::Ray parsed;
+  ASSERT_TRUE(parsed.ParseFromString(m.SerializeAsString()));
+  auto p = FromWire(parsed, kLimits);
+  ASSERT_TRUE(p.ok()) << p.status();
+  const RayPacket s = Sample();
+  EXPECT_EQ(p->ray.origin, s.ray.origin);  // doubles travel exactly
+  EXPECT_EQ(p->ray.dir, s.ray.dir);
+  EXPECT_EQ(p->ray.tmax, 7.5);
+  EXPECT_EQ(p->ray.skip, 5u);
+  EXPECT_EQ(p->best, 41u);
+  EXPECT_EQ(p->best_slot, 3u);
+  EXPECT_EQ(p->t_best, 3.25);
+  EXPECT_EQ(p->ret.wait_id, 99u);
+  EXPECT_EQ(p->ray.weight, s.ray.weight);
+}
+
+TEST(Wire, DefaultsTravelAsAbsentFields) {
+  RayPacket p;
+  p.ray.dir = Vec3(0, 0, 1);
+  wire::Ray m;
+  ToWire(p, m);
+  auto back = FromWire(m, kLimits);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_TRUE(std::isinf(back->ray.tmax));
+  EXPECT_EQ(back->best, kNoElement);
+  EXPECT_EQ(back->ray.skip, kNoElement);
+}
+
+TEST(Wire, BadPacketsAreRejected) {
+  auto rejects = [](auto mutate, const char* what) {
+    wire::Ray m;
+    ToWire(Sample(), m);
+    mutate(m);
+    auto p = FromWire(m, kLimits);
+    ASSERT_FALSE(p.ok()) << what;
+    EXPECT_EQ(p.status().code(), absl::StatusCode::kInvalidArgument) << what;
+  };
+  rejects([](wire::Ray& m) { m.set_ox(std::nan("")); }, "NaN origin");
+  rejects([](wire::Ray& m) { m.set_dz(INFINITY); }, "infinite direction");
+  rejects([](wire::Ray& m) { m.set_dx(5); }, "non-unit direction");
+  rejects([](wire::Ray& m) { m.set_type(9); }, "unknown type");
+  rejects([](wire::Ray& m) { m.set_pixel(100); }, "pixel outside the image");
+  rejects([](wire::Ray& m) { m.set_best_slot(8); }, "unknown slot");
+  rejects([](wire::Ray& m) { m.set_best(51); }, "unknown element");
+  rejects([](wire::Ray& m) { m.set_tmin(9); }, "tmin beyond tmax");
+  rejects([](wire::Ray& m) { m.set_ret_slot(12); }, "unknown return slot");
+  rejects([](wire::Ray& m) { m.set_wr(INFINITY); }, "infinite weight");
+}
+
+TEST(Wire, BatchesAreCheckedForAddressAndSize) {
+  wire::RayBatch b;
+  b.set_from_slot(2);
+  b.set_to_slot(3);
+  ToWire(Sample(), *b.add_rays());
+  EXPECT_TRUE(ValidateBatch(b, 3, kLimits).ok());
+  EXPECT_FALSE(ValidateBatch(b, 4, kLimits).ok());  // not for this slot
+  b.set_from_slot(0);
+  auto st = ValidateBatch(b, 3, kLimits);
+  EXPECT_NE(st.message().find("unknown sender"), std::string::npos) << st;
+  b.set_from_slot(2);
+  WireLimits small = kLimits;
+  small.max_batch = 1;
+  ToWire(Sample(), *b.add_rays());
+  st = ValidateBatch(b, 3, small);
+  EXPECT_NE(st.message().find("more than 1"), std::string::npos) << st;
+  b.mutable_rays(1)->set_oy(NAN);
+  st = ValidateBatch(b, 3, kLimits);
+  EXPECT_NE(st.message().find("rays[1]"), std::string::npos) << st;
+  EXPECT_NE(st.message().find("from slot 2"), std::string::npos) << st;
+}
+
+TEST(Wire, ReturnsAreValidated) {
+  wire::Return m;
+  ToWire(ReturnPacket{{3, 7}, Vec3(0.5), 12}, m);
+  auto r = FromWire(m, kLimits);
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->to.wait_id, 7u);
+  m.set_g(NAN);
+  EXPECT_FALSE(FromWire(m, kLimits).ok());
+  m.set_g(0);
+  m.set_slot(0);
+  EXPECT_FALSE(FromWire(m, kLimits).ok());
+}
+
+}  // namespace
+}  // namespace treeray
