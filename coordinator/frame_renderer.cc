@@ -87,8 +87,16 @@ class Film {
     for (const PixelContribution& c : batch) sums_[c.pixel].Add(c.value);
   }
   Vec3 Value(size_t pixel) const { return sums_[pixel].Value(); }
+  // When the first contribution of the frame was made.
+  bool touched() const { return touched_.load(std::memory_order_relaxed); }
+  void MarkFirst() {
+    if (!touched_.exchange(true)) first_ = std::chrono::steady_clock::now();
+  }
+  std::chrono::steady_clock::time_point first() const { return first_; }
 
  private:
+  std::atomic<bool> touched_{false};
+  std::chrono::steady_clock::time_point first_;
   absl::Mutex mu_;
   std::vector<ExactSum> sums_;  // written under mu_, read after the frame
 };
@@ -125,6 +133,7 @@ class LocalOutbox : public Outbox {
     inboxes_.Push(to, std::move(m));
   }
   void AddToPixel(PixelContribution c) override {
+    if (pending_.empty() && !film_.touched()) film_.MarkFirst();
     pending_.push_back(c);
     if (pending_.size() >= kBatch) Flush();
   }
@@ -236,6 +245,7 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
     for (;;) {
       if (inboxes.PopBatch(static_cast<Slot>(worker), slot, batch)) {
         const int64_t taken = static_cast<int64_t>(batch.size());
+        const auto busy_from = std::chrono::steady_clock::now();
         for (Message& m : batch) {
           // What arrives is parsed and validated, never trusted.
           absl::Status st;
@@ -259,12 +269,14 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
           }
         }
         batch.clear();
+        c[slot].busy_seconds += Seconds(busy_from);
         inboxes.queued().fetch_sub(taken, std::memory_order_acq_rel);
         continue;
       }
       // Nothing queued: the camera's node issues the next primaries.
       if (inboxes.queued().load() < kMaxQueued && next_pixel.load() < pixels_total) {
         issuing.fetch_add(1);
+        const auto busy_from = std::chrono::steady_clock::now();
         const uint64_t first = next_pixel.fetch_add(kPixelsPerBatch);
         const uint64_t last = std::min<uint64_t>(pixels_total, first + kPixelsPerBatch);
         for (uint64_t pixel = first; pixel < last; ++pixel) {
@@ -280,6 +292,7 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
             nodes[camera_slot]->StartRay(std::move(p), out, c[camera_slot]);
           }
         }
+        c[camera_slot].busy_seconds += Seconds(busy_from);
         issuing.fetch_sub(1);
         if (options.progress && first < pixels_total) options.progress(std::min(last, pixels_total), pixels_total);
         continue;
@@ -289,6 +302,8 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
     }
   });
   result.stats.trace_seconds = Seconds(t1);
+  result.stats.first_pixel_seconds =
+      film.touched() ? std::chrono::duration<double>(film.first() - t0).count() : result.stats.trace_seconds;
 
   result.image = Image(w, h);
   for (size_t i = 0; i < result.image.pixels.size(); ++i)

@@ -35,6 +35,7 @@ struct LinkStats {
 struct FrameStats {
   double setup_seconds = 0;  // local frame, placement, BVH builds
   double trace_seconds = 0;
+  double first_pixel_seconds = 0;  // from the start of the frame's setup
   int threads = 0;
   int nodes = 1;
   Slot camera_slot = 1;

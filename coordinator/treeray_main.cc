@@ -96,13 +96,17 @@ nlohmann::json StatsJson(const Scene& scene, const FrameResult& r, RecursionMode
   const double total_rays = std::max<double>(1, c.TotalRays());
   j["node_visits_per_ray"] = t.visits / total_rays;
   j["hops_per_ray"] = t.forwards / total_rays;
+  j["ray_visits"] = {{"mean", t.ray_visits.Mean()}, {"p99", t.ray_visits.Percentile(0.99)}};
+  j["ray_hops"] = {{"mean", t.ray_hops.Mean()}, {"p99", t.ray_hops.Percentile(0.99)}};
+  j["seconds"]["first_pixel"] = load_s + r.stats.first_pixel_seconds;
   j["return_packets"] = t.returns;
   j["peak_waiting"] = t.peak_waiting;
   nlohmann::json slots = nlohmann::json::array();
   for (size_t k = 0; k < r.stats.per_slot.size(); ++k) {
     const SlotCounters& s = r.stats.per_slot[k];
     slots.push_back({{"slot", k + 1}, {"visits", s.visits}, {"forwards", s.forwards}, {"returns", s.returns},
-                     {"rays_started", s.trace.TotalRays()}, {"hits_shaded", s.trace.hits}});
+                     {"rays_started", s.trace.TotalRays()}, {"hits_shaded", s.trace.hits},
+                     {"busy_seconds", s.busy_seconds}});
   }
   j["slots"] = slots;
   uint64_t ray_packets = 0, ray_bytes = 0, return_packets = 0, return_bytes = 0;

@@ -20,8 +20,37 @@ const char* RecursionModeName(RecursionMode m) {
   return m == RecursionMode::kAccumulate ? "accumulate" : "return";
 }
 
+void JourneyHistogram::Add(const JourneyHistogram& o) {
+  for (int i = 0; i <= kBuckets; ++i) counts[i] += o.counts[i];
+}
+
+double JourneyHistogram::Mean() const {
+  double n = 0, sum = 0;
+  for (int i = 0; i <= kBuckets; ++i) {
+    n += counts[i];
+    sum += static_cast<double>(counts[i]) * i;
+  }
+  return n > 0 ? sum / n : 0;
+}
+
+int JourneyHistogram::Percentile(double q) const {
+  uint64_t n = 0;
+  for (uint64_t c : counts) n += c;
+  if (n == 0) return 0;
+  const double want = q * static_cast<double>(n);
+  uint64_t seen = 0;
+  for (int i = 0; i <= kBuckets; ++i) {
+    seen += counts[i];
+    if (static_cast<double>(seen) >= want) return i;
+  }
+  return kBuckets;
+}
+
 void SlotCounters::Add(const SlotCounters& o) {
   trace.Add(o.trace);
+  ray_visits.Add(o.ray_visits);
+  ray_hops.Add(o.ray_hops);
+  busy_seconds += o.busy_seconds;
   visits += o.visits;
   forwards += o.forwards;
   returns += o.returns;
@@ -47,10 +76,13 @@ void SlotNode::SendOn(RayPacket p, double t_here, Outbox& out, SlotCounters& c) 
       return;
     }
     ++c.forwards;
+    ++p.hops;
     out.SendRay(slot_, next->slot, std::move(p));
     return;
   }
   // The route is done: the hit (if any) is final.
+  c.ray_visits.Add(p.visits);
+  c.ray_hops.Add(p.hops + (r.type != RayType::kShadow && p.best != kNoElement && p.best_slot != slot_));
   if (r.type == RayType::kShadow) {
     Finish(p, r.factor, out, c);  // nothing blocked it
     return;
@@ -66,6 +98,7 @@ void SlotNode::SendOn(RayPacket p, double t_here, Outbox& out, SlotCounters& c) 
     return;
   }
   ++c.forwards;
+  ++p.hops;
   out.SendRay(slot_, p.best_slot, std::move(p));
 }
 
@@ -75,6 +108,7 @@ void SlotNode::StartRay(RayPacket p, Outbox& out, SlotCounters& c) {
   p.t_best = kInfinity;
   p.best = kNoElement;
   p.best_slot = 0;
+  p.visits = p.hops = 0;
   SendOn(std::move(p), -kInfinity, out, c);
 }
 
@@ -84,6 +118,7 @@ void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
     return;
   }
   ++c.visits;
+  ++p.visits;
   const RayWork& r = p.ray;
   const double limit = r.type == RayType::kShadow ? r.tmax : RouteLimit(p.t_best, r.tmax, r.origin);
   const double t_here = routing_->Entry(slot_, r.origin, r.dir, r.tmin, limit).value_or(r.tmin);
@@ -91,6 +126,8 @@ void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
   if (r.type == RayType::kShadow) {
     if (x.Occluded({r.origin, r.dir, r.tmin, r.tmax, r.skip})) {
       ++c.trace.shadow_blocked;
+      c.ray_visits.Add(p.visits);
+      c.ray_hops.Add(p.hops);
       Finish(p, Vec3(0), out, c);
       return;
     }

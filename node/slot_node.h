@@ -6,6 +6,7 @@
 // Outbox (in-memory queues here, gRPC streams in the cluster).
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -39,6 +40,9 @@ struct RayPacket {
   Slot best_slot = 0;
   float best_u = 0, best_v = 0;
   ReturnAddress ret;  // return mode
+  // Journey so far, for the per-ray statistics.
+  uint16_t visits = 0;  // slots whose elements it was tested against
+  uint16_t hops = 0;    // times it was sent to another slot
 };
 
 // A return packet (return mode): factor ⊙ L of a finished ray.
@@ -63,8 +67,22 @@ class Outbox {
   virtual void AddToPixel(PixelContribution c) = 0;
 };
 
+// Counts of rays by how many visits (or hops) their search took; the last
+// bucket holds everything beyond.
+struct JourneyHistogram {
+  static constexpr int kBuckets = 64;
+  std::array<uint64_t, kBuckets + 1> counts{};
+  void Add(int n) { ++counts[std::min(n, kBuckets)]; }
+  void Add(const JourneyHistogram& o);
+  double Mean() const;
+  int Percentile(double q) const;
+};
+
 struct SlotCounters {
   TraceCounters trace;       // rays traced here by type, hits, misses
+  JourneyHistogram ray_visits;  // per finished ray search
+  JourneyHistogram ray_hops;
+  double busy_seconds = 0;   // time spent handling packets here
   uint64_t visits = 0;       // search steps run here (a node visit)
   uint64_t forwards = 0;     // packets sent to another slot
   uint64_t returns = 0;      // return packets sent

@@ -49,6 +49,8 @@ void ToWire(const RayPacket& p, wire::Ray& m) {
   }
   m.set_ret_slot(p.ret.slot);
   m.set_ret_wait(p.ret.wait_id);
+  m.set_visits(p.visits);
+  m.set_hops(p.hops);
 }
 
 void ToWire(const ReturnPacket& p, wire::Return& m) {
@@ -103,6 +105,9 @@ absl::StatusOr<RayPacket> FromWire(const wire::Ray& m, const WireLimits& lim) {
   }
   if (m.ret_slot() > lim.slot_count) return Bad(absl::StrCat("ray.ret_slot ", m.ret_slot(), " is no slot"));
   p.ret = {m.ret_slot(), m.ret_wait()};
+  if (m.visits() > 0xFFFF || m.hops() > 0xFFFF) return Bad("ray: journey counters out of range");
+  p.visits = static_cast<uint16_t>(m.visits());
+  p.hops = static_cast<uint16_t>(m.hops());
   return p;
 }
 
