@@ -211,16 +211,20 @@ void SlotNode::Finish(const RayPacket& p, const Vec3& value, Outbox& out, SlotCo
   // Return mode: the ray's total, weighted by its own factor, goes back to
   // the ray that spawned it (or to the pixel, for a primary).
   const Vec3 returned = r.type == RayType::kShadow || r.type == RayType::kPrimary ? value : r.factor * value;
-  if (p.ret.slot == 0) {
-    out.AddToPixel({r.pixel, returned});
+  SendBack(ReturnPacket{p.ret, returned, r.pixel}, out, c);
+}
+
+void SlotNode::SendBack(const ReturnPacket& rp, Outbox& out, SlotCounters& c) {
+  if (rp.to.slot == 0) {  // a primary's total is its pixel sample
+    out.AddToPixel({rp.pixel, rp.value});
     return;
   }
   ++c.returns;
-  if (p.ret.slot == slot_) {
-    HandleReturn(ReturnPacket{p.ret, returned, r.pixel}, out, c);
+  if (rp.to.slot == slot_) {
+    HandleReturn(rp, out, c);
     return;
   }
-  out.SendReturn(slot_, p.ret.slot, ReturnPacket{p.ret, returned, r.pixel});
+  out.SendReturn(slot_, rp.to.slot, rp);
 }
 
 void SlotNode::HandleReturn(const ReturnPacket& rp, Outbox& out, SlotCounters& c) {
@@ -234,17 +238,7 @@ void SlotNode::HandleReturn(const ReturnPacket& rp, Outbox& out, SlotCounters& c
     done = it->second;
     waiting_.erase(it);
   }
-  const Vec3 returned = done.factor * done.total.Value();
-  if (done.ret.slot == 0) {
-    out.AddToPixel({done.pixel, returned});
-    return;
-  }
-  ++c.returns;
-  if (done.ret.slot == slot_) {
-    HandleReturn(ReturnPacket{done.ret, returned, done.pixel}, out, c);
-    return;
-  }
-  out.SendReturn(slot_, done.ret.slot, ReturnPacket{done.ret, returned, done.pixel});
+  SendBack(ReturnPacket{done.ret, done.factor * done.total.Value(), done.pixel}, out, c);
 }
 
 }  // namespace treeray

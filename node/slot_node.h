@@ -105,6 +105,8 @@ class SlotNode {
 
  private:
   void Finish(const RayPacket& p, const Vec3& radiance_or_factor, Outbox& out, SlotCounters& c);
+  // A finished ray's total to where it is awaited (here, a peer, or the pixel).
+  void SendBack(const ReturnPacket& rp, Outbox& out, SlotCounters& c);
   void Shade(RayPacket packet, Outbox& out, SlotCounters& c);
   void SendOn(RayPacket packet, double t_here, Outbox& out, SlotCounters& c);
 
