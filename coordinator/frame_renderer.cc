@@ -5,6 +5,7 @@
 #include <chrono>
 #include <deque>
 #include <thread>
+#include <variant>
 
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
@@ -13,7 +14,7 @@
 #include "common/sampling.h"
 #include "common/scene_tree.h"
 #include "common/thread_pool.h"
-#include "node/wire.h"
+#include "node/peer_links.h"
 
 namespace treeray {
 namespace {
@@ -27,27 +28,21 @@ double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
 }
 
-// A packet between slots as it crosses the wire: a serialized wire::Ray or
-// wire::Return, parsed and validated by the receiving slot.
-struct Message {
-  bool is_return = false;
-  Slot from = 0;
-  std::string bytes;
-};
+using Message = std::variant<RayPacket, ReturnPacket>;
 
-// The slots' inboxes: one queue per slot; workers take from any slot.
+// The slots' inboxes: one queue per slot, filled by the slots' gRPC
+// services; workers take from any slot.
 class Inboxes {
  public:
   explicit Inboxes(Slot n) : queues_(n + 1) {}
-  void Push(Slot to, Message m) {
-    queued_.fetch_add(1, std::memory_order_relaxed);
+  void Push(Slot to, std::vector<RayPacket> rays, std::vector<ReturnPacket> returns) {
     Queue& q = queues_[to];
     absl::MutexLock lock(&q.mu);
-    q.items.push_back(std::move(m));
+    for (RayPacket& r : rays) q.items.push_back(std::move(r));
+    for (ReturnPacket& r : returns) q.items.push_back(r);
     q.size.store(q.items.size(), std::memory_order_relaxed);
   }
-  // Takes everything queued for some slot (a batch, as a node's stream
-  // delivers it), starting the scan at `hint`.
+  // Takes everything queued for some slot, starting the scan at `hint`.
   bool PopBatch(Slot hint, Slot& slot, std::deque<Message>& batch) {
     const Slot n = static_cast<Slot>(queues_.size() - 1);
     for (Slot i = 0; i < n; ++i) {
@@ -63,9 +58,6 @@ class Inboxes {
     }
     return false;
   }
-  // Packets queued or being handled: the frame is done when this is 0 and
-  // every primary has been issued.
-  std::atomic<int64_t>& queued() { return queued_; }
 
  private:
   struct Queue {
@@ -74,7 +66,6 @@ class Inboxes {
     std::atomic<size_t> size{0};  // a hint, read without the lock
   };
   std::vector<Queue> queues_;
-  std::atomic<int64_t> queued_{0};
 };
 
 // The frame's pixels as order-independent sums, shared by all workers,
@@ -101,62 +92,41 @@ class Film {
   std::vector<ExactSum> sums_;  // written under mu_, read after the frame
 };
 
-// Per-worker traffic figures: packets and bytes per (from, to) link.
-struct LinkTraffic {
-  uint64_t packets = 0;
-  uint64_t bytes = 0;
-};
-
-// One worker's view of the transport: packets are serialized to the wire
-// format into the inboxes, pixel contributions go to the film (batched, as
-// a stream to the collector would).
-class LocalOutbox : public Outbox {
+// One worker's view of the transport: packets for other slots go out over
+// its gRPC streams (batched per link), contributions to the film.
+// `in_flight` counts packets sent and not yet handled: the frame is done
+// when it is 0 and every primary has been issued.
+class WorkerOutbox : public Outbox {
  public:
-  LocalOutbox(Inboxes& inboxes, Film& film, std::vector<LinkTraffic>& ray_links, std::vector<LinkTraffic>& return_links,
-              Slot n)
-      : inboxes_(inboxes), film_(film), ray_links_(ray_links), return_links_(return_links), n_(n) {
+  WorkerOutbox(PeerLinks& links, Film& film, std::atomic<int64_t>& in_flight)
+      : links_(links), film_(film), in_flight_(in_flight) {
     pending_.reserve(kBatch);
   }
-  ~LocalOutbox() override { Flush(); }
+  ~WorkerOutbox() override { FlushPixels(); }
   void SendRay(Slot from, Slot to, RayPacket p) override {
-    ray_.Clear();
-    ToWire(p, ray_);
-    Message m{false, from, ray_.SerializeAsString()};
-    Count(ray_links_, from, to, m.bytes.size());
-    inboxes_.Push(to, std::move(m));
+    in_flight_.fetch_add(1, std::memory_order_relaxed);
+    links_.Add(from, to, p);
   }
   void SendReturn(Slot from, Slot to, ReturnPacket p) override {
-    ret_.Clear();
-    ToWire(p, ret_);
-    Message m{true, from, ret_.SerializeAsString()};
-    Count(return_links_, from, to, m.bytes.size());
-    inboxes_.Push(to, std::move(m));
+    in_flight_.fetch_add(1, std::memory_order_relaxed);
+    links_.Add(from, to, p);
   }
   void AddToPixel(PixelContribution c) override {
     if (pending_.empty() && !film_.touched()) film_.MarkFirst();
     pending_.push_back(c);
-    if (pending_.size() >= kBatch) Flush();
+    if (pending_.size() >= kBatch) FlushPixels();
   }
-  void Flush() {
+  void FlushPixels() {
     if (pending_.empty()) return;
     film_.AddAll(pending_);
     pending_.clear();
   }
 
  private:
-  void Count(std::vector<LinkTraffic>& links, Slot from, Slot to, size_t bytes) {
-    LinkTraffic& l = links[static_cast<size_t>(from) * (n_ + 1) + to];
-    ++l.packets;
-    l.bytes += bytes;
-  }
   static constexpr size_t kBatch = 4096;
-  Inboxes& inboxes_;
+  PeerLinks& links_;
   Film& film_;
-  std::vector<LinkTraffic>& ray_links_;
-  std::vector<LinkTraffic>& return_links_;
-  const Slot n_;
-  wire::Ray ray_;
-  wire::Return ret_;
+  std::atomic<int64_t>& in_flight_;
   std::vector<PixelContribution> pending_;
 };
 
@@ -209,7 +179,6 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
   }
 
   FrameResult result;
-  result.stats.setup_seconds = Seconds(t0);
   result.stats.elements = scene.elements.size();
   result.stats.nodes = options.nodes;
   const Slot camera_slot = CameraSlot(tree, Vec3(0));  // the eye is the local origin
@@ -219,62 +188,80 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
   const RenderSettings& rs = scene.render;
   const int threads = options.threads > 0 ? options.threads : DefaultThreadCount();
   result.stats.threads = threads;
-
-  Inboxes inboxes(n);
-  Film film(static_cast<size_t>(w) * h);
-  std::vector<std::vector<SlotCounters>> counters(threads, std::vector<SlotCounters>(n + 1));
   const uint64_t pixels_total = static_cast<uint64_t>(w) * h;
-  std::atomic<uint64_t> next_pixel{0};
-  std::atomic<int> issuing{0};  // workers issuing primaries right now
-  std::vector<std::vector<LinkTraffic>> ray_links(threads, std::vector<LinkTraffic>((n + 1) * (n + 1)));
-  std::vector<std::vector<LinkTraffic>> return_links(threads, std::vector<LinkTraffic>((n + 1) * (n + 1)));
-  const WireLimits limits{n, static_cast<uint32_t>(pixels_total), static_cast<uint32_t>(scene.elements.size()),
-                          rs.max_depth};
-  std::atomic<uint64_t> rejected{0};
+
+  // Each slot serves its NodeService on an in-process channel: the same
+  // streams, batches and validation as daemons over TCP.
+  Inboxes inboxes(n);
+  std::atomic<int64_t> in_flight{0};
   absl::Mutex error_mu;
   absl::Status first_error;
+  const WireLimits limits{n, static_cast<uint32_t>(pixels_total), static_cast<uint32_t>(scene.elements.size()),
+                          rs.max_depth};
+  std::vector<std::unique_ptr<NodeServiceImpl>> services(n + 1);
+  std::vector<std::unique_ptr<grpc::Server>> servers(n + 1);
+  std::vector<std::unique_ptr<wire::NodeService::Stub>> stubs(n + 1);
+  if (n > 1) {
+    for (Slot k = 1; k <= n; ++k) {
+      services[k] = std::make_unique<NodeServiceImpl>(
+          k, limits,
+          [&inboxes](Slot self, std::vector<RayPacket> rays, std::vector<ReturnPacket> returns) {
+            inboxes.Push(self, std::move(rays), std::move(returns));
+          },
+          [&](size_t packets, const absl::Status& why) {
+            in_flight.fetch_sub(static_cast<int64_t>(packets));
+            absl::MutexLock lock(&error_mu);
+            first_error.Update(absl::InternalError(absl::StrCat("packets rejected: ", why.message())));
+          });
+      grpc::ServerBuilder builder;
+      builder.RegisterService(services[k].get());
+      servers[k] = builder.BuildAndStart();
+      if (!servers[k]) return absl::InternalError(absl::StrCat("slot ", k, ": cannot start its in-process server"));
+      stubs[k] = wire::NodeService::NewStub(servers[k]->InProcessChannel(grpc::ChannelArguments()));
+    }
+  }
+  result.stats.setup_seconds = Seconds(t0);
+
+  Film film(static_cast<size_t>(w) * h);
+  std::vector<std::vector<SlotCounters>> counters(threads, std::vector<SlotCounters>(n + 1));
+  std::vector<std::vector<LinkTraffic>> traffic(threads, std::vector<LinkTraffic>((n + 1) * (n + 1)));
+  std::atomic<uint64_t> next_pixel{0};
+  std::atomic<int> issuing{0};  // workers issuing primaries right now
   const auto t1 = std::chrono::steady_clock::now();
 
   ParallelFor(threads, threads, [&](int, int worker) {
-    LocalOutbox out(inboxes, film, ray_links[worker], return_links[worker], n);
+    PeerLinks links(n, [&stubs](Slot k) { return stubs[k].get(); }, &traffic[worker]);
+    WorkerOutbox out(links, film, in_flight);
     std::vector<SlotCounters>& c = counters[worker];
-    wire::Ray ray_msg;
-    wire::Return return_msg;
     std::deque<Message> batch;
     Slot slot = 0;
+    auto fail = [&](const absl::Status& st) {
+      absl::MutexLock lock(&error_mu);
+      first_error.Update(st);
+    };
     for (;;) {
       if (inboxes.PopBatch(static_cast<Slot>(worker), slot, batch)) {
         const int64_t taken = static_cast<int64_t>(batch.size());
         const auto busy_from = std::chrono::steady_clock::now();
         for (Message& m : batch) {
-          // What arrives is parsed and validated, never trusted.
-          absl::Status st;
-          if (!m.is_return) {
-            auto p = ray_msg.ParseFromString(m.bytes) ? FromWire(ray_msg, limits)
-                                                      : absl::InvalidArgumentError("unparsable ray");
-            if (p.ok()) nodes[slot]->HandleRay(*std::move(p), out, c[slot]);
-            st = p.status();
+          if (auto* ray = std::get_if<RayPacket>(&m)) {
+            nodes[slot]->HandleRay(std::move(*ray), out, c[slot]);
           } else {
-            auto p = return_msg.ParseFromString(m.bytes) ? FromWire(return_msg, limits)
-                                                         : absl::InvalidArgumentError("unparsable return");
-            if (p.ok()) nodes[slot]->HandleReturn(*p, out, c[slot]);
-            st = p.status();
-          }
-          if (!st.ok()) {
-            rejected.fetch_add(1);
-            absl::MutexLock lock(&error_mu);
-            if (first_error.ok())
-              first_error = absl::InternalError(absl::StrCat("slot ", slot, ": packet from slot ", m.from,
-                                                             " rejected: ", st.message()));
+            nodes[slot]->HandleReturn(std::get<ReturnPacket>(m), out, c[slot]);
           }
         }
         batch.clear();
         c[slot].busy_seconds += Seconds(busy_from);
-        inboxes.queued().fetch_sub(taken, std::memory_order_acq_rel);
+        in_flight.fetch_sub(taken, std::memory_order_acq_rel);
         continue;
       }
-      // Nothing queued: the camera's node issues the next primaries.
-      if (inboxes.queued().load() < kMaxQueued && next_pixel.load() < pixels_total) {
+      // Nothing to do here: what this worker batched must go out first.
+      if (absl::Status st = links.FlushAll(); !st.ok()) {
+        fail(st);
+        break;
+      }
+      // The camera's node issues the next primaries.
+      if (in_flight.load() < kMaxQueued && next_pixel.load() < pixels_total) {
         issuing.fetch_add(1);
         const auto busy_from = std::chrono::steady_clock::now();
         const uint64_t first = next_pixel.fetch_add(kPixelsPerBatch);
@@ -297,13 +284,23 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
         if (options.progress && first < pixels_total) options.progress(std::min(last, pixels_total), pixels_total);
         continue;
       }
-      if (next_pixel.load() >= pixels_total && issuing.load() == 0 && inboxes.queued().load() == 0) break;
+      if (next_pixel.load() >= pixels_total && issuing.load() == 0 && in_flight.load() == 0) break;
+      {
+        absl::MutexLock lock(&error_mu);
+        if (!first_error.ok()) break;
+      }
       std::this_thread::yield();
     }
+    out.FlushPixels();
+    if (absl::Status st = links.Close(); !st.ok()) fail(st);
   });
   result.stats.trace_seconds = Seconds(t1);
   result.stats.first_pixel_seconds =
       film.touched() ? std::chrono::duration<double>(film.first() - t0).count() : result.stats.trace_seconds;
+  for (Slot k = 1; k <= n; ++k)
+    if (servers[k]) servers[k]->Shutdown();
+  // A packet a slot rejected, or a broken stream, means a wrong image.
+  if (!first_error.ok()) return first_error;
 
   result.image = Image(w, h);
   for (size_t i = 0; i < result.image.pixels.size(); ++i)
@@ -316,13 +313,11 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
   result.stats.links.resize(static_cast<size_t>(n + 1) * (n + 1));
   for (int t = 0; t < threads; ++t)
     for (size_t i = 0; i < result.stats.links.size(); ++i) {
-      result.stats.links[i].ray_packets += ray_links[t][i].packets;
-      result.stats.links[i].ray_bytes += ray_links[t][i].bytes;
-      result.stats.links[i].return_packets += return_links[t][i].packets;
-      result.stats.links[i].return_bytes += return_links[t][i].bytes;
+      result.stats.links[i].ray_packets += traffic[t][i].ray_packets;
+      result.stats.links[i].ray_bytes += traffic[t][i].ray_bytes;
+      result.stats.links[i].return_packets += traffic[t][i].return_packets;
+      result.stats.links[i].return_bytes += traffic[t][i].return_bytes;
     }
-  // A packet a slot rejected means a wrong image: the frame fails.
-  if (!first_error.ok()) return first_error;
   return result;
 }
 

@@ -11,6 +11,7 @@
 #include "absl/status/statusor.h"
 #include "common/image.h"
 #include "common/scene.h"
+#include "node/peer_links.h"
 #include "node/slot_node.h"
 
 namespace treeray {
@@ -26,11 +27,6 @@ struct RenderOptions {
   std::function<void(uint64_t, uint64_t)> progress;
 };
 
-// Traffic on one link between slots (from, to), in wire bytes.
-struct LinkStats {
-  uint64_t ray_packets = 0, ray_bytes = 0;
-  uint64_t return_packets = 0, return_bytes = 0;
-};
 
 struct FrameStats {
   double setup_seconds = 0;  // local frame, placement, BVH builds
@@ -43,7 +39,7 @@ struct FrameStats {
   TraceCounters counters;         // all slots
   SlotCounters totals;            // all slots
   std::vector<SlotCounters> per_slot;  // index = slot - 1
-  std::vector<LinkStats> links;        // index = from * (nodes + 1) + to
+  std::vector<LinkTraffic> links;      // wire traffic, index = from * (nodes + 1) + to
 };
 
 struct FrameResult {

@@ -113,7 +113,7 @@ nlohmann::json StatsJson(const Scene& scene, const FrameResult& r, RecursionMode
   nlohmann::json links = nlohmann::json::array();
   const size_t n1 = r.stats.per_slot.size() + 1;
   for (size_t i = 0; i < r.stats.links.size(); ++i) {
-    const LinkStats& l = r.stats.links[i];
+    const LinkTraffic& l = r.stats.links[i];
     if (l.ray_packets + l.return_packets == 0) continue;
     ray_packets += l.ray_packets;
     ray_bytes += l.ray_bytes;

@@ -1,0 +1,102 @@
+#include "node/peer_links.h"
+
+#include "absl/strings/str_cat.h"
+#include "node/grpc_status.h"
+
+namespace treeray {
+
+NodeServiceImpl::NodeServiceImpl(Slot self, WireLimits limits, Deliver deliver, Reject reject)
+    : self_(self), limits_(limits), deliver_(std::move(deliver)), reject_(std::move(reject)) {}
+
+grpc::Status NodeServiceImpl::Exchange(grpc::ServerContext*, grpc::ServerReader<wire::RayBatch>* reader,
+                                       wire::ExchangeSummary* summary) {
+  wire::RayBatch batch;
+  while (reader->Read(&batch)) {
+    summary->set_batches(summary->batches() + 1);
+    const size_t packets = static_cast<size_t>(batch.rays_size() + batch.returns_size());
+    if (absl::Status st = ValidateBatch(batch, self_, limits_); !st.ok()) {
+      summary->set_rejected(summary->rejected() + packets);
+      reject_(packets, absl::InvalidArgumentError(absl::StrCat("slot ", self_, ": ", st.message())));
+      continue;
+    }
+    std::vector<RayPacket> rays;
+    std::vector<ReturnPacket> returns;
+    rays.reserve(batch.rays_size());
+    returns.reserve(batch.returns_size());
+    for (const wire::Ray& r : batch.rays()) rays.push_back(*FromWire(r, limits_));  // validated above
+    for (const wire::Return& r : batch.returns()) returns.push_back(*FromWire(r, limits_));
+    deliver_(self_, std::move(rays), std::move(returns));
+  }
+  return grpc::Status::OK;
+}
+
+PeerLinks::PeerLinks(Slot n, std::function<wire::NodeService::Stub*(Slot)> stub, std::vector<LinkTraffic>* traffic)
+    : n_(n), stub_(std::move(stub)), traffic_(traffic) {}
+
+PeerLinks::~PeerLinks() { (void)Close(); }
+
+wire::RayBatch& PeerLinks::Batch(Slot from, Slot to) {
+  wire::RayBatch& b = batches_[static_cast<uint64_t>(from) * (n_ + 1) + to];
+  b.set_from_slot(from);
+  b.set_to_slot(to);
+  return b;
+}
+
+void PeerLinks::Add(Slot from, Slot to, const RayPacket& p) {
+  wire::RayBatch& b = Batch(from, to);
+  ToWire(p, *b.add_rays());
+  if (b.rays_size() + b.returns_size() >= kBatchPackets) error_.Update(Write(from, to, b));
+}
+
+void PeerLinks::Add(Slot from, Slot to, const ReturnPacket& p) {
+  wire::RayBatch& b = Batch(from, to);
+  ToWire(p, *b.add_returns());
+  if (b.rays_size() + b.returns_size() >= kBatchPackets) error_.Update(Write(from, to, b));
+}
+
+absl::Status PeerLinks::Write(Slot from, Slot to, wire::RayBatch& b) {
+  if (b.rays_size() + b.returns_size() == 0) return absl::OkStatus();
+  std::unique_ptr<Stream>& slot_stream = streams_[to];
+  if (!slot_stream) slot_stream = std::make_unique<Stream>();
+  Stream& s = *slot_stream;
+  if (!s.writer) {
+    s.ctx = std::make_unique<grpc::ClientContext>();
+    s.writer = stub_(to)->Exchange(s.ctx.get(), &s.summary);
+  }
+  // Per-packet sizes for the figures: what each packet adds to the batch.
+  LinkTraffic& t = (*traffic_)[static_cast<size_t>(from) * (n_ + 1) + to];
+  for (const wire::Ray& r : b.rays()) {
+    ++t.ray_packets;
+    t.ray_bytes += r.ByteSizeLong();
+  }
+  for (const wire::Return& r : b.returns()) {
+    ++t.return_packets;
+    t.return_bytes += r.ByteSizeLong();
+  }
+  const bool ok = s.writer->Write(b);
+  b.clear_rays();
+  b.clear_returns();
+  if (!ok) return absl::UnavailableError(absl::StrCat("stream from slot ", from, " to slot ", to, " broke"));
+  return absl::OkStatus();
+}
+
+absl::Status PeerLinks::FlushAll() {
+  for (auto& [key, b] : batches_)
+    error_.Update(Write(static_cast<Slot>(key / (n_ + 1)), static_cast<Slot>(key % (n_ + 1)), b));
+  return error_;
+}
+
+absl::Status PeerLinks::Close() {
+  error_.Update(FlushAll());
+  for (auto& [to, s] : streams_) {
+    if (!s->writer) continue;
+    s->writer->WritesDone();
+    const grpc::Status st = s->writer->Finish();
+    if (!st.ok())
+      error_.Update(absl::Status(ToAbsl(st).code(), absl::StrCat("stream to slot ", to, ": ", st.error_message())));
+    s->writer.reset();
+  }
+  return error_;
+}
+
+}  // namespace treeray

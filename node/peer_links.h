@@ -1,0 +1,75 @@
+// The gRPC side of the ray protocol: NodeServiceImpl receives a slot's
+// batches from its peers, validates them and hands them on; PeerLinks is
+// one sender's set of long-lived streams to its peers, with a batch per
+// (from, to) link that is written when full or flushed.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include <grpcpp/grpcpp.h>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/status/status.h"
+#include "node/wire.h"
+#include "proto/treeray.grpc.pb.h"
+
+namespace treeray {
+
+class NodeServiceImpl final : public wire::NodeService::Service {
+ public:
+  using Deliver = std::function<void(Slot self, std::vector<RayPacket>, std::vector<ReturnPacket>)>;
+  // Called with the number of packets dropped and why (naming the peer).
+  using Reject = std::function<void(size_t packets, const absl::Status& why)>;
+
+  NodeServiceImpl(Slot self, WireLimits limits, Deliver deliver, Reject reject);
+  grpc::Status Exchange(grpc::ServerContext* ctx, grpc::ServerReader<wire::RayBatch>* reader,
+                        wire::ExchangeSummary* summary) override;
+
+ private:
+  const Slot self_;
+  const WireLimits limits_;
+  Deliver deliver_;
+  Reject reject_;
+};
+
+struct LinkTraffic {
+  uint64_t ray_packets = 0, ray_bytes = 0;
+  uint64_t return_packets = 0, return_bytes = 0;
+};
+
+class PeerLinks {
+ public:
+  static constexpr int kBatchPackets = 256;
+  // stub(k) gives slot k's NodeService stub; traffic is indexed from * (n + 1) + to.
+  PeerLinks(Slot n, std::function<wire::NodeService::Stub*(Slot)> stub, std::vector<LinkTraffic>* traffic);
+  ~PeerLinks();
+
+  void Add(Slot from, Slot to, const RayPacket& p);
+  void Add(Slot from, Slot to, const ReturnPacket& p);
+  // Writes every partly filled batch.
+  absl::Status FlushAll();
+  // Ends every stream and collects its status.
+  absl::Status Close();
+
+ private:
+  struct Stream {
+    std::unique_ptr<grpc::ClientContext> ctx;
+    wire::ExchangeSummary summary;
+    std::unique_ptr<grpc::ClientWriter<wire::RayBatch>> writer;
+  };
+  wire::RayBatch& Batch(Slot from, Slot to);
+  absl::Status Write(Slot from, Slot to, wire::RayBatch& batch);
+
+  const Slot n_;
+  std::function<wire::NodeService::Stub*(Slot)> stub_;
+  std::vector<LinkTraffic>* traffic_;
+  absl::flat_hash_map<uint64_t, wire::RayBatch> batches_;  // key from * (n + 1) + to
+  // By destination; boxed, since gRPC keeps pointers to the context and
+  // the summary for the stream's life.
+  absl::flat_hash_map<Slot, std::unique_ptr<Stream>> streams_;
+  absl::Status error_;
+};
+
+}  // namespace treeray
