@@ -1,6 +1,7 @@
 #include "node/slot_node.h"
 
 #include <algorithm>
+#include <atomic>
 #include <deque>
 
 namespace treeray {
@@ -62,8 +63,12 @@ SlotNode::SlotNode(Slot slot, std::unique_ptr<Processor> processor, const Routin
     : slot_(slot), processor_(std::move(processor)), routing_(routing), shading_(shading), mode_(mode) {}
 
 size_t SlotNode::waiting() const {
-  absl::MutexLock lock(&mu_);
-  return waiting_.size();
+  size_t n = 0;
+  for (int i = 0; i < kShards; ++i) {
+    absl::MutexLock lock(&shards_[i].mu);
+    n += shards_[i].waiting.size();
+  }
+  return n;
 }
 
 void SlotNode::SendOn(RayPacket p, double t_here, Outbox& out, SlotCounters& c) {
@@ -180,15 +185,18 @@ void SlotNode::Shade(RayPacket p, Outbox& out, SlotCounters& c) {
   }
   uint64_t id;
   {
-    absl::MutexLock lock(&mu_);
-    id = next_wait_id_++;
-    Waiting& w = waiting_[id];
+    static std::atomic<uint32_t> next_shard{0};
+    thread_local const uint32_t my_shard = next_shard.fetch_add(1) % kShards;
+    Shard& shard = shards_[my_shard];
+    absl::MutexLock lock(&shard.mu);
+    id = shard.next_id++ * kShards + my_shard;
+    Waiting& w = shard.waiting[id];
     w.total.Add(local);
     w.factor = p.ray.type == RayType::kPrimary ? Vec3(1) : p.ray.factor;
     w.remaining = static_cast<uint32_t>(spawned.size());
     w.pixel = p.ray.pixel;
     w.ret = p.ret;
-    c.peak_waiting = std::max<uint64_t>(c.peak_waiting, waiting_.size());
+    c.peak_waiting = std::max<uint64_t>(c.peak_waiting, waiting_count_.fetch_add(1) + 1);
   }
   for (RayWork& child : spawned) {
     RayPacket cp;
@@ -230,13 +238,15 @@ void SlotNode::SendBack(const ReturnPacket& rp, Outbox& out, SlotCounters& c) {
 void SlotNode::HandleReturn(const ReturnPacket& rp, Outbox& out, SlotCounters& c) {
   Waiting done;
   {
-    absl::MutexLock lock(&mu_);
-    auto it = waiting_.find(rp.to.wait_id);
-    if (it == waiting_.end()) return;  // unknown: dropped (validated upstream)
+    Shard& shard = shards_[rp.to.wait_id % kShards];
+    absl::MutexLock lock(&shard.mu);
+    auto it = shard.waiting.find(rp.to.wait_id);
+    if (it == shard.waiting.end()) return;  // unknown: dropped (validated upstream)
     it->second.total.Add(rp.value);
     if (--it->second.remaining > 0) return;
     done = it->second;
-    waiting_.erase(it);
+    shard.waiting.erase(it);
+    waiting_count_.fetch_sub(1);
   }
   SendBack(ReturnPacket{done.ret, done.factor * done.total.Value(), done.pixel}, out, c);
 }

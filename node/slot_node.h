@@ -7,6 +7,7 @@
 #pragma once
 
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -123,9 +124,16 @@ class SlotNode {
   const RoutingTable* routing_;
   ShadingContext shading_;
   const RecursionMode mode_;
-  mutable absl::Mutex mu_;
-  absl::flat_hash_map<uint64_t, Waiting> waiting_ ABSL_GUARDED_BY(mu_);
-  uint64_t next_wait_id_ ABSL_GUARDED_BY(mu_) = 1;
+  // Waiting rays, sharded so that workers seldom share a lock: a wait id's
+  // low bits name its shard, chosen by the worker that parks the ray.
+  static constexpr int kShards = 64;
+  struct Shard {
+    mutable absl::Mutex mu;
+    absl::flat_hash_map<uint64_t, Waiting> waiting ABSL_GUARDED_BY(mu);
+    uint64_t next_id ABSL_GUARDED_BY(mu) = 1;
+  };
+  std::unique_ptr<Shard[]> shards_{new Shard[kShards]};
+  std::atomic<uint64_t> waiting_count_{0};
 };
 
 }  // namespace treeray
