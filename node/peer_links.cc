@@ -1,5 +1,7 @@
 #include "node/peer_links.h"
 
+#include <cstdio>
+
 #include "absl/strings/str_cat.h"
 #include "node/grpc_status.h"
 
@@ -15,6 +17,9 @@ grpc::Status NodeServiceImpl::Exchange(grpc::ServerContext*, grpc::ServerReader<
     summary->set_batches(summary->batches() + 1);
     const size_t packets = static_cast<size_t>(batch.rays_size() + batch.returns_size());
     if (absl::Status st = ValidateBatch(batch, self_, limits_); !st.ok()) {
+      // Logged here, where the peer is known; the batch is not trusted.
+      std::fprintf(stderr, "treeray: slot %u: rejected %zu packets: %s\n", self_, packets,
+                   std::string(st.message()).c_str());
       summary->set_rejected(summary->rejected() + packets);
       reject_(packets, absl::InvalidArgumentError(absl::StrCat("slot ", self_, ": ", st.message())));
       continue;

@@ -26,7 +26,7 @@ treeray_test(common_test
   common/shading_test.cc
   common/tree_slots_test.cc
 )
-treeray_test(node_test node/wire_test.cc)
+treeray_test(node_test node/peer_links_test.cc node/wire_test.cc)
 treeray_test(render_test coordinator/golden_test.cc coordinator/cli_test.cc)
 add_dependencies(render_test treeray)
 target_compile_definitions(render_test PRIVATE TREERAY_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
