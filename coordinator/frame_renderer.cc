@@ -145,12 +145,6 @@ Slot CameraSlot(const IntervalTree& tree, const Vec3& eye) {
 
 }  // namespace
 
-absl::StatusOr<RecursionMode> ParseRecursionMode(const std::string& s) {
-  if (s == "accumulate") return RecursionMode::kAccumulate;
-  if (s == "return") return RecursionMode::kReturn;
-  return absl::InvalidArgumentError(absl::StrCat("--mode: '", s, "' is not accumulate or return"));
-}
-
 absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
   if (options.nodes < 1) return absl::InvalidArgumentError("--nodes: must be >= 1");

@@ -16,8 +16,6 @@
 
 namespace treeray {
 
-absl::StatusOr<RecursionMode> ParseRecursionMode(const std::string& s);
-
 struct RenderOptions {
   int threads = 0;  // 0 = all cores
   RecursionMode mode = RecursionMode::kAccumulate;

@@ -27,24 +27,4 @@ absl::StatusOr<std::unique_ptr<Processor>> Processor::Create(
   return p;
 }
 
-void Processor::Trace(const RayWork& ray, TraceStep& step, TraceCounters& counters) const {
-  step.spawned.clear();
-  ++counters.rays[static_cast<int>(ray.type)];
-  const RayQuery q{ray.origin, ray.dir, ray.tmin, ray.tmax, ray.skip};
-  if (ray.type == RayType::kShadow) {
-    const bool blocked = intersector_->Occluded(q);
-    counters.shadow_blocked += blocked;
-    step.radiance = blocked ? Vec3(0) : ray.factor;
-    return;
-  }
-  const Hit hit = intersector_->Nearest(q);
-  if (!hit.valid()) {
-    ++counters.misses;
-    step.radiance = shading_.settings.background;
-    return;
-  }
-  ++counters.hits;
-  step.radiance = Shade(shading_, ray, (*elements_)[hit.element], hit, step.spawned);
-}
-
 }  // namespace treeray

@@ -1,6 +1,6 @@
-// One tree slot's tracer: the elements the slot holds, their intersector,
-// and the step that takes a ray that has reached this node and produces
-// its contribution and the rays it spawns.
+// One tree slot's elements: the element table it refers to, the Embree
+// intersector over exactly the elements the slot holds, and the shading
+// context. The ray protocol that uses them is SlotNode (node/slot_node.h).
 #pragma once
 
 #include <array>
@@ -26,14 +26,6 @@ struct TraceCounters {
   uint64_t TotalRays() const;
 };
 
-// What tracing one ray gave.
-struct TraceStep {
-  // Radiance rays: the local radiance at the hit (unweighted), or the
-  // background on a miss. Shadow rays: factor if unblocked, else 0.
-  Vec3 radiance{0};
-  std::vector<RayWork> spawned;  // secondary rays, in a fixed order
-};
-
 class Processor {
  public:
   // `elements` is the scene's element table (ids index it); the processor
@@ -41,11 +33,6 @@ class Processor {
   static absl::StatusOr<std::unique_ptr<Processor>> Create(
       std::shared_ptr<EmbreeDevice> device, const std::vector<Element>& elements,
       std::vector<ElementId> ids, ShadingContext shading);
-
-  // Traces `ray` against this node's elements, shading a radiance ray's
-  // nearest hit. Valid as the final answer when this node's elements are
-  // all a ray can meet (one slot holding the scene).
-  void Trace(const RayWork& ray, TraceStep& step, TraceCounters& counters) const;
 
   const ElementIntersector& intersector() const { return *intersector_; }
   const Element& element(ElementId id) const { return (*elements_)[id]; }

@@ -1,5 +1,7 @@
 #include "node/slot_node.h"
 
+#include "absl/strings/str_cat.h"
+
 #include <algorithm>
 #include <atomic>
 #include <deque>
@@ -19,6 +21,12 @@ double RouteLimit(double t_best, double tmax, const Vec3& o) {
 
 const char* RecursionModeName(RecursionMode m) {
   return m == RecursionMode::kAccumulate ? "accumulate" : "return";
+}
+
+absl::StatusOr<RecursionMode> ParseRecursionMode(const std::string& s) {
+  if (s == "accumulate") return RecursionMode::kAccumulate;
+  if (s == "return") return RecursionMode::kReturn;
+  return absl::InvalidArgumentError(absl::StrCat("--mode: '", s, "' is not accumulate or return"));
 }
 
 void JourneyHistogram::Add(const JourneyHistogram& o) {

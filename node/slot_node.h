@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "absl/container/flat_hash_map.h"
+#include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "common/exact_sum.h"
 #include "node/processor.h"
@@ -22,6 +23,7 @@ namespace treeray {
 
 enum class RecursionMode { kAccumulate, kReturn };
 const char* RecursionModeName(RecursionMode m);
+absl::StatusOr<RecursionMode> ParseRecursionMode(const std::string& s);
 
 // Where a return packet goes: the slot and the waiting ray there. Slot 0
 // is the pixel collector (the camera's node in the cluster).
