@@ -16,6 +16,10 @@ class ExactSum {
   void Add(const ExactSum& o) {
     for (int c = 0; c < 3; ++c) sum_[c] += o.sum_[c];
   }
+  // The integer sums, for sending a sum between processes exactly.
+  absl::int128 raw(int c) const { return sum_[c]; }
+  void AddRaw(int c, absl::int128 v) { sum_[c] += v; }
+  bool IsZero() const { return sum_[0] == 0 && sum_[1] == 0 && sum_[2] == 0; }
   Vec3 Value() const {
     return {static_cast<double>(sum_[0]) / kScale, static_cast<double>(sum_[1]) / kScale,
             static_cast<double>(sum_[2]) / kScale};

@@ -38,11 +38,14 @@ ElementIntersector::~ElementIntersector() {
 
 absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(
     std::shared_ptr<EmbreeDevice> device, const std::vector<Element>& elements,
-    std::vector<ElementId> ids) {
+    std::vector<ElementId> ids, std::vector<ElementId> global_ids) {
   std::unique_ptr<ElementIntersector> x(new ElementIntersector());
+  if (!global_ids.empty() && global_ids.size() != elements.size())
+    return absl::InvalidArgumentError("intersector: global_ids must name every table entry");
   x->device_ = std::move(device);
   x->elements_ = &elements;
   x->ids_ = std::move(ids);
+  x->global_ = std::move(global_ids);
   RTCDevice dev = x->device_->get();
   for (ElementId id : x->ids_) {
     if (id >= elements.size())
@@ -98,7 +101,7 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(
 void ElementIntersector::TriangleFilter(const RTCFilterFunctionNArguments* args) {
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
-  const ElementId id = ctx->self->triangle_ids_[RTCHitN_primID(args->hit, args->N, 0)];
+  const ElementId id = ctx->self->Global(ctx->self->triangle_ids_[RTCHitN_primID(args->hit, args->N, 0)]);
   const float t = RTCRayN_tfar(args->ray, args->N, 0);
   if (id == ctx->query->skip || (t == ctx->best_t && id > ctx->best)) {
     args->valid[0] = 0;
@@ -112,7 +115,7 @@ void ElementIntersector::TriangleFilter(const RTCFilterFunctionNArguments* args)
 void ElementIntersector::TriangleOccludedFilter(const RTCFilterFunctionNArguments* args) {
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
-  const ElementId id = ctx->self->triangle_ids_[RTCHitN_primID(args->hit, args->N, 0)];
+  const ElementId id = ctx->self->Global(ctx->self->triangle_ids_[RTCHitN_primID(args->hit, args->N, 0)]);
   if (id == ctx->query->skip) args->valid[0] = 0;
 }
 
@@ -142,11 +145,12 @@ void ElementIntersector::AnalyticIntersect(const RTCIntersectFunctionNArguments*
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
   const ElementIntersector* self = ctx->self;
-  const ElementId id = self->analytic_ids_[args->primID];
+  const ElementId entry = self->analytic_ids_[args->primID];
+  const ElementId id = self->Global(entry);
   RTCRayHit* rh = reinterpret_cast<RTCRayHit*>(args->rayhit);
   // Search up to the exact best so far (not Embree's float tfar).
   const double limit = std::min<double>(ctx->best_t_exact, ctx->query->tmax);
-  auto t = AnalyticT((*self->elements_)[id], *ctx->query, ctx->query->tmin, limit);
+  auto t = AnalyticT((*self->elements_)[entry], *ctx->query, ctx->query->tmin, limit);
   if (!t) return;
   if (*t == ctx->best_t_exact && id > ctx->best) return;
   ctx->best_t_exact = *t;
@@ -162,8 +166,8 @@ void ElementIntersector::AnalyticOccluded(const RTCOccludedFunctionNArguments* a
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
   const ElementIntersector* self = ctx->self;
-  const ElementId id = self->analytic_ids_[args->primID];
-  auto t = AnalyticT((*self->elements_)[id], *ctx->query, ctx->query->tmin, ctx->query->tmax);
+  const ElementId entry = self->analytic_ids_[args->primID];
+  auto t = AnalyticT((*self->elements_)[entry], *ctx->query, ctx->query->tmin, ctx->query->tmax);
   if (t) reinterpret_cast<RTCRay*>(args->ray)->tfar = -INFINITY;
 }
 
@@ -199,12 +203,12 @@ Hit ElementIntersector::Nearest(const RayQuery& q) const {
   rtcIntersect1(scene_, &ctx.rtc, &rh);
   if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return hit;
   if (rh.hit.geomID == kTriangleGeom) {
-    hit.element = triangle_ids_[rh.hit.primID];
+    hit.element = Global(triangle_ids_[rh.hit.primID]);
     hit.t = rh.ray.tfar;
     hit.u = rh.hit.u;
     hit.v = rh.hit.v;
   } else {
-    hit.element = analytic_ids_[rh.hit.primID];
+    hit.element = Global(analytic_ids_[rh.hit.primID]);
     hit.t = ctx.best_t_exact;
   }
   if (hit.t > q.tmax) return Hit{};  // float rounding past the interval

@@ -56,10 +56,13 @@ void FillRtcRay(const RayQuery& q, RTCRay& ray);
 
 class ElementIntersector {
  public:
-  // Builds over `ids` of `elements`; `elements` must outlive the result.
+  // Builds over the entries `ids` of `elements`, which must outlive the
+  // result. A node's table holds only its own elements: then `global_ids`
+  // gives each entry's scene element id, which hits report and ties break
+  // on (empty = the entry index is the id).
   static absl::StatusOr<std::unique_ptr<ElementIntersector>> Build(
       std::shared_ptr<EmbreeDevice> device, const std::vector<Element>& elements,
-      std::vector<ElementId> ids);
+      std::vector<ElementId> ids, std::vector<ElementId> global_ids = {});
   ~ElementIntersector();
   ElementIntersector(const ElementIntersector&) = delete;
   ElementIntersector& operator=(const ElementIntersector&) = delete;
@@ -84,8 +87,10 @@ class ElementIntersector {
   std::shared_ptr<EmbreeDevice> device_;
   const std::vector<Element>* elements_ = nullptr;
   std::vector<ElementId> ids_;
-  std::vector<ElementId> triangle_ids_;  // Embree primID -> element id
+  std::vector<ElementId> global_;        // table entry -> element id; empty = identity
+  std::vector<ElementId> triangle_ids_;  // Embree primID -> table entry
   std::vector<ElementId> analytic_ids_;  // spheres and boxes
+  ElementId Global(ElementId entry) const { return global_.empty() ? entry : global_[entry]; }
   Box bounds_;
   RTCScene scene_ = nullptr;
 };

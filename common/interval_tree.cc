@@ -209,12 +209,13 @@ void IntervalTree::InsertAll(std::vector<TreeElement> elements) {
 // that receives its whole batch at once: the least-hi and greatest-lo
 // candidates come from two sorted arrays instead of ordered sets, and what
 // moves is handed to the children as their batches.
-void IntervalTree::BalanceBatch(Slot k, std::vector<TreeElement> batch) {
-  SlotState& s = slots_[k];
+BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64_t capacity, Slot slot_count) {
+  BatchSplit split;
+  const Slot k = s.slot();
   const bool has[2] = {s.HasChild(kLeftSide), s.HasChild(kRightSide)};
-  if (batch.size() <= capacity_ || (!has[0] && !has[1])) {
+  if (batch.size() <= capacity || (!has[0] && !has[1])) {
     s.AcceptBatch(batch);
-    return;
+    return split;
   }
   const int a = s.axis();
   const size_t n = batch.size();
@@ -245,17 +246,17 @@ void IntervalTree::BalanceBatch(Slot k, std::vector<TreeElement> batch) {
     if (by_hi[b].second == i) do --b; while (moved[by_hi[b].second]);
     return {by_lo[f].first, by_hi[b].first};
   };
-  std::vector<TreeElement> out[2];
+  std::vector<TreeElement>* out = split.to_child;
   Box out_box[2];
   Interval child[2];
   size_t live = n;
-  const uint64_t slots_below[2] = {has[0] ? SubtreeSlotCount(LeftSlot(k), n_) : 0,
-                                   has[1] ? SubtreeSlotCount(RightSlot(k), n_) : 0};
+  const uint64_t slots_below[2] = {has[0] ? SubtreeSlotCount(LeftSlot(k), slot_count) : 0,
+                                   has[1] ? SubtreeSlotCount(RightSlot(k), slot_count) : 0};
   auto fill = [&](int side) {
-    return has[side] ? static_cast<double>(out[side].size()) / (static_cast<double>(capacity_) * slots_below[side])
+    return has[side] ? static_cast<double>(out[side].size()) / (static_cast<double>(capacity) * slots_below[side])
                      : kInfinity;
   };
-  while (live > capacity_) {
+  while (live > capacity) {
     settle();
     const int first = fill(kLeftSide) <= fill(kRightSide) ? kLeftSide : kRightSide;
     bool done = false;
@@ -271,7 +272,7 @@ void IntervalTree::BalanceBatch(Slot k, std::vector<TreeElement> batch) {
       child[side].Extend(e);
       out[side].push_back(batch[cand]);
       out_box[side].Extend(batch[cand].box);
-      ++transfers_;
+      ++split.moved;
       done = true;
       break;
     }
@@ -284,11 +285,17 @@ void IntervalTree::BalanceBatch(Slot k, std::vector<TreeElement> batch) {
   batch.clear();
   batch.shrink_to_fit();
   s.AcceptBatch(keep);
-  for (int side = 0; side < 2; ++side) {
-    if (out[side].empty()) continue;
-    s.SetChildSummary(side, out_box[side], out[side].size());
-    BalanceBatch(side == kLeftSide ? LeftSlot(k) : RightSlot(k), std::move(out[side]));
-  }
+  for (int side = 0; side < 2; ++side)
+    if (!out[side].empty()) s.SetChildSummary(side, out_box[side], out[side].size());
+  return split;
+}
+
+void IntervalTree::BalanceBatch(Slot k, std::vector<TreeElement> batch) {
+  BatchSplit split = BalanceBatchStep(slots_[k], std::move(batch), capacity_, n_);
+  transfers_ += split.moved;
+  for (int side = 0; side < 2; ++side)
+    if (!split.to_child[side].empty())
+      BalanceBatch(side == kLeftSide ? LeftSlot(k) : RightSlot(k), std::move(split.to_child[side]));
 }
 
 absl::Status IntervalTree::Insert(const TreeElement& e) {

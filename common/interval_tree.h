@@ -100,6 +100,17 @@ class SlotState {
   uint64_t child_count_[2] = {0, 0};
 };
 
+// One node's part in balancing a batch into its empty subtree (the same
+// choices as SlotState::ChooseMove one by one): it keeps what it must, sets
+// its children's summaries, and returns what each child is to be given.
+// IntervalTree runs it for every slot in memory; a node daemon runs it for
+// its own slot and streams the children's shares to them.
+struct BatchSplit {
+  std::vector<TreeElement> to_child[2];
+  uint64_t moved = 0;
+};
+BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64_t capacity, Slot slot_count);
+
 struct TreeBalance {
   uint64_t elements = 0;
   uint64_t max_per_slot = 0;

@@ -1,5 +1,6 @@
 #include "common/scene_loader.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -366,7 +367,7 @@ bool AddTriangle(Scene& s, ObjectInfo& obj, MaterialId mat, uint32_t object_inde
   return true;
 }
 
-absl::Status ReadObjects(const Json& root, const std::string& base_dir, Scene& s,
+absl::Status ReadObjects(const Json& root, const MeshResolver& resolve, Scene& s,
                          const absl::flat_hash_map<std::string, MaterialId>& materials) {
   if (!root.contains("objects")) return absl::OkStatus();
   const Json& objects = root["objects"];
@@ -456,7 +457,7 @@ absl::Status ReadObjects(const Json& root, const std::string& base_dir, Scene& s
       TR_RETURN_IF_ERROR(r.Require("file"));
       TR_ASSIGN_OR_RETURN(std::string file, r.String("file", ""));
       TR_ASSIGN_OR_RETURN(glm::dmat4 xf, ReadTransform(r));
-      std::filesystem::path full = std::filesystem::path(base_dir) / file;
+      std::filesystem::path full = resolve(file);
       if (!std::filesystem::exists(full))
         return absl::NotFoundError(absl::StrCat(r.PathOf("file"), ": mesh file not found: ", full.string()));
       auto mesh = LoadMesh(full.string());
@@ -489,6 +490,25 @@ absl::Status ReadObjects(const Json& root, const std::string& base_dir, Scene& s
 }  // namespace
 
 absl::StatusOr<Scene> ParseScene(const std::string& json_text, const std::string& base_dir) {
+  return ParseScene(json_text,
+                    [&base_dir](const std::string& file) { return (std::filesystem::path(base_dir) / file).string(); });
+}
+
+absl::StatusOr<std::vector<std::string>> SceneMeshFiles(const std::string& json_text) {
+  Json root = Json::parse(json_text, nullptr, /*allow_exceptions=*/false);
+  if (root.is_discarded()) return absl::InvalidArgumentError("scene: malformed JSON");
+  std::vector<std::string> files;
+  if (!root.is_object() || !root.contains("objects") || !root["objects"].is_array()) return files;
+  for (const Json& o : root["objects"]) {
+    if (!o.is_object() || !o.contains("type") || !o["type"].is_string() || o["type"] != "mesh") continue;
+    if (!o.contains("file") || !o["file"].is_string()) continue;
+    const std::string f = o["file"].get<std::string>();
+    if (std::find(files.begin(), files.end(), f) == files.end()) files.push_back(f);
+  }
+  return files;
+}
+
+absl::StatusOr<Scene> ParseScene(const std::string& json_text, const MeshResolver& resolve) {
   DuplicateKeyGuard guard;
   Json root = Json::parse(json_text, std::ref(guard), /*allow_exceptions=*/false);
   if (root.is_discarded()) {
@@ -519,7 +539,7 @@ absl::StatusOr<Scene> ParseScene(const std::string& json_text, const std::string
   TR_RETURN_IF_ERROR(ReadRender(root, s));
   TR_RETURN_IF_ERROR(ReadMaterials(root, s, materials));
   TR_RETURN_IF_ERROR(ReadLights(root, s));
-  TR_RETURN_IF_ERROR(ReadObjects(root, base_dir, s, materials));
+  TR_RETURN_IF_ERROR(ReadObjects(root, resolve, s, materials));
   return s;
 }
 

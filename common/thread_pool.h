@@ -1,5 +1,5 @@
-// The one small pool of worker threads that runs a parallel-for over
-// indices; no other code starts raw threads.
+// A parallel-for over indices, for work that is done when the loop is; the
+// node daemon's long-lived tracing workers are NodeHost's own.
 #pragma once
 
 #include <functional>

@@ -7,11 +7,11 @@
 
 namespace treeray {
 
-NodeServiceImpl::NodeServiceImpl(Slot self, WireLimits limits, Deliver deliver, Reject reject)
+ExchangeReceiver::ExchangeReceiver(Slot self, WireLimits limits, Deliver deliver, Reject reject)
     : self_(self), limits_(limits), deliver_(std::move(deliver)), reject_(std::move(reject)) {}
 
-grpc::Status NodeServiceImpl::Exchange(grpc::ServerContext*, grpc::ServerReader<wire::RayBatch>* reader,
-                                       wire::ExchangeSummary* summary) {
+grpc::Status ExchangeReceiver::Receive(grpc::ServerReader<wire::RayBatch>* reader,
+                                       wire::ExchangeSummary* summary) const {
   wire::RayBatch batch;
   while (reader->Read(&batch)) {
     summary->set_batches(summary->batches() + 1);
@@ -35,41 +35,49 @@ grpc::Status NodeServiceImpl::Exchange(grpc::ServerContext*, grpc::ServerReader<
   return grpc::Status::OK;
 }
 
-PeerLinks::PeerLinks(Slot n, std::function<wire::NodeService::Stub*(Slot)> stub, std::vector<LinkTraffic>* traffic)
-    : n_(n), stub_(std::move(stub)), traffic_(traffic) {}
+PeerLinks::PeerLinks(Slot self, Slot n, std::function<wire::NodeService::Stub*(Slot)> stub,
+                     std::vector<LinkTraffic>* traffic)
+    : self_(self), n_(n), stub_(std::move(stub)), traffic_(traffic) {}
 
 PeerLinks::~PeerLinks() { (void)Close(); }
 
-wire::RayBatch& PeerLinks::Batch(Slot from, Slot to) {
-  wire::RayBatch& b = batches_[static_cast<uint64_t>(from) * (n_ + 1) + to];
-  b.set_from_slot(from);
+wire::RayBatch& PeerLinks::Batch(Slot to) {
+  wire::RayBatch& b = batches_[to];
+  b.set_from_slot(self_);
   b.set_to_slot(to);
   return b;
 }
 
-void PeerLinks::Add(Slot from, Slot to, const RayPacket& p) {
-  wire::RayBatch& b = Batch(from, to);
+void PeerLinks::Add(Slot to, const RayPacket& p) {
+  wire::RayBatch& b = Batch(to);
   ToWire(p, *b.add_rays());
-  if (b.rays_size() + b.returns_size() >= kBatchPackets) error_.Update(Write(from, to, b));
+  if (b.rays_size() + b.returns_size() >= kBatchPackets) error_.Update(Write(to, b));
 }
 
-void PeerLinks::Add(Slot from, Slot to, const ReturnPacket& p) {
-  wire::RayBatch& b = Batch(from, to);
+void PeerLinks::Add(Slot to, const ReturnPacket& p) {
+  wire::RayBatch& b = Batch(to);
   ToWire(p, *b.add_returns());
-  if (b.rays_size() + b.returns_size() >= kBatchPackets) error_.Update(Write(from, to, b));
+  if (b.rays_size() + b.returns_size() >= kBatchPackets) error_.Update(Write(to, b));
 }
 
-absl::Status PeerLinks::Write(Slot from, Slot to, wire::RayBatch& b) {
+absl::Status PeerLinks::Write(Slot to, wire::RayBatch& b) {
   if (b.rays_size() + b.returns_size() == 0) return absl::OkStatus();
+  if (!error_.ok()) {  // a broken link stays broken; what it carried is lost
+    b.clear_rays();
+    b.clear_returns();
+    return error_;
+  }
   std::unique_ptr<Stream>& slot_stream = streams_[to];
   if (!slot_stream) slot_stream = std::make_unique<Stream>();
   Stream& s = *slot_stream;
   if (!s.writer) {
+    wire::NodeService::Stub* stub = stub_(to);
+    if (stub == nullptr) return absl::UnavailableError(absl::StrCat("slot ", self_, ": no channel to slot ", to));
     s.ctx = std::make_unique<grpc::ClientContext>();
-    s.writer = stub_(to)->Exchange(s.ctx.get(), &s.summary);
+    s.writer = stub->Exchange(s.ctx.get(), &s.summary);
   }
   // Per-packet sizes for the figures: what each packet adds to the batch.
-  LinkTraffic& t = (*traffic_)[static_cast<size_t>(from) * (n_ + 1) + to];
+  LinkTraffic& t = (*traffic_)[to];
   for (const wire::Ray& r : b.rays()) {
     ++t.ray_packets;
     t.ray_bytes += r.ByteSizeLong();
@@ -81,13 +89,12 @@ absl::Status PeerLinks::Write(Slot from, Slot to, wire::RayBatch& b) {
   const bool ok = s.writer->Write(b);
   b.clear_rays();
   b.clear_returns();
-  if (!ok) return absl::UnavailableError(absl::StrCat("stream from slot ", from, " to slot ", to, " broke"));
+  if (!ok) return absl::UnavailableError(absl::StrCat("stream from slot ", self_, " to slot ", to, " broke"));
   return absl::OkStatus();
 }
 
 absl::Status PeerLinks::FlushAll() {
-  for (auto& [key, b] : batches_)
-    error_.Update(Write(static_cast<Slot>(key / (n_ + 1)), static_cast<Slot>(key % (n_ + 1)), b));
+  for (auto& [to, b] : batches_) error_.Update(Write(to, b));
   return error_;
 }
 

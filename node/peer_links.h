@@ -1,7 +1,7 @@
-// The gRPC side of the ray protocol: NodeServiceImpl receives a slot's
-// batches from its peers, validates them and hands them on; PeerLinks is
-// one sender's set of long-lived streams to its peers, with a batch per
-// (from, to) link that is written when full or flushed.
+// The gRPC side of the ray protocol: ExchangeReceiver takes one peer's
+// stream of batches to a slot, validates them and hands them on; PeerLinks is
+// one sending worker's set of long-lived streams to its slot's peers, with
+// a batch per destination that is written when full or flushed.
 #pragma once
 
 #include <functional>
@@ -13,19 +13,19 @@
 #include "absl/container/flat_hash_map.h"
 #include "absl/status/status.h"
 #include "node/wire.h"
-#include "proto/treeray.grpc.pb.h"
+#include "proto/cluster.grpc.pb.h"
 
 namespace treeray {
 
-class NodeServiceImpl final : public wire::NodeService::Service {
+class ExchangeReceiver {
  public:
   using Deliver = std::function<void(Slot self, std::vector<RayPacket>, std::vector<ReturnPacket>)>;
   // Called with the number of packets dropped and why (naming the peer).
   using Reject = std::function<void(size_t packets, const absl::Status& why)>;
 
-  NodeServiceImpl(Slot self, WireLimits limits, Deliver deliver, Reject reject);
-  grpc::Status Exchange(grpc::ServerContext* ctx, grpc::ServerReader<wire::RayBatch>* reader,
-                        wire::ExchangeSummary* summary) override;
+  ExchangeReceiver(Slot self, WireLimits limits, Deliver deliver, Reject reject);
+  // Runs until the peer ends the stream; thread-safe (one call per stream).
+  grpc::Status Receive(grpc::ServerReader<wire::RayBatch>* reader, wire::ExchangeSummary* summary) const;
 
  private:
   const Slot self_;
@@ -42,12 +42,14 @@ struct LinkTraffic {
 class PeerLinks {
  public:
   static constexpr int kBatchPackets = 256;
-  // stub(k) gives slot k's NodeService stub; traffic is indexed from * (n + 1) + to.
-  PeerLinks(Slot n, std::function<wire::NodeService::Stub*(Slot)> stub, std::vector<LinkTraffic>* traffic);
+  // stub(k) gives slot k's NodeService stub; `traffic` (n + 1 entries) is
+  // indexed by destination slot.
+  PeerLinks(Slot self, Slot n, std::function<wire::NodeService::Stub*(Slot)> stub,
+            std::vector<LinkTraffic>* traffic);
   ~PeerLinks();
 
-  void Add(Slot from, Slot to, const RayPacket& p);
-  void Add(Slot from, Slot to, const ReturnPacket& p);
+  void Add(Slot to, const RayPacket& p);
+  void Add(Slot to, const ReturnPacket& p);
   // Writes every partly filled batch.
   absl::Status FlushAll();
   // Ends every stream and collects its status.
@@ -59,13 +61,14 @@ class PeerLinks {
     wire::ExchangeSummary summary;
     std::unique_ptr<grpc::ClientWriter<wire::RayBatch>> writer;
   };
-  wire::RayBatch& Batch(Slot from, Slot to);
-  absl::Status Write(Slot from, Slot to, wire::RayBatch& batch);
+  wire::RayBatch& Batch(Slot to);
+  absl::Status Write(Slot to, wire::RayBatch& batch);
 
+  const Slot self_;
   const Slot n_;
   std::function<wire::NodeService::Stub*(Slot)> stub_;
   std::vector<LinkTraffic>* traffic_;
-  absl::flat_hash_map<uint64_t, wire::RayBatch> batches_;  // key from * (n + 1) + to
+  absl::flat_hash_map<Slot, wire::RayBatch> batches_;  // by destination
   // By destination; boxed, since gRPC keeps pointers to the context and
   // the summary for the stream's life.
   absl::flat_hash_map<Slot, std::unique_ptr<Stream>> streams_;

@@ -1,5 +1,8 @@
 #include "node/processor.h"
 
+#include <algorithm>
+#include <numeric>
+
 namespace treeray {
 
 void TraceCounters::Add(const TraceCounters& o) {
@@ -16,15 +19,26 @@ uint64_t TraceCounters::TotalRays() const {
 }
 
 absl::StatusOr<std::unique_ptr<Processor>> Processor::Create(
-    std::shared_ptr<EmbreeDevice> device, const std::vector<Element>& elements,
+    std::shared_ptr<EmbreeDevice> device, std::vector<Element> elements,
     std::vector<ElementId> ids, ShadingContext shading) {
+  if (elements.size() != ids.size() || !std::is_sorted(ids.begin(), ids.end()))
+    return absl::InvalidArgumentError("processor: one ascending scene id per element is needed");
   std::unique_ptr<Processor> p(new Processor());
-  p->elements_ = &elements;
+  p->elements_ = std::move(elements);
+  p->ids_ = std::move(ids);
   p->shading_ = shading;
-  auto x = ElementIntersector::Build(std::move(device), elements, std::move(ids));
+  std::vector<ElementId> entries(p->ids_.size());
+  std::iota(entries.begin(), entries.end(), 0);
+  auto x = ElementIntersector::Build(std::move(device), p->elements_, std::move(entries), p->ids_);
   if (!x.ok()) return x.status();
   p->intersector_ = std::move(x).value();
   return p;
+}
+
+const Element& Processor::element(ElementId id) const {
+  // Shading asks once per hit; the hit came from this table.
+  const auto it = std::lower_bound(ids_.begin(), ids_.end(), id);
+  return elements_[static_cast<size_t>(it - ids_.begin())];
 }
 
 }  // namespace treeray

@@ -1,6 +1,6 @@
-// One tree slot's elements: the element table it refers to, the Embree
-// intersector over exactly the elements the slot holds, and the shading
-// context. The ray protocol that uses them is SlotNode (node/slot_node.h).
+// One tree slot's elements: its own element table (only what the slot
+// holds, with each element's scene id), the Embree intersector over them,
+// and the shading context. The ray protocol that uses them is SlotNode (node/slot_node.h).
 #pragma once
 
 #include <array>
@@ -28,19 +28,21 @@ struct TraceCounters {
 
 class Processor {
  public:
-  // `elements` is the scene's element table (ids index it); the processor
-  // traces against `ids` only. `elements` must outlive the processor.
+  // `elements[i]` is scene element `ids[i]`; `ids` ascending.
   static absl::StatusOr<std::unique_ptr<Processor>> Create(
-      std::shared_ptr<EmbreeDevice> device, const std::vector<Element>& elements,
+      std::shared_ptr<EmbreeDevice> device, std::vector<Element> elements,
       std::vector<ElementId> ids, ShadingContext shading);
 
   const ElementIntersector& intersector() const { return *intersector_; }
-  const Element& element(ElementId id) const { return (*elements_)[id]; }
+  // The element with scene id `id`, which this slot holds.
+  const Element& element(ElementId id) const;
+  size_t size() const { return ids_.size(); }
   const ShadingContext& shading() const { return shading_; }
 
  private:
   Processor() = default;
-  const std::vector<Element>* elements_ = nullptr;
+  std::vector<Element> elements_;
+  std::vector<ElementId> ids_;
   std::unique_ptr<ElementIntersector> intersector_;
   ShadingContext shading_;
 };

@@ -66,7 +66,7 @@ void SlotCounters::Add(const SlotCounters& o) {
   peak_waiting = std::max(peak_waiting, o.peak_waiting);
 }
 
-SlotNode::SlotNode(Slot slot, std::unique_ptr<Processor> processor, const RoutingTable* routing,
+SlotNode::SlotNode(Slot slot, std::shared_ptr<const Processor> processor, const RoutingTable* routing,
                    ShadingContext shading, RecursionMode mode)
     : slot_(slot), processor_(std::move(processor)), routing_(routing), shading_(shading), mode_(mode) {}
 

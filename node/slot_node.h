@@ -95,7 +95,7 @@ struct SlotCounters {
 
 class SlotNode {
  public:
-  SlotNode(Slot slot, std::unique_ptr<Processor> processor, const RoutingTable* routing,
+  SlotNode(Slot slot, std::shared_ptr<const Processor> processor, const RoutingTable* routing,
            ShadingContext shading, RecursionMode mode);
 
   Slot slot() const { return slot_; }
@@ -122,7 +122,7 @@ class SlotNode {
   };
 
   const Slot slot_;
-  std::unique_ptr<Processor> processor_;
+  std::shared_ptr<const Processor> processor_;
   const RoutingTable* routing_;
   ShadingContext shading_;
   const RecursionMode mode_;

@@ -84,7 +84,7 @@ int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat)
   std::vector<ElementId> ids(scene.elements.size());
   std::iota(ids.begin(), ids.end(), 0);
   ShadingContext shading{&scene.materials, &scene.lights, scene.render};
-  auto proc = Processor::Create(*device, scene.elements, ids, shading);
+  auto proc = Processor::Create(*device, scene.elements, ids, shading);  // a copy: the processor owns its table
   if (!proc.ok()) return Die(proc.status());
   const ElementIntersector& ours = (*proc)->intersector();
 

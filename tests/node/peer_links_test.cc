@@ -16,10 +16,23 @@ RayPacket Ray(uint32_t pixel) {
   return p;
 }
 
+// A node service that only receives rays, for slot 2.
+class ReceivingService final : public wire::NodeService::Service {
+ public:
+  explicit ReceivingService(ExchangeReceiver receiver) : receiver_(std::move(receiver)) {}
+  grpc::Status Exchange(grpc::ServerContext*, grpc::ServerReader<wire::RayBatch>* reader,
+                        wire::ExchangeSummary* summary) override {
+    return receiver_.Receive(reader, summary);
+  }
+
+ private:
+  ExchangeReceiver receiver_;
+};
+
 class PeerLinksTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    service_ = std::make_unique<NodeServiceImpl>(
+    service_ = std::make_unique<ReceivingService>(ExchangeReceiver(
         2, WireLimits{3, 100, 10, 5},
         [this](Slot self, std::vector<RayPacket> rays, std::vector<ReturnPacket> returns) {
           absl::MutexLock lock(&mu_);
@@ -30,7 +43,7 @@ class PeerLinksTest : public ::testing::Test {
           absl::MutexLock lock(&mu_);
           rejected_ += packets;
           reasons_.push_back(std::string(why.message()));
-        });
+        }));
     grpc::ServerBuilder builder;
     builder.RegisterService(service_.get());
     server_ = builder.BuildAndStart();
@@ -39,7 +52,7 @@ class PeerLinksTest : public ::testing::Test {
   }
   void TearDown() override { server_->Shutdown(); }
 
-  std::unique_ptr<NodeServiceImpl> service_;
+  std::unique_ptr<ReceivingService> service_;
   std::unique_ptr<grpc::Server> server_;
   std::unique_ptr<wire::NodeService::Stub> stub_;
   absl::Mutex mu_;
@@ -48,17 +61,19 @@ class PeerLinksTest : public ::testing::Test {
 };
 
 TEST_F(PeerLinksTest, BatchesArriveOverTheStream) {
-  std::vector<LinkTraffic> traffic(16);
-  PeerLinks links(3, [this](Slot) { return stub_.get(); }, &traffic);
-  for (uint32_t i = 0; i < 2 * PeerLinks::kBatchPackets + 5; ++i) links.Add(1, 2, Ray(i % 100));
-  links.Add(3, 2, ReturnPacket{{2, 7}, Vec3(0.5), 4});
-  ASSERT_TRUE(links.Close().ok());
+  std::vector<LinkTraffic> from1(4), from3(4);
+  PeerLinks links1(1, 3, [this](Slot) { return stub_.get(); }, &from1);
+  PeerLinks links3(3, 3, [this](Slot) { return stub_.get(); }, &from3);
+  for (uint32_t i = 0; i < 2 * PeerLinks::kBatchPackets + 5; ++i) links1.Add(2, Ray(i % 100));
+  links3.Add(2, ReturnPacket{{2, 7}, Vec3(0.5), 4});
+  ASSERT_TRUE(links1.Close().ok());
+  ASSERT_TRUE(links3.Close().ok());
   absl::MutexLock lock(&mu_);
   EXPECT_EQ(delivered_, 2u * PeerLinks::kBatchPackets + 6);
   EXPECT_EQ(rejected_, 0u);
-  EXPECT_EQ(traffic[1 * 4 + 2].ray_packets, 2u * PeerLinks::kBatchPackets + 5);
-  EXPECT_EQ(traffic[3 * 4 + 2].return_packets, 1u);
-  EXPECT_GT(traffic[1 * 4 + 2].ray_bytes, 0u);
+  EXPECT_EQ(from1[2].ray_packets, 2u * PeerLinks::kBatchPackets + 5);
+  EXPECT_EQ(from3[2].return_packets, 1u);
+  EXPECT_GT(from1[2].ray_bytes, 0u);
 }
 
 TEST_F(PeerLinksTest, BadBatchesAreRejectedNamingThePeer) {

@@ -1,0 +1,577 @@
+#include "coordinator/coordinator.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "common/interval_tree.h"
+#include "common/scene_loader.h"
+#include "common/status_macros.h"
+#include "common/tree_slots.h"
+#include "node/film.h"
+#include "node/grpc_status.h"
+#include "node/scene_wire.h"
+
+namespace treeray {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr int kElementsPerMessage = 4096;
+constexpr uint32_t kPixelsPerImageTile = 1 << 16;
+
+double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
+
+}  // namespace
+
+Coordinator::Coordinator(CoordinatorOptions options) : options_(std::move(options)) {
+  absl::MutexLock lock(&mu_);
+  members_.resize(options_.nodes);
+}
+
+std::unique_ptr<grpc::ClientContext> Coordinator::Context(absl::Duration deadline) const {
+  auto ctx = std::make_unique<grpc::ClientContext>();
+  ctx->set_deadline(absl::ToChronoTime(absl::Now() + deadline));
+  return ctx;
+}
+
+std::string Coordinator::Where(Slot k) const {
+  absl::MutexLock lock(&mu_);
+  const std::string& a = k >= 1 && k <= members_.size() ? members_[k - 1].address : std::string();
+  return absl::StrCat("slot ", k, " (", a.empty() ? "not registered" : a, ")");
+}
+
+absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot wanted) {
+  if (address.empty()) return absl::InvalidArgumentError("register: empty address");
+  absl::MutexLock lock(&mu_);
+  const Slot n = static_cast<Slot>(members_.size());
+  if (wanted > n)
+    return absl::InvalidArgumentError(absl::StrCat("register: slot ", wanted, " is not a slot of this ", n,
+                                                   "-node tree (", address, ")"));
+  if (wanted == 0) {
+    for (Slot k = 1; k <= n && wanted == 0; ++k)
+      if (members_[k - 1].address == address) wanted = k;  // the same node again
+    for (Slot k = 1; k <= n && wanted == 0; ++k)
+      if (members_[k - 1].address.empty()) wanted = k;
+    if (wanted == 0)
+      return absl::ResourceExhaustedError(
+          absl::StrCat("register: all ", n, " slots are taken; ", address, " must name its slot to replace one"));
+  }
+  Member& m = members_[wanted - 1];
+  if (options_.log)
+    std::fprintf(stderr, "treeray-coordinator: slot %u %s %s\n", wanted,
+                 m.address.empty() ? "registered at" : "re-registered at", address.c_str());
+  m.address = address;
+  m.stub = wire::NodeService::NewStub(options_.channels(address));
+  m.placed_version = 0;  // a (re)started node holds nothing
+  return wanted;
+}
+
+void Coordinator::LoadScene(Scene scene) {
+  // Geometry far from the world origin keeps its precision relative to the
+  // camera: every position becomes camera-relative, in double.
+  Recenter(scene, scene.camera.position);
+  absl::MutexLock lock(&mu_);
+  scene_ = std::make_shared<const Scene>(std::move(scene));
+  ++scene_version_;
+}
+
+bool Coordinator::has_scene() const {
+  absl::MutexLock lock(&mu_);
+  return scene_ != nullptr;
+}
+
+const Scene* Coordinator::scene() const {
+  absl::MutexLock lock(&mu_);
+  return scene_.get();
+}
+
+absl::Status Coordinator::CheckMembers() const {
+  absl::MutexLock lock(&mu_);
+  std::vector<std::string> missing;
+  for (size_t i = 0; i < members_.size(); ++i)
+    if (members_[i].address.empty()) missing.push_back(absl::StrCat(i + 1));
+  if (!missing.empty())
+    return absl::UnavailableError(absl::StrCat("cluster has ", members_.size() - missing.size(), " of ",
+                                               members_.size(), " nodes; slots not registered: ",
+                                               absl::StrJoin(missing, ", ")));
+  if (!scene_) return absl::FailedPreconditionError("no scene is loaded");
+  return absl::OkStatus();
+}
+
+absl::Status Coordinator::PlaceScene() {
+  std::shared_ptr<const Scene> scene;
+  uint64_t version;
+  std::vector<wire::NodeService::Stub*> stubs;
+  std::vector<std::string> addresses;
+  {
+    absl::MutexLock lock(&mu_);
+    scene = scene_;
+    version = scene_version_;
+    for (const Member& m : members_) {
+      stubs.push_back(m.stub.get());
+      addresses.push_back(m.address);
+    }
+  }
+  const Slot n = options_.nodes;
+  capacity_ = options_.capacity > 0 ? options_.capacity : IntervalTree::DefaultCapacity(scene->elements.size(), n);
+  wire::NodeConfig config;
+  config.set_slot_count(n);
+  config.set_capacity(capacity_);
+  for (const std::string& a : addresses) config.add_peers(a);
+  for (const Material& m : scene->materials) ToWire(m, *config.add_materials());
+  for (const Light& l : scene->lights) ToWire(l, *config.add_lights());
+  config.set_element_count(static_cast<uint32_t>(scene->elements.size()));
+  config.set_scene_version(version);
+  for (Slot k = 1; k <= n; ++k) {
+    config.set_slot(k);
+    wire::Empty empty;
+    auto ctx = Context(options_.rpc_deadline);
+    const grpc::Status st = stubs[k - 1]->Configure(ctx.get(), config, &empty);
+    if (!st.ok()) return absl::UnavailableError(absl::StrCat(Where(k), ": configure: ", st.error_message()));
+  }
+  // Every element enters the root; each node keeps its share and streams
+  // the rest to its children, and the root answers once all have settled.
+  wire::PlaceReply reply;
+  {
+    auto ctx = Context(absl::Minutes(30));
+    auto writer = stubs[0]->Place(ctx.get(), &reply);
+    wire::ElementBatch batch;
+    bool ok = true;
+    for (ElementId id = 0; id < scene->elements.size() && ok; ++id) {
+      ToWire(id, scene->elements[id], *batch.add_elements());
+      if (batch.elements_size() >= kElementsPerMessage) {
+        ok = writer->Write(batch);
+        batch.clear_elements();
+      }
+    }
+    if (ok && batch.elements_size() > 0) writer->Write(batch);
+    writer->WritesDone();
+    const grpc::Status st = writer->Finish();
+    if (!st.ok()) return absl::Status(ToAbsl(st).code(), absl::StrCat(Where(1), ": place: ", st.error_message()));
+  }
+  c_boxes_.assign(n + 1, Box());
+  subtree_boxes_.assign(n + 1, Box());
+  counts_.assign(n + 1, 0);
+  std::vector<char> seen(n + 1, 0);
+  for (const wire::SlotSummary& s : reply.slots()) {
+    if (s.slot() < 1 || s.slot() > n || seen[s.slot()])
+      return absl::InternalError(absl::StrCat("place: bad summary for slot ", s.slot()));
+    seen[s.slot()] = 1;
+    auto c = FromWire(s.c_box(), "c_box");
+    auto sub = FromWire(s.subtree_box(), "subtree_box");
+    if (!c.ok()) return c.status();
+    if (!sub.ok()) return sub.status();
+    c_boxes_[s.slot()] = *c;
+    subtree_boxes_[s.slot()] = *sub;
+    counts_[s.slot()] = s.elements();
+  }
+  for (Slot k = 1; k <= n; ++k)
+    if (!seen[k]) return absl::InternalError(absl::StrCat("place: ", Where(k), " did not report"));
+  absl::MutexLock lock(&mu_);
+  for (Member& m : members_) m.placed_version = version;
+  if (options_.log)
+    std::fprintf(stderr, "treeray-coordinator: placed %zu elements over %u slots (capacity %llu)\n",
+                 scene->elements.size(), n, static_cast<unsigned long long>(capacity_));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request) {
+  absl::MutexLock frame_lock(&frame_mu_);
+  const auto t0 = Clock::now();
+  TR_RETURN_IF_ERROR(CheckMembers());
+  const Slot n = options_.nodes;
+  std::shared_ptr<const Scene> scene;
+  std::vector<wire::NodeService::Stub*> stubs;
+  bool need_place = false;
+  {
+    absl::MutexLock lock(&mu_);
+    scene = scene_;
+    for (const Member& m : members_) {
+      stubs.push_back(m.stub.get());
+      need_place |= m.placed_version != scene_version_;
+    }
+  }
+  // A node that restarted under the same address holds nothing: ask.
+  for (Slot k = 1; k <= n && !need_place; ++k) {
+    wire::NodeStatus st;
+    auto ctx = Context(options_.rpc_deadline);
+    const grpc::Status rpc = stubs[k - 1]->GetStatus(ctx.get(), wire::Empty(), &st);
+    if (!rpc.ok()) return absl::UnavailableError(absl::StrCat(Where(k), " is unreachable: ", rpc.error_message()));
+    absl::MutexLock lock(&mu_);
+    need_place |= st.scene_version() != scene_version_;
+  }
+  if (need_place) TR_RETURN_IF_ERROR(PlaceScene());
+
+  FrameSettings settings;
+  settings.image = scene->image;
+  settings.camera = scene->camera;
+  settings.render = scene->render;
+  settings.mode = request.mode;
+  if (request.width > 0) settings.image.width = request.width;
+  if (request.height > 0) settings.image.height = request.height;
+  if (request.spp > 0) settings.render.spp = request.spp;
+  // The camera's node: the deepest slot whose subtree box holds the eye
+  // (the local origin), among subtrees that hold anything.
+  std::vector<uint64_t> subtree(n + 2, 0);
+  for (Slot k = n; k >= 1; --k)
+    subtree[k] = counts_[k] + (2 * k <= n ? subtree[2 * k] : 0) + (2 * k + 1 <= n ? subtree[2 * k + 1] : 0);
+  Slot camera_slot = kRootSlot;
+  for (;;) {
+    Slot next = 0;
+    for (Slot c : {LeftSlot(camera_slot), RightSlot(camera_slot)})
+      if (c <= n && subtree[c] > 0 && subtree_boxes_[c].Contains(Vec3(0))) next = c;
+    if (next == 0) break;
+    camera_slot = next;
+  }
+
+  const uint64_t frame = ++frame_id_;
+  wire::FrameSetup setup;
+  setup.set_frame(frame);
+  ToWire(settings, *setup.mutable_settings());
+  setup.set_camera_slot(camera_slot);
+  for (Slot k = 1; k <= n; ++k) ToWire(c_boxes_[k], *setup.add_c_boxes());
+  auto abort = [&](absl::Status why) {
+    wire::FrameQuery q;
+    q.set_frame(frame);
+    for (Slot k = 1; k <= n; ++k) {
+      wire::Empty empty;
+      auto ctx = Context(absl::Seconds(1));
+      (void)stubs[k - 1]->AbortFrame(ctx.get(), q, &empty);
+    }
+    return why;
+  };
+  // The camera's node starts last: every node must be ready for its rays.
+  std::vector<Slot> order;
+  for (Slot k = 1; k <= n; ++k)
+    if (k != camera_slot) order.push_back(k);
+  order.push_back(camera_slot);
+  for (Slot k : order) {
+    wire::Empty empty;
+    auto ctx = Context(options_.rpc_deadline);
+    const grpc::Status st = stubs[k - 1]->StartFrame(ctx.get(), setup, &empty);
+    if (!st.ok()) return abort(absl::UnavailableError(absl::StrCat(Where(k), ": start frame: ", st.error_message())));
+  }
+  FrameResult result;
+  result.stats.setup_seconds = Seconds(t0);
+  const auto t1 = Clock::now();
+
+  // Poll until the camera's node has issued everything and, in two polls
+  // running, every packet sent has been handled (counts are monotone, so an
+  // unchanged equal total means none was in flight in between).
+  const uint64_t pixels_total = static_cast<uint64_t>(settings.image.width) * settings.image.height;
+  int64_t in_flight = 0;
+  uint64_t prev_sent = ~0ull, prev_handled = ~0ull;
+  for (;;) {
+    std::this_thread::sleep_for(absl::ToChronoNanoseconds(options_.poll_interval));
+    wire::FrameQuery q;
+    q.set_frame(frame);
+    q.set_cluster_in_flight(in_flight);
+    uint64_t sent = 0, handled = 0, rays = 0, issued = 0;
+    bool issuing_done = false;
+    absl::Status unreachable, reported;
+    for (Slot k = 1; k <= n; ++k) {
+      wire::FrameState st;
+      auto ctx = Context(options_.rpc_deadline);
+      const grpc::Status rpc = stubs[k - 1]->Poll(ctx.get(), q, &st);
+      if (!rpc.ok()) {
+        unreachable.Update(absl::UnavailableError(absl::StrCat(Where(k), " is unreachable: ", rpc.error_message())));
+        continue;
+      }
+      if (!st.error().empty()) reported.Update(absl::InternalError(absl::StrCat(Where(k), ": ", st.error())));
+      sent += st.sent();
+      handled += st.handled();
+      rays += st.rays_traced();
+      if (k == camera_slot) {
+        issuing_done = st.issuing_done();
+        issued = st.pixels_issued();
+      }
+    }
+    if (!unreachable.ok()) return abort(unreachable);
+    if (!reported.ok()) {
+      // A broken stream names its peer's slot; if that node is gone, say so.
+      for (Slot k = 1; k <= n; ++k) {
+        wire::NodeStatus st;
+        auto ctx = Context(absl::Seconds(1));
+        const grpc::Status rpc = stubs[k - 1]->GetStatus(ctx.get(), wire::Empty(), &st);
+        if (!rpc.ok())
+          return abort(absl::UnavailableError(
+              absl::StrCat(Where(k), " is unreachable: ", rpc.error_message(), " (", reported.message(), ")")));
+      }
+      return abort(reported);
+    }
+    if (request.progress) request.progress(issued, pixels_total, rays);
+    in_flight = static_cast<int64_t>(sent - std::min(sent, handled));
+    if (issuing_done && sent == handled && sent == prev_sent && handled == prev_handled) break;
+    prev_sent = sent;
+    prev_handled = handled;
+  }
+  result.stats.trace_seconds = Seconds(t1);
+
+  // Each node's pixel sums and counters; the sums add exactly in any order.
+  Film film(static_cast<uint32_t>(pixels_total));
+  result.stats.per_slot.resize(n);
+  result.stats.links.resize(static_cast<size_t>(n + 1) * (n + 1));
+  double first_pixel = -1;
+  for (Slot k = 1; k <= n; ++k) {
+    wire::FrameQuery q;
+    q.set_frame(frame);
+    auto ctx = Context(absl::Minutes(5));
+    auto reader = stubs[k - 1]->CollectFrame(ctx.get(), q);
+    wire::FrameOutput out;
+    absl::Status bad;
+    while (reader->Read(&out)) {
+      if (out.has_tile()) {
+        const wire::FilmTile& t = out.tile();
+        const size_t count = static_cast<size_t>(t.hi_size()) / 3;
+        if (t.hi_size() != t.lo_size() || t.hi_size() % 3 != 0 || t.first_pixel() + count > pixels_total) {
+          bad = absl::InternalError(absl::StrCat(Where(k), ": a film tile outside the image"));
+          continue;
+        }
+        std::vector<ExactSum> sums(count);
+        for (size_t i = 0; i < count; ++i)
+          for (int c = 0; c < 3; ++c)
+            sums[i].AddRaw(c, absl::MakeInt128(t.hi(3 * i + c), t.lo(3 * i + c)));
+        film.AddRaw(t.first_pixel(), sums);
+      } else if (out.has_stats()) {
+        const wire::NodeFrameStats& s = out.stats();
+        result.stats.per_slot[k - 1] = FromWire(s.counters());
+        if (s.first_pixel_seconds() >= 0 && (first_pixel < 0 || s.first_pixel_seconds() < first_pixel))
+          first_pixel = s.first_pixel_seconds();
+        for (const wire::LinkTraffic& l : s.links()) {
+          if (l.to() > n) continue;
+          LinkTraffic& t = result.stats.links[static_cast<size_t>(k) * (n + 1) + l.to()];
+          t.ray_packets += l.ray_packets();
+          t.ray_bytes += l.ray_bytes();
+          t.return_packets += l.return_packets();
+          t.return_bytes += l.return_bytes();
+        }
+      }
+    }
+    const grpc::Status st = reader->Finish();
+    if (!st.ok()) return abort(absl::UnavailableError(absl::StrCat(Where(k), ": collect: ", st.error_message())));
+    if (!bad.ok()) return abort(bad);
+  }
+  result.stats.first_pixel_seconds = result.stats.setup_seconds + std::max(0.0, first_pixel);
+  result.stats.nodes = static_cast<int>(n);
+  result.stats.camera_slot = camera_slot;
+  result.stats.elements = scene->elements.size();
+  for (const SlotCounters& s : result.stats.per_slot) result.stats.totals.Add(s);
+  result.stats.counters = result.stats.totals.trace;
+  result.image = Image(settings.image.width, settings.image.height);
+  for (uint32_t i = 0; i < pixels_total; ++i)
+    result.image.pixels[i] = film.Value(i) / static_cast<double>(settings.render.spp);
+  return result;
+}
+
+wire::ClusterStatus Coordinator::Status() {
+  wire::ClusterStatus out;
+  std::vector<std::pair<std::string, wire::NodeService::Stub*>> members;
+  {
+    absl::MutexLock lock(&mu_);
+    out.set_slot_count(static_cast<uint32_t>(members_.size()));
+    out.set_scene_loaded(scene_ != nullptr);
+    out.set_elements(scene_ ? scene_->elements.size() : 0);
+    for (const Member& m : members_) members.emplace_back(m.address, m.stub.get());
+  }
+  uint32_t registered = 0;
+  for (size_t i = 0; i < members.size(); ++i) {
+    const Slot k = static_cast<Slot>(i + 1);
+    wire::SlotHealth& h = *out.add_slots();
+    h.set_slot(k);
+    h.set_code(PathCode(k));
+    h.set_address(members[i].first);
+    if (members[i].first.empty()) {
+      h.set_health("missing");
+      continue;
+    }
+    ++registered;
+    wire::NodeStatus st;
+    auto ctx = Context(absl::Seconds(1));
+    const grpc::Status rpc = members[i].second->GetStatus(ctx.get(), wire::Empty(), &st);
+    if (!rpc.ok()) {
+      h.set_health(absl::StrCat("unreachable: ", rpc.error_message()));
+      continue;
+    }
+    h.set_elements(st.elements());
+    h.set_fill(st.capacity() > 0 ? static_cast<double>(st.elements()) / st.capacity() : 0);
+    h.set_rays_handled(st.rays_handled());
+    h.set_health("ok");
+  }
+  out.set_registered(registered);
+  return out;
+}
+
+grpc::Status CoordinatorServiceImpl::Register(grpc::ServerContext*, const wire::RegisterRequest* request,
+                                              wire::RegisterReply* reply) {
+  auto slot = coordinator_->Register(request->address(), request->slot());
+  if (!slot.ok()) return ToGrpc(slot.status());
+  reply->set_slot(*slot);
+  reply->set_slot_count(coordinator_->slot_count());
+  return grpc::Status::OK;
+}
+
+grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext*, grpc::ServerReader<wire::FileChunk>* reader,
+                                                 wire::SceneInfo* info) {
+  // Files go to a private folder under their own names (f0.ply, ...), so
+  // that no uploaded path can point outside it.
+  std::string tmpl = (std::filesystem::temp_directory_path() / "treeray-upload-XXXXXX").string();
+  if (mkdtemp(tmpl.data()) == nullptr) return grpc::Status(grpc::StatusCode::INTERNAL, "upload: cannot make a folder");
+  const std::filesystem::path dir(tmpl);
+  struct Cleanup {
+    std::filesystem::path d;
+    ~Cleanup() {
+      std::error_code ec;
+      std::filesystem::remove_all(d, ec);
+    }
+  } cleanup{dir};
+  std::string scene_text;
+  bool have_scene = false;
+  std::map<std::string, std::string> stored;  // "file" string -> path here
+  std::string current;
+  std::ofstream file;
+  wire::FileChunk chunk;
+  uint64_t total = 0;
+  while (reader->Read(&chunk)) {
+    total += chunk.data().size();
+    if (total > (8ull << 30)) return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "upload: more than 8 GiB");
+    if (chunk.is_scene()) {
+      scene_text += chunk.data();
+      have_scene = true;
+      continue;
+    }
+    if (chunk.path() != current || !file.is_open()) {
+      if (file.is_open()) file.close();
+      current = chunk.path();
+      auto it = stored.find(current);
+      if (it == stored.end()) {
+        const std::string ext = std::filesystem::path(current).extension().string();
+        it = stored.emplace(current, (dir / absl::StrCat("f", stored.size(), ext)).string()).first;
+        file.open(it->second, std::ios::binary);
+      } else {
+        file.open(it->second, std::ios::binary | std::ios::app);
+      }
+      if (!file) return grpc::Status(grpc::StatusCode::INTERNAL, "upload: cannot store " + current);
+    }
+    file.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
+  }
+  if (file.is_open()) file.close();
+  if (!have_scene) return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "upload: no scene file was sent");
+  auto scene = ParseScene(scene_text, [&](const std::string& f) {
+    auto it = stored.find(f);
+    return it != stored.end() ? it->second : (dir / "not-uploaded" / f).string();
+  });
+  if (!scene.ok()) return ToGrpc(scene.status());
+  info->set_elements(scene->elements.size());
+  info->set_degenerate_dropped(scene->DegenerateDropped());
+  coordinator_->LoadScene(*std::move(scene));
+  return grpc::Status::OK;
+}
+
+grpc::Status CoordinatorServiceImpl::Render(grpc::ServerContext*, const wire::RenderRequest* request,
+                                            grpc::ServerWriter<wire::RenderUpdate>* writer) {
+  if (request->mode() > 1) return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "render: unknown mode");
+  FrameRequest fr;
+  fr.width = static_cast<int>(request->width());
+  fr.height = static_cast<int>(request->height());
+  fr.spp = static_cast<int>(request->spp());
+  fr.mode = request->mode() == 0 ? RecursionMode::kAccumulate : RecursionMode::kReturn;
+  const auto start = Clock::now();
+  auto last = start - std::chrono::seconds(1);
+  fr.progress = [&](uint64_t issued, uint64_t total, uint64_t rays) {
+    if (Clock::now() - last < std::chrono::milliseconds(100)) return;
+    last = Clock::now();
+    wire::RenderUpdate u;
+    u.mutable_progress()->set_pixels_issued(issued);
+    u.mutable_progress()->set_pixels_total(total);
+    u.mutable_progress()->set_rays_traced(rays);
+    u.mutable_progress()->set_seconds(Seconds(start));
+    writer->Write(u);
+  };
+  auto result = coordinator_->RenderFrame(fr);
+  if (!result.ok()) return ToGrpc(result.status());
+  const Image& img = result->image;
+  const uint32_t pixels = static_cast<uint32_t>(img.pixels.size());
+  for (uint32_t first = 0; first < pixels; first += kPixelsPerImageTile) {
+    wire::RenderUpdate u;
+    wire::ImageTile& t = *u.mutable_tile();
+    t.set_width(static_cast<uint32_t>(img.width));
+    t.set_height(static_cast<uint32_t>(img.height));
+    t.set_first_pixel(first);
+    for (uint32_t i = first; i < std::min(pixels, first + kPixelsPerImageTile); ++i)
+      for (int c = 0; c < 3; ++c) t.add_rgb(img.pixels[i][c]);
+    if (!writer->Write(u)) return grpc::Status(grpc::StatusCode::CANCELLED, "render: client went away");
+  }
+  wire::RenderUpdate u;
+  ToWire(result->stats, *u.mutable_summary());
+  writer->Write(u);
+  return grpc::Status::OK;
+}
+
+grpc::Status CoordinatorServiceImpl::Status(grpc::ServerContext*, const wire::Empty*, wire::ClusterStatus* status) {
+  *status = coordinator_->Status();
+  return grpc::Status::OK;
+}
+
+void ToWire(const FrameStats& s, wire::FrameSummary& out) {
+  out.set_setup_seconds(s.setup_seconds);
+  out.set_trace_seconds(s.trace_seconds);
+  out.set_first_pixel_seconds(s.first_pixel_seconds);
+  out.set_nodes(static_cast<uint32_t>(s.nodes));
+  out.set_camera_slot(s.camera_slot);
+  out.set_elements(s.elements);
+  out.set_threads(static_cast<uint32_t>(s.threads));
+  const size_t n1 = s.per_slot.size() + 1;
+  for (size_t k = 0; k < s.per_slot.size(); ++k) {
+    wire::NodeFrameStats& ns = *out.add_slots();
+    ns.set_slot(static_cast<uint32_t>(k + 1));
+    ToWire(s.per_slot[k], *ns.mutable_counters());
+    for (size_t to = 0; to < n1 && (k + 1) * n1 + to < s.links.size(); ++to) {
+      const LinkTraffic& t = s.links[(k + 1) * n1 + to];
+      if (t.ray_packets + t.return_packets == 0) continue;
+      wire::LinkTraffic& l = *ns.add_links();
+      l.set_from(static_cast<uint32_t>(k + 1));
+      l.set_to(static_cast<uint32_t>(to));
+      l.set_ray_packets(t.ray_packets);
+      l.set_ray_bytes(t.ray_bytes);
+      l.set_return_packets(t.return_packets);
+      l.set_return_bytes(t.return_bytes);
+    }
+  }
+}
+
+FrameStats FromWire(const wire::FrameSummary& in) {
+  FrameStats s;
+  s.setup_seconds = in.setup_seconds();
+  s.trace_seconds = in.trace_seconds();
+  s.first_pixel_seconds = in.first_pixel_seconds();
+  s.nodes = static_cast<int>(in.nodes());
+  s.camera_slot = in.camera_slot();
+  s.elements = in.elements();
+  s.threads = static_cast<int>(in.threads());
+  const size_t n = in.slots_size();
+  s.per_slot.resize(n);
+  s.links.resize((n + 1) * (n + 1));
+  for (size_t k = 0; k < n; ++k) {
+    s.per_slot[k] = FromWire(in.slots(k).counters());
+    for (const wire::LinkTraffic& l : in.slots(k).links()) {
+      if (l.from() > n || l.to() > n) continue;
+      LinkTraffic& t = s.links[l.from() * (n + 1) + l.to()];
+      t.ray_packets = l.ray_packets();
+      t.ray_bytes = l.ray_bytes();
+      t.return_packets = l.return_packets();
+      t.return_bytes = l.return_bytes();
+    }
+  }
+  for (const SlotCounters& c : s.per_slot) s.totals.Add(c);
+  s.counters = s.totals.trace;
+  return s;
+}
+
+}  // namespace treeray

@@ -1,0 +1,124 @@
+// The cluster's coordinator: who hosts which slot, the loaded scene (kept,
+// so that a node that restarts is refilled), placement through the nodes'
+// own balancing, and a frame from start to the assembled image. The
+// treeray-coordinator daemon serves it (CoordinatorServiceImpl); the
+// embedded renderer calls it directly over in-process channels.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "common/image.h"
+#include "common/scene.h"
+#include "node/node_host.h"
+#include "node/peer_links.h"
+#include "node/slot_node.h"
+#include "proto/cluster.grpc.pb.h"
+
+namespace treeray {
+
+struct CoordinatorOptions {
+  Slot nodes = 1;
+  uint64_t capacity = 0;  // elements per slot before balancing; 0 = ceil(E/N)
+  ChannelFactory channels = TcpChannels();
+  absl::Duration poll_interval = absl::Milliseconds(5);
+  // A node that does not answer a poll in this long is taken for dead.
+  absl::Duration rpc_deadline = absl::Seconds(3);
+  bool log = false;
+};
+
+struct FrameRequest {
+  int width = 0, height = 0, spp = 0;  // 0 = the scene's
+  RecursionMode mode = RecursionMode::kAccumulate;
+  // Called from the frame's thread at each poll.
+  std::function<void(uint64_t pixels_issued, uint64_t pixels_total, uint64_t rays_traced)> progress;
+};
+
+struct FrameStats {
+  double setup_seconds = 0;        // placement (when needed) and frame start
+  double trace_seconds = 0;
+  double first_pixel_seconds = 0;  // from the frame's start
+  int threads = 0;
+  int nodes = 1;
+  Slot camera_slot = 1;
+  uint64_t elements = 0;
+  TraceCounters counters;              // all slots
+  SlotCounters totals;                 // all slots
+  std::vector<SlotCounters> per_slot;  // index = slot - 1
+  std::vector<LinkTraffic> links;      // wire traffic, index = from * (nodes + 1) + to
+};
+
+struct FrameResult {
+  Image image;
+  FrameStats stats;
+};
+
+class Coordinator {
+ public:
+  explicit Coordinator(CoordinatorOptions options);
+
+  Slot slot_count() const { return options_.nodes; }
+  // A node at `address` joins as slot `wanted` (0 = the lowest free one).
+  // A slot that registers again (a restarted node) gets the scene again
+  // before the next frame.
+  absl::StatusOr<Slot> Register(const std::string& address, Slot wanted);
+  // Takes a validated scene; it is placed over the nodes at the next frame.
+  void LoadScene(Scene scene);
+  bool has_scene() const;
+  const Scene* scene() const;
+  absl::StatusOr<FrameResult> RenderFrame(const FrameRequest& request);
+  wire::ClusterStatus Status();
+
+ private:
+  struct Member {
+    std::string address;
+    std::unique_ptr<wire::NodeService::Stub> stub;
+    uint64_t placed_version = 0;  // scene version it holds
+  };
+  absl::Status CheckMembers() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
+  absl::Status PlaceScene() ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
+  std::string Where(Slot k) const;  // "slot 3 (10.0.0.4:7000)"
+  std::unique_ptr<grpc::ClientContext> Context(absl::Duration deadline) const;
+
+  const CoordinatorOptions options_;
+  mutable absl::Mutex mu_;     // membership and scene
+  std::vector<Member> members_ ABSL_GUARDED_BY(mu_);  // index = slot - 1
+  std::shared_ptr<const Scene> scene_ ABSL_GUARDED_BY(mu_);
+  uint64_t scene_version_ ABSL_GUARDED_BY(mu_) = 0;
+  absl::Mutex frame_mu_;  // one frame (or placement) at a time
+  uint64_t frame_id_ ABSL_GUARDED_BY(frame_mu_) = 0;
+  // After placement: each slot's routing box, subtree box and count.
+  std::vector<Box> c_boxes_ ABSL_GUARDED_BY(frame_mu_);
+  std::vector<Box> subtree_boxes_ ABSL_GUARDED_BY(frame_mu_);
+  std::vector<uint64_t> counts_ ABSL_GUARDED_BY(frame_mu_);
+  uint64_t capacity_ ABSL_GUARDED_BY(frame_mu_) = 0;
+};
+
+// The CoordinatorService over a Coordinator: registration, scene upload
+// (into a private folder, then loaded and validated), render with a stream
+// of progress and tiles, status.
+class CoordinatorServiceImpl final : public wire::CoordinatorService::Service {
+ public:
+  explicit CoordinatorServiceImpl(Coordinator* coordinator) : coordinator_(coordinator) {}
+  grpc::Status Register(grpc::ServerContext*, const wire::RegisterRequest* request,
+                        wire::RegisterReply* reply) override;
+  grpc::Status UploadScene(grpc::ServerContext*, grpc::ServerReader<wire::FileChunk>* reader,
+                           wire::SceneInfo* info) override;
+  grpc::Status Render(grpc::ServerContext*, const wire::RenderRequest* request,
+                      grpc::ServerWriter<wire::RenderUpdate>* writer) override;
+  grpc::Status Status(grpc::ServerContext*, const wire::Empty*, wire::ClusterStatus* status) override;
+
+ private:
+  Coordinator* coordinator_;
+};
+
+// A frame's statistics as sent to a remote CLI, and back.
+void ToWire(const FrameStats& s, wire::FrameSummary& out);
+FrameStats FromWire(const wire::FrameSummary& in);
+
+}  // namespace treeray

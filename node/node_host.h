@@ -1,0 +1,96 @@
+// One node of the tree of processors: the slot it hosts, its share of the
+// scene (placed by the per-slot balancing step and held in its own Embree
+// intersector), and the frame it is tracing with SlotNode on its own
+// workers. It is the NodeService: the treeray-node daemon serves it over
+// TCP, the embedded renderer over in-process channels; the code is one.
+#pragma once
+
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <grpcpp/grpcpp.h>
+
+#include "absl/synchronization/mutex.h"
+#include "common/embree_device.h"
+#include "common/interval_tree.h"
+#include "node/processor.h"
+#include "proto/cluster.grpc.pb.h"
+
+namespace treeray {
+
+// How a process reaches an address: TCP for daemons, an in-process
+// server's channel for the embedded renderer.
+using ChannelFactory = std::function<std::shared_ptr<grpc::Channel>(const std::string& address)>;
+ChannelFactory TcpChannels();
+
+struct NodeOptions {
+  int threads = 0;  // tracing workers; 0 = all cores
+  ChannelFactory channels = TcpChannels();
+  bool log = false;  // a line on stderr for each configuration and frame
+  std::shared_ptr<EmbreeDevice> device;  // shared by nodes in one process; null = own
+};
+
+class NodeHost final : public wire::NodeService::Service {
+ public:
+  explicit NodeHost(NodeOptions options);
+  ~NodeHost() override;
+  NodeHost(const NodeHost&) = delete;
+  NodeHost& operator=(const NodeHost&) = delete;
+
+  // Ends any frame and joins the workers; RPCs after it fail.
+  void Stop();
+
+  grpc::Status Configure(grpc::ServerContext*, const wire::NodeConfig* config, wire::Empty*) override;
+  grpc::Status Place(grpc::ServerContext*, grpc::ServerReader<wire::ElementBatch>* reader,
+                     wire::PlaceReply* reply) override;
+  grpc::Status StartFrame(grpc::ServerContext*, const wire::FrameSetup* setup, wire::Empty*) override;
+  grpc::Status Poll(grpc::ServerContext*, const wire::FrameQuery* query, wire::FrameState* state) override;
+  grpc::Status CollectFrame(grpc::ServerContext*, const wire::FrameQuery* query,
+                            grpc::ServerWriter<wire::FrameOutput>* writer) override;
+  grpc::Status AbortFrame(grpc::ServerContext*, const wire::FrameQuery* query, wire::Empty*) override;
+  grpc::Status GetStatus(grpc::ServerContext*, const wire::Empty*, wire::NodeStatus* status) override;
+  grpc::Status Exchange(grpc::ServerContext*, grpc::ServerReader<wire::RayBatch>* reader,
+                        wire::ExchangeSummary* summary) override;
+
+ private:
+  struct Frame;
+  struct Config {
+    Slot slot = 0;
+    Slot slot_count = 0;
+    uint64_t capacity = 0;
+    std::vector<std::string> peers;  // index = slot - 1
+    std::vector<Material> materials;
+    std::vector<Light> lights;
+    uint32_t element_count = 0;
+    uint64_t scene_version = 0;
+  };
+
+  void WorkerLoop(int worker);
+  void TraceFrame(Frame& f, int worker);
+  // Closes the current frame: its workers leave it and fold their counts.
+  void CloseFrame(const std::shared_ptr<Frame>& f);
+  wire::NodeService::Stub* Peer(Slot k);
+  std::shared_ptr<Frame> CurrentFrame(uint64_t id, grpc::Status* error);
+
+  const NodeOptions options_;
+  const int threads_;
+  std::shared_ptr<EmbreeDevice> device_;
+
+  absl::Mutex mu_;
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  std::shared_ptr<const Config> config_ ABSL_GUARDED_BY(mu_);
+  std::unique_ptr<SlotState> state_ ABSL_GUARDED_BY(mu_);
+  std::shared_ptr<const Processor> processor_ ABSL_GUARDED_BY(mu_);
+  std::vector<std::unique_ptr<wire::NodeService::Stub>> peers_ ABSL_GUARDED_BY(mu_);  // index = slot
+  std::shared_ptr<Frame> frame_ ABSL_GUARDED_BY(mu_);   // the frame running, if any
+  std::shared_ptr<Frame> latest_ ABSL_GUARDED_BY(mu_);  // the last one started
+  uint64_t frame_generation_ ABSL_GUARDED_BY(mu_) = 0;
+  std::atomic<uint64_t> rays_handled_{0};  // since start, for status
+  std::vector<std::thread> workers_;
+};
+
+}  // namespace treeray

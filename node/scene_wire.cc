@@ -1,0 +1,225 @@
+#include "node/scene_wire.h"
+
+#include <cmath>
+
+#include "common/status_macros.h"
+
+#include "absl/strings/str_cat.h"
+
+namespace treeray {
+namespace {
+
+absl::Status Bad(const std::string& what) { return absl::InvalidArgumentError(what); }
+
+bool Finite(const Vec3& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
+
+absl::StatusOr<Vec3> FiniteVec(const wire::Vec3& v, const std::string& what) {
+  const Vec3 out = FromWire(v);
+  if (!Finite(out)) return Bad(absl::StrCat(what, ": not a finite vector"));
+  return out;
+}
+
+}  // namespace
+
+void ToWire(const Vec3& v, wire::Vec3& out) {
+  out.set_x(v.x);
+  out.set_y(v.y);
+  out.set_z(v.z);
+}
+
+Vec3 FromWire(const wire::Vec3& v) { return {v.x(), v.y(), v.z()}; }
+
+void ToWire(const Box& b, wire::Box& out) {
+  if (b.Empty()) {
+    out.set_empty(true);
+    return;
+  }
+  ToWire(b.lo, *out.mutable_lo());
+  ToWire(b.hi, *out.mutable_hi());
+}
+
+absl::StatusOr<Box> FromWire(const wire::Box& b, const char* what) {
+  if (b.empty()) return Box();
+  Box out;
+  out.lo = FromWire(b.lo());
+  out.hi = FromWire(b.hi());
+  if (!Finite(out.lo) || !Finite(out.hi) || out.lo.x > out.hi.x || out.lo.y > out.hi.y || out.lo.z > out.hi.z)
+    return Bad(absl::StrCat(what, ": not a finite box with lo <= hi"));
+  return out;
+}
+
+void ToWire(ElementId id, const Element& e, wire::Element& m) {
+  m.set_id(id);
+  m.set_kind(static_cast<uint32_t>(e.kind));
+  m.set_material(e.material);
+  m.set_object(e.object);
+  m.set_smooth(e.smooth);
+  m.set_flip_normal(e.flip_normal);
+  const int points = e.kind == ElementKind::kTriangle ? 3 : e.kind == ElementKind::kBox ? 2 : 1;
+  for (int k = 0; k < points; ++k)
+    for (int a = 0; a < 3; ++a) m.add_v(e.v[k][a]);
+  if (e.kind == ElementKind::kSphere) m.set_radius(e.radius);
+  if (e.smooth)
+    for (int k = 0; k < 3; ++k)
+      for (int a = 0; a < 3; ++a) m.add_n(e.n[k][a]);
+}
+
+absl::StatusOr<Element> FromWire(const wire::Element& m, uint32_t element_count, size_t material_count) {
+  const std::string where = absl::StrCat("element ", m.id());
+  if (m.id() >= element_count) return Bad(absl::StrCat(where, ": id out of range (", element_count, " elements)"));
+  if (m.kind() > static_cast<uint32_t>(ElementKind::kBox)) return Bad(absl::StrCat(where, ": unknown kind ", m.kind()));
+  if (m.material() >= material_count) return Bad(absl::StrCat(where, ": material ", m.material(), " out of range"));
+  Element e;
+  e.kind = static_cast<ElementKind>(m.kind());
+  e.material = m.material();
+  e.object = m.object();
+  e.smooth = m.smooth();
+  e.flip_normal = m.flip_normal();
+  const int points = e.kind == ElementKind::kTriangle ? 3 : e.kind == ElementKind::kBox ? 2 : 1;
+  if (m.v_size() != 3 * points) return Bad(absl::StrCat(where, ": v: expected ", 3 * points, " numbers"));
+  for (int k = 0; k < points; ++k) e.v[k] = {m.v(3 * k), m.v(3 * k + 1), m.v(3 * k + 2)};
+  for (int k = 0; k < points; ++k)
+    if (!Finite(e.v[k])) return Bad(absl::StrCat(where, ": v: not finite"));
+  if (e.kind == ElementKind::kSphere) {
+    e.radius = m.radius();
+    if (!(std::isfinite(e.radius) && e.radius > 0)) return Bad(absl::StrCat(where, ": radius: must be > 0"));
+  }
+  if (e.smooth) {
+    if (m.n_size() != 9) return Bad(absl::StrCat(where, ": n: expected 9 numbers"));
+    for (int k = 0; k < 3; ++k) e.n[k] = {m.n(3 * k), m.n(3 * k + 1), m.n(3 * k + 2)};
+    for (int k = 0; k < 3; ++k)
+      if (!Finite(e.n[k])) return Bad(absl::StrCat(where, ": n: not finite"));
+  }
+  return e;
+}
+
+void ToWire(const Material& m, wire::Material& out) {
+  ToWire(m.diffuse, *out.mutable_diffuse());
+  ToWire(m.specular, *out.mutable_specular());
+  out.set_shininess(m.shininess);
+  ToWire(m.reflect, *out.mutable_reflect());
+  ToWire(m.transmit, *out.mutable_transmit());
+  out.set_ior(m.ior);
+  out.set_fresnel(m.fresnel);
+  ToWire(m.emission, *out.mutable_emission());
+}
+
+absl::StatusOr<Material> FromWire(const wire::Material& in, int index) {
+  const std::string where = absl::StrCat("materials[", index, "]");
+  Material m;
+  TR_ASSIGN_OR_RETURN(m.diffuse, FiniteVec(in.diffuse(), where + ".diffuse"));
+  TR_ASSIGN_OR_RETURN(m.specular, FiniteVec(in.specular(), where + ".specular"));
+  TR_ASSIGN_OR_RETURN(m.reflect, FiniteVec(in.reflect(), where + ".reflect"));
+  TR_ASSIGN_OR_RETURN(m.transmit, FiniteVec(in.transmit(), where + ".transmit"));
+  TR_ASSIGN_OR_RETURN(m.emission, FiniteVec(in.emission(), where + ".emission"));
+  m.shininess = in.shininess();
+  m.ior = in.ior();
+  m.fresnel = in.fresnel();
+  if (!std::isfinite(m.shininess) || !(std::isfinite(m.ior) && m.ior > 0))
+    return Bad(where + ": shininess and ior must be finite, ior > 0");
+  return m;
+}
+
+void ToWire(const Light& l, wire::Light& out) {
+  out.set_type(static_cast<uint32_t>(l.type));
+  ToWire(l.color, *out.mutable_color());
+  out.set_falloff(static_cast<uint32_t>(l.falloff));
+  ToWire(l.position, *out.mutable_position());
+  ToWire(l.direction, *out.mutable_direction());
+  ToWire(l.corner, *out.mutable_corner());
+  ToWire(l.edge1, *out.mutable_edge1());
+  ToWire(l.edge2, *out.mutable_edge2());
+  out.set_samples(static_cast<uint32_t>(l.samples));
+}
+
+absl::StatusOr<Light> FromWire(const wire::Light& in, int index) {
+  const std::string where = absl::StrCat("lights[", index, "]");
+  if (in.type() > static_cast<uint32_t>(Light::Type::kQuad)) return Bad(where + ": unknown type");
+  if (in.falloff() > static_cast<uint32_t>(Falloff::kInverseSquare)) return Bad(where + ": unknown falloff");
+  if (in.samples() < 1 || in.samples() > 1u << 20) return Bad(where + ": samples out of range");
+  Light l;
+  l.type = static_cast<Light::Type>(in.type());
+  l.falloff = static_cast<Falloff>(in.falloff());
+  l.samples = static_cast<int>(in.samples());
+  TR_ASSIGN_OR_RETURN(l.color, FiniteVec(in.color(), where + ".color"));
+  TR_ASSIGN_OR_RETURN(l.position, FiniteVec(in.position(), where + ".position"));
+  TR_ASSIGN_OR_RETURN(l.direction, FiniteVec(in.direction(), where + ".direction"));
+  TR_ASSIGN_OR_RETURN(l.corner, FiniteVec(in.corner(), where + ".corner"));
+  TR_ASSIGN_OR_RETURN(l.edge1, FiniteVec(in.edge1(), where + ".edge1"));
+  TR_ASSIGN_OR_RETURN(l.edge2, FiniteVec(in.edge2(), where + ".edge2"));
+  return l;
+}
+
+void ToWire(const FrameSettings& s, wire::RenderSettings& out) {
+  out.set_width(static_cast<uint32_t>(s.image.width));
+  out.set_height(static_cast<uint32_t>(s.image.height));
+  out.set_max_depth(static_cast<uint32_t>(s.render.max_depth));
+  out.set_spp(static_cast<uint32_t>(s.render.spp));
+  out.set_seed(s.render.seed);
+  ToWire(s.render.background, *out.mutable_background());
+  ToWire(s.render.ambient, *out.mutable_ambient());
+  out.set_min_weight(s.render.min_weight);
+  ToWire(s.camera.position, *out.mutable_camera_position());
+  ToWire(s.camera.look_at, *out.mutable_camera_look_at());
+  ToWire(s.camera.up, *out.mutable_camera_up());
+  out.set_camera_vfov_deg(s.camera.vfov_deg);
+  out.set_mode(s.mode == RecursionMode::kAccumulate ? 0 : 1);
+}
+
+absl::StatusOr<FrameSettings> FromWire(const wire::RenderSettings& in) {
+  FrameSettings s;
+  if (in.width() < 1 || in.width() > 16384 || in.height() < 1 || in.height() > 16384)
+    return Bad("settings: image size out of range 1..16384");
+  if (in.spp() < 1 || in.spp() > 65536) return Bad("settings: spp out of range 1..65536");
+  if (in.max_depth() > 64) return Bad("settings: max_depth out of range 0..64");
+  if (in.mode() > 1) return Bad("settings: unknown recursion mode");
+  s.image = {static_cast<int>(in.width()), static_cast<int>(in.height())};
+  s.render.max_depth = static_cast<int>(in.max_depth());
+  s.render.spp = static_cast<int>(in.spp());
+  s.render.seed = in.seed();
+  TR_ASSIGN_OR_RETURN(s.render.background, FiniteVec(in.background(), "settings.background"));
+  TR_ASSIGN_OR_RETURN(s.render.ambient, FiniteVec(in.ambient(), "settings.ambient"));
+  s.render.min_weight = in.min_weight();
+  if (!std::isfinite(s.render.min_weight)) return Bad("settings.min_weight: not finite");
+  TR_ASSIGN_OR_RETURN(s.camera.position, FiniteVec(in.camera_position(), "settings.camera.position"));
+  TR_ASSIGN_OR_RETURN(s.camera.look_at, FiniteVec(in.camera_look_at(), "settings.camera.look_at"));
+  TR_ASSIGN_OR_RETURN(s.camera.up, FiniteVec(in.camera_up(), "settings.camera.up"));
+  s.camera.vfov_deg = in.camera_vfov_deg();
+  if (!(s.camera.vfov_deg > 0 && s.camera.vfov_deg < 180)) return Bad("settings.camera.vfov: out of range");
+  s.mode = in.mode() == 0 ? RecursionMode::kAccumulate : RecursionMode::kReturn;
+  return s;
+}
+
+void ToWire(const SlotCounters& c, wire::Counters& out) {
+  for (uint64_t r : c.trace.rays) out.add_rays(r);
+  out.set_hits(c.trace.hits);
+  out.set_misses(c.trace.misses);
+  out.set_shadow_blocked(c.trace.shadow_blocked);
+  for (uint64_t v : c.ray_visits.counts) out.add_ray_visits(v);
+  for (uint64_t v : c.ray_hops.counts) out.add_ray_hops(v);
+  out.set_busy_seconds(c.busy_seconds);
+  out.set_visits(c.visits);
+  out.set_forwards(c.forwards);
+  out.set_returns(c.returns);
+  out.set_peak_waiting(c.peak_waiting);
+}
+
+SlotCounters FromWire(const wire::Counters& in) {
+  SlotCounters c;
+  for (int i = 0; i < kRayTypeCount && i < in.rays_size(); ++i) c.trace.rays[i] = in.rays(i);
+  c.trace.hits = in.hits();
+  c.trace.misses = in.misses();
+  c.trace.shadow_blocked = in.shadow_blocked();
+  for (int i = 0; i <= JourneyHistogram::kBuckets && i < in.ray_visits_size(); ++i)
+    c.ray_visits.counts[i] = in.ray_visits(i);
+  for (int i = 0; i <= JourneyHistogram::kBuckets && i < in.ray_hops_size(); ++i)
+    c.ray_hops.counts[i] = in.ray_hops(i);
+  c.busy_seconds = in.busy_seconds();
+  c.visits = in.visits();
+  c.forwards = in.forwards();
+  c.returns = in.returns();
+  c.peak_waiting = in.peak_waiting();
+  return c;
+}
+
+}  // namespace treeray
