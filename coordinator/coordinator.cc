@@ -64,6 +64,7 @@ absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot want
           absl::StrCat("register: all ", n, " slots are taken; ", address, " must name its slot to replace one"));
   }
   Member& m = members_[wanted - 1];
+  if (m.address == address) return wanted;  // a heartbeat: nothing changed
   if (options_.log)
     std::fprintf(stderr, "treeray-coordinator: slot %u %s %s\n", wanted,
                  m.address.empty() ? "registered at" : "re-registered at", address.c_str());
@@ -362,6 +363,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
   result.stats.nodes = static_cast<int>(n);
   result.stats.camera_slot = camera_slot;
   result.stats.elements = scene->elements.size();
+  result.stats.spp = settings.render.spp;
   for (const SlotCounters& s : result.stats.per_slot) result.stats.totals.Add(s);
   result.stats.counters = result.stats.totals.trace;
   result.image = Image(settings.image.width, settings.image.height);
@@ -527,6 +529,7 @@ void ToWire(const FrameStats& s, wire::FrameSummary& out) {
   out.set_camera_slot(s.camera_slot);
   out.set_elements(s.elements);
   out.set_threads(static_cast<uint32_t>(s.threads));
+  out.set_spp(static_cast<uint32_t>(s.spp));
   const size_t n1 = s.per_slot.size() + 1;
   for (size_t k = 0; k < s.per_slot.size(); ++k) {
     wire::NodeFrameStats& ns = *out.add_slots();
@@ -555,6 +558,7 @@ FrameStats FromWire(const wire::FrameSummary& in) {
   s.camera_slot = in.camera_slot();
   s.elements = in.elements();
   s.threads = static_cast<int>(in.threads());
+  s.spp = static_cast<int>(in.spp());
   const size_t n = in.slots_size();
   s.per_slot.resize(n);
   s.links.resize((n + 1) * (n + 1));

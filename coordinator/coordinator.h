@@ -47,6 +47,7 @@ struct FrameStats {
   int nodes = 1;
   Slot camera_slot = 1;
   uint64_t elements = 0;
+  int spp = 1;
   TraceCounters counters;              // all slots
   SlotCounters totals;                 // all slots
   std::vector<SlotCounters> per_slot;  // index = slot - 1

@@ -14,7 +14,7 @@ ProgressBar::ProgressBar(std::string label)
       start_(std::chrono::steady_clock::now()),
       last_draw_(start_) {}
 
-void ProgressBar::Update(uint64_t done, uint64_t total) {
+void ProgressBar::Update(uint64_t done, uint64_t total, uint64_t rays) {
   if (!enabled_ || total == 0) return;
   const auto now = std::chrono::steady_clock::now();
   absl::MutexLock lock(&mu_);
@@ -28,8 +28,9 @@ void ProgressBar::Update(uint64_t done, uint64_t total) {
   const double eta = frac > 0 ? elapsed * (1 - frac) / frac : 0;
   std::string bar(filled, '#');
   bar.resize(width, '.');
-  std::fprintf(stderr, "\r%s [%s] %5.1f%%  %.1fs elapsed, ETA %.1fs ", label_.c_str(), bar.c_str(),
-               100 * frac, elapsed, eta);
+  const std::string traced = rays > 0 ? absl::StrFormat("  %.2f Mrays", rays / 1e6) : "";
+  std::fprintf(stderr, "\r%s [%s] %5.1f%% of pixels%s  %.1fs elapsed, ETA %.1fs ", label_.c_str(), bar.c_str(),
+               100 * frac, traced.c_str(), elapsed, eta);
   std::fflush(stderr);
 }
 

@@ -14,8 +14,9 @@ namespace treeray {
 class ProgressBar {
  public:
   explicit ProgressBar(std::string label);
-  // Thread-safe; redraws at most ten times a second.
-  void Update(uint64_t done, uint64_t total);
+  // Thread-safe; redraws at most ten times a second. `rays` (when given)
+  // is shown as the rays traced so far.
+  void Update(uint64_t done, uint64_t total, uint64_t rays = 0);
   // Clears the line if anything was drawn.
   void Finish();
 

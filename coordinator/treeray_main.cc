@@ -20,6 +20,7 @@
 #include "coordinator/progress_bar.h"
 #include "common/scene_loader.h"
 #include "common/scene_tree.h"
+#include "coordinator/remote_client.h"
 #include "coordinator/tree_report.h"
 
 ABSL_FLAG(std::string, o, "", "output image (.png, .jpg, .exr, .pfm)");
@@ -36,6 +37,9 @@ ABSL_FLAG(int, nodes, 0,
 ABSL_FLAG(std::string, capacity, "0",
           "tree: what a node holds before it balances: an element count, or bytes with a B/KiB/MiB/GiB "
           "suffix (0 = ceil(E/N) elements)");
+ABSL_FLAG(std::string, coordinator, "",
+          "render/status: HOST:PORT of a running treeray-coordinator; render uploads the scene and its meshes "
+          "there instead of running the cluster in this process");
 ABSL_FLAG(int, edits, 0, "tree: random edits to apply first");
 ABSL_FLAG(uint32_t, seed, 1, "tree: seed for --edits");
 ABSL_FLAG(bool, json, false, "tree: print one JSON object");
@@ -72,17 +76,17 @@ absl::Status ApplyOverrides(Scene& scene) {
   return absl::OkStatus();
 }
 
-nlohmann::json StatsJson(const Scene& scene, const FrameResult& r, RecursionMode mode, double load_s,
+nlohmann::json StatsJson(const FrameResult& r, uint64_t degenerate_dropped, RecursionMode mode, double load_s,
                          double wall_s) {
   const TraceCounters& c = r.stats.counters;
   nlohmann::json j;
-  j["image"] = {{"width", scene.image.width}, {"height", scene.image.height}, {"spp", scene.render.spp}};
+  j["image"] = {{"width", r.image.width}, {"height", r.image.height}, {"spp", r.stats.spp}};
   j["mode"] = RecursionModeName(mode);
   j["nodes"] = r.stats.nodes;
   j["camera_slot"] = r.stats.camera_slot;
   j["threads"] = r.stats.threads;
   j["elements"] = r.stats.elements;
-  j["degenerate_dropped"] = scene.DegenerateDropped();
+  j["degenerate_dropped"] = degenerate_dropped;
   j["seconds"] = {{"wall", wall_s}, {"load", load_s}, {"setup", r.stats.setup_seconds},
                   {"trace", r.stats.trace_seconds}};
   nlohmann::json rays;
@@ -149,6 +153,65 @@ absl::StatusOr<uint64_t> ParseCapacity(const std::string& text) {
   return n;
 }
 
+int Report(const std::string& out, const FrameResult& result, uint64_t degenerate, RecursionMode mode,
+           double load_s, double wall_s) {
+  const TraceCounters& c = result.stats.counters;
+  std::printf("treeray: %s %dx%d spp %d: %.3f s wall; rays primary %llu, shadow %llu, reflected %llu, "
+              "refracted %llu; %.2f Mrays/s; %llu elements (%llu degenerate dropped); %d nodes\n",
+              out.c_str(), result.image.width, result.image.height, result.stats.spp, wall_s,
+              static_cast<unsigned long long>(c.rays[0]), static_cast<unsigned long long>(c.rays[1]),
+              static_cast<unsigned long long>(c.rays[2]), static_cast<unsigned long long>(c.rays[3]),
+              result.stats.trace_seconds > 0 ? c.TotalRays() / result.stats.trace_seconds / 1e6 : 0.0,
+              static_cast<unsigned long long>(result.stats.elements), static_cast<unsigned long long>(degenerate),
+              result.stats.nodes);
+  const std::string stats_path = absl::GetFlag(FLAGS_stats);
+  if (!stats_path.empty()) {
+    std::ofstream f(stats_path);
+    f << StatsJson(result, degenerate, mode, load_s, wall_s).dump(2) << "\n";
+    if (!f) return Fail(absl::InternalError(absl::StrCat(stats_path, ": cannot write stats")));
+  }
+  return 0;
+}
+
+// The scene and its meshes go to a running cluster; the image comes back.
+int RunRemoteRender(const std::string& scene_path, const std::string& out, RecursionMode mode,
+                    std::chrono::steady_clock::time_point t0) {
+  FrameRequest request;
+  auto check = [](const char* name, int v) -> absl::Status {
+    if (v < 0 || v > 65536) return absl::InvalidArgumentError(absl::StrCat("--", name, ": ", v, " out of range"));
+    return absl::OkStatus();
+  };
+  for (auto [name, v] : {std::pair<const char*, int>{"width", absl::GetFlag(FLAGS_width)},
+                         {"height", absl::GetFlag(FLAGS_height)}, {"spp", absl::GetFlag(FLAGS_spp)}})
+    if (auto st = check(name, v); !st.ok()) return Fail(st);
+  request.width = absl::GetFlag(FLAGS_width);
+  request.height = absl::GetFlag(FLAGS_height);
+  request.spp = absl::GetFlag(FLAGS_spp);
+  request.mode = mode;
+  ProgressBar bar("rendering");
+  auto remote = RenderRemote(absl::GetFlag(FLAGS_coordinator), scene_path, request,
+                             [&bar](uint64_t issued, uint64_t total, uint64_t rays) { bar.Update(issued, total, rays); });
+  bar.Finish();
+  if (!remote.ok()) return Fail(remote.status());
+  if (auto st = WriteImage(remote->result.image, out); !st.ok()) return Fail(st);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return Report(out, remote->result, remote->degenerate_dropped, mode, remote->upload_seconds, wall_s);
+}
+
+int RunStatus(const std::vector<char*>& args) {
+  const std::string address = absl::GetFlag(FLAGS_coordinator);
+  if (args.size() != 2 || address.empty()) {
+    std::fprintf(stderr, "usage: treeray status --coordinator HOST:PORT\n");
+    return kExitBadInput;
+  }
+  auto status = RemoteStatus(address);
+  if (!status.ok()) return Fail(status.status());
+  std::printf("%s", StatusText(*status).c_str());
+  for (const wire::SlotHealth& h : status->slots())
+    if (h.health() != "ok") return kExitFailure;
+  return 0;
+}
+
 int RunRender(const std::vector<char*>& args) {
   if (args.size() != 3) {
     std::fprintf(stderr, "usage: treeray render SCENE.json -o OUT.png [flags]\n");
@@ -162,6 +225,7 @@ int RunRender(const std::vector<char*>& args) {
   if (!mode.ok()) return Fail(mode.status());
 
   const auto t0 = std::chrono::steady_clock::now();
+  if (!absl::GetFlag(FLAGS_coordinator).empty()) return RunRemoteRender(args[2], out, *mode, t0);
   auto scene = LoadSceneFile(args[2]);
   if (!scene.ok()) return Fail(scene.status());
   if (auto st = ApplyOverrides(*scene); !st.ok()) return Fail(st);
@@ -184,21 +248,7 @@ int RunRender(const std::vector<char*>& args) {
   if (auto st = WriteImage(result->image, out); !st.ok()) return Fail(st);
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-  const TraceCounters& c = result->stats.counters;
-  std::printf("treeray: %s %dx%d spp %d: %.3f s wall; rays primary %llu, shadow %llu, reflected %llu, "
-              "refracted %llu; %.2f Mrays/s; %zu elements (%llu degenerate dropped)\n",
-              out.c_str(), scene->image.width, scene->image.height, scene->render.spp, wall_s,
-              static_cast<unsigned long long>(c.rays[0]), static_cast<unsigned long long>(c.rays[1]),
-              static_cast<unsigned long long>(c.rays[2]), static_cast<unsigned long long>(c.rays[3]),
-              result->stats.trace_seconds > 0 ? c.TotalRays() / result->stats.trace_seconds / 1e6 : 0.0,
-              scene->elements.size(), static_cast<unsigned long long>(scene->DegenerateDropped()));
-  const std::string stats_path = absl::GetFlag(FLAGS_stats);
-  if (!stats_path.empty()) {
-    std::ofstream f(stats_path);
-    f << StatsJson(*scene, *result, *mode, load_s, wall_s).dump(2) << "\n";
-    if (!f) return Fail(absl::InternalError(absl::StrCat(stats_path, ": cannot write stats")));
-  }
-  return 0;
+  return Report(out, *result, scene->DegenerateDropped(), *mode, load_s, wall_s);
 }
 
 int RunTree(const std::vector<char*>& args) {
@@ -237,7 +287,9 @@ int RunTree(const std::vector<char*>& args) {
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("treeray render SCENE.json -o OUT.png [--width W] [--height H] [--spp N] "
-                               "[--threads T] [--stats FILE.json] [--mode accumulate|return] [--nodes N] [--capacity K]\n"
+                               "[--threads T] [--stats FILE.json] [--mode accumulate|return] [--nodes N] [--capacity K] "
+                               "[--coordinator HOST:PORT]\n"
+                               "       treeray status --coordinator HOST:PORT\n"
                                "       treeray tree SCENE.json --nodes N [--capacity K] [--edits M --seed S] [--json]");
   // Debian's Abseil checks every Mutex acquisition for lock-order cycles
   // (GraphCycles), which costs more than the tracing it guards; the tests
@@ -251,6 +303,7 @@ int main(int argc, char** argv) {
   const std::string cmd = args[1];
   if (cmd == "render") return treeray::RunRender(args);
   if (cmd == "tree") return treeray::RunTree(args);
-  std::fprintf(stderr, "treeray: unknown command '%s' (expected: render or tree)\n", cmd.c_str());
+  if (cmd == "status") return treeray::RunStatus(args);
+  std::fprintf(stderr, "treeray: unknown command '%s' (expected: render, tree or status)\n", cmd.c_str());
   return 2;
 }

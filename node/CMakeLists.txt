@@ -1,5 +1,8 @@
 # The node: one tree slot's elements and tracer. The treeray-node daemon
 # (gRPC) is added by the cluster issue on top of this library.
-add_library(treeray_node grpc_status.cc node_host.cc peer_links.cc processor.cc routing.cc scene_wire.cc slot_node.cc wire.cc)
+add_library(treeray_node daemon.cc grpc_status.cc node_host.cc peer_links.cc processor.cc routing.cc scene_wire.cc slot_node.cc wire.cc)
 target_include_directories(treeray_node PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(treeray_node PUBLIC treeray_common treeray_proto absl::int128 PRIVATE treeray_warnings)
+
+add_executable(treeray-node treeray_node_main.cc)
+target_link_libraries(treeray-node PRIVATE treeray_node treeray_warnings absl::flags absl::flags_parse absl::flags_usage)

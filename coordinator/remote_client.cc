@@ -1,0 +1,142 @@
+#include "coordinator/remote_client.h"
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "common/scene_loader.h"
+#include "node/grpc_status.h"
+
+namespace treeray {
+namespace {
+
+constexpr size_t kChunkBytes = 1 << 20;
+
+std::unique_ptr<wire::CoordinatorService::Stub> Connect(const std::string& address) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(64 << 20);
+  return wire::CoordinatorService::NewStub(
+      grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
+}
+
+absl::Status Remote(const std::string& address, const char* what, const grpc::Status& st) {
+  const absl::Status s = ToAbsl(st);
+  // The coordinator's own words for bad input stay bad input (exit 2).
+  if (s.code() == absl::StatusCode::kInvalidArgument || s.code() == absl::StatusCode::kNotFound) return s;
+  return absl::Status(s.code(), absl::StrCat("coordinator ", address, ": ", what, ": ", s.message()));
+}
+
+absl::Status SendFile(grpc::ClientWriter<wire::FileChunk>& writer, const std::string& local,
+                      const std::string& name, bool is_scene) {
+  std::ifstream in(local, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(local, ": cannot open"));
+  std::string buf(kChunkBytes, '\0');
+  bool sent_any = false;
+  while (in || !sent_any) {
+    in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+    const std::streamsize got = in.gcount();
+    if (got <= 0 && sent_any) break;
+    wire::FileChunk chunk;
+    chunk.set_path(name);
+    chunk.set_is_scene(is_scene);
+    chunk.set_data(buf.data(), static_cast<size_t>(std::max<std::streamsize>(0, got)));
+    if (!writer.Write(chunk)) return absl::UnavailableError("upload stream broke");
+    sent_any = true;
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<RemoteRender> RenderRemote(const std::string& coordinator, const std::string& scene_path,
+                                          const FrameRequest& request,
+                                          const std::function<void(uint64_t, uint64_t, uint64_t)>& progress) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::ifstream in(scene_path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(scene_path, ": cannot open scene file"));
+  std::stringstream text;
+  text << in.rdbuf();
+  auto meshes = SceneMeshFiles(text.str());
+  if (!meshes.ok()) return meshes.status();
+  const std::filesystem::path base = std::filesystem::path(scene_path).parent_path();
+  for (const std::string& m : *meshes)
+    if (!std::filesystem::exists(base / m))
+      return absl::NotFoundError(absl::StrCat(scene_path, ": mesh file not found: ", (base / m).string()));
+
+  auto stub = Connect(coordinator);
+  RemoteRender out;
+  {
+    grpc::ClientContext ctx;
+    wire::SceneInfo info;
+    auto writer = stub->UploadScene(&ctx, &info);
+    absl::Status st = SendFile(*writer, scene_path, "scene.json", true);
+    for (const std::string& m : *meshes)
+      if (st.ok()) st = SendFile(*writer, (base / m).string(), m, false);
+    writer->WritesDone();
+    const grpc::Status done = writer->Finish();
+    if (!done.ok()) return Remote(coordinator, "upload", done);
+    if (!st.ok()) return st;
+    out.degenerate_dropped = info.degenerate_dropped();
+  }
+  out.upload_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  wire::RenderRequest req;
+  req.set_width(static_cast<uint32_t>(request.width));
+  req.set_height(static_cast<uint32_t>(request.height));
+  req.set_spp(static_cast<uint32_t>(request.spp));
+  req.set_mode(request.mode == RecursionMode::kAccumulate ? 0 : 1);
+  grpc::ClientContext ctx;
+  auto reader = stub->Render(&ctx, req);
+  wire::RenderUpdate u;
+  Image& img = out.result.image;
+  bool have_summary = false;
+  while (reader->Read(&u)) {
+    if (u.has_progress()) {
+      if (progress) progress(u.progress().pixels_issued(), u.progress().pixels_total(), u.progress().rays_traced());
+    } else if (u.has_tile()) {
+      const wire::ImageTile& t = u.tile();
+      if (img.pixels.empty()) img = Image(static_cast<int>(t.width()), static_cast<int>(t.height()));
+      const size_t count = static_cast<size_t>(t.rgb_size()) / 3;
+      if (t.rgb_size() % 3 != 0 || t.first_pixel() + count > img.pixels.size())
+        return absl::InternalError(absl::StrCat("coordinator ", coordinator, ": an image tile outside the image"));
+      for (size_t i = 0; i < count; ++i)
+        img.pixels[t.first_pixel() + i] = Vec3(t.rgb(3 * i), t.rgb(3 * i + 1), t.rgb(3 * i + 2));
+    } else if (u.has_summary()) {
+      out.result.stats = FromWire(u.summary());
+      have_summary = true;
+    }
+  }
+  const grpc::Status st = reader->Finish();
+  if (!st.ok()) return Remote(coordinator, "render", st);
+  if (img.pixels.empty() || !have_summary)
+    return absl::InternalError(absl::StrCat("coordinator ", coordinator, ": render ended without an image"));
+  return out;
+}
+
+absl::StatusOr<wire::ClusterStatus> RemoteStatus(const std::string& coordinator) {
+  auto stub = Connect(coordinator);
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  wire::ClusterStatus status;
+  const grpc::Status st = stub->Status(&ctx, wire::Empty(), &status);
+  if (!st.ok()) return Remote(coordinator, "status", st);
+  return status;
+}
+
+std::string StatusText(const wire::ClusterStatus& s) {
+  std::string out = absl::StrFormat("%u of %u slots registered; scene %s (%llu elements)\n", s.registered(),
+                                    s.slot_count(), s.scene_loaded() ? "loaded" : "not loaded",
+                                    static_cast<unsigned long long>(s.elements()));
+  out += absl::StrFormat("%-5s %-8s %-24s %10s %6s %14s  %s\n", "slot", "code", "address", "elements", "fill",
+                         "rays handled", "health");
+  for (const wire::SlotHealth& h : s.slots())
+    out += absl::StrFormat("%-5u %-8s %-24s %10llu %6.2f %14llu  %s\n", h.slot(), h.code(),
+                           h.address().empty() ? "-" : h.address(), static_cast<unsigned long long>(h.elements()),
+                           h.fill(), static_cast<unsigned long long>(h.rays_handled()), h.health());
+  return out;
+}
+
+}  // namespace treeray

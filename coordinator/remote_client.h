@@ -1,0 +1,30 @@
+// The CLI's side of a remote cluster: upload a scene with the mesh files it
+// names, render with a stream of progress and image tiles, and ask for the
+// cluster's status.
+#pragma once
+
+#include <functional>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "coordinator/coordinator.h"
+#include "proto/cluster.grpc.pb.h"
+
+namespace treeray {
+
+struct RemoteRender {
+  FrameResult result;
+  uint64_t degenerate_dropped = 0;
+  double upload_seconds = 0;
+};
+
+// `progress(pixels_issued, pixels_total, rays_traced)` is called as updates come.
+absl::StatusOr<RemoteRender> RenderRemote(
+    const std::string& coordinator, const std::string& scene_path, const FrameRequest& request,
+    const std::function<void(uint64_t, uint64_t, uint64_t)>& progress);
+
+absl::StatusOr<wire::ClusterStatus> RemoteStatus(const std::string& coordinator);
+// One line per slot: slot, code, address, elements, fill, rays handled, health.
+std::string StatusText(const wire::ClusterStatus& status);
+
+}  // namespace treeray

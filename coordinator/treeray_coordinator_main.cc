@@ -1,0 +1,56 @@
+// treeray-coordinator: the cluster's coordinator, as a daemon.
+//   treeray-coordinator --listen HOST:PORT --nodes N
+#include <cstdio>
+#include <string>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/synchronization/mutex.h"
+#include "coordinator/coordinator.h"
+#include "node/daemon.h"
+
+ABSL_FLAG(std::string, listen, "0.0.0.0:7100", "HOST:PORT to serve the coordinator service on (port 0 = any free one)");
+ABSL_FLAG(int, nodes, 0, "slots of the tree: node daemons to wait for (required)");
+ABSL_FLAG(uint64_t, capacity, 0, "elements a slot holds before it balances (0 = ceil(E/N))");
+
+namespace treeray {
+namespace {
+
+int Main() {
+  const int nodes = absl::GetFlag(FLAGS_nodes);
+  if (nodes < 1 || nodes > 1 << 20) {
+    std::fprintf(stderr, "treeray-coordinator: error: --nodes: must be 1..1048576\n");
+    return 2;
+  }
+  CoordinatorOptions options;
+  options.nodes = static_cast<Slot>(nodes);
+  options.capacity = absl::GetFlag(FLAGS_capacity);
+  options.poll_interval = absl::Milliseconds(5);
+  options.log = true;
+  Coordinator coordinator(options);
+  CoordinatorServiceImpl service(&coordinator);
+  const std::string listen = absl::GetFlag(FLAGS_listen);
+  auto server = StartServer(listen, &service);
+  if (!server.ok()) {
+    std::fprintf(stderr, "treeray-coordinator: error: %s\n", std::string(server.status().message()).c_str());
+    return 1;
+  }
+  std::fprintf(stderr, "treeray-coordinator: ready on %s, waiting for %d nodes\n",
+               WithPort(listen, server->port).c_str(), nodes);
+  const int sig = WaitForTermination();
+  std::fprintf(stderr, "treeray-coordinator: signal %d, stopping\n", sig);
+  server->server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  return 0;
+}
+
+}  // namespace
+}  // namespace treeray
+
+int main(int argc, char** argv) {
+  treeray::BlockTerminationSignals();
+  absl::SetProgramUsageMessage("treeray-coordinator --listen HOST:PORT --nodes N [--capacity K]");
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
+  absl::ParseCommandLine(argc, argv);
+  return treeray::Main();
+}

@@ -1,0 +1,119 @@
+// treeray-node: one slot of the tree of processors, as a daemon.
+//   treeray-node --listen HOST:PORT --coordinator HOST:PORT [--slot K]
+#include <unistd.h>
+
+#include <csignal>
+#include <cstdio>
+#include <string>
+#include <thread>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/synchronization/notification.h"
+#include "node/daemon.h"
+#include "node/grpc_status.h"
+#include "node/node_host.h"
+
+ABSL_FLAG(std::string, listen, "0.0.0.0:7000", "HOST:PORT to serve the node service on (port 0 = any free one)");
+ABSL_FLAG(std::string, coordinator, "", "HOST:PORT of the treeray-coordinator to register with (required)");
+ABSL_FLAG(uint32_t, slot, 0, "tree slot to host (1..N); 0 = the coordinator assigns one");
+ABSL_FLAG(std::string, advertise, "",
+          "HOST:PORT the coordinator and peers reach this node at; default: --listen's host (this host's name "
+          "when it is 0.0.0.0) with the bound port");
+ABSL_FLAG(int, threads, 0, "tracing workers (0 = all cores)");
+
+namespace treeray {
+namespace {
+
+std::string AdvertisedAddress(const std::string& listen, int port) {
+  if (!absl::GetFlag(FLAGS_advertise).empty()) return absl::GetFlag(FLAGS_advertise);
+  std::string addr = WithPort(listen, port);
+  const std::string host = addr.substr(0, addr.rfind(':'));
+  if (host == "0.0.0.0" || host == "[::]" || host.empty()) {
+    char name[256] = {0};
+    gethostname(name, sizeof(name) - 1);
+    addr = std::string(name) + ":" + std::to_string(port);
+  }
+  return addr;
+}
+
+int Main() {
+  const std::string coordinator = absl::GetFlag(FLAGS_coordinator);
+  if (coordinator.empty()) {
+    std::fprintf(stderr, "treeray-node: error: --coordinator HOST:PORT is required\n");
+    return 2;
+  }
+  if (absl::GetFlag(FLAGS_threads) < 0) {
+    std::fprintf(stderr, "treeray-node: error: --threads: must be >= 0\n");
+    return 2;
+  }
+  NodeOptions options;
+  options.threads = absl::GetFlag(FLAGS_threads);
+  options.log = true;
+  NodeHost host(options);
+  const std::string listen = absl::GetFlag(FLAGS_listen);
+  auto server = StartServer(listen, &host);
+  if (!server.ok()) {
+    std::fprintf(stderr, "treeray-node: error: %s\n", std::string(server.status().message()).c_str());
+    return 1;
+  }
+  const std::string address = AdvertisedAddress(listen, server->port);
+
+  // Registers, then keeps registering as a heartbeat: a coordinator that
+  // restarted learns the node again.
+  absl::Notification stop;
+  int exit_code = 0;
+  std::thread registrar([&] {
+    auto stub = wire::CoordinatorService::NewStub(grpc::CreateChannel(coordinator, grpc::InsecureChannelCredentials()));
+    bool ready = false;
+    std::string last_error;
+    do {
+      grpc::ClientContext ctx;
+      ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+      wire::RegisterRequest req;
+      req.set_address(address);
+      req.set_slot(absl::GetFlag(FLAGS_slot));
+      wire::RegisterReply reply;
+      const grpc::Status st = stub->Register(&ctx, req, &reply);
+      if (st.ok() && !ready) {
+        ready = true;
+        std::fprintf(stderr, "treeray-node: slot %u of %u ready at %s (listening on %s, coordinator %s)\n",
+                     reply.slot(), reply.slot_count(), address.c_str(), WithPort(listen, server->port).c_str(),
+                     coordinator.c_str());
+      } else if (!st.ok()) {
+        if (st.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
+            st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED) {
+          std::fprintf(stderr, "treeray-node: error: coordinator %s refused: %s\n", coordinator.c_str(),
+                       st.error_message().c_str());
+          exit_code = 2;
+          kill(getpid(), SIGTERM);
+          return;
+        }
+        if (st.error_message() != last_error)
+          std::fprintf(stderr, "treeray-node: coordinator %s not reachable yet (%s); retrying\n",
+                       coordinator.c_str(), st.error_message().c_str());
+        last_error = st.error_message();
+      }
+    } while (!stop.WaitForNotificationWithTimeout(ready ? absl::Seconds(5) : absl::Seconds(1)));
+  });
+  const int sig = WaitForTermination();
+  if (exit_code == 0) std::fprintf(stderr, "treeray-node: signal %d, stopping\n", sig);
+  stop.Notify();
+  registrar.join();
+  server->server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  host.Stop();
+  return exit_code;
+}
+
+}  // namespace
+}  // namespace treeray
+
+int main(int argc, char** argv) {
+  treeray::BlockTerminationSignals();
+  absl::SetProgramUsageMessage("treeray-node --listen HOST:PORT --coordinator HOST:PORT [--slot K] [--advertise HOST:PORT]");
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
+  absl::ParseCommandLine(argc, argv);
+  return treeray::Main();
+}
