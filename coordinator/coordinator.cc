@@ -74,6 +74,21 @@ absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot want
   return wanted;
 }
 
+std::optional<wire::SceneInfo> Coordinator::SceneWithFingerprint(uint64_t fingerprint) const {
+  absl::MutexLock lock(&mu_);
+  if (!scene_ || fingerprint_ == 0 || fingerprint_ != fingerprint) return std::nullopt;
+  return scene_info_;
+}
+
+void Coordinator::LoadScene(Scene scene, uint64_t fingerprint, wire::SceneInfo info) {
+  {
+    absl::MutexLock lock(&mu_);
+    fingerprint_ = fingerprint;
+    scene_info_ = info;
+  }
+  LoadScene(std::move(scene));
+}
+
 void Coordinator::LoadScene(Scene scene) {
   // Geometry far from the world origin keeps its precision relative to the
   // camera: every position becomes camera-relative, in double.
@@ -440,7 +455,10 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext*, grpc::Ser
   std::ofstream file;
   wire::FileChunk chunk;
   uint64_t total = 0;
+  uint64_t fingerprint = 1469598103934665603ull;
   while (reader->Read(&chunk)) {
+    fingerprint = (fingerprint * 1099511628211ull) ^ std::hash<std::string>()(chunk.path());
+    fingerprint = (fingerprint * 1099511628211ull) ^ std::hash<std::string>()(chunk.data());
     total += chunk.data().size();
     if (total > (8ull << 30)) return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "upload: more than 8 GiB");
     if (chunk.is_scene()) {
@@ -465,6 +483,11 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext*, grpc::Ser
   }
   if (file.is_open()) file.close();
   if (!have_scene) return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "upload: no scene file was sent");
+  // The scene already held, byte for byte: nothing to load or place again.
+  if (auto same = coordinator_->SceneWithFingerprint(fingerprint)) {
+    *info = *same;
+    return grpc::Status::OK;
+  }
   auto scene = ParseScene(scene_text, [&](const std::string& f) {
     auto it = stored.find(f);
     return it != stored.end() ? it->second : (dir / "not-uploaded" / f).string();
@@ -472,7 +495,7 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext*, grpc::Ser
   if (!scene.ok()) return ToGrpc(scene.status());
   info->set_elements(scene->elements.size());
   info->set_degenerate_dropped(scene->DegenerateDropped());
-  coordinator_->LoadScene(*std::move(scene));
+  coordinator_->LoadScene(*std::move(scene), fingerprint, *info);
   return grpc::Status::OK;
 }
 

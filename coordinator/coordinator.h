@@ -7,6 +7,7 @@
 
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -70,6 +71,10 @@ class Coordinator {
   absl::StatusOr<Slot> Register(const std::string& address, Slot wanted);
   // Takes a validated scene; it is placed over the nodes at the next frame.
   void LoadScene(Scene scene);
+  // An uploaded scene, with a fingerprint of the bytes it came from.
+  void LoadScene(Scene scene, uint64_t fingerprint, wire::SceneInfo info);
+  // What is held, when it came from exactly these bytes.
+  std::optional<wire::SceneInfo> SceneWithFingerprint(uint64_t fingerprint) const;
   bool has_scene() const;
   const Scene* scene() const;
   absl::StatusOr<FrameResult> RenderFrame(const FrameRequest& request);
@@ -91,6 +96,8 @@ class Coordinator {
   std::vector<Member> members_ ABSL_GUARDED_BY(mu_);  // index = slot - 1
   std::shared_ptr<const Scene> scene_ ABSL_GUARDED_BY(mu_);
   uint64_t scene_version_ ABSL_GUARDED_BY(mu_) = 0;
+  uint64_t fingerprint_ ABSL_GUARDED_BY(mu_) = 0;  // 0 = not from an upload
+  wire::SceneInfo scene_info_ ABSL_GUARDED_BY(mu_);
   absl::Mutex frame_mu_;  // one frame (or placement) at a time
   uint64_t frame_id_ ABSL_GUARDED_BY(frame_mu_) = 0;
   // After placement: each slot's routing box, subtree box and count.

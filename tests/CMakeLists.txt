@@ -1,9 +1,10 @@
 include(GoogleTest)
 
 # Shared fixtures: paths to the project's scenes, scratch files, renders.
-add_library(treeray_testing testing/test_support.cc)
+add_library(treeray_testing testing/local_cluster.cc testing/test_support.cc)
 target_include_directories(treeray_testing PUBLIC ${PROJECT_SOURCE_DIR})
-target_compile_definitions(treeray_testing PUBLIC TREERAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(treeray_testing PUBLIC TREERAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  TREERAY_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
 target_link_libraries(treeray_testing PUBLIC treeray_coordinator GTest::gtest PRIVATE treeray_warnings)
 
 function(treeray_test name)
@@ -29,5 +30,7 @@ treeray_test(common_test
 treeray_test(node_test node/peer_links_test.cc node/wire_test.cc)
 treeray_test(render_test coordinator/golden_test.cc coordinator/cli_test.cc)
 add_dependencies(render_test treeray)
-target_compile_definitions(render_test PRIVATE TREERAY_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+# Real daemons on 127.0.0.1 ephemeral ports.
+treeray_test(cluster_test cluster/cluster_test.cc)
+add_dependencies(cluster_test treeray treeray-node treeray-coordinator)
 add_subdirectory(bench)

@@ -15,22 +15,9 @@
 namespace treeray {
 namespace {
 
+using ::treeray::testing::RunCli;
+using ::treeray::testing::RunResult;
 using ::treeray::testing::ScratchDir;
-
-struct RunResult {
-  int exit_code;
-  std::string output;
-};
-
-RunResult RunCli(const std::string& args) {
-  const std::string cmd = absl::StrCat(TREERAY_BIN_DIR, "/treeray ", args, " 2>&1");
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  char buf[4096];
-  while (size_t n = fread(buf, 1, sizeof buf, p)) out.append(buf, n);
-  const int status = pclose(p);
-  return {WEXITSTATUS(status), out};
-}
 
 TEST(Cli, RendersWithSummaryAndStats) {
   ScratchDir dir;

@@ -1,5 +1,9 @@
 #include "tests/testing/test_support.h"
 
+#include <sys/wait.h>
+
+#include <cstdio>
+
 #include <atomic>
 #include <filesystem>
 #include <fstream>
@@ -48,6 +52,16 @@ absl::StatusOr<FrameResult> RenderProjectScene(const std::string& name, int widt
   options.threads = threads;
   options.nodes = nodes;
   return RenderFrame(*std::move(scene), options);
+}
+
+RunResult RunCli(const std::string& args) {
+  const std::string cmd = absl::StrCat(TREERAY_BIN_DIR, "/treeray ", args, " 2>&1");
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[4096];
+  while (size_t n = fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+  const int status = pclose(p);
+  return {WEXITSTATUS(status), out};
 }
 
 }  // namespace treeray::testing

@@ -36,4 +36,11 @@ absl::StatusOr<FrameResult> RenderProjectScene(const std::string& name, int widt
                                                RecursionMode mode = RecursionMode::kAccumulate,
                                                int threads = 0, int nodes = 1);
 
+struct RunResult {
+  int exit_code;
+  std::string output;  // stdout and stderr
+};
+// Runs build/bin/treeray with `args` (a shell word list).
+RunResult RunCli(const std::string& args);
+
 }  // namespace treeray::testing

@@ -1,0 +1,165 @@
+// The cluster as separate processes: a treeray-coordinator and node
+// daemons on 127.0.0.1 ephemeral ports, driven by `treeray render
+// --coordinator` and `treeray status`, compared with the embedded render;
+// and what happens when a node dies mid-render.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <fstream>
+#include <future>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "common/image.h"
+#include "tests/testing/local_cluster.h"
+#include "tests/testing/test_support.h"
+
+namespace treeray {
+namespace {
+
+using ::treeray::testing::LocalCluster;
+using ::treeray::testing::RunCli;
+using ::treeray::testing::RunResult;
+using ::treeray::testing::ScenePath;
+using ::treeray::testing::ScratchDir;
+
+class SevenNodeCluster : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    cluster_ = new LocalCluster();
+    const absl::Status st = cluster_->Start(7, 1);
+    ASSERT_TRUE(st.ok()) << st;
+  }
+  static void TearDownTestSuite() {
+    EXPECT_TRUE(cluster_->Stop()) << "a daemon did not stop cleanly on SIGTERM\n" << cluster_->Log(0);
+    delete cluster_;
+  }
+  static LocalCluster* cluster_;
+};
+LocalCluster* SevenNodeCluster::cluster_ = nullptr;
+
+struct Case {
+  const char* scene;
+  RecursionMode mode;
+};
+
+TEST_F(SevenNodeCluster, RemoteRenderEqualsEmbeddedOneSlot) {
+  ScratchDir dir;
+  for (const Case& c : {Case{"cornell-obj.json", RecursionMode::kAccumulate}, Case{"bunny.json", RecursionMode::kReturn},
+                        Case{"spheres.json", RecursionMode::kAccumulate}, Case{"cornell.json", RecursionMode::kReturn}}) {
+    SCOPED_TRACE(c.scene);
+    const std::string out = dir.path() + "/remote.pfm", stats = dir.path() + "/stats.json";
+    const RunResult r = RunCli(absl::StrCat("render ", ScenePath(c.scene), " -o ", out, " --width 96 --height 72",
+                                            " --mode ", RecursionModeName(c.mode), " --coordinator ",
+                                            cluster_->coordinator(), " --stats ", stats));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    auto remote = ReadImage(out);
+    ASSERT_TRUE(remote.ok()) << remote.status();
+    auto local = ::treeray::testing::RenderProjectScene(c.scene, 96, 72, RecursionMode::kAccumulate, 0, 1);
+    ASSERT_TRUE(local.ok()) << local.status();
+    auto diff = CompareImages(*remote, local->image, 1e-5);
+    ASSERT_TRUE(diff.ok()) << diff.status();
+    EXPECT_LE(diff->max_abs, 1e-5);
+    std::ifstream sf(stats);
+    const nlohmann::json j = nlohmann::json::parse(sf);
+    EXPECT_EQ(j["nodes"], 7);
+    EXPECT_EQ(j["rays"]["primary"], 96 * 72);
+  }
+}
+
+TEST_F(SevenNodeCluster, StatusListsEverySlotHealthy) {
+  const RunResult r = RunCli(absl::StrCat("status --coordinator ", cluster_->coordinator()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("7 of 7 slots registered"), std::string::npos) << r.output;
+  for (int k = 1; k <= 7; ++k) {
+    const std::string& addr = cluster_->node_address(k);
+    const size_t at = r.output.find(addr);
+    ASSERT_NE(at, std::string::npos) << addr << "\n" << r.output;
+    const std::string line = r.output.substr(r.output.rfind('\n', at) + 1, r.output.find('\n', at) - r.output.rfind('\n', at) - 1);
+    EXPECT_EQ(line.substr(0, line.find(' ')), std::to_string(k)) << line;
+    EXPECT_NE(line.find(" ok"), std::string::npos) << line;
+  }
+}
+
+TEST_F(SevenNodeCluster, BadInputIsReportedAsBadInput) {
+  ScratchDir dir;
+  const std::string scene = dir.Write("bad.json", R"({"image": {"width": 8, "height": 8},
+    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "vfov_deg": 40},
+    "objects": [{"type": "sphere", "center": [0, 0, -3], "radius": -1}]})");
+  const RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/x.png --coordinator ",
+                                          cluster_->coordinator()));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("objects[0].radius"), std::string::npos) << r.output;
+}
+
+TEST_F(SevenNodeCluster, NodeAskingForASlotOutsideTheTreeIsRefused) {
+  const std::string cmd = absl::StrCat("timeout 10 ", TREERAY_BIN_DIR, "/treeray-node --listen 127.0.0.1:0 --coordinator ",
+                                       cluster_->coordinator(), " --slot 9 2>&1");
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[1024];
+  while (size_t n = fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+  const int status = pclose(p);
+  EXPECT_EQ(WEXITSTATUS(status), 2) << out;
+  EXPECT_NE(out.find("slot 9"), std::string::npos) << out;
+}
+
+TEST(ClusterFailure, KilledNodeFailsTheRenderNamingItWithinTenSeconds) {
+  LocalCluster cluster;
+  ASSERT_TRUE(cluster.Start(7, 1).ok());
+  ScratchDir dir;
+  // Long enough to be killed mid-frame: bunny at spp 64.
+  auto render = std::async(std::launch::async, [&] {
+    return RunCli(absl::StrCat("render ", ScenePath("bunny.json"), " -o ", dir.path(), "/x.png --spp 64 --coordinator ",
+                               cluster.coordinator()));
+  });
+  // Wait (bounded) until the frame runs at the camera's slot's neighbours.
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (cluster.Log(4).find("frame") == std::string::npos && std::chrono::steady_clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ASSERT_NE(cluster.Log(4).find("frame"), std::string::npos) << "the frame never started";
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const auto killed = std::chrono::steady_clock::now();
+  cluster.Kill(4);
+  ASSERT_EQ(render.wait_for(std::chrono::seconds(20)), std::future_status::ready) << "render hangs";
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - killed).count();
+  const RunResult r = render.get();
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("slot 4"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find(cluster.node_address(4)), std::string::npos) << r.output;
+  EXPECT_LT(seconds, 10.0);
+  std::printf("render failed %.2f s after the kill: %s", seconds, r.output.c_str());
+  EXPECT_TRUE(cluster.Stop()) << "a surviving daemon did not stop cleanly";
+}
+
+TEST(ClusterFailure, RestartedNodeIsRefilledFromTheKeptScene) {
+  LocalCluster cluster;
+  ASSERT_TRUE(cluster.Start(3, 1).ok());
+  ScratchDir dir;
+  const std::string args = absl::StrCat("render ", ScenePath("cornell-obj.json"), " --width 64 --height 48 --coordinator ",
+                                        cluster.coordinator());
+  RunResult r = RunCli(args + " -o " + dir.path() + "/a.pfm");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  cluster.Kill(2);
+  r = RunCli(args + " -o " + dir.path() + "/b.pfm");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("slot 2"), std::string::npos) << r.output;
+  // The same slot comes back empty (another port); the coordinator still
+  // holds the scene and places it again before the frame.
+  ASSERT_TRUE(cluster.Restart(2).ok());
+  r = RunCli(args + " -o " + dir.path() + "/c.pfm");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  auto a = ReadImage(dir.path() + "/a.pfm"), c = ReadImage(dir.path() + "/c.pfm");
+  ASSERT_TRUE(a.ok() && c.ok());
+  auto diff = CompareImages(*a, *c, 1e-5);
+  ASSERT_TRUE(diff.ok());
+  EXPECT_EQ(diff->max_abs, 0.0);
+  EXPECT_NE(cluster.Log(0).find("slot 2 re-registered"), std::string::npos) << cluster.Log(0);
+  EXPECT_TRUE(cluster.Stop());
+}
+
+}  // namespace
+}  // namespace treeray

@@ -1,0 +1,154 @@
+#include "tests/testing/local_cluster.h"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+
+namespace treeray::testing {
+namespace {
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// Waits for `pid` up to `seconds`; true with its exit status when it ended.
+bool WaitExit(pid_t pid, double seconds, int* status) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (std::chrono::steady_clock::now() < until) {
+    if (waitpid(pid, status, WNOHANG) == pid) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return false;
+}
+
+}  // namespace
+
+LocalCluster::~LocalCluster() { Stop(5); }
+
+absl::StatusOr<LocalCluster::Daemon> LocalCluster::Spawn(const std::vector<std::string>& argv,
+                                                         const std::string& log) {
+  const pid_t pid = fork();
+  if (pid < 0) return absl::InternalError("fork failed");
+  if (pid == 0) {
+    const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0) {
+      dup2(fd, STDERR_FILENO);
+      dup2(fd, STDOUT_FILENO);
+    }
+    std::vector<char*> args;
+    for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    execv(args[0], args.data());
+    _exit(127);
+  }
+  Daemon d;
+  d.pid = pid;
+  d.log = log;
+  return d;
+}
+
+absl::StatusOr<std::string> LocalCluster::AwaitLine(const Daemon& d, const std::string& marker, double seconds) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (std::chrono::steady_clock::now() < until) {
+    const std::string text = ReadAll(d.log);
+    const size_t at = text.find(marker);
+    if (at != std::string::npos && text.find('\n', at) != std::string::npos)
+      return text.substr(at, text.find('\n', at) - at);
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return absl::DeadlineExceededError(absl::StrCat(d.log, ": no '", marker, "' within ", seconds, " s:\n", ReadAll(d.log)));
+}
+
+absl::Status LocalCluster::Start(int nodes, int threads) {
+  const std::string bin = TREERAY_BIN_DIR;
+  auto c = Spawn({bin + "/treeray-coordinator", "--listen", "127.0.0.1:0", "--nodes", std::to_string(nodes)},
+                 dir_.path() + "/coordinator.log");
+  if (!c.ok()) return c.status();
+  coord_ = *c;
+  auto line = AwaitLine(coord_, "ready on ", 10);
+  if (!line.ok()) return line.status();
+  // "treeray-coordinator: ready on 127.0.0.1:PORT, waiting ..."
+  const size_t at = line->find("ready on ") + 9;
+  coordinator_ = line->substr(at, line->find(',', at) - at);
+  threads_ = threads;
+  nodes_.resize(nodes);
+  for (int k = 1; k <= nodes; ++k) {
+    auto n = StartNode(k);
+    if (!n.ok()) return n.status();
+    nodes_[k - 1] = *n;
+  }
+  for (Daemon& d : nodes_) {
+    auto ready = AwaitLine(d, " ready at ", 10);
+    if (!ready.ok()) return ready.status();
+    const size_t at = ready->find(" ready at ") + 10;
+    d.address = ready->substr(at, ready->find(' ', at) - at);
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<LocalCluster::Daemon> LocalCluster::StartNode(int slot) {
+  const std::string bin = TREERAY_BIN_DIR;
+  return Spawn({bin + "/treeray-node", "--listen", "127.0.0.1:0", "--coordinator", coordinator_, "--slot",
+                std::to_string(slot), "--threads", std::to_string(threads_)},
+               absl::StrCat(dir_.path(), "/node", slot, "-", ++starts_, ".log"));
+}
+
+absl::Status LocalCluster::Restart(int slot) {
+  Kill(slot);
+  auto n = StartNode(slot);
+  if (!n.ok()) return n.status();
+  auto ready = AwaitLine(*n, " ready at ", 10);
+  if (!ready.ok()) return ready.status();
+  const size_t at = ready->find(" ready at ") + 10;
+  n->address = ready->substr(at, ready->find(' ', at) - at);
+  nodes_[slot - 1] = *n;
+  return absl::OkStatus();
+}
+
+void LocalCluster::Kill(int slot) {
+  Daemon& d = nodes_[slot - 1];
+  if (d.pid <= 0) return;
+  kill(d.pid, SIGKILL);
+  int status = 0;
+  WaitExit(d.pid, 5, &status);
+  d.pid = -1;
+}
+
+bool LocalCluster::Stop(double seconds) {
+  bool clean = true;
+  std::vector<Daemon*> all;
+  for (Daemon& d : nodes_) all.push_back(&d);
+  all.push_back(&coord_);
+  for (Daemon* d : all)
+    if (d->pid > 0) kill(d->pid, SIGTERM);
+  for (Daemon* d : all) {
+    if (d->pid <= 0) continue;
+    int status = 0;
+    if (!WaitExit(d->pid, seconds, &status)) {
+      kill(d->pid, SIGKILL);
+      WaitExit(d->pid, 5, &status);
+      clean = false;
+    } else if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+      clean = false;
+    }
+    d->pid = -1;
+  }
+  return clean;
+}
+
+std::string LocalCluster::Log(int slot) const {
+  return ReadAll(slot == 0 ? coord_.log : nodes_[slot - 1].log);
+}
+
+}  // namespace treeray::testing

@@ -1,0 +1,56 @@
+// A real cluster for multi-process tests: a treeray-coordinator and N
+// treeray-node daemons on 127.0.0.1 with kernel-chosen ports, each daemon's
+// log in a scratch file; stopped with SIGTERM (then SIGKILL) on
+// destruction. Every wait is bounded.
+#pragma once
+
+#include <sys/types.h>
+
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "tests/testing/test_support.h"
+
+namespace treeray::testing {
+
+class LocalCluster {
+ public:
+  LocalCluster() = default;
+  ~LocalCluster();
+  LocalCluster(const LocalCluster&) = delete;
+  LocalCluster& operator=(const LocalCluster&) = delete;
+
+  // Starts the coordinator and `nodes` nodes (node k asks for slot k) and
+  // waits until each has logged that it is ready.
+  absl::Status Start(int nodes, int threads_per_node);
+  const std::string& coordinator() const { return coordinator_; }
+  const std::string& node_address(int slot) const { return nodes_[slot - 1].address; }
+  // SIGKILL: the node is gone without a word.
+  void Kill(int slot);
+  // A fresh node for `slot` (after Kill), on a new port.
+  absl::Status Restart(int slot);
+  // SIGTERM to everything; true when each daemon still running exited 0
+  // within `seconds`.
+  bool Stop(double seconds = 10);
+  std::string Log(int slot) const;  // 0 = the coordinator's
+
+ private:
+  struct Daemon {
+    pid_t pid = -1;
+    std::string log;
+    std::string address;
+  };
+  absl::StatusOr<Daemon> StartNode(int slot);
+  static absl::StatusOr<Daemon> Spawn(const std::vector<std::string>& argv, const std::string& log);
+  static absl::StatusOr<std::string> AwaitLine(const Daemon& d, const std::string& marker, double seconds);
+
+  ScratchDir dir_;
+  Daemon coord_;
+  std::vector<Daemon> nodes_;
+  std::string coordinator_;
+  int threads_ = 1;
+  int starts_ = 0;
+};
+
+}  // namespace treeray::testing
