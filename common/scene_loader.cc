@@ -27,35 +27,53 @@ absl::Status PathError(const std::string& path, const std::string& what) {
 
 // Tracks the JSON path while nlohmann parses, to report a key given twice
 // in one object with its path (nlohmann itself keeps the last silently).
-class DuplicateKeyGuard {
+// Builds the DOM through nlohmann's SAX interface, checking for duplicate
+// keys and tracking the JSON path on the way. (nlohmann's parser callback
+// would do the same, but its end_object rescans the parent container for
+// discarded values, which makes a 1e6-element array quadratic.)
+class GuardedDomParser {
  public:
-  bool operator()(int /*depth*/, Json::parse_event_t event, Json& parsed) {
-    switch (event) {
-      case Json::parse_event_t::object_start:
-        frames_.push_back({false, 0, "", {}});
-        break;
-      case Json::parse_event_t::array_start:
-        frames_.push_back({true, 0, "", {}});
-        break;
-      case Json::parse_event_t::key: {
-        Frame& f = frames_.back();
-        f.key = parsed.get<std::string>();
-        if (!f.keys.insert(f.key).second && error_.empty())
-          error_ = absl::StrCat(Path(), ": key given twice");
-        break;
-      }
-      case Json::parse_event_t::object_end:
-      case Json::parse_event_t::array_end:
-        frames_.pop_back();
-        ElementDone();
-        break;
-      case Json::parse_event_t::value:
-        ElementDone();
-        break;
-    }
-    return true;
+  explicit GuardedDomParser(Json& root) : dom_(root, /*allow_exceptions=*/false) {}
+
+  bool null() { return Value(dom_.null()); }
+  bool boolean(bool v) { return Value(dom_.boolean(v)); }
+  bool number_integer(Json::number_integer_t v) { return Value(dom_.number_integer(v)); }
+  bool number_unsigned(Json::number_unsigned_t v) { return Value(dom_.number_unsigned(v)); }
+  bool number_float(Json::number_float_t v, const std::string& s) { return Value(dom_.number_float(v, s)); }
+  bool string(std::string& v) { return Value(dom_.string(v)); }
+  bool binary(Json::binary_t& v) { return Value(dom_.binary(v)); }
+  bool start_object(std::size_t n) {
+    frames_.push_back({false, 0, "", {}});
+    return dom_.start_object(n);
   }
+  bool key(std::string& k) {
+    Frame& f = frames_.back();
+    f.key = k;
+    if (!f.keys.insert(f.key).second) {
+      error_ = absl::StrCat(Path(), ": key given twice");
+      return false;
+    }
+    return dom_.key(k);
+  }
+  bool end_object() {
+    frames_.pop_back();
+    return Value(dom_.end_object());
+  }
+  bool start_array(std::size_t n) {
+    frames_.push_back({true, 0, "", {}});
+    return dom_.start_array(n);
+  }
+  bool end_array() {
+    frames_.pop_back();
+    return Value(dom_.end_array());
+  }
+  bool parse_error(std::size_t, const std::string&, const nlohmann::detail::exception& ex) {
+    parse_error_ = ex.what();
+    return false;
+  }
+
   const std::string& error() const { return error_; }
+  const std::string& parse_error_message() const { return parse_error_; }
   // Where the parser was when it stopped (for number overflow and syntax
   // errors, which nlohmann reports with a byte offset only).
   std::string Where() const { return Path(); }
@@ -67,8 +85,9 @@ class DuplicateKeyGuard {
     std::string key;
     std::set<std::string> keys;
   };
-  void ElementDone() {
+  bool Value(bool ok) {
     if (!frames_.empty() && frames_.back().is_array) ++frames_.back().index;
+    return ok;
   }
   std::string Path() const {
     std::string p;
@@ -81,8 +100,10 @@ class DuplicateKeyGuard {
     }
     return p.empty() ? "(root)" : p;
   }
+  nlohmann::detail::json_sax_dom_parser<Json> dom_;
   std::vector<Frame> frames_;
   std::string error_;
+  std::string parse_error_;
 };
 
 std::string Join(const std::string& path, const std::string& key) {
@@ -509,24 +530,17 @@ absl::StatusOr<std::vector<std::string>> SceneMeshFiles(const std::string& json_
 }
 
 absl::StatusOr<Scene> ParseScene(const std::string& json_text, const MeshResolver& resolve) {
-  DuplicateKeyGuard guard;
-  Json root = Json::parse(json_text, std::ref(guard), /*allow_exceptions=*/false);
-  if (root.is_discarded()) {
-    // Re-parse with exceptions only to get nlohmann's message; the guard
-    // still knows the JSON path where parsing stopped.
-    std::string what = "malformed JSON";
-    try {
-      Json again = Json::parse(json_text);
-      (void)again;
-    } catch (const Json::exception& e) {
-      what = e.what();
-    }
+  Json root;
+  GuardedDomParser guard(root);
+  const bool parsed = Json::sax_parse(json_text, &guard);
+  if (!guard.error().empty()) return absl::InvalidArgumentError(guard.error());
+  if (!parsed) {
+    const std::string what = guard.parse_error_message().empty() ? "malformed JSON" : guard.parse_error_message();
     const std::string where = guard.Where();
     if (what.find("number overflow") != std::string::npos)
       return absl::InvalidArgumentError(absl::StrCat(where, ": number is not finite (", what, ")"));
     return absl::InvalidArgumentError(absl::StrCat(where, ": malformed JSON: ", what));
   }
-  if (!guard.error().empty()) return absl::InvalidArgumentError(guard.error());
   TR_ASSIGN_OR_RETURN(ObjectReader top, ObjectReader::Make(root, "",
                                                            {"image", "camera", "render", "materials",
                                                             "lights", "objects"}));
