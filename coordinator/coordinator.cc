@@ -323,6 +323,8 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
       return abort(reported);
     }
     if (request.progress) request.progress(issued, pixels_total, rays);
+    if (request.cancelled && request.cancelled())
+      return abort(absl::CancelledError("render: the client went away; frame abandoned"));
     in_flight = static_cast<int64_t>(sent - std::min(sent, handled));
     if (issuing_done && sent == handled && sent == prev_sent && handled == prev_handled) break;
     prev_sent = sent;
@@ -499,7 +501,7 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext*, grpc::Ser
   return grpc::Status::OK;
 }
 
-grpc::Status CoordinatorServiceImpl::Render(grpc::ServerContext*, const wire::RenderRequest* request,
+grpc::Status CoordinatorServiceImpl::Render(grpc::ServerContext* ctx, const wire::RenderRequest* request,
                                             grpc::ServerWriter<wire::RenderUpdate>* writer) {
   if (request->mode() > 1) return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "render: unknown mode");
   FrameRequest fr;
@@ -507,6 +509,7 @@ grpc::Status CoordinatorServiceImpl::Render(grpc::ServerContext*, const wire::Re
   fr.height = static_cast<int>(request->height());
   fr.spp = static_cast<int>(request->spp());
   fr.mode = request->mode() == 0 ? RecursionMode::kAccumulate : RecursionMode::kReturn;
+  fr.cancelled = [ctx] { return ctx->IsCancelled(); };
   const auto start = Clock::now();
   auto last = start - std::chrono::seconds(1);
   fr.progress = [&](uint64_t issued, uint64_t total, uint64_t rays) {

@@ -38,6 +38,8 @@ struct FrameRequest {
   RecursionMode mode = RecursionMode::kAccumulate;
   // Called from the frame's thread at each poll.
   std::function<void(uint64_t pixels_issued, uint64_t pixels_total, uint64_t rays_traced)> progress;
+  // Asked at each poll: true ends the frame (the client went away).
+  std::function<bool()> cancelled;
 };
 
 struct FrameStats {

@@ -9,6 +9,7 @@
 #include "absl/strings/str_format.h"
 #include "common/scene_loader.h"
 #include "node/grpc_status.h"
+#include "proto/health.grpc.pb.h"
 
 namespace treeray {
 namespace {
@@ -124,6 +125,18 @@ absl::StatusOr<wire::ClusterStatus> RemoteStatus(const std::string& coordinator)
   const grpc::Status st = stub->Status(&ctx, wire::Empty(), &status);
   if (!st.ok()) return Remote(coordinator, "status", st);
   return status;
+}
+
+absl::Status CheckHealth(const std::string& address) {
+  auto stub = grpc::health::v1::Health::NewStub(grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(3));
+  grpc::health::v1::HealthCheckResponse reply;
+  const grpc::Status st = stub->Check(&ctx, grpc::health::v1::HealthCheckRequest(), &reply);
+  if (!st.ok()) return absl::UnavailableError(absl::StrCat(address, ": health: ", st.error_message()));
+  if (reply.status() != grpc::health::v1::HealthCheckResponse::SERVING)
+    return absl::UnavailableError(absl::StrCat(address, ": not serving"));
+  return absl::OkStatus();
 }
 
 std::string StatusText(const wire::ClusterStatus& s) {

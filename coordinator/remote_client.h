@@ -24,6 +24,9 @@ absl::StatusOr<RemoteRender> RenderRemote(
     const std::function<void(uint64_t, uint64_t, uint64_t)>& progress);
 
 absl::StatusOr<wire::ClusterStatus> RemoteStatus(const std::string& coordinator);
+// The gRPC health service of a node or coordinator at `address`: OK when it
+// says SERVING.
+absl::Status CheckHealth(const std::string& address);
 // One line per slot: slot, code, address, elements, fill, rays handled, health.
 std::string StatusText(const wire::ClusterStatus& status);
 

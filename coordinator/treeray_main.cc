@@ -212,6 +212,19 @@ int RunStatus(const std::vector<char*>& args) {
   return 0;
 }
 
+int RunHealth(const std::vector<char*>& args) {
+  if (args.size() != 3) {
+    std::fprintf(stderr, "usage: treeray health HOST:PORT\n");
+    return kExitBadInput;
+  }
+  if (absl::Status st = CheckHealth(args[2]); !st.ok()) {
+    std::fprintf(stderr, "treeray: %s\n", std::string(st.message()).c_str());
+    return kExitFailure;
+  }
+  std::printf("%s: serving\n", args[2]);
+  return 0;
+}
+
 int RunRender(const std::vector<char*>& args) {
   if (args.size() != 3) {
     std::fprintf(stderr, "usage: treeray render SCENE.json -o OUT.png [flags]\n");
@@ -290,6 +303,7 @@ int main(int argc, char** argv) {
                                "[--threads T] [--stats FILE.json] [--mode accumulate|return] [--nodes N] [--capacity K] "
                                "[--coordinator HOST:PORT]\n"
                                "       treeray status --coordinator HOST:PORT\n"
+                               "       treeray health HOST:PORT\n"
                                "       treeray tree SCENE.json --nodes N [--capacity K] [--edits M --seed S] [--json]");
   // Debian's Abseil checks every Mutex acquisition for lock-order cycles
   // (GraphCycles), which costs more than the tracing it guards; the tests
@@ -304,6 +318,7 @@ int main(int argc, char** argv) {
   if (cmd == "render") return treeray::RunRender(args);
   if (cmd == "tree") return treeray::RunTree(args);
   if (cmd == "status") return treeray::RunStatus(args);
-  std::fprintf(stderr, "treeray: unknown command '%s' (expected: render, tree or status)\n", cmd.c_str());
+  if (cmd == "health") return treeray::RunHealth(args);
+  std::fprintf(stderr, "treeray: unknown command '%s' (expected: render, tree, status or health)\n", cmd.c_str());
   return 2;
 }

@@ -17,7 +17,7 @@ packages=(
   # benchmarks and reports
   povray gnuplot-nox python3
   # deployment checks (compose validation, manifest parsing, namespaces)
-  iproute2 python3-yaml
+  iproute2 python3-yaml docker-compose
 )
 
 export DEBIAN_FRONTEND=noninteractive

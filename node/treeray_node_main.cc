@@ -10,6 +10,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/numbers.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
 #include "node/daemon.h"
@@ -19,6 +20,8 @@
 ABSL_FLAG(std::string, listen, "0.0.0.0:7000", "HOST:PORT to serve the node service on (port 0 = any free one)");
 ABSL_FLAG(std::string, coordinator, "", "HOST:PORT of the treeray-coordinator to register with (required)");
 ABSL_FLAG(uint32_t, slot, 0, "tree slot to host (1..N); 0 = the coordinator assigns one");
+ABSL_FLAG(bool, slot_from_ordinal, false,
+          "take the slot from this host's name, NAME-K -> slot K + 1 (a Kubernetes StatefulSet pod's ordinal)");
 ABSL_FLAG(std::string, advertise, "",
           "HOST:PORT the coordinator and peers reach this node at; default: --listen's host (this host's name "
           "when it is 0.0.0.0) with the bound port");
@@ -44,6 +47,20 @@ int Main() {
   if (coordinator.empty()) {
     std::fprintf(stderr, "treeray-node: error: --coordinator HOST:PORT is required\n");
     return 2;
+  }
+  uint32_t slot = absl::GetFlag(FLAGS_slot);
+  if (absl::GetFlag(FLAGS_slot_from_ordinal)) {
+    char name[256] = {0};
+    gethostname(name, sizeof(name) - 1);
+    const std::string host(name);
+    const size_t dash = host.rfind('-');
+    uint32_t ordinal = 0;
+    if (dash == std::string::npos || !absl::SimpleAtoi(host.substr(dash + 1), &ordinal)) {
+      std::fprintf(stderr, "treeray-node: error: --slot_from_ordinal: host name '%s' does not end in -ORDINAL\n",
+                   host.c_str());
+      return 2;
+    }
+    slot = ordinal + 1;
   }
   if (absl::GetFlag(FLAGS_threads) < 0) {
     std::fprintf(stderr, "treeray-node: error: --threads: must be >= 0\n");
@@ -74,7 +91,7 @@ int Main() {
       ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
       wire::RegisterRequest req;
       req.set_address(address);
-      req.set_slot(absl::GetFlag(FLAGS_slot));
+      req.set_slot(slot);
       wire::RegisterReply reply;
       const grpc::Status st = stub->Register(&ctx, req, &reply);
       if (st.ok() && !ready) {

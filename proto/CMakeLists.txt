@@ -3,7 +3,7 @@
 find_program(GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
 set(gen ${CMAKE_CURRENT_BINARY_DIR})
 set(generated)
-foreach(name treeray cluster)
+foreach(name treeray cluster health)
   set(out ${gen}/${name}.pb.cc ${gen}/${name}.pb.h ${gen}/${name}.grpc.pb.cc ${gen}/${name}.grpc.pb.h)
   add_custom_command(
     OUTPUT ${out}

@@ -34,3 +34,14 @@ add_dependencies(render_test treeray)
 treeray_test(cluster_test cluster/cluster_test.cc)
 add_dependencies(cluster_test treeray treeray-node treeray-coordinator)
 add_subdirectory(bench)
+
+# Deployment files, checked without a container engine; the multi-host
+# test runs where network namespaces can be made (exit 77 = skipped).
+find_package(Python3 COMPONENTS Interpreter REQUIRED)
+add_test(NAME deploy_manifests COMMAND Python3::Interpreter ${PROJECT_SOURCE_DIR}/deploy/check_deploy.py)
+add_test(NAME deploy_compose_config
+  COMMAND sh -c "command -v docker-compose >/dev/null || { echo 'skipped: no docker-compose'; exit 77; }; docker-compose -f '${PROJECT_SOURCE_DIR}/deploy/docker-compose.yml' config -q && echo 'compose file valid'")
+set_tests_properties(deploy_compose_config PROPERTIES SKIP_RETURN_CODE 77)
+add_test(NAME deploy_multi_host_netns
+  COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/netns/multi_host_test.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${PROJECT_SOURCE_DIR})
+set_tests_properties(deploy_multi_host_netns PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
