@@ -222,7 +222,7 @@ void NodeHost::TraceFrame(Frame& f, int worker) {
   std::vector<LinkTraffic> traffic(cfg.slot_count + 1);
   SlotCounters c;
   {
-    PeerLinks links(cfg.slot, cfg.slot_count, [this](Slot k) { return Peer(k); }, &traffic);
+    PeerLinks links(cfg.slot, cfg.slot_count, [this](Slot k) { return Peer(k); }, &traffic, f.settings.mode);
     WorkerOutbox out(links, *f.film, f.sent, [&f] {
       if (!f.first_pixel_seen.exchange(true)) f.first_pixel_seconds.store(Seconds(f.start));
     });

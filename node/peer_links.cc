@@ -36,8 +36,8 @@ grpc::Status ExchangeReceiver::Receive(grpc::ServerReader<wire::RayBatch>* reade
 }
 
 PeerLinks::PeerLinks(Slot self, Slot n, std::function<wire::NodeService::Stub*(Slot)> stub,
-                     std::vector<LinkTraffic>* traffic)
-    : self_(self), n_(n), stub_(std::move(stub)), traffic_(traffic) {}
+                     std::vector<LinkTraffic>* traffic, RecursionMode mode)
+    : self_(self), n_(n), mode_(mode), stub_(std::move(stub)), traffic_(traffic) {}
 
 PeerLinks::~PeerLinks() { (void)Close(); }
 
@@ -50,7 +50,7 @@ wire::RayBatch& PeerLinks::Batch(Slot to) {
 
 void PeerLinks::Add(Slot to, const RayPacket& p) {
   wire::RayBatch& b = Batch(to);
-  ToWire(p, *b.add_rays());
+  ToWire(p, *b.add_rays(), mode_);
   if (b.rays_size() + b.returns_size() >= kBatchPackets) error_.Update(Write(to, b));
 }
 

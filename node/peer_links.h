@@ -45,7 +45,7 @@ class PeerLinks {
   // stub(k) gives slot k's NodeService stub; `traffic` (n + 1 entries) is
   // indexed by destination slot.
   PeerLinks(Slot self, Slot n, std::function<wire::NodeService::Stub*(Slot)> stub,
-            std::vector<LinkTraffic>* traffic);
+            std::vector<LinkTraffic>* traffic, RecursionMode mode = RecursionMode::kReturn);
   ~PeerLinks();
 
   void Add(Slot to, const RayPacket& p);
@@ -66,6 +66,7 @@ class PeerLinks {
 
   const Slot self_;
   const Slot n_;
+  const RecursionMode mode_;
   std::function<wire::NodeService::Stub*(Slot)> stub_;
   std::vector<LinkTraffic>* traffic_;
   absl::flat_hash_map<Slot, wire::RayBatch> batches_;  // by destination

@@ -141,7 +141,7 @@ void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
       ++c.trace.shadow_blocked;
       c.ray_visits.Add(p.visits);
       c.ray_hops.Add(p.hops);
-      Finish(p, Vec3(0), out, c);
+      Finish(p, Vec3(0), out, c, /*blocked=*/true);
       return;
     }
   } else {
@@ -214,11 +214,12 @@ void SlotNode::Shade(RayPacket p, Outbox& out, SlotCounters& c) {
   }
 }
 
-void SlotNode::Finish(const RayPacket& p, const Vec3& value, Outbox& out, SlotCounters& c) {
+void SlotNode::Finish(const RayPacket& p, const Vec3& value, Outbox& out, SlotCounters& c, bool blocked) {
   const RayWork& r = p.ray;
   if (mode_ == RecursionMode::kAccumulate) {
     if (r.type == RayType::kShadow) {
-      if (value != Vec3(0)) out.AddToPixel({r.pixel, r.weight});
+      // Only the weight: accumulate-mode packets carry no factor.
+      if (!blocked) out.AddToPixel({r.pixel, r.weight});
     } else {
       out.AddToPixel({r.pixel, r.weight * value});
     }

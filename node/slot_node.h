@@ -107,7 +107,9 @@ class SlotNode {
   size_t waiting() const;
 
  private:
-  void Finish(const RayPacket& p, const Vec3& radiance_or_factor, Outbox& out, SlotCounters& c);
+  // `blocked`: a shadow ray that met an occluder.
+  void Finish(const RayPacket& p, const Vec3& radiance_or_factor, Outbox& out, SlotCounters& c,
+              bool blocked = false);
   // A finished ray's total to where it is awaited (here, a peer, or the pixel).
   void SendBack(const ReturnPacket& rp, Outbox& out, SlotCounters& c);
   void Shade(RayPacket packet, Outbox& out, SlotCounters& c);

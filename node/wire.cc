@@ -17,7 +17,7 @@ bool Finite(std::initializer_list<double> xs) {
 
 }  // namespace
 
-void ToWire(const RayPacket& p, wire::Ray& m) {
+void ToWire(const RayPacket& p, wire::Ray& m, RecursionMode mode) {
   const RayWork& r = p.ray;
   m.set_type(static_cast<uint32_t>(r.type));
   m.set_depth(r.depth);
@@ -33,12 +33,16 @@ void ToWire(const RayPacket& p, wire::Ray& m) {
   m.set_dz(r.dir.z);
   if (r.tmin != 0) m.set_tmin(r.tmin);
   if (!std::isinf(r.tmax)) m.set_tmax(r.tmax);
-  m.set_wr(r.weight.x);
-  m.set_wg(r.weight.y);
-  m.set_wb(r.weight.z);
-  m.set_fr(r.factor.x);
-  m.set_fg(r.factor.y);
-  m.set_fb(r.factor.z);
+  if (mode == RecursionMode::kAccumulate || r.type != RayType::kShadow) {
+    m.set_wr(r.weight.x);
+    m.set_wg(r.weight.y);
+    m.set_wb(r.weight.z);
+  }
+  if (mode == RecursionMode::kReturn) {
+    m.set_fr(r.factor.x);
+    m.set_fg(r.factor.y);
+    m.set_fb(r.factor.z);
+  }
   m.set_shade(p.phase == RayPacket::Phase::kShade);
   if (p.best != kNoElement) {
     m.set_t_best(p.t_best);

@@ -20,7 +20,11 @@ struct WireLimits {
   size_t max_batch = 1 << 16;  // packets in one batch
 };
 
-void ToWire(const RayPacket& p, wire::Ray& out);
+// Fields the recursion mode never reads stay off the wire: `accumulate`
+// carries no bounce factor, `return` no path weight on shadow rays (they
+// spawn nothing). Read back, such a field is 0. kReturn on a radiance ray
+// sends everything.
+void ToWire(const RayPacket& p, wire::Ray& out, RecursionMode mode = RecursionMode::kReturn);
 void ToWire(const ReturnPacket& p, wire::Return& out);
 
 // Errors name the field and, through the caller, the peer.

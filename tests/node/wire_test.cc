@@ -51,6 +51,27 @@ TEST(Wire, RayRoundTripIsExact) {
   EXPECT_EQ(p->ray.weight, s.ray.weight);
 }
 
+TEST(Wire, FieldsTheModeNeverReadsStayOffTheWire) {
+  RayPacket p = Sample();
+  p.ray.type = RayType::kReflected;
+  p.ray.weight = Vec3(0.25, 0.5, 0.75);
+  p.ray.factor = Vec3(0.5, 0.5, 0.25);
+  wire::Ray all, acc;
+  ToWire(p, all, RecursionMode::kReturn);
+  ToWire(p, acc, RecursionMode::kAccumulate);
+  EXPECT_LT(acc.ByteSizeLong() + 24, all.ByteSizeLong());
+  auto back = FromWire(acc, kLimits);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->ray.weight, p.ray.weight);  // what accumulate mode reads
+  p.ray.type = RayType::kShadow;
+  wire::Ray shadow;
+  ToWire(p, shadow, RecursionMode::kReturn);
+  back = FromWire(shadow, kLimits);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->ray.factor, p.ray.factor);  // what return mode reads of a shadow ray
+  EXPECT_EQ(back->ray.weight, Vec3(0));
+}
+
 TEST(Wire, DefaultsTravelAsAbsentFields) {
   RayPacket p;
   p.ray.dir = Vec3(0, 0, 1);
