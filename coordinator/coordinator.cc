@@ -364,11 +364,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
           first_pixel = s.first_pixel_seconds();
         for (const wire::LinkTraffic& l : s.links()) {
           if (l.to() > n) continue;
-          LinkTraffic& t = result.stats.links[static_cast<size_t>(k) * (n + 1) + l.to()];
-          t.ray_packets += l.ray_packets();
-          t.ray_bytes += l.ray_bytes();
-          t.return_packets += l.return_packets();
-          t.return_bytes += l.return_bytes();
+          result.stats.links[static_cast<size_t>(k) * (n + 1) + l.to()].Add(FromWire(l));
         }
       }
     }
@@ -563,14 +559,7 @@ void ToWire(const FrameStats& s, wire::FrameSummary& out) {
     ToWire(s.per_slot[k], *ns.mutable_counters());
     for (size_t to = 0; to < n1 && (k + 1) * n1 + to < s.links.size(); ++to) {
       const LinkTraffic& t = s.links[(k + 1) * n1 + to];
-      if (t.ray_packets + t.return_packets == 0) continue;
-      wire::LinkTraffic& l = *ns.add_links();
-      l.set_from(static_cast<uint32_t>(k + 1));
-      l.set_to(static_cast<uint32_t>(to));
-      l.set_ray_packets(t.ray_packets);
-      l.set_ray_bytes(t.ray_bytes);
-      l.set_return_packets(t.return_packets);
-      l.set_return_bytes(t.return_bytes);
+      if (!t.Empty()) ToWire(static_cast<Slot>(k + 1), static_cast<Slot>(to), t, *ns.add_links());
     }
   }
 }
@@ -592,11 +581,7 @@ FrameStats FromWire(const wire::FrameSummary& in) {
     s.per_slot[k] = FromWire(in.slots(k).counters());
     for (const wire::LinkTraffic& l : in.slots(k).links()) {
       if (l.from() > n || l.to() > n) continue;
-      LinkTraffic& t = s.links[l.from() * (n + 1) + l.to()];
-      t.ray_packets = l.ray_packets();
-      t.ray_bytes = l.ray_bytes();
-      t.return_packets = l.return_packets();
-      t.return_bytes = l.return_bytes();
+      s.links[l.from() * (n + 1) + l.to()] = FromWire(l);
     }
   }
   for (const SlotCounters& c : s.per_slot) s.totals.Add(c);

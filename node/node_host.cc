@@ -291,12 +291,7 @@ void NodeHost::TraceFrame(Frame& f, int worker) {
   absl::MutexLock lock(&f.mu);
   f.counters.Add(c);
   if (f.traffic.size() < traffic.size()) f.traffic.resize(traffic.size());
-  for (size_t i = 0; i < traffic.size(); ++i) {
-    f.traffic[i].ray_packets += traffic[i].ray_packets;
-    f.traffic[i].ray_bytes += traffic[i].ray_bytes;
-    f.traffic[i].return_packets += traffic[i].return_packets;
-    f.traffic[i].return_bytes += traffic[i].return_bytes;
-  }
+  for (size_t i = 0; i < traffic.size(); ++i) f.traffic[i].Add(traffic[i]);
   --f.workers_left;
 }
 
@@ -582,17 +577,8 @@ grpc::Status NodeHost::CollectFrame(grpc::ServerContext*, const wire::FrameQuery
   stats.set_first_pixel_seconds(f->first_pixel_seconds.load());
   absl::MutexLock lock(&f->mu);
   ToWire(f->counters, *stats.mutable_counters());
-  for (size_t to = 0; to < f->traffic.size(); ++to) {
-    const LinkTraffic& t = f->traffic[to];
-    if (t.ray_packets + t.return_packets == 0) continue;
-    wire::LinkTraffic& l = *stats.add_links();
-    l.set_from(f->config->slot);
-    l.set_to(static_cast<uint32_t>(to));
-    l.set_ray_packets(t.ray_packets);
-    l.set_ray_bytes(t.ray_bytes);
-    l.set_return_packets(t.return_packets);
-    l.set_return_bytes(t.return_bytes);
-  }
+  for (size_t to = 0; to < f->traffic.size(); ++to)
+    if (!f->traffic[to].Empty()) ToWire(f->config->slot, static_cast<Slot>(to), f->traffic[to], *stats.add_links());
   if (ok) writer->Write(out);
   return grpc::Status::OK;
 }

@@ -37,6 +37,13 @@ class ExchangeReceiver {
 struct LinkTraffic {
   uint64_t ray_packets = 0, ray_bytes = 0;
   uint64_t return_packets = 0, return_bytes = 0;
+  void Add(const LinkTraffic& o) {
+    ray_packets += o.ray_packets;
+    ray_bytes += o.ray_bytes;
+    return_packets += o.return_packets;
+    return_bytes += o.return_bytes;
+  }
+  bool Empty() const { return ray_packets + return_packets == 0; }
 };
 
 class PeerLinks {

@@ -222,4 +222,17 @@ SlotCounters FromWire(const wire::Counters& in) {
   return c;
 }
 
+void ToWire(Slot from, Slot to, const LinkTraffic& t, wire::LinkTraffic& out) {
+  out.set_from(from);
+  out.set_to(to);
+  out.set_ray_packets(t.ray_packets);
+  out.set_ray_bytes(t.ray_bytes);
+  out.set_return_packets(t.return_packets);
+  out.set_return_bytes(t.return_bytes);
+}
+
+LinkTraffic FromWire(const wire::LinkTraffic& in) {
+  return {in.ray_packets(), in.ray_bytes(), in.return_packets(), in.return_bytes()};
+}
+
 }  // namespace treeray

@@ -8,6 +8,7 @@
 #include "absl/status/statusor.h"
 #include "common/interval_tree.h"
 #include "common/scene.h"
+#include "node/peer_links.h"
 #include "node/slot_node.h"
 #include "proto/cluster.pb.h"
 
@@ -38,5 +39,7 @@ absl::StatusOr<FrameSettings> FromWire(const wire::RenderSettings& in);
 
 void ToWire(const SlotCounters& c, wire::Counters& out);
 SlotCounters FromWire(const wire::Counters& in);
+void ToWire(Slot from, Slot to, const LinkTraffic& t, wire::LinkTraffic& out);
+LinkTraffic FromWire(const wire::LinkTraffic& in);
 
 }  // namespace treeray
