@@ -1,0 +1,52 @@
+#include "node/in_process_nodes.h"
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
+#include "common/embree_device.h"
+
+namespace treeray {
+
+std::string InProcessNodes::Address(Slot k) { return absl::StrCat("inproc:", k); }
+
+absl::StatusOr<std::unique_ptr<InProcessNodes>> InProcessNodes::Start(Slot n, int threads) {
+  // One Embree device for all slots: one process, one thread arena.
+  auto device = EmbreeDevice::Create();
+  if (!device.ok()) return device.status();
+  std::unique_ptr<InProcessNodes> out(new InProcessNodes());
+  out->hosts_.resize(n + 1);
+  out->servers_.resize(n + 1);
+  auto* servers = &out->servers_;
+  out->channels_ = [servers](const std::string& address) -> std::shared_ptr<grpc::Channel> {
+    uint32_t k = 0;
+    absl::string_view rest = address;
+    if (!absl::ConsumePrefix(&rest, "inproc:") || !absl::SimpleAtoi(rest, &k) || k == 0 || k >= servers->size() ||
+        !(*servers)[k])
+      return nullptr;
+    grpc::ChannelArguments args;
+    args.SetMaxReceiveMessageSize(64 << 20);
+    return (*servers)[k]->InProcessChannel(args);
+  };
+  for (Slot k = 1; k <= n; ++k) {
+    NodeOptions options;
+    options.threads = threads;
+    options.channels = out->channels_;
+    options.device = *device;
+    out->hosts_[k] = std::make_unique<NodeHost>(options);
+    grpc::ServerBuilder builder;
+    builder.SetMaxReceiveMessageSize(64 << 20);
+    builder.RegisterService(out->hosts_[k].get());
+    out->servers_[k] = builder.BuildAndStart();
+    if (!out->servers_[k]) return absl::InternalError(absl::StrCat("slot ", k, ": cannot start its in-process server"));
+  }
+  return out;
+}
+
+InProcessNodes::~InProcessNodes() {
+  for (auto& s : servers_)
+    if (s) s->Shutdown();
+  for (auto& h : hosts_)
+    if (h) h->Stop();
+}
+
+}  // namespace treeray

@@ -1,0 +1,33 @@
+// N NodeHosts in this process, each serving its NodeService on its own
+// in-process gRPC server, and the ChannelFactory that reaches slot K at
+// "inproc:K": the embedded default's cluster, and the tests'.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <grpcpp/grpcpp.h>
+
+#include "absl/status/statusor.h"
+#include "node/node_host.h"
+
+namespace treeray {
+
+class InProcessNodes {
+ public:
+  static absl::StatusOr<std::unique_ptr<InProcessNodes>> Start(Slot n, int threads_per_node);
+  ~InProcessNodes();  // shuts the servers down, then stops the hosts
+
+  static std::string Address(Slot k);  // "inproc:K"
+  const ChannelFactory& channels() const { return channels_; }
+  NodeHost& host(Slot k) { return *hosts_[k]; }
+
+ private:
+  InProcessNodes() = default;
+  std::vector<std::unique_ptr<NodeHost>> hosts_;     // index = slot
+  std::vector<std::unique_ptr<grpc::Server>> servers_;
+  ChannelFactory channels_;
+};
+
+}  // namespace treeray

@@ -1,0 +1,121 @@
+// A node host behind its gRPC service: placement through the nodes makes
+// the in-memory tree's choices, and what a node is sent is validated.
+#include "node/node_host.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "common/scene_loader.h"
+#include "common/scene_tree.h"
+#include "node/in_process_nodes.h"
+#include "node/scene_wire.h"
+#include "tests/testing/test_support.h"
+
+namespace treeray {
+namespace {
+
+wire::NodeConfig Config(const Scene& scene, Slot slot, Slot n, uint64_t capacity) {
+  wire::NodeConfig c;
+  c.set_slot(slot);
+  c.set_slot_count(n);
+  c.set_capacity(capacity);
+  for (Slot k = 1; k <= n; ++k) c.add_peers(InProcessNodes::Address(k));
+  for (const Material& m : scene.materials) ToWire(m, *c.add_materials());
+  for (const Light& l : scene.lights) ToWire(l, *c.add_lights());
+  c.set_element_count(static_cast<uint32_t>(scene.elements.size()));
+  c.set_scene_version(1);
+  return c;
+}
+
+grpc::Status Place(wire::NodeService::Stub& root, const std::vector<wire::Element>& elements, wire::PlaceReply* reply) {
+  grpc::ClientContext ctx;
+  auto writer = root.Place(&ctx, reply);
+  wire::ElementBatch batch;
+  for (const wire::Element& e : elements) *batch.add_elements() = e;
+  writer->Write(batch);
+  writer->WritesDone();
+  return writer->Finish();
+}
+
+TEST(NodeHost, PlacementThroughTheNodesEqualsTheInMemoryTree) {
+  auto loaded = LoadSceneFile(::treeray::testing::ScenePath("bunny.json"));
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  Scene scene = *loaded;
+  Recenter(scene, scene.camera.position);
+  std::vector<wire::Element> elements(scene.elements.size());
+  for (ElementId id = 0; id < scene.elements.size(); ++id) ToWire(id, scene.elements[id], elements[id]);
+  for (Slot n : {1u, 3u, 7u, 15u}) {
+    SCOPED_TRACE(n);
+    const uint64_t capacity = IntervalTree::DefaultCapacity(scene.elements.size(), n);
+    auto nodes = InProcessNodes::Start(n, 1);
+    ASSERT_TRUE(nodes.ok()) << nodes.status();
+    std::vector<std::unique_ptr<wire::NodeService::Stub>> stubs;
+    for (Slot k = 1; k <= n; ++k) {
+      stubs.push_back(wire::NodeService::NewStub((*nodes)->channels()(InProcessNodes::Address(k))));
+      grpc::ClientContext ctx;
+      wire::Empty empty;
+      ASSERT_TRUE(stubs.back()->Configure(&ctx, Config(scene, k, n, capacity), &empty).ok());
+    }
+    wire::PlaceReply reply;
+    const grpc::Status st = Place(*stubs[0], elements, &reply);
+    ASSERT_TRUE(st.ok()) << st.error_message();
+    ASSERT_EQ(reply.slots_size(), static_cast<int>(n));
+    const SceneTree model(scene, n, capacity);
+    for (const wire::SlotSummary& s : reply.slots()) {
+      const SlotState& m = model.tree().slot(s.slot());
+      EXPECT_EQ(s.elements(), m.size()) << "slot " << s.slot();
+      auto c = FromWire(s.c_box(), "c_box");
+      ASSERT_TRUE(c.ok());
+      if (m.size() > 0) {
+        EXPECT_EQ(c->lo, m.CBox().lo) << "slot " << s.slot();
+        EXPECT_EQ(c->hi, m.CBox().hi) << "slot " << s.slot();
+      }
+      grpc::ClientContext ctx;
+      wire::NodeStatus status;
+      ASSERT_TRUE(stubs[s.slot() - 1]->GetStatus(&ctx, wire::Empty(), &status).ok());
+      EXPECT_EQ(status.elements(), m.size());
+    }
+  }
+}
+
+TEST(NodeHost, BadElementsAreRejectedNamingSlotAndElement) {
+  auto scene = ::treeray::testing::SceneFromJson(R"({"image": {"width": 8, "height": 8},
+    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "vfov_deg": 40},
+    "objects": [{"type": "sphere", "center": [0, 0, -3], "radius": 1}]})");
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  auto nodes = InProcessNodes::Start(1, 1);
+  ASSERT_TRUE(nodes.ok());
+  auto stub = wire::NodeService::NewStub((*nodes)->channels()(InProcessNodes::Address(1)));
+  {
+    grpc::ClientContext ctx;
+    wire::Empty empty;
+    const grpc::Status st = stub->Configure(&ctx, Config(*scene, 2, 1, 1), &empty);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(st.error_message().find("slot 2 of 1"), std::string::npos) << st.error_message();
+  }
+  grpc::ClientContext ctx;
+  wire::Empty empty;
+  ASSERT_TRUE(stub->Configure(&ctx, Config(*scene, 1, 1, 1), &empty).ok());
+  wire::Element bad;
+  ToWire(0, scene->elements[0], bad);
+  bad.set_v(1, NAN);
+  wire::PlaceReply reply;
+  grpc::Status st = Place(*stub, {bad}, &reply);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("slot 1"), std::string::npos) << st.error_message();
+  EXPECT_NE(st.error_message().find("element 0"), std::string::npos) << st.error_message();
+  wire::Element unknown;
+  ToWire(5, scene->elements[0], unknown);
+  st = Place(*stub, {unknown}, &reply);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("out of range"), std::string::npos) << st.error_message();
+  // A frame cannot start on a node that holds no scene.
+  grpc::ClientContext fctx;
+  wire::FrameSetup setup;
+  st = stub->StartFrame(&fctx, setup, &empty);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << st.error_message();
+}
+
+}  // namespace
+}  // namespace treeray
