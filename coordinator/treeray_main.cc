@@ -250,7 +250,10 @@ int RunRender(const std::vector<char*>& args) {
   options.mode = *mode;
   if (absl::GetFlag(FLAGS_nodes) < 0) return Fail(absl::InvalidArgumentError("--nodes: must be >= 1"));
   options.nodes = absl::GetFlag(FLAGS_nodes) > 0 ? absl::GetFlag(FLAGS_nodes) : 1;
-  if (options.nodes > 4096) return Fail(absl::InvalidArgumentError("--nodes: at most 4096 in one process"));
+  // Each slot is a node host with its own workers and server; bigger trees
+  // run as daemons.
+  if (options.nodes > 255)
+    return Fail(absl::InvalidArgumentError("--nodes: at most 255 in one process; run larger trees as daemons"));
   auto capacity = ParseCapacity(absl::GetFlag(FLAGS_capacity));
   if (!capacity.ok()) return Fail(capacity.status());
   options.capacity = *capacity;
