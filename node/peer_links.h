@@ -48,7 +48,7 @@ struct LinkTraffic {
 
 class PeerLinks {
  public:
-  static constexpr int kBatchPackets = 256;
+  static constexpr int kBatchPackets = 1024;
   // stub(k) gives slot k's NodeService stub; `traffic` (n + 1 entries) is
   // indexed by destination slot.
   PeerLinks(Slot self, Slot n, std::function<wire::NodeService::Stub*(Slot)> stub,
