@@ -98,16 +98,6 @@ void Coordinator::LoadScene(Scene scene) {
   ++scene_version_;
 }
 
-bool Coordinator::has_scene() const {
-  absl::MutexLock lock(&mu_);
-  return scene_ != nullptr;
-}
-
-const Scene* Coordinator::scene() const {
-  absl::MutexLock lock(&mu_);
-  return scene_.get();
-}
-
 absl::Status Coordinator::CheckMembers() const {
   absl::MutexLock lock(&mu_);
   std::vector<std::string> missing;

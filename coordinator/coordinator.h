@@ -77,8 +77,6 @@ class Coordinator {
   void LoadScene(Scene scene, uint64_t fingerprint, wire::SceneInfo info);
   // What is held, when it came from exactly these bytes.
   std::optional<wire::SceneInfo> SceneWithFingerprint(uint64_t fingerprint) const;
-  bool has_scene() const;
-  const Scene* scene() const;
   absl::StatusOr<FrameResult> RenderFrame(const FrameRequest& request);
   wire::ClusterStatus Status();
 

@@ -17,10 +17,7 @@ namespace {
 constexpr size_t kChunkBytes = 1 << 20;
 
 std::unique_ptr<wire::CoordinatorService::Stub> Connect(const std::string& address) {
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(64 << 20);
-  return wire::CoordinatorService::NewStub(
-      grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
+  return wire::CoordinatorService::NewStub(TcpChannels()(address));
 }
 
 absl::Status Remote(const std::string& address, const char* what, const grpc::Status& st) {
@@ -128,7 +125,7 @@ absl::StatusOr<wire::ClusterStatus> RemoteStatus(const std::string& coordinator)
 }
 
 absl::Status CheckHealth(const std::string& address) {
-  auto stub = grpc::health::v1::Health::NewStub(grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+  auto stub = grpc::health::v1::Health::NewStub(TcpChannels()(address));
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(3));
   grpc::health::v1::HealthCheckResponse reply;

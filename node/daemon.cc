@@ -6,6 +6,7 @@
 #include <grpcpp/health_check_service_interface.h>
 
 #include "absl/strings/str_cat.h"
+#include "node/node_host.h"
 
 namespace treeray {
 namespace {
@@ -37,7 +38,7 @@ absl::StatusOr<ListeningServer> StartServer(const std::string& listen, grpc::Ser
   grpc::EnableDefaultHealthCheckService(true);
   ListeningServer out;
   grpc::ServerBuilder builder;
-  builder.SetMaxReceiveMessageSize(64 << 20);
+  builder.SetMaxReceiveMessageSize(kMaxMessageBytes);
   builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &out.port);
   builder.RegisterService(service);
   out.server = builder.BuildAndStart();

@@ -23,9 +23,7 @@ absl::StatusOr<std::unique_ptr<InProcessNodes>> InProcessNodes::Start(Slot n, in
     if (!absl::ConsumePrefix(&rest, "inproc:") || !absl::SimpleAtoi(rest, &k) || k == 0 || k >= servers->size() ||
         !(*servers)[k])
       return nullptr;
-    grpc::ChannelArguments args;
-    args.SetMaxReceiveMessageSize(64 << 20);
-    return (*servers)[k]->InProcessChannel(args);
+    return (*servers)[k]->InProcessChannel(ClusterChannelArgs());
   };
   for (Slot k = 1; k <= n; ++k) {
     NodeOptions options;
@@ -34,7 +32,7 @@ absl::StatusOr<std::unique_ptr<InProcessNodes>> InProcessNodes::Start(Slot n, in
     options.device = *device;
     out->hosts_[k] = std::make_unique<NodeHost>(options);
     grpc::ServerBuilder builder;
-    builder.SetMaxReceiveMessageSize(64 << 20);
+    builder.SetMaxReceiveMessageSize(kMaxMessageBytes);
     builder.RegisterService(out->hosts_[k].get());
     out->servers_[k] = builder.BuildAndStart();
     if (!out->servers_[k]) return absl::InternalError(absl::StrCat("slot ", k, ": cannot start its in-process server"));

@@ -69,11 +69,15 @@ class Inbox {
 
 }  // namespace
 
+grpc::ChannelArguments ClusterChannelArgs() {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(kMaxMessageBytes);
+  return args;
+}
+
 ChannelFactory TcpChannels() {
   return [](const std::string& address) {
-    grpc::ChannelArguments args;
-    args.SetMaxReceiveMessageSize(64 << 20);
-    return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+    return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), ClusterChannelArgs());
   };
 }
 
@@ -116,10 +120,6 @@ struct NodeHost::Frame {
   void Fail(const absl::Status& st) {
     absl::MutexLock lock(&mu);
     error.Update(st);
-  }
-  bool Failed() {
-    absl::MutexLock lock(&mu);
-    return !error.ok();
   }
 };
 

@@ -26,6 +26,10 @@ namespace treeray {
 // server's channel for the embedded renderer.
 using ChannelFactory = std::function<std::shared_ptr<grpc::Channel>(const std::string& address)>;
 ChannelFactory TcpChannels();
+// Film tiles, image tiles and element batches can exceed gRPC's 4 MiB
+// default; every channel and server of the cluster allows this much.
+inline constexpr int kMaxMessageBytes = 64 << 20;
+grpc::ChannelArguments ClusterChannelArgs();
 
 struct NodeOptions {
   int threads = 0;  // tracing workers; 0 = all cores

@@ -83,7 +83,7 @@ int Main() {
   absl::Notification stop;
   int exit_code = 0;
   std::thread registrar([&] {
-    auto stub = wire::CoordinatorService::NewStub(grpc::CreateChannel(coordinator, grpc::InsecureChannelCredentials()));
+    auto stub = wire::CoordinatorService::NewStub(TcpChannels()(coordinator));
     bool ready = false;
     std::string last_error;
     do {
