@@ -8,6 +8,10 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE RelWithDebInfo)
 endif()
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+# Hits are decided in double by arithmetic whose rounding is part of the
+# contract (the watertight triangle test relies on fl(ab - cd) = -fl(cd - ab)):
+# no fused multiply-adds that would round some products and not others.
+add_compile_options(-ffp-contract=off)
 
 option(TREERAY_WERROR "Treat compiler warnings as errors (on in CI)" OFF)
 add_library(treeray_warnings INTERFACE)

@@ -9,6 +9,7 @@ add_library(treeray_common
   mesh_loader.cc
   optics.cc
   primitives.cc
+  surface_hit.cc
   ray.cc
   sampling.cc
   scene.cc

@@ -24,9 +24,10 @@ SlabResult IntersectSlabs(const Box& box, const Vec3& origin, const Vec3& dir,
       if (origin[a] < box.lo[a] || origin[a] > box.hi[a]) return r;
       continue;
     }
-    const double inv = 1.0 / dir[a];
-    double ta = (box.lo[a] - origin[a]) * inv;
-    double tb = (box.hi[a] - origin[a]) * inv;
+    // Divide rather than multiply by 1/dir: 1/dir of a subnormal component
+    // is infinite, and infinity times a zero distance is NaN.
+    double ta = (box.lo[a] - origin[a]) / dir[a];
+    double tb = (box.hi[a] - origin[a]) / dir[a];
     if (ta > tb) std::swap(ta, tb);
     if (ta > t0) {
       t0 = ta;

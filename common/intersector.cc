@@ -3,13 +3,22 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "common/primitives.h"
 
 namespace treeray {
 
 namespace {
 constexpr unsigned kTriangleGeom = 0;
 constexpr unsigned kAnalyticGeom = 1;
+
+// Embree's float t of a candidate differs from the double t of the same
+// element by the float rounding of the ray (2^-24 of |origin| + t) and of
+// the vertices (2^-24 of their magnitude, itself below |origin| + t) over
+// the sine of the angle between the ray and the surface; 2^-17 of
+// |origin| + t covers angles down to about a degree.
+constexpr double kFloatT = 0x1p-17;
+// Covers and bounds are grown by 2^-19 of (|element| + reach): four times
+// the float rounding of the ray and the vertices together.
+constexpr double kCoverMargin = 0x1p-19;
 
 float RoundDown(double x) {
   float f = static_cast<float>(x);
@@ -19,17 +28,102 @@ float RoundUp(double x) {
   float f = static_cast<float>(x);
   return static_cast<double>(f) < x ? std::nextafter(f, INFINITY) : f;
 }
+
+double MaxAbs(const Box& b) { return std::max(MaxAbsComponent(b.lo), MaxAbsComponent(b.hi)); }
+
+// Where Embree's float ray starts, as a parameter of the double ray: a
+// little before tmin, so that a candidate whose float t rounds below the
+// start is still proposed (Embree's tnear cannot be negative).
+double FloatBase(const RaySegment& r) { return r.tmin - kFloatT * (MaxAbsComponent(r.origin) + r.tmin); }
+
+// Appends the float cover of triangle `v`, grown in its plane by `m`, to
+// `out` as 9 floats per cover triangle; returns how many (0 for a
+// triangle without area, which no ray can hit).
+int AppendCover(const std::array<Vec3, 3>& v, double m, std::vector<float>& out) {
+  const Vec3 normal = glm::cross(v[1] - v[0], v[2] - v[0]);
+  const double area2 = glm::length(normal);
+  if (!(area2 > 0)) return 0;
+  double longest = 0;
+  int k = 0;
+  for (int i = 0; i < 3; ++i) {
+    const double len = glm::length(v[(i + 1) % 3] - v[i]);
+    if (len > longest) longest = len, k = i;
+  }
+  auto emit = [&out](const Vec3& a, const Vec3& b, const Vec3& c) {
+    for (const Vec3* p : {&a, &b, &c})
+      for (int i = 0; i < 3; ++i) out.push_back(static_cast<float>((*p)[i]));
+  };
+  // The grown triangle: each vertex moved out along its angle's bisector
+  // to distance m from both of its edges' lines, m / sin(angle / 2) away.
+  Vec3 g[3];
+  bool grown = true;
+  for (int i = 0; i < 3 && grown; ++i) {
+    const Vec3 a = glm::normalize(v[(i + 1) % 3] - v[i]);
+    const Vec3 b = glm::normalize(v[(i + 2) % 3] - v[i]);
+    const double half_sin = 0.5 * glm::length(a - b);
+    const double bis = glm::length(a + b);
+    const double shift = m / half_sin;
+    if (!(bis > 1e-6) || (shift > 16 * m && shift > 0.01 * longest)) grown = false;
+    else g[i] = v[i] - (a + b) * (shift / bis);
+  }
+  if (grown) {
+    emit(g[0], g[1], g[2]);
+    return 1;
+  }
+  // A sliver: the rectangle around it along its longest edge, grown by m,
+  // as two triangles.
+  const Vec3 e = glm::normalize(v[(k + 1) % 3] - v[k]);
+  const Vec3 w = glm::normalize(glm::cross(normal / area2, e));
+  double s0 = 0, s1 = 0, r0 = 0, r1 = 0;
+  for (const Vec3& p : v) {
+    const Vec3 q = p - v[k];
+    s0 = std::min(s0, glm::dot(q, e)), s1 = std::max(s1, glm::dot(q, e));
+    r0 = std::min(r0, glm::dot(q, w)), r1 = std::max(r1, glm::dot(q, w));
+  }
+  s0 -= m, s1 += m, r0 -= m, r1 += m;
+  const Vec3 c0 = v[k] + s0 * e + r0 * w, c1 = v[k] + s1 * e + r0 * w;
+  const Vec3 c2 = v[k] + s1 * e + r1 * w, c3 = v[k] + s0 * e + r1 * w;
+  emit(c0, c1, c2);
+  emit(c0, c2, c3);
+  return 2;
+}
+
 }  // namespace
 
-// Extends Embree's context with the double-precision ray and the running
-// (t, id) best, for tie-breaking. Embree passes it back to our callbacks.
+// Extends Embree's context with the double ray and the running (t, id)
+// best. Embree passes it back to our callbacks.
 struct ElementIntersector::Context {
   RTCIntersectContext rtc;  // first member: Embree sees only this part
   const ElementIntersector* self;
-  const RayQuery* query;
-  float best_t;
+  RaySegment ray;      // tmax: the inclusive limit of this query
+  double origin_mag;   // |origin|, componentwise max
+  double base;         // Embree's t' = t - base
+  double best_t;
   ElementId best;
-  double best_t_exact;
+  bool found;
+  // The largest float t' a candidate with double t may have, and the
+  // culling distance once t is the best: both grow t by the float error.
+  float FloatLimit(double t) const {
+    if (std::isinf(t)) return INFINITY;
+    return RoundUp(t + kFloatT * (t + origin_mag) - base);
+  }
+  void Init(const ElementIntersector* s, const RaySegment& r) {
+    rtcInitIntersectContext(&rtc);
+    self = s;
+    ray = r;
+    origin_mag = MaxAbsComponent(r.origin);
+    base = FloatBase(r);
+    best_t = kInfinity;
+    best = kNoElement;
+    found = false;
+  }
+  // The element test of table entry `entry` within the current best.
+  std::optional<ElementHit> Test(ElementId entry, ElementId id) const {
+    RaySegment r = ray;
+    r.tmax = std::min(r.tmax, best_t);
+    return IntersectElement((*self->elements_)[entry], id, r);
+  }
+  bool Beats(double t, ElementId id) const { return t < best_t || (t == best_t && id < best); }
 };
 
 ElementIntersector::~ElementIntersector() {
@@ -37,50 +131,63 @@ ElementIntersector::~ElementIntersector() {
 }
 
 absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(
-    std::shared_ptr<EmbreeDevice> device, const std::vector<Element>& elements,
-    std::vector<ElementId> ids, std::vector<ElementId> global_ids) {
+    std::shared_ptr<EmbreeDevice> device, const std::vector<Element>& elements, std::vector<ElementId> ids,
+    std::vector<ElementId> global_ids, double ray_reach) {
   std::unique_ptr<ElementIntersector> x(new ElementIntersector());
   if (!global_ids.empty() && global_ids.size() != elements.size())
     return absl::InvalidArgumentError("intersector: global_ids must name every table entry");
+  if (!(ray_reach >= 0) || !std::isfinite(ray_reach))
+    return absl::InvalidArgumentError(absl::StrCat("intersector: ray reach ", ray_reach, " is not finite and >= 0"));
   x->device_ = std::move(device);
   x->elements_ = &elements;
   x->ids_ = std::move(ids);
   x->global_ = std::move(global_ids);
   RTCDevice dev = x->device_->get();
+  std::vector<ElementId> triangles;
   for (ElementId id : x->ids_) {
     if (id >= elements.size())
       return absl::InvalidArgumentError(absl::StrCat("intersector: element id ", id, " out of range"));
     const Element& e = elements[id];
     x->bounds_.Extend(e.Bounds());
-    (e.kind == ElementKind::kTriangle ? x->triangle_ids_ : x->analytic_ids_).push_back(id);
+    (e.kind == ElementKind::kTriangle ? triangles : x->analytic_ids_).push_back(id);
   }
+  x->ray_reach_ = ray_reach > 0 ? ray_reach : 3 * MaxAbs(x->bounds_);
+  if (!x->bounds_.Empty() && !(MaxAbs(x->bounds_) + x->ray_reach_ < 1e37))
+    return absl::InvalidArgumentError(absl::StrCat("intersector: coordinates up to ", MaxAbs(x->bounds_),
+                                                   " are beyond the float range Embree traverses"));
   x->scene_ = rtcNewScene(dev);
   rtcSetSceneFlags(x->scene_, RTC_SCENE_FLAG_ROBUST);
   rtcSetSceneBuildQuality(x->scene_, RTC_BUILD_QUALITY_HIGH);
 
-  if (!x->triangle_ids_.empty()) {
-    const size_t n = x->triangle_ids_.size();
-    RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
-    auto* verts = static_cast<float*>(rtcSetNewGeometryBuffer(
-        g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), 3 * n));
-    auto* idx = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
-        g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), n));
-    if (verts == nullptr || idx == nullptr) {
-      rtcReleaseGeometry(g);
-      return x->device_->TakeError();
+  if (!triangles.empty()) {
+    std::vector<float> covers;
+    covers.reserve(9 * triangles.size());
+    x->cover_owner_.reserve(triangles.size());
+    for (ElementId entry : triangles) {
+      const Element& e = elements[entry];
+      const double mag = std::max({MaxAbsComponent(e.v[0]), MaxAbsComponent(e.v[1]), MaxAbsComponent(e.v[2])});
+      const int n = AppendCover(e.v, kCoverMargin * (mag + x->ray_reach_), covers);
+      for (int i = 0; i < n; ++i) x->cover_owner_.push_back(entry);
     }
-    for (size_t i = 0; i < n; ++i) {
-      const Element& e = elements[x->triangle_ids_[i]];
-      for (int k = 0; k < 3; ++k) {
-        for (int a = 0; a < 3; ++a) verts[9 * i + 3 * k + a] = static_cast<float>(e.v[k][a]);
-        idx[3 * i + k] = static_cast<unsigned>(3 * i + k);
+    const size_t n = x->cover_owner_.size();
+    if (n > 0) {
+      RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
+      auto* verts = static_cast<float*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                                                3 * sizeof(float), 3 * n));
+      auto* idx = static_cast<unsigned*>(
+          rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), n));
+      if (verts == nullptr || idx == nullptr) {
+        rtcReleaseGeometry(g);
+        return x->device_->TakeError();
       }
+      std::copy(covers.begin(), covers.end(), verts);
+      for (size_t i = 0; i < 3 * n; ++i) idx[i] = static_cast<unsigned>(i);
+      rtcSetGeometryIntersectFilterFunction(g, &ElementIntersector::TriangleFilter);
+      rtcSetGeometryOccludedFilterFunction(g, &ElementIntersector::TriangleOccludedFilter);
+      rtcCommitGeometry(g);
+      rtcAttachGeometryByID(x->scene_, g, kTriangleGeom);
+      rtcReleaseGeometry(g);
     }
-    rtcSetGeometryIntersectFilterFunction(g, &ElementIntersector::TriangleFilter);
-    rtcSetGeometryOccludedFilterFunction(g, &ElementIntersector::TriangleOccludedFilter);
-    rtcCommitGeometry(g);
-    rtcAttachGeometryByID(x->scene_, g, kTriangleGeom);
-    rtcReleaseGeometry(g);
   }
   if (!x->analytic_ids_.empty()) {
     RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_USER);
@@ -101,62 +208,54 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(
 void ElementIntersector::TriangleFilter(const RTCFilterFunctionNArguments* args) {
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
-  const ElementId id = ctx->self->Global(ctx->self->triangle_ids_[RTCHitN_primID(args->hit, args->N, 0)]);
-  const float t = RTCRayN_tfar(args->ray, args->N, 0);
-  if (id == ctx->query->skip || (t == ctx->best_t && id > ctx->best)) {
-    args->valid[0] = 0;
+  const ElementId entry = ctx->self->cover_owner_[RTCHitN_primID(args->hit, args->N, 0)];
+  const ElementId id = ctx->self->Global(entry);
+  float& tfar = RTCRayN_tfar(args->ray, args->N, 0);  // the candidate's float t
+  const auto h = ctx->Test(entry, id);
+  if (!h || tfar > ctx->FloatLimit(h->t) || !ctx->Beats(h->t, id)) {
+    args->valid[0] = 0;  // Embree restores the previous culling distance
     return;
   }
-  ctx->best_t = t;
+  ctx->best_t = h->t;
   ctx->best = id;
-  ctx->best_t_exact = t;
+  ctx->found = true;
+  tfar = ctx->FloatLimit(h->t);  // kept: Embree culls by it from now on
 }
 
 void ElementIntersector::TriangleOccludedFilter(const RTCFilterFunctionNArguments* args) {
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
-  const ElementId id = ctx->self->Global(ctx->self->triangle_ids_[RTCHitN_primID(args->hit, args->N, 0)]);
-  if (id == ctx->query->skip) args->valid[0] = 0;
+  const ElementId entry = ctx->self->cover_owner_[RTCHitN_primID(args->hit, args->N, 0)];
+  const float tfar = RTCRayN_tfar(args->ray, args->N, 0);
+  const auto h = ctx->Test(entry, ctx->self->Global(entry));
+  if (!h || tfar > ctx->FloatLimit(h->t)) args->valid[0] = 0;
 }
 
 void ElementIntersector::AnalyticBounds(const RTCBoundsFunctionArguments* args) {
   auto* self = static_cast<const ElementIntersector*>(args->geometryUserPtr);
   const Box b = (*self->elements_)[self->analytic_ids_[args->primID]].Bounds();
+  const double m = kCoverMargin * (MaxAbs(b) + self->ray_reach_);
   RTCBounds* o = args->bounds_o;
-  o->lower_x = RoundDown(b.lo.x);
-  o->lower_y = RoundDown(b.lo.y);
-  o->lower_z = RoundDown(b.lo.z);
-  o->upper_x = RoundUp(b.hi.x);
-  o->upper_y = RoundUp(b.hi.y);
-  o->upper_z = RoundUp(b.hi.z);
+  o->lower_x = RoundDown(b.lo.x - m);
+  o->lower_y = RoundDown(b.lo.y - m);
+  o->lower_z = RoundDown(b.lo.z - m);
+  o->upper_x = RoundUp(b.hi.x + m);
+  o->upper_y = RoundUp(b.hi.y + m);
+  o->upper_z = RoundUp(b.hi.z + m);
 }
-
-namespace {
-std::optional<double> AnalyticT(const Element& e, const RayQuery& q, double tmin, double tmax) {
-  if (e.kind == ElementKind::kSphere)
-    return IntersectSphere(q.origin, q.dir, e.v[0], e.radius, tmin, tmax);
-  auto h = IntersectBox(q.origin, q.dir, e.v[0], e.v[1], tmin, tmax);
-  if (!h) return std::nullopt;
-  return h->t;
-}
-}  // namespace
 
 void ElementIntersector::AnalyticIntersect(const RTCIntersectFunctionNArguments* args) {
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
-  const ElementIntersector* self = ctx->self;
-  const ElementId entry = self->analytic_ids_[args->primID];
-  const ElementId id = self->Global(entry);
-  RTCRayHit* rh = reinterpret_cast<RTCRayHit*>(args->rayhit);
-  // Search up to the exact best so far (not Embree's float tfar).
-  const double limit = std::min<double>(ctx->best_t_exact, ctx->query->tmax);
-  auto t = AnalyticT((*self->elements_)[entry], *ctx->query, ctx->query->tmin, limit);
-  if (!t) return;
-  if (*t == ctx->best_t_exact && id > ctx->best) return;
-  ctx->best_t_exact = *t;
-  ctx->best_t = static_cast<float>(*t);
+  const ElementId entry = ctx->self->analytic_ids_[args->primID];
+  const ElementId id = ctx->self->Global(entry);
+  const auto h = ctx->Test(entry, id);
+  if (!h || !ctx->Beats(h->t, id)) return;
+  ctx->best_t = h->t;
   ctx->best = id;
-  rh->ray.tfar = RoundUp(*t);  // keep BVH culling conservative
+  ctx->found = true;
+  RTCRayHit* rh = reinterpret_cast<RTCRayHit*>(args->rayhit);
+  rh->ray.tfar = ctx->FloatLimit(h->t);
   rh->hit.geomID = args->geomID;
   rh->hit.primID = args->primID;
   rh->hit.u = rh->hit.v = 0;
@@ -165,64 +264,49 @@ void ElementIntersector::AnalyticIntersect(const RTCIntersectFunctionNArguments*
 void ElementIntersector::AnalyticOccluded(const RTCOccludedFunctionNArguments* args) {
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
-  const ElementIntersector* self = ctx->self;
-  const ElementId entry = self->analytic_ids_[args->primID];
-  auto t = AnalyticT((*self->elements_)[entry], *ctx->query, ctx->query->tmin, ctx->query->tmax);
-  if (t) reinterpret_cast<RTCRay*>(args->ray)->tfar = -INFINITY;
+  const ElementId entry = ctx->self->analytic_ids_[args->primID];
+  if (ctx->Test(entry, ctx->self->Global(entry))) reinterpret_cast<RTCRay*>(args->ray)->tfar = -INFINITY;
 }
 
-void FillRtcRay(const RayQuery& q, RTCRay& ray) {
-  ray.org_x = static_cast<float>(q.origin.x);
-  ray.org_y = static_cast<float>(q.origin.y);
-  ray.org_z = static_cast<float>(q.origin.z);
-  ray.dir_x = static_cast<float>(q.dir.x);
-  ray.dir_y = static_cast<float>(q.dir.y);
-  ray.dir_z = static_cast<float>(q.dir.z);
-  ray.tnear = static_cast<float>(q.tmin);
-  ray.tfar = std::isinf(q.tmax) ? INFINITY : RoundUp(q.tmax);
+void ElementIntersector::FillRtcRay(const RaySegment& r, RTCRay& ray) {
+  const Vec3 o = r.origin + FloatBase(r) * r.dir;
+  ray.org_x = static_cast<float>(o.x);
+  ray.org_y = static_cast<float>(o.y);
+  ray.org_z = static_cast<float>(o.z);
+  ray.dir_x = static_cast<float>(r.dir.x);
+  ray.dir_y = static_cast<float>(r.dir.y);
+  ray.dir_z = static_cast<float>(r.dir.z);
+  ray.tnear = 0;
+  ray.tfar = INFINITY;
   ray.mask = 0xFFFFFFFFu;
   ray.time = 0;
   ray.flags = 0;
 }
 
-Hit ElementIntersector::Nearest(const RayQuery& q) const {
-  Hit hit;
-  if (ids_.empty()) return hit;
+Hit ElementIntersector::Nearest(const RaySegment& r, double best_t, ElementId best) const {
+  if (ids_.empty() || !(r.tmax > r.tmin)) return Hit{};
   Context ctx;
-  rtcInitIntersectContext(&ctx.rtc);
-  ctx.self = this;
-  ctx.query = &q;
-  ctx.best_t = INFINITY;
-  ctx.best = kNoElement;
-  ctx.best_t_exact = kInfinity;
+  ctx.Init(this, r);
+  ctx.best_t = best_t;
+  ctx.best = best;
   RTCRayHit rh;
-  FillRtcRay(q, rh.ray);
+  FillRtcRay(r, rh.ray);
+  rh.ray.tfar = ctx.FloatLimit(std::min(r.tmax, best_t));
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-
   rtcIntersect1(scene_, &ctx.rtc, &rh);
-  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return hit;
-  if (rh.hit.geomID == kTriangleGeom) {
-    hit.element = Global(triangle_ids_[rh.hit.primID]);
-    hit.t = rh.ray.tfar;
-    hit.u = rh.hit.u;
-    hit.v = rh.hit.v;
-  } else {
-    hit.element = Global(analytic_ids_[rh.hit.primID]);
-    hit.t = ctx.best_t_exact;
-  }
-  if (hit.t > q.tmax) return Hit{};  // float rounding past the interval
-  return hit;
+  if (!ctx.found) return Hit{};
+  return Hit{ctx.best_t, ctx.best};
 }
 
-bool ElementIntersector::Occluded(const RayQuery& q) const {
-  if (ids_.empty()) return false;
+bool ElementIntersector::Occluded(const RaySegment& r) const {
+  if (ids_.empty() || !(r.tmax > r.tmin)) return false;
   Context ctx;
-  rtcInitIntersectContext(&ctx.rtc);
-  ctx.self = this;
-  ctx.query = &q;
+  ctx.Init(this, r);
+  ctx.ray.tmax = std::nextafter(r.tmax, -kInfinity);  // the open end
   RTCRay ray;
-  FillRtcRay(q, ray);
+  FillRtcRay(r, ray);
+  ray.tfar = ctx.FloatLimit(ctx.ray.tmax);
   rtcOccluded1(scene_, &ctx.rtc, &ray);
   return ray.tfar < 0;
 }

@@ -1,21 +1,23 @@
-// Nearest-hit and any-hit queries over exactly the elements one node holds,
-// built on Embree 3 (triangles natively, spheres and boxes as user
-// geometry intersected in double precision).
+// Nearest-hit and any-hit queries over exactly the elements one node holds:
+// Embree 3 proposes, double decides.
 //
-// What Embree guarantees and what we add:
-//  - RTC_SCENE_FLAG_ROBUST makes Embree's triangle test watertight along
-//    shared edges; Embree itself computes in float.
-//  - Embree does NOT say which of several hits at exactly the same t it
-//    keeps (it depends on BVH order). SCENE_FORMAT.md asks for the smaller
-//    element id, so every candidate goes through our filter (triangles) or
-//    intersect callback (spheres, boxes), which keep (t, element id)
-//    lexicographically smallest. Embree presents a candidate whose t equals
-//    the current tfar (its test is t <= tfar), which makes this exact; the
-//    unit test IntersectorTest.TieBreaksOnElementId checks that it holds.
-//  - Self-intersection: a ray that leaves a triangle skips that triangle
-//    (a plane cannot be hit twice) and starts slightly off the surface
-//    (see shading.cc); spheres and boxes are solved in double from the
-//    offset origin.
+//  - Embree traverses a float copy of the elements and proposes
+//    candidates: triangles as float "covers" (each triangle grown in its
+//    plane by a margin larger than the float rounding of the ray and of
+//    the vertices, or a pair of triangles around it when it is a sliver),
+//    spheres and boxes as user geometry with bounds grown by the same
+//    margin. So every element the exact ray meets is proposed (rays within
+//    about 2 degrees of a triangle's plane excepted, near its edges).
+//  - Every candidate is re-intersected in double from the element's own
+//    double geometry and the double ray (common/surface_hit.h). Only that
+//    decides: hit or miss, t, the barycentrics, and ties, which go to the
+//    smaller element id (SCENE_FORMAT.md).
+//  - What a candidate is allowed to be is a function of the ray and the
+//    element alone (never of what else this node holds or found first),
+//    so a hit is the same on every slot and in every layout: Embree's
+//    culling distance is the double best so far grown by a bound on the
+//    float error of t, and a triangle candidate whose float t lies beyond
+//    that bound of its own double t is refused outright.
 #pragma once
 
 #include <cstdint>
@@ -29,51 +31,44 @@
 #include "common/embree_device.h"
 #include "common/geometry.h"
 #include "common/scene.h"
+#include "common/surface_hit.h"
 
 namespace treeray {
-
-inline constexpr ElementId kNoElement = std::numeric_limits<ElementId>::max();
 
 struct Hit {
   double t = kInfinity;
   ElementId element = kNoElement;
-  float u = 0, v = 0;  // triangle barycentrics (Embree's: p = (1-u-v)v0 + u v1 + v v2)
   bool valid() const { return element != kNoElement; }
 };
-
-// A ray query in the node's local frame. `skip` is the element the ray
-// leaves (kNoElement for primary rays).
-struct RayQuery {
-  Vec3 origin;
-  Vec3 dir;
-  double tmin = 0;
-  double tmax = kInfinity;
-  ElementId skip = kNoElement;
-};
-
-// Embree's float ray for `q` (tfar rounded up so the interval is kept).
-void FillRtcRay(const RayQuery& q, RTCRay& ray);
 
 class ElementIntersector {
  public:
   // Builds over the entries `ids` of `elements`, which must outlive the
   // result. A node's table holds only its own elements: then `global_ids`
   // gives each entry's scene element id, which hits report and ties break
-  // on (empty = the entry index is the id).
+  // on (empty = the entry index is the id). `ray_reach` bounds |origin| + t
+  // of the rays that will be traced (0: three times the largest coordinate
+  // of these elements, right when they are the whole scene and the camera
+  // is at the origin); it sets the float margin of the proposals.
   static absl::StatusOr<std::unique_ptr<ElementIntersector>> Build(
-      std::shared_ptr<EmbreeDevice> device, const std::vector<Element>& elements,
-      std::vector<ElementId> ids, std::vector<ElementId> global_ids = {});
+      std::shared_ptr<EmbreeDevice> device, const std::vector<Element>& elements, std::vector<ElementId> ids,
+      std::vector<ElementId> global_ids = {}, double ray_reach = 0);
   ~ElementIntersector();
   ElementIntersector(const ElementIntersector&) = delete;
   ElementIntersector& operator=(const ElementIntersector&) = delete;
 
-  Hit Nearest(const RayQuery& q) const;
-  bool Occluded(const RayQuery& q) const;
+  // The nearest hit in (tmin, tmax] that beats (best_t, best) in (t, id)
+  // order; invalid when none does.
+  Hit Nearest(const RaySegment& ray, double best_t = kInfinity, ElementId best = kNoElement) const;
+  // Whether any element lies on the open interval (tmin, tmax).
+  bool Occluded(const RaySegment& ray) const;
 
   size_t size() const { return ids_.size(); }
   const Box& bounds() const { return bounds_; }
   // The Embree scene, for benchmarks that trace the same rays raw.
   RTCScene rtc_scene() const { return scene_; }
+  // Embree's float ray for `ray` (origin pulled back, see intersector.cc).
+  static void FillRtcRay(const RaySegment& ray, RTCRay& out);
 
  private:
   struct Context;
@@ -88,9 +83,10 @@ class ElementIntersector {
   const std::vector<Element>* elements_ = nullptr;
   std::vector<ElementId> ids_;
   std::vector<ElementId> global_;        // table entry -> element id; empty = identity
-  std::vector<ElementId> triangle_ids_;  // Embree primID -> table entry
+  std::vector<ElementId> cover_owner_;   // Embree triangle primID -> table entry
   std::vector<ElementId> analytic_ids_;  // spheres and boxes
   ElementId Global(ElementId entry) const { return global_.empty() ? entry : global_[entry]; }
+  double ray_reach_ = 0;
   Box bounds_;
   RTCScene scene_ = nullptr;
 };

@@ -7,6 +7,7 @@
 
 #include "common/geometry.h"
 #include "common/scene.h"
+#include "common/surface_hit.h"
 
 namespace treeray {
 
@@ -20,7 +21,8 @@ struct RayWork {
   uint32_t pixel = 0;   // row * width + column
   uint32_t sample = 0;  // sample index within the pixel
   uint64_t path = 1;    // bounce path code (1, then 3p+1 reflect / 3p+2 refract)
-  ElementId skip = 0xFFFFFFFFu;  // element the ray leaves
+  ElementId skip = kNoElement;  // element whose surface the ray leaves
+  bool inward = false;          // ... going into it (common/surface_hit.h)
   Vec3 origin{0};
   Vec3 dir{0};          // unit
   double tmin = 0;
@@ -34,5 +36,8 @@ struct RayWork {
 
   std::string ToString() const;
 };
+
+// The segment the element tests search (common/surface_hit.h).
+inline RaySegment SegmentOf(const RayWork& r) { return {r.origin, r.dir, r.tmin, r.tmax, r.skip, r.inward}; }
 
 }  // namespace treeray

@@ -56,6 +56,12 @@ Box Scene::Bounds() const {
   return b;
 }
 
+double RayReach(const Scene& scene) {
+  const Box b = scene.Bounds();
+  if (b.Empty()) return 0;
+  return 3 * std::max(MaxAbsComponent(b.lo), MaxAbsComponent(b.hi));
+}
+
 void Recenter(Scene& scene, Vec3 origin) {
   scene.camera.position -= origin;
   scene.camera.look_at -= origin;

@@ -13,6 +13,8 @@ namespace treeray {
 
 using ElementId = uint32_t;
 using MaterialId = uint32_t;
+// No element: a ray that leaves no surface, or a search with no hit yet.
+inline constexpr ElementId kNoElement = 0xFFFFFFFFu;
 
 struct ImageSize {
   int width = 0;
@@ -105,6 +107,10 @@ struct Scene {
   bool HasTransmission() const;
   Box Bounds() const;
 };
+
+// A bound on |origin| + t of every ray of a camera-relative scene: rays
+// start at the camera (the origin) or on an element, and end on one.
+double RayReach(const Scene& scene);
 
 // Translates every position of the scene by -origin (in double), so that
 // geometry far from the world origin is stored relative to a nearby one.

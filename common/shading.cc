@@ -9,73 +9,21 @@
 namespace treeray {
 namespace {
 
-// Float (Embree) error grows with the coordinates' magnitude: ~2^-24 per
-// operation; 2^-21 leaves a margin of 8 over one rounding.
-constexpr double kTriangleOffset = 0x1.0p-21;
-// Spheres and boxes are solved in double from a double origin.
-constexpr double kAnalyticOffset = 1e-11;
-
 bool AnyAbove(const Vec3& w, double threshold) {
   return w.x > threshold || w.y > threshold || w.z > threshold;
 }
 
 }  // namespace
 
-SurfacePoint MakeSurfacePoint(const Element& e, const Vec3& origin, const Vec3& dir,
-                              const Hit& hit) {
-  SurfacePoint sp;
-  switch (e.kind) {
-    case ElementKind::kTriangle: {
-      const double u = hit.u, v = hit.v;
-      sp.p = (1 - u - v) * e.v[0] + u * e.v[1] + v * e.v[2];
-      sp.ng = glm::normalize(glm::cross(e.v[1] - e.v[0], e.v[2] - e.v[0]));
-      if (e.flip_normal) sp.ng = -sp.ng;
-      break;
-    }
-    case ElementKind::kSphere:
-      sp.p = origin + hit.t * dir;
-      sp.ng = glm::normalize(sp.p - e.v[0]);
-      break;
-    case ElementKind::kBox: {
-      sp.p = origin + hit.t * dir;
-      auto bh = IntersectBox(origin, dir, e.v[0], e.v[1], std::nextafter(hit.t, -kInfinity),
-                             std::nextafter(hit.t, kInfinity));
-      const int axis = bh ? bh->axis : 0;
-      sp.ng = Vec3(0);
-      const double mid = 0.5 * (e.v[0][axis] + e.v[1][axis]);
-      sp.ng[axis] = sp.p[axis] >= mid ? 1.0 : -1.0;
-      break;
-    }
-  }
-  sp.entering = glm::dot(dir, sp.ng) < 0;
-  const Vec3 nf = sp.entering ? sp.ng : -sp.ng;
-  sp.n = nf;
-  if (e.kind == ElementKind::kTriangle && e.smooth) {
-    const double u = hit.u, v = hit.v;
-    Vec3 ns = (1 - u - v) * e.n[0] + u * e.n[1] + v * e.n[2];
-    const double len = glm::length(ns);
-    if (len > 0 && std::isfinite(len)) {
-      ns /= len;
-      if (glm::dot(ns, nf) < 0) ns = -ns;
-      if (glm::dot(ns, -dir) > 0) sp.n = ns;
-    }
-  }
-  return sp;
-}
-
-Vec3 OffsetOrigin(const SurfacePoint& sp, const Vec3& dir, ElementKind kind,
-                  const Vec3& incoming_origin) {
-  const double scale = kind == ElementKind::kTriangle
-                           ? kTriangleOffset * MaxAbsComponent(sp.p)
-                           : kAnalyticOffset * (MaxAbsComponent(sp.p) + MaxAbsComponent(incoming_origin));
-  const double side = glm::dot(dir, sp.ng) >= 0 ? 1.0 : -1.0;
-  return sp.p + (side * scale) * sp.ng;
-}
-
-Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, const Hit& hit,
+Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, ElementId id, double t,
            std::vector<RayWork>& spawned) {
   const Material& m = (*ctx.materials)[e.material];
   const RenderSettings& rs = ctx.settings;
+  // The search found this hit with the same test, so it is found again;
+  // the details (barycentrics, face) are recomputed rather than carried.
+  RaySegment seg = SegmentOf(ray);
+  seg.tmax = t;
+  const ElementHit hit = IntersectElement(e, id, seg).value_or(ElementHit{t, 1.0 / 3, 1.0 / 3});
   const SurfacePoint sp = MakeSurfacePoint(e, ray.origin, ray.dir, hit);
   const Vec3 v = -ray.dir;
   const Vec3 local = m.emission + rs.ambient * m.diffuse;
@@ -87,8 +35,9 @@ Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, cons
     s.pixel = ray.pixel;
     s.sample = ray.sample;
     s.path = ray.path;
-    s.skip = e.kind == ElementKind::kTriangle ? hit.element : kNoElement;
-    s.origin = OffsetOrigin(sp, to_light, e.kind, ray.origin);
+    s.skip = id;
+    s.inward = GoesInward(sp, to_light);
+    s.origin = OffsetOrigin(sp, to_light);
     s.dir = to_light;
     s.tmin = 0;
     s.tmax = std::isinf(dist) ? kInfinity : glm::dot(sp.p + dist * to_light - s.origin, to_light);
@@ -152,8 +101,9 @@ Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, cons
       r.pixel = ray.pixel;
       r.sample = ray.sample;
       r.path = ray.path * 3 + branch;
-      r.skip = e.kind == ElementKind::kTriangle ? hit.element : kNoElement;
-      r.origin = OffsetOrigin(sp, dir, e.kind, ray.origin);
+      r.skip = id;
+      r.inward = GoesInward(sp, dir);
+      r.origin = OffsetOrigin(sp, dir);
       r.dir = dir;
       r.factor = factor;
       r.weight = weight;

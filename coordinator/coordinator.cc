@@ -135,6 +135,7 @@ absl::Status Coordinator::PlaceScene() {
   for (const Light& l : scene->lights) ToWire(l, *config.add_lights());
   config.set_element_count(static_cast<uint32_t>(scene->elements.size()));
   config.set_scene_version(version);
+  config.set_ray_reach(RayReach(*scene));
   for (Slot k = 1; k <= n; ++k) {
     config.set_slot(k);
     wire::Empty empty;

@@ -1,6 +1,7 @@
 #include "node/node_host.h"
 
 #include <algorithm>
+#include <cmath>
 #include <chrono>
 #include <cstdio>
 #include <deque>
@@ -336,6 +337,10 @@ grpc::Status NodeHost::Configure(grpc::ServerContext*, const wire::NodeConfig* i
   }
   cfg->element_count = in->element_count();
   cfg->scene_version = in->scene_version();
+  if (!std::isfinite(in->ray_reach()) || in->ray_reach() < 0)
+    return Fail(grpc::StatusCode::INVALID_ARGUMENT, absl::StrCat("configure: ray_reach ", in->ray_reach(),
+                                                                 " is not finite and >= 0"));
+  cfg->ray_reach = in->ray_reach();
   std::shared_ptr<Frame> old;
   {
     absl::MutexLock lock(&mu_);
@@ -438,7 +443,7 @@ grpc::Status NodeHost::Place(grpc::ServerContext*, grpc::ServerReader<wire::Elem
   }
   if (built.ok()) {
     auto proc = Processor::Create(device_, std::move(mine), std::move(ids),
-                                  ShadingContext{&cfg->materials, &cfg->lights, RenderSettings{}});
+                                  ShadingContext{&cfg->materials, &cfg->lights, RenderSettings{}}, cfg->ray_reach);
     if (proc.ok()) processor = *std::move(proc);
     built = proc.status();
   }

@@ -71,6 +71,7 @@ class NodeHost final : public wire::NodeService::Service {
     std::vector<Light> lights;
     uint32_t element_count = 0;
     uint64_t scene_version = 0;
+    double ray_reach = 0;
   };
 
   void WorkerLoop(int worker);

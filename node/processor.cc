@@ -20,7 +20,7 @@ uint64_t TraceCounters::TotalRays() const {
 
 absl::StatusOr<std::unique_ptr<Processor>> Processor::Create(
     std::shared_ptr<EmbreeDevice> device, std::vector<Element> elements,
-    std::vector<ElementId> ids, ShadingContext shading) {
+    std::vector<ElementId> ids, ShadingContext shading, double ray_reach) {
   if (elements.size() != ids.size() || !std::is_sorted(ids.begin(), ids.end()))
     return absl::InvalidArgumentError("processor: one ascending scene id per element is needed");
   std::unique_ptr<Processor> p(new Processor());
@@ -29,7 +29,7 @@ absl::StatusOr<std::unique_ptr<Processor>> Processor::Create(
   p->shading_ = shading;
   std::vector<ElementId> entries(p->ids_.size());
   std::iota(entries.begin(), entries.end(), 0);
-  auto x = ElementIntersector::Build(std::move(device), p->elements_, std::move(entries), p->ids_);
+  auto x = ElementIntersector::Build(std::move(device), p->elements_, std::move(entries), p->ids_, ray_reach);
   if (!x.ok()) return x.status();
   p->intersector_ = std::move(x).value();
   return p;

@@ -31,7 +31,7 @@ class Processor {
   // `elements[i]` is scene element `ids[i]`; `ids` ascending.
   static absl::StatusOr<std::unique_ptr<Processor>> Create(
       std::shared_ptr<EmbreeDevice> device, std::vector<Element> elements,
-      std::vector<ElementId> ids, ShadingContext shading);
+      std::vector<ElementId> ids, ShadingContext shading, double ray_reach = 0);
 
   const ElementIntersector& intersector() const { return *intersector_; }
   // The element with scene id `id`, which this slot holds.

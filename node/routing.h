@@ -21,7 +21,9 @@ struct RouteStop {
 class RoutingTable {
  public:
   RoutingTable() = default;
-  // c_boxes[k] is slot k's C box (index 0 unused; empty when k holds none).
+  // c_boxes[k] is slot k's C box (index 0 unused; empty when k holds none),
+  // widened here by far more than double rounding, so that a ray is routed
+  // to every slot that holds an element the exact test can accept.
   explicit RoutingTable(std::vector<Box> c_boxes);
 
   Slot slot_count() const { return static_cast<Slot>(c_boxes_.size() - 1); }

@@ -7,17 +7,6 @@
 #include <deque>
 
 namespace treeray {
-namespace {
-
-// Float (Embree) hits may lie a rounding past the exact box entry of the
-// element's own box; routing looks a little beyond t_best so that the
-// node holding such a hit is never skipped (a visit too many is harmless).
-double RouteLimit(double t_best, double tmax, const Vec3& o) {
-  if (std::isinf(t_best)) return tmax;
-  return std::min(tmax, t_best + 0x1p-18 * (t_best + MaxAbsComponent(o)));
-}
-
-}  // namespace
 
 const char* RecursionModeName(RecursionMode m) {
   return m == RecursionMode::kAccumulate ? "accumulate" : "return";
@@ -81,7 +70,7 @@ size_t SlotNode::waiting() const {
 
 void SlotNode::SendOn(RayPacket p, double t_here, Outbox& out, SlotCounters& c) {
   const RayWork& r = p.ray;
-  const double limit = r.type == RayType::kShadow ? r.tmax : RouteLimit(p.t_best, r.tmax, r.origin);
+  const double limit = r.type == RayType::kShadow ? r.tmax : std::min(r.tmax, p.t_best);
   const auto next = routing_->Next(r.origin, r.dir, r.tmin, limit, t_here, slot_);
   if (next) {
     if (next->slot == slot_) {  // the next stop is here: no packet needed
@@ -133,11 +122,11 @@ void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
   ++c.visits;
   ++p.visits;
   const RayWork& r = p.ray;
-  const double limit = r.type == RayType::kShadow ? r.tmax : RouteLimit(p.t_best, r.tmax, r.origin);
+  const double limit = r.type == RayType::kShadow ? r.tmax : std::min(r.tmax, p.t_best);
   const double t_here = routing_->Entry(slot_, r.origin, r.dir, r.tmin, limit).value_or(r.tmin);
   const ElementIntersector& x = processor_->intersector();
   if (r.type == RayType::kShadow) {
-    if (x.Occluded({r.origin, r.dir, r.tmin, r.tmax, r.skip})) {
+    if (x.Occluded(SegmentOf(r))) {
       ++c.trace.shadow_blocked;
       c.ray_visits.Add(p.visits);
       c.ray_hops.Add(p.hops);
@@ -145,13 +134,12 @@ void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
       return;
     }
   } else {
-    const Hit h = x.Nearest({r.origin, r.dir, r.tmin, std::min(r.tmax, p.t_best), r.skip});
-    if (h.valid() && (h.t < p.t_best || (h.t == p.t_best && h.element < p.best))) {
+    // Only a hit that beats the packet's best in (t, id) order comes back.
+    const Hit h = x.Nearest(SegmentOf(r), p.t_best, p.best);
+    if (h.valid()) {
       p.t_best = h.t;
       p.best = h.element;
       p.best_slot = slot_;
-      p.best_u = h.u;
-      p.best_v = h.v;
     }
   }
   SendOn(std::move(p), t_here, out, c);
@@ -159,11 +147,6 @@ void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
 
 void SlotNode::Shade(RayPacket p, Outbox& out, SlotCounters& c) {
   ++c.trace.hits;
-  Hit h;
-  h.t = p.t_best;
-  h.element = p.best;
-  h.u = p.best_u;
-  h.v = p.best_v;
   // Children are started before this frame returns, so each depth of the
   // (local, depth-first) recursion needs its own list; a deque keeps the
   // outer frames' lists in place while inner frames add theirs.
@@ -177,7 +160,7 @@ void SlotNode::Shade(RayPacket p, Outbox& out, SlotCounters& c) {
     explicit DepthGuard(size_t& x) : d(++x) {}
     ~DepthGuard() { --d; }
   } guard(depth);
-  const Vec3 local = treeray::Shade(shading_, p.ray, processor_->element(p.best), h, spawned);
+  const Vec3 local = treeray::Shade(shading_, p.ray, processor_->element(p.best), p.best, p.t_best, spawned);
   if (mode_ == RecursionMode::kAccumulate) {
     out.AddToPixel({p.ray.pixel, p.ray.weight * local});
     for (RayWork& child : spawned) {

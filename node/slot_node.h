@@ -41,7 +41,6 @@ struct RayPacket {
   double t_best = kInfinity;
   ElementId best = kNoElement;
   Slot best_slot = 0;
-  float best_u = 0, best_v = 0;
   ReturnAddress ret;  // return mode
   // Journey so far, for the per-ray statistics.
   uint16_t visits = 0;  // slots whose elements it was tested against

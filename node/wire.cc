@@ -25,6 +25,7 @@ void ToWire(const RayPacket& p, wire::Ray& m, RecursionMode mode) {
   m.set_sample(r.sample);
   m.set_path(r.path);
   m.set_skip(r.skip == kNoElement ? 0 : r.skip + 1);
+  if (r.skip != kNoElement) m.set_inward(r.inward);
   m.set_ox(r.origin.x);
   m.set_oy(r.origin.y);
   m.set_oz(r.origin.z);
@@ -48,8 +49,6 @@ void ToWire(const RayPacket& p, wire::Ray& m, RecursionMode mode) {
     m.set_t_best(p.t_best);
     m.set_best(p.best + 1);
     m.set_best_slot(p.best_slot);
-    m.set_best_u(p.best_u);
-    m.set_best_v(p.best_v);
   }
   m.set_ret_slot(p.ret.slot);
   m.set_ret_wait(p.ret.wait_id);
@@ -73,8 +72,7 @@ absl::StatusOr<RayPacket> FromWire(const wire::Ray& m, const WireLimits& lim) {
   if (m.skip() > lim.element_count) return Bad(absl::StrCat("ray.skip ", m.skip() - 1, " is no element"));
   if (!Finite({m.ox(), m.oy(), m.oz(), m.dx(), m.dy(), m.dz(), m.tmin(), m.wr(), m.wg(), m.wb(), m.fr(), m.fg(),
                m.fb()}) ||
-      (m.has_tmax() && !std::isfinite(m.tmax())) || (m.has_t_best() && !std::isfinite(m.t_best())) ||
-      !std::isfinite(m.best_u()) || !std::isfinite(m.best_v()))
+      (m.has_tmax() && !std::isfinite(m.tmax())) || (m.has_t_best() && !std::isfinite(m.t_best())))
     return Bad("ray: non-finite number");
   RayPacket p;
   RayWork& r = p.ray;
@@ -84,6 +82,8 @@ absl::StatusOr<RayPacket> FromWire(const wire::Ray& m, const WireLimits& lim) {
   r.sample = m.sample();
   r.path = m.path();
   r.skip = m.skip() == 0 ? kNoElement : m.skip() - 1;
+  if (m.inward() && m.skip() == 0) return Bad("ray: inward without a surface it leaves");
+  r.inward = m.inward();
   r.origin = Vec3(m.ox(), m.oy(), m.oz());
   r.dir = Vec3(m.dx(), m.dy(), m.dz());
   const double len = glm::length(r.dir);
@@ -102,8 +102,6 @@ absl::StatusOr<RayPacket> FromWire(const wire::Ray& m, const WireLimits& lim) {
     p.best = m.best() - 1;
     p.best_slot = m.best_slot();
     p.t_best = m.t_best();
-    p.best_u = m.best_u();
-    p.best_v = m.best_v();
   } else if (m.shade()) {
     return Bad("ray: to be shaded but has no hit");
   }

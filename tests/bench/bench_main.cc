@@ -90,7 +90,7 @@ int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat)
 
   // Rays from a real render: primary rays, and the shadow rays their hits spawn.
   const Camera cam(scene.camera, scene.image);
-  std::vector<RayQuery> primary, shadow;
+  std::vector<RaySegment> primary, shadow;
   std::vector<RayWork> spawned;
   for (int y = 0; y < scene.image.height; ++y)
     for (int x = 0; x < scene.image.width; ++x) {
@@ -102,9 +102,9 @@ int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat)
       Hit h = ours.Nearest(primary.back());
       if (!h.valid()) continue;
       spawned.clear();
-      Shade(shading, r, scene.elements[h.element], h, spawned);
+      Shade(shading, r, scene.elements[h.element], h.element, h.t, spawned);
       for (const RayWork& s : spawned)
-        if (s.type == RayType::kShadow) shadow.push_back({s.origin, s.dir, s.tmin, s.tmax, s.skip});
+        if (s.type == RayType::kShadow) shadow.push_back(SegmentOf(s));
     }
 
   // The raw scene: the same float triangles, robust, no filter.
@@ -133,28 +133,30 @@ int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat)
   // Interleave the two so that machine noise hits both alike.
   for (int rep = 0; rep < repeat; ++rep) {
     auto t = Clock::now();
-    for (const RayQuery& q : primary) sink += ours.Nearest(q).element;
+    for (const RaySegment& q : primary) sink += ours.Nearest(q).element;
     ours_p += Since(t);
     t = Clock::now();
-    for (const RayQuery& q : primary) {
+    for (const RaySegment& q : primary) {
       RTCIntersectContext ctx;
       rtcInitIntersectContext(&ctx);
       RTCRayHit rh;
-      FillRtcRay(q, rh.ray);
+      ElementIntersector::FillRtcRay(q, rh.ray);
+      rh.ray.tfar = std::isinf(q.tmax) ? INFINITY : static_cast<float>(q.tmax);
       rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
       rtcIntersect1(raw, &ctx, &rh);
       sink += rh.hit.primID;
     }
     raw_p += Since(t);
     t = Clock::now();
-    for (const RayQuery& q : shadow) sink += ours.Occluded(q);
+    for (const RaySegment& q : shadow) sink += ours.Occluded(q);
     ours_s += Since(t);
     t = Clock::now();
-    for (const RayQuery& q : shadow) {
+    for (const RaySegment& q : shadow) {
       RTCIntersectContext ctx;
       rtcInitIntersectContext(&ctx);
       RTCRay r;
-      FillRtcRay(q, r);
+      ElementIntersector::FillRtcRay(q, r);
+      r.tfar = std::isinf(q.tmax) ? INFINITY : static_cast<float>(q.tmax);
       rtcOccluded1(raw, &ctx, &r);
       sink += r.tfar < 0;
     }

@@ -146,10 +146,9 @@ TEST(Shading, SmoothNormalFallsBackWhenItFacesAway) {
   e.smooth = true;
   // Bent normals nearly in-plane, leaning away from the viewer.
   e.n = {glm::normalize(Vec3(1, 0.05, 0)), glm::normalize(Vec3(1, 0.05, 0)), glm::normalize(Vec3(1, 0.05, 0))};
-  Hit h;
+  ElementHit h;
   h.t = 1;
-  h.element = 0;
-  h.u = h.v = 0.3f;
+  h.b1 = h.b2 = 0.3;
   const Vec3 dir = glm::normalize(Vec3(1, -1, 0));  // from above, moving +x
   SurfacePoint sp = MakeSurfacePoint(e, Vec3(-1, 1, 0), dir, h);
   // n_f is up (viewer's side); the interpolated normal has n.v < 0: use n_f.

@@ -84,29 +84,40 @@ TEST(Invariance, AccumulateAndReturnModesAgree) {
   }
 }
 
-// The same image on every layout of the tree of processors and in both
-// recursion modes: at most 1e-5 per linear channel, except at pixels where
-// two surfaces meet at the same distance (their last bits may differ
-// between slots' arithmetic), which may be at most 0.1% of the image.
-TEST(Invariance, SameImageOnEveryClusterLayoutAndMode) {
-  for (const char* scene : {"cornell.json", "spheres.json", "stiff-base.json", "suzanne.json", "stiff-samebox.json",
-                            "stiff-far.json"}) {
-    auto reference = RenderProjectScene(scene, 64, 48, RecursionMode::kAccumulate, 2, 1);
+// The same image, bit for bit, on every layout of the tree of processors:
+// hits are decided in double by a test that depends only on the ray and
+// the element (common/intersector.h), and pixel sums are exact. No pixel
+// allowance: every shared scene and the stiff ones, both recursion modes.
+class LayoutTest : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(LayoutTest, BitIdenticalOnEveryLayoutInBothModes) {
+  const std::string scene = GetParam() + ".json";
+  for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
+    auto reference = RenderProjectScene(scene, 48, 36, mode, 2, 1);
     ASSERT_TRUE(reference.ok()) << reference.status();
-    for (int nodes : {1, 2, 3, 7, 15}) {
-      for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
-        auto r = RenderProjectScene(scene, 64, 48, mode, 2, nodes);
-        ASSERT_TRUE(r.ok()) << r.status();
-        auto d = CompareImages(reference->image, r->image, 1e-5);
-        ASSERT_TRUE(d.ok());
-        EXPECT_LE(d->differing_fraction, 1e-3)
-            << scene << " N=" << nodes << " " << RecursionModeName(mode) << ": max " << d->max_abs;
-        EXPECT_EQ(r->stats.counters.TotalRays(), reference->stats.counters.TotalRays())
-            << scene << " N=" << nodes << " " << RecursionModeName(mode);
-      }
+    for (int nodes : {2, 3, 7, 15}) {
+      auto r = RenderProjectScene(scene, 48, 36, mode, 2, nodes);
+      ASSERT_TRUE(r.ok()) << r.status();
+      auto d = CompareImages(reference->image, r->image, 0);
+      ASSERT_TRUE(d.ok());
+      EXPECT_EQ(d->max_abs, 0) << scene << " N=" << nodes << " " << RecursionModeName(mode) << ": "
+                               << d->differing_fraction * 100 << "% of pixels differ";
+      EXPECT_EQ(r->stats.counters.TotalRays(), reference->stats.counters.TotalRays())
+          << scene << " N=" << nodes << " " << RecursionModeName(mode);
     }
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(
+    Scenes, LayoutTest,
+    ::testing::Values("bunny", "bunny-lod", "cornell", "cornell-obj", "spheres", "spot", "stanford-dragon",
+                      "suzanne", "xyzrgb-dragon", "stiff-base", "stiff-degenerate", "stiff-far", "stiff-grazing",
+                      "stiff-samebox", "stiff-tiny"),
+    [](const ::testing::TestParamInfo<std::string>& i) {
+      std::string n = i.param;
+      std::replace(n.begin(), n.end(), '-', '_');
+      return n;
+    });
 
 TEST(Invariance, RaysTravelBetweenSlotsOnlyWhenTheyMust) {
   auto one = RenderProjectScene("bunny.json", 64, 48, RecursionMode::kAccumulate, 2, 1);

@@ -15,6 +15,7 @@ RayPacket Sample() {
   p.ray.sample = 3;
   p.ray.path = 14;
   p.ray.skip = 5;
+  p.ray.inward = true;
   p.ray.origin = Vec3(1e5 + 0.125, -3, 1e-9);
   p.ray.dir = glm::normalize(Vec3(1, 2, -3));
   p.ray.tmin = 0;
@@ -24,8 +25,6 @@ RayPacket Sample() {
   p.t_best = 3.25;
   p.best = 41;
   p.best_slot = 3;
-  p.best_u = 0.25f;
-  p.best_v = 0.5f;
   p.ret = {2, 99};
   return p;
 }
@@ -44,6 +43,7 @@ TEST(Wire, RayRoundTripIsExact) {
   EXPECT_EQ(p->ray.dir, s.ray.dir);
   EXPECT_EQ(p->ray.tmax, 7.5);
   EXPECT_EQ(p->ray.skip, 5u);
+  EXPECT_TRUE(p->ray.inward);
   EXPECT_EQ(p->best, 41u);
   EXPECT_EQ(p->best_slot, 3u);
   EXPECT_EQ(p->t_best, 3.25);
