@@ -25,8 +25,14 @@ struct PlyHeader {
   size_t faces = 0;
   bool has_face_list = false;
   bool ascii = false;
-  // Element names and counts in header order (ASCII: one line each).
-  std::vector<std::pair<std::string, size_t>> elements;
+  // Elements in header order (ASCII: one line each), with whether each of
+  // their properties is a list (a count, then that many values).
+  struct Element {
+    std::string name;
+    size_t count = 0;
+    std::vector<bool> is_list;
+  };
+  std::vector<Element> elements;
   std::streampos body_start = 0;
 };
 
@@ -53,45 +59,94 @@ absl::StatusOr<PlyHeader> ReadPlyHeader(const std::string& path) {
       if (!absl::SimpleAtoi(tok[2], &count))
         return absl::InvalidArgumentError(
             absl::StrCat(path, ":", lineno, ": bad element count '", tok[2], "'"));
-      h.elements.emplace_back(current, count);
+      h.elements.push_back({current, count, {}});
       if (current == "vertex") h.vertices = count;
       if (current == "face") h.faces = count;
-    } else if (tok[0] == "property" && current == "face" && tok.size() == 5 &&
-               tok[1] == "list" &&
-               (tok[4] == "vertex_indices" || tok[4] == "vertex_index")) {
-      h.has_face_list = true;
+    } else if (tok[0] == "property" && !h.elements.empty()) {
+      h.elements.back().is_list.push_back(tok.size() >= 2 && tok[1] == "list");
+      if (current == "face" && tok.size() == 5 && tok[1] == "list" &&
+          (tok[4] == "vertex_indices" || tok[4] == "vertex_index"))
+        h.has_face_list = true;
     }
     if (lineno > 10000) break;
   }
   return absl::InvalidArgumentError(absl::StrCat(path, ": PLY header has no end_header"));
 }
 
-// assimp fills a short ASCII body with copies instead of failing, so the
-// body's line count is checked against the header: one line per element.
-absl::Status CheckAsciiPlyLength(const std::string& path, const PlyHeader& h) {
+// assimp fills a short ASCII body with copies instead of failing, and
+// reads a list whose count disagrees with its values across line ends, so
+// every line is checked against the header: one line per element, with
+// one value per scalar property and a count plus that many per list.
+absl::Status CheckAsciiPly(const std::string& path, const PlyHeader& h) {
   std::ifstream in(path, std::ios::binary);
   in.seekg(h.body_start);
-  size_t lines = 0;
   std::string line;
-  while (std::getline(in, line))
-    if (!absl::StripAsciiWhitespace(line).empty()) ++lines;
-  size_t seen = 0;
-  for (const auto& [name, count] : h.elements) {
-    if (lines < seen + count)
-      return absl::InvalidArgumentError(absl::StrCat(path, ": truncated file: ", name, " ",
-                                                     lines - seen + 1, " of ", count, " is missing"));
-    seen += count;
+  for (const PlyHeader::Element& el : h.elements) {
+    for (size_t i = 0; i < el.count; ++i) {
+      do {
+        if (!std::getline(in, line))
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": truncated file: ", el.name, " ", i + 1, " of ", el.count, " is missing"));
+      } while (absl::StripAsciiWhitespace(line).empty());
+      const std::vector<absl::string_view> tok =
+          absl::StrSplit(absl::StripAsciiWhitespace(line), absl::ByAnyChar(" \t\r"), absl::SkipEmpty());
+      size_t at = 0;
+      for (bool list : el.is_list) {
+        if (!list) {
+          ++at;
+          continue;
+        }
+        size_t n = 0;
+        if (at >= tok.size() || !absl::SimpleAtoi(tok[at], &n))
+          return absl::InvalidArgumentError(absl::StrCat(path, ": ", el.name, " ", i + 1, ": bad list count"));
+        at += 1 + n;
+        if (at > tok.size())
+          return absl::InvalidArgumentError(absl::StrCat(path, ": ", el.name, " ", i + 1, ": list of ", n,
+                                                         " values has only ", tok.size() - (at - n), " on its line"));
+      }
+      if (at != tok.size())
+        return absl::InvalidArgumentError(absl::StrCat(path, ": ", el.name, " ", i + 1, ": ", tok.size(),
+                                                       " values on its line, the header declares ", at));
+    }
   }
   return absl::OkStatus();
 }
 
-// tinyobjloader reads "nan" as 0 and drops faces of fewer than three
-// vertices with a warning that has no position, so v and f statements are
-// checked line by line first to name the vertex or face (counted from 1).
+// One index of an OBJ face corner ("v", "v/vt", "v//vn", "v/vt/vn"):
+// counted from 1, or from the end of what is defined so far when negative.
+// Empty means absent; anything else must name a statement of its kind.
+absl::Status CheckObjIndex(absl::string_view text, const char* kind, size_t so_far, size_t total,
+                           const std::string& where) {
+  if (text.empty()) return absl::OkStatus();
+  long long i = 0;
+  if (!absl::SimpleAtoi(text, &i) || i == 0)
+    return absl::InvalidArgumentError(absl::StrCat(where, ": '", text, "' is not a ", kind, " index"));
+  const bool ok = i > 0 ? static_cast<size_t>(i) <= total : static_cast<size_t>(-i) <= so_far;
+  if (!ok)
+    return absl::InvalidArgumentError(absl::StrCat(where, ": ", kind, " index ", i, " out of range (",
+                                                   i > 0 ? total : so_far, " ", kind, " statements)"));
+  return absl::OkStatus();
+}
+
+// tinyobjloader reads "nan" as 0, drops faces of fewer than three vertices
+// with a warning that has no position, and takes normal and texture
+// indices beyond the file's vn and vt statements as absent, so v and f
+// statements are checked line by line first to name the vertex or face
+// (counted from 1).
 absl::Status CheckObjStatements(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
   std::string line;
-  size_t vertices = 0, faces = 0;
+  size_t total_v = 0, total_vt = 0, total_vn = 0;
+  {
+    std::ifstream in(path, std::ios::binary);
+    while (std::getline(in, line)) {
+      const absl::string_view s = absl::StripLeadingAsciiWhitespace(line);
+      if (absl::StartsWith(s, "v ") || absl::StartsWith(s, "v\t")) ++total_v;
+      if (absl::StartsWith(s, "vt ") || absl::StartsWith(s, "vt\t")) ++total_vt;
+      if (absl::StartsWith(s, "vn ") || absl::StartsWith(s, "vn\t")) ++total_vn;
+    }
+  }
+  std::ifstream in(path, std::ios::binary);
+  size_t vertices = 0, texcoords = 0, normals = 0, faces = 0;
   for (int lineno = 1; std::getline(in, line); ++lineno) {
     std::vector<absl::string_view> tok =
         absl::StrSplit(absl::StripAsciiWhitespace(line), absl::ByAnyChar(" \t"), absl::SkipEmpty());
@@ -107,11 +162,26 @@ absl::Status CheckObjStatements(const std::string& path) {
           return absl::InvalidArgumentError(absl::StrCat(path, ":", lineno, ": vertex ", vertices,
                                                          ": non-finite coordinate '", tok[k], "'"));
       }
+    } else if (tok[0] == "vt") {
+      ++texcoords;
+    } else if (tok[0] == "vn") {
+      ++normals;
     } else if (tok[0] == "f") {
       ++faces;
       if (tok.size() < 4)
         return absl::InvalidArgumentError(absl::StrCat(path, ":", lineno, ": face ", faces, " has ",
                                                        tok.size() - 1, " vertices; a face needs at least three"));
+      const std::string where = absl::StrCat(path, ":", lineno, ": face ", faces);
+      for (size_t k = 1; k < tok.size(); ++k) {
+        const std::vector<absl::string_view> part = absl::StrSplit(tok[k], '/');
+        if (part.size() > 3 || part[0].empty())
+          return absl::InvalidArgumentError(absl::StrCat(where, ": '", tok[k], "' is not a face corner"));
+        if (auto st = CheckObjIndex(part[0], "vertex", vertices, total_v, where); !st.ok()) return st;
+        if (part.size() > 1)
+          if (auto st = CheckObjIndex(part[1], "texture coordinate", texcoords, total_vt, where); !st.ok()) return st;
+        if (part.size() > 2)
+          if (auto st = CheckObjIndex(part[2], "normal", normals, total_vn, where); !st.ok()) return st;
+      }
     }
   }
   return absl::OkStatus();
@@ -136,7 +206,7 @@ absl::StatusOr<MeshData> LoadPly(const std::string& path) {
   auto header = ReadPlyHeader(path);
   if (!header.ok()) return header.status();
   if (header->ascii) {
-    if (auto st = CheckAsciiPlyLength(path, *header); !st.ok()) return st;
+    if (auto st = CheckAsciiPly(path, *header); !st.ok()) return st;
   }
   Assimp::Importer importer;
   // No post-processing: faces stay in file order and are not re-indexed.

@@ -161,6 +161,77 @@ TEST(MeshLoader, ObjNonFiniteCoordinateIsAnError) {
   EXPECT_NE(m.status().message().find("vertex 2"), std::string::npos) << m.status();
 }
 
+TEST(MeshLoader, ObjNormalIndexBeyondTheFilesNormalsIsAnError) {
+  ScratchDir dir;
+  auto m = LoadMesh(dir.Write("vn.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\nf 1//1 2//2 3//1\n"));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("vn.obj"), std::string::npos) << m.status();
+  EXPECT_NE(m.status().message().find("face 2"), std::string::npos) << m.status();
+  EXPECT_NE(m.status().message().find("normal index 2"), std::string::npos) << m.status();
+}
+
+TEST(MeshLoader, ObjNegativeNormalIndexBeforeTheFirstNormalIsAnError) {
+  ScratchDir dir;
+  auto m = LoadMesh(dir.Write("neg.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//-1 2//-2 3//-1\n"));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("face 1"), std::string::npos) << m.status();
+  EXPECT_NE(m.status().message().find("normal index -2"), std::string::npos) << m.status();
+}
+
+TEST(MeshLoader, ObjTextureIndexBeyondTheFilesTexcoordsIsAnError) {
+  ScratchDir dir;
+  auto m = LoadMesh(dir.Write("vt.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/3\n"));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("face 1"), std::string::npos) << m.status();
+  EXPECT_NE(m.status().message().find("texture coordinate index 3"), std::string::npos) << m.status();
+}
+
+TEST(MeshLoader, ObjZeroOrMalformedIndexIsAnError) {
+  ScratchDir dir;
+  for (const char* face : {"f 0 1 2", "f 1 2 x", "f 1/1/1/1 2 3"}) {
+    auto m = LoadMesh(dir.Write("z.obj", absl::StrCat("v 0 0 0\nv 1 0 0\nv 0 1 0\n", face, "\n")));
+    ASSERT_FALSE(m.ok()) << face;
+    EXPECT_NE(m.status().message().find("face 1"), std::string::npos) << face << ": " << m.status();
+  }
+}
+
+TEST(MeshLoader, PlyListCountThatDisagreesWithItsLineIsAnError) {
+  ScratchDir dir;
+  for (const char* faces : {"3 0 1\n3 0 1 2\n", "3 0 1 2 3\n3 0 1 2\n"}) {
+    std::string s = PlyHeader("ascii", "float", 4, 2);
+    absl::StrAppend(&s, "0 0 0 1\n1 0 0 1\n0 1 0 1\n1 1 0 1\n", faces);
+    auto m = LoadMesh(dir.Write("len.ply", s));
+    ASSERT_FALSE(m.ok()) << faces;
+    EXPECT_NE(m.status().message().find("len.ply"), std::string::npos) << m.status();
+    EXPECT_NE(m.status().message().find("face 1"), std::string::npos) << m.status();
+  }
+}
+
+TEST(MeshLoader, PlyVertexLineWithMissingPropertyIsAnError) {
+  ScratchDir dir;
+  std::string s = PlyHeader("ascii", "float", 3, 1);
+  absl::StrAppend(&s, "0 0 0 1\n1 0 0\n0 1 0 1\n3 0 1 2\n");
+  auto m = LoadMesh(dir.Write("vx.ply", s));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("vertex 2"), std::string::npos) << m.status();
+}
+
+TEST(MeshLoader, BinaryPlyFacesOfFewerThanThreeAreErrors) {
+  for (uint8_t count : {0, 1, 2}) {
+    ScratchDir dir;
+    std::string s = PlyHeader("binary_little_endian", "float", 3, 2);
+    for (float c : {0.f, 0.f, 0.f, 1.f, 0.f, 0.f, 0.f, 1.f, 0.f}) Put<float>(s, c, false);
+    for (int i = 0; i < 3; ++i) s.insert(s.size() - 12 * (2 - i), 1, '\xff');  // the red byte
+    Put<uint8_t>(s, 3, false);
+    for (int32_t i : {0, 1, 2}) Put<int32_t>(s, i, false);
+    Put<uint8_t>(s, count, false);
+    for (int32_t i = 0; i < count; ++i) Put<int32_t>(s, i, false);
+    auto m = LoadMesh(dir.Write("few.ply", s));
+    ASSERT_FALSE(m.ok()) << int(count);
+    EXPECT_NE(m.status().message().find("face 2"), std::string::npos) << m.status();
+  }
+}
+
 TEST(MeshLoader, UnknownExtensionIsAnError) {
   ScratchDir dir;
   auto m = LoadMesh(dir.Write("x.stl", "solid"));
