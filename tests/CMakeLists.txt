@@ -25,6 +25,7 @@ treeray_test(common_test
   common/sampling_test.cc
   common/scene_loader_test.cc
   common/shading_test.cc
+  common/surface_hit_test.cc
   common/tree_slots_test.cc
 )
 treeray_test(node_test node/node_host_test.cc node/peer_links_test.cc node/wire_test.cc)

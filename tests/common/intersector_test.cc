@@ -142,5 +142,135 @@ TEST_F(IntersectorTest, TinyObjectsNearLocalOrigin) {
   EXPECT_NEAR(h.t, 4 * s, 1e-15);
 }
 
+// Embree proposes, double decides: a triangle a billionth behind a sphere
+// (far inside one float ulp of t = 5) must not win, one a billionth in
+// front must; exactly on the plane of the light's distance, it does not
+// shadow (the interval to the light is open).
+TEST_F(IntersectorTest, DoubleDecidesWithinAFloatUlp) {
+  for (double dz : {-1e-9, 1e-9}) {
+    std::vector<Element> els = {Tri(Vec3(-1, -1, 5 + dz), Vec3(1, -1, 5 + dz), Vec3(0, 1, 5 + dz)),
+                                Sphere(Vec3(0, 0, 6), 1)};
+    auto x = Build(els);
+    Hit h = x->Nearest({Vec3(0), Vec3(0, 0, 1)});
+    EXPECT_EQ(h.element, dz < 0 ? 0u : 1u) << dz;
+    EXPECT_EQ(h.t, dz < 0 ? 5 + dz : 5.0) << dz;
+    // The triangle alone as an occluder of a light at distance 5.
+    const std::vector<Element> alone = {els[0]};  // outlives the intersector
+    auto tri = Build(alone);
+    EXPECT_EQ(tri->Occluded({Vec3(0), Vec3(0, 0, 1), 0, 5}), dz < 0) << dz;
+  }
+  const std::vector<Element> plane = {Tri(Vec3(-1, -1, 5), Vec3(1, -1, 5), Vec3(0, 1, 5))};
+  auto on = Build(plane);
+  EXPECT_FALSE(on->Occluded({Vec3(0), Vec3(0, 0, 1), 0, 5}));
+  EXPECT_TRUE(on->Occluded({Vec3(0), Vec3(0, 0, 1), 0, std::nextafter(5.0, 6.0)}));
+}
+
+// A ray leaving a sphere or box outward cannot meet it again; going in,
+// it meets only the far side, however close the origin is to the surface.
+TEST_F(IntersectorTest, ConvexElementsLeftOutwardAreNotHitAgain) {
+  const std::vector<Element> els = {Sphere(Vec3(0), 1), BoxEl(Vec3(3, -1, -1), Vec3(5, 1, 1))};
+  auto x = Build(els);
+  const Vec3 on_sphere(1, 0, 0), on_box(3, 0, 0);
+  EXPECT_FALSE(x->Nearest({on_sphere, Vec3(0, 1, 0), 0, kInfinity, 0, false}).valid());
+  Hit in = x->Nearest({on_sphere, Vec3(-1, 0, 0), 0, kInfinity, 0, true});
+  EXPECT_EQ(in.element, 0u);
+  EXPECT_DOUBLE_EQ(in.t, 2);
+  EXPECT_FALSE(x->Nearest({on_box, Vec3(0, 1, 0), 0, kInfinity, 1, false}).valid());
+  Hit through = x->Nearest({on_box, Vec3(1, 0, 0), 0, kInfinity, 1, true});
+  EXPECT_EQ(through.element, 1u);
+  EXPECT_DOUBLE_EQ(through.t, 2);
+}
+
+// The property every layout relies on: the nearest hit is the (t, id)
+// minimum of the exact element test over all elements, whether the
+// elements sit in one intersector or are split over several and the best
+// is passed along (as a packet carries it from slot to slot).
+TEST_F(IntersectorTest, NearestIsTheExactMinimumOnEveryPartition) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  auto rv = [&] { return Vec3(u(rng), u(rng), u(rng)); };
+  for (double scale : {1e-4, 1.0, 1e5}) {
+    const Vec3 shift = scale > 1 ? Vec3(3e5, -2e5, 1e5) : Vec3(0);
+    std::vector<Element> els;
+    for (int i = 0; i < 120; ++i) {
+      const Vec3 c = shift + scale * 2.0 * rv();
+      const int kind = i % 4;
+      if (kind == 0 || kind == 1) {
+        Element t = Tri(c + scale * 0.5 * rv(), c + scale * 0.5 * rv(), c + scale * 0.5 * rv());
+        els.push_back(t);
+        if (kind == 1) {  // a nearly coplanar twin, 1e-9 of the size behind
+          const Vec3 n = glm::normalize(glm::cross(t.v[1] - t.v[0], t.v[2] - t.v[0]));
+          for (Vec3& p : t.v) p -= 1e-9 * scale * n;
+          els.push_back(t);
+        }
+      } else if (kind == 2) {
+        els.push_back(Sphere(c, scale * (0.05 + 0.3 * std::abs(u(rng)))));
+        if (i % 8 == 2) els.push_back(els.back());  // a coincident copy
+      } else {
+        const Vec3 h = scale * Vec3(0.05) + scale * 0.3 * glm::abs(rv());
+        els.push_back(BoxEl(c - h, c + h));
+      }
+    }
+    std::vector<ElementId> all(els.size());
+    std::iota(all.begin(), all.end(), 0);
+    auto whole = Build(els, all);
+    std::vector<std::vector<ElementId>> parts(3);
+    for (ElementId id : all) parts[rng() % 3].push_back(id);
+    std::vector<std::unique_ptr<ElementIntersector>> slots;
+    for (auto& p : parts)
+      if (!p.empty()) slots.push_back(Build(els, p));
+    int hits = 0;
+    for (int r = 0; r < 3000; ++r) {
+      // Most rays aimed at an element's box, near its edges as often as not.
+      const Vec3 o = shift + scale * 4.0 * rv();
+      Vec3 d = glm::normalize(rv());
+      if (r % 3 != 0) {
+        const Box b = els[rng() % els.size()].Bounds();
+        d = glm::normalize(b.Center() + 0.6 * (b.hi - b.lo) * rv() - o);
+      }
+      RaySegment ray{o, d};
+      double bt = kInfinity;
+      ElementId best = kNoElement;
+      for (ElementId id : all)
+        if (auto h = IntersectElement(els[id], id, ray); h && (h->t < bt || (h->t == bt && id < best)))
+          bt = h->t, best = id;
+      const Hit one = whole->Nearest(ray);
+      Hit chained;
+      for (const auto& s : slots)
+        if (Hit h = s->Nearest(ray, chained.t, chained.element); h.valid()) chained = h;
+      ASSERT_EQ(one.element, best) << "scale " << scale << " ray " << r;
+      ASSERT_EQ(chained.element, best) << "scale " << scale << " ray " << r;
+      if (best != kNoElement) {
+        ASSERT_EQ(one.t, bt);
+        ASSERT_EQ(chained.t, bt);
+        ++hits;
+      }
+      RaySegment shadow = ray;
+      shadow.tmax = best != kNoElement ? bt : 10 * scale;
+      bool any = false;
+      for (const auto& s : slots) any = any || s->Occluded(shadow);
+      bool brute = false;
+      RaySegment open = shadow;
+      open.tmax = std::nextafter(shadow.tmax, 0.0);
+      for (ElementId id : all) brute = brute || IntersectElement(els[id], id, open).has_value();
+      ASSERT_EQ(any, brute) << "scale " << scale << " ray " << r;
+      ASSERT_EQ(whole->Occluded(shadow), brute) << "scale " << scale << " ray " << r;
+    }
+    EXPECT_GT(hits, 1500) << scale;
+  }
+}
+
+TEST(Slabs, SubnormalDirectionComponentGivesNoNaN) {
+  const Box b{Vec3(1, -1, -1), Vec3(2, 1, 1)};
+  const Vec3 d(1, 4e-320, 0);  // a unit vector: the subnormal is below its rounding
+  const SlabResult s = IntersectSlabs(b, Vec3(0, 0, 0), d, 0, kInfinity);
+  EXPECT_TRUE(s.hit);
+  EXPECT_EQ(s.t_enter, 1);
+  EXPECT_EQ(s.t_exit, 2);
+  const SlabResult edge = IntersectSlabs(b, Vec3(0, -1, 0), d, 0, kInfinity);  // on the lo face of y
+  EXPECT_TRUE(edge.hit);
+  EXPECT_FALSE(std::isnan(edge.t_enter) || std::isnan(edge.t_exit));
+}
+
 }  // namespace
 }  // namespace treeray
