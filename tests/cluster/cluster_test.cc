@@ -46,10 +46,12 @@ struct Case {
   RecursionMode mode;
 };
 
-TEST_F(SevenNodeCluster, RemoteRenderEqualsEmbeddedOneSlot) {
+TEST_F(SevenNodeCluster, RemoteRenderIsBitIdenticalToEmbeddedOneSlot) {
   ScratchDir dir;
   for (const Case& c : {Case{"cornell-obj.json", RecursionMode::kAccumulate}, Case{"bunny.json", RecursionMode::kReturn},
-                        Case{"spheres.json", RecursionMode::kAccumulate}, Case{"cornell.json", RecursionMode::kReturn}}) {
+                        Case{"spheres.json", RecursionMode::kAccumulate}, Case{"cornell.json", RecursionMode::kReturn},
+                        Case{"stiff-glass.json", RecursionMode::kReturn}, Case{"stiff-far.json", RecursionMode::kAccumulate},
+                        Case{"stiff-grazing.json", RecursionMode::kReturn}}) {
     SCOPED_TRACE(c.scene);
     const std::string out = dir.path() + "/remote.pfm", stats = dir.path() + "/stats.json";
     const RunResult r = RunCli(absl::StrCat("render ", ScenePath(c.scene), " -o ", out, " --width 96 --height 72",
@@ -58,11 +60,16 @@ TEST_F(SevenNodeCluster, RemoteRenderEqualsEmbeddedOneSlot) {
     ASSERT_EQ(r.exit_code, 0) << r.output;
     auto remote = ReadImage(out);
     ASSERT_TRUE(remote.ok()) << remote.status();
-    auto local = ::treeray::testing::RenderProjectScene(c.scene, 96, 72, RecursionMode::kAccumulate, 0, 1);
+    auto local = ::treeray::testing::RenderProjectScene(c.scene, 96, 72, c.mode, 0, 1);
     ASSERT_TRUE(local.ok()) << local.status();
-    auto diff = CompareImages(*remote, local->image, 1e-5);
+    // Bit for bit: the remote image went through a float PFM, so the
+    // embedded one goes through one too.
+    ASSERT_TRUE(WriteImage(local->image, dir.path() + "/local.pfm").ok());
+    auto embedded = ReadImage(dir.path() + "/local.pfm");
+    ASSERT_TRUE(embedded.ok()) << embedded.status();
+    auto diff = CompareImages(*remote, *embedded, 0);
     ASSERT_TRUE(diff.ok()) << diff.status();
-    EXPECT_LE(diff->max_abs, 1e-5);
+    EXPECT_EQ(diff->max_abs, 0);
     std::ifstream sf(stats);
     const nlohmann::json j = nlohmann::json::parse(sf);
     EXPECT_EQ(j["nodes"], 7);

@@ -93,10 +93,10 @@ class LayoutTest : public ::testing::TestWithParam<std::string> {};
 TEST_P(LayoutTest, BitIdenticalOnEveryLayoutInBothModes) {
   const std::string scene = GetParam() + ".json";
   for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
-    auto reference = RenderProjectScene(scene, 48, 36, mode, 2, 1);
+    auto reference = RenderProjectScene(scene, 80, 60, mode, 2, 1);
     ASSERT_TRUE(reference.ok()) << reference.status();
     for (int nodes : {2, 3, 7, 15}) {
-      auto r = RenderProjectScene(scene, 48, 36, mode, 2, nodes);
+      auto r = RenderProjectScene(scene, 80, 60, mode, 2, nodes);
       ASSERT_TRUE(r.ok()) << r.status();
       auto d = CompareImages(reference->image, r->image, 0);
       ASSERT_TRUE(d.ok());

@@ -191,21 +191,25 @@ TEST(StiffScene, ExtremeMaterials) {
 }
 
 // 60 identical boxes (and 20 identical spheres and triangles) of different
-// materials: every pixel shows the lowest element id's, on every layout.
+// materials, seen from afar and in a mirror floor: every pixel shows the
+// lowest element id's material, on every layout.
 TEST(StiffScene, CoincidentElementsShowTheLowestId) {
-  Json j = Base(Vec3(0.3, 1.7, 4), Vec3(0, 0.3, 0), 45);
+  Json j = Base(Vec3(9, 25, 40), Vec3(0, 0.3, 0), 4);
+  j["image"] = {{"width", 96}, {"height", 72}};
+  Quad(j["objects"], Vec3(-30, 0, 30), Vec3(0, 0, -60), Vec3(60, 0, 0), "mirror");
   for (int i = 0; i < 60; ++i) {
     const std::string m = absl::StrCat("m", i);
     j["materials"][m] = {{"diffuse", {i / 60.0, 1 - i / 60.0, 0.5}}};
-    j["objects"].push_back(BoxObj(Vec3(-1, 0, -1), Vec3(0, 1, 0), m));
+    j["objects"].push_back(BoxObj(Vec3(-1, 0.1, -1), Vec3(0, 1, 0), m));
     if (i < 20) {
-      j["objects"].push_back(Sphere(Vec3(1, 0.5, 0), 0.5, m));
-      j["objects"].push_back(Tri(Vec3(-2, 0, 1), Vec3(2, 0, 1), Vec3(0, 0, -2), m));
+      j["objects"].push_back(Sphere(Vec3(1, 0.6, 0), 0.5, m));
+      j["objects"].push_back(Tri(Vec3(-2, 0.05, 1), Vec3(2, 0.05, 1), Vec3(0, 0.05, -2), m));
     }
   }
   j["lights"] = {{{"type", "point"}, {"position", {2, 4, 3}}}};
   const Agreement g = RenderAgainstReference(j);
-  std::printf("AGREEMENT %s off %.5f max %.4g\n", ::testing::UnitTest::GetInstance()->current_test_info()->name(), g.off_fraction, g.max_abs);
+  std::printf("AGREEMENT %s off %.5f max %.4g\n", ::testing::UnitTest::GetInstance()->current_test_info()->name(),
+              g.off_fraction, g.max_abs);
   EXPECT_EQ(g.off_fraction, 0) << "max " << g.max_abs;
 }
 
