@@ -1,8 +1,11 @@
 #include "common/intersector.h"
 
 #include <cmath>
+#include <cstring>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "common/primitives.h"
 
 namespace treeray {
 
@@ -20,13 +23,23 @@ constexpr double kFloatT = 0x1p-17;
 // the float rounding of the ray and the vertices together.
 constexpr double kCoverMargin = 0x1p-19;
 
+// The float next to f towards +/- infinity, inline (std::nextafter is a
+// library call, and these run for every candidate). f is finite.
+float FloatStep(float f, bool up) {
+  if (f == 0) return up ? std::numeric_limits<float>::denorm_min() : -std::numeric_limits<float>::denorm_min();
+  uint32_t bits;
+  std::memcpy(&bits, &f, sizeof bits);
+  bits += ((f > 0) == up) ? 1 : -1;
+  std::memcpy(&f, &bits, sizeof bits);
+  return f;
+}
 float RoundDown(double x) {
-  float f = static_cast<float>(x);
-  return static_cast<double>(f) > x ? std::nextafter(f, -INFINITY) : f;
+  const float f = static_cast<float>(x);
+  return static_cast<double>(f) > x && std::isfinite(f) ? FloatStep(f, false) : f;
 }
 float RoundUp(double x) {
-  float f = static_cast<float>(x);
-  return static_cast<double>(f) < x ? std::nextafter(f, INFINITY) : f;
+  const float f = static_cast<float>(x);
+  return static_cast<double>(f) < x && std::isfinite(f) ? FloatStep(f, true) : f;
 }
 
 double MaxAbs(const Box& b) { return std::max(MaxAbsComponent(b.lo), MaxAbsComponent(b.hi)); }
@@ -117,6 +130,15 @@ struct ElementIntersector::Context {
     best = kNoElement;
     found = false;
   }
+  // The exact test of cover `prim`'s triangle within the current best
+  // (the triangle the ray leaves is never met again).
+  std::optional<double> TestCover(unsigned prim, ElementId id) const {
+    if (id == ray.leaves) return std::nullopt;
+    const auto& v = self->cover_verts_[prim];
+    auto h = IntersectTriangle(ray.origin, ray.dir, v[0], v[1], v[2], ray.tmin, std::min(ray.tmax, best_t));
+    if (!h) return std::nullopt;
+    return h->t;
+  }
   // The element test of table entry `entry` within the current best.
   std::optional<ElementHit> Test(ElementId entry, ElementId id) const {
     RaySegment r = ray;
@@ -167,7 +189,10 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(
       const Element& e = elements[entry];
       const double mag = std::max({MaxAbsComponent(e.v[0]), MaxAbsComponent(e.v[1]), MaxAbsComponent(e.v[2])});
       const int n = AppendCover(e.v, kCoverMargin * (mag + x->ray_reach_), covers);
-      for (int i = 0; i < n; ++i) x->cover_owner_.push_back(entry);
+      for (int i = 0; i < n; ++i) {
+        x->cover_owner_.push_back(entry);
+        x->cover_verts_.push_back(e.v);
+      }
     }
     const size_t n = x->cover_owner_.size();
     if (n > 0) {
@@ -208,27 +233,27 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(
 void ElementIntersector::TriangleFilter(const RTCFilterFunctionNArguments* args) {
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
-  const ElementId entry = ctx->self->cover_owner_[RTCHitN_primID(args->hit, args->N, 0)];
-  const ElementId id = ctx->self->Global(entry);
+  const unsigned prim = RTCHitN_primID(args->hit, args->N, 0);
+  const ElementId id = ctx->self->Global(ctx->self->cover_owner_[prim]);
   float& tfar = RTCRayN_tfar(args->ray, args->N, 0);  // the candidate's float t
-  const auto h = ctx->Test(entry, id);
-  if (!h || tfar > ctx->FloatLimit(h->t) || !ctx->Beats(h->t, id)) {
+  const auto t = ctx->TestCover(prim, id);
+  if (!t || tfar > ctx->FloatLimit(*t) || !ctx->Beats(*t, id)) {
     args->valid[0] = 0;  // Embree restores the previous culling distance
     return;
   }
-  ctx->best_t = h->t;
+  ctx->best_t = *t;
   ctx->best = id;
   ctx->found = true;
-  tfar = ctx->FloatLimit(h->t);  // kept: Embree culls by it from now on
+  tfar = ctx->FloatLimit(*t);  // kept: Embree culls by it from now on
 }
 
 void ElementIntersector::TriangleOccludedFilter(const RTCFilterFunctionNArguments* args) {
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
-  const ElementId entry = ctx->self->cover_owner_[RTCHitN_primID(args->hit, args->N, 0)];
+  const unsigned prim = RTCHitN_primID(args->hit, args->N, 0);
   const float tfar = RTCRayN_tfar(args->ray, args->N, 0);
-  const auto h = ctx->Test(entry, ctx->self->Global(entry));
-  if (!h || tfar > ctx->FloatLimit(h->t)) args->valid[0] = 0;
+  const auto t = ctx->TestCover(prim, ctx->self->Global(ctx->self->cover_owner_[prim]));
+  if (!t || tfar > ctx->FloatLimit(*t)) args->valid[0] = 0;
 }
 
 void ElementIntersector::AnalyticBounds(const RTCBoundsFunctionArguments* args) {

@@ -20,6 +20,7 @@
 //    that bound of its own double t is refused outright.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <limits>
 #include <memory>
@@ -84,6 +85,9 @@ class ElementIntersector {
   std::vector<ElementId> ids_;
   std::vector<ElementId> global_;        // table entry -> element id; empty = identity
   std::vector<ElementId> cover_owner_;   // Embree triangle primID -> table entry
+  // The owner's double vertices per cover, beside each other: a candidate
+  // reads 72 bytes here rather than its whole Element.
+  std::vector<std::array<Vec3, 3>> cover_verts_;
   std::vector<ElementId> analytic_ids_;  // spheres and boxes
   ElementId Global(ElementId entry) const { return global_.empty() ? entry : global_[entry]; }
   double ray_reach_ = 0;
