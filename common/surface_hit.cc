@@ -1,6 +1,7 @@
 #include "common/surface_hit.h"
 
 #include <cmath>
+#include <limits>
 
 #include "common/primitives.h"
 
@@ -94,7 +95,10 @@ SurfacePoint MakeSurfacePoint(const Element& e, const Vec3& origin, const Vec3& 
 }
 
 Vec3 OffsetOrigin(const SurfacePoint& sp, const Vec3& dir) {
-  const double d = glm::dot(glm::abs(sp.ng), sp.p_error);
+  // At least the smallest normal double: where the bound is zero (a point
+  // exactly on an axis-aligned plane) the rounding step below still moves
+  // the origin off the surface.
+  const double d = std::max(glm::dot(glm::abs(sp.ng), sp.p_error), std::numeric_limits<double>::min());
   Vec3 offset = d * sp.ng;
   if (glm::dot(dir, sp.ng) < 0) offset = -offset;
   Vec3 po = sp.p + offset;

@@ -219,5 +219,37 @@ TEST(Shading, TransmissiveElementsBlockLight) {
   EXPECT_EQ(r.stats.counters.shadow_blocked, 1u);
 }
 
+// A bent shading normal can reflect a ray below the geometric surface: it
+// then starts on the side it travels to and goes on past the triangle it
+// left (never hitting it again), as SCENE_FORMAT.md's offset rule says.
+TEST(Shading, ReflectedRayLeavesOnTheSideItTravelsTo) {
+  constexpr double kDeg = 3.141592653589793 / 180;
+  std::vector<Material> materials(1);
+  materials[0].diffuse = Vec3(0);
+  materials[0].reflect = Vec3(1);
+  std::vector<Light> lights;
+  ShadingContext ctx{&materials, &lights, RenderSettings{}};
+  Element e;
+  e.kind = ElementKind::kTriangle;
+  e.v = {Vec3(-1, 0, -1), Vec3(0, 0, 1), Vec3(1, 0, -1)};  // n_g = +y
+  e.smooth = true;
+  // 8 degrees away from a viewer 10 degrees above the surface: still on
+  // the viewer's side (n.v > 0), but the mirror direction dips below.
+  const Vec3 bent(std::sin(8 * kDeg), std::cos(8 * kDeg), 0);
+  e.n = {bent, bent, bent};
+  RayWork ray;
+  ray.dir = Vec3(std::cos(10 * kDeg), -std::sin(10 * kDeg), 0);
+  ray.origin = Vec3(0.1, 0, 0.2) - 3.0 * ray.dir;  // hits (0.1, 0, 0.2) from above
+  std::vector<RayWork> spawned;
+  Shade(ctx, ray, e, 7, 3.0, spawned);
+  ASSERT_EQ(spawned.size(), 1u);
+  const RayWork& r = spawned[0];
+  EXPECT_EQ(r.type, RayType::kReflected);
+  ASSERT_LT(r.dir.y, 0) << "the bent normal sends the reflection below the surface";
+  EXPECT_LT(r.origin.y, 0) << "so it starts below it";
+  EXPECT_EQ(r.skip, 7u);
+  EXPECT_FALSE(IntersectElement(e, 7, SegmentOf(r)).has_value());
+}
+
 }  // namespace
 }  // namespace treeray
