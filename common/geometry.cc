@@ -16,6 +16,11 @@ std::string Box::ToString() const {
 
 SlabResult IntersectSlabs(const Box& box, const Vec3& origin, const Vec3& dir,
                           double tmin, double tmax) {
+  return IntersectSlabs(box, origin, dir, Inverse(dir), tmin, tmax);
+}
+
+SlabResult IntersectSlabs(const Box& box, const Vec3& origin, const Vec3& dir, const Vec3& inv_dir,
+                          double tmin, double tmax) {
   SlabResult r;
   double t0 = -kInfinity, t1 = kInfinity;
   for (int a = 0; a < 3; ++a) {
@@ -24,10 +29,12 @@ SlabResult IntersectSlabs(const Box& box, const Vec3& origin, const Vec3& dir,
       if (origin[a] < box.lo[a] || origin[a] > box.hi[a]) return r;
       continue;
     }
-    // Divide rather than multiply by 1/dir: 1/dir of a subnormal component
-    // is infinite, and infinity times a zero distance is NaN.
-    double ta = (box.lo[a] - origin[a]) / dir[a];
-    double tb = (box.hi[a] - origin[a]) / dir[a];
+    // 1/dir of a subnormal component is infinite, and infinity times a
+    // zero distance is NaN where the true quotient is 0.
+    double ta = (box.lo[a] - origin[a]) * inv_dir[a];
+    double tb = (box.hi[a] - origin[a]) * inv_dir[a];
+    if (std::isnan(ta)) ta = 0;
+    if (std::isnan(tb)) tb = 0;
     if (ta > tb) std::swap(ta, tb);
     if (ta > t0) {
       t0 = ta;

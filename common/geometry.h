@@ -59,5 +59,9 @@ struct SlabResult {
 };
 SlabResult IntersectSlabs(const Box& box, const Vec3& origin, const Vec3& dir,
                           double tmin, double tmax);
+// The same with 1/dir computed once for many boxes (Inverse(dir)).
+inline Vec3 Inverse(const Vec3& dir) { return Vec3(1.0) / dir; }
+SlabResult IntersectSlabs(const Box& box, const Vec3& origin, const Vec3& dir, const Vec3& inv_dir,
+                          double tmin, double tmax);
 
 }  // namespace treeray

@@ -22,28 +22,69 @@ RoutingTable::RoutingTable(std::vector<Box> c_boxes) : c_boxes_(std::move(c_boxe
     b.lo -= Vec3(m);
     b.hi += Vec3(m);
   }
+  // Children have larger slot numbers: fold them in from the bottom up.
+  subtree_boxes_ = c_boxes_;
+  for (Slot k = slot_count(); k > kRootSlot; --k) subtree_boxes_[ParentSlot(k)].Extend(subtree_boxes_[k]);
 }
 
-std::optional<double> RoutingTable::Entry(Slot k, const Vec3& o, const Vec3& d, double tmin,
-                                          double t_limit) const {
-  const Box& b = c_boxes_[k];
+std::optional<double> RoutingTable::BoxEntry(const Box& b, const Vec3& o, const Vec3& d, const Vec3& inv_d,
+                                             double tmin, double t_limit) const {
   if (b.Empty()) return std::nullopt;
   const double slack = kSlack * (MaxAbsComponent(o) + (std::isinf(t_limit) ? tmin : t_limit));
-  const SlabResult s = IntersectSlabs(b, o, d, tmin - slack, t_limit + slack);
+  const SlabResult s = IntersectSlabs(b, o, d, inv_d, tmin - slack, t_limit + slack);
   if (!s.hit) return std::nullopt;
   return std::max(s.t_enter, tmin);
 }
 
-std::optional<RouteStop> RoutingTable::Next(const Vec3& o, const Vec3& d, double tmin, double t_limit,
-                                            double after_t, Slot after_slot) const {
+std::optional<double> RoutingTable::Entry(Slot k, const Vec3& o, const Vec3& d, double tmin,
+                                          double t_limit) const {
+  return BoxEntry(c_boxes_[k], o, d, Inverse(d), tmin, t_limit);
+}
+
+std::optional<RouteStop> RoutingTable::NextByScan(const Vec3& o, const Vec3& d, double tmin, double t_limit,
+                                                  double after_t, Slot after_slot) const {
   std::optional<RouteStop> best;
+  const Vec3 inv = Inverse(d);
   for (Slot k = 1; k < c_boxes_.size(); ++k) {
-    auto t = Entry(k, o, d, tmin, t_limit);
+    auto t = BoxEntry(c_boxes_[k], o, d, inv, tmin, t_limit);
     if (!t) continue;
     const bool after = *t > after_t || (*t == after_t && k > after_slot);
     if (!after) continue;
     if (!best || *t < best->t_entry || (*t == best->t_entry && k < best->slot)) best = RouteStop{k, *t};
   }
+  return best;
+}
+
+std::optional<RouteStop> RoutingTable::Next(const Vec3& o, const Vec3& d, double tmin, double t_limit,
+                                            double after_t, Slot after_slot, uint64_t* box_tests) const {
+  // A subtree box holds every C box below it, and the slab test is
+  // monotone in the box, so a subtree entered beyond the best stop so far
+  // (or missed) holds no better stop. The segment's end is the same for
+  // both tests, so what they prune and find is exactly what the scan finds.
+  std::optional<RouteStop> best;
+  const Slot n = slot_count();
+  Slot stack[64];
+  int top = 0;
+  if (n >= kRootSlot) stack[top++] = kRootSlot;
+  uint64_t tests = 0;
+  const Vec3 inv = Inverse(d);
+  while (top > 0) {
+    const Slot k = stack[--top];
+    ++tests;
+    const auto sub = BoxEntry(subtree_boxes_[k], o, d, inv, tmin, t_limit);
+    if (!sub || (best && *sub > best->t_entry)) continue;
+    ++tests;
+    if (auto t = BoxEntry(c_boxes_[k], o, d, inv, tmin, t_limit)) {
+      const bool after = *t > after_t || (*t == after_t && k > after_slot);
+      if (after && (!best || *t < best->t_entry || (*t == best->t_entry && k < best->slot))) best = RouteStop{k, *t};
+    }
+    // Nearer child first (the left subtree lies lower on k's dividing
+    // axis), so the far one is more often pruned.
+    const bool left_first = d[DividingAxis(k)] >= 0;
+    for (Slot c : {left_first ? RightSlot(k) : LeftSlot(k), left_first ? LeftSlot(k) : RightSlot(k)})
+      if (c <= n) stack[top++] = c;  // depth <= 31: at most 32 pending
+  }
+  if (box_tests != nullptr) *box_tests += tests;
   return best;
 }
 

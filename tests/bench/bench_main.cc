@@ -5,6 +5,7 @@
 //   treeray_bench export-pov SCENE OUT.pov
 //   treeray_bench compare A.png B.png
 //   treeray_bench tree CSV_PREFIX [--elements N] [SCENE...]
+//   treeray_bench routing SCENE OUT.csv [--nodes 7,63,255,1023]
 #include <embree3/rtcore.h>
 
 #include <algorithm>
@@ -27,6 +28,7 @@
 #include "node/processor.h"
 #include "common/interval_tree.h"
 #include "common/scene_tree.h"
+#include "node/routing.h"
 #include <random>
 
 namespace treeray {
@@ -427,6 +429,64 @@ int TreeBench(const std::string& csv_prefix, const std::vector<std::string>& sce
 }  // namespace
 }  // namespace treeray
 
+namespace treeray {
+// Routing cost per stop: every route of the camera's primary rays and of
+// rays from element centres in random directions, walked to its end (no
+// hit shortens it), through the tree search and through the scan of every
+// slot, alternating, on the scene placed over N slots by the tree's rules.
+int RoutingBench(const std::string& scene_path, const std::string& csv, const std::vector<int>& slot_counts) {
+  auto loaded = LoadSceneFile(scene_path);
+  if (!loaded.ok()) return Die(loaded.status());
+  Scene scene = *loaded;
+  Recenter(scene, scene.camera.position);
+  std::vector<std::pair<Vec3, Vec3>> rays;
+  const Camera cam(scene.camera, {160, 120});
+  for (int y = 0; y < 120; ++y)
+    for (int x = 0; x < 160; ++x) rays.push_back({cam.position(), cam.Direction(x + 0.5, y + 0.5)});
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int i = 0; i < 19200 && !scene.elements.empty(); ++i)
+    rays.push_back({scene.elements[rng() % scene.elements.size()].Bounds().Center(),
+                    glm::normalize(Vec3(u(rng), u(rng), u(rng)))});
+  std::ofstream out(csv);
+  out << "scene,slots,rays,stops,tree_ns_per_stop,scan_ns_per_stop,tree_boxes_per_stop\n";
+  for (int n : slot_counts) {
+    SceneTree st(scene, static_cast<Slot>(n), 0);
+    std::vector<Box> boxes(n + 1);
+    for (Slot k = 1; k <= static_cast<Slot>(n); ++k)
+      if (st.tree().slot(k).size() > 0) boxes[k] = st.tree().slot(k).CBox();
+    const RoutingTable table(boxes);
+    uint64_t stops = 0, tests = 0, check = 0;
+    double tree_s = 0, scan_s = 0;
+    for (int rep = 0; rep < 3; ++rep) {
+      auto t = Clock::now();
+      for (const auto& [o, d] : rays) {
+        double at = -kInfinity;
+        Slot after = 0;
+        while (auto s = table.Next(o, d, 0, kInfinity, at, after, &tests)) at = s->t_entry, after = s->slot, ++stops, check += after;
+        ++stops;  // the last call, which finds the route done
+      }
+      tree_s += Since(t);
+      t = Clock::now();
+      for (const auto& [o, d] : rays) {
+        double at = -kInfinity;
+        Slot after = 0;
+        while (auto s = table.NextByScan(o, d, 0, kInfinity, at, after)) at = s->t_entry, after = s->slot, check -= after;
+      }
+      scan_s += Since(t);
+    }
+    if (check != 0) return Die(absl::InternalError("routing: the tree search and the scan gave different routes"));
+    const double per = static_cast<double>(stops);
+    out << absl::StrFormat("%s,%d,%d,%llu,%.1f,%.1f,%.1f\n", scene_path, n, rays.size(),
+                           static_cast<unsigned long long>(stops / 3), 1e9 * tree_s / per, 1e9 * scan_s / per,
+                           static_cast<double>(tests) / per);
+    std::printf("%s N=%d: %.2f stops/ray, tree %.1f ns/stop (%.1f boxes), scan %.1f ns/stop\n", scene_path.c_str(), n,
+                per / 3 / rays.size(), 1e9 * tree_s / per, static_cast<double>(tests) / per, 1e9 * scan_s / per);
+  }
+  return 0;
+}
+}  // namespace treeray
+
 int main(int argc, char** argv) {
   std::vector<std::string> a(argv + 1, argv + argc);
   if (a.size() >= 3 && a[0] == "error-time") {
@@ -460,6 +520,17 @@ int main(int argc, char** argv) {
       }
     }
     return treeray::TreeBench(a[1], scenes, big);
+  }
+  if (a.size() >= 3 && a[0] == "routing") {
+    std::vector<int> counts = {7, 63, 255, 1023};
+    if (a.size() >= 5 && a[3] == "--nodes") {
+      counts.clear();
+      for (absl::string_view t : absl::StrSplit(a[4], ',')) {
+        int v = 0;
+        if (absl::SimpleAtoi(t, &v) && v > 0) counts.push_back(v);
+      }
+    }
+    return treeray::RoutingBench(a[1], a[2], counts);
   }
   if (a.size() == 3 && a[0] == "compare") return treeray::CompareFiles(a[1], a[2]);
   if (a.size() == 3 && a[0] == "export-pov") return treeray::ExportPov(a[1], a[2]);
