@@ -47,6 +47,17 @@ std::string Coordinator::Where(Slot k) const {
   return absl::StrCat("slot ", k, " (", a.empty() ? "not registered" : a, ")");
 }
 
+absl::Status NodeStepError(const std::string& where, const std::string& step, const grpc::Status& st) {
+  const absl::StatusCode code = ToAbsl(st).code();
+  if (code == absl::StatusCode::kUnavailable || code == absl::StatusCode::kDeadlineExceeded)
+    return absl::UnavailableError(absl::StrCat(where, " is unreachable (", step, "): ", st.error_message()));
+  return absl::Status(code, absl::StrCat(where, ": ", step, ": ", st.error_message()));
+}
+
+absl::Status Coordinator::NodeError(Slot k, const std::string& step, const grpc::Status& st) const {
+  return NodeStepError(Where(k), step, st);
+}
+
 absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot wanted) {
   if (address.empty()) return absl::InvalidArgumentError("register: empty address");
   absl::MutexLock lock(&mu_);
@@ -141,7 +152,7 @@ absl::Status Coordinator::PlaceScene() {
     wire::Empty empty;
     auto ctx = Context(options_.rpc_deadline);
     const grpc::Status st = stubs[k - 1]->Configure(ctx.get(), config, &empty);
-    if (!st.ok()) return absl::UnavailableError(absl::StrCat(Where(k), ": configure: ", st.error_message()));
+    if (!st.ok()) return NodeError(k, "configure", st);
   }
   // Every element enters the root; each node keeps its share and streams
   // the rest to its children, and the root answers once all have settled.
@@ -161,7 +172,7 @@ absl::Status Coordinator::PlaceScene() {
     if (ok && batch.elements_size() > 0) writer->Write(batch);
     writer->WritesDone();
     const grpc::Status st = writer->Finish();
-    if (!st.ok()) return absl::Status(ToAbsl(st).code(), absl::StrCat(Where(1), ": place: ", st.error_message()));
+    if (!st.ok()) return NodeError(1, "place", st);
   }
   c_boxes_.assign(n + 1, Box());
   subtree_boxes_.assign(n + 1, Box());
@@ -210,7 +221,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
     wire::NodeStatus st;
     auto ctx = Context(options_.rpc_deadline);
     const grpc::Status rpc = stubs[k - 1]->GetStatus(ctx.get(), wire::Empty(), &st);
-    if (!rpc.ok()) return absl::UnavailableError(absl::StrCat(Where(k), " is unreachable: ", rpc.error_message()));
+    if (!rpc.ok()) return NodeError(k, "status", rpc);
     absl::MutexLock lock(&mu_);
     need_place |= st.scene_version() != scene_version_;
   }
@@ -263,7 +274,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
     wire::Empty empty;
     auto ctx = Context(options_.rpc_deadline);
     const grpc::Status st = stubs[k - 1]->StartFrame(ctx.get(), setup, &empty);
-    if (!st.ok()) return abort(absl::UnavailableError(absl::StrCat(Where(k), ": start frame: ", st.error_message())));
+    if (!st.ok()) return abort(NodeError(k, "start frame", st));
   }
   FrameResult result;
   result.stats.setup_seconds = Seconds(t0);
@@ -288,7 +299,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
       auto ctx = Context(options_.rpc_deadline);
       const grpc::Status rpc = stubs[k - 1]->Poll(ctx.get(), q, &st);
       if (!rpc.ok()) {
-        unreachable.Update(absl::UnavailableError(absl::StrCat(Where(k), " is unreachable: ", rpc.error_message())));
+        unreachable.Update(NodeError(k, "poll", rpc));
         continue;
       }
       if (!st.error().empty()) reported.Update(absl::InternalError(absl::StrCat(Where(k), ": ", st.error())));
@@ -360,7 +371,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
       }
     }
     const grpc::Status st = reader->Finish();
-    if (!st.ok()) return abort(absl::UnavailableError(absl::StrCat(Where(k), ": collect: ", st.error_message())));
+    if (!st.ok()) return abort(NodeError(k, "collect", st));
     if (!bad.ok()) return abort(bad);
   }
   result.stats.first_pixel_seconds = result.stats.setup_seconds + std::max(0.0, first_pixel);

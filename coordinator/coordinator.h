@@ -62,6 +62,12 @@ struct FrameResult {
   FrameStats stats;
 };
 
+// What a node's failed `step` means to the coordinator's caller: the
+// node's own code travels on (its INVALID_ARGUMENT is the caller's bad
+// input, exit 2 at the CLI), named by `where` ("slot 3 (host:port)"); a
+// transport failure (UNAVAILABLE, DEADLINE_EXCEEDED) says it is unreachable.
+absl::Status NodeStepError(const std::string& where, const std::string& step, const grpc::Status& st);
+
 class Coordinator {
  public:
   explicit Coordinator(CoordinatorOptions options);
@@ -89,6 +95,9 @@ class Coordinator {
   absl::Status CheckMembers() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   absl::Status PlaceScene() ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   std::string Where(Slot k) const;  // "slot 3 (10.0.0.4:7000)"
+  // What a node's failed `step` means here, naming the slot and keeping
+  // the node's status code.
+  absl::Status NodeError(Slot k, const std::string& step, const grpc::Status& st) const;
   std::unique_ptr<grpc::ClientContext> Context(absl::Duration deadline) const;
 
   const CoordinatorOptions options_;
