@@ -37,6 +37,12 @@ struct RayWork {
   std::string ToString() const;
 };
 
+class Camera;
+// Sample `sample` of pixel `pixel` (row * width + column) as a primary ray:
+// a function of the camera, the image width, the seed and spp alone, so
+// any node rebuilds it exactly from (pixel, sample).
+RayWork MakePrimaryRay(const Camera& camera, int width, uint32_t seed, int spp, uint32_t pixel, uint32_t sample);
+
 // The segment the element tests search (common/surface_hit.h).
 inline RaySegment SegmentOf(const RayWork& r) { return {r.origin, r.dir, r.tmin, r.tmax, r.skip, r.inward}; }
 

@@ -266,15 +266,9 @@ void NodeHost::TraceFrame(Frame& f, int worker) {
         const uint64_t last = std::min<uint64_t>(f.pixels_total, first + kPixelsPerIssue);
         const uint64_t sent_before = f.sent.load();
         for (uint64_t pixel = first; pixel < last; ++pixel) {
-          const int x = static_cast<int>(pixel % w), y = static_cast<int>(pixel / w);
           for (int s = 0; s < rs.spp; ++s) {
-            const glm::dvec2 off = PixelSampleOffset(rs.seed, static_cast<uint32_t>(pixel), s, rs.spp);
             RayPacket p;
-            p.ray.type = RayType::kPrimary;
-            p.ray.pixel = static_cast<uint32_t>(pixel);
-            p.ray.sample = static_cast<uint32_t>(s);
-            p.ray.origin = f.camera->position();
-            p.ray.dir = f.camera->Direction(x + off.x, y + off.y);
+            p.ray = MakePrimaryRay(*f.camera, w, rs.seed, rs.spp, static_cast<uint32_t>(pixel), static_cast<uint32_t>(s));
             f.node->StartRay(std::move(p), out, c);
           }
         }
@@ -504,8 +498,12 @@ grpc::Status NodeHost::StartFrame(grpc::ServerContext*, const wire::FrameSetup* 
   f->camera = std::make_unique<Camera>(f->settings.camera, f->settings.image);
   f->pixels_total = static_cast<uint64_t>(f->settings.image.width) * f->settings.image.height;
   f->film = std::make_unique<Film>(static_cast<uint32_t>(f->pixels_total));
-  const WireLimits limits{cfg->slot_count, static_cast<uint32_t>(f->pixels_total), cfg->element_count,
-                          f->settings.render.max_depth};
+  WireLimits limits{cfg->slot_count, static_cast<uint32_t>(f->pixels_total), cfg->element_count,
+                    f->settings.render.max_depth};
+  limits.camera = f->camera.get();  // the frame owns it and outlives its receiver
+  limits.width = f->settings.image.width;
+  limits.seed = f->settings.render.seed;
+  limits.spp = f->settings.render.spp;
   Frame* raw = f.get();
   f->receiver = std::make_unique<ExchangeReceiver>(
       cfg->slot, limits,

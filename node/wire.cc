@@ -8,6 +8,9 @@ namespace treeray {
 namespace {
 
 absl::Status Bad(const std::string& what) { return absl::InvalidArgumentError(what); }
+void WriteRayGeometry(const RayPacket& p, wire::Ray& m, RecursionMode mode);
+void WriteSearchState(const RayPacket& p, wire::Ray& m);
+absl::StatusOr<RayPacket> ReadSearchState(const wire::Ray& m, const WireLimits& lim, RayPacket p);
 
 bool Finite(std::initializer_list<double> xs) {
   for (double x : xs)
@@ -20,10 +23,20 @@ bool Finite(std::initializer_list<double> xs) {
 void ToWire(const RayPacket& p, wire::Ray& m, RecursionMode mode) {
   const RayWork& r = p.ray;
   m.set_type(static_cast<uint32_t>(r.type));
-  m.set_depth(r.depth);
   m.set_pixel(r.pixel);
   m.set_sample(r.sample);
-  m.set_path(r.path);
+  if (r.type != RayType::kPrimary) {
+    m.set_depth(r.depth);
+    m.set_path(r.path);
+    WriteRayGeometry(p, m, mode);
+  }
+  WriteSearchState(p, m);
+}
+
+namespace {
+
+void WriteRayGeometry(const RayPacket& p, wire::Ray& m, RecursionMode mode) {
+  const RayWork& r = p.ray;
   m.set_skip(r.skip == kNoElement ? 0 : r.skip + 1);
   if (r.skip != kNoElement) m.set_inward(r.inward);
   m.set_ox(r.origin.x);
@@ -44,6 +57,9 @@ void ToWire(const RayPacket& p, wire::Ray& m, RecursionMode mode) {
     m.set_fg(r.factor.y);
     m.set_fb(r.factor.z);
   }
+}
+
+void WriteSearchState(const RayPacket& p, wire::Ray& m) {
   m.set_shade(p.phase == RayPacket::Phase::kShade);
   if (p.best != kNoElement) {
     m.set_t_best(p.t_best);
@@ -55,6 +71,8 @@ void ToWire(const RayPacket& p, wire::Ray& m, RecursionMode mode) {
   m.set_visits(p.visits);
   m.set_hops(p.hops);
 }
+
+}  // namespace
 
 void ToWire(const ReturnPacket& p, wire::Return& m) {
   m.set_slot(p.to.slot);
@@ -77,6 +95,17 @@ absl::StatusOr<RayPacket> FromWire(const wire::Ray& m, const WireLimits& lim) {
   RayPacket p;
   RayWork& r = p.ray;
   r.type = static_cast<RayType>(m.type());
+  if (r.type == RayType::kPrimary) {
+    if (lim.camera == nullptr) return Bad("ray: a primary ray, but this node has no camera to rebuild it");
+    if (m.sample() >= static_cast<uint32_t>(lim.spp))
+      return Bad(absl::StrCat("ray.sample ", m.sample(), " of a primary ray is not below spp ", lim.spp));
+    if (m.depth() != 0 || m.path() != 0 || m.skip() != 0 || m.ox() != 0 || m.oy() != 0 || m.oz() != 0 ||
+        m.dx() != 0 || m.dy() != 0 || m.dz() != 0 || m.has_tmax() || m.tmin() != 0 || m.inward() ||
+        m.wr() != 0 || m.wg() != 0 || m.wb() != 0 || m.fr() != 0 || m.fg() != 0 || m.fb() != 0)
+      return Bad("ray: a primary ray carries only its pixel and sample");
+    r = MakePrimaryRay(*lim.camera, lim.width, lim.seed, lim.spp, m.pixel(), m.sample());
+    return ReadSearchState(m, lim, std::move(p));
+  }
   r.depth = static_cast<uint8_t>(m.depth());
   r.pixel = m.pixel();
   r.sample = m.sample();
@@ -93,6 +122,12 @@ absl::StatusOr<RayPacket> FromWire(const wire::Ray& m, const WireLimits& lim) {
   if (!(r.tmin >= 0 && r.tmin <= r.tmax)) return Bad("ray: interval is not [tmin >= 0, tmax >= tmin]");
   r.weight = Vec3(m.wr(), m.wg(), m.wb());
   r.factor = Vec3(m.fr(), m.fg(), m.fb());
+  return ReadSearchState(m, lim, std::move(p));
+}
+
+namespace {
+
+absl::StatusOr<RayPacket> ReadSearchState(const wire::Ray& m, const WireLimits& lim, RayPacket p) {
   p.phase = m.shade() ? RayPacket::Phase::kShade : RayPacket::Phase::kSearch;
   if (m.best() != 0) {
     if (m.best() > lim.element_count) return Bad(absl::StrCat("ray.best ", m.best() - 1, " is no element"));
@@ -112,6 +147,8 @@ absl::StatusOr<RayPacket> FromWire(const wire::Ray& m, const WireLimits& lim) {
   p.hops = static_cast<uint16_t>(m.hops());
   return p;
 }
+
+}  // namespace
 
 absl::StatusOr<ReturnPacket> FromWire(const wire::Return& m, const WireLimits& lim) {
   if (m.slot() < 1 || m.slot() > lim.slot_count) return Bad(absl::StrCat("return.slot ", m.slot(), " is no slot"));

@@ -6,21 +6,32 @@
 #include <cstdint>
 
 #include "absl/status/statusor.h"
+#include "common/camera.h"
 #include "node/slot_node.h"
 #include "proto/treeray.pb.h"
 
 namespace treeray {
 
 // What a packet may refer to, for validation.
+// What a receiver knows of the frame, to check packets and to rebuild
+// what they leave off.
 struct WireLimits {
   Slot slot_count = 1;
   uint32_t pixel_count = 0;
   uint32_t element_count = 0;
   int max_depth = 64;
   size_t max_batch = 1 << 16;  // packets in one batch
+  // Primary rays travel as (pixel, sample) and are rebuilt from these
+  // (common/ray.h MakePrimaryRay); without a camera they are refused.
+  const Camera* camera = nullptr;
+  int width = 0;
+  uint32_t seed = 0;
+  int spp = 1;
 };
 
-// Fields the recursion mode never reads stay off the wire: `accumulate`
+// A primary ray carries only its pixel, sample and search state: every
+// node rebuilds the rest from the camera. Fields the recursion mode never
+// reads stay off the wire: `accumulate`
 // carries no bounce factor, `return` no path weight on shadow rays (they
 // spawn nothing). Read back, such a field is 0. kReturn on a radiance ray
 // sends everything.

@@ -11,6 +11,7 @@ namespace {
 
 RayPacket Ray(uint32_t pixel) {
   RayPacket p;
+  p.ray.type = RayType::kReflected;  // a primary would need the frame's camera
   p.ray.pixel = pixel;
   p.ray.dir = Vec3(0, 0, 1);
   return p;

@@ -74,6 +74,7 @@ TEST(Wire, FieldsTheModeNeverReadsStayOffTheWire) {
 
 TEST(Wire, DefaultsTravelAsAbsentFields) {
   RayPacket p;
+  p.ray.type = RayType::kRefracted;
   p.ray.dir = Vec3(0, 0, 1);
   wire::Ray m;
   ToWire(p, m);
@@ -138,6 +139,49 @@ TEST(Wire, ReturnsAreValidated) {
   m.set_g(0);
   m.set_slot(0);
   EXPECT_FALSE(FromWire(m, kLimits).ok());
+}
+
+// A primary ray travels as its pixel and sample (plus search state) and
+// is rebuilt bit for bit from the camera every node holds.
+TEST(Wire, PrimaryRayTravelsAsPixelAndSampleAndIsRebuiltExactly) {
+  CameraSpec spec;
+  spec.position = Vec3(0.25, 1, 4);
+  spec.look_at = Vec3(0, 0.5, 0);
+  const Camera cam(spec, {10, 10});
+  WireLimits lim = kLimits;
+  lim.camera = &cam;
+  lim.width = 10;
+  lim.seed = 7;
+  lim.spp = 4;
+  RayPacket p;
+  p.ray = MakePrimaryRay(cam, 10, 7, 4, 37, 3);
+  p.t_best = 2.5;
+  p.best = 9;
+  p.best_slot = 2;
+  for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
+    wire::Ray m;
+    ToWire(p, m, mode);
+    EXPECT_LE(m.ByteSizeLong(), 24u) << RecursionModeName(mode);
+    auto back = FromWire(m, lim);
+    ASSERT_TRUE(back.ok()) << back.status();
+    EXPECT_EQ(back->ray.origin, p.ray.origin);
+    EXPECT_EQ(back->ray.dir, p.ray.dir);
+    EXPECT_EQ(back->ray.weight, Vec3(1));
+    EXPECT_EQ(back->ray.pixel, 37u);
+    EXPECT_EQ(back->ray.sample, 3u);
+    EXPECT_EQ(back->t_best, 2.5);
+    EXPECT_EQ(back->best, 9u);
+  }
+  wire::Ray m;
+  ToWire(p, m);
+  EXPECT_FALSE(FromWire(m, kLimits).ok());  // no camera here
+  m.set_sample(4);
+  auto beyond = FromWire(m, lim);
+  ASSERT_FALSE(beyond.ok());
+  EXPECT_NE(beyond.status().message().find("ray.sample 4"), std::string::npos) << beyond.status();
+  m.set_sample(1);
+  m.set_ox(0.5);  // a primary with geometry of its own is not one
+  EXPECT_FALSE(FromWire(m, lim).ok());
 }
 
 }  // namespace
