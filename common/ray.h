@@ -23,6 +23,10 @@ struct RayWork {
   uint64_t path = 1;    // bounce path code (1, then 3p+1 reflect / 3p+2 refract)
   ElementId skip = kNoElement;  // element whose surface the ray leaves
   bool inward = false;          // ... going into it (common/surface_hit.h)
+  // Shadow rays: the light and its sample they aim at; direction and tmax
+  // follow from these and the origin (AimShadowRay, common/shading.h).
+  uint32_t light = 0;
+  uint16_t light_sample = 0;  // below the light's samples (at most 4096)
   Vec3 origin{0};
   Vec3 dir{0};          // unit
   double tmin = 0;

@@ -15,6 +15,37 @@ bool AnyAbove(const Vec3& w, double threshold) {
 
 }  // namespace
 
+std::optional<Vec3> LightSampleTarget(const Light& light, size_t li, int s, uint32_t seed, uint32_t pixel,
+                                      uint32_t sample, uint64_t path) {
+  switch (light.type) {
+    case Light::Type::kPoint:
+      return light.position;
+    case Light::Type::kDirectional:
+      return std::nullopt;
+    case Light::Type::kQuad: {
+      const glm::dvec2 ab = StratifiedSample(s, light.samples, HashKey(seed, pixel, sample, path, li));
+      return light.corner + ab.x * light.edge1 + ab.y * light.edge2;
+    }
+  }
+  return std::nullopt;
+}
+
+void AimShadowRay(RayWork& r, const std::vector<Light>& lights, uint32_t seed) {
+  const Light& light = lights[r.light];
+  const auto target = LightSampleTarget(light, r.light, r.light_sample, seed, r.pixel, r.sample, r.path);
+  r.tmin = 0;
+  if (!target) {
+    r.dir = -light.direction;
+    r.tmax = kInfinity;
+    return;
+  }
+  const Vec3 to = *target - r.origin;
+  const double dist = glm::length(to);
+  // A light at the origin itself: nothing can lie between, an empty segment.
+  r.dir = dist > 0 ? to / dist : Vec3(0, 0, 1);
+  r.tmax = dist;
+}
+
 Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, ElementId id, double t,
            std::vector<RayWork>& spawned) {
   const Material& m = (*ctx.materials)[e.material];
@@ -28,7 +59,7 @@ Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, Elem
   const Vec3 v = -ray.dir;
   const Vec3 local = m.emission + rs.ambient * m.diffuse;
 
-  auto spawn_shadow = [&](const Vec3& to_light, double dist, const Vec3& term) {
+  auto spawn_shadow = [&](const Vec3& to_light, size_t li, int sample, const Vec3& term) {
     RayWork s;
     s.type = RayType::kShadow;
     s.depth = ray.depth;
@@ -38,16 +69,16 @@ Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, Elem
     s.skip = id;
     s.inward = GoesInward(sp, to_light);
     s.origin = OffsetOrigin(sp, to_light);
-    s.dir = to_light;
-    s.tmin = 0;
-    s.tmax = std::isinf(dist) ? kInfinity : glm::dot(sp.p + dist * to_light - s.origin, to_light);
+    s.light = static_cast<uint32_t>(li);
+    s.light_sample = static_cast<uint16_t>(sample);
+    AimShadowRay(s, *ctx.lights, rs.seed);
     s.factor = term;
     s.weight = ray.weight * term;
     spawned.push_back(s);
   };
   // Light from one point (or direction) sample; contributes only when in
   // front of the surface and non-zero.
-  auto light_sample = [&](const Vec3& l, double dist, const Vec3& color, Falloff falloff) {
+  auto light_sample = [&](const Vec3& l, double dist, const Vec3& color, Falloff falloff, size_t li, int s) {
     const double ndotl = glm::dot(sp.n, l);
     if (ndotl <= 0) return;
     const double att = (falloff == Falloff::kInverseSquare && std::isfinite(dist)) ? 1 / (dist * dist) : 1.0;
@@ -58,7 +89,7 @@ Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, Elem
     }
     const Vec3 term = color * att * brdf;
     if (term == Vec3(0) || ray.weight * term == Vec3(0)) return;
-    spawn_shadow(l, dist, term);
+    spawn_shadow(l, li, s, term);
   };
 
   if (m.HasDirectLighting()) {
@@ -68,20 +99,18 @@ Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, Elem
         case Light::Type::kPoint: {
           const Vec3 to = light.position - sp.p;
           const double dist = glm::length(to);
-          if (dist > 0) light_sample(to / dist, dist, light.color, light.falloff);
+          if (dist > 0) light_sample(to / dist, dist, light.color, light.falloff, li, 0);
           break;
         }
         case Light::Type::kDirectional:
-          light_sample(-light.direction, kInfinity, light.color, Falloff::kNone);
+          light_sample(-light.direction, kInfinity, light.color, Falloff::kNone, li, 0);
           break;
         case Light::Type::kQuad: {
           const Vec3 color = light.color / static_cast<double>(light.samples);
-          const uint64_t key = HashKey(rs.seed, ray.pixel, ray.sample, ray.path, li);
           for (int s = 0; s < light.samples; ++s) {
-            const glm::dvec2 ab = StratifiedSample(s, light.samples, key);
-            const Vec3 to = light.corner + ab.x * light.edge1 + ab.y * light.edge2 - sp.p;
+            const Vec3 to = *LightSampleTarget(light, li, s, rs.seed, ray.pixel, ray.sample, ray.path) - sp.p;
             const double dist = glm::length(to);
-            if (dist > 0) light_sample(to / dist, dist, color, light.falloff);
+            if (dist > 0) light_sample(to / dist, dist, color, light.falloff, li, s);
           }
           break;
         }

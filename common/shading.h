@@ -3,6 +3,7 @@
 // the one place the shading model lives; every node runs it at its hits.
 #pragma once
 
+#include <optional>
 #include <vector>
 
 #include "common/ray.h"
@@ -17,6 +18,18 @@ struct ShadingContext {
   const std::vector<Light>* lights = nullptr;
   RenderSettings settings;
 };
+
+// Where sample `s` of light `li` lies for the ray of (pixel, sample, path):
+// the same on every node, since lights are broadcast and quad samples are
+// keyed by these; nullopt for a directional light, which has no position.
+std::optional<Vec3> LightSampleTarget(const Light& light, size_t li, int s, uint32_t seed, uint32_t pixel,
+                                      uint32_t sample, uint64_t path);
+
+// Points shadow ray `r` (origin, light and light_sample set) at its light
+// sample: its direction and tmax (the sample's distance; infinity for a
+// directional light) follow from the origin alone, so a packet need not
+// carry them.
+void AimShadowRay(RayWork& r, const std::vector<Light>& lights, uint32_t seed);
 
 // Shades `ray`'s nearest hit, element `e` (scene id `id`) at distance `t`:
 // returns the local radiance (emission + ambient, not yet weighted by

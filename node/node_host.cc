@@ -504,6 +504,7 @@ grpc::Status NodeHost::StartFrame(grpc::ServerContext*, const wire::FrameSetup* 
   limits.width = f->settings.image.width;
   limits.seed = f->settings.render.seed;
   limits.spp = f->settings.render.spp;
+  limits.lights = &cfg->lights;  // the frame holds cfg
   Frame* raw = f.get();
   f->receiver = std::make_unique<ExchangeReceiver>(
       cfg->slot, limits,

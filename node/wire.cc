@@ -42,11 +42,16 @@ void WriteRayGeometry(const RayPacket& p, wire::Ray& m, RecursionMode mode) {
   m.set_ox(r.origin.x);
   m.set_oy(r.origin.y);
   m.set_oz(r.origin.z);
-  m.set_dx(r.dir.x);
-  m.set_dy(r.dir.y);
-  m.set_dz(r.dir.z);
-  if (r.tmin != 0) m.set_tmin(r.tmin);
-  if (!std::isinf(r.tmax)) m.set_tmax(r.tmax);
+  if (r.type == RayType::kShadow) {
+    m.set_light(r.light);
+    m.set_light_sample(r.light_sample);
+  } else {
+    m.set_dx(r.dir.x);
+    m.set_dy(r.dir.y);
+    m.set_dz(r.dir.z);
+    if (r.tmin != 0) m.set_tmin(r.tmin);
+    if (!std::isinf(r.tmax)) m.set_tmax(r.tmax);
+  }
   if (mode == RecursionMode::kAccumulate || r.type != RayType::kShadow) {
     m.set_wr(r.weight.x);
     m.set_wg(r.weight.y);
@@ -101,7 +106,8 @@ absl::StatusOr<RayPacket> FromWire(const wire::Ray& m, const WireLimits& lim) {
       return Bad(absl::StrCat("ray.sample ", m.sample(), " of a primary ray is not below spp ", lim.spp));
     if (m.depth() != 0 || m.path() != 0 || m.skip() != 0 || m.ox() != 0 || m.oy() != 0 || m.oz() != 0 ||
         m.dx() != 0 || m.dy() != 0 || m.dz() != 0 || m.has_tmax() || m.tmin() != 0 || m.inward() ||
-        m.wr() != 0 || m.wg() != 0 || m.wb() != 0 || m.fr() != 0 || m.fg() != 0 || m.fb() != 0)
+        m.wr() != 0 || m.wg() != 0 || m.wb() != 0 || m.fr() != 0 || m.fg() != 0 || m.fb() != 0 ||
+        m.light() != 0 || m.light_sample() != 0)
       return Bad("ray: a primary ray carries only its pixel and sample");
     r = MakePrimaryRay(*lim.camera, lim.width, lim.seed, lim.spp, m.pixel(), m.sample());
     return ReadSearchState(m, lim, std::move(p));
@@ -114,12 +120,28 @@ absl::StatusOr<RayPacket> FromWire(const wire::Ray& m, const WireLimits& lim) {
   if (m.inward() && m.skip() == 0) return Bad("ray: inward without a surface it leaves");
   r.inward = m.inward();
   r.origin = Vec3(m.ox(), m.oy(), m.oz());
-  r.dir = Vec3(m.dx(), m.dy(), m.dz());
-  const double len = glm::length(r.dir);
-  if (!(std::abs(len - 1) < 1e-6)) return Bad("ray: direction is not a unit vector");
-  r.tmin = m.tmin();
-  r.tmax = m.has_tmax() ? m.tmax() : kInfinity;
-  if (!(r.tmin >= 0 && r.tmin <= r.tmax)) return Bad("ray: interval is not [tmin >= 0, tmax >= tmin]");
+  if (r.type == RayType::kShadow) {
+    if (lim.lights == nullptr) return Bad("ray: a shadow ray, but this node has no lights to aim it");
+    if (m.dx() != 0 || m.dy() != 0 || m.dz() != 0 || m.has_tmax() || m.tmin() != 0)
+      return Bad("ray: a shadow ray carries its light sample, not its direction");
+    if (m.light() >= lim.lights->size()) return Bad(absl::StrCat("ray.light ", m.light(), " is no light"));
+    const Light& light = (*lim.lights)[m.light()];
+    const uint32_t samples = light.type == Light::Type::kQuad ? static_cast<uint32_t>(light.samples) : 1;
+    if (m.light_sample() >= samples)
+      return Bad(absl::StrCat("ray.light_sample ", m.light_sample(), " is not below light ", m.light(), "'s ",
+                              samples, " samples"));
+    r.light = m.light();
+    r.light_sample = static_cast<uint16_t>(m.light_sample());
+    AimShadowRay(r, *lim.lights, lim.seed);
+  } else {
+    if (m.light() != 0 || m.light_sample() != 0) return Bad("ray: only shadow rays aim at a light");
+    r.dir = Vec3(m.dx(), m.dy(), m.dz());
+    const double len = glm::length(r.dir);
+    if (!(std::abs(len - 1) < 1e-6)) return Bad("ray: direction is not a unit vector");
+    r.tmin = m.tmin();
+    r.tmax = m.has_tmax() ? m.tmax() : kInfinity;
+    if (!(r.tmin >= 0 && r.tmin <= r.tmax)) return Bad("ray: interval is not [tmin >= 0, tmax >= tmin]");
+  }
   r.weight = Vec3(m.wr(), m.wg(), m.wb());
   r.factor = Vec3(m.fr(), m.fg(), m.fb());
   return ReadSearchState(m, lim, std::move(p));

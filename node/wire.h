@@ -7,6 +7,7 @@
 
 #include "absl/status/statusor.h"
 #include "common/camera.h"
+#include "common/shading.h"
 #include "node/slot_node.h"
 #include "proto/treeray.pb.h"
 
@@ -27,10 +28,15 @@ struct WireLimits {
   int width = 0;
   uint32_t seed = 0;
   int spp = 1;
+  // Shadow rays travel as their origin and light sample and are aimed
+  // again from these (common/shading.h AimShadowRay); without lights they
+  // are refused.
+  const std::vector<Light>* lights = nullptr;
 };
 
 // A primary ray carries only its pixel, sample and search state: every
-// node rebuilds the rest from the camera. Fields the recursion mode never
+// node rebuilds the rest from the camera. A shadow ray carries its origin
+// and light sample, not its direction and length. Fields the recursion mode never
 // reads stay off the wire: `accumulate`
 // carries no bounce factor, `return` no path weight on shadow rays (they
 // spawn nothing). Read back, such a field is 0. kReturn on a radiance ray

@@ -66,7 +66,10 @@ TEST(Wire, FieldsTheModeNeverReadsStayOffTheWire) {
   p.ray.type = RayType::kShadow;
   wire::Ray shadow;
   ToWire(p, shadow, RecursionMode::kReturn);
-  back = FromWire(shadow, kLimits);
+  const std::vector<Light> lights(1);
+  WireLimits with_lights = kLimits;
+  with_lights.lights = &lights;
+  back = FromWire(shadow, with_lights);
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->ray.factor, p.ray.factor);  // what return mode reads of a shadow ray
   EXPECT_EQ(back->ray.weight, Vec3(0));
@@ -182,6 +185,52 @@ TEST(Wire, PrimaryRayTravelsAsPixelAndSampleAndIsRebuiltExactly) {
   m.set_sample(1);
   m.set_ox(0.5);  // a primary with geometry of its own is not one
   EXPECT_FALSE(FromWire(m, lim).ok());
+}
+
+// A shadow ray travels as its origin and light sample and is aimed again,
+// bit for bit, by the receiver; a light or sample that does not exist is
+// refused naming it.
+TEST(Wire, ShadowRayIsAimedAgainFromItsLightSample) {
+  std::vector<Light> lights(2);
+  lights[0].position = Vec3(1, 5, -2);
+  lights[1].type = Light::Type::kQuad;
+  lights[1].corner = Vec3(-1, 4, -1);
+  lights[1].edge1 = Vec3(2, 0, 0);
+  lights[1].edge2 = Vec3(0, 0, 2);
+  lights[1].samples = 16;
+  WireLimits lim = kLimits;
+  lim.lights = &lights;
+  lim.seed = 3;
+  for (uint32_t li : {0u, 1u}) {
+    RayPacket p = Sample();
+    p.ray.type = RayType::kShadow;
+    p.ray.light = li;
+    p.ray.light_sample = li == 1 ? 11 : 0;
+    AimShadowRay(p.ray, lights, 3);
+    wire::Ray m;
+    ToWire(p, m, RecursionMode::kAccumulate);
+    EXPECT_EQ(m.dx(), 0);  // not sent
+    EXPECT_FALSE(m.has_tmax());
+    auto back = FromWire(m, lim);
+    ASSERT_TRUE(back.ok()) << back.status();
+    EXPECT_EQ(back->ray.dir, p.ray.dir);
+    EXPECT_EQ(back->ray.tmax, p.ray.tmax);
+    EXPECT_EQ(back->ray.origin, p.ray.origin);
+  }
+  RayPacket p = Sample();
+  p.ray.type = RayType::kShadow;
+  p.ray.light = 1;
+  p.ray.light_sample = 16;
+  wire::Ray m;
+  ToWire(p, m);
+  auto bad = FromWire(m, lim);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("ray.light_sample 16"), std::string::npos) << bad.status();
+  m.set_light(2);
+  m.set_light_sample(0);
+  bad = FromWire(m, lim);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("ray.light 2 is no light"), std::string::npos) << bad.status();
 }
 
 }  // namespace
