@@ -8,6 +8,17 @@
 
 namespace treeray {
 
+// A ray being shaded in return mode on this thread, with the totals of
+// its children that came back on the same stack.
+struct SlotNode::OpenFrame {
+  SlotNode* node = nullptr;
+  uint64_t id = 0;
+  Waiting w;
+  bool parked = false;
+};
+
+thread_local std::vector<SlotNode::OpenFrame*> SlotNode::open_frames_;
+
 const char* RecursionModeName(RecursionMode m) {
   return m == RecursionMode::kAccumulate ? "accumulate" : "return";
 }
@@ -77,9 +88,7 @@ void SlotNode::SendOn(RayPacket p, double t_here, Outbox& out, SlotCounters& c) 
       HandleRay(std::move(p), out, c);
       return;
     }
-    ++c.forwards;
-    ++p.hops;
-    out.SendRay(slot_, next->slot, std::move(p));
+    Forward(next->slot, std::move(p), out, c);
     return;
   }
   // The route is done: the hit (if any) is final.
@@ -99,9 +108,8 @@ void SlotNode::SendOn(RayPacket p, double t_here, Outbox& out, SlotCounters& c) 
     Shade(std::move(p), out, c);
     return;
   }
-  ++c.forwards;
-  ++p.hops;
-  out.SendRay(slot_, p.best_slot, std::move(p));
+  const Slot to = p.best_slot;
+  Forward(to, std::move(p), out, c);
 }
 
 void SlotNode::StartRay(RayPacket p, Outbox& out, SlotCounters& c) {
@@ -174,27 +182,43 @@ void SlotNode::Shade(RayPacket p, Outbox& out, SlotCounters& c) {
     Finish(p, local, out, c);
     return;
   }
-  uint64_t id;
-  {
-    static std::atomic<uint32_t> next_shard{0};
-    thread_local const uint32_t my_shard = next_shard.fetch_add(1) % kShards;
-    Shard& shard = shards_[my_shard];
-    absl::MutexLock lock(&shard.mu);
-    id = shard.next_id++ * kShards + my_shard;
-    Waiting& w = shard.waiting[id];
-    w.total.Add(local);
-    w.factor = p.ray.type == RayType::kPrimary ? Vec3(1) : p.ray.factor;
-    w.remaining = static_cast<uint32_t>(spawned.size());
-    w.pixel = p.ray.pixel;
-    w.ret = p.ret;
-    c.peak_waiting = std::max<uint64_t>(c.peak_waiting, waiting_count_.fetch_add(1) + 1);
-  }
+  // Return mode. The ray waits for its children's totals; while they are
+  // traced on this thread's stack their totals are summed here, and the
+  // ray is parked in the shared table only once one of them (or of their
+  // descendants) leaves for a peer, whose answer may come on any thread.
+  OpenFrame f;
+  f.node = this;
+  f.id = next_id_.fetch_add(1, std::memory_order_relaxed);
+  f.w.total.Add(local);
+  f.w.factor = p.ray.type == RayType::kPrimary ? Vec3(1) : p.ray.factor;
+  f.w.remaining = static_cast<uint32_t>(spawned.size());
+  f.w.pixel = p.ray.pixel;
+  f.w.ret = p.ret;
+  open_frames_.push_back(&f);
   for (RayWork& child : spawned) {
     RayPacket cp;
     cp.ray = child;
-    cp.ret = {slot_, id};
+    cp.ret = {slot_, f.id};
     StartRay(std::move(cp), out, c);
   }
+  open_frames_.pop_back();
+  if (!f.parked) SendBack(ReturnPacket{f.w.ret, f.w.factor * f.w.total.Value(), f.w.pixel}, out, c);
+}
+
+void SlotNode::Park(OpenFrame& f, SlotCounters& c) {
+  Shard& shard = shards_[f.id % kShards];
+  absl::MutexLock lock(&shard.mu);
+  shard.waiting[f.id] = f.w;
+  f.parked = true;
+  c.peak_waiting = std::max<uint64_t>(c.peak_waiting, waiting_count_.fetch_add(1) + 1);
+}
+
+void SlotNode::Forward(Slot to, RayPacket p, Outbox& out, SlotCounters& c) {
+  for (OpenFrame* f : open_frames_)
+    if (!f->parked) f->node->Park(*f, c);
+  ++c.forwards;
+  ++p.hops;
+  out.SendRay(slot_, to, std::move(p));
 }
 
 void SlotNode::Finish(const RayPacket& p, const Vec3& value, Outbox& out, SlotCounters& c, bool blocked) {
@@ -221,6 +245,13 @@ void SlotNode::SendBack(const ReturnPacket& rp, Outbox& out, SlotCounters& c) {
   }
   ++c.returns;
   if (rp.to.slot == slot_) {
+    for (auto it = open_frames_.rbegin(); it != open_frames_.rend(); ++it) {
+      OpenFrame& f = **it;
+      if (f.node != this || f.id != rp.to.wait_id || f.parked) continue;
+      f.w.total.Add(rp.value);  // finished by Shade once its children are all out
+      --f.w.remaining;
+      return;
+    }
     HandleReturn(rp, out, c);
     return;
   }

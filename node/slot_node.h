@@ -112,6 +112,13 @@ class SlotNode {
   // A finished ray's total to where it is awaited (here, a peer, or the pixel).
   void SendBack(const ReturnPacket& rp, Outbox& out, SlotCounters& c);
   void Shade(RayPacket packet, Outbox& out, SlotCounters& c);
+  // Sends a packet to a peer; first parks every ray this thread is shading
+  // (return mode), since the answers can now come back on another thread.
+  void Forward(Slot to, RayPacket packet, Outbox& out, SlotCounters& c);
+  struct OpenFrame;
+  void Park(OpenFrame& f, SlotCounters& c);
+  // The return-mode rays this thread is shading, outermost first.
+  static thread_local std::vector<OpenFrame*> open_frames_;
   void SendOn(RayPacket packet, double t_here, Outbox& out, SlotCounters& c);
 
   struct Waiting {
@@ -136,6 +143,7 @@ class SlotNode {
     uint64_t next_id ABSL_GUARDED_BY(mu) = 1;
   };
   std::unique_ptr<Shard[]> shards_{new Shard[kShards]};
+  std::atomic<uint64_t> next_id_{1};
   std::atomic<uint64_t> waiting_count_{0};
 };
 
