@@ -3,7 +3,6 @@
 #include <cmath>
 
 #include "common/optics.h"
-#include "common/primitives.h"
 #include "common/sampling.h"
 
 namespace treeray {

@@ -134,13 +134,12 @@ class SlotNode {
   const RoutingTable* routing_;
   ShadingContext shading_;
   const RecursionMode mode_;
-  // Waiting rays, sharded so that workers seldom share a lock: a wait id's
-  // low bits name its shard, chosen by the worker that parks the ray.
+  // Parked rays (return mode), sharded so that workers seldom share a
+  // lock: wait id modulo kShards names the shard. Ids come from one counter.
   static constexpr int kShards = 64;
   struct Shard {
     mutable absl::Mutex mu;
     absl::flat_hash_map<uint64_t, Waiting> waiting ABSL_GUARDED_BY(mu);
-    uint64_t next_id ABSL_GUARDED_BY(mu) = 1;
   };
   std::unique_ptr<Shard[]> shards_{new Shard[kShards]};
   std::atomic<uint64_t> next_id_{1};
