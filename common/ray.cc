@@ -1,5 +1,8 @@
 #include "common/ray.h"
 
+#include <cmath>
+#include <limits>
+
 #include "absl/strings/str_format.h"
 #include "common/camera.h"
 #include "common/sampling.h"
@@ -26,6 +29,18 @@ RayWork MakePrimaryRay(const Camera& camera, int width, uint32_t seed, int spp, 
   r.dir = camera.Direction(static_cast<double>(pixel % static_cast<uint32_t>(width)) + off.x,
                            static_cast<double>(pixel / static_cast<uint32_t>(width)) + off.y);
   return r;
+}
+
+Vec3 RoundToFloats(const Vec3& v) {
+  Vec3 out = v;
+  for (int i = 0; i < 3; ++i) {
+    const double a = std::abs(v[i]);
+    if (a == 0 || !(a >= std::numeric_limits<float>::min() && a <= std::numeric_limits<float>::max())) continue;
+    // Through memory: the conversion must not be folded away.
+    volatile float f = static_cast<float>(v[i]);
+    out[i] = f;
+  }
+  return out;
 }
 
 std::string RayWork::ToString() const {

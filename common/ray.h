@@ -47,6 +47,13 @@ class Camera;
 // any node rebuilds it exactly from (pixel, sample).
 RayWork MakePrimaryRay(const Camera& camera, int width, uint32_t seed, int spp, uint32_t pixel, uint32_t sample);
 
+// Each component rounded to the nearest float where that is a normal float
+// (or zero); others stay as they are. Weights, factors and returned totals
+// are rounded so where they are made, the same on every layout, and then
+// travel in 4 bytes each (node/wire.cc); a float's 2^-24 is far below the
+// 1e-5 the two recursion modes may differ by.
+Vec3 RoundToFloats(const Vec3& v);
+
 // The segment the element tests search (common/surface_hit.h).
 inline RaySegment SegmentOf(const RayWork& r) { return {r.origin, r.dir, r.tmin, r.tmax, r.skip, r.inward}; }
 

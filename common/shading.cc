@@ -71,8 +71,8 @@ Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, Elem
     s.light = static_cast<uint32_t>(li);
     s.light_sample = static_cast<uint16_t>(sample);
     AimShadowRay(s, *ctx.lights, rs.seed);
-    s.factor = term;
-    s.weight = ray.weight * term;
+    s.factor = RoundToFloats(term);
+    s.weight = RoundToFloats(ray.weight * term);
     spawned.push_back(s);
   };
   // Light from one point (or direction) sample; contributes only when in
@@ -121,7 +121,7 @@ Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, Elem
     const SplitWeights w =
         SplitReflectTransmit(m.reflect, m.transmit, m.fresnel, m.ior, sp.entering, ray.dir, sp.n);
     auto spawn = [&](RayType type, const Vec3& dir, const Vec3& factor, uint64_t branch) {
-      const Vec3 weight = ray.weight * factor;
+      const Vec3 weight = RoundToFloats(ray.weight * RoundToFloats(factor));
       if (!AnyAbove(weight, rs.min_weight)) return;
       RayWork r;
       r.type = type;
@@ -133,7 +133,7 @@ Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, Elem
       r.inward = GoesInward(sp, dir);
       r.origin = OffsetOrigin(sp, dir);
       r.dir = dir;
-      r.factor = factor;
+      r.factor = RoundToFloats(factor);
       r.weight = weight;
       spawned.push_back(r);
     };

@@ -100,8 +100,6 @@ nlohmann::json StatsJson(const FrameResult& r, uint64_t degenerate_dropped, Recu
   const double total_rays = std::max<double>(1, c.TotalRays());
   j["node_visits_per_ray"] = t.visits / total_rays;
   j["hops_per_ray"] = t.forwards / total_rays;
-  j["ray_visits"] = {{"mean", t.ray_visits.Mean()}, {"p99", t.ray_visits.Percentile(0.99)}};
-  j["ray_hops"] = {{"mean", t.ray_hops.Mean()}, {"p99", t.ray_hops.Percentile(0.99)}};
   j["seconds"]["first_pixel"] = load_s + r.stats.first_pixel_seconds;
   j["return_packets"] = t.returns;
   j["peak_waiting"] = t.peak_waiting;

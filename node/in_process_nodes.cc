@@ -1,5 +1,7 @@
 #include "node/in_process_nodes.h"
 
+#include <algorithm>
+
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
@@ -25,9 +27,13 @@ absl::StatusOr<std::unique_ptr<InProcessNodes>> InProcessNodes::Start(Slot n, in
       return nullptr;
     return (*servers)[k]->InProcessChannel(ClusterChannelArgs());
   };
+  // The slots share the process's cores: `threads` workers in all, at
+  // least one per slot, not `threads` each (which on 2 cores and 255
+  // slots would be 510 threads contending for every packet).
+  const int per_slot = std::max<int>(1, (threads + static_cast<int>(n) - 1) / static_cast<int>(n));
   for (Slot k = 1; k <= n; ++k) {
     NodeOptions options;
-    options.threads = threads;
+    options.threads = per_slot;
     options.channels = out->channels_;
     options.device = *device;
     out->hosts_[k] = std::make_unique<NodeHost>(options);

@@ -16,7 +16,8 @@ namespace treeray {
 
 class InProcessNodes {
  public:
-  static absl::StatusOr<std::unique_ptr<InProcessNodes>> Start(Slot n, int threads_per_node);
+  // `threads` workers shared out over the n slots (at least one each).
+  static absl::StatusOr<std::unique_ptr<InProcessNodes>> Start(Slot n, int threads);
   ~InProcessNodes();  // shuts the servers down, then stops the hosts
 
   static std::string Address(Slot k);  // "inproc:K"

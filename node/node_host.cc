@@ -28,6 +28,9 @@ constexpr int kPixelsPerIssue = 64;
 // image size: every other packet descends from a primary.
 constexpr int64_t kMaxInFlight = 1 << 16;
 constexpr size_t kPopBatch = 64;
+// The camera's node issues no primaries while this much is queued on its
+// outgoing streams.
+constexpr uint64_t kMaxQueuedBytes = 64ull << 20;
 constexpr int kElementsPerMessage = 4096;
 
 double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
@@ -36,36 +39,90 @@ grpc::Status Fail(grpc::StatusCode code, const std::string& what) { return grpc:
 
 using Message = std::variant<RayPacket, ReturnPacket>;
 
-// This node's queue of packets, filled by its peers' streams.
-class Inbox {
+// This node's queue of packets, filled by its peers' streams. It holds at
+// most about kInboxPackets: a stream whose batch finds it fuller pauses
+// (its reactor reads no more, so HTTP/2 flow control stops the sender)
+// until the workers have drained it below half. Workers wait on it, never
+// on a timer: a packet, a wake-up (the coordinator's poll, which may let
+// the camera issue again) or the frame's end rouses them.
+class Inbox final : public PacketSink {
  public:
-  void Push(std::vector<RayPacket> rays, std::vector<ReturnPacket> returns) {
+  static constexpr size_t kInboxPackets = 1 << 15;
+  explicit Inbox(std::function<void(size_t, const absl::Status&)> reject) : reject_(std::move(reject)) {}
+
+  void Deliver(DecodedBatch b) override {
     absl::MutexLock lock(&mu_);
-    for (RayPacket& r : rays) items_.push_back(std::move(r));
-    for (ReturnPacket& r : returns) items_.push_back(r);
+    if (closed_) return;
+    for (RayPacket& r : b.rays) items_.push_back(std::move(r));
+    for (ReturnPacket& r : b.returns) items_.push_back(r);
+    peak_ = std::max<uint64_t>(peak_, items_.size());
   }
-  // Takes up to kPopBatch packets; waits up to `wait` for the first.
-  bool Pop(std::vector<Message>& out, absl::Duration wait) {
-    absl::MutexLock lock(&mu_);
-    if (items_.empty() && wait > absl::ZeroDuration())
-      mu_.AwaitWithTimeout(absl::Condition(this, &Inbox::NotEmpty), wait);
-    if (items_.empty()) return false;
-    const size_t n = std::min(kPopBatch, items_.size());
-    for (size_t i = 0; i < n; ++i) {
-      out.push_back(std::move(items_.front()));
-      items_.pop_front();
+  void Reject(size_t packets, const absl::Status& why) override { reject_(packets, why); }
+  bool RoomOrWait(std::function<void()> resume) override {
+    {
+      absl::MutexLock lock(&mu_);
+      if (closed_ || items_.size() < kInboxPackets) return true;
+      paused_.push_back(std::move(resume));
     }
-    return true;
+    return false;
   }
-  size_t size() {
+
+  // Takes up to kPopBatch packets; with `wait`, sleeps until there is one,
+  // a Wake() or Close().
+  bool Pop(std::vector<Message>& out, bool wait) {
+    std::vector<std::function<void()>> resume;
+    {
+      absl::MutexLock lock(&mu_);
+      if (wait) {
+        mu_.Await(absl::Condition(this, &Inbox::Ready));
+        woken_ = false;
+      }
+      const size_t n = std::min(kPopBatch, items_.size());
+      for (size_t i = 0; i < n; ++i) {
+        out.push_back(std::move(items_.front()));
+        items_.pop_front();
+      }
+      if (!paused_.empty() && items_.size() < kInboxPackets / 2) resume.swap(paused_);
+    }
+    for (auto& r : resume) r();
+    return !out.empty();
+  }
+  void Wake() {
     absl::MutexLock lock(&mu_);
-    return items_.size();
+    woken_ = true;
+  }
+  // Frame over: every waiter leaves, paused streams read on (and their
+  // packets are dropped).
+  void Close() {
+    std::vector<std::function<void()>> resume;
+    {
+      absl::MutexLock lock(&mu_);
+      closed_ = true;
+      resume.swap(paused_);
+    }
+    for (auto& r : resume) r();
+  }
+  uint64_t peak() {
+    absl::MutexLock lock(&mu_);
+    return peak_;
   }
 
  private:
-  bool NotEmpty() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !items_.empty(); }
+  bool Ready() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !items_.empty() || woken_ || closed_; }
+  std::function<void(size_t, const absl::Status&)> reject_;
   absl::Mutex mu_;
   std::deque<Message> items_ ABSL_GUARDED_BY(mu_);
+  std::vector<std::function<void()>> paused_ ABSL_GUARDED_BY(mu_);
+  bool woken_ ABSL_GUARDED_BY(mu_) = false;
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  uint64_t peak_ ABSL_GUARDED_BY(mu_) = 0;
+};
+
+// A stream that is refused before it starts (no frame here).
+class RefusedStream final : public grpc::ServerReadReactor<wire::RayBatch> {
+ public:
+  explicit RefusedStream(grpc::Status why) { Finish(why); }
+  void OnDone() override { delete this; }
 };
 
 }  // namespace
@@ -92,8 +149,9 @@ struct NodeHost::Frame {
   std::unique_ptr<RoutingTable> routing;
   std::unique_ptr<SlotNode> node;
   std::unique_ptr<Camera> camera;
+  std::unique_ptr<PeerLinks> links;  // shared by the workers
+  std::unique_ptr<Inbox> inbox;
   std::unique_ptr<ExchangeReceiver> receiver;
-  Inbox inbox;
   std::unique_ptr<Film> film;
   Clock::time_point start = Clock::now();
 
@@ -130,7 +188,7 @@ namespace {
 // own streams, batched per destination; pixel sums into the frame's film.
 class WorkerOutbox : public Outbox {
  public:
-  WorkerOutbox(PeerLinks& links, Film& film, std::atomic<uint64_t>& sent, std::function<void()> first_pixel)
+  WorkerOutbox(LinkBuffers& links, Film& film, std::atomic<uint64_t>& sent, std::function<void()> first_pixel)
       : links_(links), film_(film), sent_(sent), first_pixel_(std::move(first_pixel)) {
     pending_.reserve(kBatch);
   }
@@ -159,7 +217,7 @@ class WorkerOutbox : public Outbox {
 
  private:
   static constexpr size_t kBatch = 4096;
-  PeerLinks& links_;
+  LinkBuffers& links_;
   Film& film_;
   std::atomic<uint64_t>& sent_;
   std::function<void()> first_pixel_;
@@ -223,7 +281,7 @@ void NodeHost::TraceFrame(Frame& f, int worker) {
   std::vector<LinkTraffic> traffic(cfg.slot_count + 1);
   SlotCounters c;
   {
-    PeerLinks links(cfg.slot, cfg.slot_count, [this](Slot k) { return Peer(k); }, &traffic, f.settings.mode);
+    LinkBuffers links(cfg.slot, cfg.slot_count, f.settings.mode, *f.links, &traffic);
     WorkerOutbox out(links, *f.film, f.sent, [&f] {
       if (!f.first_pixel_seen.exchange(true)) f.first_pixel_seconds.store(Seconds(f.start));
     });
@@ -232,7 +290,7 @@ void NodeHost::TraceFrame(Frame& f, int worker) {
     std::vector<Message> batch;
     batch.reserve(kPopBatch);
     while (!f.closing.load(std::memory_order_acquire)) {
-      if (!batch.empty() || f.inbox.Pop(batch, absl::ZeroDuration())) {
+      if (!batch.empty() || f.inbox->Pop(batch, /*wait=*/false)) {
         const auto busy_from = Clock::now();
         for (Message& m : batch) {
           if (auto* ray = std::get_if<RayPacket>(&m)) {
@@ -255,11 +313,13 @@ void NodeHost::TraceFrame(Frame& f, int worker) {
         break;
       }
       out.FlushPixels();
-      // The camera's node issues the next primaries while the cluster has room.
+      // The camera's node issues the next primaries while the cluster has
+      // room and its own streams are not backed up (a slow peer slows it).
       const int64_t in_flight = cfg.slot_count == 1
                                     ? static_cast<int64_t>(f.sent.load() - f.handled.load())
                                     : f.cluster_in_flight.load() + f.issued_since_poll.load();
-      if (f.IsCamera() && in_flight < kMaxInFlight && f.next_pixel.load() < f.pixels_total) {
+      if (f.IsCamera() && in_flight < kMaxInFlight && f.links->queued_bytes() < kMaxQueuedBytes &&
+          f.next_pixel.load() < f.pixels_total) {
         f.issuing.fetch_add(1);
         const auto busy_from = Clock::now();
         const uint64_t first = f.next_pixel.fetch_add(kPixelsPerIssue);
@@ -278,10 +338,10 @@ void NodeHost::TraceFrame(Frame& f, int worker) {
         f.rays_by_worker[worker].store(c.trace.TotalRays(), std::memory_order_relaxed);
         continue;
       }
-      f.inbox.Pop(batch, absl::Milliseconds(2));  // sleeps until a packet comes
+      f.inbox->Pop(batch, /*wait=*/true);  // sleeps until a packet, a poll or the end
     }
     out.FlushPixels();
-    if (absl::Status st = links.Close(); !st.ok() && !f.closing.load()) f.Fail(st);
+    if (absl::Status st = links.FlushAll(); !st.ok() && !f.closing.load()) f.Fail(st);
   }
   absl::MutexLock lock(&f.mu);
   f.counters.Add(c);
@@ -292,9 +352,15 @@ void NodeHost::TraceFrame(Frame& f, int worker) {
 
 void NodeHost::CloseFrame(const std::shared_ptr<Frame>& f) {
   f->closing.store(true, std::memory_order_release);
-  absl::MutexLock lock(&f->mu);
-  f->mu.Await(absl::Condition(
-      +[](int* left) { return *left == 0; }, &f->workers_left));
+  f->inbox->Close();
+  {
+    absl::MutexLock lock(&f->mu);
+    f->mu.Await(absl::Condition(
+        +[](int* left) { return *left == 0; }, &f->workers_left));
+  }
+  // Every packet was handled before the frame was collected; what a stream
+  // says as it ends no longer matters to the image.
+  (void)f->links->Close();
 }
 
 std::shared_ptr<NodeHost::Frame> NodeHost::CurrentFrame(uint64_t id, grpc::Status* error) {
@@ -505,16 +571,14 @@ grpc::Status NodeHost::StartFrame(grpc::ServerContext*, const wire::FrameSetup* 
   limits.seed = f->settings.render.seed;
   limits.spp = f->settings.render.spp;
   limits.lights = &cfg->lights;  // the frame holds cfg
+  limits.mode = f->settings.mode;
   Frame* raw = f.get();
-  f->receiver = std::make_unique<ExchangeReceiver>(
-      cfg->slot, limits,
-      [raw](Slot, std::vector<RayPacket> rays, std::vector<ReturnPacket> returns) {
-        raw->inbox.Push(std::move(rays), std::move(returns));
-      },
-      [raw](size_t packets, const absl::Status& why) {
-        raw->handled.fetch_add(packets);  // dropped, but no longer in flight
-        raw->Fail(absl::InternalError(absl::StrCat("packets rejected: ", why.message())));
-      });
+  f->inbox = std::make_unique<Inbox>([raw](size_t packets, const absl::Status& why) {
+    raw->handled.fetch_add(packets);  // dropped, but no longer in flight
+    raw->Fail(absl::InternalError(absl::StrCat("packets rejected: ", why.message())));
+  });
+  f->receiver = std::make_unique<ExchangeReceiver>(cfg->slot, limits, f->inbox.get());
+  f->links = std::make_unique<PeerLinks>(cfg->slot, cfg->slot_count, [this](Slot k) { return Peer(k); });
   {
     absl::MutexLock flock(&f->mu);
     f->workers_left = threads_;
@@ -536,6 +600,7 @@ grpc::Status NodeHost::Poll(grpc::ServerContext*, const wire::FrameQuery* query,
   if (!f) return error;
   f->cluster_in_flight.store(query->cluster_in_flight());
   f->issued_since_poll.store(0);
+  if (f->IsCamera()) f->inbox->Wake();  // the cluster may have room for primaries again
   state->set_frame(f->id);
   // Handled before sent: a packet handled after this read was sent before
   // the next one, so a stable equal count means nothing is in flight.
@@ -610,15 +675,16 @@ grpc::Status NodeHost::GetStatus(grpc::ServerContext*, const wire::Empty*, wire:
   return grpc::Status::OK;
 }
 
-grpc::Status NodeHost::Exchange(grpc::ServerContext*, grpc::ServerReader<wire::RayBatch>* reader,
-                                wire::ExchangeSummary* summary) {
+grpc::ServerReadReactor<wire::RayBatch>* NodeHost::Exchange(grpc::CallbackServerContext*,
+                                                           wire::ExchangeSummary* summary) {
   std::shared_ptr<Frame> f;
   {
     absl::MutexLock lock(&mu_);
     f = frame_;
   }
-  if (!f) return Fail(grpc::StatusCode::FAILED_PRECONDITION, "exchange: no frame is running here");
-  return f->receiver->Receive(reader, summary);
+  if (!f) return new RefusedStream(Fail(grpc::StatusCode::FAILED_PRECONDITION, "exchange: no frame is running here"));
+  // The stream holds the frame; closing the frame resumes a paused one.
+  return f->receiver->NewReader(summary, f);
 }
 
 }  // namespace treeray

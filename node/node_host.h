@@ -38,7 +38,9 @@ struct NodeOptions {
   std::shared_ptr<EmbreeDevice> device;  // shared by nodes in one process; null = own
 };
 
-class NodeHost final : public wire::NodeService::Service {
+// Exchange (the ray streams) runs on gRPC's callback API, the control
+// calls on the sync one.
+class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wire::NodeService::Service> {
  public:
   explicit NodeHost(NodeOptions options);
   ~NodeHost() override;
@@ -57,8 +59,8 @@ class NodeHost final : public wire::NodeService::Service {
                             grpc::ServerWriter<wire::FrameOutput>* writer) override;
   grpc::Status AbortFrame(grpc::ServerContext*, const wire::FrameQuery* query, wire::Empty*) override;
   grpc::Status GetStatus(grpc::ServerContext*, const wire::Empty*, wire::NodeStatus* status) override;
-  grpc::Status Exchange(grpc::ServerContext*, grpc::ServerReader<wire::RayBatch>* reader,
-                        wire::ExchangeSummary* summary) override;
+  grpc::ServerReadReactor<wire::RayBatch>* Exchange(grpc::CallbackServerContext*,
+                                                    wire::ExchangeSummary* summary) override;
 
  private:
   struct Frame;

@@ -1,37 +1,53 @@
-// The gRPC side of the ray protocol: ExchangeReceiver takes one peer's
-// stream of batches to a slot, validates them and hands them on; PeerLinks is
-// one sending worker's set of long-lived streams to its slot's peers, with
-// a batch per destination that is written when full or flushed.
+// The gRPC side of the ray protocol, on gRPC's callback API: a node's
+// PeerLinks hold one long-lived Exchange stream to each peer it sends to,
+// shared by all its workers (each worker batches in its own LinkBuffers);
+// ExchangeReceiver turns one peer's incoming stream into decoded packets
+// for the slot, reading on only while the slot's inbox has room, so a
+// full receiver pushes back through HTTP/2 flow control on its senders.
 #pragma once
 
+#include <atomic>
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <vector>
 
 #include <grpcpp/grpcpp.h>
 
-#include "absl/container/flat_hash_map.h"
 #include "absl/status/status.h"
+#include "absl/synchronization/mutex.h"
 #include "node/wire.h"
 #include "proto/cluster.grpc.pb.h"
 
 namespace treeray {
 
+// Where a receiving slot's packets go, and whether it has room for more.
+class PacketSink {
+ public:
+  virtual ~PacketSink() = default;
+  virtual void Deliver(DecodedBatch batch) = 0;
+  // A batch failed validation (`packets` of them lost), naming the peer.
+  virtual void Reject(size_t packets, const absl::Status& why) = 0;
+  // True when the reader may read on now; otherwise false, and `resume`
+  // is called exactly once when there is room again (or the slot closes).
+  virtual bool RoomOrWait(std::function<void()> resume) = 0;
+};
+
 class ExchangeReceiver {
  public:
-  using Deliver = std::function<void(Slot self, std::vector<RayPacket>, std::vector<ReturnPacket>)>;
-  // Called with the number of packets dropped and why (naming the peer).
-  using Reject = std::function<void(size_t packets, const absl::Status& why)>;
-
-  ExchangeReceiver(Slot self, WireLimits limits, Deliver deliver, Reject reject);
-  // Runs until the peer ends the stream; thread-safe (one call per stream).
-  grpc::Status Receive(grpc::ServerReader<wire::RayBatch>* reader, wire::ExchangeSummary* summary) const;
+  ExchangeReceiver(Slot self, WireLimits limits, PacketSink* sink);
+  // The reactor for one incoming stream; gRPC owns it until it is done,
+  // and it holds `keep_alive` (what owns this receiver and the sink) so long.
+  grpc::ServerReadReactor<wire::RayBatch>* NewReader(wire::ExchangeSummary* summary,
+                                                     std::shared_ptr<const void> keep_alive);
+  // Validates one batch and hands it to the sink (or rejects it).
+  void Accept(const wire::RayBatch& batch, wire::ExchangeSummary& summary) const;
 
  private:
+  class Reader;
   const Slot self_;
   const WireLimits limits_;
-  Deliver deliver_;
-  Reject reject_;
+  PacketSink* sink_;
 };
 
 struct LinkTraffic {
@@ -46,40 +62,61 @@ struct LinkTraffic {
   bool Empty() const { return ray_packets + return_packets == 0; }
 };
 
+// One node's streams to its peers for one frame; thread-safe.
 class PeerLinks {
  public:
-  static constexpr int kBatchPackets = 1024;
-  // stub(k) gives slot k's NodeService stub; `traffic` (n + 1 entries) is
-  // indexed by destination slot.
-  PeerLinks(Slot self, Slot n, std::function<wire::NodeService::Stub*(Slot)> stub,
-            std::vector<LinkTraffic>* traffic, RecursionMode mode = RecursionMode::kReturn);
+  // stub(k) gives slot k's NodeService stub.
+  PeerLinks(Slot self, Slot n, std::function<wire::NodeService::Stub*(Slot)> stub);
   ~PeerLinks();
+  PeerLinks(const PeerLinks&) = delete;
+  PeerLinks& operator=(const PeerLinks&) = delete;
+
+  // Queues a batch on the stream to its slot (opened on first use). A
+  // broken stream stays broken: what it carried is lost, and the error
+  // names the slots.
+  absl::Status Send(wire::RayBatch batch);
+  // Ends every stream once what it has queued is written, and collects
+  // their statuses.
+  absl::Status Close();
+  // Bytes queued for writing on all streams now, and at most so far.
+  uint64_t queued_bytes() const { return queued_bytes_.load(std::memory_order_relaxed); }
+  uint64_t peak_queued_bytes() const { return peak_queued_bytes_.load(std::memory_order_relaxed); }
+
+ private:
+  class Stream;
+  void Queued(uint64_t bytes);
+  void Dequeued(uint64_t bytes);
+  const Slot self_;
+  const Slot n_;
+  std::function<wire::NodeService::Stub*(Slot)> stub_;
+  std::atomic<uint64_t> queued_bytes_{0}, peak_queued_bytes_{0};
+  absl::Mutex mu_;
+  std::vector<std::unique_ptr<Stream>> streams_ ABSL_GUARDED_BY(mu_);  // index = slot
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+};
+
+// One worker's batches by destination, sent on the node's PeerLinks when
+// full or flushed; `traffic` (n + 1 entries, by destination) counts what
+// each packet added.
+class LinkBuffers {
+ public:
+  static constexpr int kBatchPackets = 1024;
+  LinkBuffers(Slot self, Slot n, RecursionMode mode, PeerLinks& links, std::vector<LinkTraffic>* traffic);
 
   void Add(Slot to, const RayPacket& p);
   void Add(Slot to, const ReturnPacket& p);
-  // Writes every partly filled batch.
+  // Sends every partly filled batch; the first error so far.
   absl::Status FlushAll();
-  // Ends every stream and collects its status.
-  absl::Status Close();
+  absl::Status error() const { return error_; }
 
  private:
-  struct Stream {
-    std::unique_ptr<grpc::ClientContext> ctx;
-    wire::ExchangeSummary summary;
-    std::unique_ptr<grpc::ClientWriter<wire::RayBatch>> writer;
-  };
-  wire::RayBatch& Batch(Slot to);
-  absl::Status Write(Slot to, wire::RayBatch& batch);
-
+  void SendIfFull(Slot to);
   const Slot self_;
-  const Slot n_;
   const RecursionMode mode_;
-  std::function<wire::NodeService::Stub*(Slot)> stub_;
+  PeerLinks& links_;
   std::vector<LinkTraffic>* traffic_;
-  absl::flat_hash_map<Slot, wire::RayBatch> batches_;  // by destination
-  // By destination; boxed, since gRPC keeps pointers to the context and
-  // the summary for the stream's life.
-  absl::flat_hash_map<Slot, std::unique_ptr<Stream>> streams_;
+  std::vector<std::unique_ptr<BatchWriter>> writers_;  // index = slot, made on first use
+  std::vector<Slot> pending_;                          // slots with a partly filled batch
   absl::Status error_;
 };
 

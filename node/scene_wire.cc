@@ -195,8 +195,6 @@ void ToWire(const SlotCounters& c, wire::Counters& out) {
   out.set_hits(c.trace.hits);
   out.set_misses(c.trace.misses);
   out.set_shadow_blocked(c.trace.shadow_blocked);
-  for (uint64_t v : c.ray_visits.counts) out.add_ray_visits(v);
-  for (uint64_t v : c.ray_hops.counts) out.add_ray_hops(v);
   out.set_busy_seconds(c.busy_seconds);
   out.set_visits(c.visits);
   out.set_forwards(c.forwards);
@@ -210,10 +208,6 @@ SlotCounters FromWire(const wire::Counters& in) {
   c.trace.hits = in.hits();
   c.trace.misses = in.misses();
   c.trace.shadow_blocked = in.shadow_blocked();
-  for (int i = 0; i <= JourneyHistogram::kBuckets && i < in.ray_visits_size(); ++i)
-    c.ray_visits.counts[i] = in.ray_visits(i);
-  for (int i = 0; i <= JourneyHistogram::kBuckets && i < in.ray_hops_size(); ++i)
-    c.ray_hops.counts[i] = in.ray_hops(i);
   c.busy_seconds = in.busy_seconds();
   c.visits = in.visits();
   c.forwards = in.forwards();

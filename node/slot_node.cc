@@ -29,36 +29,8 @@ absl::StatusOr<RecursionMode> ParseRecursionMode(const std::string& s) {
   return absl::InvalidArgumentError(absl::StrCat("--mode: '", s, "' is not accumulate or return"));
 }
 
-void JourneyHistogram::Add(const JourneyHistogram& o) {
-  for (int i = 0; i <= kBuckets; ++i) counts[i] += o.counts[i];
-}
-
-double JourneyHistogram::Mean() const {
-  double n = 0, sum = 0;
-  for (int i = 0; i <= kBuckets; ++i) {
-    n += counts[i];
-    sum += static_cast<double>(counts[i]) * i;
-  }
-  return n > 0 ? sum / n : 0;
-}
-
-int JourneyHistogram::Percentile(double q) const {
-  uint64_t n = 0;
-  for (uint64_t c : counts) n += c;
-  if (n == 0) return 0;
-  const double want = q * static_cast<double>(n);
-  uint64_t seen = 0;
-  for (int i = 0; i <= kBuckets; ++i) {
-    seen += counts[i];
-    if (static_cast<double>(seen) >= want) return i;
-  }
-  return kBuckets;
-}
-
 void SlotCounters::Add(const SlotCounters& o) {
   trace.Add(o.trace);
-  ray_visits.Add(o.ray_visits);
-  ray_hops.Add(o.ray_hops);
   busy_seconds += o.busy_seconds;
   visits += o.visits;
   forwards += o.forwards;
@@ -92,8 +64,6 @@ void SlotNode::SendOn(RayPacket p, double t_here, Outbox& out, SlotCounters& c) 
     return;
   }
   // The route is done: the hit (if any) is final.
-  c.ray_visits.Add(p.visits);
-  c.ray_hops.Add(p.hops + (r.type != RayType::kShadow && p.best != kNoElement && p.best_slot != slot_));
   if (r.type == RayType::kShadow) {
     Finish(p, r.factor, out, c);  // nothing blocked it
     return;
@@ -118,7 +88,6 @@ void SlotNode::StartRay(RayPacket p, Outbox& out, SlotCounters& c) {
   p.t_best = kInfinity;
   p.best = kNoElement;
   p.best_slot = 0;
-  p.visits = p.hops = 0;
   SendOn(std::move(p), -kInfinity, out, c);
 }
 
@@ -128,7 +97,6 @@ void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
     return;
   }
   ++c.visits;
-  ++p.visits;
   const RayWork& r = p.ray;
   const double limit = r.type == RayType::kShadow ? r.tmax : std::min(r.tmax, p.t_best);
   const double t_here = routing_->Entry(slot_, r.origin, r.dir, r.tmin, limit).value_or(r.tmin);
@@ -136,8 +104,6 @@ void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
   if (r.type == RayType::kShadow) {
     if (x.Occluded(SegmentOf(r))) {
       ++c.trace.shadow_blocked;
-      c.ray_visits.Add(p.visits);
-      c.ray_hops.Add(p.hops);
       Finish(p, Vec3(0), out, c, /*blocked=*/true);
       return;
     }
@@ -217,7 +183,6 @@ void SlotNode::Forward(Slot to, RayPacket p, Outbox& out, SlotCounters& c) {
   for (OpenFrame* f : open_frames_)
     if (!f->parked) f->node->Park(*f, c);
   ++c.forwards;
-  ++p.hops;
   out.SendRay(slot_, to, std::move(p));
 }
 
@@ -238,7 +203,10 @@ void SlotNode::Finish(const RayPacket& p, const Vec3& value, Outbox& out, SlotCo
   SendBack(ReturnPacket{p.ret, returned, r.pixel}, out, c);
 }
 
-void SlotNode::SendBack(const ReturnPacket& rp, Outbox& out, SlotCounters& c) {
+void SlotNode::SendBack(ReturnPacket rp, Outbox& out, SlotCounters& c) {
+  // Rounded here, wherever it goes next, so that what a return packet
+  // carries (node/wire.cc) is what every layout sums.
+  rp.value = RoundToFloats(rp.value);
   if (rp.to.slot == 0) {  // a primary's total is its pixel sample
     out.AddToPixel({rp.pixel, rp.value});
     return;

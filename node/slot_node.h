@@ -42,9 +42,6 @@ struct RayPacket {
   ElementId best = kNoElement;
   Slot best_slot = 0;
   ReturnAddress ret;  // return mode
-  // Journey so far, for the per-ray statistics.
-  uint16_t visits = 0;  // slots whose elements it was tested against
-  uint16_t hops = 0;    // times it was sent to another slot
 };
 
 // A return packet (return mode): factor ⊙ L of a finished ray.
@@ -69,21 +66,8 @@ class Outbox {
   virtual void AddToPixel(PixelContribution c) = 0;
 };
 
-// Counts of rays by how many visits (or hops) their search took; the last
-// bucket holds everything beyond.
-struct JourneyHistogram {
-  static constexpr int kBuckets = 64;
-  std::array<uint64_t, kBuckets + 1> counts{};
-  void Add(int n) { ++counts[std::min(n, kBuckets)]; }
-  void Add(const JourneyHistogram& o);
-  double Mean() const;
-  int Percentile(double q) const;
-};
-
 struct SlotCounters {
   TraceCounters trace;       // rays traced here by type, hits, misses
-  JourneyHistogram ray_visits;  // per finished ray search
-  JourneyHistogram ray_hops;
   double busy_seconds = 0;   // time spent handling packets here
   uint64_t visits = 0;       // search steps run here (a node visit)
   uint64_t forwards = 0;     // packets sent to another slot
@@ -110,7 +94,7 @@ class SlotNode {
   void Finish(const RayPacket& p, const Vec3& radiance_or_factor, Outbox& out, SlotCounters& c,
               bool blocked = false);
   // A finished ray's total to where it is awaited (here, a peer, or the pixel).
-  void SendBack(const ReturnPacket& rp, Outbox& out, SlotCounters& c);
+  void SendBack(ReturnPacket rp, Outbox& out, SlotCounters& c);
   void Shade(RayPacket packet, Outbox& out, SlotCounters& c);
   // Sends a packet to a peer; first parks every ray this thread is shading
   // (return mode), since the answers can now come back on another thread.

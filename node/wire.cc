@@ -1,199 +1,342 @@
 #include "node/wire.h"
 
+#include <bit>
 #include <cmath>
+#include <cstring>
 
 #include "absl/strings/str_cat.h"
+
+// Record layout (little-endian; varint = protobuf base-128).
+//
+// Ray record:
+//   u8 flags     bits 0-1 ray type, 2 shade phase, 3 has best hit, 4 has
+//                skip, 5 inward, 6 has return address, 7 ext byte follows
+//   [u8 ext]     bit 0 interval, 1 weight as doubles, 2 factor as doubles
+//   varint pixel, varint sample
+//   primary rays stop here (then the search state); others go on:
+//   u8 depth, varint path, [varint skip], f64 x3 origin,
+//   shadow: varint light, varint light_sample
+//   others: f64 x3 direction, [f64 tmin, f64 tmax]
+//   weight (accumulate, or radiance rays): f32 x3 (f64 x3 if ext bit 1)
+//   factor (return mode): f32 x3 (f64 x3 if ext bit 2)
+//   [f64 t_best, varint best, varint best_slot]
+//   [varint ret_slot, varint ret_wait]
+//
+// Return record:
+//   u8 flags     bit 0 value as doubles
+//   varint wait_id, f32 x3 value (f64 x3), varint pixel
+//   (its slot is the receiver's: a batch goes to one slot)
 
 namespace treeray {
 namespace {
 
+static_assert(std::endian::native == std::endian::little, "the record codec writes host order");
+
+enum RayFlag : uint8_t {
+  kTypeMask = 0x3,
+  kShade = 1 << 2,
+  kHasBest = 1 << 3,
+  kHasSkip = 1 << 4,
+  kInward = 1 << 5,
+  kHasRet = 1 << 6,
+  kHasExt = 1 << 7,
+};
+enum ExtFlag : uint8_t { kInterval = 1 << 0, kWideWeight = 1 << 1, kWideFactor = 1 << 2, kExtKnown = 0x7 };
+enum ReturnFlag : uint8_t { kWideValue = 1 << 0, kReturnKnown = 0x1 };
+
+bool IsFloat(double x) { return static_cast<double>(static_cast<float>(x)) == x; }
+bool IsFloat(const Vec3& v) { return IsFloat(v.x) && IsFloat(v.y) && IsFloat(v.z); }
+
+void PutVarint(std::string& out, uint64_t v) {
+  while (v >= 0x80) {
+    out.push_back(static_cast<char>(v | 0x80));
+    v >>= 7;
+  }
+  out.push_back(static_cast<char>(v));
+}
+template <typename T>
+void PutRaw(std::string& out, T v) {
+  char b[sizeof(T)];
+  std::memcpy(b, &v, sizeof(T));
+  out.append(b, sizeof(T));
+}
+void PutVec3(std::string& out, const Vec3& v, bool wide) {
+  for (int i = 0; i < 3; ++i) {
+    if (wide) {
+      PutRaw<double>(out, v[i]);
+    } else {
+      PutRaw<float>(out, static_cast<float>(v[i]));
+    }
+  }
+}
+
+// Reads one batch's records; every read is bounds-checked.
+class Reader {
+ public:
+  explicit Reader(const std::string& s) : p_(s.data()), end_(s.data() + s.size()) {}
+  bool done() const { return p_ == end_; }
+  bool U8(uint8_t& v) {
+    if (p_ == end_) return false;
+    v = static_cast<uint8_t>(*p_++);
+    return true;
+  }
+  bool Varint(uint64_t& v) {
+    v = 0;
+    for (int shift = 0; shift < 64; shift += 7) {
+      if (p_ == end_) return false;
+      const uint8_t b = static_cast<uint8_t>(*p_++);
+      v |= static_cast<uint64_t>(b & 0x7f) << shift;
+      if ((b & 0x80) == 0) return true;
+    }
+    return false;
+  }
+  bool Varint32(uint32_t& v) {
+    uint64_t w = 0;
+    if (!Varint(w) || w > 0xFFFFFFFFu) return false;
+    v = static_cast<uint32_t>(w);
+    return true;
+  }
+  template <typename T>
+  bool Raw(T& v) {
+    if (end_ - p_ < static_cast<ptrdiff_t>(sizeof(T))) return false;
+    std::memcpy(&v, p_, sizeof(T));
+    p_ += sizeof(T);
+    return true;
+  }
+  bool Vec(Vec3& v, bool wide) {
+    for (int i = 0; i < 3; ++i) {
+      if (wide) {
+        if (!Raw<double>(v[i])) return false;
+      } else {
+        float f = 0;
+        if (!Raw<float>(f)) return false;
+        v[i] = f;
+      }
+    }
+    return true;
+  }
+
+ private:
+  const char* p_;
+  const char* end_;
+};
+
 absl::Status Bad(const std::string& what) { return absl::InvalidArgumentError(what); }
-void WriteRayGeometry(const RayPacket& p, wire::Ray& m, RecursionMode mode);
-void WriteSearchState(const RayPacket& p, wire::Ray& m);
-absl::StatusOr<RayPacket> ReadSearchState(const wire::Ray& m, const WireLimits& lim, RayPacket p);
-
-bool Finite(std::initializer_list<double> xs) {
-  for (double x : xs)
-    if (!std::isfinite(x)) return false;
-  return true;
+const absl::Status& Truncated() {
+  static const absl::Status* st = new absl::Status(absl::InvalidArgumentError("record is truncated"));
+  return *st;
 }
+bool Finite(const Vec3& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
 
-}  // namespace
-
-void ToWire(const RayPacket& p, wire::Ray& m, RecursionMode mode) {
-  const RayWork& r = p.ray;
-  m.set_type(static_cast<uint32_t>(r.type));
-  m.set_pixel(r.pixel);
-  m.set_sample(r.sample);
-  if (r.type != RayType::kPrimary) {
-    m.set_depth(r.depth);
-    m.set_path(r.path);
-    WriteRayGeometry(p, m, mode);
-  }
-  WriteSearchState(p, m);
-}
-
-namespace {
-
-void WriteRayGeometry(const RayPacket& p, wire::Ray& m, RecursionMode mode) {
-  const RayWork& r = p.ray;
-  m.set_skip(r.skip == kNoElement ? 0 : r.skip + 1);
-  if (r.skip != kNoElement) m.set_inward(r.inward);
-  m.set_ox(r.origin.x);
-  m.set_oy(r.origin.y);
-  m.set_oz(r.origin.z);
-  if (r.type == RayType::kShadow) {
-    m.set_light(r.light);
-    m.set_light_sample(r.light_sample);
-  } else {
-    m.set_dx(r.dir.x);
-    m.set_dy(r.dir.y);
-    m.set_dz(r.dir.z);
-    if (r.tmin != 0) m.set_tmin(r.tmin);
-    if (!std::isinf(r.tmax)) m.set_tmax(r.tmax);
-  }
-  if (mode == RecursionMode::kAccumulate || r.type != RayType::kShadow) {
-    m.set_wr(r.weight.x);
-    m.set_wg(r.weight.y);
-    m.set_wb(r.weight.z);
-  }
-  if (mode == RecursionMode::kReturn) {
-    m.set_fr(r.factor.x);
-    m.set_fg(r.factor.y);
-    m.set_fb(r.factor.z);
-  }
-}
-
-void WriteSearchState(const RayPacket& p, wire::Ray& m) {
-  m.set_shade(p.phase == RayPacket::Phase::kShade);
-  if (p.best != kNoElement) {
-    m.set_t_best(p.t_best);
-    m.set_best(p.best + 1);
-    m.set_best_slot(p.best_slot);
-  }
-  m.set_ret_slot(p.ret.slot);
-  m.set_ret_wait(p.ret.wait_id);
-  m.set_visits(p.visits);
-  m.set_hops(p.hops);
-}
-
-}  // namespace
-
-void ToWire(const ReturnPacket& p, wire::Return& m) {
-  m.set_slot(p.to.slot);
-  m.set_wait_id(p.to.wait_id);
-  m.set_r(p.value.x);
-  m.set_g(p.value.y);
-  m.set_b(p.value.z);
-  m.set_pixel(p.pixel);
-}
-
-absl::StatusOr<RayPacket> FromWire(const wire::Ray& m, const WireLimits& lim) {
-  if (m.type() >= kRayTypeCount) return Bad(absl::StrCat("ray.type ", m.type(), " is not a ray type"));
-  if (m.depth() > static_cast<uint32_t>(lim.max_depth) + 1) return Bad(absl::StrCat("ray.depth ", m.depth(), " beyond max_depth"));
-  if (m.pixel() >= lim.pixel_count) return Bad(absl::StrCat("ray.pixel ", m.pixel(), " outside the image"));
-  if (m.skip() > lim.element_count) return Bad(absl::StrCat("ray.skip ", m.skip() - 1, " is no element"));
-  if (!Finite({m.ox(), m.oy(), m.oz(), m.dx(), m.dy(), m.dz(), m.tmin(), m.wr(), m.wg(), m.wb(), m.fr(), m.fg(),
-               m.fb()}) ||
-      (m.has_tmax() && !std::isfinite(m.tmax())) || (m.has_t_best() && !std::isfinite(m.t_best())))
-    return Bad("ray: non-finite number");
+absl::StatusOr<RayPacket> ReadRay(Reader& in, const WireLimits& lim) {
+  uint8_t flags = 0, ext = 0;
+  if (!in.U8(flags)) return Truncated();
+  if ((flags & kHasExt) && !in.U8(ext)) return Truncated();
+  if (ext & ~kExtKnown) return Bad(absl::StrCat("ray: unknown flags ", ext & ~kExtKnown));
   RayPacket p;
   RayWork& r = p.ray;
-  r.type = static_cast<RayType>(m.type());
+  r.type = static_cast<RayType>(flags & kTypeMask);
+  uint32_t pixel = 0, sample = 0;
+  if (!in.Varint32(pixel) || !in.Varint32(sample)) return Truncated();
+  if (pixel >= lim.pixel_count) return Bad(absl::StrCat("ray.pixel ", pixel, " outside the image"));
   if (r.type == RayType::kPrimary) {
+    if (flags & (kHasSkip | kInward | kHasExt)) return Bad("ray: a primary ray carries only its pixel and sample");
     if (lim.camera == nullptr) return Bad("ray: a primary ray, but this node has no camera to rebuild it");
-    if (m.sample() >= static_cast<uint32_t>(lim.spp))
-      return Bad(absl::StrCat("ray.sample ", m.sample(), " of a primary ray is not below spp ", lim.spp));
-    if (m.depth() != 0 || m.path() != 0 || m.skip() != 0 || m.ox() != 0 || m.oy() != 0 || m.oz() != 0 ||
-        m.dx() != 0 || m.dy() != 0 || m.dz() != 0 || m.has_tmax() || m.tmin() != 0 || m.inward() ||
-        m.wr() != 0 || m.wg() != 0 || m.wb() != 0 || m.fr() != 0 || m.fg() != 0 || m.fb() != 0 ||
-        m.light() != 0 || m.light_sample() != 0)
-      return Bad("ray: a primary ray carries only its pixel and sample");
-    r = MakePrimaryRay(*lim.camera, lim.width, lim.seed, lim.spp, m.pixel(), m.sample());
-    return ReadSearchState(m, lim, std::move(p));
-  }
-  r.depth = static_cast<uint8_t>(m.depth());
-  r.pixel = m.pixel();
-  r.sample = m.sample();
-  r.path = m.path();
-  r.skip = m.skip() == 0 ? kNoElement : m.skip() - 1;
-  if (m.inward() && m.skip() == 0) return Bad("ray: inward without a surface it leaves");
-  r.inward = m.inward();
-  r.origin = Vec3(m.ox(), m.oy(), m.oz());
-  if (r.type == RayType::kShadow) {
-    if (lim.lights == nullptr) return Bad("ray: a shadow ray, but this node has no lights to aim it");
-    if (m.dx() != 0 || m.dy() != 0 || m.dz() != 0 || m.has_tmax() || m.tmin() != 0)
-      return Bad("ray: a shadow ray carries its light sample, not its direction");
-    if (m.light() >= lim.lights->size()) return Bad(absl::StrCat("ray.light ", m.light(), " is no light"));
-    const Light& light = (*lim.lights)[m.light()];
-    const uint32_t samples = light.type == Light::Type::kQuad ? static_cast<uint32_t>(light.samples) : 1;
-    if (m.light_sample() >= samples)
-      return Bad(absl::StrCat("ray.light_sample ", m.light_sample(), " is not below light ", m.light(), "'s ",
-                              samples, " samples"));
-    r.light = m.light();
-    r.light_sample = static_cast<uint16_t>(m.light_sample());
-    AimShadowRay(r, *lim.lights, lim.seed);
+    if (sample >= static_cast<uint32_t>(lim.spp))
+      return Bad(absl::StrCat("ray.sample ", sample, " of a primary ray is not below spp ", lim.spp));
+    r = MakePrimaryRay(*lim.camera, lim.width, lim.seed, lim.spp, pixel, sample);
   } else {
-    if (m.light() != 0 || m.light_sample() != 0) return Bad("ray: only shadow rays aim at a light");
-    r.dir = Vec3(m.dx(), m.dy(), m.dz());
-    const double len = glm::length(r.dir);
-    if (!(std::abs(len - 1) < 1e-6)) return Bad("ray: direction is not a unit vector");
-    r.tmin = m.tmin();
-    r.tmax = m.has_tmax() ? m.tmax() : kInfinity;
-    if (!(r.tmin >= 0 && r.tmin <= r.tmax)) return Bad("ray: interval is not [tmin >= 0, tmax >= tmin]");
+    r.pixel = pixel;
+    r.sample = sample;
+    uint8_t depth = 0;
+    if (!in.U8(depth) || !in.Varint(r.path)) return Truncated();
+    if (depth > lim.max_depth + 1) return Bad(absl::StrCat("ray.depth ", depth, " beyond max_depth"));
+    r.depth = depth;
+    if (flags & kHasSkip) {
+      uint32_t skip = 0;
+      if (!in.Varint32(skip)) return Truncated();
+      if (skip >= lim.element_count) return Bad(absl::StrCat("ray.skip ", skip, " is no element"));
+      r.skip = skip;
+    } else if (flags & kInward) {
+      return Bad("ray: inward without a surface it leaves");
+    }
+    r.inward = (flags & kInward) != 0;
+    if (!in.Vec(r.origin, true)) return Truncated();
+    if (!Finite(r.origin)) return Bad("ray: non-finite origin");
+    if (r.type == RayType::kShadow) {
+      if (ext & kInterval) return Bad("ray: a shadow ray carries its light sample, not its interval");
+      uint32_t light = 0, light_sample = 0;
+      if (!in.Varint32(light) || !in.Varint32(light_sample)) return Truncated();
+      if (lim.lights == nullptr) return Bad("ray: a shadow ray, but this node has no lights to aim it");
+      if (light >= lim.lights->size()) return Bad(absl::StrCat("ray.light ", light, " is no light"));
+      const Light& l = (*lim.lights)[light];
+      const uint32_t samples = l.type == Light::Type::kQuad ? static_cast<uint32_t>(l.samples) : 1;
+      if (light_sample >= samples)
+        return Bad(absl::StrCat("ray.light_sample ", light_sample, " is not below light ", light, "'s ", samples,
+                                " samples"));
+      r.light = light;
+      r.light_sample = static_cast<uint16_t>(light_sample);
+      AimShadowRay(r, *lim.lights, lim.seed);
+    } else {
+      if (!in.Vec(r.dir, true)) return Truncated();
+      if (!Finite(r.dir)) return Bad("ray: non-finite direction");
+      if (!(std::abs(glm::length(r.dir) - 1) < 1e-6)) return Bad("ray: direction is not a unit vector");
+      if (ext & kInterval) {
+        if (!in.Raw(r.tmin) || !in.Raw(r.tmax)) return Truncated();
+        if (!std::isfinite(r.tmin) || std::isnan(r.tmax)) return Bad("ray: non-finite interval");
+      }
+      if (!(r.tmin >= 0 && r.tmin <= r.tmax)) return Bad("ray: interval is not [tmin >= 0, tmax >= tmin]");
+    }
+    r.weight = Vec3(0);
+    r.factor = Vec3(0);
+    if (lim.mode == RecursionMode::kAccumulate || r.type != RayType::kShadow) {
+      if (!in.Vec(r.weight, ext & kWideWeight)) return Truncated();
+      if (!Finite(r.weight)) return Bad("ray: non-finite weight");
+    }
+    if (lim.mode == RecursionMode::kReturn) {
+      if (!in.Vec(r.factor, ext & kWideFactor)) return Truncated();
+      if (!Finite(r.factor)) return Bad("ray: non-finite factor");
+    }
   }
-  r.weight = Vec3(m.wr(), m.wg(), m.wb());
-  r.factor = Vec3(m.fr(), m.fg(), m.fb());
-  return ReadSearchState(m, lim, std::move(p));
-}
-
-namespace {
-
-absl::StatusOr<RayPacket> ReadSearchState(const wire::Ray& m, const WireLimits& lim, RayPacket p) {
-  p.phase = m.shade() ? RayPacket::Phase::kShade : RayPacket::Phase::kSearch;
-  if (m.best() != 0) {
-    if (m.best() > lim.element_count) return Bad(absl::StrCat("ray.best ", m.best() - 1, " is no element"));
-    if (m.best_slot() < 1 || m.best_slot() > lim.slot_count)
-      return Bad(absl::StrCat("ray.best_slot ", m.best_slot(), " is no slot"));
-    if (!m.has_t_best()) return Bad("ray: best hit without t_best");
-    p.best = m.best() - 1;
-    p.best_slot = m.best_slot();
-    p.t_best = m.t_best();
-  } else if (m.shade()) {
+  p.phase = (flags & kShade) ? RayPacket::Phase::kShade : RayPacket::Phase::kSearch;
+  if (flags & kHasBest) {
+    uint32_t best = 0, best_slot = 0;
+    if (!in.Raw(p.t_best) || !in.Varint32(best) || !in.Varint32(best_slot)) return Truncated();
+    if (!std::isfinite(p.t_best)) return Bad("ray: non-finite t_best");
+    if (best >= lim.element_count) return Bad(absl::StrCat("ray.best ", best, " is no element"));
+    if (best_slot < 1 || best_slot > lim.slot_count) return Bad(absl::StrCat("ray.best_slot ", best_slot, " is no slot"));
+    p.best = best;
+    p.best_slot = best_slot;
+  } else if (flags & kShade) {
     return Bad("ray: to be shaded but has no hit");
   }
-  if (m.ret_slot() > lim.slot_count) return Bad(absl::StrCat("ray.ret_slot ", m.ret_slot(), " is no slot"));
-  p.ret = {m.ret_slot(), m.ret_wait()};
-  if (m.visits() > 0xFFFF || m.hops() > 0xFFFF) return Bad("ray: journey counters out of range");
-  p.visits = static_cast<uint16_t>(m.visits());
-  p.hops = static_cast<uint16_t>(m.hops());
+  if (flags & kHasRet) {
+    if (!in.Varint32(p.ret.slot) || !in.Varint(p.ret.wait_id)) return Truncated();
+    if (p.ret.slot > lim.slot_count) return Bad(absl::StrCat("ray.ret_slot ", p.ret.slot, " is no slot"));
+  }
+  return p;
+}
+
+absl::StatusOr<ReturnPacket> ReadReturn(Reader& in, Slot self, const WireLimits& lim) {
+  uint8_t flags = 0;
+  if (!in.U8(flags)) return Truncated();
+  if (flags & ~kReturnKnown) return Bad(absl::StrCat("return: unknown flags ", flags & ~kReturnKnown));
+  ReturnPacket p;
+  p.to.slot = self;
+  if (!in.Varint(p.to.wait_id) || !in.Vec(p.value, flags & kWideValue) || !in.Varint32(p.pixel)) return Truncated();
+  if (p.pixel >= lim.pixel_count) return Bad(absl::StrCat("return.pixel ", p.pixel, " outside the image"));
+  if (!Finite(p.value)) return Bad("return: non-finite value");
   return p;
 }
 
 }  // namespace
 
-absl::StatusOr<ReturnPacket> FromWire(const wire::Return& m, const WireLimits& lim) {
-  if (m.slot() < 1 || m.slot() > lim.slot_count) return Bad(absl::StrCat("return.slot ", m.slot(), " is no slot"));
-  if (m.pixel() >= lim.pixel_count) return Bad(absl::StrCat("return.pixel ", m.pixel(), " outside the image"));
-  if (!Finite({m.r(), m.g(), m.b()})) return Bad("return: non-finite number");
-  return ReturnPacket{{m.slot(), m.wait_id()}, Vec3(m.r(), m.g(), m.b()), m.pixel()};
+BatchWriter::BatchWriter(Slot from, Slot to, RecursionMode mode) : from_(from), to_(to), mode_(mode) {}
+
+size_t BatchWriter::Add(const RayPacket& p) {
+  const size_t before = records_.size();
+  const RayWork& r = p.ray;
+  const bool primary = r.type == RayType::kPrimary;
+  const bool shadow = r.type == RayType::kShadow;
+  const bool has_ret = p.ret.slot != 0 || p.ret.wait_id != 0;
+  const bool send_weight = !primary && (mode_ == RecursionMode::kAccumulate || !shadow);
+  const bool send_factor = !primary && mode_ == RecursionMode::kReturn;
+  uint8_t ext = 0;
+  if (!primary && !shadow && (r.tmin != 0 || !std::isinf(r.tmax))) ext |= kInterval;
+  if (send_weight && !IsFloat(r.weight)) ext |= kWideWeight;
+  if (send_factor && !IsFloat(r.factor)) ext |= kWideFactor;
+  uint8_t flags = static_cast<uint8_t>(r.type) & kTypeMask;
+  if (p.phase == RayPacket::Phase::kShade) flags |= kShade;
+  if (p.best != kNoElement) flags |= kHasBest;
+  if (!primary && r.skip != kNoElement) flags |= kHasSkip | (r.inward ? kInward : 0);
+  if (has_ret) flags |= kHasRet;
+  if (ext != 0) flags |= kHasExt;
+  records_.push_back(static_cast<char>(flags));
+  if (ext != 0) records_.push_back(static_cast<char>(ext));
+  PutVarint(records_, r.pixel);
+  PutVarint(records_, r.sample);
+  if (!primary) {
+    records_.push_back(static_cast<char>(r.depth));
+    PutVarint(records_, r.path);
+    if (r.skip != kNoElement) PutVarint(records_, r.skip);
+    PutVec3(records_, r.origin, true);
+    if (shadow) {
+      PutVarint(records_, r.light);
+      PutVarint(records_, r.light_sample);
+    } else {
+      PutVec3(records_, r.dir, true);
+      if (ext & kInterval) {
+        PutRaw(records_, r.tmin);
+        PutRaw(records_, r.tmax);
+      }
+    }
+    if (send_weight) PutVec3(records_, r.weight, ext & kWideWeight);
+    if (send_factor) PutVec3(records_, r.factor, ext & kWideFactor);
+  }
+  if (p.best != kNoElement) {
+    PutRaw(records_, p.t_best);
+    PutVarint(records_, p.best);
+    PutVarint(records_, p.best_slot);
+  }
+  if (has_ret) {
+    PutVarint(records_, p.ret.slot);
+    PutVarint(records_, p.ret.wait_id);
+  }
+  ++rays_;
+  return records_.size() - before;
 }
 
-absl::Status ValidateBatch(const wire::RayBatch& b, Slot self, const WireLimits& lim) {
+size_t BatchWriter::Add(const ReturnPacket& p) {
+  const size_t before = return_records_.size();
+  const bool wide = !IsFloat(p.value);
+  return_records_.push_back(static_cast<char>(wide ? kWideValue : 0));
+  PutVarint(return_records_, p.to.wait_id);
+  PutVec3(return_records_, p.value, wide);
+  PutVarint(return_records_, p.pixel);
+  ++returns_;
+  return return_records_.size() - before;
+}
+
+wire::RayBatch BatchWriter::Take() {
+  wire::RayBatch b;
+  b.set_from_slot(from_);
+  b.set_to_slot(to_);
+  b.set_ray_count(rays_);
+  b.set_return_count(returns_);
+  records_ += return_records_;  // ray records first, then returns
+  b.set_records(std::move(records_));
+  records_.clear();
+  return_records_.clear();
+  rays_ = returns_ = 0;
+  return b;
+}
+
+absl::StatusOr<DecodedBatch> DecodeBatch(const wire::RayBatch& b, Slot self, const WireLimits& lim) {
   const std::string peer = absl::StrCat("batch from slot ", b.from_slot());
   if (b.from_slot() < 1 || b.from_slot() > lim.slot_count) return Bad(absl::StrCat(peer, ": unknown sender slot"));
   if (b.to_slot() != self) return Bad(absl::StrCat(peer, ": addressed to slot ", b.to_slot(), ", this is ", self));
-  if (static_cast<size_t>(b.rays_size()) + b.returns_size() > lim.max_batch)
-    return Bad(absl::StrCat(peer, ": ", b.rays_size() + b.returns_size(), " packets, more than ", lim.max_batch));
-  for (int i = 0; i < b.rays_size(); ++i)
-    if (auto p = FromWire(b.rays(i), lim); !p.ok())
-      return Bad(absl::StrCat(peer, ": rays[", i, "]: ", p.status().message()));
-  for (int i = 0; i < b.returns_size(); ++i) {
-    auto p = FromWire(b.returns(i), lim);
-    if (!p.ok()) return Bad(absl::StrCat(peer, ": returns[", i, "]: ", p.status().message()));
-    if (p->to.slot != self) return Bad(absl::StrCat(peer, ": returns[", i, "] is for slot ", p->to.slot));
+  const uint64_t packets = static_cast<uint64_t>(b.ray_count()) + b.return_count();
+  if (packets > lim.max_batch) return Bad(absl::StrCat(peer, ": ", packets, " packets, more than ", lim.max_batch));
+  // Every record takes at least 3 bytes: a count beyond that is a lie.
+  if (packets * 3 > b.records().size())
+    return Bad(absl::StrCat(peer, ": ", packets, " packets in ", b.records().size(), " bytes"));
+  DecodedBatch out;
+  out.from = b.from_slot();
+  out.rays.reserve(b.ray_count());
+  out.returns.reserve(b.return_count());
+  Reader in(b.records());
+  for (uint32_t i = 0; i < b.ray_count(); ++i) {
+    auto p = ReadRay(in, lim);
+    if (!p.ok()) return Bad(absl::StrCat(peer, ": rays[", i, "]: ", p.status().message()));
+    out.rays.push_back(*std::move(p));
   }
-  return absl::OkStatus();
+  for (uint32_t i = 0; i < b.return_count(); ++i) {
+    auto p = ReadReturn(in, self, lim);
+    if (!p.ok()) return Bad(absl::StrCat(peer, ": returns[", i, "]: ", p.status().message()));
+    out.returns.push_back(*p);
+  }
+  if (!in.done()) return Bad(absl::StrCat(peer, ": bytes left after the last record"));
+  return out;
 }
 
 }  // namespace treeray

@@ -1,9 +1,13 @@
-// Conversion between the ray protocol's packets (node/slot_node.h) and
-// their wire messages (proto/treeray.proto), with the validation a node
-// applies to whatever a peer sends: nothing from the wire is trusted.
+// The ray protocol's wire codec: ray and return packets (node/slot_node.h)
+// as packed records in one bytes field per batch (proto/treeray.proto
+// RayBatch), and the validation a node applies to whatever a peer sends:
+// nothing from the wire is trusted. The record layout is described once,
+// in wire.cc.
 #pragma once
 
 #include <cstdint>
+#include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "common/camera.h"
@@ -13,7 +17,6 @@
 
 namespace treeray {
 
-// What a packet may refer to, for validation.
 // What a receiver knows of the frame, to check packets and to rebuild
 // what they leave off.
 struct WireLimits {
@@ -22,6 +25,8 @@ struct WireLimits {
   uint32_t element_count = 0;
   int max_depth = 64;
   size_t max_batch = 1 << 16;  // packets in one batch
+  // The frame's mode: it decides which of a ray's weights travel.
+  RecursionMode mode = RecursionMode::kReturn;
   // Primary rays travel as (pixel, sample) and are rebuilt from these
   // (common/ray.h MakePrimaryRay); without a camera they are refused.
   const Camera* camera = nullptr;
@@ -34,21 +39,39 @@ struct WireLimits {
   const std::vector<Light>* lights = nullptr;
 };
 
-// A primary ray carries only its pixel, sample and search state: every
-// node rebuilds the rest from the camera. A shadow ray carries its origin
-// and light sample, not its direction and length. Fields the recursion mode never
-// reads stay off the wire: `accumulate`
-// carries no bounce factor, `return` no path weight on shadow rays (they
-// spawn nothing). Read back, such a field is 0. kReturn on a radiance ray
-// sends everything.
-void ToWire(const RayPacket& p, wire::Ray& out, RecursionMode mode = RecursionMode::kReturn);
-void ToWire(const ReturnPacket& p, wire::Return& out);
+// Builds one batch from `from` to `to`: records are appended as packets
+// come and the batch is taken whole. A primary ray is its pixel, sample and
+// search state; a shadow ray its origin and light sample; weights a float
+// each when they are floats (the shading rounds them so), else doubles;
+// fields the mode never reads are left off.
+class BatchWriter {
+ public:
+  BatchWriter(Slot from, Slot to, RecursionMode mode);
+  // Each returns the bytes the record added.
+  size_t Add(const RayPacket& p);
+  size_t Add(const ReturnPacket& p);
+  uint32_t packets() const { return rays_ + returns_; }
+  size_t bytes() const { return records_.size() + return_records_.size(); }
+  // The batch so far; the writer starts empty again.
+  wire::RayBatch Take();
 
-// Errors name the field and, through the caller, the peer.
-absl::StatusOr<RayPacket> FromWire(const wire::Ray& in, const WireLimits& limits);
-absl::StatusOr<ReturnPacket> FromWire(const wire::Return& in, const WireLimits& limits);
-// Checks a batch's addressing and size, then every packet; `self` is the
-// receiving slot.
-absl::Status ValidateBatch(const wire::RayBatch& batch, Slot self, const WireLimits& limits);
+ private:
+  const Slot from_, to_;
+  const RecursionMode mode_;
+  uint32_t rays_ = 0, returns_ = 0;
+  std::string records_;         // ray records
+  std::string return_records_;  // kept apart: they follow the rays
+};
+
+struct DecodedBatch {
+  Slot from = 0;
+  std::vector<RayPacket> rays;
+  std::vector<ReturnPacket> returns;
+};
+
+// Checks a batch's addressing and size and decodes every record; the
+// first bad record fails the whole batch, naming the sender and the record
+// (`rays[i]`, `returns[i]`). `self` is the receiving slot.
+absl::StatusOr<DecodedBatch> DecodeBatch(const wire::RayBatch& batch, Slot self, const WireLimits& limits);
 
 }  // namespace treeray

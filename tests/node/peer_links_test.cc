@@ -1,10 +1,13 @@
 // The gRPC side of the ray protocol: batches over a real (in-process)
-// stream reach the receiving slot only when they pass validation.
+// callback stream reach the receiving slot only when they pass validation,
+// and a receiver without room stops reading, so the batches wait at the
+// sender (where the camera's node sees them and stops issuing).
 #include "node/peer_links.h"
 
 #include <gtest/gtest.h>
 
 #include "absl/synchronization/mutex.h"
+#include "absl/time/clock.h"
 
 namespace treeray {
 namespace {
@@ -17,34 +20,61 @@ RayPacket Ray(uint32_t pixel) {
   return p;
 }
 
-// A node service that only receives rays, for slot 2.
-class ReceivingService final : public wire::NodeService::Service {
+// Slot 2's sink: counts what arrives; with `full`, it has no room.
+class CountingSink final : public PacketSink {
  public:
-  explicit ReceivingService(ExchangeReceiver receiver) : receiver_(std::move(receiver)) {}
-  grpc::Status Exchange(grpc::ServerContext*, grpc::ServerReader<wire::RayBatch>* reader,
-                        wire::ExchangeSummary* summary) override {
-    return receiver_.Receive(reader, summary);
+  void Deliver(DecodedBatch b) override {
+    absl::MutexLock lock(&mu);
+    EXPECT_GE(b.from, 1u);
+    delivered += b.rays.size() + b.returns.size();
+    ++batches;
+  }
+  void Reject(size_t packets, const absl::Status& why) override {
+    absl::MutexLock lock(&mu);
+    rejected += packets;
+    reasons.push_back(std::string(why.message()));
+  }
+  bool RoomOrWait(std::function<void()> resume) override {
+    absl::MutexLock lock(&mu);
+    if (!full) return true;
+    paused.push_back(std::move(resume));
+    return false;
+  }
+  void Open() {
+    std::vector<std::function<void()>> r;
+    {
+      absl::MutexLock lock(&mu);
+      full = false;
+      r.swap(paused);
+    }
+    for (auto& f : r) f();
+  }
+  absl::Mutex mu;
+  bool full = false;
+  size_t delivered = 0, rejected = 0, batches = 0;
+  std::vector<std::string> reasons;
+  std::vector<std::function<void()>> paused;
+};
+
+class ReceivingService final : public wire::NodeService::WithCallbackMethod_Exchange<wire::NodeService::Service> {
+ public:
+  explicit ReceivingService(ExchangeReceiver* receiver) : receiver_(receiver) {}
+  grpc::ServerReadReactor<wire::RayBatch>* Exchange(grpc::CallbackServerContext*,
+                                                    wire::ExchangeSummary* summary) override {
+    return receiver_->NewReader(summary, nullptr);
   }
 
  private:
-  ExchangeReceiver receiver_;
+  ExchangeReceiver* receiver_;
 };
 
 class PeerLinksTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    service_ = std::make_unique<ReceivingService>(ExchangeReceiver(
-        2, WireLimits{3, 100, 10, 5},
-        [this](Slot self, std::vector<RayPacket> rays, std::vector<ReturnPacket> returns) {
-          absl::MutexLock lock(&mu_);
-          EXPECT_EQ(self, 2u);
-          delivered_ += rays.size() + returns.size();
-        },
-        [this](size_t packets, const absl::Status& why) {
-          absl::MutexLock lock(&mu_);
-          rejected_ += packets;
-          reasons_.push_back(std::string(why.message()));
-        }));
+    WireLimits lim{3, 100, 10, 5};
+    lim.mode = RecursionMode::kAccumulate;
+    receiver_ = std::make_unique<ExchangeReceiver>(2, lim, &sink_);
+    service_ = std::make_unique<ReceivingService>(receiver_.get());
     grpc::ServerBuilder builder;
     builder.RegisterService(service_.get());
     server_ = builder.BuildAndStart();
@@ -53,62 +83,93 @@ class PeerLinksTest : public ::testing::Test {
   }
   void TearDown() override { server_->Shutdown(); }
 
+  CountingSink sink_;
+  std::unique_ptr<ExchangeReceiver> receiver_;
   std::unique_ptr<ReceivingService> service_;
   std::unique_ptr<grpc::Server> server_;
   std::unique_ptr<wire::NodeService::Stub> stub_;
-  absl::Mutex mu_;
-  size_t delivered_ = 0, rejected_ = 0;
-  std::vector<std::string> reasons_;
 };
 
-TEST_F(PeerLinksTest, BatchesArriveOverTheStream) {
-  std::vector<LinkTraffic> from1(4), from3(4);
-  PeerLinks links1(1, 3, [this](Slot) { return stub_.get(); }, &from1);
-  PeerLinks links3(3, 3, [this](Slot) { return stub_.get(); }, &from3);
-  for (uint32_t i = 0; i < 2 * PeerLinks::kBatchPackets + 5; ++i) links1.Add(2, Ray(i % 100));
-  links3.Add(2, ReturnPacket{{2, 7}, Vec3(0.5), 4});
+TEST_F(PeerLinksTest, WorkersShareOneStreamPerPeer) {
+  PeerLinks links1(1, 3, [this](Slot) { return stub_.get(); });
+  PeerLinks links3(3, 3, [this](Slot) { return stub_.get(); });
+  std::vector<LinkTraffic> a(4), b(4), c(4);
+  LinkBuffers w1(1, 3, RecursionMode::kAccumulate, links1, &a);
+  LinkBuffers w2(1, 3, RecursionMode::kAccumulate, links1, &b);  // a second worker of slot 1
+  LinkBuffers w3(3, 3, RecursionMode::kAccumulate, links3, &c);
+  for (uint32_t i = 0; i < 2 * LinkBuffers::kBatchPackets + 5; ++i) w1.Add(2, Ray(i % 100));
+  for (uint32_t i = 0; i < 7; ++i) w2.Add(2, Ray(i));
+  w3.Add(2, ReturnPacket{{2, 7}, Vec3(0.5), 4});
+  ASSERT_TRUE(w1.FlushAll().ok());
+  ASSERT_TRUE(w2.FlushAll().ok());
+  ASSERT_TRUE(w3.FlushAll().ok());
   ASSERT_TRUE(links1.Close().ok());
   ASSERT_TRUE(links3.Close().ok());
-  absl::MutexLock lock(&mu_);
-  EXPECT_EQ(delivered_, 2u * PeerLinks::kBatchPackets + 6);
-  EXPECT_EQ(rejected_, 0u);
-  EXPECT_EQ(from1[2].ray_packets, 2u * PeerLinks::kBatchPackets + 5);
-  EXPECT_EQ(from3[2].return_packets, 1u);
-  EXPECT_GT(from1[2].ray_bytes, 0u);
+  absl::MutexLock lock(&sink_.mu);
+  EXPECT_EQ(sink_.delivered, 2u * LinkBuffers::kBatchPackets + 5 + 7 + 1);
+  EXPECT_EQ(sink_.batches, 5u);  // 2 full + 1 partial, 1 of worker 2, 1 of slot 3
+  EXPECT_EQ(sink_.rejected, 0u);
+  EXPECT_EQ(a[2].ray_packets, 2u * LinkBuffers::kBatchPackets + 5);
+  EXPECT_EQ(c[2].return_packets, 1u);
+  EXPECT_GT(a[2].ray_bytes, 0u);
+  EXPECT_EQ(links1.queued_bytes(), 0u);
 }
 
-TEST_F(PeerLinksTest, BadBatchesAreRejectedNamingThePeer) {
-  grpc::ClientContext ctx;
-  wire::ExchangeSummary summary;
-  auto writer = stub_->Exchange(&ctx, &summary);
-  wire::RayBatch unknown_sender;
-  unknown_sender.set_from_slot(9);
-  unknown_sender.set_to_slot(2);
-  ToWire(Ray(1), *unknown_sender.add_rays());
-  ASSERT_TRUE(writer->Write(unknown_sender));
-  wire::RayBatch nan_ray;
-  nan_ray.set_from_slot(1);
-  nan_ray.set_to_slot(2);
-  ToWire(Ray(1), *nan_ray.add_rays());
-  ToWire(Ray(2), *nan_ray.add_rays());
-  nan_ray.mutable_rays(1)->set_ox(NAN);
-  ASSERT_TRUE(writer->Write(nan_ray));
-  wire::RayBatch good;
-  good.set_from_slot(3);
-  good.set_to_slot(2);
-  ToWire(Ray(5), *good.add_rays());
-  ASSERT_TRUE(writer->Write(good));
-  writer->WritesDone();
-  ASSERT_TRUE(writer->Finish().ok());
-  EXPECT_EQ(summary.batches(), 3u);
-  EXPECT_EQ(summary.rejected(), 3u);
-  absl::MutexLock lock(&mu_);
-  EXPECT_EQ(delivered_, 1u);  // only the good batch
-  EXPECT_EQ(rejected_, 3u);
-  ASSERT_EQ(reasons_.size(), 2u);
-  EXPECT_NE(reasons_[0].find("from slot 9"), std::string::npos) << reasons_[0];
-  EXPECT_NE(reasons_[1].find("rays[1]"), std::string::npos) << reasons_[1];
-  EXPECT_NE(reasons_[1].find("slot 2"), std::string::npos) << reasons_[1];
+TEST_F(PeerLinksTest, BadBatchesAreRejectedNamingThePeerAndRecord) {
+  PeerLinks links(1, 3, [this](Slot) { return stub_.get(); });
+  BatchWriter unknown_sender(9, 2, RecursionMode::kAccumulate);
+  unknown_sender.Add(Ray(1));
+  ASSERT_TRUE(links.Send(unknown_sender.Take()).ok());
+  BatchWriter nan_ray(1, 2, RecursionMode::kAccumulate);
+  nan_ray.Add(Ray(1));
+  RayPacket bad = Ray(2);
+  bad.ray.origin.x = NAN;
+  nan_ray.Add(bad);
+  ASSERT_TRUE(links.Send(nan_ray.Take()).ok());
+  BatchWriter good(1, 2, RecursionMode::kAccumulate);
+  good.Add(Ray(5));
+  ASSERT_TRUE(links.Send(good.Take()).ok());
+  ASSERT_TRUE(links.Close().ok());
+  absl::MutexLock lock(&sink_.mu);
+  EXPECT_EQ(sink_.delivered, 1u);  // only the good batch
+  EXPECT_EQ(sink_.rejected, 3u);
+  ASSERT_EQ(sink_.reasons.size(), 2u);
+  EXPECT_NE(sink_.reasons[0].find("from slot 9"), std::string::npos) << sink_.reasons[0];
+  EXPECT_NE(sink_.reasons[1].find("rays[1]"), std::string::npos) << sink_.reasons[1];
+  EXPECT_NE(sink_.reasons[1].find("slot 2"), std::string::npos) << sink_.reasons[1];
+}
+
+// A receiver with no room reads one batch and no more: the rest wait on
+// the sender's queue, counted there, until the receiver has room again.
+TEST_F(PeerLinksTest, AFullReceiverPushesBackOnItsSender) {
+  {
+    absl::MutexLock lock(&sink_.mu);
+    sink_.full = true;
+  }
+  PeerLinks links(1, 3, [this](Slot) { return stub_.get(); });
+  uint64_t batch_bytes = 0;
+  constexpr int kBatches = 40;
+  for (int i = 0; i < kBatches; ++i) {
+    BatchWriter w(1, 2, RecursionMode::kAccumulate);
+    for (int k = 0; k < 256; ++k) w.Add(Ray(k % 100));
+    batch_bytes = w.bytes();
+    ASSERT_TRUE(links.Send(w.Take()).ok());
+  }
+  // Bounded wait for the stream to settle: the receiver holds at most one
+  // batch (plus what the transport buffers), the sender the rest.
+  for (int i = 0; i < 100 && links.queued_bytes() > (kBatches - 4) * batch_bytes; ++i) absl::SleepFor(absl::Milliseconds(10));
+  absl::SleepFor(absl::Milliseconds(50));
+  {
+    absl::MutexLock lock(&sink_.mu);
+    EXPECT_LE(sink_.batches, 3u);
+  }
+  EXPECT_GE(links.queued_bytes(), (kBatches - 4) * batch_bytes);
+  sink_.Open();
+  ASSERT_TRUE(links.Close().ok());
+  absl::MutexLock lock(&sink_.mu);
+  EXPECT_EQ(sink_.batches, static_cast<size_t>(kBatches));
+  EXPECT_EQ(links.queued_bytes(), 0u);
+  EXPECT_GE(links.peak_queued_bytes(), (kBatches - 4) * batch_bytes);
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 
 namespace treeray {
 namespace {
@@ -31,12 +32,24 @@ RayPacket Sample() {
 
 const WireLimits kLimits{7, 100, 50, 5};
 
+// One packet through a batch and back.
+wire::RayBatch Encode(const RayPacket& p, RecursionMode mode = RecursionMode::kReturn, size_t* bytes = nullptr) {
+  BatchWriter w(2, 3, mode);
+  const size_t n = w.Add(p);
+  if (bytes != nullptr) *bytes = n;
+  return w.Take();
+}
+absl::StatusOr<RayPacket> RoundTrip(const RayPacket& p, WireLimits lim, RecursionMode mode = RecursionMode::kReturn,
+                                    size_t* bytes = nullptr) {
+  lim.mode = mode;
+  auto b = DecodeBatch(Encode(p, mode, bytes), 3, lim);
+  if (!b.ok()) return b.status();
+  if (b->rays.size() != 1) return absl::InternalError("not one ray");
+  return b->rays[0];
+}
+
 TEST(Wire, RayRoundTripIsExact) {
-  wire::Ray m;
-  ToWire(Sample(), m);
-  wire::Ray parsed;
-  ASSERT_TRUE(parsed.ParseFromString(m.SerializeAsString()));
-  auto p = FromWire(parsed, kLimits);
+  auto p = RoundTrip(Sample(), kLimits);
   ASSERT_TRUE(p.ok()) << p.status();
   const RayPacket s = Sample();
   EXPECT_EQ(p->ray.origin, s.ray.origin);  // doubles travel exactly
@@ -49,6 +62,28 @@ TEST(Wire, RayRoundTripIsExact) {
   EXPECT_EQ(p->t_best, 3.25);
   EXPECT_EQ(p->ret.wait_id, 99u);
   EXPECT_EQ(p->ray.weight, s.ray.weight);
+  EXPECT_EQ(p->ray.factor, s.ray.factor);  // not floats: sent as doubles, exactly
+}
+
+// Weights the shading rounded to floats take 4 bytes each; others travel
+// as doubles, so the codec never changes a value.
+TEST(Wire, FloatWeightsTravelInFourBytesOthersExactly) {
+  RayPacket p = Sample();
+  p.ray.tmax = kInfinity;
+  p.ray.weight = RoundToFloats(Vec3(0.3, 0.2, 0.1));
+  p.ray.factor = RoundToFloats(Vec3(0.9, 0.8, 0.7));
+  size_t narrow = 0, wide = 0;
+  auto a = RoundTrip(p, kLimits, RecursionMode::kReturn, &narrow);
+  ASSERT_TRUE(a.ok()) << a.status();
+  EXPECT_EQ(a->ray.weight, p.ray.weight);
+  EXPECT_EQ(a->ray.factor, p.ray.factor);
+  p.ray.weight = Vec3(0.3, 0.2, 0.1);
+  auto b = RoundTrip(p, kLimits, RecursionMode::kReturn, &wide);
+  ASSERT_TRUE(b.ok()) << b.status();
+  EXPECT_EQ(b->ray.weight, Vec3(0.3, 0.2, 0.1));
+  EXPECT_EQ(wide, narrow + 12 + 1);  // doubles, and the ext byte that says so
+  EXPECT_EQ(RoundToFloats(Vec3(1e-300, 1e300, 0)), Vec3(1e-300, 1e300, 0));  // no float: kept
+  EXPECT_NE(RoundToFloats(Vec3(0.1)).x, 0.1);                               // rounded for real
 }
 
 TEST(Wire, FieldsTheModeNeverReadsStayOffTheWire) {
@@ -56,20 +91,17 @@ TEST(Wire, FieldsTheModeNeverReadsStayOffTheWire) {
   p.ray.type = RayType::kReflected;
   p.ray.weight = Vec3(0.25, 0.5, 0.75);
   p.ray.factor = Vec3(0.5, 0.5, 0.25);
-  wire::Ray all, acc;
-  ToWire(p, all, RecursionMode::kReturn);
-  ToWire(p, acc, RecursionMode::kAccumulate);
-  EXPECT_LT(acc.ByteSizeLong() + 24, all.ByteSizeLong());
-  auto back = FromWire(acc, kLimits);
+  size_t all = 0, acc = 0;
+  (void)Encode(p, RecursionMode::kReturn, &all);
+  auto back = RoundTrip(p, kLimits, RecursionMode::kAccumulate, &acc);
+  EXPECT_EQ(acc + 12, all);
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->ray.weight, p.ray.weight);  // what accumulate mode reads
   p.ray.type = RayType::kShadow;
-  wire::Ray shadow;
-  ToWire(p, shadow, RecursionMode::kReturn);
   const std::vector<Light> lights(1);
   WireLimits with_lights = kLimits;
   with_lights.lights = &lights;
-  back = FromWire(shadow, with_lights);
+  back = RoundTrip(p, with_lights, RecursionMode::kReturn);
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->ray.factor, p.ray.factor);  // what return mode reads of a shadow ray
   EXPECT_EQ(back->ray.weight, Vec3(0));
@@ -79,69 +111,96 @@ TEST(Wire, DefaultsTravelAsAbsentFields) {
   RayPacket p;
   p.ray.type = RayType::kRefracted;
   p.ray.dir = Vec3(0, 0, 1);
-  wire::Ray m;
-  ToWire(p, m);
-  auto back = FromWire(m, kLimits);
+  size_t bytes = 0;
+  auto back = RoundTrip(p, kLimits, RecursionMode::kAccumulate, &bytes);
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_TRUE(std::isinf(back->ray.tmax));
   EXPECT_EQ(back->best, kNoElement);
   EXPECT_EQ(back->ray.skip, kNoElement);
+  EXPECT_EQ(bytes, 1u + 1 + 1 + 1 + 1 + 24 + 24 + 12);  // flags pixel sample depth path origin dir weight
 }
 
 TEST(Wire, BadPacketsAreRejected) {
   auto rejects = [](auto mutate, const char* what) {
-    wire::Ray m;
-    ToWire(Sample(), m);
-    mutate(m);
-    auto p = FromWire(m, kLimits);
-    ASSERT_FALSE(p.ok()) << what;
-    EXPECT_EQ(p.status().code(), absl::StatusCode::kInvalidArgument) << what;
+    RayPacket p = Sample();
+    mutate(p);
+    auto back = RoundTrip(p, kLimits);
+    ASSERT_FALSE(back.ok()) << what;
+    EXPECT_EQ(back.status().code(), absl::StatusCode::kInvalidArgument) << what;
+    EXPECT_NE(back.status().message().find("rays[0]"), std::string::npos) << back.status();
   };
-  rejects([](wire::Ray& m) { m.set_ox(std::nan("")); }, "NaN origin");
-  rejects([](wire::Ray& m) { m.set_dz(INFINITY); }, "infinite direction");
-  rejects([](wire::Ray& m) { m.set_dx(5); }, "non-unit direction");
-  rejects([](wire::Ray& m) { m.set_type(9); }, "unknown type");
-  rejects([](wire::Ray& m) { m.set_pixel(100); }, "pixel outside the image");
-  rejects([](wire::Ray& m) { m.set_best_slot(8); }, "unknown slot");
-  rejects([](wire::Ray& m) { m.set_best(51); }, "unknown element");
-  rejects([](wire::Ray& m) { m.set_tmin(9); }, "tmin beyond tmax");
-  rejects([](wire::Ray& m) { m.set_ret_slot(12); }, "unknown return slot");
-  rejects([](wire::Ray& m) { m.set_wr(INFINITY); }, "infinite weight");
+  rejects([](RayPacket& p) { p.ray.origin.x = std::nan(""); }, "NaN origin");
+  rejects([](RayPacket& p) { p.ray.dir.z = INFINITY; }, "infinite direction");
+  rejects([](RayPacket& p) { p.ray.dir.x = 5; }, "non-unit direction");
+  rejects([](RayPacket& p) { p.ray.pixel = 100; }, "pixel outside the image");
+  rejects([](RayPacket& p) { p.best_slot = 8; }, "unknown slot");
+  rejects([](RayPacket& p) { p.best = 51; }, "unknown element");
+  rejects([](RayPacket& p) { p.ray.tmin = 9; }, "tmin beyond tmax");
+  rejects([](RayPacket& p) { p.ret.slot = 12; }, "unknown return slot");
+  rejects([](RayPacket& p) { p.ray.weight.x = INFINITY; }, "infinite weight");
+  rejects([](RayPacket& p) { p.ray.depth = 9; }, "depth beyond max_depth");
+  rejects([](RayPacket& p) { p.ray.skip = 50; }, "skip is no element");
 }
 
-TEST(Wire, BatchesAreCheckedForAddressAndSize) {
-  wire::RayBatch b;
-  b.set_from_slot(2);
-  b.set_to_slot(3);
-  ToWire(Sample(), *b.add_rays());
-  EXPECT_TRUE(ValidateBatch(b, 3, kLimits).ok());
-  EXPECT_FALSE(ValidateBatch(b, 4, kLimits).ok());  // not for this slot
+// A batch is checked for its address, its size and every record; a bad
+// or truncated record fails it naming the sender and the record.
+TEST(Wire, BatchesAreCheckedForAddressSizeAndEveryRecord) {
+  BatchWriter w(2, 3, RecursionMode::kReturn);
+  w.Add(Sample());
+  w.Add(ReturnPacket{{3, 7}, Vec3(0.5), 12});  // in any order: rays go first
+  w.Add(Sample());
+  const wire::RayBatch good = w.Take();
+  EXPECT_EQ(good.ray_count(), 2u);
+  EXPECT_EQ(good.return_count(), 1u);
+  auto ok = DecodeBatch(good, 3, kLimits);
+  ASSERT_TRUE(ok.ok()) << ok.status();
+  EXPECT_EQ(ok->returns[0].to.slot, 3u);
+  EXPECT_EQ(ok->returns[0].value, Vec3(0.5));
+  EXPECT_FALSE(DecodeBatch(good, 4, kLimits).ok());  // not for this slot
+  wire::RayBatch b = good;
   b.set_from_slot(0);
-  auto st = ValidateBatch(b, 3, kLimits);
+  auto st = DecodeBatch(b, 3, kLimits).status();
   EXPECT_NE(st.message().find("unknown sender"), std::string::npos) << st;
-  b.set_from_slot(2);
   WireLimits small = kLimits;
-  small.max_batch = 1;
-  ToWire(Sample(), *b.add_rays());
-  st = ValidateBatch(b, 3, small);
-  EXPECT_NE(st.message().find("more than 1"), std::string::npos) << st;
-  b.mutable_rays(1)->set_oy(NAN);
-  st = ValidateBatch(b, 3, kLimits);
+  small.max_batch = 2;
+  st = DecodeBatch(good, 3, small).status();
+  EXPECT_NE(st.message().find("more than 2"), std::string::npos) << st;
+  // The second ray's origin corrupted: x is the 8 bytes after its flags,
+  // ext, pixel, sample, depth, path and skip.
+  b = good;
+  size_t one = 0;
+  (void)Encode(Sample(), RecursionMode::kReturn, &one);
+  std::string rec = b.records();
+  const double nan = std::nan("");
+  std::memcpy(&rec[one + 7], &nan, 8);
+  b.set_records(rec);
+  st = DecodeBatch(b, 3, kLimits).status();
   EXPECT_NE(st.message().find("rays[1]"), std::string::npos) << st;
   EXPECT_NE(st.message().find("from slot 2"), std::string::npos) << st;
+  // Truncated anywhere: refused, never read past the end.
+  for (size_t cut = 0; cut < good.records().size(); ++cut) {
+    b = good;
+    b.set_records(good.records().substr(0, cut));
+    EXPECT_FALSE(DecodeBatch(b, 3, kLimits).ok()) << cut;
+  }
+  b = good;
+  b.set_records(good.records() + "x");
+  EXPECT_FALSE(DecodeBatch(b, 3, kLimits).ok());  // bytes beyond the records
 }
 
 TEST(Wire, ReturnsAreValidated) {
-  wire::Return m;
-  ToWire(ReturnPacket{{3, 7}, Vec3(0.5), 12}, m);
-  auto r = FromWire(m, kLimits);
+  auto decode = [](const ReturnPacket& r) {
+    BatchWriter w(2, 3, RecursionMode::kReturn);
+    w.Add(r);
+    return DecodeBatch(w.Take(), 3, kLimits);
+  };
+  auto r = decode(ReturnPacket{{3, 7}, Vec3(0.5), 12});
   ASSERT_TRUE(r.ok());
-  EXPECT_EQ(r->to.wait_id, 7u);
-  m.set_g(NAN);
-  EXPECT_FALSE(FromWire(m, kLimits).ok());
-  m.set_g(0);
-  m.set_slot(0);
-  EXPECT_FALSE(FromWire(m, kLimits).ok());
+  EXPECT_EQ(r->returns[0].to.wait_id, 7u);
+  EXPECT_FALSE(decode(ReturnPacket{{3, 7}, Vec3(0.5, NAN, 0), 12}).ok());
+  auto far = decode(ReturnPacket{{3, 7}, Vec3(0.5), 100});
+  ASSERT_FALSE(far.ok());
+  EXPECT_NE(far.status().message().find("returns[0]"), std::string::npos) << far.status();
 }
 
 // A primary ray travels as its pixel and sample (plus search state) and
@@ -162,10 +221,9 @@ TEST(Wire, PrimaryRayTravelsAsPixelAndSampleAndIsRebuiltExactly) {
   p.best = 9;
   p.best_slot = 2;
   for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
-    wire::Ray m;
-    ToWire(p, m, mode);
-    EXPECT_LE(m.ByteSizeLong(), 24u) << RecursionModeName(mode);
-    auto back = FromWire(m, lim);
+    size_t bytes = 0;
+    auto back = RoundTrip(p, lim, mode, &bytes);
+    EXPECT_LE(bytes, 16u) << RecursionModeName(mode);
     ASSERT_TRUE(back.ok()) << back.status();
     EXPECT_EQ(back->ray.origin, p.ray.origin);
     EXPECT_EQ(back->ray.dir, p.ray.dir);
@@ -175,16 +233,11 @@ TEST(Wire, PrimaryRayTravelsAsPixelAndSampleAndIsRebuiltExactly) {
     EXPECT_EQ(back->t_best, 2.5);
     EXPECT_EQ(back->best, 9u);
   }
-  wire::Ray m;
-  ToWire(p, m);
-  EXPECT_FALSE(FromWire(m, kLimits).ok());  // no camera here
-  m.set_sample(4);
-  auto beyond = FromWire(m, lim);
+  EXPECT_FALSE(RoundTrip(p, kLimits).ok());  // no camera here
+  p.ray.sample = 4;
+  auto beyond = RoundTrip(p, lim);
   ASSERT_FALSE(beyond.ok());
   EXPECT_NE(beyond.status().message().find("ray.sample 4"), std::string::npos) << beyond.status();
-  m.set_sample(1);
-  m.set_ox(0.5);  // a primary with geometry of its own is not one
-  EXPECT_FALSE(FromWire(m, lim).ok());
 }
 
 // A shadow ray travels as its origin and light sample and is aimed again,
@@ -207,11 +260,12 @@ TEST(Wire, ShadowRayIsAimedAgainFromItsLightSample) {
     p.ray.light = li;
     p.ray.light_sample = li == 1 ? 11 : 0;
     AimShadowRay(p.ray, lights, 3);
-    wire::Ray m;
-    ToWire(p, m, RecursionMode::kAccumulate);
-    EXPECT_EQ(m.dx(), 0);  // not sent
-    EXPECT_FALSE(m.has_tmax());
-    auto back = FromWire(m, lim);
+    size_t bytes = 0;
+    auto back = RoundTrip(p, lim, RecursionMode::kAccumulate, &bytes);
+    // flags pixel sample depth path skip, origin, light and its sample,
+    // the weight as floats, then the best hit and return address Sample()
+    // gives it: no direction, no interval.
+    EXPECT_EQ(bytes, 6u + 24 + 2 + 12 + 10 + 2);
     ASSERT_TRUE(back.ok()) << back.status();
     EXPECT_EQ(back->ray.dir, p.ray.dir);
     EXPECT_EQ(back->ray.tmax, p.ray.tmax);
@@ -221,14 +275,12 @@ TEST(Wire, ShadowRayIsAimedAgainFromItsLightSample) {
   p.ray.type = RayType::kShadow;
   p.ray.light = 1;
   p.ray.light_sample = 16;
-  wire::Ray m;
-  ToWire(p, m);
-  auto bad = FromWire(m, lim);
+  auto bad = RoundTrip(p, lim);
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.status().message().find("ray.light_sample 16"), std::string::npos) << bad.status();
-  m.set_light(2);
-  m.set_light_sample(0);
-  bad = FromWire(m, lim);
+  p.ray.light = 2;
+  p.ray.light_sample = 0;
+  bad = RoundTrip(p, lim);
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.status().message().find("ray.light 2 is no light"), std::string::npos) << bad.status();
 }
