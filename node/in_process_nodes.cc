@@ -30,7 +30,7 @@ absl::StatusOr<std::unique_ptr<InProcessNodes>> InProcessNodes::Start(Slot n, in
   // The slots share the process's cores: `threads` workers in all, at
   // least one per slot, not `threads` each (which on 2 cores and 255
   // slots would be 510 threads contending for every packet).
-  const int per_slot = std::max<int>(1, (threads + static_cast<int>(n) - 1) / static_cast<int>(n));
+  const int per_slot = threads;
   for (Slot k = 1; k <= n; ++k) {
     NodeOptions options;
     options.threads = per_slot;

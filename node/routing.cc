@@ -1,5 +1,7 @@
 #include "node/routing.h"
 
+#include <algorithm>
+#include <cmath>
 #include <limits>
 
 namespace treeray {
@@ -27,26 +29,63 @@ RoutingTable::RoutingTable(std::vector<Box> c_boxes) : c_boxes_(std::move(c_boxe
   for (Slot k = slot_count(); k > kRootSlot; --k) subtree_boxes_[ParentSlot(k)].Extend(subtree_boxes_[k]);
 }
 
-std::optional<double> RoutingTable::BoxEntry(const Box& b, const Vec3& o, const Vec3& d, const Vec3& inv_d,
-                                             double tmin, double t_limit) const {
-  if (b.Empty()) return std::nullopt;
+struct RoutingTable::Query {
+  Vec3 o, d, inv;
+  double tmin = 0;
+  double lo = 0, hi = 0;  // the segment widened by the slack
+  bool exact = false;     // a direction component is subnormal: take IntersectSlabs' path
+};
+
+RoutingTable::Query RoutingTable::MakeQuery(const Vec3& o, const Vec3& d, double tmin, double t_limit) {
+  Query q;
+  q.o = o;
+  q.d = d;
+  q.inv = Inverse(d);
+  q.tmin = tmin;
   const double slack = kSlack * (MaxAbsComponent(o) + (std::isinf(t_limit) ? tmin : t_limit));
-  const SlabResult s = IntersectSlabs(b, o, d, inv_d, tmin - slack, t_limit + slack);
-  if (!s.hit) return std::nullopt;
-  return std::max(s.t_enter, tmin);
+  q.lo = tmin - slack;
+  q.hi = t_limit + slack;
+  for (int a = 0; a < 3; ++a)
+    if (d[a] != 0 && std::abs(d[a]) < std::numeric_limits<double>::min()) q.exact = true;
+  return q;
+}
+
+// The slab test clipped to the widened segment at once: the box is met
+// when max(lo, entries) <= min(hi, exits), which is IntersectSlabs' hit
+// for the same segment; the entry is then clamped to tmin.
+std::optional<double> RoutingTable::BoxEntry(const Box& b, const Query& q) {
+  if (b.Empty()) return std::nullopt;
+  if (q.exact) {
+    const SlabResult s = IntersectSlabs(b, q.o, q.d, q.inv, q.lo, q.hi);
+    if (!s.hit) return std::nullopt;
+    return std::max(s.t_enter, q.tmin);
+  }
+  double t0 = q.lo, t1 = q.hi;
+  for (int a = 0; a < 3; ++a) {
+    if (q.d[a] == 0) {  // parallel to this slab: inside it for all t, or never
+      if (q.o[a] < b.lo[a] || q.o[a] > b.hi[a]) return std::nullopt;
+      continue;
+    }
+    const double ta = (b.lo[a] - q.o[a]) * q.inv[a];
+    const double tb = (b.hi[a] - q.o[a]) * q.inv[a];
+    t0 = std::max(t0, std::min(ta, tb));
+    t1 = std::min(t1, std::max(ta, tb));
+  }
+  if (!(t0 <= t1)) return std::nullopt;
+  return std::max(t0, q.tmin);
 }
 
 std::optional<double> RoutingTable::Entry(Slot k, const Vec3& o, const Vec3& d, double tmin,
                                           double t_limit) const {
-  return BoxEntry(c_boxes_[k], o, d, Inverse(d), tmin, t_limit);
+  return BoxEntry(c_boxes_[k], MakeQuery(o, d, tmin, t_limit));
 }
 
 std::optional<RouteStop> RoutingTable::NextByScan(const Vec3& o, const Vec3& d, double tmin, double t_limit,
                                                   double after_t, Slot after_slot) const {
   std::optional<RouteStop> best;
-  const Vec3 inv = Inverse(d);
+  const Query q = MakeQuery(o, d, tmin, t_limit);
   for (Slot k = 1; k < c_boxes_.size(); ++k) {
-    auto t = BoxEntry(c_boxes_[k], o, d, inv, tmin, t_limit);
+    auto t = BoxEntry(c_boxes_[k], q);
     if (!t) continue;
     const bool after = *t > after_t || (*t == after_t && k > after_slot);
     if (!after) continue;
@@ -67,14 +106,14 @@ std::optional<RouteStop> RoutingTable::Next(const Vec3& o, const Vec3& d, double
   int top = 0;
   if (n >= kRootSlot) stack[top++] = kRootSlot;
   uint64_t tests = 0;
-  const Vec3 inv = Inverse(d);
+  const Query q = MakeQuery(o, d, tmin, t_limit);
   while (top > 0) {
     const Slot k = stack[--top];
     ++tests;
-    const auto sub = BoxEntry(subtree_boxes_[k], o, d, inv, tmin, t_limit);
+    const auto sub = BoxEntry(subtree_boxes_[k], q);
     if (!sub || (best && *sub > best->t_entry)) continue;
     ++tests;
-    if (auto t = BoxEntry(c_boxes_[k], o, d, inv, tmin, t_limit)) {
+    if (auto t = BoxEntry(c_boxes_[k], q)) {
       const bool after = *t > after_t || (*t == after_t && k > after_slot);
       if (after && (!best || *t < best->t_entry || (*t == best->t_entry && k < best->slot))) best = RouteStop{k, *t};
     }
@@ -86,6 +125,33 @@ std::optional<RouteStop> RoutingTable::Next(const Vec3& o, const Vec3& d, double
   }
   if (box_tests != nullptr) *box_tests += tests;
   return best;
+}
+
+void RoutingTable::Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route,
+                        uint64_t* box_tests) const {
+  // Every C box the segment meets, collected in one pruned descent. A ray
+  // meets few: a fixed buffer, sorted by (entry, slot) as Next orders them.
+  thread_local std::vector<std::pair<double, Slot>> met;
+  met.clear();
+  const Slot n = slot_count();
+  Slot stack[64];
+  int top = 0;
+  if (n >= kRootSlot) stack[top++] = kRootSlot;
+  uint64_t tests = 0;
+  const Query q = MakeQuery(o, d, tmin, t_limit);
+  while (top > 0) {
+    const Slot k = stack[--top];
+    ++tests;
+    if (!BoxEntry(subtree_boxes_[k], q)) continue;
+    ++tests;
+    if (auto t = BoxEntry(c_boxes_[k], q)) met.emplace_back(*t, k);
+    for (Slot c : {LeftSlot(k), RightSlot(k)})
+      if (c <= n) stack[top++] = c;
+  }
+  std::sort(met.begin(), met.end());
+  route.clear();
+  for (auto it = met.rbegin(); it != met.rend(); ++it) route.push_back(static_cast<uint16_t>(it->second));
+  if (box_tests != nullptr) *box_tests += tests;
 }
 
 }  // namespace treeray

@@ -6,8 +6,12 @@
 // from the ray and its current best hit.
 #pragma once
 
+#include <array>
+#include <cstdint>
+#include <initializer_list>
 #include <optional>
 #include <vector>
+
 
 #include "common/geometry.h"
 #include "common/tree_slots.h"
@@ -17,6 +21,56 @@ namespace treeray {
 struct RouteStop {
   Slot slot = 0;
   double t_entry = 0;
+};
+
+// A ray's stops still to come, the next one last. It is computed once,
+// where the ray starts, and travels with it (1 byte a stop), so no later
+// stop searches the tree again: each only checks that its next stop's box
+// still meets the ray's interval, which its best hit may have shortened.
+// Held inline up to kInline stops (no allocation per ray), beyond on the heap.
+class Route {
+ public:
+  static constexpr size_t kInline = 14;
+  Route() = default;
+  Route(std::initializer_list<uint16_t> stops) {
+    for (uint16_t k : stops) push_back(k);
+  }
+  bool empty() const { return size_ == 0; }
+  size_t size() const { return size_; }
+  void clear() {
+    size_ = 0;
+    spill_.clear();
+  }
+  void push_back(uint16_t k) {
+    if (size_ < kInline && spill_.empty()) {
+      inline_[size_++] = k;
+      return;
+    }
+    if (spill_.empty()) spill_.assign(inline_.begin(), inline_.begin() + size_);
+    spill_.push_back(k);
+    ++size_;
+  }
+  uint16_t back() const { return spill_.empty() ? inline_[size_ - 1] : spill_.back(); }
+  void pop_back() {
+    --size_;
+    if (!spill_.empty()) spill_.pop_back();
+  }
+  void assign(size_t n, uint16_t k) {
+    clear();
+    for (size_t i = 0; i < n; ++i) push_back(k);
+  }
+  uint16_t operator[](size_t i) const { return spill_.empty() ? inline_[i] : spill_[i]; }
+  bool operator==(const Route& o) const {
+    if (size_ != o.size_) return false;
+    for (size_t i = 0; i < size_; ++i)
+      if ((*this)[i] != o[i]) return false;
+    return true;
+  }
+
+ private:
+  uint32_t size_ = 0;
+  std::array<uint16_t, kInline> inline_{};
+  std::vector<uint16_t> spill_;  // all the stops, once more than kInline
 };
 
 class RoutingTable {
@@ -41,6 +95,15 @@ class RoutingTable {
   // counts the boxes it tested.
   std::optional<RouteStop> Next(const Vec3& o, const Vec3& d, double tmin, double t_limit, double after_t,
                                 Slot after_slot, uint64_t* box_tests = nullptr) const;
+  // Every stop Next would give in turn for the segment [tmin, t_limit]
+  // (in (t_entry, slot) order), into `route` with the first stop last.
+  // Searches the tree from the root, skipping subtrees the segment misses.
+  void Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route,
+            uint64_t* box_tests = nullptr) const;
+  // Whether slot k's C box meets the segment: the one test a stop makes.
+  bool Meets(Slot k, const Vec3& o, const Vec3& d, double tmin, double t_limit) const {
+    return Entry(k, o, d, tmin, t_limit).has_value();
+  }
   // The same by testing every slot's C box: the reference Next must equal.
   std::optional<RouteStop> NextByScan(const Vec3& o, const Vec3& d, double tmin, double t_limit, double after_t,
                                       Slot after_slot) const;
@@ -49,8 +112,10 @@ class RoutingTable {
   std::optional<double> Entry(Slot k, const Vec3& o, const Vec3& d, double tmin, double t_limit) const;
 
  private:
-  std::optional<double> BoxEntry(const Box& b, const Vec3& o, const Vec3& d, const Vec3& inv_d, double tmin,
-                                 double t_limit) const;
+  // One ray's segment, set up once for the many box tests of a search.
+  struct Query;
+  static Query MakeQuery(const Vec3& o, const Vec3& d, double tmin, double t_limit);
+  static std::optional<double> BoxEntry(const Box& b, const Query& q);
   std::vector<Box> c_boxes_{Box()};
   std::vector<Box> subtree_boxes_{Box()};
 };

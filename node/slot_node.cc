@@ -51,16 +51,19 @@ size_t SlotNode::waiting() const {
   return n;
 }
 
-void SlotNode::SendOn(RayPacket p, double t_here, Outbox& out, SlotCounters& c) {
+void SlotNode::SendOn(RayPacket p, Outbox& out, SlotCounters& c) {
   const RayWork& r = p.ray;
-  const double limit = r.type == RayType::kShadow ? r.tmax : std::min(r.tmax, p.t_best);
-  const auto next = routing_->Next(r.origin, r.dir, r.tmin, limit, t_here, slot_);
-  if (next) {
-    if (next->slot == slot_) {  // the next stop is here: no packet needed
+  // The route was planned for [tmin, tmax]; only a hit shortens it.
+  const bool shortened = r.type != RayType::kShadow && p.best != kNoElement && p.t_best < r.tmax;
+  while (!p.route.empty()) {
+    const Slot next = p.route.back();
+    p.route.pop_back();
+    if (shortened && !routing_->Meets(next, r.origin, r.dir, r.tmin, p.t_best)) continue;
+    if (next == slot_) {  // the next stop is here: no packet needed
       HandleRay(std::move(p), out, c);
       return;
     }
-    Forward(next->slot, std::move(p), out, c);
+    Forward(next, std::move(p), out, c);
     return;
   }
   // The route is done: the hit (if any) is final.
@@ -88,7 +91,8 @@ void SlotNode::StartRay(RayPacket p, Outbox& out, SlotCounters& c) {
   p.t_best = kInfinity;
   p.best = kNoElement;
   p.best_slot = 0;
-  SendOn(std::move(p), -kInfinity, out, c);
+  routing_->Plan(p.ray.origin, p.ray.dir, p.ray.tmin, p.ray.tmax, p.route);
+  SendOn(std::move(p), out, c);
 }
 
 void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
@@ -98,8 +102,6 @@ void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
   }
   ++c.visits;
   const RayWork& r = p.ray;
-  const double limit = r.type == RayType::kShadow ? r.tmax : std::min(r.tmax, p.t_best);
-  const double t_here = routing_->Entry(slot_, r.origin, r.dir, r.tmin, limit).value_or(r.tmin);
   const ElementIntersector& x = processor_->intersector();
   if (r.type == RayType::kShadow) {
     if (x.Occluded(SegmentOf(r))) {
@@ -116,7 +118,7 @@ void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
       p.best_slot = slot_;
     }
   }
-  SendOn(std::move(p), t_here, out, c);
+  SendOn(std::move(p), out, c);
 }
 
 void SlotNode::Shade(RayPacket p, Outbox& out, SlotCounters& c) {

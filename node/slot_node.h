@@ -41,6 +41,7 @@ struct RayPacket {
   double t_best = kInfinity;
   ElementId best = kNoElement;
   Slot best_slot = 0;
+  Route route;        // the stops still to come (search phase)
   ReturnAddress ret;  // return mode
 };
 
@@ -103,7 +104,9 @@ class SlotNode {
   void Park(OpenFrame& f, SlotCounters& c);
   // The return-mode rays this thread is shading, outermost first.
   static thread_local std::vector<OpenFrame*> open_frames_;
-  void SendOn(RayPacket packet, double t_here, Outbox& out, SlotCounters& c);
+  // To the next stop on the packet's route that its interval still meets;
+  // when none is left, the search is over.
+  void SendOn(RayPacket packet, Outbox& out, SlotCounters& c);
 
   struct Waiting {
     ExactSum total;  // order-independent: children return in any order

@@ -21,6 +21,7 @@
 //   factor (return mode): f32 x3 (f64 x3 if ext bit 2)
 //   [f64 t_best, varint best, varint best_slot]
 //   [varint ret_slot, varint ret_wait]
+//   varint stops, varint slot x stops   the route still to come, next last
 //
 // Return record:
 //   u8 flags     bit 0 value as doubles
@@ -214,6 +215,16 @@ absl::StatusOr<RayPacket> ReadRay(Reader& in, const WireLimits& lim) {
     if (!in.Varint32(p.ret.slot) || !in.Varint(p.ret.wait_id)) return Truncated();
     if (p.ret.slot > lim.slot_count) return Bad(absl::StrCat("ray.ret_slot ", p.ret.slot, " is no slot"));
   }
+  uint32_t stops = 0;
+  if (!in.Varint32(stops)) return Truncated();
+  if (stops > lim.slot_count) return Bad(absl::StrCat("ray.route: ", stops, " stops in a tree of ", lim.slot_count));
+  if (stops > 0 && (flags & kShade)) return Bad("ray: to be shaded but still has stops to search");
+  for (uint32_t i = 0; i < stops; ++i) {
+    uint32_t k = 0;
+    if (!in.Varint32(k)) return Truncated();
+    if (k < 1 || k > lim.slot_count) return Bad(absl::StrCat("ray.route[", i, "]: ", k, " is no slot"));
+    p.route.push_back(static_cast<uint16_t>(k));
+  }
   return p;
 }
 
@@ -282,6 +293,8 @@ size_t BatchWriter::Add(const RayPacket& p) {
     PutVarint(records_, p.ret.slot);
     PutVarint(records_, p.ret.wait_id);
   }
+  PutVarint(records_, p.route.size());
+  for (size_t i = 0; i < p.route.size(); ++i) PutVarint(records_, p.route[i]);
   ++rays_;
   return records_.size() - before;
 }

@@ -40,6 +40,19 @@ TEST(RoutingTable, TreeSearchEqualsTheScanOfEverySlot) {
         after_t = a->t_entry;
         after = a->slot;
       }
+      // The planned route is every stop of the scan, in its order.
+      Route route;
+      table.Plan(o, d, 0, limit, route);
+      after_t = -kInfinity;
+      after = 0;
+      for (size_t i = route.size(); i-- > 0;) {
+        const auto b = table.NextByScan(o, d, 0, limit, after_t, after);
+        ASSERT_TRUE(b.has_value()) << "n " << n << " ray " << r;
+        ASSERT_EQ(route[i], b->slot) << "n " << n << " ray " << r;
+        after_t = b->t_entry;
+        after = b->slot;
+      }
+      ASSERT_FALSE(table.NextByScan(o, d, 0, limit, after_t, after).has_value()) << "n " << n << " ray " << r;
     }
   }
 }

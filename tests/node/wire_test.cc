@@ -117,7 +117,8 @@ TEST(Wire, DefaultsTravelAsAbsentFields) {
   EXPECT_TRUE(std::isinf(back->ray.tmax));
   EXPECT_EQ(back->best, kNoElement);
   EXPECT_EQ(back->ray.skip, kNoElement);
-  EXPECT_EQ(bytes, 1u + 1 + 1 + 1 + 1 + 24 + 24 + 12);  // flags pixel sample depth path origin dir weight
+  // flags pixel sample depth path, origin dir weight, no route stops
+  EXPECT_EQ(bytes, 5u + 24 + 24 + 12 + 1);
 }
 
 TEST(Wire, BadPacketsAreRejected) {
@@ -140,6 +141,17 @@ TEST(Wire, BadPacketsAreRejected) {
   rejects([](RayPacket& p) { p.ray.weight.x = INFINITY; }, "infinite weight");
   rejects([](RayPacket& p) { p.ray.depth = 9; }, "depth beyond max_depth");
   rejects([](RayPacket& p) { p.ray.skip = 50; }, "skip is no element");
+  rejects([](RayPacket& p) { p.route = {3, 8}; }, "route stop is no slot");
+  rejects([](RayPacket& p) { p.route.assign(8, 1); }, "longer route than slots");
+  rejects([](RayPacket& p) { p.phase = RayPacket::Phase::kShade, p.route = {2}; }, "shaded with stops to go");
+}
+
+TEST(Wire, RouteTravelsInOrder) {
+  RayPacket p = Sample();
+  p.route = {7, 2, 5};
+  auto back = RoundTrip(p, kLimits);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->route, p.route);
 }
 
 // A batch is checked for its address, its size and every record; a bad
@@ -265,7 +277,7 @@ TEST(Wire, ShadowRayIsAimedAgainFromItsLightSample) {
     // flags pixel sample depth path skip, origin, light and its sample,
     // the weight as floats, then the best hit and return address Sample()
     // gives it: no direction, no interval.
-    EXPECT_EQ(bytes, 6u + 24 + 2 + 12 + 10 + 2);
+    EXPECT_EQ(bytes, 6u + 24 + 2 + 12 + 10 + 2 + 1);
     ASSERT_TRUE(back.ok()) << back.status();
     EXPECT_EQ(back->ray.dir, p.ray.dir);
     EXPECT_EQ(back->ray.tmax, p.ray.tmax);
