@@ -248,10 +248,11 @@ int RunRender(const std::vector<char*>& args) {
   options.mode = *mode;
   if (absl::GetFlag(FLAGS_nodes) < 0) return Fail(absl::InvalidArgumentError("--nodes: must be >= 1"));
   options.nodes = absl::GetFlag(FLAGS_nodes) > 0 ? absl::GetFlag(FLAGS_nodes) : 1;
-  // Each slot is a node host with its own workers and server; bigger trees
-  // run as daemons.
-  if (options.nodes > 255)
-    return Fail(absl::InvalidArgumentError("--nodes: at most 255 in one process; run larger trees as daemons"));
+  // Each slot is a node host with its own workers and in-process server;
+  // the ray streams run on gRPC's callback threads, so slots cost no
+  // thread per stream. Routes carry slots as 16-bit numbers.
+  if (options.nodes > 4095)
+    return Fail(absl::InvalidArgumentError("--nodes: at most 4095 in one process; run larger trees as daemons"));
   auto capacity = ParseCapacity(absl::GetFlag(FLAGS_capacity));
   if (!capacity.ok()) return Fail(capacity.status());
   options.capacity = *capacity;

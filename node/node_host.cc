@@ -378,6 +378,9 @@ grpc::Status NodeHost::Configure(grpc::ServerContext*, const wire::NodeConfig* i
   if (in->slot_count() < 1 || in->slot() < 1 || in->slot() > in->slot_count())
     return Fail(grpc::StatusCode::INVALID_ARGUMENT, absl::StrCat("configure: slot ", in->slot(), " of ",
                                                                  in->slot_count(), " is not a slot of the tree"));
+  if (in->slot_count() > 65535)
+    return Fail(grpc::StatusCode::INVALID_ARGUMENT,
+                absl::StrCat("configure: ", in->slot_count(), " slots; a route names slots in 16 bits"));
   if (static_cast<uint32_t>(in->peers_size()) != in->slot_count())
     return Fail(grpc::StatusCode::INVALID_ARGUMENT, "configure: one peer address per slot is needed");
   if (in->materials_size() < 1) return Fail(grpc::StatusCode::INVALID_ARGUMENT, "configure: no materials");

@@ -95,7 +95,7 @@ TEST_P(LayoutTest, BitIdenticalOnEveryLayoutInBothModes) {
   for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
     auto reference = RenderProjectScene(scene, 80, 60, mode, 2, 1);
     ASSERT_TRUE(reference.ok()) << reference.status();
-    for (int nodes : {2, 3, 7, 15}) {
+    for (int nodes : {2, 3, 7, 15, 63}) {
       auto r = RenderProjectScene(scene, 80, 60, mode, 2, nodes);
       ASSERT_TRUE(r.ok()) << r.status();
       auto d = CompareImages(reference->image, r->image, 0);
