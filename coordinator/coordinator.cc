@@ -381,6 +381,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
   result.stats.spp = settings.render.spp;
   for (const SlotCounters& s : result.stats.per_slot) result.stats.totals.Add(s);
   result.stats.counters = result.stats.totals.trace;
+  result.stats.cpu_seconds = result.stats.totals.cpu_seconds;
   result.image = Image(settings.image.width, settings.image.height);
   for (uint32_t i = 0; i < pixels_total; ++i)
     result.image.pixels[i] = film.Value(i) / static_cast<double>(settings.render.spp);
@@ -588,6 +589,7 @@ FrameStats FromWire(const wire::FrameSummary& in) {
   }
   for (const SlotCounters& c : s.per_slot) s.totals.Add(c);
   s.counters = s.totals.trace;
+  s.cpu_seconds = s.totals.cpu_seconds;
   return s;
 }
 

@@ -55,6 +55,9 @@ struct FrameStats {
   SlotCounters totals;                 // all slots
   std::vector<SlotCounters> per_slot;  // index = slot - 1
   std::vector<LinkTraffic> links;      // wire traffic, index = from * (nodes + 1) + to
+  // CPU the frame took: the nodes' processes summed; when the slots share
+  // one process (embedded), that process's alone.
+  double cpu_seconds = 0;
 };
 
 struct FrameResult {

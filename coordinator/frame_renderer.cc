@@ -1,5 +1,7 @@
 #include "coordinator/frame_renderer.h"
 
+#include <algorithm>
+
 #include "absl/strings/str_cat.h"
 #include "common/thread_pool.h"
 #include "node/in_process_nodes.h"
@@ -28,7 +30,13 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
   if (options.progress)
     request.progress = [&options](uint64_t issued, uint64_t total, uint64_t) { options.progress(issued, total); };
   auto result = coordinator.RenderFrame(request);
-  if (result.ok()) result->stats.threads = threads;
+  if (result.ok()) {
+    result->stats.threads = threads;
+    // Every slot measured this one process: its CPU is counted once.
+    double cpu = 0;
+    for (const SlotCounters& s : result->stats.per_slot) cpu = std::max(cpu, s.cpu_seconds);
+    result->stats.cpu_seconds = cpu;
+  }
   return result;
 }
 

@@ -103,6 +103,12 @@ nlohmann::json StatsJson(const FrameResult& r, uint64_t degenerate_dropped, Recu
   j["seconds"]["first_pixel"] = load_s + r.stats.first_pixel_seconds;
   j["return_packets"] = t.returns;
   j["peak_waiting"] = t.peak_waiting;
+  j["peak_inbox_packets"] = t.peak_inbox;
+  j["peak_queued_bytes"] = t.peak_queued_bytes;
+  // Daemons: the sum of their processes' CPU in the frame; embedded: the
+  // one process's (every slot measured it), see coordinator/frame_renderer.cc.
+  j["cpu_seconds"] = r.stats.cpu_seconds;
+  j["cpu_us_per_ray"] = 1e6 * r.stats.cpu_seconds / total_rays;
   nlohmann::json slots = nlohmann::json::array();
   for (size_t k = 0; k < r.stats.per_slot.size(); ++k) {
     const SlotCounters& s = r.stats.per_slot[k];

@@ -7,6 +7,8 @@
 #include <deque>
 #include <variant>
 
+#include <sys/resource.h>
+
 #include "absl/strings/str_cat.h"
 #include "common/camera.h"
 #include "common/interval_rules.h"
@@ -34,6 +36,13 @@ constexpr uint64_t kMaxQueuedBytes = 64ull << 20;
 constexpr int kElementsPerMessage = 4096;
 
 double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
+
+double ProcessCpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
 
 grpc::Status Fail(grpc::StatusCode code, const std::string& what) { return grpc::Status(code, what); }
 
@@ -165,6 +174,7 @@ struct NodeHost::Frame {
   std::atomic<bool> closing{false};
   std::atomic<bool> first_pixel_seen{false};
   std::atomic<double> first_pixel_seconds{-1};
+  double cpu_start = 0;  // the process's CPU seconds when the frame started
 
   absl::Mutex mu;
   absl::Status error ABSL_GUARDED_BY(mu);
@@ -558,6 +568,7 @@ grpc::Status NodeHost::StartFrame(grpc::ServerContext*, const wire::FrameSetup* 
   }
   auto f = std::make_shared<Frame>(threads_);
   f->id = setup->frame();
+  f->cpu_start = ProcessCpuSeconds();
   f->config = cfg;
   f->settings = *settings;
   f->camera_slot = setup->camera_slot();
@@ -648,7 +659,11 @@ grpc::Status NodeHost::CollectFrame(grpc::ServerContext*, const wire::FrameQuery
   stats.set_slot(f->config->slot);
   stats.set_first_pixel_seconds(f->first_pixel_seconds.load());
   absl::MutexLock lock(&f->mu);
-  ToWire(f->counters, *stats.mutable_counters());
+  SlotCounters counters = f->counters;
+  counters.peak_inbox = f->inbox->peak();
+  counters.peak_queued_bytes = f->links->peak_queued_bytes();
+  counters.cpu_seconds = ProcessCpuSeconds() - f->cpu_start;
+  ToWire(counters, *stats.mutable_counters());
   for (size_t to = 0; to < f->traffic.size(); ++to)
     if (!f->traffic[to].Empty()) ToWire(f->config->slot, static_cast<Slot>(to), f->traffic[to], *stats.add_links());
   if (ok) writer->Write(out);

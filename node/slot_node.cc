@@ -36,6 +36,9 @@ void SlotCounters::Add(const SlotCounters& o) {
   forwards += o.forwards;
   returns += o.returns;
   peak_waiting = std::max(peak_waiting, o.peak_waiting);
+  peak_inbox = std::max(peak_inbox, o.peak_inbox);
+  peak_queued_bytes = std::max(peak_queued_bytes, o.peak_queued_bytes);
+  cpu_seconds += o.cpu_seconds;
 }
 
 SlotNode::SlotNode(Slot slot, std::shared_ptr<const Processor> processor, const RoutingTable* routing,

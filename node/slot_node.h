@@ -74,6 +74,12 @@ struct SlotCounters {
   uint64_t forwards = 0;     // packets sent to another slot
   uint64_t returns = 0;      // return packets sent
   uint64_t peak_waiting = 0; // most rays waiting at once (return mode)
+  // Set by the node host: most packets in its inbox at once, most bytes
+  // queued on its outgoing streams, and its process's CPU time in the
+  // frame (in one process every slot measures the same process).
+  uint64_t peak_inbox = 0;
+  uint64_t peak_queued_bytes = 0;
+  double cpu_seconds = 0;
   void Add(const SlotCounters& o);
 };
 

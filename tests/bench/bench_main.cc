@@ -432,8 +432,10 @@ int TreeBench(const std::string& csv_prefix, const std::vector<std::string>& sce
 namespace treeray {
 // Routing cost per stop: every route of the camera's primary rays and of
 // rays from element centres in random directions, walked to its end (no
-// hit shortens it), through the tree search and through the scan of every
-// slot, alternating, on the scene placed over N slots by the tree's rules.
+// hit shortens it), three ways, alternating: planned once where the ray
+// starts and walked (what the nodes do, node/slot_node.cc), by the tree
+// search from the root at every stop, and by the scan of every slot; on the
+// scene placed over N slots by the tree's rules.
 int RoutingBench(const std::string& scene_path, const std::string& csv, const std::vector<int>& slot_counts) {
   auto loaded = LoadSceneFile(scene_path);
   if (!loaded.ok()) return Die(loaded.status());
@@ -449,21 +451,29 @@ int RoutingBench(const std::string& scene_path, const std::string& csv, const st
     rays.push_back({scene.elements[rng() % scene.elements.size()].Bounds().Center(),
                     glm::normalize(Vec3(u(rng), u(rng), u(rng)))});
   std::ofstream out(csv);
-  out << "scene,slots,rays,stops,tree_ns_per_stop,scan_ns_per_stop,tree_boxes_per_stop\n";
+  out << "scene,slots,rays,stops,plan_ns_per_stop,tree_ns_per_stop,scan_ns_per_stop,plan_boxes_per_stop,"
+         "tree_boxes_per_stop\n";
   for (int n : slot_counts) {
     SceneTree st(scene, static_cast<Slot>(n), 0);
     std::vector<Box> boxes(n + 1);
     for (Slot k = 1; k <= static_cast<Slot>(n); ++k)
       if (st.tree().slot(k).size() > 0) boxes[k] = st.tree().slot(k).CBox();
     const RoutingTable table(boxes);
-    uint64_t stops = 0, tests = 0, check = 0;
-    double tree_s = 0, scan_s = 0;
+    uint64_t stops = 0, tests = 0, plan_tests = 0, check = 0;
+    double plan_s = 0, tree_s = 0, scan_s = 0;
+    Route route;
     for (int rep = 0; rep < 3; ++rep) {
       auto t = Clock::now();
       for (const auto& [o, d] : rays) {
+        table.Plan(o, d, 0, kInfinity, route, &plan_tests);
+        while (!route.empty()) check += route.back(), route.pop_back();
+      }
+      plan_s += Since(t);
+      t = Clock::now();
+      for (const auto& [o, d] : rays) {
         double at = -kInfinity;
         Slot after = 0;
-        while (auto s = table.Next(o, d, 0, kInfinity, at, after, &tests)) at = s->t_entry, after = s->slot, ++stops, check += after;
+        while (auto s = table.Next(o, d, 0, kInfinity, at, after, &tests)) at = s->t_entry, after = s->slot, ++stops;
         ++stops;  // the last call, which finds the route done
       }
       tree_s += Since(t);
@@ -475,13 +485,14 @@ int RoutingBench(const std::string& scene_path, const std::string& csv, const st
       }
       scan_s += Since(t);
     }
-    if (check != 0) return Die(absl::InternalError("routing: the tree search and the scan gave different routes"));
+    if (check != 0) return Die(absl::InternalError("routing: the planned routes and the scan gave different slots"));
     const double per = static_cast<double>(stops);
-    out << absl::StrFormat("%s,%d,%d,%llu,%.1f,%.1f,%.1f\n", scene_path, n, rays.size(),
-                           static_cast<unsigned long long>(stops / 3), 1e9 * tree_s / per, 1e9 * scan_s / per,
-                           static_cast<double>(tests) / per);
-    std::printf("%s N=%d: %.2f stops/ray, tree %.1f ns/stop (%.1f boxes), scan %.1f ns/stop\n", scene_path.c_str(), n,
-                per / 3 / rays.size(), 1e9 * tree_s / per, static_cast<double>(tests) / per, 1e9 * scan_s / per);
+    out << absl::StrFormat("%s,%d,%d,%llu,%.1f,%.1f,%.1f,%.1f,%.1f\n", scene_path, n, rays.size(),
+                           static_cast<unsigned long long>(stops / 3), 1e9 * plan_s / per, 1e9 * tree_s / per,
+                           1e9 * scan_s / per, static_cast<double>(plan_tests) / per, static_cast<double>(tests) / per);
+    std::printf("%s N=%d: %.2f stops/ray, planned %.1f ns/stop (%.1f boxes), tree %.1f ns/stop (%.1f boxes), scan %.1f ns/stop\n",
+                scene_path.c_str(), n, per / 3 / rays.size(), 1e9 * plan_s / per, static_cast<double>(plan_tests) / per,
+                1e9 * tree_s / per, static_cast<double>(tests) / per, 1e9 * scan_s / per);
   }
   return 0;
 }

@@ -1,22 +1,25 @@
 #!/usr/bin/env bash
-# The cluster: the same scene rendered over N = 1, 3, 7, 15 slots in one
-# process (embedded) and on a 7-daemon cluster on 127.0.0.1 (a coordinator
-# and 7 treeray-node processes), both recursion modes, all in one run;
-# writes results/cluster.csv (wall time, Mrays/s, node visits and hops per
-# ray, bytes per forwarded ray, packets per ray, peak waiting rays) and the
-# ratios against embedded N = 1.
-# Usage: tests/bench/run_cluster.sh [BUILD_DIR] [SPHERES_COUNT]
+# The cluster: bunny, spheres and generated spheres (200k by default)
+# rendered at spp 4 over N = 1, 3, 7, 15, 63, 255 slots in one process
+# (embedded) and on 7- and 15-daemon clusters on 127.0.0.1 (a coordinator
+# and treeray-node processes each), both recursion modes, in one run,
+# alternating layouts, three rounds; writes results/cluster_runs.csv (every
+# run) and results/cluster.csv (medians): Mrays/s, node visits and hops per
+# ray, bytes per forwarded ray, packets per ray, CPU per ray and per hop,
+# peak inbox depth, peak bytes queued on a node's streams, peak waiting
+# rays, and throughput against embedded N = 1 of the same round.
+# Usage: tests/bench/run_cluster.sh [BUILD_DIR] [SPHERES_COUNT] [ROUNDS]
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 build="${1:-$root/build}"
-count="${2:-1000000}"
+count="${2:-200000}"
+rounds="${3:-3}"
 out="$here/results"
 mkdir -p "$out"
 big="$out/spheres_$count.json"
 [ -f "$big" ] || python3 "$root/scenes/gen_spheres.py" --count "$count" --seed 1 -o "$big"
 
-# The 7-daemon localhost cluster, each daemon with its log in $logs.
 logs="$(mktemp -d)"
 pids=()
 cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; rm -rf "$logs"; }
@@ -25,39 +28,67 @@ await() {  # FILE PATTERN: the line, within 20 s
   for _ in $(seq 200); do grep -m1 "$2" "$1" 2>/dev/null && return 0; sleep 0.1; done
   echo "no '$2' in $1" >&2; cat "$1" >&2; return 1
 }
-"$build/bin/treeray-coordinator" --listen 127.0.0.1:0 --nodes 7 2> "$logs/coordinator.log" & pids+=($!)
-coord=$(await "$logs/coordinator.log" "ready on" | sed -E 's/.*ready on ([0-9.:]+),.*/\1/')
-for k in 1 2 3 4 5 6 7; do
-  "$build/bin/treeray-node" --listen 127.0.0.1:0 --coordinator "$coord" --slot $k 2> "$logs/node$k.log" & pids+=($!)
+declare -A coord
+for size in 7 15; do  # a coordinator and its daemons, each with its log in $logs
+  "$build/bin/treeray-coordinator" --listen 127.0.0.1:0 --nodes $size 2> "$logs/coordinator$size.log" & pids+=($!)
+  coord[$size]=$(await "$logs/coordinator$size.log" "ready on" | sed -E 's/.*ready on ([0-9.:]+),.*/\1/')
+  for k in $(seq $size); do
+    "$build/bin/treeray-node" --listen 127.0.0.1:0 --coordinator "${coord[$size]}" --slot $k 2> "$logs/node$size-$k.log" & pids+=($!)
+  done
+  for k in $(seq $size); do await "$logs/node$size-$k.log" "ready at" > /dev/null; done
 done
-for k in 1 2 3 4 5 6 7; do await "$logs/node$k.log" "ready at" > /dev/null; done
 
-echo "scene,layout,nodes,mode,wall_s,trace_s,mrays_s,visits_per_ray,hops_per_ray,bytes_per_forwarded_ray,packets_per_ray,peak_waiting,throughput_vs_n1" > "$out/cluster.csv"
-row() {  # SCENE LAYOUT N MODE STATS BASE
-  python3 - "$@" >> "$out/cluster.csv" <<'PY'
+runs="$out/cluster_runs.csv"
+echo "round,scene,layout,nodes,mode,wall_s,trace_s,mrays_s,visits_per_ray,hops_per_ray,bytes_per_forwarded_ray,packets_per_ray,cpu_us_per_ray,peak_inbox,peak_queued_kb,peak_waiting" > "$runs"
+row() {  # ROUND SCENE LAYOUT N MODE STATS
+  python3 - "$@" >> "$runs" <<'PY'
 import json, os, sys
-scene, layout, n, mode, path, base = sys.argv[1:]
+rnd, scene, layout, n, mode, path = sys.argv[1:]
 j = json.load(open(path))
-m = j["mrays_per_second"]
-ratio = m / float(base) if base else 1.0
 rays = max(1, j["rays"]["total"])
 packets = (j["forwarded_rays"] + j["return_packets_sent"]) / rays
-print(f"{os.path.basename(scene)},{layout},{n},{mode},{j['seconds']['wall']:.3f},{j['seconds']['trace']:.3f},{m:.3f},"
-      f"{j['node_visits_per_ray']:.3f},{j['hops_per_ray']:.3f},{j['bytes_per_forwarded_ray']:.1f},{packets:.3f},"
-      f"{j['peak_waiting']},{ratio:.3f}")
+print(f"{rnd},{os.path.basename(scene)},{layout},{n},{mode},{j['seconds']['wall']:.3f},{j['seconds']['trace']:.3f},"
+      f"{j['mrays_per_second']:.3f},{j['node_visits_per_ray']:.3f},{j['hops_per_ray']:.3f},"
+      f"{j['bytes_per_forwarded_ray']:.1f},{packets:.3f},{j['cpu_us_per_ray']:.3f},{j['peak_inbox_packets']},"
+      f"{j['peak_queued_bytes'] / 1024:.0f},{j['peak_waiting']}")
 PY
 }
-for scene in "$root/scenes/bunny.json" "$root/scenes/spheres.json" "$big"; do
-  for mode in accumulate return; do
-    base=""
-    for n in 1 3 7 15; do
-      "$build/bin/treeray" render "$scene" -o "$out/cluster.png" --nodes $n --mode $mode --stats "$out/cluster_stats.json" > /dev/null
-      row "$scene" embedded $n $mode "$out/cluster_stats.json" "$base"
-      [ -n "$base" ] || base=$(tail -1 "$out/cluster.csv" | cut -d, -f7)
+stats="$logs/stats.json"
+for rnd in $(seq "$rounds"); do
+  for scene in "$root/scenes/bunny.json" "$root/scenes/spheres.json" "$big"; do
+    for mode in accumulate return; do
+      for n in 1 3 7 15 63 255; do
+        "$build/bin/treeray" render "$scene" -o "$logs/image.pfm" --spp 4 --nodes $n --mode $mode --stats "$stats" > /dev/null
+        row "$rnd" "$scene" embedded $n $mode "$stats"
+      done
+      for size in 7 15; do
+        "$build/bin/treeray" render "$scene" -o "$logs/image.pfm" --spp 4 --coordinator "${coord[$size]}" --mode $mode --stats "$stats" > /dev/null
+        row "$rnd" "$scene" daemons $size $mode "$stats"
+      done
     done
-    "$build/bin/treeray" render "$scene" -o "$out/cluster.png" --coordinator "$coord" --mode $mode --stats "$out/cluster_stats.json" > /dev/null
-    row "$scene" daemons 7 $mode "$out/cluster_stats.json" "$base"
   done
 done
-rm -f "$out/cluster.png" "$out/cluster_stats.json"
+
+# Medians over the rounds; ratios against embedded N = 1 of the same round
+# (then their median), CPU per hop against the same round's N = 1.
+python3 - "$runs" "$out/cluster.csv" <<'PY'
+import csv, statistics, sys
+rows = list(csv.DictReader(open(sys.argv[1])))
+base = {(r["round"], r["scene"], r["mode"]): r for r in rows if r["layout"] == "embedded" and r["nodes"] == "1"}
+groups = {}
+for r in rows:
+    b = base[(r["round"], r["scene"], r["mode"])]
+    r["throughput_vs_n1"] = float(r["mrays_s"]) / float(b["mrays_s"])
+    hops = float(r["hops_per_ray"])
+    r["cpu_us_per_hop"] = (float(r["cpu_us_per_ray"]) - float(b["cpu_us_per_ray"])) / hops if hops > 0 else 0.0
+    groups.setdefault((r["scene"], r["layout"], int(r["nodes"]), r["mode"]), []).append(r)
+cols = ["wall_s", "trace_s", "mrays_s", "visits_per_ray", "hops_per_ray", "bytes_per_forwarded_ray", "packets_per_ray",
+        "cpu_us_per_ray", "cpu_us_per_hop", "peak_inbox", "peak_queued_kb", "peak_waiting", "throughput_vs_n1"]
+with open(sys.argv[2], "w") as f:
+    w = csv.writer(f)
+    w.writerow(["scene", "layout", "nodes", "mode"] + cols + ["rounds"])
+    for (scene, layout, n, mode), rs in groups.items():
+        med = [statistics.median(float(r[c]) for r in rs) for c in cols]
+        w.writerow([scene, layout, n, mode] + [f"{v:.3f}" if abs(v) < 1000 else f"{v:.0f}" for v in med] + [len(rs)])
+PY
 column -s, -t "$out/cluster.csv"
