@@ -41,6 +41,38 @@ std::unique_ptr<grpc::ClientContext> Coordinator::Context(absl::Duration deadlin
   return ctx;
 }
 
+namespace {
+
+// One unary RPC to many slots at once over the stubs' callback API, and a
+// wait for every answer: a frame's start and each poll cost one round trip,
+// not one per slot. `start(k, ctx, reply, done)` begins slot k's call.
+template <typename Reply, typename Start>
+std::vector<grpc::Status> CallEach(const std::vector<Slot>& slots, std::vector<std::unique_ptr<grpc::ClientContext>> ctxs,
+                                   std::vector<Reply>& replies, Start start) {
+  const size_t m = slots.size();
+  std::vector<grpc::Status> status(m);
+  replies.assign(m, Reply());
+  absl::Mutex mu;
+  size_t left = m;
+  for (size_t i = 0; i < m; ++i)
+    start(slots[i], ctxs[i].get(), &replies[i], [&status, &mu, &left, i](grpc::Status s) {
+      status[i] = std::move(s);
+      absl::MutexLock lock(&mu);
+      --left;
+    });
+  absl::MutexLock lock(&mu);
+  mu.Await(absl::Condition(+[](size_t* n) { return *n == 0; }, &left));
+  return status;
+}
+
+}  // namespace
+
+std::vector<std::unique_ptr<grpc::ClientContext>> Coordinator::Contexts(size_t count, absl::Duration deadline) const {
+  std::vector<std::unique_ptr<grpc::ClientContext>> out;
+  for (size_t i = 0; i < count; ++i) out.push_back(Context(deadline));
+  return out;
+}
+
 std::string Coordinator::Where(Slot k) const {
   absl::MutexLock lock(&mu_);
   const std::string& a = k >= 1 && k <= members_.size() ? members_[k - 1].address : std::string();
@@ -265,16 +297,19 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
     }
     return why;
   };
-  // The camera's node starts last: every node must be ready for its rays.
-  std::vector<Slot> order;
+  // Every other node at once, then the camera's: all must be ready for its rays.
+  std::vector<Slot> others;
   for (Slot k = 1; k <= n; ++k)
-    if (k != camera_slot) order.push_back(k);
-  order.push_back(camera_slot);
-  for (Slot k : order) {
-    wire::Empty empty;
-    auto ctx = Context(options_.rpc_deadline);
-    const grpc::Status st = stubs[k - 1]->StartFrame(ctx.get(), setup, &empty);
-    if (!st.ok()) return abort(NodeError(k, "start frame", st));
+    if (k != camera_slot) others.push_back(k);
+  for (const std::vector<Slot>& group : {others, std::vector<Slot>{camera_slot}}) {
+    std::vector<wire::Empty> empty;
+    const std::vector<grpc::Status> st = CallEach(
+        group, Contexts(group.size(), options_.rpc_deadline), empty,
+        [&](Slot k, grpc::ClientContext* ctx, wire::Empty* reply, std::function<void(grpc::Status)> done) {
+          stubs[k - 1]->async()->StartFrame(ctx, &setup, reply, std::move(done));
+        });
+    for (size_t i = 0; i < group.size(); ++i)
+      if (!st[i].ok()) return abort(NodeError(group[i], "start frame", st[i]));
   }
   FrameResult result;
   result.stats.setup_seconds = Seconds(t0);
@@ -286,6 +321,8 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
   const uint64_t pixels_total = static_cast<uint64_t>(settings.image.width) * settings.image.height;
   int64_t in_flight = 0;
   uint64_t prev_sent = ~0ull, prev_handled = ~0ull;
+  std::vector<Slot> all_slots;
+  for (Slot k = 1; k <= n; ++k) all_slots.push_back(k);
   for (;;) {
     std::this_thread::sleep_for(absl::ToChronoNanoseconds(options_.poll_interval));
     wire::FrameQuery q;
@@ -294,10 +331,15 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
     uint64_t sent = 0, handled = 0, rays = 0, issued = 0;
     bool issuing_done = false;
     absl::Status unreachable, reported;
+    std::vector<wire::FrameState> states;
+    const std::vector<grpc::Status> rpcs = CallEach(
+        all_slots, Contexts(n, options_.rpc_deadline), states,
+        [&](Slot k, grpc::ClientContext* ctx, wire::FrameState* reply, std::function<void(grpc::Status)> done) {
+          stubs[k - 1]->async()->Poll(ctx, &q, reply, std::move(done));
+        });
     for (Slot k = 1; k <= n; ++k) {
-      wire::FrameState st;
-      auto ctx = Context(options_.rpc_deadline);
-      const grpc::Status rpc = stubs[k - 1]->Poll(ctx.get(), q, &st);
+      const wire::FrameState& st = states[k - 1];
+      const grpc::Status& rpc = rpcs[k - 1];
       if (!rpc.ok()) {
         unreachable.Update(NodeError(k, "poll", rpc));
         continue;

@@ -101,6 +101,7 @@ class Coordinator {
   // What a node's failed `step` means here, naming the slot and keeping
   // the node's status code.
   absl::Status NodeError(Slot k, const std::string& step, const grpc::Status& st) const;
+  std::vector<std::unique_ptr<grpc::ClientContext>> Contexts(size_t count, absl::Duration deadline) const;
   std::unique_ptr<grpc::ClientContext> Context(absl::Duration deadline) const;
 
   const CoordinatorOptions options_;

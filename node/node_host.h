@@ -1,7 +1,8 @@
-// One node of the tree of processors: the slot it hosts, its share of the
-// scene (placed by the per-slot balancing step and held in its own Embree
-// intersector), and the frame it is tracing with SlotNode on its own
-// workers. It is the NodeService: the treeray-node daemon serves it over
+// One node of the tree of processors as a gRPC service: the slot it
+// hosts, its share of the scene (placed by the per-slot balancing step and
+// held in its own Embree intersector), its workers, and the frame they
+// trace (node/frame_tracer.h). It checks what the coordinator asks and
+// converts statuses at this edge. The treeray-node daemon serves it over
 // TCP, the embedded renderer over in-process channels; the code is one.
 #pragma once
 
@@ -17,6 +18,7 @@
 #include "absl/synchronization/mutex.h"
 #include "common/embree_device.h"
 #include "common/interval_tree.h"
+#include "node/frame_tracer.h"
 #include "node/processor.h"
 #include "proto/cluster.grpc.pb.h"
 
@@ -63,7 +65,6 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
                                                     wire::ExchangeSummary* summary) override;
 
  private:
-  struct Frame;
   struct Config {
     Slot slot = 0;
     Slot slot_count = 0;
@@ -76,12 +77,12 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
     double ray_reach = 0;
   };
 
+  // Joins every frame started, in turn, until Stop().
   void WorkerLoop(int worker);
-  void TraceFrame(Frame& f, int worker);
-  // Closes the current frame: its workers leave it and fold their counts.
-  void CloseFrame(const std::shared_ptr<Frame>& f);
+  // Closes a frame: its workers leave it and fold their counts.
+  void CloseFrame(const std::shared_ptr<FrameTracer>& f);
   wire::NodeService::Stub* Peer(Slot k);
-  std::shared_ptr<Frame> CurrentFrame(uint64_t id, grpc::Status* error);
+  std::shared_ptr<FrameTracer> CurrentFrame(uint64_t id, grpc::Status* error);
 
   const NodeOptions options_;
   const int threads_;
@@ -93,8 +94,8 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
   std::unique_ptr<SlotState> state_ ABSL_GUARDED_BY(mu_);
   std::shared_ptr<const Processor> processor_ ABSL_GUARDED_BY(mu_);
   std::vector<std::unique_ptr<wire::NodeService::Stub>> peers_ ABSL_GUARDED_BY(mu_);  // index = slot
-  std::shared_ptr<Frame> frame_ ABSL_GUARDED_BY(mu_);   // the frame running, if any
-  std::shared_ptr<Frame> latest_ ABSL_GUARDED_BY(mu_);  // the last one started
+  std::shared_ptr<FrameTracer> frame_ ABSL_GUARDED_BY(mu_);   // the frame running, if any
+  std::shared_ptr<FrameTracer> latest_ ABSL_GUARDED_BY(mu_);  // the last one started
   uint64_t frame_generation_ ABSL_GUARDED_BY(mu_) = 0;
   std::atomic<uint64_t> rays_handled_{0};  // since start, for status
   std::vector<std::thread> workers_;

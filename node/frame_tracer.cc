@@ -1,0 +1,335 @@
+#include "node/frame_tracer.h"
+
+#include <algorithm>
+#include <deque>
+#include <variant>
+
+#include <sys/resource.h>
+
+#include "absl/strings/str_cat.h"
+
+namespace treeray {
+namespace {
+
+constexpr int kPixelsPerIssue = 64;
+// Primaries are issued only while fewer packets than this are in flight in
+// the whole cluster (as last counted), so queues stay bounded whatever the
+// image size: every other packet descends from a primary.
+constexpr int64_t kMaxInFlight = 1 << 16;
+constexpr size_t kPopBatch = 64;
+// The camera's node issues no primaries while this much is queued on its
+// outgoing streams.
+constexpr uint64_t kMaxQueuedBytes = 64ull << 20;
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+double ProcessCpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
+using Message = std::variant<RayPacket, ReturnPacket>;
+
+}  // namespace
+
+// This node's queue of packets, filled by its peers' streams. It holds at
+// most about kInboxPackets: a stream whose batch finds it fuller pauses
+// (its reactor reads no more, so HTTP/2 flow control stops the sender)
+// until the workers have drained it below half. Workers wait on it, never
+// on a timer: a packet, a wake-up (the coordinator's poll, which may let
+// the camera issue again) or the frame's end rouses them.
+class Inbox final : public PacketSink {
+ public:
+  static constexpr size_t kInboxPackets = 1 << 15;
+  explicit Inbox(std::function<void(size_t, const absl::Status&)> reject) : reject_(std::move(reject)) {}
+
+  void Deliver(DecodedBatch b) override {
+    absl::MutexLock lock(&mu_);
+    if (closed_) return;
+    for (RayPacket& r : b.rays) items_.push_back(std::move(r));
+    for (ReturnPacket& r : b.returns) items_.push_back(r);
+    peak_ = std::max<uint64_t>(peak_, items_.size());
+  }
+  void Reject(size_t packets, const absl::Status& why) override { reject_(packets, why); }
+  bool RoomOrWait(std::function<void()> resume) override {
+    {
+      absl::MutexLock lock(&mu_);
+      if (closed_ || items_.size() < kInboxPackets) return true;
+      paused_.push_back(std::move(resume));
+    }
+    return false;
+  }
+
+  // Takes up to kPopBatch packets; with `wait`, sleeps until there is one,
+  // a Wake() or Close().
+  bool Pop(std::vector<Message>& out, bool wait) {
+    std::vector<std::function<void()>> resume;
+    {
+      absl::MutexLock lock(&mu_);
+      if (wait) {
+        mu_.Await(absl::Condition(this, &Inbox::Ready));
+        woken_ = false;
+      }
+      const size_t n = std::min(kPopBatch, items_.size());
+      for (size_t i = 0; i < n; ++i) {
+        out.push_back(std::move(items_.front()));
+        items_.pop_front();
+      }
+      if (!paused_.empty() && items_.size() < kInboxPackets / 2) resume.swap(paused_);
+    }
+    for (auto& r : resume) r();
+    return !out.empty();
+  }
+  void Wake() {
+    absl::MutexLock lock(&mu_);
+    woken_ = true;
+  }
+  // Frame over: every waiter leaves, paused streams read on (and their
+  // packets are dropped).
+  void Close() {
+    std::vector<std::function<void()>> resume;
+    {
+      absl::MutexLock lock(&mu_);
+      closed_ = true;
+      resume.swap(paused_);
+    }
+    for (auto& r : resume) r();
+  }
+  uint64_t peak() {
+    absl::MutexLock lock(&mu_);
+    return peak_;
+  }
+
+ private:
+  bool Ready() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !items_.empty() || woken_ || closed_; }
+  std::function<void(size_t, const absl::Status&)> reject_;
+  absl::Mutex mu_;
+  std::deque<Message> items_ ABSL_GUARDED_BY(mu_);
+  std::vector<std::function<void()>> paused_ ABSL_GUARDED_BY(mu_);
+  bool woken_ ABSL_GUARDED_BY(mu_) = false;
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  uint64_t peak_ ABSL_GUARDED_BY(mu_) = 0;
+};
+
+namespace {
+
+// One worker's view of the transport: packets for peers go out over its
+// own streams, batched per destination; pixel sums into the frame's film.
+class WorkerOutbox : public Outbox {
+ public:
+  WorkerOutbox(LinkBuffers& links, Film& film, std::atomic<uint64_t>& sent, std::function<void()> first_pixel)
+      : links_(links), film_(film), sent_(sent), first_pixel_(std::move(first_pixel)) {
+    pending_.reserve(kBatch);
+  }
+  ~WorkerOutbox() override { FlushPixels(); }
+  void SendRay(Slot, Slot to, RayPacket p) override {
+    sent_.fetch_add(1, std::memory_order_relaxed);
+    links_.Add(to, p);
+  }
+  void SendReturn(Slot, Slot to, ReturnPacket p) override {
+    sent_.fetch_add(1, std::memory_order_relaxed);
+    links_.Add(to, p);
+  }
+  void AddToPixel(PixelContribution c) override {
+    if (!seen_first_) {
+      seen_first_ = true;
+      first_pixel_();
+    }
+    pending_.push_back(c);
+    if (pending_.size() >= kBatch) FlushPixels();
+  }
+  void FlushPixels() {
+    if (pending_.empty()) return;
+    film_.AddAll(pending_);
+    pending_.clear();
+  }
+
+ private:
+  static constexpr size_t kBatch = 4096;
+  LinkBuffers& links_;
+  Film& film_;
+  std::atomic<uint64_t>& sent_;
+  std::function<void()> first_pixel_;
+  bool seen_first_ = false;
+  std::vector<PixelContribution> pending_;
+};
+
+}  // namespace
+
+FrameTracer::FrameTracer(Setup setup)
+    : setup_(std::move(setup)),
+      pixels_total_(static_cast<uint64_t>(setup_.settings.image.width) * setup_.settings.image.height),
+      cpu_start_(ProcessCpuSeconds()),
+      routing_(setup_.c_boxes),
+      camera_(setup_.settings.camera, setup_.settings.image),
+      links_(setup_.slot, setup_.slot_count, setup_.peers),
+      rays_by_worker_(setup_.workers) {
+  const ShadingContext shading{setup_.materials, setup_.lights, setup_.settings.render};
+  node_ = std::make_unique<SlotNode>(setup_.slot, setup_.processor, &routing_, shading, setup_.settings.mode);
+  film_ = std::make_unique<Film>(static_cast<uint32_t>(pixels_total_));
+  WireLimits limits{setup_.slot_count, static_cast<uint32_t>(pixels_total_), setup_.element_count,
+                    setup_.settings.render.max_depth};
+  limits.camera = &camera_;  // the frame outlives its receiver
+  limits.width = setup_.settings.image.width;
+  limits.seed = setup_.settings.render.seed;
+  limits.spp = setup_.settings.render.spp;
+  limits.lights = setup_.lights;
+  limits.mode = setup_.settings.mode;
+  inbox_ = std::make_unique<Inbox>([this](size_t packets, const absl::Status& why) {
+    handled_.fetch_add(packets);  // dropped, but no longer in flight
+    Fail(absl::InternalError(absl::StrCat("packets rejected: ", why.message())));
+  });
+  receiver_ = std::make_unique<ExchangeReceiver>(setup_.slot, limits, inbox_.get());
+  absl::MutexLock lock(&mu_);
+  workers_left_ = setup_.workers;
+}
+
+FrameTracer::~FrameTracer() { Close(); }
+
+bool FrameTracer::IssuingDone() const {
+  return !IsCamera() || (next_pixel_.load() >= pixels_total_ && issuing_.load() == 0);
+}
+
+void FrameTracer::Fail(const absl::Status& st) {
+  absl::MutexLock lock(&mu_);
+  error_.Update(st);
+}
+
+absl::Status FrameTracer::error() {
+  absl::MutexLock lock(&mu_);
+  return error_;
+}
+
+grpc::ServerReadReactor<wire::RayBatch>* FrameTracer::NewReader(wire::ExchangeSummary* summary,
+                                                                 std::shared_ptr<const void> self) {
+  return receiver_->NewReader(summary, std::move(self));
+}
+
+bool FrameTracer::IssuePrimaries(Outbox& out, SlotCounters& c) {
+  // The camera's node issues the next primaries while the cluster has
+  // room and its own streams are not backed up (a slow peer slows it).
+  const int64_t in_flight = setup_.slot_count == 1 ? static_cast<int64_t>(sent_.load() - handled_.load())
+                                                   : cluster_in_flight_.load() + issued_since_poll_.load();
+  if (!IsCamera() || in_flight >= kMaxInFlight || links_.queued_bytes() >= kMaxQueuedBytes ||
+      next_pixel_.load() >= pixels_total_)
+    return false;
+  issuing_.fetch_add(1);
+  const RenderSettings& rs = setup_.settings.render;
+  const int w = setup_.settings.image.width;
+  const auto busy_from = Clock::now();
+  const uint64_t first = next_pixel_.fetch_add(kPixelsPerIssue);
+  const uint64_t last = std::min<uint64_t>(pixels_total_, first + kPixelsPerIssue);
+  const uint64_t sent_before = sent_.load();
+  for (uint64_t pixel = first; pixel < last; ++pixel) {
+    for (int s = 0; s < rs.spp; ++s) {
+      RayPacket p;
+      p.ray = MakePrimaryRay(camera_, w, rs.seed, rs.spp, static_cast<uint32_t>(pixel), static_cast<uint32_t>(s));
+      node_->StartRay(std::move(p), out, c);
+    }
+  }
+  issued_since_poll_.fetch_add(static_cast<int64_t>(sent_.load() - sent_before));
+  c.busy_seconds += Seconds(busy_from);
+  issuing_.fetch_sub(1);
+  return true;
+}
+
+void FrameTracer::Work(int worker, std::atomic<uint64_t>& handled_total) {
+  std::vector<LinkTraffic> traffic(setup_.slot_count + 1);
+  SlotCounters c;
+  {
+    LinkBuffers links(setup_.slot, setup_.slot_count, setup_.settings.mode, links_, &traffic);
+    WorkerOutbox out(links, *film_, sent_, [this] {
+      if (!first_pixel_seen_.exchange(true)) first_pixel_seconds_.store(Seconds(start_));
+    });
+    std::vector<Message> batch;
+    batch.reserve(kPopBatch);
+    while (!closing_.load(std::memory_order_acquire)) {
+      if (!batch.empty() || inbox_->Pop(batch, /*wait=*/false)) {
+        const auto busy_from = Clock::now();
+        for (Message& m : batch) {
+          if (auto* ray = std::get_if<RayPacket>(&m)) {
+            node_->HandleRay(std::move(*ray), out, c);
+          } else {
+            node_->HandleReturn(std::get<ReturnPacket>(m), out, c);
+          }
+        }
+        c.busy_seconds += Seconds(busy_from);
+        // Counted handled only once what it spawned is counted sent.
+        handled_.fetch_add(batch.size(), std::memory_order_acq_rel);
+        handled_total.fetch_add(batch.size(), std::memory_order_relaxed);
+        batch.clear();
+        rays_by_worker_[worker].store(c.trace.TotalRays(), std::memory_order_relaxed);
+        continue;
+      }
+      // Nothing queued: what this worker batched must go out first.
+      if (absl::Status st = links.FlushAll(); !st.ok()) {
+        Fail(st);
+        break;
+      }
+      out.FlushPixels();
+      if (IssuePrimaries(out, c)) {
+        rays_by_worker_[worker].store(c.trace.TotalRays(), std::memory_order_relaxed);
+        continue;
+      }
+      inbox_->Pop(batch, /*wait=*/true);  // sleeps until a packet, a poll or the end
+    }
+    out.FlushPixels();
+    if (absl::Status st = links.FlushAll(); !st.ok() && !closing_.load()) Fail(st);
+  }
+  absl::MutexLock lock(&mu_);
+  counters_.Add(c);
+  if (traffic_.size() < traffic.size()) traffic_.resize(traffic.size());
+  for (size_t i = 0; i < traffic.size(); ++i) traffic_[i].Add(traffic[i]);
+  --workers_left_;
+}
+
+void FrameTracer::Close() {
+  closing_.store(true, std::memory_order_release);
+  inbox_->Close();
+  {
+    absl::MutexLock lock(&mu_);
+    mu_.Await(absl::Condition(
+        +[](int* left) { return *left == 0; }, &workers_left_));
+    if (closed_) return;
+    closed_ = true;
+    counters_.peak_inbox = inbox_->peak();
+    counters_.cpu_seconds = ProcessCpuSeconds() - cpu_start_;
+  }
+  // Every packet was handled before the frame was collected; what a stream
+  // says as it ends no longer matters to the image.
+  (void)links_.Close();
+  absl::MutexLock lock(&mu_);
+  counters_.peak_queued_bytes = links_.peak_queued_bytes();
+}
+
+FrameTracer::State FrameTracer::Poll(int64_t cluster_in_flight) {
+  cluster_in_flight_.store(cluster_in_flight);
+  issued_since_poll_.store(0);
+  if (IsCamera()) inbox_->Wake();  // the cluster may have room for primaries again
+  State s;
+  // Handled before sent: a packet handled after this read was sent before
+  // the next one, so a stable equal count means nothing is in flight.
+  s.handled = handled_.load(std::memory_order_acquire);
+  s.sent = sent_.load(std::memory_order_acquire);
+  s.issuing_done = IssuingDone();
+  s.pixels_issued = std::min<uint64_t>(next_pixel_.load(), pixels_total_);
+  for (const auto& r : rays_by_worker_) s.rays_traced += r.load(std::memory_order_relaxed);
+  s.error = error();
+  return s;
+}
+
+SlotCounters FrameTracer::counters() {
+  absl::MutexLock lock(&mu_);
+  return counters_;
+}
+
+std::vector<LinkTraffic> FrameTracer::traffic() {
+  absl::MutexLock lock(&mu_);
+  return traffic_;
+}
+
+}  // namespace treeray

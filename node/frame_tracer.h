@@ -1,0 +1,128 @@
+// One frame at one node: its inbox of packets from peers, the loop each
+// worker runs (take packets, trace them with SlotNode, send what leaves in
+// batches on the node's PeerLinks, and at the camera's node issue the
+// primary rays while the cluster has room), and the frame's film and
+// counters. It knows the ray streams only as PeerLinks and ExchangeReceiver;
+// the node's gRPC service (node/node_host.h) validates what the
+// coordinator asks and converts statuses at its edge.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/synchronization/mutex.h"
+#include "common/camera.h"
+#include "node/film.h"
+#include "node/peer_links.h"
+#include "node/processor.h"
+#include "node/routing.h"
+#include "node/scene_wire.h"
+#include "node/slot_node.h"
+
+namespace treeray {
+
+class Inbox;
+
+class FrameTracer {
+ public:
+  struct Setup {
+    uint64_t id = 0;
+    Slot slot = 0;
+    Slot slot_count = 0;
+    Slot camera_slot = 0;
+    FrameSettings settings;
+    std::vector<Box> c_boxes;  // index = slot: the routing table
+    std::shared_ptr<const Processor> processor;
+    // The scene's shading data, kept alive by `owner` for the frame's life.
+    const std::vector<Material>* materials = nullptr;
+    const std::vector<Light>* lights = nullptr;
+    std::shared_ptr<const void> owner;
+    uint32_t element_count = 0;
+    std::function<wire::NodeService::Stub*(Slot)> peers;
+    int workers = 1;  // how many will call Work
+  };
+  explicit FrameTracer(Setup setup);
+  ~FrameTracer();
+  FrameTracer(const FrameTracer&) = delete;
+  FrameTracer& operator=(const FrameTracer&) = delete;
+
+  uint64_t id() const { return setup_.id; }
+  Slot slot() const { return setup_.slot; }
+
+  // One worker's part of the frame, until Close(); each of the `workers`
+  // calls it once. `handled` counts the node's packets across frames.
+  void Work(int worker, std::atomic<uint64_t>& handled);
+  // Ends the frame: the workers leave (this waits for them) and the streams
+  // to peers end. Idempotent.
+  void Close();
+
+  // What the coordinator's poll learns; `cluster_in_flight` is its last
+  // count of packets in flight anywhere, which lets the camera issue.
+  struct State {
+    uint64_t sent = 0, handled = 0;
+    bool issuing_done = false;
+    uint64_t pixels_issued = 0;
+    uint64_t rays_traced = 0;
+    absl::Status error;
+  };
+  State Poll(int64_t cluster_in_flight);
+  absl::Status error();
+
+  // After Close(): the pixel sums, the counters (with the inbox and stream
+  // peaks and the process's CPU in the frame) and the traffic by
+  // destination slot.
+  const Film& film() const { return *film_; }
+  SlotCounters counters();
+  std::vector<LinkTraffic> traffic();
+  double first_pixel_seconds() const { return first_pixel_seconds_.load(); }
+
+  // The reactor for one peer's incoming stream; it holds `self` (this
+  // frame's owner) until the stream ends.
+  grpc::ServerReadReactor<wire::RayBatch>* NewReader(wire::ExchangeSummary* summary,
+                                                      std::shared_ptr<const void> self);
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  bool IsCamera() const { return setup_.camera_slot == setup_.slot; }
+  bool IssuingDone() const;
+  void Fail(const absl::Status& st);
+  // Issues the next run of primary rays; false when there was no room.
+  bool IssuePrimaries(Outbox& out, SlotCounters& c);
+
+  const Setup setup_;
+  const uint64_t pixels_total_;
+  const Clock::time_point start_ = Clock::now();
+  const double cpu_start_;
+  RoutingTable routing_;
+  Camera camera_;
+  std::unique_ptr<SlotNode> node_;
+  std::unique_ptr<Film> film_;
+  std::unique_ptr<Inbox> inbox_;
+  std::unique_ptr<ExchangeReceiver> receiver_;
+  PeerLinks links_;  // shared by the workers
+
+  // Termination (the coordinator's double count) and admission.
+  std::atomic<uint64_t> sent_{0}, handled_{0};
+  std::atomic<uint64_t> next_pixel_{0};
+  std::atomic<int> issuing_{0};
+  std::atomic<int64_t> cluster_in_flight_{0};
+  std::atomic<int64_t> issued_since_poll_{0};
+  std::atomic<bool> closing_{false};
+  std::atomic<bool> first_pixel_seen_{false};
+  std::atomic<double> first_pixel_seconds_{-1};
+  std::vector<std::atomic<uint64_t>> rays_by_worker_;
+
+  absl::Mutex mu_;
+  absl::Status error_ ABSL_GUARDED_BY(mu_);
+  int workers_left_ ABSL_GUARDED_BY(mu_) = 0;
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  SlotCounters counters_ ABSL_GUARDED_BY(mu_);
+  std::vector<LinkTraffic> traffic_ ABSL_GUARDED_BY(mu_);
+};
+
+}  // namespace treeray

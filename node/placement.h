@@ -1,0 +1,71 @@
+// One slot's part in placing a scene (the per-slot balancing step of
+// common/interval_tree.h): the elements that reach this slot are checked
+// and gathered, the slot keeps its share and says which go to each child,
+// and builds its intersector from what it keeps. No gRPC here: the node's
+// service (node/node_host.h) streams the batches in and the children's
+// shares out.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "common/embree_device.h"
+#include "common/interval_tree.h"
+#include "node/processor.h"
+#include "proto/cluster.pb.h"
+
+namespace treeray {
+
+class SlotPlacement {
+ public:
+  struct Limits {
+    Slot slot = 0;
+    Slot slot_count = 0;
+    uint64_t capacity = 0;
+    uint32_t element_count = 0;  // ids are below it
+    size_t materials = 0;
+  };
+  explicit SlotPlacement(Limits limits);
+
+  // Checks and takes one batch; errors name the element.
+  absl::Status Add(const wire::ElementBatch& batch);
+  // After the last batch: refuses an id given twice, then balances.
+  absl::Status Balance();
+  // The children's shares (after Balance): whether `side` has one, and its
+  // elements as wire batches of at most `per_batch`.
+  bool HasChild(int side) const { return state_->HasChild(side); }
+  template <typename F>
+  bool ForEachChildBatch(int side, int per_batch, F write) const {
+    wire::ElementBatch out;
+    for (const TreeElement& te : split_.to_child[side]) {
+      ToWireElement(te.id, out);
+      if (out.elements_size() >= per_batch) {
+        if (!write(out)) return false;
+        out.clear_elements();
+      }
+    }
+    return out.elements_size() == 0 || write(out);
+  }
+  // This slot's intersector over the elements it keeps.
+  absl::StatusOr<std::shared_ptr<const Processor>> Build(const std::shared_ptr<EmbreeDevice>& device,
+                                                         const ShadingContext& shading, double ray_reach) const;
+  // This slot's line of the placement reply.
+  void Summarize(wire::SlotSummary& out) const;
+  std::unique_ptr<SlotState> TakeState() { return std::move(state_); }
+
+ private:
+  const Element& Find(ElementId id) const;
+  void ToWireElement(ElementId id, wire::ElementBatch& out) const;
+
+  const Limits limits_;
+  std::vector<std::pair<ElementId, Element>> given_;  // by id once balanced
+  std::vector<TreeElement> boxes_;
+  std::unique_ptr<SlotState> state_;
+  BatchSplit split_;
+};
+
+}  // namespace treeray
