@@ -323,8 +323,14 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
   uint64_t prev_sent = ~0ull, prev_handled = ~0ull;
   std::vector<Slot> all_slots;
   for (Slot k = 1; k <= n; ++k) all_slots.push_back(k);
+  // A poll is an RPC to every node: with many slots it comes less often,
+  // so that polling stays a small share of the frame's CPU (255 slots
+  // polled every 2 ms took more CPU than tracing). The camera's view of
+  // the packets in flight is that much older; it counts what it issued
+  // since.
+  const absl::Duration poll_interval = options_.poll_interval * std::max<int>(1, static_cast<int>(n) / 16);
   for (;;) {
-    std::this_thread::sleep_for(absl::ToChronoNanoseconds(options_.poll_interval));
+    std::this_thread::sleep_for(absl::ToChronoNanoseconds(poll_interval));
     wire::FrameQuery q;
     q.set_frame(frame);
     q.set_cluster_in_flight(in_flight);

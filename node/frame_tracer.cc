@@ -20,6 +20,11 @@ constexpr size_t kPopBatch = 64;
 // The camera's node issues no primaries while this much is queued on its
 // outgoing streams.
 constexpr uint64_t kMaxQueuedBytes = 64ull << 20;
+// Partly filled batches go out when a worker runs out of work; the
+// camera's node first issues up to this many runs of primaries, so that
+// its batches to the many peers of a big tree are not sent a few packets
+// at a time.
+constexpr int kIssuesPerFlush = 16;
 
 double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
@@ -64,14 +69,18 @@ class Inbox final : public PacketSink {
     return false;
   }
 
-  // Takes up to kPopBatch packets; with `wait`, sleeps until there is one,
-  // a Wake() or Close().
-  bool Pop(std::vector<Message>& out, bool wait) {
+  // Takes up to kPopBatch packets; first sleeps up to `wait` (infinite:
+  // for ever) until there is one, a Wake() or Close().
+  bool Pop(std::vector<Message>& out, absl::Duration wait) {
     std::vector<std::function<void()>> resume;
     {
       absl::MutexLock lock(&mu_);
-      if (wait) {
-        mu_.Await(absl::Condition(this, &Inbox::Ready));
+      if (wait > absl::ZeroDuration()) {
+        if (wait == absl::InfiniteDuration()) {
+          mu_.Await(absl::Condition(this, &Inbox::Ready));
+        } else {
+          mu_.AwaitWithTimeout(absl::Condition(this, &Inbox::Ready), wait);
+        }
         woken_ = false;
       }
       const size_t n = std::min(kPopBatch, items_.size());
@@ -247,8 +256,9 @@ void FrameTracer::Work(int worker, std::atomic<uint64_t>& handled_total) {
     });
     std::vector<Message> batch;
     batch.reserve(kPopBatch);
+    int issues_since_flush = 0;
     while (!closing_.load(std::memory_order_acquire)) {
-      if (!batch.empty() || inbox_->Pop(batch, /*wait=*/false)) {
+      if (!batch.empty() || inbox_->Pop(batch, absl::ZeroDuration())) {
         const auto busy_from = Clock::now();
         for (Message& m : batch) {
           if (auto* ray = std::get_if<RayPacket>(&m)) {
@@ -265,7 +275,13 @@ void FrameTracer::Work(int worker, std::atomic<uint64_t>& handled_total) {
         rays_by_worker_[worker].store(c.trace.TotalRays(), std::memory_order_relaxed);
         continue;
       }
-      // Nothing queued: what this worker batched must go out first.
+      if (issues_since_flush < kIssuesPerFlush && IssuePrimaries(out, c)) {
+        ++issues_since_flush;
+        rays_by_worker_[worker].store(c.trace.TotalRays(), std::memory_order_relaxed);
+        continue;
+      }
+      // Nothing to do: what this worker batched must go out first.
+      issues_since_flush = 0;
       if (absl::Status st = links.FlushAll(); !st.ok()) {
         Fail(st);
         break;
@@ -275,7 +291,7 @@ void FrameTracer::Work(int worker, std::atomic<uint64_t>& handled_total) {
         rays_by_worker_[worker].store(c.trace.TotalRays(), std::memory_order_relaxed);
         continue;
       }
-      inbox_->Pop(batch, /*wait=*/true);  // sleeps until a packet, a poll or the end
+      inbox_->Pop(batch, absl::InfiniteDuration());  // sleeps until a packet, a poll or the end
     }
     out.FlushPixels();
     if (absl::Status st = links.FlushAll(); !st.ok() && !closing_.load()) Fail(st);
