@@ -550,12 +550,13 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext*, grpc::Ser
 
 grpc::Status CoordinatorServiceImpl::Render(grpc::ServerContext* ctx, const wire::RenderRequest* request,
                                             grpc::ServerWriter<wire::RenderUpdate>* writer) {
-  if (request->mode() > 1) return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "render: unknown mode");
+  if (!wire::RecursionMode_IsValid(request->mode()))
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "render: unknown mode");
   FrameRequest fr;
   fr.width = static_cast<int>(request->width());
   fr.height = static_cast<int>(request->height());
   fr.spp = static_cast<int>(request->spp());
-  fr.mode = request->mode() == 0 ? RecursionMode::kAccumulate : RecursionMode::kReturn;
+  fr.mode = request->mode() == wire::MODE_ACCUMULATE ? RecursionMode::kAccumulate : RecursionMode::kReturn;
   fr.cancelled = [ctx] { return ctx->IsCancelled(); };
   const auto start = Clock::now();
   auto last = start - std::chrono::seconds(1);

@@ -85,7 +85,7 @@ absl::StatusOr<RemoteRender> RenderRemote(const std::string& coordinator, const 
   req.set_width(static_cast<uint32_t>(request.width));
   req.set_height(static_cast<uint32_t>(request.height));
   req.set_spp(static_cast<uint32_t>(request.spp));
-  req.set_mode(request.mode == RecursionMode::kAccumulate ? 0 : 1);
+  req.set_mode(request.mode == RecursionMode::kAccumulate ? wire::MODE_ACCUMULATE : wire::MODE_RETURN);
   grpc::ClientContext ctx;
   auto reader = stub->Render(&ctx, req);
   wire::RenderUpdate u;

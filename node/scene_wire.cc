@@ -50,7 +50,7 @@ absl::StatusOr<Box> FromWire(const wire::Box& b, const char* what) {
 
 void ToWire(ElementId id, const Element& e, wire::Element& m) {
   m.set_id(id);
-  m.set_kind(static_cast<uint32_t>(e.kind));
+  m.set_kind(static_cast<wire::ElementKind>(e.kind));
   m.set_material(e.material);
   m.set_object(e.object);
   m.set_smooth(e.smooth);
@@ -67,7 +67,7 @@ void ToWire(ElementId id, const Element& e, wire::Element& m) {
 absl::StatusOr<Element> FromWire(const wire::Element& m, uint32_t element_count, size_t material_count) {
   const std::string where = absl::StrCat("element ", m.id());
   if (m.id() >= element_count) return Bad(absl::StrCat(where, ": id out of range (", element_count, " elements)"));
-  if (m.kind() > static_cast<uint32_t>(ElementKind::kBox)) return Bad(absl::StrCat(where, ": unknown kind ", m.kind()));
+  if (!wire::ElementKind_IsValid(m.kind())) return Bad(absl::StrCat(where, ": unknown kind ", static_cast<int>(m.kind())));
   if (m.material() >= material_count) return Bad(absl::StrCat(where, ": material ", m.material(), " out of range"));
   Element e;
   e.kind = static_cast<ElementKind>(m.kind());
@@ -121,9 +121,9 @@ absl::StatusOr<Material> FromWire(const wire::Material& in, int index) {
 }
 
 void ToWire(const Light& l, wire::Light& out) {
-  out.set_type(static_cast<uint32_t>(l.type));
+  out.set_type(static_cast<wire::LightType>(l.type));
   ToWire(l.color, *out.mutable_color());
-  out.set_falloff(static_cast<uint32_t>(l.falloff));
+  out.set_falloff(static_cast<wire::Falloff>(l.falloff));
   ToWire(l.position, *out.mutable_position());
   ToWire(l.direction, *out.mutable_direction());
   ToWire(l.corner, *out.mutable_corner());
@@ -134,8 +134,8 @@ void ToWire(const Light& l, wire::Light& out) {
 
 absl::StatusOr<Light> FromWire(const wire::Light& in, int index) {
   const std::string where = absl::StrCat("lights[", index, "]");
-  if (in.type() > static_cast<uint32_t>(Light::Type::kQuad)) return Bad(where + ": unknown type");
-  if (in.falloff() > static_cast<uint32_t>(Falloff::kInverseSquare)) return Bad(where + ": unknown falloff");
+  if (!wire::LightType_IsValid(in.type())) return Bad(where + ": unknown type");
+  if (!wire::Falloff_IsValid(in.falloff())) return Bad(where + ": unknown falloff");
   if (in.samples() < 1 || in.samples() > 1u << 20) return Bad(where + ": samples out of range");
   Light l;
   l.type = static_cast<Light::Type>(in.type());
@@ -163,7 +163,7 @@ void ToWire(const FrameSettings& s, wire::RenderSettings& out) {
   ToWire(s.camera.look_at, *out.mutable_camera_look_at());
   ToWire(s.camera.up, *out.mutable_camera_up());
   out.set_camera_vfov_deg(s.camera.vfov_deg);
-  out.set_mode(s.mode == RecursionMode::kAccumulate ? 0 : 1);
+  out.set_mode(s.mode == RecursionMode::kAccumulate ? wire::MODE_ACCUMULATE : wire::MODE_RETURN);
 }
 
 absl::StatusOr<FrameSettings> FromWire(const wire::RenderSettings& in) {
@@ -172,7 +172,7 @@ absl::StatusOr<FrameSettings> FromWire(const wire::RenderSettings& in) {
     return Bad("settings: image size out of range 1..16384");
   if (in.spp() < 1 || in.spp() > 65536) return Bad("settings: spp out of range 1..65536");
   if (in.max_depth() > 64) return Bad("settings: max_depth out of range 0..64");
-  if (in.mode() > 1) return Bad("settings: unknown recursion mode");
+  if (!wire::RecursionMode_IsValid(in.mode())) return Bad("settings: unknown recursion mode");
   s.image = {static_cast<int>(in.width()), static_cast<int>(in.height())};
   s.render.max_depth = static_cast<int>(in.max_depth());
   s.render.spp = static_cast<int>(in.spp());
@@ -186,7 +186,7 @@ absl::StatusOr<FrameSettings> FromWire(const wire::RenderSettings& in) {
   TR_ASSIGN_OR_RETURN(s.camera.up, FiniteVec(in.camera_up(), "settings.camera.up"));
   s.camera.vfov_deg = in.camera_vfov_deg();
   if (!(s.camera.vfov_deg > 0 && s.camera.vfov_deg < 180)) return Bad("settings.camera.vfov: out of range");
-  s.mode = in.mode() == 0 ? RecursionMode::kAccumulate : RecursionMode::kReturn;
+  s.mode = in.mode() == wire::MODE_ACCUMULATE ? RecursionMode::kAccumulate : RecursionMode::kReturn;
   return s;
 }
 
