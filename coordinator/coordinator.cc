@@ -232,22 +232,8 @@ absl::Status Coordinator::PlaceScene() {
   return absl::OkStatus();
 }
 
-absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request) {
-  absl::MutexLock frame_lock(&frame_mu_);
-  const auto t0 = Clock::now();
-  TR_RETURN_IF_ERROR(CheckMembers());
+absl::Status Coordinator::EnsurePlaced(const std::vector<wire::NodeService::Stub*>& stubs, bool need_place) {
   const Slot n = options_.nodes;
-  std::shared_ptr<const Scene> scene;
-  std::vector<wire::NodeService::Stub*> stubs;
-  bool need_place = false;
-  {
-    absl::MutexLock lock(&mu_);
-    scene = scene_;
-    for (const Member& m : members_) {
-      stubs.push_back(m.stub.get());
-      need_place |= m.placed_version != scene_version_;
-    }
-  }
   // A node that restarted under the same address holds nothing: ask.
   for (Slot k = 1; k <= n && !need_place; ++k) {
     wire::NodeStatus st;
@@ -259,14 +245,11 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
   }
   if (need_place) TR_RETURN_IF_ERROR(PlaceScene());
 
-  FrameSettings settings;
-  settings.image = scene->image;
-  settings.camera = scene->camera;
-  settings.render = scene->render;
-  settings.mode = request.mode;
-  if (request.width > 0) settings.image.width = request.width;
-  if (request.height > 0) settings.image.height = request.height;
-  if (request.spp > 0) settings.render.spp = request.spp;
+  return absl::OkStatus();
+}
+
+Slot Coordinator::CameraSlot() const {
+  const Slot n = options_.nodes;
   // The camera's node: the deepest slot whose subtree box holds the eye
   // (the local origin), among subtrees that hold anything.
   std::vector<uint64_t> subtree(n + 2, 0);
@@ -281,22 +264,12 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
     camera_slot = next;
   }
 
-  const uint64_t frame = ++frame_id_;
-  wire::FrameSetup setup;
-  setup.set_frame(frame);
-  ToWire(settings, *setup.mutable_settings());
-  setup.set_camera_slot(camera_slot);
-  for (Slot k = 1; k <= n; ++k) ToWire(c_boxes_[k], *setup.add_c_boxes());
-  auto abort = [&](absl::Status why) {
-    wire::FrameQuery q;
-    q.set_frame(frame);
-    for (Slot k = 1; k <= n; ++k) {
-      wire::Empty empty;
-      auto ctx = Context(absl::Seconds(1));
-      (void)stubs[k - 1]->AbortFrame(ctx.get(), q, &empty);
-    }
-    return why;
-  };
+  return camera_slot;
+}
+
+absl::Status Coordinator::StartEverywhere(const std::vector<wire::NodeService::Stub*>& stubs,
+                                          const wire::FrameSetup& setup, Slot camera_slot) {
+  const Slot n = options_.nodes;
   // Every other node at once, then the camera's: all must be ready for its rays.
   std::vector<Slot> others;
   for (Slot k = 1; k <= n; ++k)
@@ -309,16 +282,17 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
           stubs[k - 1]->async()->StartFrame(ctx, &setup, reply, std::move(done));
         });
     for (size_t i = 0; i < group.size(); ++i)
-      if (!st[i].ok()) return abort(NodeError(group[i], "start frame", st[i]));
+      if (!st[i].ok()) return NodeError(group[i], "start frame", st[i]);
   }
-  FrameResult result;
-  result.stats.setup_seconds = Seconds(t0);
-  const auto t1 = Clock::now();
+  return absl::OkStatus();
+}
 
+absl::Status Coordinator::AwaitFrameEnd(const std::vector<wire::NodeService::Stub*>& stubs, uint64_t frame,
+                                        Slot camera_slot, uint64_t pixels_total, const FrameRequest& request) {
+  const Slot n = options_.nodes;
   // Poll until the camera's node has issued everything and, in two polls
   // running, every packet sent has been handled (counts are monotone, so an
   // unchanged equal total means none was in flight in between).
-  const uint64_t pixels_total = static_cast<uint64_t>(settings.image.width) * settings.image.height;
   int64_t in_flight = 0;
   uint64_t prev_sent = ~0ull, prev_handled = ~0ull;
   std::vector<Slot> all_slots;
@@ -359,7 +333,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
         issued = st.pixels_issued();
       }
     }
-    if (!unreachable.ok()) return abort(unreachable);
+    if (!unreachable.ok()) return unreachable;
     if (!reported.ok()) {
       // A broken stream names its peer's slot; if that node is gone, say so.
       for (Slot k = 1; k <= n; ++k) {
@@ -367,26 +341,27 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
         auto ctx = Context(absl::Seconds(1));
         const grpc::Status rpc = stubs[k - 1]->GetStatus(ctx.get(), wire::Empty(), &st);
         if (!rpc.ok())
-          return abort(absl::UnavailableError(
-              absl::StrCat(Where(k), " is unreachable: ", rpc.error_message(), " (", reported.message(), ")")));
+          return absl::UnavailableError(
+              absl::StrCat(Where(k), " is unreachable: ", rpc.error_message(), " (", reported.message(), ")"));
       }
-      return abort(reported);
+      return reported;
     }
     if (request.progress) request.progress(issued, pixels_total, rays);
     if (request.cancelled && request.cancelled())
-      return abort(absl::CancelledError("render: the client went away; frame abandoned"));
+      return absl::CancelledError("render: the client went away; frame abandoned");
     in_flight = static_cast<int64_t>(sent - std::min(sent, handled));
-    if (issuing_done && sent == handled && sent == prev_sent && handled == prev_handled) break;
+    if (issuing_done && sent == handled && sent == prev_sent && handled == prev_handled) return absl::OkStatus();
     prev_sent = sent;
     prev_handled = handled;
   }
-  result.stats.trace_seconds = Seconds(t1);
+}
 
+absl::Status Coordinator::CollectFrames(const std::vector<wire::NodeService::Stub*>& stubs, uint64_t frame,
+                                        uint64_t pixels_total, Film& film, FrameStats& stats, double* first_pixel) {
+  const Slot n = options_.nodes;
   // Each node's pixel sums and counters; the sums add exactly in any order.
-  Film film(static_cast<uint32_t>(pixels_total));
-  result.stats.per_slot.resize(n);
-  result.stats.links.resize(static_cast<size_t>(n + 1) * (n + 1));
-  double first_pixel = -1;
+  stats.per_slot.resize(n);
+  stats.links.resize(static_cast<size_t>(n + 1) * (n + 1));
   for (Slot k = 1; k <= n; ++k) {
     wire::FrameQuery q;
     q.set_frame(frame);
@@ -409,19 +384,80 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
         film.AddRaw(t.first_pixel(), sums);
       } else if (out.has_stats()) {
         const wire::NodeFrameStats& s = out.stats();
-        result.stats.per_slot[k - 1] = FromWire(s.counters());
-        if (s.first_pixel_seconds() >= 0 && (first_pixel < 0 || s.first_pixel_seconds() < first_pixel))
-          first_pixel = s.first_pixel_seconds();
+        stats.per_slot[k - 1] = FromWire(s.counters());
+        if (s.first_pixel_seconds() >= 0 && (*first_pixel < 0 || s.first_pixel_seconds() < *first_pixel))
+          *first_pixel = s.first_pixel_seconds();
         for (const wire::LinkTraffic& l : s.links()) {
           if (l.to() > n) continue;
-          result.stats.links[static_cast<size_t>(k) * (n + 1) + l.to()].Add(FromWire(l));
+          stats.links[static_cast<size_t>(k) * (n + 1) + l.to()].Add(FromWire(l));
         }
       }
     }
     const grpc::Status st = reader->Finish();
-    if (!st.ok()) return abort(NodeError(k, "collect", st));
-    if (!bad.ok()) return abort(bad);
+    if (!st.ok()) return NodeError(k, "collect", st);
+    if (!bad.ok()) return bad;
   }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request) {
+  absl::MutexLock frame_lock(&frame_mu_);
+  const auto t0 = Clock::now();
+  TR_RETURN_IF_ERROR(CheckMembers());
+  const Slot n = options_.nodes;
+  std::shared_ptr<const Scene> scene;
+  std::vector<wire::NodeService::Stub*> stubs;
+  bool need_place = false;
+  {
+    absl::MutexLock lock(&mu_);
+    scene = scene_;
+    for (const Member& m : members_) {
+      stubs.push_back(m.stub.get());
+      need_place |= m.placed_version != scene_version_;
+    }
+  }
+  TR_RETURN_IF_ERROR(EnsurePlaced(stubs, need_place));
+
+  FrameSettings settings;
+  settings.image = scene->image;
+  settings.camera = scene->camera;
+  settings.render = scene->render;
+  settings.mode = request.mode;
+  if (request.width > 0) settings.image.width = request.width;
+  if (request.height > 0) settings.image.height = request.height;
+  if (request.spp > 0) settings.render.spp = request.spp;
+  const Slot camera_slot = CameraSlot();
+
+  const uint64_t frame = ++frame_id_;
+  wire::FrameSetup setup;
+  setup.set_frame(frame);
+  ToWire(settings, *setup.mutable_settings());
+  setup.set_camera_slot(camera_slot);
+  for (Slot k = 1; k <= n; ++k) ToWire(c_boxes_[k], *setup.add_c_boxes());
+  auto abort = [&](absl::Status why) {
+    wire::FrameQuery q;
+    q.set_frame(frame);
+    for (Slot k = 1; k <= n; ++k) {
+      wire::Empty empty;
+      auto ctx = Context(absl::Seconds(1));
+      (void)stubs[k - 1]->AbortFrame(ctx.get(), q, &empty);
+    }
+    return why;
+  };
+  if (absl::Status st = StartEverywhere(stubs, setup, camera_slot); !st.ok()) return abort(st);
+  FrameResult result;
+  result.stats.setup_seconds = Seconds(t0);
+  const auto t1 = Clock::now();
+
+  const uint64_t pixels_total = static_cast<uint64_t>(settings.image.width) * settings.image.height;
+  if (absl::Status st = AwaitFrameEnd(stubs, frame, camera_slot, pixels_total, request); !st.ok()) return abort(st);
+  result.stats.trace_seconds = Seconds(t1);
+
+  // Each node's pixel sums and counters; the sums add exactly in any order.
+  Film film(static_cast<uint32_t>(pixels_total));
+  double first_pixel = -1;
+  if (absl::Status st = CollectFrames(stubs, frame, pixels_total, film, result.stats, &first_pixel); !st.ok())
+    return abort(st);
   result.stats.first_pixel_seconds = result.stats.setup_seconds + std::max(0.0, first_pixel);
   result.stats.nodes = static_cast<int>(n);
   result.stats.camera_slot = camera_slot;

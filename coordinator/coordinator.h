@@ -23,6 +23,8 @@
 
 namespace treeray {
 
+class Film;
+
 struct CoordinatorOptions {
   Slot nodes = 1;
   uint64_t capacity = 0;  // elements per slot before balancing; 0 = ceil(E/N)
@@ -97,6 +99,22 @@ class Coordinator {
   };
   absl::Status CheckMembers() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   absl::Status PlaceScene() ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
+  // The steps of a frame, in order. Placement when a node lacks the scene
+  // (`need_place`, or a node that restarted empty):
+  absl::Status EnsurePlaced(const std::vector<wire::NodeService::Stub*>& stubs, bool need_place)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
+  // The camera's node: the deepest slot whose subtree box holds the eye.
+  Slot CameraSlot() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
+  // Every other node at once, then the camera's.
+  absl::Status StartEverywhere(const std::vector<wire::NodeService::Stub*>& stubs, const wire::FrameSetup& setup,
+                               Slot camera_slot);
+  // Polls every node at once until the frame is over (the double count),
+  // reporting progress; fails on a dead node, a node's error or a cancel.
+  absl::Status AwaitFrameEnd(const std::vector<wire::NodeService::Stub*>& stubs, uint64_t frame, Slot camera_slot,
+                             uint64_t pixels_total, const FrameRequest& request);
+  // Each node's pixel sums into `film`, its counters and traffic into `stats`.
+  absl::Status CollectFrames(const std::vector<wire::NodeService::Stub*>& stubs, uint64_t frame,
+                             uint64_t pixels_total, Film& film, FrameStats& stats, double* first_pixel);
   std::string Where(Slot k) const;  // "slot 3 (10.0.0.4:7000)"
   // What a node's failed `step` means here, naming the slot and keeping
   // the node's status code.
