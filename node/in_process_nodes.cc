@@ -27,13 +27,12 @@ absl::StatusOr<std::unique_ptr<InProcessNodes>> InProcessNodes::Start(Slot n, in
       return nullptr;
     return (*servers)[k]->InProcessChannel(ClusterChannelArgs());
   };
-  // The slots share the process's cores: `threads` workers in all, at
-  // least one per slot, not `threads` each (which on 2 cores and 255
-  // slots would be 510 threads contending for every packet).
-  const int per_slot = threads;
+  // Every slot gets `threads` workers: they sleep on their inbox when idle,
+  // and the busiest slot (the root, which every ray visits) needs all the
+  // cores. Sharing the threads out (one per slot at N = 7) was slower.
   for (Slot k = 1; k <= n; ++k) {
     NodeOptions options;
-    options.threads = per_slot;
+    options.threads = threads;
     options.channels = out->channels_;
     options.device = *device;
     out->hosts_[k] = std::make_unique<NodeHost>(options);

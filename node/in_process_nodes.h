@@ -16,7 +16,7 @@ namespace treeray {
 
 class InProcessNodes {
  public:
-  // `threads` workers shared out over the n slots (at least one each).
+  // n slots with `threads` workers each.
   static absl::StatusOr<std::unique_ptr<InProcessNodes>> Start(Slot n, int threads);
   ~InProcessNodes();  // shuts the servers down, then stops the hosts
 
