@@ -42,7 +42,7 @@ void SlotPlacement::ToWireElement(ElementId id, wire::ElementBatch& out) const {
 
 absl::StatusOr<std::shared_ptr<const Processor>> SlotPlacement::Build(const std::shared_ptr<EmbreeDevice>& device,
                                                                       const ShadingContext& shading,
-                                                                      double ray_reach) const {
+                                                                      double ray_reach) {
   std::vector<ElementId> ids;
   ids.reserve(state_->size());
   for (const auto& [id, box] : state_->elements()) ids.push_back(id);
@@ -50,6 +50,8 @@ absl::StatusOr<std::shared_ptr<const Processor>> SlotPlacement::Build(const std:
   std::vector<Element> mine;
   mine.reserve(ids.size());
   for (ElementId id : ids) mine.push_back(Find(id));
+  // Children's shares are still being streamed from `given_` otherwise.
+  if (!HasChild(kLeftSide) && !HasChild(kRightSide)) std::vector<std::pair<ElementId, Element>>().swap(given_);
   auto proc = Processor::Create(device, std::move(mine), std::move(ids), shading, ray_reach);
   if (!proc.ok()) return proc.status();
   return std::shared_ptr<const Processor>(*std::move(proc));

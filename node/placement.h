@@ -50,9 +50,11 @@ class SlotPlacement {
     }
     return out.elements_size() == 0 || write(out);
   }
-  // This slot's intersector over the elements it keeps.
+  // This slot's intersector over the elements it keeps. A slot with no
+  // children (every slot of N = 1, and the leaves) lets go of what it was
+  // given first, so that it is not held while Embree builds.
   absl::StatusOr<std::shared_ptr<const Processor>> Build(const std::shared_ptr<EmbreeDevice>& device,
-                                                         const ShadingContext& shading, double ray_reach) const;
+                                                         const ShadingContext& shading, double ray_reach);
   // This slot's line of the placement reply.
   void Summarize(wire::SlotSummary& out) const;
   std::unique_ptr<SlotState> TakeState() { return std::move(state_); }
