@@ -69,18 +69,14 @@ class Inbox final : public PacketSink {
     return false;
   }
 
-  // Takes up to kPopBatch packets; first sleeps up to `wait` (infinite:
-  // for ever) until there is one, a Wake() or Close().
-  bool Pop(std::vector<Message>& out, absl::Duration wait) {
+  // Takes up to kPopBatch packets; with `wait`, first sleeps until there
+  // is one, a Wake() or Close().
+  bool Pop(std::vector<Message>& out, bool wait) {
     std::vector<std::function<void()>> resume;
     {
       absl::MutexLock lock(&mu_);
-      if (wait > absl::ZeroDuration()) {
-        if (wait == absl::InfiniteDuration()) {
-          mu_.Await(absl::Condition(this, &Inbox::Ready));
-        } else {
-          mu_.AwaitWithTimeout(absl::Condition(this, &Inbox::Ready), wait);
-        }
+      if (wait) {
+        mu_.Await(absl::Condition(this, &Inbox::Ready));
         woken_ = false;
       }
       const size_t n = std::min(kPopBatch, items_.size());
@@ -258,7 +254,7 @@ void FrameTracer::Work(int worker, std::atomic<uint64_t>& handled_total) {
     batch.reserve(kPopBatch);
     int issues_since_flush = 0;
     while (!closing_.load(std::memory_order_acquire)) {
-      if (!batch.empty() || inbox_->Pop(batch, absl::ZeroDuration())) {
+      if (!batch.empty() || inbox_->Pop(batch, /*wait=*/false)) {
         const auto busy_from = Clock::now();
         for (Message& m : batch) {
           if (auto* ray = std::get_if<RayPacket>(&m)) {
@@ -291,7 +287,7 @@ void FrameTracer::Work(int worker, std::atomic<uint64_t>& handled_total) {
         rays_by_worker_[worker].store(c.trace.TotalRays(), std::memory_order_relaxed);
         continue;
       }
-      inbox_->Pop(batch, absl::InfiniteDuration());  // sleeps until a packet, a poll or the end
+      inbox_->Pop(batch, /*wait=*/true);  // sleeps until a packet, a poll or the end
     }
     out.FlushPixels();
     if (absl::Status st = links.FlushAll(); !st.ok() && !closing_.load()) Fail(st);

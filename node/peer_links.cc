@@ -205,23 +205,24 @@ absl::Status PeerLinks::Close() {
 LinkBuffers::LinkBuffers(Slot self, Slot n, RecursionMode mode, PeerLinks& links, std::vector<LinkTraffic>* traffic)
     : self_(self), mode_(mode), links_(links), traffic_(traffic), writers_(n + 1) {}
 
-void LinkBuffers::Add(Slot to, const RayPacket& p) {
+BatchWriter& LinkBuffers::WriterFor(Slot to) {
   std::unique_ptr<BatchWriter>& w = writers_[to];
   if (!w) w = std::make_unique<BatchWriter>(self_, to, mode_);
   if (w->packets() == 0) pending_.push_back(to);
+  return *w;
+}
+
+void LinkBuffers::Add(Slot to, const RayPacket& p) {
   LinkTraffic& t = (*traffic_)[to];
   ++t.ray_packets;
-  t.ray_bytes += w->Add(p);
+  t.ray_bytes += WriterFor(to).Add(p);
   SendIfFull(to);
 }
 
 void LinkBuffers::Add(Slot to, const ReturnPacket& p) {
-  std::unique_ptr<BatchWriter>& w = writers_[to];
-  if (!w) w = std::make_unique<BatchWriter>(self_, to, mode_);
-  if (w->packets() == 0) pending_.push_back(to);
   LinkTraffic& t = (*traffic_)[to];
   ++t.return_packets;
-  t.return_bytes += w->Add(p);
+  t.return_bytes += WriterFor(to).Add(p);
   SendIfFull(to);
 }
 

@@ -110,6 +110,8 @@ class LinkBuffers {
   absl::Status error() const { return error_; }
 
  private:
+  // The batch to `to`, noted as pending when it is empty.
+  BatchWriter& WriterFor(Slot to);
   void SendIfFull(Slot to);
   const Slot self_;
   const RecursionMode mode_;

@@ -94,6 +94,29 @@ std::optional<RouteStop> RoutingTable::NextByScan(const Vec3& o, const Vec3& d, 
   return best;
 }
 
+template <typename Skip, typename Visit>
+uint64_t RoutingTable::Descend(const Query& q, Skip skip, Visit visit) const {
+  const Slot n = slot_count();
+  Slot stack[64];
+  int top = 0;
+  if (n >= kRootSlot) stack[top++] = kRootSlot;
+  uint64_t tests = 0;
+  while (top > 0) {
+    const Slot k = stack[--top];
+    ++tests;
+    const auto sub = BoxEntry(subtree_boxes_[k], q);
+    if (!sub || skip(*sub)) continue;
+    ++tests;
+    if (auto t = BoxEntry(c_boxes_[k], q)) visit(k, *t);
+    // Nearer child first (the left subtree lies lower on k's dividing
+    // axis), so that a far one is more often skipped.
+    const bool left_first = q.d[DividingAxis(k)] >= 0;
+    for (Slot c : {left_first ? RightSlot(k) : LeftSlot(k), left_first ? LeftSlot(k) : RightSlot(k)})
+      if (c <= n) stack[top++] = c;  // depth <= 31: at most 32 pending
+  }
+  return tests;
+}
+
 std::optional<RouteStop> RoutingTable::Next(const Vec3& o, const Vec3& d, double tmin, double t_limit,
                                             double after_t, Slot after_slot, uint64_t* box_tests) const {
   // A subtree box holds every C box below it, and the slab test is
@@ -101,53 +124,26 @@ std::optional<RouteStop> RoutingTable::Next(const Vec3& o, const Vec3& d, double
   // (or missed) holds no better stop. The segment's end is the same for
   // both tests, so what they prune and find is exactly what the scan finds.
   std::optional<RouteStop> best;
-  const Slot n = slot_count();
-  Slot stack[64];
-  int top = 0;
-  if (n >= kRootSlot) stack[top++] = kRootSlot;
-  uint64_t tests = 0;
-  const Query q = MakeQuery(o, d, tmin, t_limit);
-  while (top > 0) {
-    const Slot k = stack[--top];
-    ++tests;
-    const auto sub = BoxEntry(subtree_boxes_[k], q);
-    if (!sub || (best && *sub > best->t_entry)) continue;
-    ++tests;
-    if (auto t = BoxEntry(c_boxes_[k], q)) {
-      const bool after = *t > after_t || (*t == after_t && k > after_slot);
-      if (after && (!best || *t < best->t_entry || (*t == best->t_entry && k < best->slot))) best = RouteStop{k, *t};
-    }
-    // Nearer child first (the left subtree lies lower on k's dividing
-    // axis), so the far one is more often pruned.
-    const bool left_first = d[DividingAxis(k)] >= 0;
-    for (Slot c : {left_first ? RightSlot(k) : LeftSlot(k), left_first ? LeftSlot(k) : RightSlot(k)})
-      if (c <= n) stack[top++] = c;  // depth <= 31: at most 32 pending
-  }
+  const uint64_t tests = Descend(
+      MakeQuery(o, d, tmin, t_limit), [&best](double sub) { return best && sub > best->t_entry; },
+      [&](Slot k, double t) {
+        const bool after = t > after_t || (t == after_t && k > after_slot);
+        if (after && (!best || t < best->t_entry || (t == best->t_entry && k < best->slot))) best = RouteStop{k, t};
+      });
   if (box_tests != nullptr) *box_tests += tests;
   return best;
 }
 
 void RoutingTable::Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route,
                         uint64_t* box_tests) const {
-  // Every C box the segment meets, collected in one pruned descent. A ray
-  // meets few: a fixed buffer, sorted by (entry, slot) as Next orders them.
+  // Every C box the segment meets, collected in one descent that skips
+  // only the subtrees it misses, then sorted by (entry, slot) as Next
+  // orders them.
   thread_local std::vector<std::pair<double, Slot>> met;
   met.clear();
-  const Slot n = slot_count();
-  Slot stack[64];
-  int top = 0;
-  if (n >= kRootSlot) stack[top++] = kRootSlot;
-  uint64_t tests = 0;
-  const Query q = MakeQuery(o, d, tmin, t_limit);
-  while (top > 0) {
-    const Slot k = stack[--top];
-    ++tests;
-    if (!BoxEntry(subtree_boxes_[k], q)) continue;
-    ++tests;
-    if (auto t = BoxEntry(c_boxes_[k], q)) met.emplace_back(*t, k);
-    for (Slot c : {LeftSlot(k), RightSlot(k)})
-      if (c <= n) stack[top++] = c;
-  }
+  const uint64_t tests = Descend(
+      MakeQuery(o, d, tmin, t_limit), [](double) { return false; },
+      [](Slot k, double t) { met.emplace_back(t, k); });
   std::sort(met.begin(), met.end());
   route.clear();
   for (auto it = met.rbegin(); it != met.rend(); ++it) route.push_back(static_cast<uint16_t>(it->second));

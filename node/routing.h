@@ -116,6 +116,11 @@ class RoutingTable {
   struct Query;
   static Query MakeQuery(const Vec3& o, const Vec3& d, double tmin, double t_limit);
   static std::optional<double> BoxEntry(const Box& b, const Query& q);
+  // The tree from the root: each subtree whose box the segment meets and
+  // `skip(entry)` does not refuse is entered, `visit(slot, entry)` called
+  // for each C box met. Returns the boxes tested.
+  template <typename Skip, typename Visit>
+  uint64_t Descend(const Query& q, Skip skip, Visit visit) const;
   std::vector<Box> c_boxes_{Box()};
   std::vector<Box> subtree_boxes_{Box()};
 };
