@@ -102,6 +102,8 @@ nlohmann::json StatsJson(const FrameResult& r, uint64_t degenerate_dropped, Recu
   j["hops_per_ray"] = t.forwards / total_rays;
   j["seconds"]["first_pixel"] = load_s + r.stats.first_pixel_seconds;
   j["return_packets"] = t.returns;
+  // Rays whose route search began in a private area below the root.
+  j["private_area_starts"] = t.private_starts;
   j["peak_waiting"] = t.peak_waiting;
   j["peak_inbox_packets"] = t.peak_inbox;
   j["peak_queued_bytes"] = t.peak_queued_bytes;

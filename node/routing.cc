@@ -27,6 +27,75 @@ RoutingTable::RoutingTable(std::vector<Box> c_boxes) : c_boxes_(std::move(c_boxe
   // Children have larger slot numbers: fold them in from the bottom up.
   subtree_boxes_ = c_boxes_;
   for (Slot k = slot_count(); k > kRootSlot; --k) subtree_boxes_[ParentSlot(k)].Extend(subtree_boxes_[k]);
+  ComputePrivateBoxes();
+}
+
+namespace {
+
+bool Overlap(const Box& a, const Box& b) {
+  if (a.Empty() || b.Empty()) return false;
+  for (int ax = 0; ax < 3; ++ax)
+    if (a.hi[ax] < b.lo[ax] || b.hi[ax] < a.lo[ax]) return false;
+  return true;
+}
+
+// How much of `of` the box keeps, as a product of per-axis fractions (an
+// axis with no extent counts as kept), so flat boxes compare too.
+double Share(const Box& b, const Box& of) {
+  double s = 1;
+  for (int ax = 0; ax < 3; ++ax) {
+    const double w = of.hi[ax] - of.lo[ax];
+    if (w > 0) s *= (b.hi[ax] - b.lo[ax]) / w;
+  }
+  return s;
+}
+
+}  // namespace
+
+// The boxes outside slot k's subtree are, along its path to the root, each
+// ancestor's C box and the subtree box of the ancestor's other child. From
+// k's subtree box each of those it overlaps is cut off by the one face cut
+// that keeps the most (a greedy choice: the area need not be the largest,
+// only free of them). Cutting only shrinks the box, so it stays free of
+// every box cut before. The margin keeps a segment inside the area away
+// from every outside box by far more than the slab test's rounding.
+void RoutingTable::ComputePrivateBoxes() {
+  const Slot n = slot_count();
+  private_boxes_.assign(n + 1, Box());
+  if (n >= kRootSlot) private_boxes_[kRootSlot] = subtree_boxes_[kRootSlot];
+  for (Slot k = kRootSlot + 1; k <= n; ++k) {
+    Box p = subtree_boxes_[k];
+    const Box whole = p;
+    for (Slot child = k; child != kRootSlot && !p.Empty(); child = ParentSlot(child)) {
+      const Slot a = ParentSlot(child);
+      const Slot other = child == LeftSlot(a) ? RightSlot(a) : LeftSlot(a);
+      for (const Box* b : {&c_boxes_[a], other <= n ? &subtree_boxes_[other] : nullptr}) {
+        if (b == nullptr || !Overlap(p, *b)) continue;
+        Box best;  // empty: no cut leaves anything
+        double best_share = -1;
+        for (int ax = 0; ax < 3; ++ax) {
+          if (b->lo[ax] > p.lo[ax]) {  // keep what lies below b
+            Box c = p;
+            c.hi[ax] = b->lo[ax];
+            if (const double s = Share(c, whole); s > best_share) best = c, best_share = s;
+          }
+          if (b->hi[ax] < p.hi[ax]) {  // keep what lies above b
+            Box c = p;
+            c.lo[ax] = b->hi[ax];
+            if (const double s = Share(c, whole); s > best_share) best = c, best_share = s;
+          }
+        }
+        p = best;
+        if (p.Empty()) break;
+      }
+    }
+    if (p.Empty()) continue;
+    const double m = kSlack * std::max(MaxAbsComponent(p.lo), MaxAbsComponent(p.hi)) +
+                     std::numeric_limits<double>::min();
+    p.lo += Vec3(m);
+    p.hi -= Vec3(m);
+    if (p.lo.x < p.hi.x && p.lo.y < p.hi.y && p.lo.z < p.hi.z) private_boxes_[k] = p;
+  }
 }
 
 struct RoutingTable::Query {
@@ -94,12 +163,22 @@ std::optional<RouteStop> RoutingTable::NextByScan(const Vec3& o, const Vec3& d, 
   return best;
 }
 
+bool RoutingTable::SegmentInside(const Box& b, const Query& q) {
+  if (b.Empty() || !std::isfinite(q.lo) || !std::isfinite(q.hi)) return false;
+  for (const double t : {q.lo, q.hi}) {
+    const Vec3 p = q.o + t * q.d;
+    for (int a = 0; a < 3; ++a)
+      if (!(b.lo[a] < p[a] && p[a] < b.hi[a])) return false;
+  }
+  return true;  // the box is convex: the whole segment is inside
+}
+
 template <typename Skip, typename Visit>
-uint64_t RoutingTable::Descend(const Query& q, Skip skip, Visit visit) const {
+uint64_t RoutingTable::Descend(Slot from, const Query& q, Skip skip, Visit visit) const {
   const Slot n = slot_count();
   Slot stack[64];
   int top = 0;
-  if (n >= kRootSlot) stack[top++] = kRootSlot;
+  if (n >= from && from >= kRootSlot) stack[top++] = from;
   uint64_t tests = 0;
   while (top > 0) {
     const Slot k = stack[--top];
@@ -125,7 +204,7 @@ std::optional<RouteStop> RoutingTable::Next(const Vec3& o, const Vec3& d, double
   // both tests, so what they prune and find is exactly what the scan finds.
   std::optional<RouteStop> best;
   const uint64_t tests = Descend(
-      MakeQuery(o, d, tmin, t_limit), [&best](double sub) { return best && sub > best->t_entry; },
+      kRootSlot, MakeQuery(o, d, tmin, t_limit), [&best](double sub) { return best && sub > best->t_entry; },
       [&](Slot k, double t) {
         const bool after = t > after_t || (t == after_t && k > after_slot);
         if (after && (!best || t < best->t_entry || (t == best->t_entry && k < best->slot))) best = RouteStop{k, t};
@@ -134,20 +213,34 @@ std::optional<RouteStop> RoutingTable::Next(const Vec3& o, const Vec3& d, double
   return best;
 }
 
-void RoutingTable::Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route,
+Slot RoutingTable::Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route, Slot start,
                         uint64_t* box_tests) const {
   // Every C box the segment meets, collected in one descent that skips
   // only the subtrees it misses, then sorted by (entry, slot) as Next
-  // orders them.
+  // orders them. A segment inside a private area meets nothing outside
+  // that subtree, so the descent starts there and the slots above and
+  // beside it are never tested (the paper's early stop of the upward search).
   thread_local std::vector<std::pair<double, Slot>> met;
   met.clear();
-  const uint64_t tests = Descend(
-      MakeQuery(o, d, tmin, t_limit), [](double) { return false; },
-      [](Slot k, double t) { met.emplace_back(t, k); });
+  const Query q = MakeQuery(o, d, tmin, t_limit);
+  uint64_t tests = 0;
+  Slot from = kRootSlot;
+  if (std::isfinite(t_limit) && start > kRootSlot && start <= slot_count()) {
+    for (Slot k = start; k > kRootSlot; k = ParentSlot(k)) {
+      ++tests;
+      if (SegmentInside(private_boxes_[k], q)) {
+        from = k;
+        break;
+      }
+    }
+  }
+  tests += Descend(
+      from, q, [](double) { return false; }, [](Slot k, double t) { met.emplace_back(t, k); });
   std::sort(met.begin(), met.end());
   route.clear();
   for (auto it = met.rbegin(); it != met.rend(); ++it) route.push_back(static_cast<uint16_t>(it->second));
   if (box_tests != nullptr) *box_tests += tests;
+  return from;
 }
 
 }  // namespace treeray

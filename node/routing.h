@@ -85,6 +85,11 @@ class RoutingTable {
   const Box& c_box(Slot k) const { return c_boxes_[k]; }
   // The hull of the (widened) C boxes of slot k and all slots below it.
   const Box& subtree_box(Slot k) const { return subtree_boxes_[k]; }
+  // Slot k's private area: a box inside its subtree box that meets no C
+  // box outside the subtree (so no ancestor's, no other subtree's), with a
+  // margin; empty when there is none. A segment inside it can meet only
+  // slots of k's subtree, so its route is searched from k, not the root.
+  const Box& private_box(Slot k) const { return private_boxes_[k]; }
 
   // The next slot after (after_t, after_slot) in (t_entry, slot) order whose
   // C box the segment [tmin, t_limit] of the ray meets; nullopt when none.
@@ -97,8 +102,11 @@ class RoutingTable {
                                 Slot after_slot, uint64_t* box_tests = nullptr) const;
   // Every stop Next would give in turn for the segment [tmin, t_limit]
   // (in (t_entry, slot) order), into `route` with the first stop last.
-  // Searches the tree from the root, skipping subtrees the segment misses.
-  void Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route,
+  // Searches the tree from the deepest slot on the path from `start` (the
+  // slot where the ray begins) to the root whose private area holds the
+  // segment, else from the root, skipping subtrees the segment misses.
+  // Returns the slot the search began at.
+  Slot Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route, Slot start = kRootSlot,
             uint64_t* box_tests = nullptr) const;
   // Whether slot k's C box meets the segment: the one test a stop makes.
   bool Meets(Slot k, const Vec3& o, const Vec3& d, double tmin, double t_limit) const {
@@ -116,13 +124,17 @@ class RoutingTable {
   struct Query;
   static Query MakeQuery(const Vec3& o, const Vec3& d, double tmin, double t_limit);
   static std::optional<double> BoxEntry(const Box& b, const Query& q);
-  // The tree from the root: each subtree whose box the segment meets and
+  // Whether the widened segment lies strictly inside box b.
+  static bool SegmentInside(const Box& b, const Query& q);
+  // The tree from slot `from`: each subtree whose box the segment meets and
   // `skip(entry)` does not refuse is entered, `visit(slot, entry)` called
   // for each C box met. Returns the boxes tested.
   template <typename Skip, typename Visit>
-  uint64_t Descend(const Query& q, Skip skip, Visit visit) const;
+  uint64_t Descend(Slot from, const Query& q, Skip skip, Visit visit) const;
+  void ComputePrivateBoxes();
   std::vector<Box> c_boxes_{Box()};
   std::vector<Box> subtree_boxes_{Box()};
+  std::vector<Box> private_boxes_{Box()};
 };
 
 }  // namespace treeray

@@ -200,6 +200,7 @@ void ToWire(const SlotCounters& c, wire::Counters& out) {
   out.set_forwards(c.forwards);
   out.set_returns(c.returns);
   out.set_peak_waiting(c.peak_waiting);
+  out.set_private_starts(c.private_starts);
   out.set_peak_inbox(c.peak_inbox);
   out.set_peak_queued_bytes(c.peak_queued_bytes);
   out.set_cpu_seconds(c.cpu_seconds);
@@ -216,6 +217,7 @@ SlotCounters FromWire(const wire::Counters& in) {
   c.forwards = in.forwards();
   c.returns = in.returns();
   c.peak_waiting = in.peak_waiting();
+  c.private_starts = in.private_starts();
   c.peak_inbox = in.peak_inbox();
   c.peak_queued_bytes = in.peak_queued_bytes();
   c.cpu_seconds = in.cpu_seconds();

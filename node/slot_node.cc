@@ -35,6 +35,7 @@ void SlotCounters::Add(const SlotCounters& o) {
   visits += o.visits;
   forwards += o.forwards;
   returns += o.returns;
+  private_starts += o.private_starts;
   peak_waiting = std::max(peak_waiting, o.peak_waiting);
   peak_inbox = std::max(peak_inbox, o.peak_inbox);
   peak_queued_bytes = std::max(peak_queued_bytes, o.peak_queued_bytes);
@@ -94,7 +95,8 @@ void SlotNode::StartRay(RayPacket p, Outbox& out, SlotCounters& c) {
   p.t_best = kInfinity;
   p.best = kNoElement;
   p.best_slot = 0;
-  routing_->Plan(p.ray.origin, p.ray.dir, p.ray.tmin, p.ray.tmax, p.route);
+  if (routing_->Plan(p.ray.origin, p.ray.dir, p.ray.tmin, p.ray.tmax, p.route, slot_) != kRootSlot)
+    ++c.private_starts;
   SendOn(std::move(p), out, c);
 }
 

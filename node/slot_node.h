@@ -73,6 +73,7 @@ struct SlotCounters {
   uint64_t visits = 0;       // search steps run here (a node visit)
   uint64_t forwards = 0;     // packets sent to another slot
   uint64_t returns = 0;      // return packets sent
+  uint64_t private_starts = 0;  // routes searched from a private area, not the root
   uint64_t peak_waiting = 0; // most rays waiting at once (return mode)
   // Set by the node host: most packets in its inbox at once, most bytes
   // queued on its outgoing streams, and its process's CPU time in the

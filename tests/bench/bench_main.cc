@@ -452,7 +452,20 @@ int RoutingBench(const std::string& scene_path, const std::string& csv, const st
                     glm::normalize(Vec3(u(rng), u(rng), u(rng)))});
   std::ofstream out(csv);
   out << "scene,slots,rays,stops,plan_ns_per_stop,tree_ns_per_stop,scan_ns_per_stop,plan_boxes_per_stop,"
-         "tree_boxes_per_stop\n";
+         "tree_boxes_per_stop,short_rays,short_private_share,short_plan_ns_private,short_plan_ns_root\n";
+  // Short segments from element centres (2 % of the scene's size, as a
+  // shadow ray to a near light), planned from the element's slot with its
+  // private areas and from the root without.
+  Box bounds;
+  for (const Element& e : scene.elements) bounds.Extend(e.Bounds());
+  const double short_len = 0.02 * glm::length(bounds.hi - bounds.lo);
+  std::vector<std::pair<Vec3, Vec3>> shorts;
+  std::vector<uint32_t> short_ids;
+  for (int i = 0; i < 19200 && !scene.elements.empty(); ++i) {
+    const uint32_t id = static_cast<uint32_t>(rng() % scene.elements.size());
+    shorts.push_back({scene.elements[id].Bounds().Center(), glm::normalize(Vec3(u(rng), u(rng), u(rng)))});
+    short_ids.push_back(id);
+  }
   for (int n : slot_counts) {
     SceneTree st(scene, static_cast<Slot>(n), 0);
     std::vector<Box> boxes(n + 1);
@@ -465,7 +478,7 @@ int RoutingBench(const std::string& scene_path, const std::string& csv, const st
     for (int rep = 0; rep < 3; ++rep) {
       auto t = Clock::now();
       for (const auto& [o, d] : rays) {
-        table.Plan(o, d, 0, kInfinity, route, &plan_tests);
+        table.Plan(o, d, 0, kInfinity, route, kRootSlot, &plan_tests);
         while (!route.empty()) check += route.back(), route.pop_back();
       }
       plan_s += Since(t);
@@ -485,11 +498,38 @@ int RoutingBench(const std::string& scene_path, const std::string& csv, const st
       }
       scan_s += Since(t);
     }
+    std::vector<Slot> slot_of(scene.elements.size(), kRootSlot);
+    for (Slot k = 1; k <= static_cast<Slot>(n); ++k)
+      for (const auto& [id, box] : st.tree().slot(k).elements()) slot_of[id] = k;
+    uint64_t short_private = 0, short_stops = 0;
+    double short_private_s = 0, short_root_s = 0;
+    for (int rep = 0; rep < 3; ++rep) {
+      auto t = Clock::now();
+      for (size_t i = 0; i < shorts.size(); ++i) {
+        const auto& [o, d] = shorts[i];
+        if (table.Plan(o, d, 0, short_len, route, slot_of[short_ids[i]]) != kRootSlot) ++short_private;
+        short_stops += route.size();
+        while (!route.empty()) check += route.back(), route.pop_back();
+      }
+      short_private_s += Since(t);
+      t = Clock::now();
+      for (const auto& [o, d] : shorts) {
+        table.Plan(o, d, 0, short_len, route);
+        while (!route.empty()) check -= route.back(), route.pop_back();
+      }
+      short_root_s += Since(t);
+    }
     if (check != 0) return Die(absl::InternalError("routing: the planned routes and the scan gave different slots"));
+    const double short_per = static_cast<double>(std::max<uint64_t>(short_stops, 1));
     const double per = static_cast<double>(stops);
-    out << absl::StrFormat("%s,%d,%d,%llu,%.1f,%.1f,%.1f,%.1f,%.1f\n", scene_path, n, rays.size(),
+    out << absl::StrFormat("%s,%d,%d,%llu,%.1f,%.1f,%.1f,%.1f,%.1f,%d,%.3f,%.1f,%.1f\n", scene_path, n, rays.size(),
                            static_cast<unsigned long long>(stops / 3), 1e9 * plan_s / per, 1e9 * tree_s / per,
-                           1e9 * scan_s / per, static_cast<double>(plan_tests) / per, static_cast<double>(tests) / per);
+                           1e9 * scan_s / per, static_cast<double>(plan_tests) / per, static_cast<double>(tests) / per,
+                           shorts.size(), static_cast<double>(short_private) / (3.0 * shorts.size()),
+                           1e9 * short_private_s / short_per, 1e9 * short_root_s / short_per);
+    std::printf("%s N=%d short rays: %.1f%% searched from a private area, planned %.1f ns/stop (from the root %.1f)\n",
+                scene_path.c_str(), n, 100.0 * short_private / (3.0 * shorts.size()), 1e9 * short_private_s / short_per,
+                1e9 * short_root_s / short_per);
     std::printf("%s N=%d: %.2f stops/ray, planned %.1f ns/stop (%.1f boxes), tree %.1f ns/stop (%.1f boxes), scan %.1f ns/stop\n",
                 scene_path.c_str(), n, per / 3 / rays.size(), 1e9 * plan_s / per, static_cast<double>(plan_tests) / per,
                 1e9 * tree_s / per, static_cast<double>(tests) / per, 1e9 * scan_s / per);

@@ -1,5 +1,7 @@
 #include "node/routing.h"
 
+#include "common/interval_tree.h"
+
 #include <gtest/gtest.h>
 
 #include <random>
@@ -54,6 +56,72 @@ TEST(RoutingTable, TreeSearchEqualsTheScanOfEverySlot) {
       }
       ASSERT_FALSE(table.NextByScan(o, d, 0, limit, after_t, after).has_value()) << "n " << n << " ray " << r;
     }
+  }
+}
+
+// On trees balanced by the interval rules, a short segment that begins at
+// an element (a shadow ray towards a near light, say) is often inside a
+// private area: its route is then searched from that subtree, and it is
+// still exactly the scan's route. The early starts are counted.
+TEST(RoutingTable, PrivateAreaStartsGiveTheScansRoute) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (Slot n : {3u, 15u, 63u, 255u}) {
+    std::vector<TreeElement> elements;
+    for (ElementId id = 0; id < 40 * n; ++id) {
+      const Vec3 c(100 * u(rng), 100 * u(rng), 100 * u(rng));
+      const double r = 0.05 + 0.5 * u(rng);
+      elements.push_back({id, Box{c - Vec3(r), c + Vec3(r)}});
+    }
+    IntervalTree tree(n, IntervalTree::DefaultCapacity(elements.size(), n));
+    tree.InsertAll(elements);
+    ASSERT_TRUE(tree.CheckInvariants().ok());
+    std::vector<Box> boxes(n + 1);
+    std::vector<Slot> slot_of(elements.size(), 0);
+    for (Slot k = 1; k <= n; ++k) {
+      if (tree.slot(k).size() > 0) boxes[k] = tree.slot(k).CBox();
+      for (const auto& [id, box] : tree.slot(k).elements()) slot_of[id] = k;
+    }
+    const RoutingTable table(boxes);
+    int private_starts = 0, rays = 0;
+    for (const TreeElement& e : elements) {
+      if (rng() % 4 != 0) continue;
+      ++rays;
+      const Vec3 o = e.box.Center();
+      const Vec3 d = glm::normalize(Vec3(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5));
+      const double limit = 2 * u(rng);
+      Route route;
+      const Slot from = table.Plan(o, d, 1e-6, limit, route, slot_of[e.id]);
+      if (from != kRootSlot) {
+        ++private_starts;
+        // The early start is right only if nothing outside its subtree is met.
+        for (Slot k = 1; k <= n; ++k) {
+          bool below = false;
+          for (Slot a = k; a >= from && !below; a = ParentSlot(a)) {
+            below = a == from;
+            if (a == kRootSlot) break;
+          }
+          if (!below) {
+            ASSERT_FALSE(table.Meets(k, o, d, 1e-6, limit)) << "n " << n << " slot " << k;
+          }
+        }
+      }
+      double after_t = -kInfinity;
+      Slot after = 0;
+      for (size_t i = route.size(); i-- > 0;) {
+        const auto b = table.NextByScan(o, d, 1e-6, limit, after_t, after);
+        ASSERT_TRUE(b.has_value()) << "n " << n << " element " << e.id;
+        ASSERT_EQ(route[i], b->slot) << "n " << n << " element " << e.id;
+        after_t = b->t_entry;
+        after = b->slot;
+      }
+      ASSERT_FALSE(table.NextByScan(o, d, 1e-6, limit, after_t, after).has_value()) << "n " << n;
+      // A ray without an end is never inside a box: searched from the root.
+      EXPECT_EQ(table.Plan(o, d, 1e-6, kInfinity, route, slot_of[e.id]), kRootSlot);
+    }
+    // Leaves hold most elements and most of their space is theirs alone.
+    EXPECT_GT(private_starts, rays / 4) << "n " << n << ": " << private_starts << " of " << rays;
+    std::printf("N = %u: %d of %d short rays searched from a private area\n", n, private_starts, rays);
   }
 }
 
