@@ -114,6 +114,50 @@ TEST_F(SevenNodeCluster, NodeAskingForASlotOutsideTheTreeIsRefused) {
   EXPECT_NE(out.find("slot 9"), std::string::npos) << out;
 }
 
+// A leaf that stops reading and answering for 1.5 s mid-frame (SIGSTOP;
+// under the coordinator's 3 s poll deadline) delays the frame, and the
+// frame then completes with the same image; what the others queued for it
+// stayed within the camera's limit on rays in flight (2^16 packets,
+// node/frame_tracer.cc). On loopback the kernel's socket buffers absorb
+// most of such a stall, so the queues stay far below that limit; the
+// limit itself is tested on the streams (peer_links_test.cc).
+TEST_F(SevenNodeCluster, StalledNodeDelaysTheFrameButChangesNothing) {
+  ScratchDir dir;
+  const std::string args = absl::StrCat("render ", ScenePath("spheres.json"), " --width 400 --height 300 --mode return",
+                                        " --coordinator ", cluster_->coordinator());
+  RunResult r = RunCli(args + " -o " + dir.path() + "/a.pfm");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const size_t log_before = cluster_->Log(7).size();
+  auto render = std::async(std::launch::async, [&] {
+    return RunCli(args + " -o " + dir.path() + "/b.pfm --stats " + dir.path() + "/b.json");
+  });
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (cluster_->Log(7).find("frame", log_before) == std::string::npos && std::chrono::steady_clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ASSERT_NE(cluster_->Log(7).find("frame", log_before), std::string::npos) << "the frame never started";
+  cluster_->Pause(7);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  cluster_->Resume(7);
+  ASSERT_EQ(render.wait_for(std::chrono::seconds(60)), std::future_status::ready) << "render hangs";
+  r = render.get();
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  auto a = ReadImage(dir.path() + "/a.pfm");
+  auto b = ReadImage(dir.path() + "/b.pfm");
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->pixels, b->pixels);
+  std::ifstream sf(dir.path() + "/b.json");
+  const nlohmann::json j = nlohmann::json::parse(sf);
+  const uint64_t rays = j["rays"]["total"], queued = j["peak_queued_bytes"], inbox = j["peak_inbox_packets"];
+  EXPECT_GT(rays, 900000u / 4);
+  // 2^16 packets in flight at <= 64 bytes each is 4 MiB; twice that for
+  // the batches' framing and the returns.
+  EXPECT_LE(queued, 8u << 20) << "of " << rays << " rays";
+  EXPECT_LE(inbox, (1u << 15) + 7 * 1024);
+  std::printf("stalled 1.5 s: peak queued %llu bytes on a node's streams, peak inbox %llu packets, %llu rays\n",
+              static_cast<unsigned long long>(queued), static_cast<unsigned long long>(inbox),
+              static_cast<unsigned long long>(rays));
+}
+
 TEST(ClusterFailure, KilledNodeFailsTheRenderNamingItWithinTenSeconds) {
   LocalCluster cluster;
   ASSERT_TRUE(cluster.Start(7, 1).ok());

@@ -125,6 +125,14 @@ void LocalCluster::Kill(int slot) {
   d.pid = -1;
 }
 
+void LocalCluster::Pause(int slot) {
+  if (nodes_[slot - 1].pid > 0) kill(nodes_[slot - 1].pid, SIGSTOP);
+}
+
+void LocalCluster::Resume(int slot) {
+  if (nodes_[slot - 1].pid > 0) kill(nodes_[slot - 1].pid, SIGCONT);
+}
+
 bool LocalCluster::Stop(double seconds) {
   bool clean = true;
   std::vector<Daemon*> all;

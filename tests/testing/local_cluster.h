@@ -28,6 +28,10 @@ class LocalCluster {
   const std::string& node_address(int slot) const { return nodes_[slot - 1].address; }
   // SIGKILL: the node is gone without a word.
   void Kill(int slot);
+  // SIGSTOP / SIGCONT: the node stalls (reads nothing, answers nothing)
+  // and then goes on where it was.
+  void Pause(int slot);
+  void Resume(int slot);
   // A fresh node for `slot` (after Kill), on a new port.
   absl::Status Restart(int slot);
   // SIGTERM to everything; true when each daemon still running exited 0
