@@ -1,5 +1,6 @@
 add_library(treeray_common
   camera.cc
+  element_store.cc
   embree_device.cc
   geometry.cc
   image.cc

@@ -12,6 +12,7 @@ absl::StatusOr<std::shared_ptr<EmbreeDevice>> EmbreeDevice::Create(
     return absl::InternalError(absl::StrCat(
         "embree: rtcNewDevice failed (error ", rtcGetDeviceError(nullptr), ")"));
   rtcSetDeviceErrorFunction(d->device_, &EmbreeDevice::OnError, d.get());
+  rtcSetDeviceMemoryMonitorFunction(d->device_, &EmbreeDevice::OnMemory, d.get());
   return d;
 }
 
@@ -28,6 +29,15 @@ void EmbreeDevice::OnError(void* user, RTCError code, const char* message) {
     self->error_ = absl::Status(st_code, absl::StrCat("embree error ", static_cast<int>(code),
                                                       ": ", message ? message : ""));
   }
+}
+
+bool EmbreeDevice::OnMemory(void* user, ssize_t bytes, bool) {
+  auto* self = static_cast<EmbreeDevice*>(user);
+  const int64_t now = self->bytes_.fetch_add(bytes, std::memory_order_relaxed) + bytes;
+  int64_t peak = self->peak_bytes_.load(std::memory_order_relaxed);
+  while (now > peak && !self->peak_bytes_.compare_exchange_weak(peak, now, std::memory_order_relaxed)) {
+  }
+  return true;  // never refuse: a node's capacity is enforced by placement
 }
 
 absl::Status EmbreeDevice::TakeError() {

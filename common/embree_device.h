@@ -2,6 +2,8 @@
 // an absl::Status that callers collect after each Embree step.
 #pragma once
 
+#include <atomic>
+#include <cstdint>
 #include <memory>
 #include <string>
 
@@ -25,14 +27,21 @@ class EmbreeDevice {
   RTCDevice get() const { return device_; }
   // The first error Embree reported since the last call, then clears it.
   absl::Status TakeError();
+  // What Embree holds now and held at most (its buffers, BVHs and build
+  // scratch), in bytes, from its memory monitor.
+  int64_t bytes() const { return bytes_.load(std::memory_order_relaxed); }
+  int64_t peak_bytes() const { return peak_bytes_.load(std::memory_order_relaxed); }
 
  private:
   EmbreeDevice() = default;
   static void OnError(void* user, RTCError code, const char* message);
+  static bool OnMemory(void* user, ssize_t bytes, bool post);
 
   RTCDevice device_ = nullptr;
   absl::Mutex mu_;
   absl::Status error_ ABSL_GUARDED_BY(mu_);
+  std::atomic<int64_t> bytes_{0};
+  std::atomic<int64_t> peak_bytes_{0};
 };
 
 }  // namespace treeray

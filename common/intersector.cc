@@ -132,18 +132,18 @@ struct ElementIntersector::Context {
   }
   // The exact test of cover `prim`'s triangle within the current best
   // (the triangle the ray leaves is never met again).
-  std::optional<double> TestCover(unsigned prim, ElementId id) const {
+  std::optional<double> TestCover(uint32_t entry, ElementId id) const {
     if (id == ray.leaves) return std::nullopt;
-    const auto& v = self->cover_verts_[prim];
+    const std::array<Vec3, 3> v = self->elements_->TriangleVerts(entry);
     auto h = IntersectTriangle(ray.origin, ray.dir, v[0], v[1], v[2], ray.tmin, std::min(ray.tmax, best_t));
     if (!h) return std::nullopt;
     return h->t;
   }
   // The element test of table entry `entry` within the current best.
-  std::optional<ElementHit> Test(ElementId entry, ElementId id) const {
+  std::optional<ElementHit> Test(uint32_t entry, ElementId id) const {
     RaySegment r = ray;
     r.tmax = std::min(r.tmax, best_t);
-    return IntersectElement((*self->elements_)[entry], id, r);
+    return IntersectElement(self->elements_->Get(entry), id, r);
   }
   bool Beats(double t, ElementId id) const { return t < best_t || (t == best_t && id < best); }
 };
@@ -152,48 +152,51 @@ ElementIntersector::~ElementIntersector() {
   if (scene_ != nullptr) rtcReleaseScene(scene_);
 }
 
-absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(
-    std::shared_ptr<EmbreeDevice> device, const std::vector<Element>& elements, std::vector<ElementId> ids,
-    std::vector<ElementId> global_ids, double ray_reach) {
+absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(std::shared_ptr<EmbreeDevice> device,
+                                                                               const ElementStore& elements,
+                                                                               std::vector<uint32_t> entries,
+                                                                               double ray_reach) {
   std::unique_ptr<ElementIntersector> x(new ElementIntersector());
-  if (!global_ids.empty() && global_ids.size() != elements.size())
-    return absl::InvalidArgumentError("intersector: global_ids must name every table entry");
   if (!(ray_reach >= 0) || !std::isfinite(ray_reach))
     return absl::InvalidArgumentError(absl::StrCat("intersector: ray reach ", ray_reach, " is not finite and >= 0"));
   x->device_ = std::move(device);
   x->elements_ = &elements;
-  x->ids_ = std::move(ids);
-  x->global_ = std::move(global_ids);
+  x->entry_count_ = entries.size();
   RTCDevice dev = x->device_->get();
-  std::vector<ElementId> triangles;
-  for (ElementId id : x->ids_) {
-    if (id >= elements.size())
-      return absl::InvalidArgumentError(absl::StrCat("intersector: element id ", id, " out of range"));
-    const Element& e = elements[id];
-    x->bounds_.Extend(e.Bounds());
-    (e.kind == ElementKind::kTriangle ? triangles : x->analytic_ids_).push_back(id);
+  size_t triangles = 0;
+  for (uint32_t entry : entries) {
+    if (entry >= elements.size())
+      return absl::InvalidArgumentError(absl::StrCat("intersector: entry ", entry, " out of range"));
+    x->bounds_.Extend(elements.Bounds(entry));
+    if (elements.kind(entry) == ElementKind::kTriangle) ++triangles;
   }
   x->ray_reach_ = ray_reach > 0 ? ray_reach : 3 * MaxAbs(x->bounds_);
   if (!x->bounds_.Empty() && !(MaxAbs(x->bounds_) + x->ray_reach_ < 1e37))
     return absl::InvalidArgumentError(absl::StrCat("intersector: coordinates up to ", MaxAbs(x->bounds_),
                                                    " are beyond the float range Embree traverses"));
   x->scene_ = rtcNewScene(dev);
-  rtcSetSceneFlags(x->scene_, RTC_SCENE_FLAG_ROBUST);
+  // Compact: Embree's leaves index the cover buffer instead of copying
+  // each triangle, and the build needs no scratch beyond what it keeps
+  // (1M-triangle mesh: Embree's peak 122 MB instead of 185 MB, for about
+  // 10 % more trace time; tests/bench/README.md, big scenes).
+  rtcSetSceneFlags(x->scene_, RTC_SCENE_FLAG_ROBUST | RTC_SCENE_FLAG_COMPACT);
   rtcSetSceneBuildQuality(x->scene_, RTC_BUILD_QUALITY_HIGH);
 
-  if (!triangles.empty()) {
-    std::vector<float> covers;
-    covers.reserve(9 * triangles.size());
-    x->cover_owner_.reserve(triangles.size());
-    for (ElementId entry : triangles) {
-      const Element& e = elements[entry];
-      const double mag = std::max({MaxAbsComponent(e.v[0]), MaxAbsComponent(e.v[1]), MaxAbsComponent(e.v[2])});
-      const int n = AppendCover(e.v, kCoverMargin * (mag + x->ray_reach_), covers);
-      for (int i = 0; i < n; ++i) {
-        x->cover_owner_.push_back(entry);
-        x->cover_verts_.push_back(e.v);
-      }
+  if (triangles > 0) {
+    // Covers go straight into Embree's buffers: counted first, then written.
+    auto margin = [&](const std::array<Vec3, 3>& v) {
+      const double mag = std::max({MaxAbsComponent(v[0]), MaxAbsComponent(v[1]), MaxAbsComponent(v[2])});
+      return kCoverMargin * (mag + x->ray_reach_);
+    };
+    std::vector<float> one;
+    x->cover_owner_.reserve(triangles);
+    for (uint32_t entry : entries) {
+      if (elements.kind(entry) != ElementKind::kTriangle) continue;
+      one.clear();
+      const std::array<Vec3, 3> v = elements.TriangleVerts(entry);
+      for (int i = AppendCover(v, margin(v), one); i > 0; --i) x->cover_owner_.push_back(entry);
     }
+    x->cover_owner_.shrink_to_fit();
     const size_t n = x->cover_owner_.size();
     if (n > 0) {
       RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
@@ -205,7 +208,15 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(
         rtcReleaseGeometry(g);
         return x->device_->TakeError();
       }
-      std::copy(covers.begin(), covers.end(), verts);
+      size_t at = 0;
+      for (size_t i = 0; i < n; ++i) {
+        if (i > 0 && x->cover_owner_[i] == x->cover_owner_[i - 1]) continue;  // its second cover: written with the first
+        one.clear();
+        const std::array<Vec3, 3> v = elements.TriangleVerts(x->cover_owner_[i]);
+        AppendCover(v, margin(v), one);
+        std::copy(one.begin(), one.end(), verts + at);
+        at += one.size();
+      }
       for (size_t i = 0; i < 3 * n; ++i) idx[i] = static_cast<unsigned>(i);
       rtcSetGeometryIntersectFilterFunction(g, &ElementIntersector::TriangleFilter);
       rtcSetGeometryOccludedFilterFunction(g, &ElementIntersector::TriangleOccludedFilter);
@@ -214,9 +225,12 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(
       rtcReleaseGeometry(g);
     }
   }
-  if (!x->analytic_ids_.empty()) {
+  for (uint32_t entry : entries)
+    if (elements.kind(entry) != ElementKind::kTriangle) x->analytic_.push_back(entry);
+  x->analytic_.shrink_to_fit();
+  if (!x->analytic_.empty()) {
     RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_USER);
-    rtcSetGeometryUserPrimitiveCount(g, static_cast<unsigned>(x->analytic_ids_.size()));
+    rtcSetGeometryUserPrimitiveCount(g, static_cast<unsigned>(x->analytic_.size()));
     rtcSetGeometryUserData(g, x.get());
     rtcSetGeometryBoundsFunction(g, &ElementIntersector::AnalyticBounds, x.get());
     rtcSetGeometryIntersectFunction(g, &ElementIntersector::AnalyticIntersect);
@@ -234,9 +248,10 @@ void ElementIntersector::TriangleFilter(const RTCFilterFunctionNArguments* args)
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
   const unsigned prim = RTCHitN_primID(args->hit, args->N, 0);
-  const ElementId id = ctx->self->Global(ctx->self->cover_owner_[prim]);
+  const uint32_t entry = ctx->self->cover_owner_[prim];
+  const ElementId id = ctx->self->elements_->id(entry);
   float& tfar = RTCRayN_tfar(args->ray, args->N, 0);  // the candidate's float t
-  const auto t = ctx->TestCover(prim, id);
+  const auto t = ctx->TestCover(entry, id);
   if (!t || tfar > ctx->FloatLimit(*t) || !ctx->Beats(*t, id)) {
     args->valid[0] = 0;  // Embree restores the previous culling distance
     return;
@@ -252,13 +267,14 @@ void ElementIntersector::TriangleOccludedFilter(const RTCFilterFunctionNArgument
   auto* ctx = reinterpret_cast<Context*>(args->context);
   const unsigned prim = RTCHitN_primID(args->hit, args->N, 0);
   const float tfar = RTCRayN_tfar(args->ray, args->N, 0);
-  const auto t = ctx->TestCover(prim, ctx->self->Global(ctx->self->cover_owner_[prim]));
+  const uint32_t entry = ctx->self->cover_owner_[prim];
+  const auto t = ctx->TestCover(entry, ctx->self->elements_->id(entry));
   if (!t || tfar > ctx->FloatLimit(*t)) args->valid[0] = 0;
 }
 
 void ElementIntersector::AnalyticBounds(const RTCBoundsFunctionArguments* args) {
   auto* self = static_cast<const ElementIntersector*>(args->geometryUserPtr);
-  const Box b = (*self->elements_)[self->analytic_ids_[args->primID]].Bounds();
+  const Box b = self->elements_->Bounds(self->analytic_[args->primID]);
   const double m = kCoverMargin * (MaxAbs(b) + self->ray_reach_);
   RTCBounds* o = args->bounds_o;
   o->lower_x = RoundDown(b.lo.x - m);
@@ -272,8 +288,8 @@ void ElementIntersector::AnalyticBounds(const RTCBoundsFunctionArguments* args) 
 void ElementIntersector::AnalyticIntersect(const RTCIntersectFunctionNArguments* args) {
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
-  const ElementId entry = ctx->self->analytic_ids_[args->primID];
-  const ElementId id = ctx->self->Global(entry);
+  const uint32_t entry = ctx->self->analytic_[args->primID];
+  const ElementId id = ctx->self->elements_->id(entry);
   const auto h = ctx->Test(entry, id);
   if (!h || !ctx->Beats(h->t, id)) return;
   ctx->best_t = h->t;
@@ -289,8 +305,8 @@ void ElementIntersector::AnalyticIntersect(const RTCIntersectFunctionNArguments*
 void ElementIntersector::AnalyticOccluded(const RTCOccludedFunctionNArguments* args) {
   if (args->valid[0] == 0) return;
   auto* ctx = reinterpret_cast<Context*>(args->context);
-  const ElementId entry = ctx->self->analytic_ids_[args->primID];
-  if (ctx->Test(entry, ctx->self->Global(entry))) reinterpret_cast<RTCRay*>(args->ray)->tfar = -INFINITY;
+  const uint32_t entry = ctx->self->analytic_[args->primID];
+  if (ctx->Test(entry, ctx->self->elements_->id(entry))) reinterpret_cast<RTCRay*>(args->ray)->tfar = -INFINITY;
 }
 
 void ElementIntersector::FillRtcRay(const RaySegment& r, RTCRay& ray) {
@@ -309,7 +325,7 @@ void ElementIntersector::FillRtcRay(const RaySegment& r, RTCRay& ray) {
 }
 
 Hit ElementIntersector::Nearest(const RaySegment& r, double best_t, ElementId best) const {
-  if (ids_.empty() || !(r.tmax > r.tmin)) return Hit{};
+  if (entry_count_ == 0 || !(r.tmax > r.tmin)) return Hit{};
   Context ctx;
   ctx.Init(this, r);
   ctx.best_t = best_t;
@@ -325,7 +341,7 @@ Hit ElementIntersector::Nearest(const RaySegment& r, double best_t, ElementId be
 }
 
 bool ElementIntersector::Occluded(const RaySegment& r) const {
-  if (ids_.empty() || !(r.tmax > r.tmin)) return false;
+  if (entry_count_ == 0 || !(r.tmax > r.tmin)) return false;
   Context ctx;
   ctx.Init(this, r);
   ctx.ray.tmax = std::nextafter(r.tmax, -kInfinity);  // the open end

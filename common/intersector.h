@@ -31,7 +31,7 @@
 #include "absl/status/statusor.h"
 #include "common/embree_device.h"
 #include "common/geometry.h"
-#include "common/scene.h"
+#include "common/element_store.h"
 #include "common/surface_hit.h"
 
 namespace treeray {
@@ -44,16 +44,16 @@ struct Hit {
 
 class ElementIntersector {
  public:
-  // Builds over the entries `ids` of `elements`, which must outlive the
-  // result. A node's table holds only its own elements: then `global_ids`
-  // gives each entry's scene element id, which hits report and ties break
-  // on (empty = the entry index is the id). `ray_reach` bounds |origin| + t
-  // of the rays that will be traced (0: three times the largest coordinate
-  // of these elements, right when they are the whole scene and the camera
-  // is at the origin); it sets the float margin of the proposals.
-  static absl::StatusOr<std::unique_ptr<ElementIntersector>> Build(
-      std::shared_ptr<EmbreeDevice> device, const std::vector<Element>& elements, std::vector<ElementId> ids,
-      std::vector<ElementId> global_ids = {}, double ray_reach = 0);
+  // Builds over the entries `entries` of `elements`, which must outlive
+  // the result; hits report and ties break on each entry's scene id
+  // (ElementStore::id). `ray_reach` bounds |origin| + t of the rays that
+  // will be traced (0: three times the largest coordinate of these
+  // elements, right when they are the whole scene and the camera is at the
+  // origin); it sets the float margin of the proposals.
+  static absl::StatusOr<std::unique_ptr<ElementIntersector>> Build(std::shared_ptr<EmbreeDevice> device,
+                                                                   const ElementStore& elements,
+                                                                   std::vector<uint32_t> entries,
+                                                                   double ray_reach = 0);
   ~ElementIntersector();
   ElementIntersector(const ElementIntersector&) = delete;
   ElementIntersector& operator=(const ElementIntersector&) = delete;
@@ -64,7 +64,7 @@ class ElementIntersector {
   // Whether any element lies on the open interval (tmin, tmax).
   bool Occluded(const RaySegment& ray) const;
 
-  size_t size() const { return ids_.size(); }
+  size_t size() const { return entry_count_; }
   const Box& bounds() const { return bounds_; }
   // The Embree scene, for benchmarks that trace the same rays raw.
   RTCScene rtc_scene() const { return scene_; }
@@ -81,15 +81,12 @@ class ElementIntersector {
   static void AnalyticOccluded(const RTCOccludedFunctionNArguments* args);
 
   std::shared_ptr<EmbreeDevice> device_;
-  const std::vector<Element>* elements_ = nullptr;
-  std::vector<ElementId> ids_;
-  std::vector<ElementId> global_;        // table entry -> element id; empty = identity
-  std::vector<ElementId> cover_owner_;   // Embree triangle primID -> table entry
-  // The owner's double vertices per cover, beside each other: a candidate
-  // reads 72 bytes here rather than its whole Element.
-  std::vector<std::array<Vec3, 3>> cover_verts_;
-  std::vector<ElementId> analytic_ids_;  // spheres and boxes
-  ElementId Global(ElementId entry) const { return global_.empty() ? entry : global_[entry]; }
+  const ElementStore* elements_ = nullptr;
+  size_t entry_count_ = 0;
+  // Embree triangle primID -> store entry. A candidate reads its owner's
+  // double vertices from the store's shared buffers.
+  std::vector<uint32_t> cover_owner_;
+  std::vector<uint32_t> analytic_;  // spheres and boxes: Embree primID -> store entry
   double ray_reach_ = 0;
   Box bounds_;
   RTCScene scene_ = nullptr;

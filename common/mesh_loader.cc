@@ -1,6 +1,10 @@
 #include "common/mesh_loader.h"
 
+#include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstring>
+#include <optional>
 #include <fstream>
 #include <sstream>
 
@@ -25,12 +29,20 @@ struct PlyHeader {
   size_t faces = 0;
   bool has_face_list = false;
   bool ascii = false;
+  bool big_endian = false;
   // Elements in header order (ASCII: one line each), with whether each of
   // their properties is a list (a count, then that many values).
   struct Element {
     std::string name;
     size_t count = 0;
     std::vector<bool> is_list;
+    // Binary bodies: each property's name and byte sizes (for a list, of
+    // its count and of each item); 0 = a type PLY does not define.
+    struct Property {
+      std::string name;
+      std::string type, count_type;
+    };
+    std::vector<Property> props;
   };
   std::vector<Element> elements;
   std::streampos body_start = 0;
@@ -52,18 +64,24 @@ absl::StatusOr<PlyHeader> ReadPlyHeader(const std::string& path) {
       h.body_start = in.tellg();
       return h;
     }
-    if (tok[0] == "format" && tok.size() >= 2) h.ascii = tok[1] == "ascii";
+    if (tok[0] == "format" && tok.size() >= 2) {
+      h.ascii = tok[1] == "ascii";
+      h.big_endian = tok[1] == "binary_big_endian";
+    }
     if (tok[0] == "element" && tok.size() == 3) {
       current = tok[1];
       size_t count = 0;
       if (!absl::SimpleAtoi(tok[2], &count))
         return absl::InvalidArgumentError(
             absl::StrCat(path, ":", lineno, ": bad element count '", tok[2], "'"));
-      h.elements.push_back({current, count, {}});
+      h.elements.push_back({current, count, {}, {}});
       if (current == "vertex") h.vertices = count;
       if (current == "face") h.faces = count;
     } else if (tok[0] == "property" && !h.elements.empty()) {
       h.elements.back().is_list.push_back(tok.size() >= 2 && tok[1] == "list");
+      if (tok.size() == 3) h.elements.back().props.push_back({tok[2], tok[1], ""});
+      else if (tok.size() == 5 && tok[1] == "list") h.elements.back().props.push_back({tok[4], tok[3], tok[2]});
+      else h.elements.back().props.push_back({"", "", ""});
       if (current == "face" && tok.size() == 5 && tok[1] == "list" &&
           (tok[4] == "vertex_indices" || tok[4] == "vertex_index"))
         h.has_face_list = true;
@@ -202,7 +220,176 @@ absl::Status AddFan(const std::string& path, size_t face_number, const std::vect
   return absl::OkStatus();
 }
 
-absl::StatusOr<MeshData> LoadPly(const std::string& path) {
+// PLY's scalar types by name, with their sizes; 0 = unknown.
+int PlyTypeSize(const std::string& t) {
+  if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
+  if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
+  if (t == "int" || t == "uint" || t == "int32" || t == "uint32" || t == "float" || t == "float32") return 4;
+  if (t == "double" || t == "float64") return 8;
+  return 0;
+}
+
+// Reads a binary body in 1 MiB blocks: the file is never held whole.
+class BlockReader {
+ public:
+  explicit BlockReader(const std::string& path) : in_(path, std::ios::binary) {}
+  bool ok() const { return static_cast<bool>(in_); }
+  void Seek(std::streampos at) {
+    in_.seekg(at);
+    begin_ = end_ = 0;
+  }
+  // The next n bytes (n <= kBlock), or nullptr at the end of the file.
+  const char* Take(size_t n) {
+    if (end_ - begin_ < n) {
+      std::memmove(buf_.data(), buf_.data() + begin_, end_ - begin_);
+      end_ -= begin_;
+      begin_ = 0;
+      in_.read(buf_.data() + end_, static_cast<std::streamsize>(buf_.size() - end_));
+      end_ += static_cast<size_t>(in_.gcount());
+      if (end_ < n) return nullptr;
+    }
+    const char* p = buf_.data() + begin_;
+    begin_ += n;
+    return p;
+  }
+  static constexpr size_t kBlock = 1 << 20;
+
+ private:
+  std::ifstream in_;
+  std::vector<char> buf_ = std::vector<char>(kBlock);
+  size_t begin_ = 0, end_ = 0;
+};
+
+// One scalar of PLY type `t` (size `size`) at p, as a double.
+double PlyValue(const char* p, const std::string& t, int size, bool swap) {
+  char b[8];
+  std::memcpy(b, p, size);
+  if (swap) std::reverse(b, b + size);
+  auto get = [&b](auto v) {
+    std::memcpy(&v, b, sizeof v);
+    return static_cast<double>(v);
+  };
+  if (size == 1) return t[0] == 'u' ? get(uint8_t{}) : get(int8_t{});
+  if (size == 2) return t[0] == 'u' ? get(uint16_t{}) : get(int16_t{});
+  if (size == 8) return get(double{});
+  if (t[0] == 'f') return get(float{});
+  return t[0] == 'u' ? get(uint32_t{}) : get(int32_t{});
+}
+
+// A binary PLY body read directly: vertex x, y, z (and nx, ny, nz when
+// all three are there) and the faces' vertex lists, in file order, every
+// other element and property skipped. The rules are assimp's path's:
+// indices in range, referenced vertices finite, faces of three or more
+// vertices fanned from their first, a short file an error naming what is
+// missing. nullopt: a layout this reader does not take (assimp does).
+std::optional<absl::StatusOr<MeshData>> ReadBinaryPly(const std::string& path, const PlyHeader& h) {
+  const bool swap = h.big_endian != (std::endian::native == std::endian::big);
+  struct Field {
+    int size = 0, count_size = 0;
+    std::string type, count_type;
+    int role = -1;  // vertex: 0..5 = x y z nx ny nz; face: 6 = the index list
+  };
+  std::vector<std::vector<Field>> layout;
+  int vertex_el = -1, face_el = -1;
+  bool have[7] = {};
+  for (size_t e = 0; e < h.elements.size(); ++e) {
+    const PlyHeader::Element& el = h.elements[e];
+    std::vector<Field> fields;
+    for (const PlyHeader::Element::Property& p : el.props) {
+      Field f;
+      f.type = p.type;
+      f.size = PlyTypeSize(p.type);
+      if (f.size == 0) return std::nullopt;
+      if (!p.count_type.empty()) {
+        f.count_type = p.count_type;
+        f.count_size = PlyTypeSize(p.count_type);
+        if (f.count_size == 0) return std::nullopt;
+      }
+      static const char* kNames[] = {"x", "y", "z", "nx", "ny", "nz"};
+      if (el.name == "vertex" && p.count_type.empty())
+        for (int r = 0; r < 6; ++r)
+          if (p.name == kNames[r]) f.role = r;
+      if (el.name == "face" && !p.count_type.empty() && (p.name == "vertex_indices" || p.name == "vertex_index"))
+        f.role = 6;
+      if (f.role >= 0) {
+        if (have[f.role]) return std::nullopt;
+        have[f.role] = true;
+      }
+      fields.push_back(f);
+    }
+    if (el.name == "vertex") vertex_el = static_cast<int>(e);
+    if (el.name == "face") face_el = static_cast<int>(e);
+    layout.push_back(std::move(fields));
+  }
+  if (vertex_el < 0 || face_el < 0 || face_el < vertex_el || !have[0] || !have[1] || !have[2] || !have[6])
+    return std::nullopt;
+  const bool normals = have[3] && have[4] && have[5];
+  BlockReader in(path);
+  if (!in.ok()) return absl::StatusOr<MeshData>(absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file")));
+  in.Seek(h.body_start);
+  MeshData out;
+  out.face_count = h.faces;
+  out.positions.reserve(h.vertices);
+  if (normals) out.normals.reserve(h.vertices);
+  out.triangles.reserve(h.faces);
+  std::vector<uint32_t> v;
+  std::vector<int32_t> n;
+  auto missing = [&](const std::string& el, size_t i, size_t count) {
+    return absl::StatusOr<MeshData>(absl::InvalidArgumentError(absl::StrCat(
+        path, ": truncated file: header declares ", count, " ", el == "vertex" ? "vertices" : el + "s", " but ", el, " ",
+        i + 1, " is missing")));
+  };
+  for (size_t e = 0; e < h.elements.size(); ++e) {
+    const PlyHeader::Element& el = h.elements[e];
+    const std::vector<Field>& fields = layout[e];
+    for (size_t i = 0; i < el.count; ++i) {
+      double vals[6] = {};
+      v.clear();
+      for (const Field& f : fields) {
+        if (f.count_size == 0) {
+          const char* p = in.Take(f.size);
+          if (p == nullptr) return missing(el.name, i, el.count);
+          if (f.role >= 0 && static_cast<int>(e) == vertex_el) vals[f.role] = PlyValue(p, f.type, f.size, swap);
+          continue;
+        }
+        const char* c = in.Take(f.count_size);
+        if (c == nullptr) return missing(el.name, i, el.count);
+        const double count = PlyValue(c, f.count_type, f.count_size, swap);
+        if (!(count >= 0) || count > 1e6)
+          return absl::StatusOr<MeshData>(absl::InvalidArgumentError(
+              absl::StrCat(path, ": ", el.name, " ", i + 1, ": bad list count ", count)));
+        for (size_t k = 0; k < static_cast<size_t>(count); ++k) {
+          const char* p = in.Take(f.size);
+          if (p == nullptr) return missing(el.name, i, el.count);
+          if (f.role != 6 || static_cast<int>(e) != face_el) continue;
+          const double idx = PlyValue(p, f.type, f.size, swap);
+          if (!(idx >= 0) || idx >= static_cast<double>(out.positions.size()))
+            return absl::StatusOr<MeshData>(absl::InvalidArgumentError(
+                absl::StrCat(path, ": face ", i + 1, ": vertex index out of range")));
+          v.push_back(static_cast<uint32_t>(idx));
+        }
+      }
+      if (static_cast<int>(e) == vertex_el) {
+        out.positions.emplace_back(vals[0], vals[1], vals[2]);
+        if (normals) out.normals.emplace_back(vals[3], vals[4], vals[5]);
+      } else if (static_cast<int>(e) == face_el) {
+        n.clear();
+        for (uint32_t k : v) {
+          if (!IsFinite(out.positions[k]))
+            return absl::StatusOr<MeshData>(absl::InvalidArgumentError(
+                absl::StrCat(path, ": face ", i + 1, ": non-finite vertex coordinate")));
+          if (normals && IsFinite(out.normals[k])) n.push_back(static_cast<int32_t>(k));
+        }
+        if (auto st = AddFan(path, i + 1, v, n, out); !st.ok()) return absl::StatusOr<MeshData>(st);
+      }
+    }
+  }
+  return absl::StatusOr<MeshData>(std::move(out));
+}
+
+}  // namespace
+
+absl::StatusOr<MeshData> LoadPlyWithAssimp(const std::string& path) {
   auto header = ReadPlyHeader(path);
   if (!header.ok()) return header.status();
   if (header->ascii) {
@@ -257,6 +444,18 @@ absl::StatusOr<MeshData> LoadPly(const std::string& path) {
         path, ": truncated file: header declares ", header->faces,
         " faces but face ", faces_read + 1, " is missing"));
   return out;
+}
+
+namespace {
+
+absl::StatusOr<MeshData> LoadPly(const std::string& path) {
+  auto header = ReadPlyHeader(path);
+  if (!header.ok()) return header.status();
+  // Binary bodies are read here, at the speed of the disk; ASCII ones
+  // (and layouts this reader does not take) by assimp, checked line by line.
+  if (!header->ascii)
+    if (auto direct = ReadBinaryPly(path, *header)) return *std::move(direct);
+  return LoadPlyWithAssimp(path);
 }
 
 absl::StatusOr<MeshData> LoadObj(const std::string& path) {

@@ -1,4 +1,4 @@
-// Reads triangle meshes from PLY (via assimp) and Wavefront OBJ (via
+// Reads triangle meshes from PLY (binary bodies directly, ASCII via assimp) and Wavefront OBJ (via
 // tinyobjloader) into triangles in the file's face order, faces with more
 // than three vertices fanned from their first vertex.
 #pragma once
@@ -29,5 +29,9 @@ struct MeshData {
 
 // Errors name the file and the face or vertex (counted from 1).
 absl::StatusOr<MeshData> LoadMesh(const std::string& path);
+
+// A PLY file through assimp, as LoadMesh reads ASCII bodies; binary ones
+// LoadMesh reads itself. For tests that compare the two.
+absl::StatusOr<MeshData> LoadPlyWithAssimp(const std::string& path);
 
 }  // namespace treeray

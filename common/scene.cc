@@ -52,7 +52,7 @@ bool Scene::HasTransmission() const {
 
 Box Scene::Bounds() const {
   Box b;
-  for (const Element& e : elements) b.Extend(e.Bounds());
+  for (size_t i = 0; i < elements.size(); ++i) b.Extend(elements.Bounds(i));
   return b;
 }
 
@@ -69,20 +69,7 @@ void Recenter(Scene& scene, Vec3 origin) {
     l.position -= origin;
     l.corner -= origin;
   }
-  for (Element& e : scene.elements) {
-    switch (e.kind) {
-      case ElementKind::kTriangle:
-        for (Vec3& p : e.v) p -= origin;
-        break;
-      case ElementKind::kSphere:
-        e.v[0] -= origin;
-        break;
-      case ElementKind::kBox:
-        e.v[0] -= origin;
-        e.v[1] -= origin;
-        break;
-    }
-  }
+  scene.elements.Translate(-origin);
 }
 
 }  // namespace treeray

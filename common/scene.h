@@ -7,14 +7,11 @@
 #include <string>
 #include <vector>
 
+#include "common/element.h"
+#include "common/element_store.h"
 #include "common/geometry.h"
 
 namespace treeray {
-
-using ElementId = uint32_t;
-using MaterialId = uint32_t;
-// No element: a ray that leaves no surface, or a search with no hit yet.
-inline constexpr ElementId kNoElement = 0xFFFFFFFFu;
 
 struct ImageSize {
   int width = 0;
@@ -66,25 +63,6 @@ struct Light {
   int samples = 16;                    // quad
 };
 
-enum class ElementKind : uint8_t { kTriangle, kSphere, kBox };
-
-// One sphere, one box or one triangle. Triangle vertices are already
-// transformed; `flip_normal` marks triangles of meshes whose transform has
-// a negative determinant, so that the geometric normal keeps the outside.
-struct Element {
-  ElementKind kind = ElementKind::kTriangle;
-  bool smooth = false;
-  bool flip_normal = false;
-  MaterialId material = 0;
-  uint32_t object = 0;     // index into Scene::objects
-  std::array<Vec3, 3> v{}; // triangle: vertices; sphere: v[0] centre; box: v[0] min, v[1] max
-  double radius = 0;       // sphere
-  std::array<Vec3, 3> n{}; // smooth triangle: unit vertex normals (zero = none)
-
-  Box Bounds() const;
-  std::string ToString() const;
-};
-
 // A named or anonymous object of the file; its elements are contiguous.
 struct ObjectInfo {
   std::string name;  // empty when the file gave none
@@ -101,7 +79,7 @@ struct Scene {
   std::vector<Material> materials;  // index 0 is the default material
   std::vector<Light> lights;
   std::vector<ObjectInfo> objects;
-  std::vector<Element> elements;  // index = element id (file order)
+  ElementStore elements;  // index = element id (file order)
 
   uint64_t DegenerateDropped() const;
   bool HasTransmission() const;

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <malloc.h>
+
 #include <fstream>
 #include <map>
 #include <set>
@@ -383,7 +385,7 @@ bool AddTriangle(Scene& s, ObjectInfo& obj, MaterialId mat, uint32_t object_inde
     e.smooth = true;
     for (int k = 0; k < 3; ++k) e.n[k] = SafeNormalize((*normals)[k]);
   }
-  s.elements.push_back(e);
+  s.elements.Add(static_cast<ElementId>(s.elements.size()), e);
   ++obj.count;
   return true;
 }
@@ -440,7 +442,7 @@ absl::Status ReadObjects(const Json& root, const MeshResolver& resolve, Scene& s
       TR_ASSIGN_OR_RETURN(e.v[0], r.Vector("center", {}));
       TR_ASSIGN_OR_RETURN(e.radius, r.Number("radius", 0));
       if (!(e.radius > 0)) return PathError(r.PathOf("radius"), "must be > 0");
-      s.elements.push_back(e);
+      s.elements.Add(static_cast<ElementId>(s.elements.size()), e);
       obj.count = 1;
     } else if (type == "box") {
       for (const char* k : {"min", "max"}) TR_RETURN_IF_ERROR(r.Require(k));
@@ -453,7 +455,7 @@ absl::Status ReadObjects(const Json& root, const MeshResolver& resolve, Scene& s
       for (int a = 0; a < 3; ++a)
         if (!(e.v[0][a] < e.v[1][a]))
           return PathError(absl::StrCat(r.PathOf("min"), "[", a, "]"), "min must be < max in every axis");
-      s.elements.push_back(e);
+      s.elements.Add(static_cast<ElementId>(s.elements.size()), e);
       obj.count = 1;
     } else if (type == "triangle") {
       TR_RETURN_IF_ERROR(r.Require("vertices"));
@@ -488,18 +490,27 @@ absl::Status ReadObjects(const Json& root, const MeshResolver& resolve, Scene& s
       const glm::dmat3 lin(xf);
       const glm::dmat3 normal_xf = glm::transpose(glm::inverse(lin));
       const bool flip = glm::determinant(lin) < 0;
-      // Transform each vertex and normal once, in double.
-      std::vector<Vec3> positions(mesh->positions.size()), normals(mesh->normals.size());
-      for (size_t k = 0; k < positions.size(); ++k) positions[k] = Vec3(xf * glm::dvec4(mesh->positions[k], 1.0));
-      for (size_t k = 0; k < normals.size(); ++k) normals[k] = normal_xf * mesh->normals[k];
-      s.elements.reserve(s.elements.size() + mesh->triangles.size());
-      std::array<Vec3, 3> v, n;
+      // Transform each vertex and normal once, in double; the mesh's
+      // triangles share them in the store as they do in the file.
+      const uint32_t vbase = static_cast<uint32_t>(s.elements.vertex_count());
+      for (const Vec3& p : mesh->positions) s.elements.AddVertex(Vec3(xf * glm::dvec4(p, 1.0)));
+      std::vector<uint32_t> normal_index(mesh->normals.size(), ElementStore::kNoNormal);
       for (const MeshTriangle& t : mesh->triangles) {
-        for (int k = 0; k < 3; ++k) {
-          v[k] = positions[t.v[k]];
-          if (t.has_normals()) n[k] = normals[t.n[k]];
+        std::array<uint32_t, 3> v, n{ElementStore::kNoNormal, ElementStore::kNoNormal, ElementStore::kNoNormal};
+        for (int k = 0; k < 3; ++k) v[k] = vbase + t.v[k];
+        if (IsDegenerate(s.elements.vertex(v[0]), s.elements.vertex(v[1]), s.elements.vertex(v[2]))) {
+          ++obj.degenerate_dropped;
+          continue;
         }
-        AddTriangle(s, obj, mat, object_index, v, t.has_normals() ? &n : nullptr, flip);
+        if (t.has_normals()) {
+          for (int k = 0; k < 3; ++k) {
+            uint32_t& ni = normal_index[t.n[k]];
+            if (ni == ElementStore::kNoNormal) ni = s.elements.AddNormal(SafeNormalize(normal_xf * mesh->normals[t.n[k]]));
+            n[k] = ni;
+          }
+        }
+        s.elements.AddTriangle(static_cast<ElementId>(s.elements.size()), mat, object_index, flip, v, n);
+        ++obj.count;
       }
     }
     s.objects.push_back(std::move(obj));
@@ -554,6 +565,7 @@ absl::StatusOr<Scene> ParseScene(const std::string& json_text, const MeshResolve
   TR_RETURN_IF_ERROR(ReadMaterials(root, s, materials));
   TR_RETURN_IF_ERROR(ReadLights(root, s));
   TR_RETURN_IF_ERROR(ReadObjects(root, resolve, s, materials));
+  s.elements.ShrinkToFit();
   return s;
 }
 
@@ -563,6 +575,11 @@ absl::StatusOr<Scene> LoadSceneFile(const std::string& path) {
   std::stringstream buf;
   buf << in.rdbuf();
   auto scene = ParseScene(buf.str(), std::filesystem::path(path).parent_path().string());
+  buf = std::stringstream();
+  // The file's text, its JSON tree and the meshes as read are freed now;
+  // glibc keeps such blocks for reuse, counted in the resident set, unless
+  // asked to give them back.
+  malloc_trim(0);
   if (!scene.ok())
     return absl::Status(scene.status().code(), absl::StrCat(path, ": ", scene.status().message()));
   return scene;

@@ -15,7 +15,7 @@ SceneTree::SceneTree(const Scene& scene, Slot slots, uint64_t capacity)
   live_.assign(scene.elements.size(), 1);
   live_count_ = scene.elements.size();
   for (ElementId id = 0; id < scene.elements.size(); ++id) {
-    const Box b = PaddedBox(scene.elements[id].Bounds());
+    const Box b = PaddedBox(scene.elements.Bounds(id));
     elements.push_back({id, b});
     boxes_[id] = b;
     scene_bounds_.Extend(b);

@@ -189,7 +189,11 @@ absl::Status Coordinator::PlaceScene() {
   // Every element enters the root; each node keeps its share and streams
   // the rest to its children, and the root answers once all have settled.
   wire::PlaceReply reply;
-  {
+  if (n == 1 && options_.place_whole) {
+    auto r = options_.place_whole(std::shared_ptr<const ElementStore>(scene, &scene->elements));
+    if (!r.ok()) return r.status();
+    reply = *std::move(r);
+  } else {
     auto ctx = Context(absl::Minutes(30));
     auto writer = stubs[0]->Place(ctx.get(), &reply);
     wire::ElementBatch batch;

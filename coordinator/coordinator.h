@@ -33,6 +33,10 @@ struct CoordinatorOptions {
   // A node that does not answer a poll in this long is taken for dead.
   absl::Duration rpc_deadline = absl::Seconds(3);
   bool log = false;
+  // When set and the tree has one slot, placement hands the scene's
+  // elements to the slot in this process instead of streaming them
+  // (node/node_host.h PlaceWhole): nothing a one-slot layout does not need.
+  std::function<absl::StatusOr<wire::PlaceReply>(std::shared_ptr<const ElementStore>)> place_whole;
 };
 
 struct FrameRequest {

@@ -19,6 +19,10 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
   co.capacity = options.capacity;
   co.channels = (*nodes)->channels();
   co.poll_interval = absl::Milliseconds(2);
+  InProcessNodes* in_process = nodes->get();
+  co.place_whole = [in_process](std::shared_ptr<const ElementStore> elements) {
+    return in_process->host(kRootSlot).PlaceWhole(std::move(elements));
+  };
   Coordinator coordinator(co);
   for (Slot k = 1; k <= n; ++k) {
     auto slot = coordinator.Register(InProcessNodes::Address(k), k);

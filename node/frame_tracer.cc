@@ -126,8 +126,9 @@ namespace {
 // own streams, batched per destination; pixel sums into the frame's film.
 class WorkerOutbox : public Outbox {
  public:
-  WorkerOutbox(LinkBuffers& links, Film& film, std::atomic<uint64_t>& sent, std::function<void()> first_pixel)
-      : links_(links), film_(film), sent_(sent), first_pixel_(std::move(first_pixel)) {
+  WorkerOutbox(LinkBuffers& links, Film& film, std::atomic<uint64_t>& sent, std::function<void()> first_pixel,
+               std::function<void(absl::Status)> fail)
+      : links_(links), film_(film), sent_(sent), first_pixel_(std::move(first_pixel)), fail_(std::move(fail)) {
     pending_.reserve(kBatch);
   }
   ~WorkerOutbox() override { FlushPixels(); }
@@ -147,6 +148,7 @@ class WorkerOutbox : public Outbox {
     pending_.push_back(c);
     if (pending_.size() >= kBatch) FlushPixels();
   }
+  void Fail(absl::Status status) override { fail_(std::move(status)); }
   void FlushPixels() {
     if (pending_.empty()) return;
     film_.AddAll(pending_);
@@ -159,6 +161,7 @@ class WorkerOutbox : public Outbox {
   Film& film_;
   std::atomic<uint64_t>& sent_;
   std::function<void()> first_pixel_;
+  std::function<void(absl::Status)> fail_;
   bool seen_first_ = false;
   std::vector<PixelContribution> pending_;
 };
@@ -249,7 +252,7 @@ void FrameTracer::Work(int worker, std::atomic<uint64_t>& handled_total) {
     LinkBuffers links(setup_.slot, setup_.slot_count, setup_.settings.mode, links_, &traffic);
     WorkerOutbox out(links, *film_, sent_, [this] {
       if (!first_pixel_seen_.exchange(true)) first_pixel_seconds_.store(Seconds(start_));
-    });
+    }, [this](absl::Status st) { Fail(st); });
     std::vector<Message> batch;
     batch.reserve(kPopBatch);
     int issues_since_flush = 0;

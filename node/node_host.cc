@@ -149,6 +149,37 @@ grpc::Status NodeHost::Configure(grpc::ServerContext*, const wire::NodeConfig* i
   return grpc::Status::OK;
 }
 
+absl::StatusOr<wire::PlaceReply> NodeHost::PlaceWhole(std::shared_ptr<const ElementStore> elements) {
+  std::shared_ptr<const Config> cfg;
+  {
+    absl::MutexLock lock(&mu_);
+    cfg = config_;
+  }
+  if (!cfg) return absl::FailedPreconditionError("place: node not configured");
+  const std::string where = absl::StrCat("slot ", cfg->slot, ": place: ");
+  if (cfg->slot_count != 1 || cfg->slot != kRootSlot)
+    return absl::FailedPreconditionError(where + "a whole scene is kept only by a tree of one slot");
+  if (elements->size() != cfg->element_count)
+    return absl::InvalidArgumentError(absl::StrCat(where, elements->size(), " elements, configured for ",
+                                                   cfg->element_count));
+  if (!device_) {
+    auto dev = EmbreeDevice::Create();
+    if (!dev.ok()) return dev.status();
+    device_ = *dev;
+  }
+  wire::PlaceReply reply;
+  auto proc = SlotPlacement::KeepWhole(std::move(elements), cfg->materials.size(), device_,
+                                       ShadingContext{&cfg->materials, &cfg->lights, RenderSettings{}}, cfg->ray_reach,
+                                       *reply.add_slots());
+  if (!proc.ok()) return absl::Status(proc.status().code(), where + std::string(proc.status().message()));
+  absl::MutexLock lock(&mu_);
+  if (config_ != cfg) return absl::AbortedError(where + "reconfigured while placing");
+  // The slot's interval state stays empty: with no children there is
+  // nothing to balance, and its summary is in the reply.
+  processor_ = *std::move(proc);
+  return reply;
+}
+
 grpc::Status NodeHost::Place(grpc::ServerContext*, grpc::ServerReader<wire::ElementBatch>* reader,
                              wire::PlaceReply* reply) {
   std::shared_ptr<const Config> cfg;

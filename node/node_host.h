@@ -53,6 +53,9 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
   void Stop();
 
   grpc::Status Configure(grpc::ServerContext*, const wire::NodeConfig* config, wire::Empty*) override;
+  // Place for a tree of one slot in this process (the embedded default at
+  // N = 1): the slot keeps `elements` as they are, shared, not streamed.
+  absl::StatusOr<wire::PlaceReply> PlaceWhole(std::shared_ptr<const ElementStore> elements);
   grpc::Status Place(grpc::ServerContext*, grpc::ServerReader<wire::ElementBatch>* reader,
                      wire::PlaceReply* reply) override;
   grpc::Status StartFrame(grpc::ServerContext*, const wire::FrameSetup* setup, wire::Empty*) override;

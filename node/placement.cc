@@ -1,6 +1,7 @@
 #include "node/placement.h"
 
 #include <algorithm>
+#include <numeric>
 
 #include "absl/strings/str_cat.h"
 #include "common/interval_rules.h"
@@ -16,43 +17,75 @@ absl::Status SlotPlacement::Add(const wire::ElementBatch& batch) {
     auto e = FromWire(m, limits_.element_count, limits_.materials);
     if (!e.ok()) return e.status();
     boxes_.push_back({m.id(), PaddedBox(e->Bounds())});
-    given_.emplace_back(m.id(), *e);
+    builder_->Add(m.id(), *e);
   }
   return absl::OkStatus();
 }
 
 absl::Status SlotPlacement::Balance() {
-  std::sort(given_.begin(), given_.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-  for (size_t i = 1; i < given_.size(); ++i)
-    if (given_[i].first == given_[i - 1].first)
-      return absl::InvalidArgumentError(absl::StrCat("element ", given_[i].first, " given twice"));
+  builder_.reset();  // the vertex map is needed only while elements arrive
+  given_->ShrinkToFit();
+  by_id_.resize(given_->size());
+  std::iota(by_id_.begin(), by_id_.end(), 0u);
+  const ElementStore& g = *given_;
+  std::sort(by_id_.begin(), by_id_.end(), [&g](uint32_t a, uint32_t b) { return g.id(a) < g.id(b); });
+  for (size_t i = 1; i < by_id_.size(); ++i)
+    if (g.id(by_id_[i]) == g.id(by_id_[i - 1]))
+      return absl::InvalidArgumentError(absl::StrCat("element ", g.id(by_id_[i]), " given twice"));
   split_ = BalanceBatchStep(*state_, std::move(boxes_), limits_.capacity, limits_.slot_count);
-  boxes_.clear();
+  std::vector<TreeElement>().swap(boxes_);
   return absl::OkStatus();
 }
 
-const Element& SlotPlacement::Find(ElementId id) const {
-  return std::lower_bound(given_.begin(), given_.end(), id, [](const auto& a, ElementId v) { return a.first < v; })
-      ->second;
+uint32_t SlotPlacement::Find(ElementId id) const {
+  const ElementStore& g = *given_;
+  return *std::lower_bound(by_id_.begin(), by_id_.end(), id, [&g](uint32_t e, ElementId v) { return g.id(e) < v; });
 }
 
 void SlotPlacement::ToWireElement(ElementId id, wire::ElementBatch& out) const {
-  ToWire(id, Find(id), *out.add_elements());
+  ToWire(id, given_->Get(Find(id)), *out.add_elements());
 }
 
 absl::StatusOr<std::shared_ptr<const Processor>> SlotPlacement::Build(const std::shared_ptr<EmbreeDevice>& device,
                                                                       const ShadingContext& shading,
                                                                       double ray_reach) {
-  std::vector<ElementId> ids;
-  ids.reserve(state_->size());
-  for (const auto& [id, box] : state_->elements()) ids.push_back(id);
-  std::sort(ids.begin(), ids.end());
-  std::vector<Element> mine;
-  mine.reserve(ids.size());
-  for (ElementId id : ids) mine.push_back(Find(id));
-  // Children's shares are still being streamed from `given_` otherwise.
-  if (!HasChild(kLeftSide) && !HasChild(kRightSide)) std::vector<std::pair<ElementId, Element>>().swap(given_);
-  auto proc = Processor::Create(device, std::move(mine), std::move(ids), shading, ray_reach);
+  std::shared_ptr<ElementStore> mine;
+  if (!HasChild(kLeftSide) && !HasChild(kRightSide)) {
+    // A slot with no children keeps all it was given: the store is its own.
+    mine = std::move(given_);
+    std::vector<uint32_t>().swap(by_id_);
+  } else {
+    // Children's shares are still streamed from `given_`: copy out this
+    // slot's, in id order, sharing vertices again.
+    std::vector<ElementId> ids;
+    ids.reserve(state_->size());
+    for (const auto& [id, box] : state_->elements()) ids.push_back(id);
+    std::sort(ids.begin(), ids.end());
+    mine = std::make_shared<ElementStore>();
+    VertexSharingBuilder b(*mine);
+    for (ElementId id : ids) b.Add(id, given_->Get(Find(id)));
+    mine->ShrinkToFit();
+  }
+  auto proc = Processor::Create(device, std::move(mine), shading, ray_reach);
+  if (!proc.ok()) return proc.status();
+  return std::shared_ptr<const Processor>(*std::move(proc));
+}
+
+absl::StatusOr<std::shared_ptr<const Processor>> SlotPlacement::KeepWhole(
+    std::shared_ptr<const ElementStore> elements, size_t materials, const std::shared_ptr<EmbreeDevice>& device,
+    const ShadingContext& shading, double ray_reach, wire::SlotSummary& out) {
+  Box c;
+  for (size_t i = 0; i < elements->size(); ++i) {
+    if (elements->material(i) >= materials)
+      return absl::InvalidArgumentError(absl::StrCat("element ", elements->id(i), ": material ",
+                                                     elements->material(i), " out of range (", materials, ")"));
+    c.Extend(PaddedBox(elements->Bounds(i)));  // the C box SlotState would hold
+  }
+  out.set_slot(kRootSlot);
+  ToWire(c, *out.mutable_c_box());
+  ToWire(c, *out.mutable_subtree_box());
+  out.set_elements(elements->size());
+  auto proc = Processor::Create(device, std::move(elements), shading, ray_reach);
   if (!proc.ok()) return proc.status();
   return std::shared_ptr<const Processor>(*std::move(proc));
 }

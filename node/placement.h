@@ -13,6 +13,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/element_store.h"
 #include "common/embree_device.h"
 #include "common/interval_tree.h"
 #include "node/processor.h"
@@ -57,14 +58,26 @@ class SlotPlacement {
                                                          const ShadingContext& shading, double ray_reach);
   // This slot's line of the placement reply.
   void Summarize(wire::SlotSummary& out) const;
+  // A tree of one slot keeps every element (the rules' childless node):
+  // its intersector is built over `elements` as they are, shared with
+  // whoever holds them (the embedded default's scene), with no copy, no
+  // wire and no balancing; `out` gets the slot's summary. Checks every
+  // element's material against `materials`.
+  static absl::StatusOr<std::shared_ptr<const Processor>> KeepWhole(
+      std::shared_ptr<const ElementStore> elements, size_t materials, const std::shared_ptr<EmbreeDevice>& device,
+      const ShadingContext& shading, double ray_reach, wire::SlotSummary& out);
   std::unique_ptr<SlotState> TakeState() { return std::move(state_); }
 
  private:
-  const Element& Find(ElementId id) const;
+  // The entry of `given_` holding element `id`.
+  uint32_t Find(ElementId id) const;
   void ToWireElement(ElementId id, wire::ElementBatch& out) const;
 
   const Limits limits_;
-  std::vector<std::pair<ElementId, Element>> given_;  // by id once balanced
+  // What reached this slot, compactly, vertices shared as in their mesh.
+  std::unique_ptr<ElementStore> given_ = std::make_unique<ElementStore>();
+  std::unique_ptr<VertexSharingBuilder> builder_ = std::make_unique<VertexSharingBuilder>(*given_);
+  std::vector<uint32_t> by_id_;  // entries of given_ in id order, once balanced
   std::vector<TreeElement> boxes_;
   std::unique_ptr<SlotState> state_;
   BatchSplit split_;

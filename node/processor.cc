@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <numeric>
 
+#include "absl/strings/str_cat.h"
+
 namespace treeray {
 
 void TraceCounters::Add(const TraceCounters& o) {
@@ -18,27 +20,43 @@ uint64_t TraceCounters::TotalRays() const {
   return n;
 }
 
-absl::StatusOr<std::unique_ptr<Processor>> Processor::Create(
-    std::shared_ptr<EmbreeDevice> device, std::vector<Element> elements,
-    std::vector<ElementId> ids, ShadingContext shading, double ray_reach) {
-  if (elements.size() != ids.size() || !std::is_sorted(ids.begin(), ids.end()))
-    return absl::InvalidArgumentError("processor: one ascending scene id per element is needed");
+absl::StatusOr<std::unique_ptr<Processor>> Processor::Create(std::shared_ptr<EmbreeDevice> device,
+                                                             std::shared_ptr<const ElementStore> elements,
+                                                             ShadingContext shading, double ray_reach) {
+  if (elements == nullptr) return absl::InvalidArgumentError("processor: no element store");
   std::unique_ptr<Processor> p(new Processor());
   p->elements_ = std::move(elements);
-  p->ids_ = std::move(ids);
   p->shading_ = shading;
-  std::vector<ElementId> entries(p->ids_.size());
-  std::iota(entries.begin(), entries.end(), 0);
-  auto x = ElementIntersector::Build(std::move(device), p->elements_, std::move(entries), p->ids_, ray_reach);
+  const ElementStore& st = *p->elements_;
+  bool ascending = true;
+  for (size_t i = 1; i < st.size() && ascending; ++i) ascending = st.id(i - 1) < st.id(i);
+  if (!ascending) {
+    p->by_id_.resize(st.size());
+    std::iota(p->by_id_.begin(), p->by_id_.end(), 0u);
+    std::sort(p->by_id_.begin(), p->by_id_.end(), [&st](uint32_t a, uint32_t b) { return st.id(a) < st.id(b); });
+    for (size_t i = 1; i < p->by_id_.size(); ++i)
+      if (st.id(p->by_id_[i]) == st.id(p->by_id_[i - 1]))
+        return absl::InvalidArgumentError(absl::StrCat("processor: element ", st.id(p->by_id_[i]), " held twice"));
+  }
+  std::vector<uint32_t> entries(st.size());
+  std::iota(entries.begin(), entries.end(), 0u);
+  auto x = ElementIntersector::Build(std::move(device), st, std::move(entries), ray_reach);
   if (!x.ok()) return x.status();
   p->intersector_ = std::move(x).value();
   return p;
 }
 
-const Element& Processor::element(ElementId id) const {
-  // Shading asks once per hit; the hit came from this table.
-  const auto it = std::lower_bound(ids_.begin(), ids_.end(), id);
-  return elements_[static_cast<size_t>(it - ids_.begin())];
+absl::StatusOr<Element> Processor::element(ElementId id) const {
+  const ElementStore& st = *elements_;
+  size_t lo = 0, hi = st.size();  // the first entry whose id is >= id
+  while (lo < hi) {
+    const size_t mid = (lo + hi) / 2;
+    if (st.id(by_id_.empty() ? mid : by_id_[mid]) < id) lo = mid + 1;
+    else hi = mid;
+  }
+  if (lo == st.size() || st.id(by_id_.empty() ? lo : by_id_[lo]) != id)
+    return absl::InvalidArgumentError(absl::StrCat("element ", id, " is not held here"));
+  return st.Get(by_id_.empty() ? lo : by_id_[lo]);
 }
 
 }  // namespace treeray

@@ -28,21 +28,25 @@ struct TraceCounters {
 
 class Processor {
  public:
-  // `elements[i]` is scene element `ids[i]`; `ids` ascending.
-  static absl::StatusOr<std::unique_ptr<Processor>> Create(
-      std::shared_ptr<EmbreeDevice> device, std::vector<Element> elements,
-      std::vector<ElementId> ids, ShadingContext shading, double ray_reach = 0);
+  // Over every element of `elements` (shared: at N = 1 the scene's own
+  // store, else what the slot was given).
+  static absl::StatusOr<std::unique_ptr<Processor>> Create(std::shared_ptr<EmbreeDevice> device,
+                                                           std::shared_ptr<const ElementStore> elements,
+                                                           ShadingContext shading, double ray_reach = 0);
 
   const ElementIntersector& intersector() const { return *intersector_; }
-  // The element with scene id `id`, which this slot holds.
-  const Element& element(ElementId id) const;
-  size_t size() const { return ids_.size(); }
+  // The element with scene id `id`; an error names the id when this slot
+  // does not hold it.
+  absl::StatusOr<Element> element(ElementId id) const;
+  size_t size() const { return elements_->size(); }
+  const ElementStore& elements() const { return *elements_; }
   const ShadingContext& shading() const { return shading_; }
 
  private:
   Processor() = default;
-  std::vector<Element> elements_;
-  std::vector<ElementId> ids_;
+  std::shared_ptr<const ElementStore> elements_;
+  // Store entries in ascending id order; empty when the store already is.
+  std::vector<uint32_t> by_id_;
   std::unique_ptr<ElementIntersector> intersector_;
   ShadingContext shading_;
 };

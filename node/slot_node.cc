@@ -141,7 +141,12 @@ void SlotNode::Shade(RayPacket p, Outbox& out, SlotCounters& c) {
     explicit DepthGuard(size_t& x) : d(++x) {}
     ~DepthGuard() { --d; }
   } guard(depth);
-  const Vec3 local = treeray::Shade(shading_, p.ray, processor_->element(p.best), p.best, p.t_best, spawned);
+  const absl::StatusOr<Element> hit = processor_->element(p.best);
+  if (!hit.ok()) {
+    out.Fail(absl::Status(hit.status().code(), absl::StrCat("slot ", slot_, ": shading a ray: ", hit.status().message())));
+    return;
+  }
+  const Vec3 local = treeray::Shade(shading_, p.ray, *hit, p.best, p.t_best, spawned);
   if (mode_ == RecursionMode::kAccumulate) {
     out.AddToPixel({p.ray.pixel, p.ray.weight * local});
     for (RayWork& child : spawned) {

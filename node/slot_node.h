@@ -6,6 +6,8 @@
 // Outbox (in-memory queues here, gRPC streams in the cluster).
 #pragma once
 
+#include "absl/status/status.h"
+
 #include <array>
 #include <atomic>
 #include <cstdint>
@@ -65,6 +67,9 @@ class Outbox {
   virtual void SendRay(Slot from, Slot to, RayPacket packet) = 0;
   virtual void SendReturn(Slot from, Slot to, ReturnPacket packet) = 0;
   virtual void AddToPixel(PixelContribution c) = 0;
+  // A packet this slot cannot handle (it names an element the slot does
+  // not hold): the frame fails with `status` rather than a wrong pixel.
+  virtual void Fail(absl::Status status) = 0;
 };
 
 struct SlotCounters {

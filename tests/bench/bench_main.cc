@@ -83,10 +83,8 @@ int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat)
       return Die(absl::InvalidArgumentError("embree-raw needs a triangles-only scene"));
   auto device = EmbreeDevice::Create();
   if (!device.ok()) return Die(device.status());
-  std::vector<ElementId> ids(scene.elements.size());
-  std::iota(ids.begin(), ids.end(), 0);
   ShadingContext shading{&scene.materials, &scene.lights, scene.render};
-  auto proc = Processor::Create(*device, scene.elements, ids, shading);  // a copy: the processor owns its table
+  auto proc = Processor::Create(*device, std::make_shared<const ElementStore>(scene.elements), shading);
   if (!proc.ok()) return Die(proc.status());
   const ElementIntersector& ours = (*proc)->intersector();
 

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <deque>
 #include <numeric>
 #include <random>
 
@@ -33,18 +34,23 @@ Element BoxEl(Vec3 lo, Vec3 hi) {
 
 class IntersectorTest : public ::testing::Test {
  protected:
+  // Over the entries `ids` of a store holding `els` (element i has id i);
+  // the store lives as long as the test.
   std::unique_ptr<ElementIntersector> Build(const std::vector<Element>& els,
                                             std::vector<ElementId> ids = {}) {
     if (ids.empty()) {
       ids.resize(els.size());
       std::iota(ids.begin(), ids.end(), 0);
     }
+    ElementStore& store = stores_.emplace_back();
+    for (size_t i = 0; i < els.size(); ++i) store.Add(static_cast<ElementId>(i), els[i]);
     auto dev = EmbreeDevice::Create();
     EXPECT_TRUE(dev.ok()) << dev.status();
-    auto x = ElementIntersector::Build(*dev, els, ids);
+    auto x = ElementIntersector::Build(*dev, store, std::vector<uint32_t>(ids.begin(), ids.end()));
     EXPECT_TRUE(x.ok()) << x.status();
     return std::move(x).value();
   }
+  std::deque<ElementStore> stores_;
 };
 
 TEST_F(IntersectorTest, TieBreaksOnElementId) {

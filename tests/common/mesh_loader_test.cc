@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <fstream>
 
 #include "absl/strings/str_cat.h"
 #include "tests/testing/test_support.h"
@@ -246,6 +247,36 @@ TEST(MeshLoader, SharedMeshesLoadWithTheirFaceCounts) {
   auto be = LoadMesh(::treeray::testing::ScenePath("meshes/bun_zipper_res2_be.ply"));
   ASSERT_TRUE(be.ok()) << be.status();
   EXPECT_EQ(be->triangles.size(), 16301u);
+}
+
+// The direct binary reader gives exactly what assimp gives on every
+// binary PLY the project ships (both endians, with and without normals).
+TEST(MeshLoader, BinaryPlyReadDirectlyEqualsAssimp) {
+  int binary = 0;
+  for (const char* name : {"meshes/bun_zipper_res4.ply", "meshes/bun_zipper_res2_be.ply", "meshes/bun_zipper.ply",
+                           "meshes/stanford_dragon_100k.ply", "meshes/xyzrgb_dragon_100k.ply"}) {
+    const std::string path = ::treeray::testing::ScenePath(name);
+    std::ifstream probe(path, std::ios::binary);
+    std::string head(200, '\0');
+    probe.read(head.data(), 200);
+    if (head.find("format binary") == std::string::npos) continue;
+    ++binary;
+    auto direct = LoadMesh(path);
+    auto assimp = LoadPlyWithAssimp(path);
+    ASSERT_TRUE(direct.ok()) << direct.status();
+    ASSERT_TRUE(assimp.ok()) << assimp.status();
+    ASSERT_EQ(direct->positions.size(), assimp->positions.size()) << name;
+    ASSERT_EQ(direct->triangles.size(), assimp->triangles.size()) << name;
+    EXPECT_EQ(direct->face_count, assimp->face_count) << name;
+    for (size_t i = 0; i < direct->positions.size(); ++i) ASSERT_EQ(direct->positions[i], assimp->positions[i]) << name;
+    for (size_t i = 0; i < direct->triangles.size(); ++i) {
+      ASSERT_EQ(direct->triangles[i].v, assimp->triangles[i].v) << name << " triangle " << i;
+      ASSERT_EQ(direct->triangles[i].n, assimp->triangles[i].n) << name << " triangle " << i;
+      for (int k = 0; k < 3 && direct->triangles[i].has_normals(); ++k)
+        ASSERT_EQ(N(*direct, i, k), N(*assimp, i, k)) << name;
+    }
+  }
+  EXPECT_GE(binary, 2);
 }
 
 }  // namespace

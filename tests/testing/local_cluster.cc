@@ -1,5 +1,7 @@
 #include "tests/testing/local_cluster.h"
 
+#include <cstdio>
+
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -143,11 +145,16 @@ bool LocalCluster::Stop(double seconds) {
   for (Daemon* d : all) {
     if (d->pid <= 0) continue;
     int status = 0;
+    const std::string who = d == &coord_ ? "the coordinator" : absl::StrCat("node ", d->address);
     if (!WaitExit(d->pid, seconds, &status)) {
       kill(d->pid, SIGKILL);
       WaitExit(d->pid, 5, &status);
+      std::fprintf(stderr, "%s did not exit within %.0f s of SIGTERM\n", who.c_str(), seconds);
       clean = false;
     } else if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+      std::fprintf(stderr, "%s exited with %s %d; its log:\n%s\n", who.c_str(),
+                   WIFEXITED(status) ? "status" : "signal", WIFEXITED(status) ? WEXITSTATUS(status) : WTERMSIG(status),
+                   ReadAll(d->log).c_str());
       clean = false;
     }
     d->pid = -1;

@@ -1,0 +1,126 @@
+// The elements of a scene, or of one slot, stored compactly: triangles as
+// three indices into shared double vertex (and normal) buffers, spheres
+// and boxes as their few numbers, and per element only its scene id,
+// material, object and kind. No per-element objects: an Element (the
+// value every test and shading step reads) is made from it on demand.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <iterator>
+#include <vector>
+
+#include "absl/container/flat_hash_map.h"
+#include "common/element.h"
+
+namespace treeray {
+
+class ElementStore {
+ public:
+  static constexpr uint32_t kNoNormal = 0xFFFFFFFFu;
+
+  size_t size() const { return entries_.size(); }
+  bool empty() const { return entries_.empty(); }
+  ElementKind kind(size_t i) const { return entries_[i].kind; }
+  // The element's scene id (for a whole scene's store, its index).
+  ElementId id(size_t i) const { return entries_[i].id; }
+  MaterialId material(size_t i) const { return entries_[i].material; }
+  Element Get(size_t i) const;
+  Element operator[](size_t i) const { return Get(i); }
+  Element back() const { return Get(size() - 1); }
+  Box Bounds(size_t i) const;
+  // A triangle's double vertices: what the exact test reads per candidate.
+  std::array<Vec3, 3> TriangleVerts(size_t i) const {
+    const std::array<uint32_t, 3>& f = faces_[entries_[i].index];
+    return {verts_[f[0]], verts_[f[1]], verts_[f[2]]};
+  }
+  const Vec3& sphere_center(size_t i) const { return spheres_[entries_[i].index].center; }
+  double sphere_radius(size_t i) const { return spheres_[entries_[i].index].radius; }
+
+  // Building. A vertex (and a normal) is added once and shared by the
+  // triangles that name it; Add(id, element) adds a triangle's own three.
+  uint32_t AddVertex(const Vec3& p) {
+    verts_.push_back(p);
+    return static_cast<uint32_t>(verts_.size() - 1);
+  }
+  uint32_t AddNormal(const Vec3& n) {
+    normals_.push_back(n);
+    return static_cast<uint32_t>(normals_.size() - 1);
+  }
+  // `normals` kNoNormal (each) for a flat triangle; else unit normals.
+  void AddTriangle(ElementId id, MaterialId material, uint32_t object, bool flip, std::array<uint32_t, 3> verts,
+                   std::array<uint32_t, 3> normals = {kNoNormal, kNoNormal, kNoNormal});
+  void Add(ElementId id, const Element& e);
+  // Frees what building reserved beyond the elements.
+  void ShrinkToFit();
+  // What the store holds on the heap, in bytes.
+  size_t HeapBytes() const;
+
+  size_t vertex_count() const { return verts_.size(); }
+  const Vec3& vertex(uint32_t k) const { return verts_[k]; }
+  // Every position moved by -origin (Recenter), vertices once each.
+  void Translate(const Vec3& offset);
+
+  // Elements in order, by value (for range-for).
+  class Iterator {
+   public:
+    using iterator_category = std::input_iterator_tag;
+    using value_type = Element;
+    using difference_type = std::ptrdiff_t;
+    using pointer = void;
+    using reference = Element;
+    Iterator(const ElementStore* s, size_t i) : s_(s), i_(i) {}
+    Element operator*() const { return s_->Get(i_); }
+    Iterator& operator++() {
+      ++i_;
+      return *this;
+    }
+    bool operator!=(const Iterator& o) const { return i_ != o.i_; }
+    bool operator==(const Iterator& o) const { return i_ == o.i_; }
+
+   private:
+    const ElementStore* s_;
+    size_t i_;
+  };
+  Iterator begin() const { return Iterator(this, 0); }
+  Iterator end() const { return Iterator(this, size()); }
+
+ private:
+  struct Entry {
+    ElementId id;
+    MaterialId material;
+    uint32_t object;
+    uint32_t index;  // into faces_, spheres_ or boxes_ by kind
+    ElementKind kind;
+    bool flip;       // triangle: the mesh's transform mirrors it
+  };
+  struct Sphere {
+    Vec3 center;
+    double radius;
+  };
+  std::vector<Entry> entries_;
+  std::vector<std::array<uint32_t, 3>> faces_;
+  // Per face, its corners' normals; empty while no triangle is smooth.
+  std::vector<std::array<uint32_t, 3>> face_normals_;
+  std::vector<Vec3> verts_;
+  std::vector<Vec3> normals_;
+  std::vector<Sphere> spheres_;
+  std::vector<Box> boxes_;
+};
+
+// Adds elements to a store sharing vertices that are bit for bit equal,
+// as the triangles of one mesh do (a slot that receives its triangles one
+// by one rebuilds its mesh's sharing). The map lives only while building.
+class VertexSharingBuilder {
+ public:
+  explicit VertexSharingBuilder(ElementStore& store) : store_(store) {}
+  void Add(ElementId id, const Element& e);
+
+ private:
+  uint32_t Vertex(const Vec3& p, absl::flat_hash_map<std::array<uint64_t, 3>, uint32_t>& map, bool normal);
+  ElementStore& store_;
+  absl::flat_hash_map<std::array<uint64_t, 3>, uint32_t> verts_;
+  absl::flat_hash_map<std::array<uint64_t, 3>, uint32_t> normals_;
+};
+
+}  // namespace treeray
