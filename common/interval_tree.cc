@@ -252,8 +252,12 @@ BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64
   size_t live = n;
   const uint64_t slots_below[2] = {has[0] ? SubtreeSlotCount(LeftSlot(k), slot_count) : 0,
                                    has[1] ? SubtreeSlotCount(RightSlot(k), slot_count) : 0};
+  // Moved elements are marked with their side (1 left, 2 right) and
+  // copied out once the sort orders are freed: the step's peak is the
+  // batch and its two orders, not a second copy of the batch besides.
+  uint64_t out_count[2] = {0, 0};
   auto fill = [&](int side) {
-    return has[side] ? static_cast<double>(out[side].size()) / (static_cast<double>(capacity) * slots_below[side])
+    return has[side] ? static_cast<double>(out_count[side]) / (static_cast<double>(capacity) * slots_below[side])
                      : kInfinity;
   };
   while (live > capacity) {
@@ -267,10 +271,10 @@ BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64
       Interval l = child[0], r = child[1];
       (side == kLeftSide ? l : r).Extend(e);
       if (!RulesHold(c_without(cand, live), l, r)) continue;
-      moved[cand] = 1;
+      moved[cand] = static_cast<char>(1 + side);
       --live;
       child[side].Extend(e);
-      out[side].push_back(batch[cand]);
+      ++out_count[side];
       out_box[side].Extend(batch[cand].box);
       ++split.moved;
       done = true;
@@ -278,10 +282,15 @@ BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64
     }
     if (!done) break;
   }
+  std::vector<std::pair<double, uint32_t>>().swap(by_lo);
+  std::vector<std::pair<double, uint32_t>>().swap(by_hi);
   std::vector<TreeElement> keep;
   keep.reserve(live);
-  for (uint32_t i = 0; i < n; ++i)
+  for (int side = 0; side < 2; ++side) out[side].reserve(out_count[side]);
+  for (uint32_t i = 0; i < n; ++i) {
     if (!moved[i]) keep.push_back(batch[i]);
+    else out[moved[i] - 1].push_back(batch[i]);
+  }
   batch.clear();
   batch.shrink_to_fit();
   s.AcceptBatch(keep);

@@ -526,18 +526,75 @@ absl::StatusOr<Scene> ParseScene(const std::string& json_text, const std::string
                     [&base_dir](const std::string& file) { return (std::filesystem::path(base_dir) / file).string(); });
 }
 
-absl::StatusOr<std::vector<std::string>> SceneMeshFiles(const std::string& json_text) {
-  Json root = Json::parse(json_text, nullptr, /*allow_exceptions=*/false);
-  if (root.is_discarded()) return absl::InvalidArgumentError("scene: malformed JSON");
+namespace {
+
+// Collects objects[i].file of every object whose type is "mesh", reading
+// the scene as a stream of SAX events: no DOM, so memory does not grow
+// with the scene (a client uploading 1e6 spheres holds a few kilobytes).
+class MeshFileLister : public nlohmann::json_sax<Json> {
+ public:
   std::vector<std::string> files;
-  if (!root.is_object() || !root.contains("objects") || !root["objects"].is_array()) return files;
-  for (const Json& o : root["objects"]) {
-    if (!o.is_object() || !o.contains("type") || !o["type"].is_string() || o["type"] != "mesh") continue;
-    if (!o.contains("file") || !o["file"].is_string()) continue;
-    const std::string f = o["file"].get<std::string>();
-    if (std::find(files.begin(), files.end(), f) == files.end()) files.push_back(f);
+  bool null() override { return Value(); }
+  bool boolean(bool) override { return Value(); }
+  bool number_integer(number_integer_t) override { return Value(); }
+  bool number_unsigned(number_unsigned_t) override { return Value(); }
+  bool number_float(number_float_t, const string_t&) override { return Value(); }
+  bool string(string_t& v) override {
+    if (depth_ == 3 && in_objects_) {
+      if (key_ == "type") is_mesh_ = v == "mesh";
+      if (key_ == "file") file_ = v;
+    }
+    return Value();
   }
-  return files;
+  bool binary(binary_t&) override { return Value(); }
+  bool start_object(std::size_t) override {
+    ++depth_;
+    if (depth_ == 3 && in_objects_) is_mesh_ = false, file_.clear();
+    key_.clear();
+    return true;
+  }
+  bool key(string_t& k) override {
+    key_ = k;
+    if (depth_ == 1) top_key_ = k;
+    return true;
+  }
+  bool end_object() override {
+    if (depth_ == 3 && in_objects_ && is_mesh_ && !file_.empty() &&
+        std::find(files.begin(), files.end(), file_) == files.end())
+      files.push_back(file_);
+    --depth_;
+    return true;
+  }
+  bool start_array(std::size_t) override {
+    ++depth_;
+    if (depth_ == 2 && top_key_ == "objects") in_objects_ = true;
+    return true;
+  }
+  bool end_array() override {
+    if (depth_ == 2) in_objects_ = false;
+    --depth_;
+    return true;
+  }
+  bool parse_error(std::size_t, const std::string&, const nlohmann::detail::exception&) override { return false; }
+
+ private:
+  bool Value() { return true; }
+  int depth_ = 0;  // 1 = the top object, 2 = the objects array, 3 = one object
+  bool in_objects_ = false, is_mesh_ = false;
+  std::string key_, top_key_, file_;
+};
+
+}  // namespace
+
+absl::StatusOr<std::vector<std::string>> SceneMeshFiles(std::istream& json) {
+  MeshFileLister lister;
+  if (!Json::sax_parse(json, &lister)) return absl::InvalidArgumentError("scene: malformed JSON");
+  return lister.files;
+}
+
+absl::StatusOr<std::vector<std::string>> SceneMeshFiles(const std::string& json_text) {
+  std::istringstream in(json_text);
+  return SceneMeshFiles(in);
 }
 
 absl::StatusOr<Scene> ParseScene(const std::string& json_text, const MeshResolver& resolve) {

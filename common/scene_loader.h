@@ -3,6 +3,7 @@
 #pragma once
 
 #include <functional>
+#include <istream>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,8 @@ absl::StatusOr<Scene> ParseScene(const std::string& json_text, const MeshResolve
 // The "file" strings of the scene's mesh objects, in order and without
 // repeats; what a remote render must upload. Validates nothing else.
 absl::StatusOr<std::vector<std::string>> SceneMeshFiles(const std::string& json_text);
+// The same read from a stream, holding none of the scene.
+absl::StatusOr<std::vector<std::string>> SceneMeshFiles(std::istream& json);
 
 // Reads the file at `path` and parses it with its folder as base_dir.
 absl::StatusOr<Scene> LoadSceneFile(const std::string& path);

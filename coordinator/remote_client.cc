@@ -55,9 +55,9 @@ absl::StatusOr<RemoteRender> RenderRemote(const std::string& coordinator, const 
   const auto t0 = std::chrono::steady_clock::now();
   std::ifstream in(scene_path, std::ios::binary);
   if (!in) return absl::NotFoundError(absl::StrCat(scene_path, ": cannot open scene file"));
-  std::stringstream text;
-  text << in.rdbuf();
-  auto meshes = SceneMeshFiles(text.str());
+  // Only the mesh file names are read here; the coordinator parses and
+  // checks the scene (errors come back with their JSON path).
+  auto meshes = SceneMeshFiles(in);
   if (!meshes.ok()) return meshes.status();
   const std::filesystem::path base = std::filesystem::path(scene_path).parent_path();
   for (const std::string& m : *meshes)

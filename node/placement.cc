@@ -32,8 +32,13 @@ absl::Status SlotPlacement::Balance() {
   for (size_t i = 1; i < by_id_.size(); ++i)
     if (g.id(by_id_[i]) == g.id(by_id_[i - 1]))
       return absl::InvalidArgumentError(absl::StrCat("element ", g.id(by_id_[i]), " given twice"));
-  split_ = BalanceBatchStep(*state_, std::move(boxes_), limits_.capacity, limits_.slot_count);
+  BatchSplit split = BalanceBatchStep(*state_, std::move(boxes_), limits_.capacity, limits_.slot_count);
   std::vector<TreeElement>().swap(boxes_);
+  for (int side = 0; side < 2; ++side) {
+    to_child_[side].reserve(split.to_child[side].size());
+    for (const TreeElement& te : split.to_child[side]) to_child_[side].push_back(te.id);
+    std::vector<TreeElement>().swap(split.to_child[side]);
+  }
   return absl::OkStatus();
 }
 

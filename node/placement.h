@@ -42,8 +42,8 @@ class SlotPlacement {
   template <typename F>
   bool ForEachChildBatch(int side, int per_batch, F write) const {
     wire::ElementBatch out;
-    for (const TreeElement& te : split_.to_child[side]) {
-      ToWireElement(te.id, out);
+    for (const ElementId id : to_child_[side]) {
+      ToWireElement(id, out);
       if (out.elements_size() >= per_batch) {
         if (!write(out)) return false;
         out.clear_elements();
@@ -80,7 +80,9 @@ class SlotPlacement {
   std::vector<uint32_t> by_id_;  // entries of given_ in id order, once balanced
   std::vector<TreeElement> boxes_;
   std::unique_ptr<SlotState> state_;
-  BatchSplit split_;
+  // Each child's share by id (its elements are in given_; boxes are
+  // made again where they arrive).
+  std::vector<ElementId> to_child_[2];
 };
 
 }  // namespace treeray

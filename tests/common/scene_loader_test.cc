@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <sstream>
+
 #include <nlohmann/json.hpp>
 
 #include "tests/testing/test_support.h"
@@ -392,6 +394,32 @@ TEST(SceneLoader, ProjectScenesLoadWithDocumentedElementCounts) {
   auto d = LoadSceneFile(::treeray::testing::ScenePath("stiff-degenerate.json"));
   ASSERT_TRUE(d.ok());
   EXPECT_EQ(d->DegenerateDropped(), 4u);
+}
+
+}  // namespace
+}  // namespace treeray
+
+namespace treeray {
+namespace {
+
+// What a remote render uploads: each mesh object's file once, in order,
+// read from a stream without building the scene; nothing else counts.
+TEST(SceneMeshFiles, ListsEachMeshFileOnceInOrder) {
+  const std::string json = R"({"image": {"width": 4, "height": 4, "file": "not-a-mesh.ply"},
+    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1]},
+    "objects": [
+      {"type": "mesh", "file": "b.ply", "transform": [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]},
+      {"file": "a.obj", "name": "x", "type": "mesh"},
+      {"type": "sphere", "center": [0, 0, -3], "radius": 1, "file": "ignored.ply"},
+      {"type": "mesh", "file": "b.ply"},
+      {"type": "triangle", "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0]]}
+    ]})";
+  std::istringstream in(json);
+  auto files = SceneMeshFiles(in);
+  ASSERT_TRUE(files.ok()) << files.status();
+  EXPECT_EQ(*files, (std::vector<std::string>{"b.ply", "a.obj"}));
+  std::istringstream bad("{\"objects\": [");
+  EXPECT_FALSE(SceneMeshFiles(bad).ok());
 }
 
 }  // namespace
