@@ -196,16 +196,13 @@ absl::Status Coordinator::PlaceScene() {
   } else {
     auto ctx = Context(absl::Minutes(30));
     auto writer = stubs[0]->Place(ctx.get(), &reply);
-    wire::ElementBatch batch;
+    ElementBatchWriter batch;
     bool ok = true;
     for (ElementId id = 0; id < scene->elements.size() && ok; ++id) {
-      ToWire(id, scene->elements[id], *batch.add_elements());
-      if (batch.elements_size() >= kElementsPerMessage) {
-        ok = writer->Write(batch);
-        batch.clear_elements();
-      }
+      batch.Add(id, scene->elements[id]);
+      if (batch.count() >= kElementsPerMessage) ok = writer->Write(batch.Take());
     }
-    if (ok && batch.elements_size() > 0) writer->Write(batch);
+    if (ok && batch.count() > 0) writer->Write(batch.Take());
     writer->WritesDone();
     const grpc::Status st = writer->Finish();
     if (!st.ok()) return NodeError(1, "place", st);

@@ -1,5 +1,7 @@
 #include "node/node_host.h"
 
+#include <chrono>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -190,12 +192,21 @@ grpc::Status NodeHost::Place(grpc::ServerContext*, grpc::ServerReader<wire::Elem
   if (!cfg) return Fail(grpc::StatusCode::FAILED_PRECONDITION, "place: node not configured");
   const std::string where = absl::StrCat("slot ", cfg->slot, ": place: ");
   SlotPlacement placement({cfg->slot, cfg->slot_count, cfg->capacity, cfg->element_count, cfg->materials.size()});
+  const auto t0 = std::chrono::steady_clock::now();
+  auto since = [](std::chrono::steady_clock::time_point t) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+  };
   wire::ElementBatch msg;
-  while (reader->Read(&msg))
+  uint64_t received = 0;
+  while (reader->Read(&msg)) {
+    received += msg.count();
     if (absl::Status st = placement.Add(msg); !st.ok())
       return Fail(grpc::StatusCode::INVALID_ARGUMENT, where + std::string(st.message()));
+  }
+  const double receive_s = since(t0);
   if (absl::Status st = placement.Balance(); !st.ok())
     return Fail(grpc::StatusCode::INVALID_ARGUMENT, where + std::string(st.message()));
+  const double balance_s = since(t0) - receive_s;
 
   // The children's shares go down while this slot builds its intersector.
   struct ChildCall {
@@ -235,7 +246,13 @@ grpc::Status NodeHost::Place(grpc::ServerContext*, grpc::ServerReader<wire::Elem
     if (proc.ok()) processor = *std::move(proc);
     built = proc.status();
   }
+  const double build_s = since(t0) - receive_s - balance_s;
   for (std::thread& t : senders) t.join();
+  if (options_.log)
+    std::fprintf(stderr,
+                 "treeray-node: slot %u: placed: %llu elements received in %.2f s, balanced in %.2f s, built in "
+                 "%.2f s, children done at %.2f s\n",
+                 cfg->slot, static_cast<unsigned long long>(received), receive_s, balance_s, build_s, since(t0));
   if (!built.ok()) return Fail(grpc::StatusCode::INTERNAL, where + std::string(built.message()));
   for (const ChildCall& call : calls) {
     if (call.slot == 0) continue;

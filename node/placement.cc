@@ -13,13 +13,11 @@ SlotPlacement::SlotPlacement(Limits limits)
     : limits_(limits), state_(std::make_unique<SlotState>(limits.slot, limits.slot_count)) {}
 
 absl::Status SlotPlacement::Add(const wire::ElementBatch& batch) {
-  for (const wire::Element& m : batch.elements()) {
-    auto e = FromWire(m, limits_.element_count, limits_.materials);
-    if (!e.ok()) return e.status();
-    boxes_.push_back({m.id(), PaddedBox(e->Bounds())});
-    builder_->Add(m.id(), *e);
-  }
-  return absl::OkStatus();
+  return DecodeElements(batch, limits_.element_count, limits_.materials, [this](ElementId id, const Element& e) {
+    boxes_.push_back({id, PaddedBox(e.Bounds())});
+    builder_->Add(id, e);
+    return absl::OkStatus();
+  });
 }
 
 absl::Status SlotPlacement::Balance() {
@@ -47,9 +45,7 @@ uint32_t SlotPlacement::Find(ElementId id) const {
   return *std::lower_bound(by_id_.begin(), by_id_.end(), id, [&g](uint32_t e, ElementId v) { return g.id(e) < v; });
 }
 
-void SlotPlacement::ToWireElement(ElementId id, wire::ElementBatch& out) const {
-  ToWire(id, given_->Get(Find(id)), *out.add_elements());
-}
+void SlotPlacement::ToWireElement(ElementId id, ElementBatchWriter& out) const { out.Add(id, given_->Get(Find(id))); }
 
 absl::StatusOr<std::shared_ptr<const Processor>> SlotPlacement::Build(const std::shared_ptr<EmbreeDevice>& device,
                                                                       const ShadingContext& shading,

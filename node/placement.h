@@ -17,6 +17,7 @@
 #include "common/embree_device.h"
 #include "common/interval_tree.h"
 #include "node/processor.h"
+#include "node/scene_wire.h"
 #include "proto/cluster.pb.h"
 
 namespace treeray {
@@ -41,15 +42,12 @@ class SlotPlacement {
   bool HasChild(int side) const { return state_->HasChild(side); }
   template <typename F>
   bool ForEachChildBatch(int side, int per_batch, F write) const {
-    wire::ElementBatch out;
+    ElementBatchWriter out;
     for (const ElementId id : to_child_[side]) {
       ToWireElement(id, out);
-      if (out.elements_size() >= per_batch) {
-        if (!write(out)) return false;
-        out.clear_elements();
-      }
+      if (out.count() >= static_cast<uint32_t>(per_batch) && !write(out.Take())) return false;
     }
-    return out.elements_size() == 0 || write(out);
+    return out.count() == 0 || write(out.Take());
   }
   // This slot's intersector over the elements it keeps. A slot with no
   // children (every slot of N = 1, and the leaves) lets go of what it was
@@ -71,7 +69,7 @@ class SlotPlacement {
  private:
   // The entry of `given_` holding element `id`.
   uint32_t Find(ElementId id) const;
-  void ToWireElement(ElementId id, wire::ElementBatch& out) const;
+  void ToWireElement(ElementId id, ElementBatchWriter& out) const;
 
   const Limits limits_;
   // What reached this slot, compactly, vertices shared as in their mesh.

@@ -1,5 +1,7 @@
 #include "node/scene_wire.h"
 
+#include "node/record_codec.h"
+
 #include <cmath>
 
 #include "common/status_macros.h"
@@ -48,49 +50,83 @@ absl::StatusOr<Box> FromWire(const wire::Box& b, const char* what) {
   return out;
 }
 
-void ToWire(ElementId id, const Element& e, wire::Element& m) {
-  m.set_id(id);
-  m.set_kind(static_cast<wire::ElementKind>(e.kind));
-  m.set_material(e.material);
-  m.set_object(e.object);
-  m.set_smooth(e.smooth);
-  m.set_flip_normal(e.flip_normal);
-  const int points = e.kind == ElementKind::kTriangle ? 3 : e.kind == ElementKind::kBox ? 2 : 1;
-  for (int k = 0; k < points; ++k)
-    for (int a = 0; a < 3; ++a) m.add_v(e.v[k][a]);
-  if (e.kind == ElementKind::kSphere) m.set_radius(e.radius);
+// Element record (little-endian, varint = protobuf base-128):
+//   u8 flags   bits 0-1 kind (triangle, sphere, box), 2 smooth, 3 flipped
+//   varint id, varint material, varint object
+//   f64 x3 per point: triangle 3, sphere 1 (the centre), box 2 (min, max)
+//   sphere: f64 radius
+//   smooth: f64 x9, the corners' normals
+namespace {
+enum ElementFlag : uint8_t { kKindMask = 0x3, kSmooth = 1 << 2, kFlipped = 1 << 3, kElementKnown = 0xF };
+int Points(ElementKind k) { return k == ElementKind::kTriangle ? 3 : k == ElementKind::kBox ? 2 : 1; }
+}  // namespace
+
+void ElementBatchWriter::Add(ElementId id, const Element& e) {
+  const uint8_t flags = static_cast<uint8_t>(static_cast<uint8_t>(e.kind) | (e.smooth ? kSmooth : 0) |
+                                             (e.flip_normal ? kFlipped : 0));
+  records_.push_back(static_cast<char>(flags));
+  PutVarint(records_, id);
+  PutVarint(records_, e.material);
+  PutVarint(records_, e.object);
+  for (int k = 0; k < Points(e.kind); ++k) PutVec3(records_, e.v[k], /*wide=*/true);
+  if (e.kind == ElementKind::kSphere) PutRaw<double>(records_, e.radius);
   if (e.smooth)
-    for (int k = 0; k < 3; ++k)
-      for (int a = 0; a < 3; ++a) m.add_n(e.n[k][a]);
+    for (int k = 0; k < 3; ++k) PutVec3(records_, e.n[k], /*wide=*/true);
+  ++count_;
 }
 
-absl::StatusOr<Element> FromWire(const wire::Element& m, uint32_t element_count, size_t material_count) {
-  const std::string where = absl::StrCat("element ", m.id());
-  if (m.id() >= element_count) return Bad(absl::StrCat(where, ": id out of range (", element_count, " elements)"));
-  if (!wire::ElementKind_IsValid(m.kind())) return Bad(absl::StrCat(where, ": unknown kind ", static_cast<int>(m.kind())));
-  if (m.material() >= material_count) return Bad(absl::StrCat(where, ": material ", m.material(), " out of range"));
-  Element e;
-  e.kind = static_cast<ElementKind>(m.kind());
-  e.material = m.material();
-  e.object = m.object();
-  e.smooth = m.smooth();
-  e.flip_normal = m.flip_normal();
-  const int points = e.kind == ElementKind::kTriangle ? 3 : e.kind == ElementKind::kBox ? 2 : 1;
-  if (m.v_size() != 3 * points) return Bad(absl::StrCat(where, ": v: expected ", 3 * points, " numbers"));
-  for (int k = 0; k < points; ++k) e.v[k] = {m.v(3 * k), m.v(3 * k + 1), m.v(3 * k + 2)};
-  for (int k = 0; k < points; ++k)
-    if (!Finite(e.v[k])) return Bad(absl::StrCat(where, ": v: not finite"));
-  if (e.kind == ElementKind::kSphere) {
-    e.radius = m.radius();
-    if (!(std::isfinite(e.radius) && e.radius > 0)) return Bad(absl::StrCat(where, ": radius: must be > 0"));
+wire::ElementBatch ElementBatchWriter::Take() {
+  wire::ElementBatch b;
+  b.set_records(std::move(records_));
+  b.set_count(count_);
+  records_.clear();
+  count_ = 0;
+  return b;
+}
+
+absl::Status DecodeElements(const wire::ElementBatch& batch, uint32_t element_count, size_t material_count,
+                            const std::function<absl::Status(ElementId, const Element&)>& add) {
+  RecordReader in(batch.records());
+  uint32_t i = 0;
+  for (; !in.done(); ++i) {
+    const std::string record = absl::StrCat("elements[", i, "]");
+    uint8_t flags = 0;
+    uint32_t id = 0, material = 0, object = 0;
+    if (!in.U8(flags) || !in.Varint32(id) || !in.Varint32(material) || !in.Varint32(object))
+      return Bad(record + ": record is truncated");
+    const std::string where = absl::StrCat("element ", id);
+    if ((flags & ~kElementKnown) != 0 || (flags & kKindMask) > static_cast<uint8_t>(ElementKind::kBox))
+      return Bad(absl::StrCat(where, ": unknown flags ", static_cast<int>(flags)));
+    if (id >= element_count) return Bad(absl::StrCat(where, ": id out of range (", element_count, " elements)"));
+    if (material >= material_count) return Bad(absl::StrCat(where, ": material ", material, " out of range"));
+    Element e;
+    e.kind = static_cast<ElementKind>(flags & kKindMask);
+    e.material = material;
+    e.object = object;
+    e.smooth = (flags & kSmooth) != 0;
+    e.flip_normal = (flags & kFlipped) != 0;
+    for (int k = 0; k < Points(e.kind); ++k)
+      if (!in.Vec(e.v[k], /*wide=*/true)) return Bad(where + ": record is truncated");
+    for (int k = 0; k < Points(e.kind); ++k)
+      if (!Finite(e.v[k])) return Bad(absl::StrCat(where, ": v: not finite"));
+    if (e.kind == ElementKind::kSphere) {
+      if (!in.Raw(e.radius)) return Bad(where + ": record is truncated");
+      if (!(std::isfinite(e.radius) && e.radius > 0)) return Bad(absl::StrCat(where, ": radius: must be > 0"));
+    }
+    if (e.kind == ElementKind::kBox)
+      for (int a = 0; a < 3; ++a)
+        if (!(e.v[0][a] <= e.v[1][a])) return Bad(absl::StrCat(where, ": box: min above max"));
+    if (e.smooth) {
+      for (int k = 0; k < 3; ++k)
+        if (!in.Vec(e.n[k], /*wide=*/true)) return Bad(where + ": record is truncated");
+      for (int k = 0; k < 3; ++k)
+        if (!Finite(e.n[k])) return Bad(absl::StrCat(where, ": n: not finite"));
+    }
+    if (absl::Status st = add(id, e); !st.ok()) return st;
   }
-  if (e.smooth) {
-    if (m.n_size() != 9) return Bad(absl::StrCat(where, ": n: expected 9 numbers"));
-    for (int k = 0; k < 3; ++k) e.n[k] = {m.n(3 * k), m.n(3 * k + 1), m.n(3 * k + 2)};
-    for (int k = 0; k < 3; ++k)
-      if (!Finite(e.n[k])) return Bad(absl::StrCat(where, ": n: not finite"));
-  }
-  return e;
+  if (i != batch.count())
+    return Bad(absl::StrCat("element batch: ", i, " records, the batch says ", batch.count()));
+  return absl::OkStatus();
 }
 
 void ToWire(const Material& m, wire::Material& out) {

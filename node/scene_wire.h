@@ -5,6 +5,9 @@
 // error naming the field.
 #pragma once
 
+#include <functional>
+#include <string>
+
 #include "absl/status/statusor.h"
 #include "common/interval_tree.h"
 #include "common/scene.h"
@@ -19,8 +22,25 @@ Vec3 FromWire(const wire::Vec3& v);
 void ToWire(const Box& b, wire::Box& out);
 absl::StatusOr<Box> FromWire(const wire::Box& b, const char* what);
 
-void ToWire(ElementId id, const Element& e, wire::Element& out);
-absl::StatusOr<Element> FromWire(const wire::Element& in, uint32_t element_count, size_t material_count);
+// Elements as packed records, appended one by one and taken as a batch.
+class ElementBatchWriter {
+ public:
+  void Add(ElementId id, const Element& e);
+  uint32_t count() const { return count_; }
+  size_t bytes() const { return records_.size(); }
+  // The batch so far; the writer starts empty again.
+  wire::ElementBatch Take();
+
+ private:
+  std::string records_;
+  uint32_t count_ = 0;
+};
+// Decodes a batch record by record, checking each like a scene file's
+// element (id below `element_count`, material in range, finite geometry,
+// radius > 0), and calls add(id, element) for each; an error names the
+// element (or the record, when it is cut short) and stops the batch.
+absl::Status DecodeElements(const wire::ElementBatch& batch, uint32_t element_count, size_t material_count,
+                            const std::function<absl::Status(ElementId, const Element&)>& add);
 
 void ToWire(const Material& m, wire::Material& out);
 absl::StatusOr<Material> FromWire(const wire::Material& in, int index);

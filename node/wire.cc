@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
+#include "node/record_codec.h"
 
 // Record layout (little-endian; varint = protobuf base-128).
 //
@@ -31,7 +32,6 @@
 namespace treeray {
 namespace {
 
-static_assert(std::endian::native == std::endian::little, "the record codec writes host order");
 
 enum RayFlag : uint8_t {
   kTypeMask = 0x3,
@@ -48,80 +48,6 @@ enum ReturnFlag : uint8_t { kWideValue = 1 << 0, kReturnKnown = 0x1 };
 bool IsFloat(double x) { return static_cast<double>(static_cast<float>(x)) == x; }
 bool IsFloat(const Vec3& v) { return IsFloat(v.x) && IsFloat(v.y) && IsFloat(v.z); }
 
-void PutVarint(std::string& out, uint64_t v) {
-  while (v >= 0x80) {
-    out.push_back(static_cast<char>(v | 0x80));
-    v >>= 7;
-  }
-  out.push_back(static_cast<char>(v));
-}
-template <typename T>
-void PutRaw(std::string& out, T v) {
-  char b[sizeof(T)];
-  std::memcpy(b, &v, sizeof(T));
-  out.append(b, sizeof(T));
-}
-void PutVec3(std::string& out, const Vec3& v, bool wide) {
-  for (int i = 0; i < 3; ++i) {
-    if (wide) {
-      PutRaw<double>(out, v[i]);
-    } else {
-      PutRaw<float>(out, static_cast<float>(v[i]));
-    }
-  }
-}
-
-// Reads one batch's records; every read is bounds-checked.
-class Reader {
- public:
-  explicit Reader(const std::string& s) : p_(s.data()), end_(s.data() + s.size()) {}
-  bool done() const { return p_ == end_; }
-  bool U8(uint8_t& v) {
-    if (p_ == end_) return false;
-    v = static_cast<uint8_t>(*p_++);
-    return true;
-  }
-  bool Varint(uint64_t& v) {
-    v = 0;
-    for (int shift = 0; shift < 64; shift += 7) {
-      if (p_ == end_) return false;
-      const uint8_t b = static_cast<uint8_t>(*p_++);
-      v |= static_cast<uint64_t>(b & 0x7f) << shift;
-      if ((b & 0x80) == 0) return true;
-    }
-    return false;
-  }
-  bool Varint32(uint32_t& v) {
-    uint64_t w = 0;
-    if (!Varint(w) || w > 0xFFFFFFFFu) return false;
-    v = static_cast<uint32_t>(w);
-    return true;
-  }
-  template <typename T>
-  bool Raw(T& v) {
-    if (end_ - p_ < static_cast<ptrdiff_t>(sizeof(T))) return false;
-    std::memcpy(&v, p_, sizeof(T));
-    p_ += sizeof(T);
-    return true;
-  }
-  bool Vec(Vec3& v, bool wide) {
-    for (int i = 0; i < 3; ++i) {
-      if (wide) {
-        if (!Raw<double>(v[i])) return false;
-      } else {
-        float f = 0;
-        if (!Raw<float>(f)) return false;
-        v[i] = f;
-      }
-    }
-    return true;
-  }
-
- private:
-  const char* p_;
-  const char* end_;
-};
-
 absl::Status Bad(const std::string& what) { return absl::InvalidArgumentError(what); }
 const absl::Status& Truncated() {
   static const absl::Status* st = new absl::Status(absl::InvalidArgumentError("record is truncated"));
@@ -129,7 +55,7 @@ const absl::Status& Truncated() {
 }
 bool Finite(const Vec3& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
 
-absl::StatusOr<RayPacket> ReadRay(Reader& in, const WireLimits& lim) {
+absl::StatusOr<RayPacket> ReadRay(RecordReader& in, const WireLimits& lim) {
   uint8_t flags = 0, ext = 0;
   if (!in.U8(flags)) return Truncated();
   if ((flags & kHasExt) && !in.U8(ext)) return Truncated();
@@ -228,7 +154,7 @@ absl::StatusOr<RayPacket> ReadRay(Reader& in, const WireLimits& lim) {
   return p;
 }
 
-absl::StatusOr<ReturnPacket> ReadReturn(Reader& in, Slot self, const WireLimits& lim) {
+absl::StatusOr<ReturnPacket> ReadReturn(RecordReader& in, Slot self, const WireLimits& lim) {
   uint8_t flags = 0;
   if (!in.U8(flags)) return Truncated();
   if (flags & ~kReturnKnown) return Bad(absl::StrCat("return: unknown flags ", flags & ~kReturnKnown));
@@ -337,7 +263,7 @@ absl::StatusOr<DecodedBatch> DecodeBatch(const wire::RayBatch& b, Slot self, con
   out.from = b.from_slot();
   out.rays.reserve(b.ray_count());
   out.returns.reserve(b.return_count());
-  Reader in(b.records());
+  RecordReader in(b.records());
   for (uint32_t i = 0; i < b.ray_count(); ++i) {
     auto p = ReadRay(in, lim);
     if (!p.ok()) return Bad(absl::StrCat(peer, ": rays[", i, "]: ", p.status().message()));

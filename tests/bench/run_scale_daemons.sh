@@ -49,6 +49,7 @@ coord_kb=$(hwm "$coord_pid")
 node_kb=()
 for p in "${node_pids[@]}"; do node_kb+=("$(hwm "$p")"); done
 placed=$(grep -m1 "placed" "$work/coordinator.log" || true)
+grep -h "placed:" "$work"/node*.log | sort -t: -k2 -V > "$out/scale_daemons_placement.txt" || true
 # Each daemon process with an empty scene, for the bytes per triangle.
 for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
 wait 2>/dev/null || true

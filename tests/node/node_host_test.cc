@@ -28,11 +28,9 @@ wire::NodeConfig Config(const Scene& scene, Slot slot, Slot n, uint64_t capacity
   return c;
 }
 
-grpc::Status Place(wire::NodeService::Stub& root, const std::vector<wire::Element>& elements, wire::PlaceReply* reply) {
+grpc::Status Place(wire::NodeService::Stub& root, const wire::ElementBatch& batch, wire::PlaceReply* reply) {
   grpc::ClientContext ctx;
   auto writer = root.Place(&ctx, reply);
-  wire::ElementBatch batch;
-  for (const wire::Element& e : elements) *batch.add_elements() = e;
   writer->Write(batch);
   writer->WritesDone();
   return writer->Finish();
@@ -43,8 +41,9 @@ TEST(NodeHost, PlacementThroughTheNodesEqualsTheInMemoryTree) {
   ASSERT_TRUE(loaded.ok()) << loaded.status();
   Scene scene = *loaded;
   Recenter(scene, scene.camera.position);
-  std::vector<wire::Element> elements(scene.elements.size());
-  for (ElementId id = 0; id < scene.elements.size(); ++id) ToWire(id, scene.elements[id], elements[id]);
+  ElementBatchWriter writer;
+  for (ElementId id = 0; id < scene.elements.size(); ++id) writer.Add(id, scene.elements[id]);
+  const wire::ElementBatch elements = writer.Take();
   for (Slot n : {1u, 3u, 7u, 15u}) {
     SCOPED_TRACE(n);
     const uint64_t capacity = IntervalTree::DefaultCapacity(scene.elements.size(), n);
@@ -97,19 +96,30 @@ TEST(NodeHost, BadElementsAreRejectedNamingSlotAndElement) {
   grpc::ClientContext ctx;
   wire::Empty empty;
   ASSERT_TRUE(stub->Configure(&ctx, Config(*scene, 1, 1, 1), &empty).ok());
-  wire::Element bad;
-  ToWire(0, scene->elements[0], bad);
-  bad.set_v(1, NAN);
+  auto batch_of = [](ElementId id, Element e) {
+    ElementBatchWriter w;
+    w.Add(id, e);
+    return w.Take();
+  };
+  Element nan = scene->elements[0];
+  nan.v[0].y = NAN;
   wire::PlaceReply reply;
-  grpc::Status st = Place(*stub, {bad}, &reply);
+  grpc::Status st = Place(*stub, batch_of(0, nan), &reply);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_NE(st.error_message().find("slot 1"), std::string::npos) << st.error_message();
   EXPECT_NE(st.error_message().find("element 0"), std::string::npos) << st.error_message();
-  wire::Element unknown;
-  ToWire(5, scene->elements[0], unknown);
-  st = Place(*stub, {unknown}, &reply);
+  st = Place(*stub, batch_of(5, scene->elements[0]), &reply);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_NE(st.error_message().find("out of range"), std::string::npos) << st.error_message();
+  // A record cut short anywhere is refused, naming the record.
+  const wire::ElementBatch whole = batch_of(0, scene->elements[0]);
+  for (size_t cut = 1; cut < whole.records().size(); ++cut) {
+    wire::ElementBatch short_batch = whole;
+    short_batch.mutable_records()->resize(cut);
+    st = Place(*stub, short_batch, &reply);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << cut;
+    EXPECT_NE(st.error_message().find("truncated"), std::string::npos) << st.error_message();
+  }
   // A frame cannot start on a node that holds no scene.
   grpc::ClientContext fctx;
   wire::FrameSetup setup;
