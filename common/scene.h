@@ -66,7 +66,6 @@ struct Light {
 // A named or anonymous object of the file; its elements are contiguous.
 struct ObjectInfo {
   std::string name;  // empty when the file gave none
-  std::string type;
   ElementId first = 0;
   uint32_t count = 0;
   uint32_t degenerate_dropped = 0;

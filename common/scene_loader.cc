@@ -6,7 +6,9 @@
 #include <malloc.h>
 
 #include <fstream>
+#include <functional>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -37,15 +39,47 @@ class GuardedDomParser {
  public:
   explicit GuardedDomParser(Json& root) : dom_(root, /*allow_exceptions=*/false) {}
 
-  bool null() { return Value(dom_.null()); }
-  bool boolean(bool v) { return Value(dom_.boolean(v)); }
-  bool number_integer(Json::number_integer_t v) { return Value(dom_.number_integer(v)); }
-  bool number_unsigned(Json::number_unsigned_t v) { return Value(dom_.number_unsigned(v)); }
-  bool number_float(Json::number_float_t v, const std::string& s) { return Value(dom_.number_float(v, s)); }
-  bool string(std::string& v) { return Value(dom_.string(v)); }
-  bool binary(Json::binary_t& v) { return Value(dom_.binary(v)); }
+  // Each element of the top-level "objects" array goes to `on_object`
+  // as soon as it is complete, and is dropped (the DOM keeps an empty
+  // array), provided `ready` says so when the array starts (the materials
+  // the objects name must be known by then); else it stays in the DOM.
+  void StreamObjects(std::function<absl::StatusOr<bool>()> ready,
+                     std::function<absl::Status(const Json&, size_t)> on_object) {
+    ready_ = std::move(ready);
+    on_object_ = std::move(on_object);
+  }
+  // An error of the streamed objects or of `ready`; parsing stopped there.
+  const absl::Status& stream_status() const { return stream_status_; }
+
+  bool null() {
+    return Scalar([](auto& p) { return p.null(); });
+  }
+  bool boolean(bool v) {
+    return Scalar([v](auto& p) { return p.boolean(v); });
+  }
+  bool number_integer(Json::number_integer_t v) {
+    return Scalar([v](auto& p) { return p.number_integer(v); });
+  }
+  bool number_unsigned(Json::number_unsigned_t v) {
+    return Scalar([v](auto& p) { return p.number_unsigned(v); });
+  }
+  bool number_float(Json::number_float_t v, const std::string& s) {
+    return Scalar([v, &s](auto& p) { return p.number_float(v, s); });
+  }
+  bool string(std::string& v) {
+    return Scalar([&v](auto& p) { return p.string(v); });
+  }
+  bool binary(Json::binary_t& v) {
+    return Scalar([&v](auto& p) { return p.binary(v); });
+  }
   bool start_object(std::size_t n) {
+    const bool element = AtStreamedElement();
     frames_.push_back({false, 0, "", {}});
+    if (sub_depth_ > 0 || element) {
+      if (element) sub_.emplace(elem_, /*allow_exceptions=*/false);
+      ++sub_depth_;
+      return sub_->start_object(n);
+    }
     return dom_.start_object(n);
   }
   bool key(std::string& k) {
@@ -55,18 +89,37 @@ class GuardedDomParser {
       error_ = absl::StrCat(Path(), ": key given twice");
       return false;
     }
-    return dom_.key(k);
+    return sub_depth_ > 0 ? sub_->key(k) : dom_.key(k);
   }
   bool end_object() {
     frames_.pop_back();
+    if (sub_depth_ > 0) return EndSub(sub_->end_object());
     return Value(dom_.end_object());
   }
   bool start_array(std::size_t n) {
+    const bool element = AtStreamedElement();
+    const bool objects = !element && sub_depth_ == 0 && frames_.size() == 1 && !frames_[0].is_array &&
+                         frames_[0].key == "objects" && on_object_;
     frames_.push_back({true, 0, "", {}});
+    if (sub_depth_ > 0 || element) {
+      if (element) sub_.emplace(elem_, /*allow_exceptions=*/false);
+      ++sub_depth_;
+      return sub_->start_array(n);
+    }
+    if (objects) {
+      absl::StatusOr<bool> go = ready_();
+      if (!go.ok()) {
+        stream_status_ = go.status();
+        return false;
+      }
+      streaming_ = *go;
+    }
     return dom_.start_array(n);
   }
   bool end_array() {
     frames_.pop_back();
+    if (sub_depth_ > 0) return EndSub(sub_->end_array());
+    if (streaming_ && frames_.size() == 1) streaming_ = false;
     return Value(dom_.end_array());
   }
   bool parse_error(std::size_t, const std::string&, const nlohmann::detail::exception& ex) {
@@ -91,6 +144,30 @@ class GuardedDomParser {
     if (!frames_.empty() && frames_.back().is_array) ++frames_.back().index;
     return ok;
   }
+  // The next value is an element of the streamed objects array.
+  bool AtStreamedElement() const { return streaming_ && sub_depth_ == 0 && frames_.size() == 2; }
+  template <typename F>
+  bool Scalar(F to) {
+    if (sub_depth_ > 0) return Value(to(*sub_));
+    if (AtStreamedElement()) {
+      Json e;
+      nlohmann::detail::json_sax_dom_parser<Json> p(e, /*allow_exceptions=*/false);
+      return Value(to(p) && Deliver(e));
+    }
+    return Value(to(dom_));
+  }
+  bool EndSub(bool ok) {
+    if (--sub_depth_ == 0) {
+      ok = ok && Deliver(elem_);
+      sub_.reset();
+      elem_ = Json();
+    }
+    return Value(ok);
+  }
+  bool Deliver(const Json& e) {
+    stream_status_ = on_object_(e, static_cast<size_t>(frames_.back().index));
+    return stream_status_.ok();
+  }
   std::string Path() const {
     std::string p;
     for (const Frame& f : frames_) {
@@ -103,6 +180,13 @@ class GuardedDomParser {
     return p.empty() ? "(root)" : p;
   }
   nlohmann::detail::json_sax_dom_parser<Json> dom_;
+  std::function<absl::StatusOr<bool>()> ready_;
+  std::function<absl::Status(const Json&, size_t)> on_object_;
+  bool streaming_ = false;
+  int sub_depth_ = 0;  // > 0 inside a streamed element
+  Json elem_;
+  std::optional<nlohmann::detail::json_sax_dom_parser<Json>> sub_;
+  absl::Status stream_status_;
   std::vector<Frame> frames_;
   std::string error_;
   std::string parse_error_;
@@ -390,15 +474,33 @@ bool AddTriangle(Scene& s, ObjectInfo& obj, MaterialId mat, uint32_t object_inde
   return true;
 }
 
-absl::Status ReadObjects(const Json& root, const MeshResolver& resolve, Scene& s,
-                         const absl::flat_hash_map<std::string, MaterialId>& materials) {
-  if (!root.contains("objects")) return absl::OkStatus();
-  const Json& objects = root["objects"];
-  if (!objects.is_array()) return PathError("objects", "expected an array");
-  absl::flat_hash_map<std::string, size_t> names;
-  for (size_t i = 0; i < objects.size(); ++i) {
+// Reads the objects one at a time, in file order: from the DOM, or as
+// the parser streams them (GuardedDomParser), so that a scene of 1e6
+// objects never exists as one JSON tree.
+class ObjectsReader {
+ public:
+  ObjectsReader(const MeshResolver& resolve, Scene& s, const absl::flat_hash_map<std::string, MaterialId>& materials)
+      : resolve_(resolve), s_(s), materials_(materials) {}
+  absl::Status Add(const Json& j, size_t i);
+  absl::Status Finish() const {
+    if (s_.elements.size() > 0xFFFFFFF0u) return PathError("objects", "too many elements");
+    return absl::OkStatus();
+  }
+
+ private:
+  const MeshResolver& resolve_;
+  Scene& s_;
+  const absl::flat_hash_map<std::string, MaterialId>& materials_;
+  absl::flat_hash_map<std::string, size_t> names_;
+};
+
+absl::Status ObjectsReader::Add(const Json& j, size_t i) {
+  const MeshResolver& resolve = resolve_;
+  Scene& s = s_;
+  const absl::flat_hash_map<std::string, MaterialId>& materials = materials_;
+  absl::flat_hash_map<std::string, size_t>& names = names_;
+  {
     std::string path = absl::StrCat("objects[", i, "]");
-    const Json& j = objects[i];
     if (!j.is_object()) return PathError(path, "expected an object");
     if (!j.contains("type")) return PathError(path + ".type", "required field missing");
     if (!j["type"].is_string()) return PathError(path + ".type", "expected a string");
@@ -414,7 +516,7 @@ absl::Status ReadObjects(const Json& root, const MeshResolver& resolve, Scene& s
     TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(j, path, keys));
 
     ObjectInfo obj;
-    obj.type = type;
+
     obj.first = static_cast<ElementId>(s.elements.size());
     TR_ASSIGN_OR_RETURN(obj.name, r.String("name", ""));
     if (!obj.name.empty()) {
@@ -515,7 +617,14 @@ absl::Status ReadObjects(const Json& root, const MeshResolver& resolve, Scene& s
     }
     s.objects.push_back(std::move(obj));
   }
-  if (s.elements.size() > 0xFFFFFFF0u) return PathError("objects", "too many elements");
+  return absl::OkStatus();
+}
+
+absl::Status ReadObjects(const Json& root, ObjectsReader& reader) {
+  if (!root.contains("objects")) return absl::OkStatus();
+  const Json& objects = root["objects"];
+  if (!objects.is_array()) return PathError("objects", "expected an array");
+  for (size_t i = 0; i < objects.size(); ++i) TR_RETURN_IF_ERROR(reader.Add(objects[i], i));
   return absl::OkStatus();
 }
 
@@ -597,10 +706,29 @@ absl::StatusOr<std::vector<std::string>> SceneMeshFiles(const std::string& json_
   return SceneMeshFiles(in);
 }
 
-absl::StatusOr<Scene> ParseScene(const std::string& json_text, const MeshResolver& resolve) {
+namespace {
+
+// `json` is a string or an input stream: nlohmann reads either.
+template <typename Input>
+absl::StatusOr<Scene> ParseSceneFrom(Input&& json, const MeshResolver& resolve) {
+  Scene s;
+  absl::flat_hash_map<std::string, MaterialId> materials;
+  bool materials_read = false;
+  ObjectsReader objects(resolve, s, materials);
   Json root;
   GuardedDomParser guard(root);
-  const bool parsed = Json::sax_parse(json_text, &guard);
+  // Objects are read as they are parsed when the materials came before
+  // them (as in every scene the project writes); else from the DOM.
+  guard.StreamObjects(
+      [&]() -> absl::StatusOr<bool> {
+        if (!root.is_object() || !root.contains("materials")) return false;
+        TR_RETURN_IF_ERROR(ReadMaterials(root, s, materials));
+        materials_read = true;
+        return true;
+      },
+      [&](const Json& j, size_t i) { return objects.Add(j, i); });
+  const bool parsed = Json::sax_parse(std::forward<Input>(json), &guard);
+  if (!guard.stream_status().ok()) return guard.stream_status();
   if (!guard.error().empty()) return absl::InvalidArgumentError(guard.error());
   if (!parsed) {
     const std::string what = guard.parse_error_message().empty() ? "malformed JSON" : guard.parse_error_message();
@@ -614,28 +742,34 @@ absl::StatusOr<Scene> ParseScene(const std::string& json_text, const MeshResolve
                                                             "lights", "objects"}));
   TR_RETURN_IF_ERROR(top.Require("image"));
   TR_RETURN_IF_ERROR(top.Require("camera"));
-  Scene s;
-  absl::flat_hash_map<std::string, MaterialId> materials;
   TR_RETURN_IF_ERROR(ReadImage(root, s));
   TR_RETURN_IF_ERROR(ReadCamera(root, s));
   TR_RETURN_IF_ERROR(ReadRender(root, s));
-  TR_RETURN_IF_ERROR(ReadMaterials(root, s, materials));
+  if (!materials_read) TR_RETURN_IF_ERROR(ReadMaterials(root, s, materials));
   TR_RETURN_IF_ERROR(ReadLights(root, s));
-  TR_RETURN_IF_ERROR(ReadObjects(root, resolve, s, materials));
+  TR_RETURN_IF_ERROR(ReadObjects(root, objects));  // what was not streamed
+  TR_RETURN_IF_ERROR(objects.Finish());
   s.elements.ShrinkToFit();
   return s;
+}
+
+}  // namespace
+
+absl::StatusOr<Scene> ParseScene(const std::string& json_text, const MeshResolver& resolve) {
+  return ParseSceneFrom(json_text, resolve);
 }
 
 absl::StatusOr<Scene> LoadSceneFile(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open scene file"));
-  std::stringstream buf;
-  buf << in.rdbuf();
-  auto scene = ParseScene(buf.str(), std::filesystem::path(path).parent_path().string());
-  buf = std::stringstream();
-  // The file's text, its JSON tree and the meshes as read are freed now;
-  // glibc keeps such blocks for reuse, counted in the resident set, unless
-  // asked to give them back.
+  // Parsed from the stream: the file's text is never held whole.
+  const std::string base_dir = std::filesystem::path(path).parent_path().string();
+  auto scene = ParseSceneFrom(in, [&base_dir](const std::string& file) {
+    return (std::filesystem::path(base_dir) / file).string();
+  });
+  // The JSON tree and the meshes as read are freed now; glibc keeps such
+  // blocks for reuse, counted in the resident set, unless asked to give
+  // them back.
   malloc_trim(0);
   if (!scene.ok())
     return absl::Status(scene.status().code(), absl::StrCat(path, ": ", scene.status().message()));

@@ -5,7 +5,9 @@
 # renders both embedded at N = 1, 256 x 256, spp 1, and writes
 # results/scale.csv: peak resident set (getrusage via /usr/bin/time),
 # bytes per triangle over the empty render's, and the phase times.
-# Usage: tests/bench/run_scale.sh [BUILD_DIR] [NU NV]   (default 1024 512: 1M triangles)
+# With SPHERES set (e.g. SPHERES=1000000), also gen_spheres.py's scene of
+# that many spheres, per sphere over the same empty render.
+# Usage: [SPHERES=N] tests/bench/run_scale.sh [BUILD_DIR] [NU NV]   (default 1024 512: 1M triangles)
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
@@ -26,7 +28,12 @@ json.dump(j, open(f"{w}/empty.json", "w"))
 PY
 echo "scene,elements,peak_rss_kb,bytes_per_element_over_empty,load_s,setup_s,first_pixel_s,trace_s,wall_s" > "$out/scale.csv"
 base=""
-for s in empty mesh; do
+scenes="empty mesh"
+if [ -n "${SPHERES:-}" ]; then
+  python3 "$root/scenes/gen_spheres.py" --count "$SPHERES" --seed 1 -o "$work/spheres.json"
+  scenes="$scenes spheres"
+fi
+for s in $scenes; do
   /usr/bin/time -f "%M" -o "$work/$s.rss" "$build/bin/treeray" render "$work/$s.json" -o "$work/$s.png" \
     --width 256 --height 256 --spp 1 --stats "$work/$s.stats.json" > /dev/null
   python3 - "$s" "$work/$s.rss" "$work/$s.stats.json" "$base" >> "$out/scale.csv" <<'PY'

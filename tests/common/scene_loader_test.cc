@@ -424,3 +424,49 @@ TEST(SceneMeshFiles, ListsEachMeshFileOnceInOrder) {
 
 }  // namespace
 }  // namespace treeray
+
+namespace treeray {
+namespace {
+
+// Objects are read while the file is parsed when the materials come
+// first, from the parsed tree otherwise: the same scene either way, and
+// the same errors with their JSON paths.
+TEST(SceneLoader, StreamedObjectsEqualTheParsedTreesObjects) {
+  const std::string materials = R"("materials": {"red": {"diffuse": [0.8, 0.1, 0.1]}})";
+  const std::string objects = R"("objects": [
+      {"type": "sphere", "center": [0, 0, -3], "radius": 1, "material": "red", "name": "a"},
+      {"type": "box", "min": [1, 1, -5], "max": [2, 2, -4]},
+      {"type": "triangle", "vertices": [[0, 0, -2], [1, 0, -2], [0, 1, -2]], "material": "red"}])";
+  const std::string head = R"({"image": {"width": 4, "height": 4},
+    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "vfov_deg": 40}, )";
+  auto streamed = ParseScene(head + materials + ", " + objects + "}", ".");
+  auto tree = ParseScene(head + objects + ", " + materials + "}", ".");
+  ASSERT_TRUE(streamed.ok()) << streamed.status();
+  ASSERT_TRUE(tree.ok()) << tree.status();
+  ASSERT_EQ(streamed->elements.size(), 3u);
+  ASSERT_EQ(tree->elements.size(), 3u);
+  for (size_t i = 0; i < 3; ++i) {
+    const Element a = streamed->elements[i], b = tree->elements[i];
+    EXPECT_EQ(a.kind, b.kind);
+    EXPECT_EQ(a.material, b.material);
+    EXPECT_EQ(a.v, b.v);
+    EXPECT_EQ(a.radius, b.radius);
+  }
+  EXPECT_EQ(streamed->elements[0].material, 1u);
+  EXPECT_EQ(streamed->objects[0].name, "a");
+  for (const std::string& order : {materials + ", " + objects, objects + ", " + materials}) {
+    std::string bad = head + order + "}";
+    bad.replace(bad.find("\"radius\": 1"), 11, "\"radius\": -1");
+    auto r = ParseScene(bad, ".");
+    ASSERT_FALSE(r.ok());
+    EXPECT_NE(r.status().message().find("objects[0].radius"), std::string::npos) << r.status();
+    std::string unknown = head + order + "}";
+    unknown.replace(unknown.find("\"material\": \"red\", \"name\""), 17, "\"material\": \"blue\"");
+    r = ParseScene(unknown, ".");
+    ASSERT_FALSE(r.ok());
+    EXPECT_NE(r.status().message().find("objects[0].material"), std::string::npos) << r.status();
+  }
+}
+
+}  // namespace
+}  // namespace treeray
