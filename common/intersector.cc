@@ -183,18 +183,17 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(st
   rtcSetSceneBuildQuality(x->scene_, RTC_BUILD_QUALITY_HIGH);
 
   if (triangles > 0) {
-    // Covers go straight into Embree's buffers: counted first, then written.
-    auto margin = [&](const std::array<Vec3, 3>& v) {
-      const double mag = std::max({MaxAbsComponent(v[0]), MaxAbsComponent(v[1]), MaxAbsComponent(v[2])});
-      return kCoverMargin * (mag + x->ray_reach_);
-    };
-    std::vector<float> one;
+    // Covers are made once, then copied into Embree's buffer and freed
+    // before the BVH is built (whose scratch is the build's peak).
+    std::vector<float> covers;
+    covers.reserve(9 * triangles);
     x->cover_owner_.reserve(triangles);
     for (uint32_t entry : entries) {
       if (elements.kind(entry) != ElementKind::kTriangle) continue;
-      one.clear();
       const std::array<Vec3, 3> v = elements.TriangleVerts(entry);
-      for (int i = AppendCover(v, margin(v), one); i > 0; --i) x->cover_owner_.push_back(entry);
+      const double mag = std::max({MaxAbsComponent(v[0]), MaxAbsComponent(v[1]), MaxAbsComponent(v[2])});
+      for (int i = AppendCover(v, kCoverMargin * (mag + x->ray_reach_), covers); i > 0; --i)
+        x->cover_owner_.push_back(entry);
     }
     x->cover_owner_.shrink_to_fit();
     const size_t n = x->cover_owner_.size();
@@ -208,15 +207,8 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(st
         rtcReleaseGeometry(g);
         return x->device_->TakeError();
       }
-      size_t at = 0;
-      for (size_t i = 0; i < n; ++i) {
-        if (i > 0 && x->cover_owner_[i] == x->cover_owner_[i - 1]) continue;  // its second cover: written with the first
-        one.clear();
-        const std::array<Vec3, 3> v = elements.TriangleVerts(x->cover_owner_[i]);
-        AppendCover(v, margin(v), one);
-        std::copy(one.begin(), one.end(), verts + at);
-        at += one.size();
-      }
+      std::copy(covers.begin(), covers.end(), verts);
+      std::vector<float>().swap(covers);
       for (size_t i = 0; i < 3 * n; ++i) idx[i] = static_cast<unsigned>(i);
       rtcSetGeometryIntersectFilterFunction(g, &ElementIntersector::TriangleFilter);
       rtcSetGeometryOccludedFilterFunction(g, &ElementIntersector::TriangleOccludedFilter);
