@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <optional>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -324,6 +325,26 @@ std::optional<absl::StatusOr<MeshData>> ReadBinaryPly(const std::string& path, c
   if (vertex_el < 0 || face_el < 0 || face_el < vertex_el || !have[0] || !have[1] || !have[2] || !have[6])
     return std::nullopt;
   const bool normals = have[3] && have[4] && have[5];
+  // The counts are the file's word: before anything is reserved, each
+  // element's records must fit in the bytes the body has (a record takes
+  // at least its scalars and its lists' counts), and a record takes some.
+  std::error_code ec;
+  const uint64_t file_size = std::filesystem::file_size(path, ec);
+  if (ec) return absl::StatusOr<MeshData>(absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file")));
+  const uint64_t body = file_size - std::min<uint64_t>(file_size, static_cast<uint64_t>(h.body_start));
+  uint64_t needed = 0;
+  for (size_t e = 0; e < h.elements.size(); ++e) {
+    uint64_t least = 0;
+    for (const Field& f : layout[e]) least += f.count_size > 0 ? f.count_size : f.size;
+    if (least == 0 && h.elements[e].count > 0)
+      return absl::StatusOr<MeshData>(absl::InvalidArgumentError(
+          absl::StrCat(path, ": element ", h.elements[e].name, " has records but no properties")));
+    if (least > 0 && h.elements[e].count > (body - std::min(body, needed)) / least)
+      return absl::StatusOr<MeshData>(absl::InvalidArgumentError(
+          absl::StrCat(path, ": truncated file: header declares ", h.elements[e].count, " ", h.elements[e].name,
+                       " records, more than the file's ", body, " body bytes can hold")));
+    needed += least * h.elements[e].count;
+  }
   BlockReader in(path);
   if (!in.ok()) return absl::StatusOr<MeshData>(absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file")));
   in.Seek(h.body_start);

@@ -718,7 +718,9 @@ absl::StatusOr<Scene> ParseSceneFrom(Input&& json, const MeshResolver& resolve) 
   Json root;
   GuardedDomParser guard(root);
   // Objects are read as they are parsed when the materials came before
-  // them (as in every scene the project writes); else from the DOM.
+  // them (as in every scene the project writes); else from the DOM. Each
+  // error is the same either way; a file with several may report a
+  // streamed object's before a later section's.
   guard.StreamObjects(
       [&]() -> absl::StatusOr<bool> {
         if (!root.is_object() || !root.contains("materials")) return false;

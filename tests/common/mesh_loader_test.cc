@@ -233,6 +233,29 @@ TEST(MeshLoader, BinaryPlyFacesOfFewerThanThreeAreErrors) {
   }
 }
 
+// Counts a header declares are checked against the file before anything
+// is reserved: a tiny file claiming 10^18 vertices, or records without
+// properties, is an error, not an allocation.
+TEST(MeshLoader, BinaryPlyCountsBeyondTheFileAreErrors) {
+  ScratchDir dir;
+  for (const std::string& count : {std::string("1000000000000000000"), std::string("18446744073709551615")}) {
+    std::string s = "ply\nformat binary_little_endian 1.0\nelement vertex " + count +
+                    "\nproperty float x\nproperty float y\nproperty float z\nelement face 1\n"
+                    "property list uchar int vertex_indices\nend_header\n";
+    s.append(64, '\0');
+    auto m = LoadMesh(dir.Write("huge.ply", s));
+    ASSERT_FALSE(m.ok());
+    EXPECT_NE(m.status().message().find("huge.ply"), std::string::npos) << m.status();
+  }
+  std::string s = "ply\nformat binary_little_endian 1.0\nelement junk 1000000000\nelement vertex 3\n"
+                  "property float x\nproperty float y\nproperty float z\nelement face 1\n"
+                  "property list uchar int vertex_indices\nend_header\n";
+  s.append(64, '\0');
+  auto m = LoadMesh(dir.Write("junk.ply", s));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("junk"), std::string::npos) << m.status();
+}
+
 TEST(MeshLoader, UnknownExtensionIsAnError) {
   ScratchDir dir;
   auto m = LoadMesh(dir.Write("x.stl", "solid"));
