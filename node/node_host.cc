@@ -151,6 +151,14 @@ grpc::Status NodeHost::Configure(grpc::ServerContext*, const wire::NodeConfig* i
   return grpc::Status::OK;
 }
 
+absl::Status NodeHost::EnsureDevice() {
+  if (device_) return absl::OkStatus();
+  auto dev = EmbreeDevice::Create();
+  if (!dev.ok()) return dev.status();
+  device_ = *dev;
+  return absl::OkStatus();
+}
+
 absl::StatusOr<wire::PlaceReply> NodeHost::PlaceWhole(std::shared_ptr<const ElementStore> elements) {
   std::shared_ptr<const Config> cfg;
   {
@@ -164,11 +172,7 @@ absl::StatusOr<wire::PlaceReply> NodeHost::PlaceWhole(std::shared_ptr<const Elem
   if (elements->size() != cfg->element_count)
     return absl::InvalidArgumentError(absl::StrCat(where, elements->size(), " elements, configured for ",
                                                    cfg->element_count));
-  if (!device_) {
-    auto dev = EmbreeDevice::Create();
-    if (!dev.ok()) return dev.status();
-    device_ = *dev;
-  }
+  if (absl::Status st = EnsureDevice(); !st.ok()) return st;
   wire::PlaceReply reply;
   auto proc = SlotPlacement::KeepWhole(std::move(elements), cfg->materials.size(), device_,
                                        ShadingContext{&cfg->materials, &cfg->lights, RenderSettings{}}, cfg->ray_reach,
@@ -234,13 +238,8 @@ grpc::Status NodeHost::Place(grpc::ServerContext*, grpc::ServerReader<wire::Elem
       calls[side].status = writer->Finish();
     });
   }
-  absl::Status built;
   std::shared_ptr<const Processor> processor;
-  if (!device_) {
-    auto dev = EmbreeDevice::Create();
-    if (dev.ok()) device_ = *dev;
-    built = dev.status();
-  }
+  absl::Status built = EnsureDevice();
   if (built.ok()) {
     auto proc = placement.Build(device_, ShadingContext{&cfg->materials, &cfg->lights, RenderSettings{}}, cfg->ray_reach);
     if (proc.ok()) processor = *std::move(proc);

@@ -85,6 +85,8 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
   // Closes a frame: its workers leave it and fold their counts.
   void CloseFrame(const std::shared_ptr<FrameTracer>& f);
   wire::NodeService::Stub* Peer(Slot k);
+  // The Embree device placement builds with: the one given, else one made once.
+  absl::Status EnsureDevice();
   std::shared_ptr<FrameTracer> CurrentFrame(uint64_t id, grpc::Status* error);
 
   const NodeOptions options_;
