@@ -32,6 +32,8 @@ struct Element {
   std::array<Vec3, 3> n{}; // smooth triangle: unit vertex normals (zero = none)
 
   Box Bounds() const;
+  // Every position moved by `offset` (as ElementStore::Translate moves them).
+  void Translate(const Vec3& offset);
   std::string ToString() const;
 };
 

@@ -96,6 +96,21 @@ size_t ElementStore::HeapBytes() const {
          normals_.capacity() * sizeof(Vec3) + spheres_.capacity() * sizeof(Sphere) + boxes_.capacity() * sizeof(Box);
 }
 
+void Element::Translate(const Vec3& offset) {
+  switch (kind) {
+    case ElementKind::kTriangle:
+      for (Vec3& p : v) p += offset;
+      break;
+    case ElementKind::kSphere:
+      v[0] += offset;
+      break;
+    case ElementKind::kBox:
+      v[0] += offset;
+      v[1] += offset;
+      break;
+  }
+}
+
 void ElementStore::Translate(const Vec3& offset) {
   for (Vec3& p : verts_) p += offset;
   for (Sphere& s : spheres_) s.center += offset;

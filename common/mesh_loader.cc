@@ -207,7 +207,7 @@ absl::Status CheckObjStatements(const std::string& path) {
 }
 
 absl::Status AddFan(const std::string& path, size_t face_number, const std::vector<uint32_t>& v,
-                    const std::vector<int32_t>& n, MeshData& out) {
+                    const std::vector<int32_t>& n, std::vector<MeshTriangle>& out) {
   if (v.size() < 3)
     return absl::InvalidArgumentError(absl::StrCat(path, ": face ", face_number, " has ", v.size(),
                                                    " vertices; a face needs at least three"));
@@ -216,7 +216,7 @@ absl::Status AddFan(const std::string& path, size_t face_number, const std::vect
     MeshTriangle t;
     t.v = {v[0], v[k], v[k + 1]};
     t.n = smooth ? std::array<int32_t, 3>{n[0], n[k], n[k + 1]} : std::array<int32_t, 3>{-1, -1, -1};
-    out.triangles.push_back(t);
+    out.push_back(t);
   }
   return absl::OkStatus();
 }
@@ -279,11 +279,12 @@ double PlyValue(const char* p, const std::string& t, int size, bool swap) {
 
 // A binary PLY body read directly: vertex x, y, z (and nx, ny, nz when
 // all three are there) and the faces' vertex lists, in file order, every
-// other element and property skipped. The rules are assimp's path's:
-// indices in range, referenced vertices finite, faces of three or more
-// vertices fanned from their first, a short file an error naming what is
-// missing. nullopt: a layout this reader does not take (assimp does).
-std::optional<absl::StatusOr<MeshData>> ReadBinaryPly(const std::string& path, const PlyHeader& h) {
+// other element and property skipped; triangles go to `block` as they are
+// read. The rules are assimp's path's: indices in range, referenced
+// vertices finite, faces of three or more vertices fanned from their
+// first, a short file an error naming what is missing. nullopt: a layout
+// this reader does not take (assimp does).
+std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHeader& h, const MeshBlockFn& block) {
   const bool swap = h.big_endian != (std::endian::native == std::endian::big);
   struct Field {
     int size = 0, count_size = 0;
@@ -293,6 +294,7 @@ std::optional<absl::StatusOr<MeshData>> ReadBinaryPly(const std::string& path, c
   std::vector<std::vector<Field>> layout;
   int vertex_el = -1, face_el = -1;
   bool have[7] = {};
+  bool single = true;  // every vertex coordinate is exactly a float
   for (size_t e = 0; e < h.elements.size(); ++e) {
     const PlyHeader::Element& el = h.elements[e];
     std::vector<Field> fields;
@@ -315,6 +317,8 @@ std::optional<absl::StatusOr<MeshData>> ReadBinaryPly(const std::string& path, c
       if (f.role >= 0) {
         if (have[f.role]) return std::nullopt;
         have[f.role] = true;
+        // floats, and the integers of at most 16 bits that a float holds
+        if (f.role < 6 && !(f.type[0] == 'f' && f.size == 4) && f.size > 2) single = false;
       }
       fields.push_back(f);
     }
@@ -330,35 +334,39 @@ std::optional<absl::StatusOr<MeshData>> ReadBinaryPly(const std::string& path, c
   // at least its scalars and its lists' counts), and a record takes some.
   std::error_code ec;
   const uint64_t file_size = std::filesystem::file_size(path, ec);
-  if (ec) return absl::StatusOr<MeshData>(absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file")));
+  if (ec) return absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file"));
   const uint64_t body = file_size - std::min<uint64_t>(file_size, static_cast<uint64_t>(h.body_start));
   uint64_t needed = 0;
   for (size_t e = 0; e < h.elements.size(); ++e) {
     uint64_t least = 0;
     for (const Field& f : layout[e]) least += f.count_size > 0 ? f.count_size : f.size;
     if (least == 0 && h.elements[e].count > 0)
-      return absl::StatusOr<MeshData>(absl::InvalidArgumentError(
-          absl::StrCat(path, ": element ", h.elements[e].name, " has records but no properties")));
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": element ", h.elements[e].name, " has records but no properties"));
     if (least > 0 && h.elements[e].count > (body - std::min(body, needed)) / least)
-      return absl::StatusOr<MeshData>(absl::InvalidArgumentError(
+      return absl::InvalidArgumentError(
           absl::StrCat(path, ": truncated file: header declares ", h.elements[e].count, " ", h.elements[e].name,
-                       " records, more than the file's ", body, " body bytes can hold")));
+                       " records, more than the file's ", body, " body bytes can hold"));
     needed += least * h.elements[e].count;
   }
   BlockReader in(path);
-  if (!in.ok()) return absl::StatusOr<MeshData>(absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file")));
+  if (!in.ok()) return absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file"));
   in.Seek(h.body_start);
-  MeshData out;
-  out.face_count = h.faces;
-  out.positions.reserve(h.vertices);
-  if (normals) out.normals.reserve(h.vertices);
-  out.triangles.reserve(h.faces);
+  MeshVertices verts;
+  verts.Reset(single, h.vertices, normals ? h.vertices : 0);
+  std::vector<bool> finite, normal_finite;  // per vertex
+  finite.reserve(h.vertices);
+  if (normals) normal_finite.reserve(h.vertices);
+  // Faces go out in blocks: a mesh's triangles are never held whole.
+  constexpr size_t kTrianglesPerBlock = 1 << 16;
+  std::vector<MeshTriangle> tris;
+  tris.reserve(kTrianglesPerBlock + 64);
   std::vector<uint32_t> v;
   std::vector<int32_t> n;
   auto missing = [&](const std::string& el, size_t i, size_t count) {
-    return absl::StatusOr<MeshData>(absl::InvalidArgumentError(absl::StrCat(
-        path, ": truncated file: header declares ", count, " ", el == "vertex" ? "vertices" : el + "s", " but ", el, " ",
-        i + 1, " is missing")));
+    return absl::InvalidArgumentError(absl::StrCat(path, ": truncated file: header declares ", count, " ",
+                                                   el == "vertex" ? "vertices" : el + "s", " but ", el, " ", i + 1,
+                                                   " is missing"));
   };
   for (size_t e = 0; e < h.elements.size(); ++e) {
     const PlyHeader::Element& el = h.elements[e];
@@ -377,35 +385,44 @@ std::optional<absl::StatusOr<MeshData>> ReadBinaryPly(const std::string& path, c
         if (c == nullptr) return missing(el.name, i, el.count);
         const double count = PlyValue(c, f.count_type, f.count_size, swap);
         if (!(count >= 0) || count > 1e6)
-          return absl::StatusOr<MeshData>(absl::InvalidArgumentError(
-              absl::StrCat(path, ": ", el.name, " ", i + 1, ": bad list count ", count)));
+          return absl::InvalidArgumentError(absl::StrCat(path, ": ", el.name, " ", i + 1, ": bad list count ", count));
         for (size_t k = 0; k < static_cast<size_t>(count); ++k) {
           const char* p = in.Take(f.size);
           if (p == nullptr) return missing(el.name, i, el.count);
           if (f.role != 6 || static_cast<int>(e) != face_el) continue;
           const double idx = PlyValue(p, f.type, f.size, swap);
-          if (!(idx >= 0) || idx >= static_cast<double>(out.positions.size()))
-            return absl::StatusOr<MeshData>(absl::InvalidArgumentError(
-                absl::StrCat(path, ": face ", i + 1, ": vertex index out of range")));
+          if (!(idx >= 0) || idx >= static_cast<double>(verts.positions()))
+            return absl::InvalidArgumentError(absl::StrCat(path, ": face ", i + 1, ": vertex index out of range"));
           v.push_back(static_cast<uint32_t>(idx));
         }
       }
       if (static_cast<int>(e) == vertex_el) {
-        out.positions.emplace_back(vals[0], vals[1], vals[2]);
-        if (normals) out.normals.emplace_back(vals[3], vals[4], vals[5]);
+        const Vec3 p(vals[0], vals[1], vals[2]);
+        verts.AddPosition(p);
+        finite.push_back(IsFinite(p));
+        if (normals) {
+          const Vec3 q(vals[3], vals[4], vals[5]);
+          verts.AddNormal(q);
+          normal_finite.push_back(IsFinite(q));
+        }
       } else if (static_cast<int>(e) == face_el) {
         n.clear();
         for (uint32_t k : v) {
-          if (!IsFinite(out.positions[k]))
-            return absl::StatusOr<MeshData>(absl::InvalidArgumentError(
-                absl::StrCat(path, ": face ", i + 1, ": non-finite vertex coordinate")));
-          if (normals && IsFinite(out.normals[k])) n.push_back(static_cast<int32_t>(k));
+          if (!finite[k])
+            return absl::InvalidArgumentError(absl::StrCat(path, ": face ", i + 1, ": non-finite vertex coordinate"));
+          if (normals && normal_finite[k]) n.push_back(static_cast<int32_t>(k));
         }
-        if (auto st = AddFan(path, i + 1, v, n, out); !st.ok()) return absl::StatusOr<MeshData>(st);
+        if (auto st = AddFan(path, i + 1, v, n, tris); !st.ok()) return st;
+        if (tris.size() >= kTrianglesPerBlock) {
+          if (auto st = block(verts, tris); !st.ok()) return st;
+          tris.clear();
+        }
       }
     }
   }
-  return absl::StatusOr<MeshData>(std::move(out));
+  if (!tris.empty())
+    if (auto st = block(verts, tris); !st.ok()) return st;
+  return absl::OkStatus();
 }
 
 }  // namespace
@@ -423,7 +440,6 @@ absl::StatusOr<MeshData> LoadPlyWithAssimp(const std::string& path) {
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": malformed PLY: ", importer.GetErrorString()));
   MeshData out;
-  out.face_count = header->faces;
   out.triangles.reserve(header->faces);
   size_t faces_read = 0;
   std::vector<uint32_t> v;
@@ -457,7 +473,7 @@ absl::StatusOr<MeshData> LoadPlyWithAssimp(const std::string& path) {
         v.push_back(base + idx);
         if (normals && IsFinite(out.normals[base + idx])) n.push_back(static_cast<int32_t>(base + idx));
       }
-      if (auto st = AddFan(path, faces_read, v, n, out); !st.ok()) return st;
+      if (auto st = AddFan(path, faces_read, v, n, out.triangles); !st.ok()) return st;
     }
   }
   if (header->has_face_list && faces_read < header->faces)
@@ -468,16 +484,6 @@ absl::StatusOr<MeshData> LoadPlyWithAssimp(const std::string& path) {
 }
 
 namespace {
-
-absl::StatusOr<MeshData> LoadPly(const std::string& path) {
-  auto header = ReadPlyHeader(path);
-  if (!header.ok()) return header.status();
-  // Binary bodies are read here, at the speed of the disk; ASCII ones
-  // (and layouts this reader does not take) by assimp, checked line by line.
-  if (!header->ascii)
-    if (auto direct = ReadBinaryPly(path, *header)) return *std::move(direct);
-  return LoadPlyWithAssimp(path);
-}
 
 absl::StatusOr<MeshData> LoadObj(const std::string& path) {
   std::ifstream probe(path);
@@ -524,21 +530,76 @@ absl::StatusOr<MeshData> LoadObj(const std::string& path) {
           n.push_back(idx.normal_index);
       }
       offset += count;
-      if (auto st = AddFan(path, face_number, v, n, out); !st.ok()) return st;
+      if (auto st = AddFan(path, face_number, v, n, out.triangles); !st.ok()) return st;
     }
   }
-  out.face_count = face_number;
   return out;
+}
+
+// A PLY (through assimp) or OBJ file read whole.
+absl::StatusOr<MeshData> LoadMeshWhole(const std::string& path) {
+  std::string lower = absl::AsciiStrToLower(path);
+  if (absl::EndsWith(lower, ".ply")) return LoadPlyWithAssimp(path);
+  if (absl::EndsWith(lower, ".obj")) return LoadObj(path);
+  return absl::InvalidArgumentError(
+      absl::StrCat(path, ": unsupported mesh format (expected .ply or .obj)"));
 }
 
 }  // namespace
 
+MeshVertices::MeshVertices(const MeshData& whole) {
+  Reset(false, whole.positions.size(), whole.normals.size());
+  for (const Vec3& p : whole.positions) AddPosition(p);
+  for (const Vec3& n : whole.normals) AddNormal(n);
+}
+
+void MeshVertices::Reset(bool single, size_t positions, size_t normals) {
+  single_ = single;
+  pf_.clear(), nf_.clear(), pd_.clear(), nd_.clear();
+  if (single) {
+    pf_.reserve(3 * positions);
+    nf_.reserve(3 * normals);
+  } else {
+    pd_.reserve(3 * positions);
+    nd_.reserve(3 * normals);
+  }
+}
+
+void MeshVertices::Put(std::vector<double>* d, std::vector<float>* f, const Vec3& p) {
+  for (int a = 0; a < 3; ++a) {
+    if (d != nullptr) d->push_back(p[a]);
+    if (f != nullptr) f->push_back(static_cast<float>(p[a]));
+  }
+}
+
+absl::Status ReadMesh(const std::string& path, const MeshBlockFn& block) {
+  if (absl::EndsWith(absl::AsciiStrToLower(path), ".ply")) {
+    auto header = ReadPlyHeader(path);
+    if (!header.ok()) return header.status();
+    // Binary bodies are read here, at the speed of the disk; ASCII ones
+    // (and layouts this reader does not take) by assimp, checked line by line.
+    if (!header->ascii)
+      if (auto direct = StreamBinaryPly(path, *header, block)) return *direct;
+  }
+  auto whole = LoadMeshWhole(path);
+  if (!whole.ok()) return whole.status();
+  return block(MeshVertices(*whole), whole->triangles);
+}
+
 absl::StatusOr<MeshData> LoadMesh(const std::string& path) {
-  std::string lower = absl::AsciiStrToLower(path);
-  if (absl::EndsWith(lower, ".ply")) return LoadPly(path);
-  if (absl::EndsWith(lower, ".obj")) return LoadObj(path);
-  return absl::InvalidArgumentError(
-      absl::StrCat(path, ": unsupported mesh format (expected .ply or .obj)"));
+  MeshData out;
+  bool first = true;
+  auto st = ReadMesh(path, [&](const MeshVertices& verts, absl::Span<const MeshTriangle> tris) {
+    if (first) {
+      for (size_t i = 0; i < verts.positions(); ++i) out.positions.push_back(verts.position(i));
+      for (size_t i = 0; i < verts.normals(); ++i) out.normals.push_back(verts.normal(i));
+      first = false;
+    }
+    out.triangles.insert(out.triangles.end(), tris.begin(), tris.end());
+    return absl::OkStatus();
+  });
+  if (!st.ok()) return st;
+  return out;
 }
 
 }  // namespace treeray

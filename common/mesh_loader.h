@@ -4,10 +4,12 @@
 #pragma once
 
 #include <array>
+#include <functional>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "absl/types/span.h"
 #include "common/geometry.h"
 
 namespace treeray {
@@ -24,8 +26,45 @@ struct MeshData {
   std::vector<Vec3> positions;
   std::vector<Vec3> normals;
   std::vector<MeshTriangle> triangles;
-  size_t face_count = 0;  // faces in the file, before fanning
 };
+
+// A streamed mesh's vertex positions and normals, which its triangles
+// index: in float when the file stores them so (exactly its values, at
+// half the bytes of double), else in double.
+class MeshVertices {
+ public:
+  MeshVertices() = default;
+  explicit MeshVertices(const MeshData& whole);  // a mesh read whole
+  size_t positions() const { return single_ ? pf_.size() / 3 : pd_.size() / 3; }
+  size_t normals() const { return single_ ? nf_.size() / 3 : nd_.size() / 3; }
+  Vec3 position(size_t i) const { return single_ ? Get(pf_, i) : Get(pd_, i); }
+  Vec3 normal(size_t i) const { return single_ ? Get(nf_, i) : Get(nd_, i); }
+
+  // Building: `single` when every coordinate is a float's.
+  void Reset(bool single, size_t positions, size_t normals);
+  void AddPosition(const Vec3& p) { Put(single_ ? nullptr : &pd_, single_ ? &pf_ : nullptr, p); }
+  void AddNormal(const Vec3& n) { Put(single_ ? nullptr : &nd_, single_ ? &nf_ : nullptr, n); }
+
+ private:
+  template <typename T>
+  static Vec3 Get(const std::vector<T>& a, size_t i) {
+    return Vec3(a[3 * i], a[3 * i + 1], a[3 * i + 2]);
+  }
+  static void Put(std::vector<double>* d, std::vector<float>* f, const Vec3& p);
+  bool single_ = false;
+  std::vector<float> pf_, nf_;
+  std::vector<double> pd_, nd_;
+};
+
+// Receives a streamed mesh: its vertices (all read before the first
+// face) and its next triangles in file order.
+using MeshBlockFn = std::function<absl::Status(const MeshVertices&, absl::Span<const MeshTriangle>)>;
+
+// Reads the mesh at `path` a block of triangles at a time, until every
+// triangle is given or `block` fails. A binary PLY body is read in blocks
+// and its faces are never held whole; other files are read whole and
+// given as one block. Errors name the file and the face or vertex.
+absl::Status ReadMesh(const std::string& path, const MeshBlockFn& block);
 
 // Errors name the file and the face or vertex (counted from 1).
 absl::StatusOr<MeshData> LoadMesh(const std::string& path);

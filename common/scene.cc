@@ -56,10 +56,9 @@ Box Scene::Bounds() const {
   return b;
 }
 
-double RayReach(const Scene& scene) {
-  const Box b = scene.Bounds();
-  if (b.Empty()) return 0;
-  return 3 * std::max(MaxAbsComponent(b.lo), MaxAbsComponent(b.hi));
+double RayReach(const Box& world_bounds, Vec3 origin) {
+  if (world_bounds.Empty()) return 0;
+  return 3 * std::max(MaxAbsComponent(world_bounds.lo - origin), MaxAbsComponent(world_bounds.hi - origin));
 }
 
 void Recenter(Scene& scene, Vec3 origin) {

@@ -85,9 +85,11 @@ struct Scene {
   Box Bounds() const;
 };
 
-// A bound on |origin| + t of every ray of a camera-relative scene: rays
-// start at the camera (the origin) or on an element, and end on one.
-double RayReach(const Scene& scene);
+// A bound on |origin| + t of every ray of a scene made camera-relative by
+// Recenter(origin): rays start at the camera (the origin) or on an
+// element, and end on one. From the world bounds of the elements, so that
+// a scene streamed past the coordinator gets the same number as one held.
+double RayReach(const Box& world_bounds, Vec3 origin);
 
 // Translates every position of the scene by -origin (in double), so that
 // geometry far from the world origin is stored relative to a nearby one.

@@ -452,13 +452,10 @@ Vec3 SafeNormalize(const Vec3& n) {
   return len > 0 && std::isfinite(len) ? n / len : Vec3(0);
 }
 
-// Adds a triangle element unless it is degenerate; returns whether added.
-bool AddTriangle(Scene& s, ObjectInfo& obj, MaterialId mat, uint32_t object_index,
-                 const std::array<Vec3, 3>& v, const std::array<Vec3, 3>* normals, bool flip) {
-  if (IsDegenerate(v[0], v[1], v[2])) {
-    ++obj.degenerate_dropped;
-    return false;
-  }
+// The element a triangle of the file is, unless it is degenerate.
+std::optional<Element> TriangleElement(MaterialId mat, uint32_t object_index, const std::array<Vec3, 3>& v,
+                                       const std::array<Vec3, 3>* normals, bool flip) {
+  if (IsDegenerate(v[0], v[1], v[2])) return std::nullopt;
   Element e;
   e.kind = ElementKind::kTriangle;
   e.material = mat;
@@ -469,29 +466,75 @@ bool AddTriangle(Scene& s, ObjectInfo& obj, MaterialId mat, uint32_t object_inde
     e.smooth = true;
     for (int k = 0; k < 3; ++k) e.n[k] = SafeNormalize((*normals)[k]);
   }
-  s.elements.Add(static_cast<ElementId>(s.elements.size()), e);
-  ++obj.count;
-  return true;
+  return e;
 }
+
+// The sink of a whole parse: the scene's own store, a mesh's vertices
+// and normals shared by its triangles there as in the file.
+class StoreSink final : public ElementSink {
+ public:
+  explicit StoreSink(ElementStore& store) : store_(store) {}
+  absl::Status Add(const Element& e) override {
+    store_.Add(static_cast<ElementId>(store_.size()), e);
+    return absl::OkStatus();
+  }
+  void BeginMesh(size_t vertices, size_t normals) override {
+    vertex_.assign(vertices, ElementStore::kNoNormal);
+    normal_.assign(normals, ElementStore::kNoNormal);
+  }
+  absl::Status AddMeshTriangle(const Element& e, const std::array<uint32_t, 3>& v,
+                               const std::array<int32_t, 3>& n) override {
+    std::array<uint32_t, 3> vi, ni{ElementStore::kNoNormal, ElementStore::kNoNormal, ElementStore::kNoNormal};
+    for (int k = 0; k < 3; ++k) {
+      uint32_t& to = vertex_[v[k]];
+      if (to == ElementStore::kNoNormal) to = store_.AddVertex(e.v[k]);
+      vi[k] = to;
+      if (e.smooth) {
+        uint32_t& nt = normal_[static_cast<size_t>(n[k])];
+        if (nt == ElementStore::kNoNormal) nt = store_.AddNormal(e.n[k]);
+        ni[k] = nt;
+      }
+    }
+    store_.AddTriangle(static_cast<ElementId>(store_.size()), e.material, e.object, e.flip_normal, vi, ni);
+    return absl::OkStatus();
+  }
+
+ private:
+  ElementStore& store_;
+  std::vector<uint32_t> vertex_, normal_;  // the mesh's index -> the store's
+};
 
 // Reads the objects one at a time, in file order: from the DOM, or as
 // the parser streams them (GuardedDomParser), so that a scene of 1e6
 // objects never exists as one JSON tree.
 class ObjectsReader {
  public:
-  ObjectsReader(const MeshResolver& resolve, Scene& s, const absl::flat_hash_map<std::string, MaterialId>& materials)
-      : resolve_(resolve), s_(s), materials_(materials) {}
+  // `keep_objects`: the scene's object list is kept (a whole parse); a
+  // streamed one only counts them.
+  ObjectsReader(const MeshResolver& resolve, Scene& s, const absl::flat_hash_map<std::string, MaterialId>& materials,
+                ElementSink& sink, bool keep_objects)
+      : resolve_(resolve), s_(s), materials_(materials), sink_(sink), keep_objects_(keep_objects) {}
   absl::Status Add(const Json& j, size_t i);
   absl::Status Finish() const {
-    if (s_.elements.size() > 0xFFFFFFF0u) return PathError("objects", "too many elements");
+    if (elements_ > 0xFFFFFFF0u) return PathError("objects", "too many elements");
     return absl::OkStatus();
   }
+  uint64_t elements() const { return elements_; }
+  uint64_t degenerate_dropped() const { return degenerate_dropped_; }
 
  private:
+  absl::Status Emit(const Element& e) {
+    if (elements_ >= 0xFFFFFFF0u) return PathError("objects", "too many elements");
+    ++elements_;
+    return sink_.Add(e);
+  }
   const MeshResolver& resolve_;
   Scene& s_;
   const absl::flat_hash_map<std::string, MaterialId>& materials_;
+  ElementSink& sink_;
+  const bool keep_objects_;
   absl::flat_hash_map<std::string, size_t> names_;
+  uint64_t elements_ = 0, objects_ = 0, degenerate_dropped_ = 0;
 };
 
 absl::Status ObjectsReader::Add(const Json& j, size_t i) {
@@ -517,7 +560,7 @@ absl::Status ObjectsReader::Add(const Json& j, size_t i) {
 
     ObjectInfo obj;
 
-    obj.first = static_cast<ElementId>(s.elements.size());
+    obj.first = static_cast<ElementId>(elements_);
     TR_ASSIGN_OR_RETURN(obj.name, r.String("name", ""));
     if (!obj.name.empty()) {
       auto [it, fresh] = names.emplace(obj.name, i);
@@ -533,7 +576,7 @@ absl::Status ObjectsReader::Add(const Json& j, size_t i) {
         return PathError(r.PathOf("material"), absl::StrCat("no material named '", mname, "'"));
       mat = it->second;
     }
-    const uint32_t object_index = static_cast<uint32_t>(s.objects.size());
+    const uint32_t object_index = static_cast<uint32_t>(objects_);
 
     if (type == "sphere") {
       for (const char* k : {"center", "radius"}) TR_RETURN_IF_ERROR(r.Require(k));
@@ -544,7 +587,7 @@ absl::Status ObjectsReader::Add(const Json& j, size_t i) {
       TR_ASSIGN_OR_RETURN(e.v[0], r.Vector("center", {}));
       TR_ASSIGN_OR_RETURN(e.radius, r.Number("radius", 0));
       if (!(e.radius > 0)) return PathError(r.PathOf("radius"), "must be > 0");
-      s.elements.Add(static_cast<ElementId>(s.elements.size()), e);
+      TR_RETURN_IF_ERROR(Emit(e));
       obj.count = 1;
     } else if (type == "box") {
       for (const char* k : {"min", "max"}) TR_RETURN_IF_ERROR(r.Require(k));
@@ -557,7 +600,7 @@ absl::Status ObjectsReader::Add(const Json& j, size_t i) {
       for (int a = 0; a < 3; ++a)
         if (!(e.v[0][a] < e.v[1][a]))
           return PathError(absl::StrCat(r.PathOf("min"), "[", a, "]"), "min must be < max in every axis");
-      s.elements.Add(static_cast<ElementId>(s.elements.size()), e);
+      TR_RETURN_IF_ERROR(Emit(e));
       obj.count = 1;
     } else if (type == "triangle") {
       TR_RETURN_IF_ERROR(r.Require("vertices"));
@@ -577,7 +620,12 @@ absl::Status ObjectsReader::Add(const Json& j, size_t i) {
           TR_ASSIGN_OR_RETURN(n[k], ObjectReader::VectorAt(ns[k], absl::StrCat(np, "[", k, "]")));
         }
       }
-      AddTriangle(s, obj, mat, object_index, v, smooth ? &n : nullptr, false);
+      if (auto e = TriangleElement(mat, object_index, v, smooth ? &n : nullptr, false)) {
+        TR_RETURN_IF_ERROR(Emit(*e));
+        ++obj.count;
+      } else {
+        ++obj.degenerate_dropped;
+      }
     } else {  // mesh
       TR_RETURN_IF_ERROR(r.Require("file"));
       TR_ASSIGN_OR_RETURN(std::string file, r.String("file", ""));
@@ -585,37 +633,41 @@ absl::Status ObjectsReader::Add(const Json& j, size_t i) {
       std::filesystem::path full = resolve(file);
       if (!std::filesystem::exists(full))
         return absl::NotFoundError(absl::StrCat(r.PathOf("file"), ": mesh file not found: ", full.string()));
-      auto mesh = LoadMesh(full.string());
-      if (!mesh.ok())
-        return absl::Status(mesh.status().code(),
-                            absl::StrCat(r.PathOf("file"), ": ", mesh.status().message()));
       const glm::dmat3 lin(xf);
       const glm::dmat3 normal_xf = glm::transpose(glm::inverse(lin));
       const bool flip = glm::determinant(lin) < 0;
-      // Transform each vertex and normal once, in double; the mesh's
-      // triangles share them in the store as they do in the file.
-      const uint32_t vbase = static_cast<uint32_t>(s.elements.vertex_count());
-      for (const Vec3& p : mesh->positions) s.elements.AddVertex(Vec3(xf * glm::dvec4(p, 1.0)));
-      std::vector<uint32_t> normal_index(mesh->normals.size(), ElementStore::kNoNormal);
-      for (const MeshTriangle& t : mesh->triangles) {
-        std::array<uint32_t, 3> v, n{ElementStore::kNoNormal, ElementStore::kNoNormal, ElementStore::kNoNormal};
-        for (int k = 0; k < 3; ++k) v[k] = vbase + t.v[k];
-        if (IsDegenerate(s.elements.vertex(v[0]), s.elements.vertex(v[1]), s.elements.vertex(v[2]))) {
-          ++obj.degenerate_dropped;
-          continue;
-        }
-        if (t.has_normals()) {
-          for (int k = 0; k < 3; ++k) {
-            uint32_t& ni = normal_index[t.n[k]];
-            if (ni == ElementStore::kNoNormal) ni = s.elements.AddNormal(SafeNormalize(normal_xf * mesh->normals[t.n[k]]));
-            n[k] = ni;
+      // Each corner transformed in double, as the store shares it; the
+      // mesh's triangles go on as they are read.
+      bool first = true;
+      absl::Status own;  // the sink's or the element count's, not the file's
+      const absl::Status read = ReadMesh(full.string(), [&](const MeshVertices& verts,
+                                                            absl::Span<const MeshTriangle> tris) -> absl::Status {
+        if (first) sink_.BeginMesh(verts.positions(), verts.normals());
+        first = false;
+        for (const MeshTriangle& t : tris) {
+          std::array<Vec3, 3> p, nv;
+          for (int k = 0; k < 3; ++k) p[k] = Vec3(xf * glm::dvec4(verts.position(t.v[k]), 1.0));
+          if (t.has_normals())
+            for (int k = 0; k < 3; ++k) nv[k] = normal_xf * verts.normal(static_cast<size_t>(t.n[k]));
+          auto e = TriangleElement(mat, object_index, p, t.has_normals() ? &nv : nullptr, flip);
+          if (!e) {
+            ++obj.degenerate_dropped;
+            continue;
           }
+          if (elements_ >= 0xFFFFFFF0u) own = PathError("objects", "too many elements");
+          if (own.ok()) own = sink_.AddMeshTriangle(*e, t.v, t.n);
+          if (!own.ok()) return own;
+          ++elements_;
+          ++obj.count;
         }
-        s.elements.AddTriangle(static_cast<ElementId>(s.elements.size()), mat, object_index, flip, v, n);
-        ++obj.count;
-      }
+        return absl::OkStatus();
+      });
+      if (!own.ok()) return own;
+      if (!read.ok()) return absl::Status(read.code(), absl::StrCat(r.PathOf("file"), ": ", read.message()));
     }
-    s.objects.push_back(std::move(obj));
+    ++objects_;
+    degenerate_dropped_ += obj.degenerate_dropped;
+    if (keep_objects_) s.objects.push_back(std::move(obj));
   }
   return absl::OkStatus();
 }
@@ -709,12 +761,13 @@ absl::StatusOr<std::vector<std::string>> SceneMeshFiles(const std::string& json_
 namespace {
 
 // `json` is a string or an input stream: nlohmann reads either.
+// The scene's elements go to `sink`; the rest into `s`.
 template <typename Input>
-absl::StatusOr<Scene> ParseSceneFrom(Input&& json, const MeshResolver& resolve) {
-  Scene s;
+absl::StatusOr<StreamedScene> ParseSceneInto(Input&& json, const MeshResolver& resolve, Scene s, ElementSink& sink,
+                                             bool keep_objects) {
   absl::flat_hash_map<std::string, MaterialId> materials;
   bool materials_read = false;
-  ObjectsReader objects(resolve, s, materials);
+  ObjectsReader objects(resolve, s, materials, sink, keep_objects);
   Json root;
   GuardedDomParser guard(root);
   // Objects are read as they are parsed when the materials came before
@@ -751,14 +804,27 @@ absl::StatusOr<Scene> ParseSceneFrom(Input&& json, const MeshResolver& resolve) 
   TR_RETURN_IF_ERROR(ReadLights(root, s));
   TR_RETURN_IF_ERROR(ReadObjects(root, objects));  // what was not streamed
   TR_RETURN_IF_ERROR(objects.Finish());
-  s.elements.ShrinkToFit();
-  return s;
+  return StreamedScene{std::move(s), objects.elements(), objects.degenerate_dropped()};
+}
+
+template <typename Input>
+absl::StatusOr<Scene> ParseSceneFrom(Input&& json, const MeshResolver& resolve) {
+  ElementStore store;
+  StoreSink sink(store);
+  TR_ASSIGN_OR_RETURN(StreamedScene parsed, ParseSceneInto(std::forward<Input>(json), resolve, Scene(), sink, true));
+  parsed.scene.elements = std::move(store);
+  parsed.scene.elements.ShrinkToFit();
+  return std::move(parsed.scene);
 }
 
 }  // namespace
 
 absl::StatusOr<Scene> ParseScene(const std::string& json_text, const MeshResolver& resolve) {
   return ParseSceneFrom(json_text, resolve);
+}
+
+absl::StatusOr<StreamedScene> StreamScene(std::istream& json, const MeshResolver& resolve, ElementSink& sink) {
+  return ParseSceneInto(json, resolve, Scene(), sink, false);
 }
 
 absl::StatusOr<Scene> LoadSceneFile(const std::string& path) {

@@ -2,6 +2,7 @@
 // where it is: the JSON path, or the mesh file and face/vertex.
 #pragma once
 
+#include <array>
 #include <functional>
 #include <istream>
 #include <string>
@@ -14,6 +15,36 @@ namespace treeray {
 
 // Where the mesh named by an object's "file" string is to be read from.
 using MeshResolver = std::function<std::string(const std::string& file)>;
+
+// Where a parse puts the elements it reads, in id (file) order.
+class ElementSink {
+ public:
+  virtual ~ElementSink() = default;
+  // The next element; its id is the number given before it.
+  virtual absl::Status Add(const Element& e) = 0;
+  // A mesh object's triangles come after BeginMesh, each with the mesh's
+  // vertex and normal indices of its corners, so that a store can share
+  // them as the file does.
+  virtual void BeginMesh(size_t /*vertices*/, size_t /*normals*/) {}
+  virtual absl::Status AddMeshTriangle(const Element& e, const std::array<uint32_t, 3>& /*vertices*/,
+                                       const std::array<int32_t, 3>& /*normals*/) {
+    return Add(e);
+  }
+};
+
+// A scene whose elements went to a sink as they were read.
+struct StreamedScene {
+  Scene scene;  // all but the elements and the objects' list
+  uint64_t elements = 0;
+  uint64_t degenerate_dropped = 0;
+};
+
+// Parses `json` with the same rules and errors as ParseScene, each
+// element given to `sink` as it is read and none kept: what a scene's
+// parse holds is its materials, lights and the objects' names (for the
+// rule that names are unique), not its elements. Elements before an
+// error have gone to the sink.
+absl::StatusOr<StreamedScene> StreamScene(std::istream& json, const MeshResolver& resolve, ElementSink& sink);
 
 // Parses `json_text`; mesh paths are resolved against `base_dir`.
 absl::StatusOr<Scene> ParseScene(const std::string& json_text,

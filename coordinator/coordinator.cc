@@ -123,21 +123,19 @@ std::optional<wire::SceneInfo> Coordinator::SceneWithFingerprint(uint64_t finger
   return scene_info_;
 }
 
-void Coordinator::LoadScene(Scene scene, uint64_t fingerprint, wire::SceneInfo info) {
-  {
-    absl::MutexLock lock(&mu_);
-    fingerprint_ = fingerprint;
-    scene_info_ = info;
-  }
-  LoadScene(std::move(scene));
+void Coordinator::LoadScene(std::shared_ptr<const SceneSource> scene, uint64_t fingerprint, wire::SceneInfo info) {
+  absl::MutexLock lock(&mu_);
+  fingerprint_ = fingerprint;
+  scene_info_ = info;
+  scene_ = std::move(scene);
+  ++scene_version_;
 }
 
 void Coordinator::LoadScene(Scene scene) {
-  // Geometry far from the world origin keeps its precision relative to the
-  // camera: every position becomes camera-relative, in double.
-  Recenter(scene, scene.camera.position);
+  auto source = SceneSource::FromScene(std::move(scene));
   absl::MutexLock lock(&mu_);
-  scene_ = std::make_shared<const Scene>(std::move(scene));
+  fingerprint_ = 0;
+  scene_ = std::move(source);
   ++scene_version_;
 }
 
@@ -155,13 +153,13 @@ absl::Status Coordinator::CheckMembers() const {
 }
 
 absl::Status Coordinator::PlaceScene() {
-  std::shared_ptr<const Scene> scene;
+  std::shared_ptr<const SceneSource> source;
   uint64_t version;
   std::vector<wire::NodeService::Stub*> stubs;
   std::vector<std::string> addresses;
   {
     absl::MutexLock lock(&mu_);
-    scene = scene_;
+    source = scene_;
     version = scene_version_;
     for (const Member& m : members_) {
       stubs.push_back(m.stub.get());
@@ -169,16 +167,18 @@ absl::Status Coordinator::PlaceScene() {
     }
   }
   const Slot n = options_.nodes;
-  capacity_ = options_.capacity > 0 ? options_.capacity : IntervalTree::DefaultCapacity(scene->elements.size(), n);
+  const Scene& scene = source->scene();
+  const uint64_t elements = source->element_count();
+  capacity_ = options_.capacity > 0 ? options_.capacity : IntervalTree::DefaultCapacity(elements, n);
   wire::NodeConfig config;
   config.set_slot_count(n);
   config.set_capacity(capacity_);
   for (const std::string& a : addresses) config.add_peers(a);
-  for (const Material& m : scene->materials) ToWire(m, *config.add_materials());
-  for (const Light& l : scene->lights) ToWire(l, *config.add_lights());
-  config.set_element_count(static_cast<uint32_t>(scene->elements.size()));
+  for (const Material& m : scene.materials) ToWire(m, *config.add_materials());
+  for (const Light& l : scene.lights) ToWire(l, *config.add_lights());
+  config.set_element_count(static_cast<uint32_t>(elements));
   config.set_scene_version(version);
-  config.set_ray_reach(RayReach(*scene));
+  config.set_ray_reach(source->ray_reach());
   for (Slot k = 1; k <= n; ++k) {
     config.set_slot(k);
     wire::Empty empty;
@@ -189,20 +189,34 @@ absl::Status Coordinator::PlaceScene() {
   // Every element enters the root; each node keeps its share and streams
   // the rest to its children, and the root answers once all have settled.
   wire::PlaceReply reply;
-  if (n == 1 && options_.place_whole) {
-    auto r = options_.place_whole(std::shared_ptr<const ElementStore>(scene, &scene->elements));
+  if (n == 1 && options_.place_whole && source->store() != nullptr) {
+    auto r = options_.place_whole(source->store());
     if (!r.ok()) return r.status();
     reply = *std::move(r);
   } else {
+    // The elements go to the root as they are read (for an upload, parsed
+    // again from its files): the coordinator holds a batch, not the scene.
     auto ctx = Context(absl::Minutes(30));
     auto writer = stubs[0]->Place(ctx.get(), &reply);
     ElementBatchWriter batch;
-    bool ok = true;
-    for (ElementId id = 0; id < scene->elements.size() && ok; ++id) {
-      batch.Add(id, scene->elements[id]);
-      if (batch.count() >= kElementsPerMessage) ok = writer->Write(batch.Take());
+    bool write_failed = false;
+    const absl::Status read = source->ForEachElement([&](ElementId id, const Element& e) {
+      batch.Add(id, e);
+      if (batch.count() >= kElementsPerMessage && !writer->Write(batch.Take())) {
+        write_failed = true;
+        return absl::UnavailableError("place: the root stopped taking elements");
+      }
+      return absl::OkStatus();
+    });
+    if (!read.ok()) {
+      // The root must not keep a part of the scene: the stream is cut.
+      ctx->TryCancel();
+      const grpc::Status st = writer->Finish();
+      if (write_failed && !st.ok() && st.error_code() != grpc::StatusCode::CANCELLED)
+        return NodeError(1, "place", st);
+      return read;
     }
-    if (ok && batch.count() > 0) writer->Write(batch.Take());
+    if (batch.count() > 0) writer->Write(batch.Take());
     writer->WritesDone();
     const grpc::Status st = writer->Finish();
     if (!st.ok()) return NodeError(1, "place", st);
@@ -229,7 +243,7 @@ absl::Status Coordinator::PlaceScene() {
   for (Member& m : members_) m.placed_version = version;
   if (options_.log)
     std::fprintf(stderr, "treeray-coordinator: placed %zu elements over %u slots (capacity %llu)\n",
-                 scene->elements.size(), n, static_cast<unsigned long long>(capacity_));
+                 static_cast<size_t>(elements), n, static_cast<unsigned long long>(capacity_));
   return absl::OkStatus();
 }
 
@@ -406,12 +420,12 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
   const auto t0 = Clock::now();
   TR_RETURN_IF_ERROR(CheckMembers());
   const Slot n = options_.nodes;
-  std::shared_ptr<const Scene> scene;
+  std::shared_ptr<const SceneSource> source;
   std::vector<wire::NodeService::Stub*> stubs;
   bool need_place = false;
   {
     absl::MutexLock lock(&mu_);
-    scene = scene_;
+    source = scene_;
     for (const Member& m : members_) {
       stubs.push_back(m.stub.get());
       need_place |= m.placed_version != scene_version_;
@@ -419,10 +433,11 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
   }
   TR_RETURN_IF_ERROR(EnsurePlaced(stubs, need_place));
 
+  const Scene& scene = source->scene();
   FrameSettings settings;
-  settings.image = scene->image;
-  settings.camera = scene->camera;
-  settings.render = scene->render;
+  settings.image = scene.image;
+  settings.camera = scene.camera;
+  settings.render = scene.render;
   settings.mode = request.mode;
   if (request.width > 0) settings.image.width = request.width;
   if (request.height > 0) settings.image.height = request.height;
@@ -462,7 +477,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
   result.stats.first_pixel_seconds = result.stats.setup_seconds + std::max(0.0, first_pixel);
   result.stats.nodes = static_cast<int>(n);
   result.stats.camera_slot = camera_slot;
-  result.stats.elements = scene->elements.size();
+  result.stats.elements = source->element_count();
   result.stats.spp = settings.render.spp;
   for (const SlotCounters& s : result.stats.per_slot) result.stats.totals.Add(s);
   result.stats.counters = result.stats.totals.trace;
@@ -480,7 +495,7 @@ wire::ClusterStatus Coordinator::Status() {
     absl::MutexLock lock(&mu_);
     out.set_slot_count(static_cast<uint32_t>(members_.size()));
     out.set_scene_loaded(scene_ != nullptr);
-    out.set_elements(scene_ ? scene_->elements.size() : 0);
+    out.set_elements(scene_ ? scene_->element_count() : 0);
     for (const Member& m : members_) members.emplace_back(m.address, m.stub.get());
   }
   uint32_t registered = 0;
@@ -527,14 +542,18 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext*, grpc::Ser
   std::string tmpl = (std::filesystem::temp_directory_path() / "treeray-upload-XXXXXX").string();
   if (mkdtemp(tmpl.data()) == nullptr) return grpc::Status(grpc::StatusCode::INTERNAL, "upload: cannot make a folder");
   const std::filesystem::path dir(tmpl);
+  // The folder is the scene's once it is loaded (it refills restarted
+  // nodes); until then, and for a refused scene, it is removed here.
   struct Cleanup {
     std::filesystem::path d;
     ~Cleanup() {
       std::error_code ec;
-      std::filesystem::remove_all(d, ec);
+      if (!d.empty()) std::filesystem::remove_all(d, ec);
     }
   } cleanup{dir};
-  std::string scene_text;
+  const std::string scene_path = (dir / "scene.json").string();
+  std::ofstream scene_file(scene_path, std::ios::binary);
+  if (!scene_file) return grpc::Status(grpc::StatusCode::INTERNAL, "upload: cannot store the scene");
   bool have_scene = false;
   std::map<std::string, std::string> stored;  // "file" string -> path here
   std::string current;
@@ -548,7 +567,7 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext*, grpc::Ser
     total += chunk.data().size();
     if (total > (8ull << 30)) return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "upload: more than 8 GiB");
     if (chunk.is_scene()) {
-      scene_text += chunk.data();
+      scene_file.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
       have_scene = true;
       continue;
     }
@@ -574,13 +593,18 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext*, grpc::Ser
     *info = *same;
     return grpc::Status::OK;
   }
-  auto scene = ParseScene(scene_text, [&](const std::string& f) {
+  scene_file.close();
+  if (!scene_file) return grpc::Status(grpc::StatusCode::INTERNAL, "upload: cannot store the scene");
+  // Validated as a stream, its elements not kept: the coordinator's memory
+  // does not grow with the scene.
+  cleanup.d.clear();
+  auto scene = SceneSource::FromUpload(dir, scene_path, [stored, dir](const std::string& f) {
     auto it = stored.find(f);
     return it != stored.end() ? it->second : (dir / "not-uploaded" / f).string();
   });
   if (!scene.ok()) return ToGrpc(scene.status());
-  info->set_elements(scene->elements.size());
-  info->set_degenerate_dropped(scene->DegenerateDropped());
+  info->set_elements((*scene)->element_count());
+  info->set_degenerate_dropped((*scene)->degenerate_dropped());
   coordinator_->LoadScene(*std::move(scene), fingerprint, *info);
   return grpc::Status::OK;
 }

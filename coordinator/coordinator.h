@@ -16,6 +16,7 @@
 #include "absl/time/time.h"
 #include "common/image.h"
 #include "common/scene.h"
+#include "coordinator/scene_source.h"
 #include "node/node_host.h"
 #include "node/peer_links.h"
 #include "node/slot_node.h"
@@ -36,6 +37,7 @@ struct CoordinatorOptions {
   // When set and the tree has one slot, placement hands the scene's
   // elements to the slot in this process instead of streaming them
   // (node/node_host.h PlaceWhole): nothing a one-slot layout does not need.
+  // (Only for a scene whose elements are held: SceneSource::store.)
   std::function<absl::StatusOr<wire::PlaceReply>(std::shared_ptr<const ElementStore>)> place_whole;
 };
 
@@ -89,7 +91,7 @@ class Coordinator {
   // Takes a validated scene; it is placed over the nodes at the next frame.
   void LoadScene(Scene scene);
   // An uploaded scene, with a fingerprint of the bytes it came from.
-  void LoadScene(Scene scene, uint64_t fingerprint, wire::SceneInfo info);
+  void LoadScene(std::shared_ptr<const SceneSource> scene, uint64_t fingerprint, wire::SceneInfo info);
   // What is held, when it came from exactly these bytes.
   std::optional<wire::SceneInfo> SceneWithFingerprint(uint64_t fingerprint) const;
   absl::StatusOr<FrameResult> RenderFrame(const FrameRequest& request);
@@ -129,7 +131,7 @@ class Coordinator {
   const CoordinatorOptions options_;
   mutable absl::Mutex mu_;     // membership and scene
   std::vector<Member> members_ ABSL_GUARDED_BY(mu_);  // index = slot - 1
-  std::shared_ptr<const Scene> scene_ ABSL_GUARDED_BY(mu_);
+  std::shared_ptr<const SceneSource> scene_ ABSL_GUARDED_BY(mu_);
   uint64_t scene_version_ ABSL_GUARDED_BY(mu_) = 0;
   uint64_t fingerprint_ ABSL_GUARDED_BY(mu_) = 0;  // 0 = not from an upload
   wire::SceneInfo scene_info_ ABSL_GUARDED_BY(mu_);

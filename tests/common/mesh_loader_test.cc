@@ -290,7 +290,6 @@ TEST(MeshLoader, BinaryPlyReadDirectlyEqualsAssimp) {
     ASSERT_TRUE(assimp.ok()) << assimp.status();
     ASSERT_EQ(direct->positions.size(), assimp->positions.size()) << name;
     ASSERT_EQ(direct->triangles.size(), assimp->triangles.size()) << name;
-    EXPECT_EQ(direct->face_count, assimp->face_count) << name;
     for (size_t i = 0; i < direct->positions.size(); ++i) ASSERT_EQ(direct->positions[i], assimp->positions[i]) << name;
     for (size_t i = 0; i < direct->triangles.size(); ++i) {
       ASSERT_EQ(direct->triangles[i].v, assimp->triangles[i].v) << name << " triangle " << i;
@@ -300,6 +299,38 @@ TEST(MeshLoader, BinaryPlyReadDirectlyEqualsAssimp) {
     }
   }
   EXPECT_GE(binary, 2);
+}
+
+// A binary PLY streams its faces in blocks, never all at once, and the
+// blocks in order are the whole mesh; a block's error ends the read.
+TEST(MeshLoader, BinaryPlyFacesStreamInBlocks) {
+  const std::string path = ::treeray::testing::ScenePath("meshes/stanford_dragon_100k.ply");
+  auto whole = LoadPlyWithAssimp(path);
+  ASSERT_TRUE(whole.ok()) << whole.status();
+  ASSERT_GT(whole->triangles.size(), 70000u);
+  size_t blocks = 0, next = 0, largest = 0;
+  auto st = ReadMesh(path, [&](const MeshVertices& verts, absl::Span<const MeshTriangle> tris) {
+    ++blocks;
+    largest = std::max(largest, tris.size());
+    EXPECT_EQ(verts.positions(), whole->positions.size());
+    for (const MeshTriangle& t : tris) {
+      EXPECT_EQ(t.v, whole->triangles[next].v);
+      for (int k = 0; k < 3; ++k) EXPECT_EQ(verts.position(t.v[k]), whole->positions[t.v[k]]);
+      ++next;
+    }
+    return absl::OkStatus();
+  });
+  ASSERT_TRUE(st.ok()) << st;
+  EXPECT_EQ(next, whole->triangles.size());
+  EXPECT_GE(blocks, 2u);
+  EXPECT_LT(largest, whole->triangles.size());
+  size_t calls = 0;
+  st = ReadMesh(path, [&](const MeshVertices&, absl::Span<const MeshTriangle>) {
+    ++calls;
+    return absl::CancelledError("enough");
+  });
+  EXPECT_EQ(st.code(), absl::StatusCode::kCancelled);
+  EXPECT_EQ(calls, 1u);
 }
 
 }  // namespace
