@@ -120,9 +120,8 @@ void ElementStore::Translate(const Vec3& offset) {
   }
 }
 
-uint32_t VertexSharingBuilder::Vertex(const Vec3& p, absl::flat_hash_map<std::array<uint64_t, 3>, uint32_t>& map,
-                                      bool normal) {
-  std::array<uint64_t, 3> key;
+uint32_t VertexSharingBuilder::Vertex(const Vec3& p, Map& map, bool normal) {
+  Bits key;
   for (int a = 0; a < 3; ++a) std::memcpy(&key[a], &p[a], sizeof(double));
   auto [it, fresh] = map.try_emplace(key, 0);
   if (fresh) it->second = normal ? store_.AddNormal(p) : store_.AddVertex(p);

@@ -117,10 +117,25 @@ class VertexSharingBuilder {
   void Add(ElementId id, const Element& e);
 
  private:
-  uint32_t Vertex(const Vec3& p, absl::flat_hash_map<std::array<uint64_t, 3>, uint32_t>& map, bool normal);
+  using Bits = std::array<uint64_t, 3>;  // a point's coordinates, bit for bit
+  // Three words mixed into one (a vertex is looked up per corner of
+  // every triangle that arrives: the general byte hash was the cost).
+  struct BitsHash {
+    size_t operator()(const Bits& b) const {
+      uint64_t h = b[0] * 0x9E3779B97F4A7C15ull;
+      h = (h ^ (h >> 29) ^ b[1]) * 0xBF58476D1CE4E5B9ull;
+      h = (h ^ (h >> 32) ^ b[2]) * 0x94D049BB133111EBull;
+      return static_cast<size_t>(h ^ (h >> 31));
+    }
+  };
+  struct BitsEq {
+    bool operator()(const Bits& a, const Bits& b) const { return a[0] == b[0] && a[1] == b[1] && a[2] == b[2]; }
+  };
+  using Map = absl::flat_hash_map<Bits, uint32_t, BitsHash, BitsEq>;
+  uint32_t Vertex(const Vec3& p, Map& map, bool normal);
   ElementStore& store_;
-  absl::flat_hash_map<std::array<uint64_t, 3>, uint32_t> verts_;
-  absl::flat_hash_map<std::array<uint64_t, 3>, uint32_t> normals_;
+  Map verts_;
+  Map normals_;
 };
 
 }  // namespace treeray

@@ -1,6 +1,7 @@
 #include "common/interval_tree.h"
 
 #include <algorithm>
+#include <thread>
 
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
@@ -209,7 +210,8 @@ void IntervalTree::InsertAll(std::vector<TreeElement> elements) {
 // that receives its whole batch at once: the least-hi and greatest-lo
 // candidates come from two sorted arrays instead of ordered sets, and what
 // moves is handed to the children as their batches.
-BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64_t capacity, Slot slot_count) {
+BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64_t capacity, Slot slot_count,
+                            bool indexes_only) {
   BatchSplit split;
   const Slot k = s.slot();
   const bool has[2] = {s.HasChild(kLeftSide), s.HasChild(kRightSide)};
@@ -219,17 +221,27 @@ BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64
   }
   const int a = s.axis();
   const size_t n = batch.size();
-  std::vector<std::pair<double, uint32_t>> by_lo(n), by_hi(n);  // (key, index)
-  for (uint32_t i = 0; i < n; ++i) {
-    by_lo[i] = {batch[i].box.lo[a], i};
-    by_hi[i] = {batch[i].box.hi[a], i};
-  }
-  // Ties in the key fall to the element id, as in SlotState's sets.
-  auto less = [&](const std::pair<double, uint32_t>& x, const std::pair<double, uint32_t>& y) {
-    return x.first < y.first || (x.first == y.first && batch[x.second].id < batch[y.second].id);
+  // (key, id, index): ties in the key fall to the element id, as in
+  // SlotState's sets, with no look into the batch while sorting.
+  struct Key {
+    double key;
+    ElementId id;
+    uint32_t second;  // index into the batch
+    bool operator<(const Key& o) const { return key < o.key || (key == o.key && id < o.id); }
   };
-  std::sort(by_lo.begin(), by_lo.end(), less);
-  std::sort(by_hi.begin(), by_hi.end(), less);
+  std::vector<Key> by_lo(n), by_hi(n);
+  for (uint32_t i = 0; i < n; ++i) {
+    by_lo[i] = {batch[i].box.lo[a], batch[i].id, i};
+    by_hi[i] = {batch[i].box.hi[a], batch[i].id, i};
+  }
+  {
+    // The two orders are independent: a large batch sorts them at once.
+    std::thread other;
+    if (n > (1u << 16)) other = std::thread([&by_hi] { std::sort(by_hi.begin(), by_hi.end()); });
+    std::sort(by_lo.begin(), by_lo.end());
+    if (other.joinable()) other.join();
+    else std::sort(by_hi.begin(), by_hi.end());
+  }
   std::vector<char> moved(n, 0);
   size_t lo_front = 0, lo_back = n - 1, hi_front = 0, hi_back = n - 1;  // live ends
   auto settle = [&] {
@@ -244,7 +256,7 @@ BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64
     size_t f = lo_front, b = hi_back;
     if (by_lo[f].second == i) do ++f; while (moved[by_lo[f].second]);
     if (by_hi[b].second == i) do --b; while (moved[by_hi[b].second]);
-    return {by_lo[f].first, by_hi[b].first};
+    return {by_lo[f].key, by_hi[b].key};
   };
   std::vector<TreeElement>* out = split.to_child;
   Box out_box[2];
@@ -282,20 +294,27 @@ BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64
     }
     if (!done) break;
   }
-  std::vector<std::pair<double, uint32_t>>().swap(by_lo);
-  std::vector<std::pair<double, uint32_t>>().swap(by_hi);
+  std::vector<Key>().swap(by_lo);
+  std::vector<Key>().swap(by_hi);
   std::vector<TreeElement> keep;
   keep.reserve(live);
-  for (int side = 0; side < 2; ++side) out[side].reserve(out_count[side]);
+  for (int side = 0; side < 2; ++side) {
+    if (!indexes_only) out[side].reserve(out_count[side]);
+    split.to_child_index[side].reserve(out_count[side]);
+  }
   for (uint32_t i = 0; i < n; ++i) {
-    if (!moved[i]) keep.push_back(batch[i]);
-    else out[moved[i] - 1].push_back(batch[i]);
+    if (!moved[i]) {
+      keep.push_back(batch[i]);
+    } else {
+      if (!indexes_only) out[moved[i] - 1].push_back(batch[i]);
+      split.to_child_index[moved[i] - 1].push_back(i);
+    }
   }
   batch.clear();
   batch.shrink_to_fit();
   s.AcceptBatch(keep);
   for (int side = 0; side < 2; ++side)
-    if (!out[side].empty()) s.SetChildSummary(side, out_box[side], out[side].size());
+    if (out_count[side] > 0) s.SetChildSummary(side, out_box[side], out_count[side]);
   return split;
 }
 

@@ -106,10 +106,14 @@ class SlotState {
 // IntervalTree runs it for every slot in memory; a node daemon runs it for
 // its own slot and streams the children's shares to them.
 struct BatchSplit {
-  std::vector<TreeElement> to_child[2];
+  std::vector<TreeElement> to_child[2];     // unless only indexes are asked for
+  std::vector<uint32_t> to_child_index[2];  // where each was in the batch given
   uint64_t moved = 0;
 };
-BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64_t capacity, Slot slot_count);
+// `indexes_only`: the shares as indexes alone (a daemon holds the
+// elements themselves elsewhere and does not need them copied).
+BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64_t capacity, Slot slot_count,
+                            bool indexes_only = false);
 
 struct TreeBalance {
   uint64_t elements = 0;

@@ -17,6 +17,7 @@
 #include "common/tree_slots.h"
 #include "node/film.h"
 #include "node/grpc_status.h"
+#include "node/placement.h"
 #include "node/scene_wire.h"
 
 namespace treeray {
@@ -90,7 +91,7 @@ absl::Status Coordinator::NodeError(Slot k, const std::string& step, const grpc:
   return NodeStepError(Where(k), step, st);
 }
 
-absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot wanted) {
+absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot wanted, uint64_t memory_bytes) {
   if (address.empty()) return absl::InvalidArgumentError("register: empty address");
   absl::MutexLock lock(&mu_);
   const Slot n = static_cast<Slot>(members_.size());
@@ -107,6 +108,7 @@ absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot want
           absl::StrCat("register: all ", n, " slots are taken; ", address, " must name its slot to replace one"));
   }
   Member& m = members_[wanted - 1];
+  m.memory_bytes = memory_bytes;
   if (m.address == address) return wanted;  // a heartbeat: nothing changed
   if (options_.log)
     std::fprintf(stderr, "treeray-coordinator: slot %u %s %s\n", wanted,
@@ -157,6 +159,8 @@ absl::Status Coordinator::PlaceScene() {
   uint64_t version;
   std::vector<wire::NodeService::Stub*> stubs;
   std::vector<std::string> addresses;
+  uint64_t memory = 0;  // the nodes' together; 0 = one did not say
+  bool all_said = true;
   {
     absl::MutexLock lock(&mu_);
     source = scene_;
@@ -164,11 +168,23 @@ absl::Status Coordinator::PlaceScene() {
     for (const Member& m : members_) {
       stubs.push_back(m.stub.get());
       addresses.push_back(m.address);
+      memory += std::min<uint64_t>(m.memory_bytes, uint64_t{1} << 56);  // no sum overflows
+      all_said &= m.memory_bytes > 0;
     }
   }
   const Slot n = options_.nodes;
   const Scene& scene = source->scene();
   const uint64_t elements = source->element_count();
+  // A scene the whole cluster cannot keep fails before anything moves;
+  // one that fits in sum but not where balancing puts it fails at the slot
+  // that cannot hold its share, naming it.
+  if (all_said && elements > memory / kKeptBytesPerElement) {
+    const uint64_t need = elements * kKeptBytesPerElement;
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "place: the scene does not fit the cluster: ", elements, " elements need about ", need, " bytes (",
+        kKeptBytesPerElement, " per element); its ", n, " nodes have ", memory, " together: ", need - memory,
+        " bytes short"));
+  }
   capacity_ = options_.capacity > 0 ? options_.capacity : IntervalTree::DefaultCapacity(elements, n);
   wire::NodeConfig config;
   config.set_slot_count(n);
@@ -491,12 +507,16 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
 wire::ClusterStatus Coordinator::Status() {
   wire::ClusterStatus out;
   std::vector<std::pair<std::string, wire::NodeService::Stub*>> members;
+  std::vector<uint64_t> memory;
   {
     absl::MutexLock lock(&mu_);
     out.set_slot_count(static_cast<uint32_t>(members_.size()));
     out.set_scene_loaded(scene_ != nullptr);
     out.set_elements(scene_ ? scene_->element_count() : 0);
-    for (const Member& m : members_) members.emplace_back(m.address, m.stub.get());
+    for (const Member& m : members_) {
+      members.emplace_back(m.address, m.stub.get());
+      memory.push_back(m.memory_bytes);
+    }
   }
   uint32_t registered = 0;
   for (size_t i = 0; i < members.size(); ++i) {
@@ -505,6 +525,7 @@ wire::ClusterStatus Coordinator::Status() {
     h.set_slot(k);
     h.set_code(PathCode(k));
     h.set_address(members[i].first);
+    h.set_memory_bytes(memory[i]);
     if (members[i].first.empty()) {
       h.set_health("missing");
       continue;
@@ -528,7 +549,7 @@ wire::ClusterStatus Coordinator::Status() {
 
 grpc::Status CoordinatorServiceImpl::Register(grpc::ServerContext*, const wire::RegisterRequest* request,
                                               wire::RegisterReply* reply) {
-  auto slot = coordinator_->Register(request->address(), request->slot());
+  auto slot = coordinator_->Register(request->address(), request->slot(), request->memory_bytes());
   if (!slot.ok()) return ToGrpc(slot.status());
   reply->set_slot(*slot);
   reply->set_slot_count(coordinator_->slot_count());

@@ -87,7 +87,8 @@ class Coordinator {
   // A node at `address` joins as slot `wanted` (0 = the lowest free one).
   // A slot that registers again (a restarted node) gets the scene again
   // before the next frame.
-  absl::StatusOr<Slot> Register(const std::string& address, Slot wanted);
+  // `memory_bytes`: what the node may hold (0 = not said).
+  absl::StatusOr<Slot> Register(const std::string& address, Slot wanted, uint64_t memory_bytes = 0);
   // Takes a validated scene; it is placed over the nodes at the next frame.
   void LoadScene(Scene scene);
   // An uploaded scene, with a fingerprint of the bytes it came from.
@@ -102,6 +103,7 @@ class Coordinator {
     std::string address;
     std::unique_ptr<wire::NodeService::Stub> stub;
     uint64_t placed_version = 0;  // scene version it holds
+    uint64_t memory_bytes = 0;
   };
   absl::Status CheckMembers() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   absl::Status PlaceScene() ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);

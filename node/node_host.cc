@@ -1,5 +1,7 @@
 #include "node/node_host.h"
 
+#include <unistd.h>
+
 #include <chrono>
 
 #include <algorithm>
@@ -151,6 +153,11 @@ grpc::Status NodeHost::Configure(grpc::ServerContext*, const wire::NodeConfig* i
   return grpc::Status::OK;
 }
 
+uint64_t PhysicalMemoryBytes() {
+  const long pages = sysconf(_SC_PHYS_PAGES), size = sysconf(_SC_PAGESIZE);
+  return pages > 0 && size > 0 ? static_cast<uint64_t>(pages) * static_cast<uint64_t>(size) : 0;
+}
+
 absl::Status NodeHost::EnsureDevice() {
   if (device_) return absl::OkStatus();
   auto dev = EmbreeDevice::Create();
@@ -195,7 +202,8 @@ grpc::Status NodeHost::Place(grpc::ServerContext*, grpc::ServerReader<wire::Elem
   }
   if (!cfg) return Fail(grpc::StatusCode::FAILED_PRECONDITION, "place: node not configured");
   const std::string where = absl::StrCat("slot ", cfg->slot, ": place: ");
-  SlotPlacement placement({cfg->slot, cfg->slot_count, cfg->capacity, cfg->element_count, cfg->materials.size()});
+  SlotPlacement placement({cfg->slot, cfg->slot_count, cfg->capacity, cfg->element_count, cfg->materials.size(),
+                           options_.memory_bytes > 0 ? options_.memory_bytes : PhysicalMemoryBytes()});
   const auto t0 = std::chrono::steady_clock::now();
   auto since = [](std::chrono::steady_clock::time_point t) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
@@ -204,12 +212,12 @@ grpc::Status NodeHost::Place(grpc::ServerContext*, grpc::ServerReader<wire::Elem
   uint64_t received = 0;
   while (reader->Read(&msg)) {
     received += msg.count();
-    if (absl::Status st = placement.Add(msg); !st.ok())
-      return Fail(grpc::StatusCode::INVALID_ARGUMENT, where + std::string(st.message()));
+    if (absl::Status st = placement.Add(std::move(msg)); !st.ok())
+      return Fail(ToGrpc(st).error_code(), where + std::string(st.message()));
   }
   const double receive_s = since(t0);
   if (absl::Status st = placement.Balance(); !st.ok())
-    return Fail(grpc::StatusCode::INVALID_ARGUMENT, where + std::string(st.message()));
+    return Fail(ToGrpc(st).error_code(), where + std::string(st.message()));
   const double balance_s = since(t0) - receive_s;
 
   // The children's shares go down while this slot builds its intersector.

@@ -38,7 +38,14 @@ struct NodeOptions {
   ChannelFactory channels = TcpChannels();
   bool log = false;  // a line on stderr for each configuration and frame
   std::shared_ptr<EmbreeDevice> device;  // shared by nodes in one process; null = own
+  // What the node may hold (treeray-node --memory): a slot whose share
+  // needs more fails placement, naming itself and the shortfall. 0 = the
+  // machine's physical memory.
+  uint64_t memory_bytes = 0;
 };
+
+// The machine's physical memory in bytes.
+uint64_t PhysicalMemoryBytes();
 
 // Exchange (the ray streams) runs on gRPC's callback API, the control
 // calls on the sync one.

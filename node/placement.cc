@@ -5,66 +5,115 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/interval_rules.h"
+#include "node/record_codec.h"
 #include "node/scene_wire.h"
 
 namespace treeray {
+namespace {
+
+// The id of a record DecodeElements has checked: its flags byte, then
+// the id.
+ElementId RecordId(absl::string_view record) {
+  RecordReader in(record.data(), record.size());
+  uint8_t flags = 0;
+  uint32_t id = 0;
+  in.U8(flags);
+  in.Varint32(id);
+  return id;
+}
+
+}  // namespace
 
 SlotPlacement::SlotPlacement(Limits limits)
-    : limits_(limits), state_(std::make_unique<SlotState>(limits.slot, limits.slot_count)) {}
+    : limits_(limits),
+      may_pass_on_(static_cast<uint64_t>(LeftSlot(limits.slot)) <= limits.slot_count),
+      state_(std::make_unique<SlotState>(limits.slot, limits.slot_count)) {}
 
-absl::Status SlotPlacement::Add(const wire::ElementBatch& batch) {
-  return DecodeElements(batch, limits_.element_count, limits_.materials, [this](ElementId id, const Element& e) {
-    boxes_.push_back({id, PaddedBox(e.Bounds())});
-    builder_->Add(id, e);
-    return absl::OkStatus();
-  });
+absl::Status SlotPlacement::Add(wire::ElementBatch&& batch) {
+  if (seen_.empty()) seen_.resize(limits_.element_count);
+  const uint64_t index = batches_.size();
+  const char* base = batch.records().data();
+  absl::Status st = DecodeElements(
+      batch, limits_.element_count, limits_.materials, [&](ElementId id, const Element& e, absl::string_view record) {
+        if (seen_[id]) return absl::InvalidArgumentError(absl::StrCat("element ", id, " given twice"));
+        seen_[id] = true;
+        boxes_.push_back({id, PaddedBox(e.Bounds())});
+        if (may_pass_on_) records_.push_back(index << 32 | static_cast<uint64_t>(record.data() - base));
+        else builder_->Add(id, e);
+        return absl::OkStatus();
+      });
+  if (st.ok() && may_pass_on_) batches_.push_back(std::move(*batch.mutable_records()));
+  if (st.ok())
+    st = CheckFits(boxes_.size(), may_pass_on_ ? kPassingBytesPerElement : kKeptBytesPerElement, "received");
+  return st;
+}
+
+absl::Status SlotPlacement::CheckFits(uint64_t count, uint64_t per_element, const char* what) const {
+  const uint64_t memory = limits_.memory_bytes;
+  if (memory == 0 || count <= memory / per_element) return absl::OkStatus();
+  const uint64_t need = count * per_element;
+  return absl::ResourceExhaustedError(absl::StrCat(
+      "does not fit: ", count, " elements ", what, " need about ", need, " bytes (", per_element,
+      " per element); the node has ", memory, " (--memory): ", need - memory, " bytes short"));
+}
+
+absl::string_view SlotPlacement::Record(uint32_t entry) const {
+  const std::string& b = batches_[records_[entry] >> 32];
+  const size_t at = records_[entry] & 0xFFFFFFFFu;
+  // A record ends where the next of its batch begins, or with the batch.
+  const bool next_same = entry + 1 < records_.size() && (records_[entry + 1] >> 32) == (records_[entry] >> 32);
+  const size_t end = next_same ? (records_[entry + 1] & 0xFFFFFFFFu) : b.size();
+  return absl::string_view(b.data() + at, end - at);
 }
 
 absl::Status SlotPlacement::Balance() {
   builder_.reset();  // the vertex map is needed only while elements arrive
+  std::vector<bool>().swap(seen_);
   given_->ShrinkToFit();
-  by_id_.resize(given_->size());
-  std::iota(by_id_.begin(), by_id_.end(), 0u);
-  const ElementStore& g = *given_;
-  std::sort(by_id_.begin(), by_id_.end(), [&g](uint32_t a, uint32_t b) { return g.id(a) < g.id(b); });
-  for (size_t i = 1; i < by_id_.size(); ++i)
-    if (g.id(by_id_[i]) == g.id(by_id_[i - 1]))
-      return absl::InvalidArgumentError(absl::StrCat("element ", g.id(by_id_[i]), " given twice"));
-  BatchSplit split = BalanceBatchStep(*state_, std::move(boxes_), limits_.capacity, limits_.slot_count);
+  // boxes_[i] is entry i: the split's indexes name entries.
+  BatchSplit split = BalanceBatchStep(*state_, std::move(boxes_), limits_.capacity, limits_.slot_count,
+                                      /*indexes_only=*/true);
   std::vector<TreeElement>().swap(boxes_);
-  for (int side = 0; side < 2; ++side) {
-    to_child_[side].reserve(split.to_child[side].size());
-    for (const TreeElement& te : split.to_child[side]) to_child_[side].push_back(te.id);
-    std::vector<TreeElement>().swap(split.to_child[side]);
-  }
-  return absl::OkStatus();
+  for (int side = 0; side < 2; ++side) to_child_[side] = std::move(split.to_child_index[side]);
+  return CheckFits(state_->size(), kKeptBytesPerElement, "kept");
 }
-
-uint32_t SlotPlacement::Find(ElementId id) const {
-  const ElementStore& g = *given_;
-  return *std::lower_bound(by_id_.begin(), by_id_.end(), id, [&g](uint32_t e, ElementId v) { return g.id(e) < v; });
-}
-
-void SlotPlacement::ToWireElement(ElementId id, ElementBatchWriter& out) const { out.Add(id, given_->Get(Find(id))); }
 
 absl::StatusOr<std::shared_ptr<const Processor>> SlotPlacement::Build(const std::shared_ptr<EmbreeDevice>& device,
                                                                       const ShadingContext& shading,
                                                                       double ray_reach) {
   std::shared_ptr<ElementStore> mine;
-  if (!HasChild(kLeftSide) && !HasChild(kRightSide)) {
+  if (!may_pass_on_) {
     // A slot with no children keeps all it was given: the store is its own.
     mine = std::move(given_);
-    std::vector<uint32_t>().swap(by_id_);
   } else {
-    // Children's shares are still streamed from `given_`: copy out this
-    // slot's, in id order, sharing vertices again.
-    std::vector<ElementId> ids;
-    ids.reserve(state_->size());
-    for (const auto& [id, box] : state_->elements()) ids.push_back(id);
-    std::sort(ids.begin(), ids.end());
+    // The children's shares are still streamed from the records: decode
+    // this slot's (the entries no child takes) in id order into a store,
+    // sharing vertices as they came.
+    std::vector<char> moved(records_.size(), 0);
+    for (const std::vector<uint32_t>& side : to_child_)
+      for (uint32_t entry : side) moved[entry] = 1;
+    std::vector<std::pair<ElementId, uint32_t>> own;  // (id, entry)
+    own.reserve(state_->size());
+    for (uint32_t i = 0; i < moved.size(); ++i)
+      if (!moved[i]) own.emplace_back(RecordId(Record(i)), i);
+    std::sort(own.begin(), own.end());
     mine = std::make_shared<ElementStore>();
     VertexSharingBuilder b(*mine);
-    for (ElementId id : ids) b.Add(id, given_->Get(Find(id)));
+    ElementBatchWriter batch;
+    auto flush = [&]() -> absl::Status {
+      wire::ElementBatch msg = batch.Take();
+      return DecodeElements(msg, limits_.element_count, limits_.materials,
+                            [&b](ElementId id, const Element& e, absl::string_view) {
+                              b.Add(id, e);
+                              return absl::OkStatus();
+                            });
+    };
+    for (const auto& [id, entry] : own) {
+      batch.AddRecord(Record(entry));
+      if (batch.count() >= 4096)
+        if (absl::Status st = flush(); !st.ok()) return st;
+    }
+    if (absl::Status st = flush(); !st.ok()) return st;
     mine->ShrinkToFit();
   }
   auto proc = Processor::Create(device, std::move(mine), shading, ray_reach);

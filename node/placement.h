@@ -22,6 +22,13 @@
 
 namespace treeray {
 
+// What a slot holds per element, measured on the 16.8M-triangle
+// displaced mesh over 15 daemons (tests/bench/run_scale_daemons.sh): while
+// elements pass through it (their records, boxes and sort orders), and
+// once it keeps them (its store, interval state and Embree BVH).
+inline constexpr uint64_t kPassingBytesPerElement = 200;
+inline constexpr uint64_t kKeptBytesPerElement = 320;
+
 class SlotPlacement {
  public:
   struct Limits {
@@ -30,12 +37,16 @@ class SlotPlacement {
     uint64_t capacity = 0;
     uint32_t element_count = 0;  // ids are below it
     size_t materials = 0;
+    uint64_t memory_bytes = 0;  // what the slot may hold; 0 = no limit
   };
   explicit SlotPlacement(Limits limits);
 
-  // Checks and takes one batch; errors name the element.
-  absl::Status Add(const wire::ElementBatch& batch);
-  // After the last batch: refuses an id given twice, then balances.
+  // Checks and takes one batch; errors name the element. A slot given
+  // more than its memory holds fails (RESOURCE_EXHAUSTED) saying how much
+  // is missing, as soon as it is, before it is all held.
+  absl::Status Add(wire::ElementBatch&& batch);
+  // After the last batch (an id given twice was refused as it came); fails
+  // when the share the slot keeps needs more than its memory.
   absl::Status Balance();
   // The children's shares (after Balance): whether `side` has one, and its
   // elements as wire batches of at most `per_batch`.
@@ -43,8 +54,8 @@ class SlotPlacement {
   template <typename F>
   bool ForEachChildBatch(int side, int per_batch, F write) const {
     ElementBatchWriter out;
-    for (const ElementId id : to_child_[side]) {
-      ToWireElement(id, out);
+    for (const uint32_t entry : to_child_[side]) {
+      out.AddRecord(Record(entry));
       if (out.count() >= static_cast<uint32_t>(per_batch) && !write(out.Take())) return false;
     }
     return out.count() == 0 || write(out.Take());
@@ -67,20 +78,29 @@ class SlotPlacement {
   std::unique_ptr<SlotState> TakeState() { return std::move(state_); }
 
  private:
-  // The entry of `given_` holding element `id`.
-  uint32_t Find(ElementId id) const;
-  void ToWireElement(ElementId id, ElementBatchWriter& out) const;
+  // Entry `entry`'s record as it arrived.
+  absl::string_view Record(uint32_t entry) const;
+  // RESOURCE_EXHAUSTED when `count` elements at `per_element` bytes do
+  // not fit; `what` says which they are.
+  absl::Status CheckFits(uint64_t count, uint64_t per_element, const char* what) const;
 
   const Limits limits_;
-  // What reached this slot, compactly, vertices shared as in their mesh.
+  // A slot with children in the tree passes most of what it is given on:
+  // it holds the records as they came (passed on byte for byte, with no
+  // vertex lookups) and makes a store only of what it keeps. A slot with
+  // none keeps all: it builds its store as the records arrive, vertices
+  // shared as in their mesh.
+  const bool may_pass_on_;
+  std::vector<std::string> batches_;  // the records as received
+  std::vector<uint64_t> records_;     // per entry: batch << 32 | offset
   std::unique_ptr<ElementStore> given_ = std::make_unique<ElementStore>();
   std::unique_ptr<VertexSharingBuilder> builder_ = std::make_unique<VertexSharingBuilder>(*given_);
-  std::vector<uint32_t> by_id_;  // entries of given_ in id order, once balanced
-  std::vector<TreeElement> boxes_;
+  std::vector<bool> seen_;  // by id, while elements arrive: none twice
+  std::vector<TreeElement> boxes_;  // one per entry, in arrival order
   std::unique_ptr<SlotState> state_;
-  // Each child's share by id (its elements are in given_; boxes are
-  // made again where they arrive).
-  std::vector<ElementId> to_child_[2];
+  // Each child's share as entries (boxes are made again where they
+  // arrive).
+  std::vector<uint32_t> to_child_[2];
 };
 
 }  // namespace treeray

@@ -42,7 +42,9 @@ inline void PutVec3(std::string& out, const Vec3& v, bool wide) {
 class RecordReader {
  public:
   explicit RecordReader(const std::string& s) : p_(s.data()), end_(s.data() + s.size()) {}
+  RecordReader(const char* data, size_t size) : p_(data), end_(data + size) {}
   bool done() const { return p_ == end_; }
+  const char* position() const { return p_; }
   bool U8(uint8_t& v) {
     if (p_ == end_) return false;
     v = static_cast<uint8_t>(*p_++);

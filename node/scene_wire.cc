@@ -85,20 +85,24 @@ wire::ElementBatch ElementBatchWriter::Take() {
 }
 
 absl::Status DecodeElements(const wire::ElementBatch& batch, uint32_t element_count, size_t material_count,
-                            const std::function<absl::Status(ElementId, const Element&)>& add) {
+                            const std::function<absl::Status(ElementId, const Element&, absl::string_view)>& add) {
   RecordReader in(batch.records());
   uint32_t i = 0;
   for (; !in.done(); ++i) {
-    const std::string record = absl::StrCat("elements[", i, "]");
+    const char* start = in.position();
     uint8_t flags = 0;
     uint32_t id = 0, material = 0, object = 0;
     if (!in.U8(flags) || !in.Varint32(id) || !in.Varint32(material) || !in.Varint32(object))
-      return Bad(record + ": record is truncated");
-    const std::string where = absl::StrCat("element ", id);
+      return Bad(absl::StrCat("elements[", i, "]: record is truncated"));
+    // Made only for an error: a batch holds thousands of good records.
+    struct Where {
+      uint32_t id;
+      operator std::string() const { return absl::StrCat("element ", id); }
+    } const where{id};
     if ((flags & ~kElementKnown) != 0 || (flags & kKindMask) > static_cast<uint8_t>(ElementKind::kBox))
-      return Bad(absl::StrCat(where, ": unknown flags ", static_cast<int>(flags)));
-    if (id >= element_count) return Bad(absl::StrCat(where, ": id out of range (", element_count, " elements)"));
-    if (material >= material_count) return Bad(absl::StrCat(where, ": material ", material, " out of range"));
+      return Bad(absl::StrCat(std::string(where), ": unknown flags ", static_cast<int>(flags)));
+    if (id >= element_count) return Bad(absl::StrCat(std::string(where), ": id out of range (", element_count, " elements)"));
+    if (material >= material_count) return Bad(absl::StrCat(std::string(where), ": material ", material, " out of range"));
     Element e;
     e.kind = static_cast<ElementKind>(flags & kKindMask);
     e.material = material;
@@ -106,23 +110,24 @@ absl::Status DecodeElements(const wire::ElementBatch& batch, uint32_t element_co
     e.smooth = (flags & kSmooth) != 0;
     e.flip_normal = (flags & kFlipped) != 0;
     for (int k = 0; k < Points(e.kind); ++k)
-      if (!in.Vec(e.v[k], /*wide=*/true)) return Bad(where + ": record is truncated");
+      if (!in.Vec(e.v[k], /*wide=*/true)) return Bad(absl::StrCat(std::string(where), ": record is truncated"));
     for (int k = 0; k < Points(e.kind); ++k)
-      if (!Finite(e.v[k])) return Bad(absl::StrCat(where, ": v: not finite"));
+      if (!Finite(e.v[k])) return Bad(absl::StrCat(std::string(where), ": v: not finite"));
     if (e.kind == ElementKind::kSphere) {
-      if (!in.Raw(e.radius)) return Bad(where + ": record is truncated");
-      if (!(std::isfinite(e.radius) && e.radius > 0)) return Bad(absl::StrCat(where, ": radius: must be > 0"));
+      if (!in.Raw(e.radius)) return Bad(absl::StrCat(std::string(where), ": record is truncated"));
+      if (!(std::isfinite(e.radius) && e.radius > 0)) return Bad(absl::StrCat(std::string(where), ": radius: must be > 0"));
     }
     if (e.kind == ElementKind::kBox)
       for (int a = 0; a < 3; ++a)
-        if (!(e.v[0][a] <= e.v[1][a])) return Bad(absl::StrCat(where, ": box: min above max"));
+        if (!(e.v[0][a] <= e.v[1][a])) return Bad(absl::StrCat(std::string(where), ": box: min above max"));
     if (e.smooth) {
       for (int k = 0; k < 3; ++k)
-        if (!in.Vec(e.n[k], /*wide=*/true)) return Bad(where + ": record is truncated");
+        if (!in.Vec(e.n[k], /*wide=*/true)) return Bad(absl::StrCat(std::string(where), ": record is truncated"));
       for (int k = 0; k < 3; ++k)
-        if (!Finite(e.n[k])) return Bad(absl::StrCat(where, ": n: not finite"));
+        if (!Finite(e.n[k])) return Bad(absl::StrCat(std::string(where), ": n: not finite"));
     }
-    if (absl::Status st = add(id, e); !st.ok()) return st;
+    if (absl::Status st = add(id, e, absl::string_view(start, static_cast<size_t>(in.position() - start))); !st.ok())
+      return st;
   }
   if (i != batch.count())
     return Bad(absl::StrCat("element batch: ", i, " records, the batch says ", batch.count()));

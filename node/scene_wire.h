@@ -9,6 +9,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "common/interval_tree.h"
 #include "common/scene.h"
 #include "node/peer_links.h"
@@ -26,6 +27,11 @@ absl::StatusOr<Box> FromWire(const wire::Box& b, const char* what);
 class ElementBatchWriter {
  public:
   void Add(ElementId id, const Element& e);
+  // One record as another batch held it (DecodeElements gave it).
+  void AddRecord(absl::string_view record) {
+    records_.append(record.data(), record.size());
+    ++count_;
+  }
   uint32_t count() const { return count_; }
   size_t bytes() const { return records_.size(); }
   // The batch so far; the writer starts empty again.
@@ -37,10 +43,11 @@ class ElementBatchWriter {
 };
 // Decodes a batch record by record, checking each like a scene file's
 // element (id below `element_count`, material in range, finite geometry,
-// radius > 0), and calls add(id, element) for each; an error names the
-// element (or the record, when it is cut short) and stops the batch.
+// radius > 0), and calls add(id, element, its record's bytes) for each;
+// an error names the element (or the record, when it is cut short) and
+// stops the batch.
 absl::Status DecodeElements(const wire::ElementBatch& batch, uint32_t element_count, size_t material_count,
-                            const std::function<absl::Status(ElementId, const Element&)>& add);
+                            const std::function<absl::Status(ElementId, const Element&, absl::string_view)>& add);
 
 void ToWire(const Material& m, wire::Material& out);
 absl::StatusOr<Material> FromWire(const wire::Material& in, int index);

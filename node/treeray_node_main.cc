@@ -26,9 +26,30 @@ ABSL_FLAG(std::string, advertise, "",
           "HOST:PORT the coordinator and peers reach this node at; default: --listen's host (this host's name "
           "when it is 0.0.0.0) with the bound port");
 ABSL_FLAG(int, threads, 0, "tracing workers (0 = all cores)");
+ABSL_FLAG(std::string, memory, "",
+          "BYTES this node may hold (suffix K, M, G or T for powers of 1024); a share that needs more fails "
+          "placement naming the slot; default: the machine's physical memory");
 
 namespace treeray {
 namespace {
+
+// "1048576", "512M", "8G": bytes, the suffixes powers of 1024.
+absl::StatusOr<uint64_t> ParseByteCount(const std::string& given) {
+  std::string text = given;
+  uint64_t scale = 1;
+  if (!text.empty()) {
+    const char last = static_cast<char>(std::toupper(static_cast<unsigned char>(text.back())));
+    const std::string units = "KMGT";
+    if (const size_t at = units.find(last); at != std::string::npos) {
+      scale = uint64_t{1} << (10 * (at + 1));
+      text.pop_back();
+    }
+  }
+  uint64_t n = 0;
+  if (!absl::SimpleAtoi(text, &n) || n == 0 || n > UINT64_MAX / scale)
+    return absl::InvalidArgumentError(absl::StrCat("'", given, "' is not a positive byte count (e.g. 4294967296 or 4G)"));
+  return n * scale;
+}
 
 std::string AdvertisedAddress(const std::string& listen, int port) {
   if (!absl::GetFlag(FLAGS_advertise).empty()) return absl::GetFlag(FLAGS_advertise);
@@ -68,6 +89,15 @@ int Main() {
   }
   NodeOptions options;
   options.threads = absl::GetFlag(FLAGS_threads);
+  if (!absl::GetFlag(FLAGS_memory).empty()) {
+    auto bytes = ParseByteCount(absl::GetFlag(FLAGS_memory));
+    if (!bytes.ok()) {
+      std::fprintf(stderr, "treeray-node: error: --memory: %s\n", std::string(bytes.status().message()).c_str());
+      return 2;
+    }
+    options.memory_bytes = *bytes;
+  }
+  const uint64_t memory = options.memory_bytes > 0 ? options.memory_bytes : PhysicalMemoryBytes();
   options.log = true;
   NodeHost host(options);
   const std::string listen = absl::GetFlag(FLAGS_listen);
@@ -92,6 +122,7 @@ int Main() {
       wire::RegisterRequest req;
       req.set_address(address);
       req.set_slot(slot);
+      req.set_memory_bytes(memory);
       wire::RegisterReply reply;
       const grpc::Status st = stub->Register(&ctx, req, &reply);
       if (st.ok() && !ready) {

@@ -27,6 +27,7 @@ await() {  # FILE PATTERN: the line, within 60 s
   echo "no '$2' in $1" >&2; cat "$1" >&2; return 1
 }
 hwm() { awk '/VmHWM/ {print $2}' "/proc/$1/status"; }  # peak resident set, kB
+cpu() { awk -v t="$(getconf CLK_TCK)" '{printf "%.1f", ($14 + $15) / t}' "/proc/$1/stat"; }  # user + system, s
 
 python3 "$root/scenes/gen_displaced.py" "$work/mesh.ply" --nu "$nu" --nv "$nv" --width 512 --height 512 > /dev/null
 "$build/bin/treeray-coordinator" --listen 127.0.0.1:0 --nodes "$nodes" 2> "$work/coordinator.log" & pids+=($!)
@@ -48,6 +49,12 @@ wall=$(echo "$(date +%s.%N) - $start" | bc)
 coord_kb=$(hwm "$coord_pid")
 node_kb=()
 for p in "${node_pids[@]}"; do node_kb+=("$(hwm "$p")"); done
+{
+  echo "process,cpu_s,peak_mb"
+  echo "coordinator,$(cpu "$coord_pid"),$((coord_kb / 1024))"
+  k=1
+  for p in "${node_pids[@]}"; do echo "slot $k,$(cpu "$p"),$(($(hwm "$p") / 1024))"; k=$((k + 1)); done
+} > "$out/scale_daemons_processes.csv"
 placed=$(grep -m1 "placed" "$work/coordinator.log" || true)
 grep -h "placed:" "$work"/node*.log | sort -t: -k2 -V > "$out/scale_daemons_placement.txt" || true
 # Each daemon process with an empty scene, for the bytes per triangle.

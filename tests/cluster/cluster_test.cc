@@ -102,6 +102,61 @@ TEST_F(SevenNodeCluster, BadInputIsReportedAsBadInput) {
   EXPECT_NE(r.output.find("objects[0].radius"), std::string::npos) << r.output;
 }
 
+// The coordinator validates an upload as a stream and keeps none of it:
+// a bad element deep in a big file (JSON, or a binary mesh's face) still
+// fails naming it, and nothing of it is placed; the scene held before
+// stays.
+TEST_F(SevenNodeCluster, BadElementDeepInABigUploadFailsNamingItAndPlacesNothing) {
+  ScratchDir dir;
+  const std::string head = R"({"image": {"width": 16, "height": 12},
+    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "vfov_deg": 40},
+    "lights": [{"type": "point", "position": [0, 4, 0]}], "objects": [)";
+  std::string good = head, bad = head;
+  for (int i = 0; i < 100000; ++i) {
+    const std::string sphere = absl::StrCat(i ? "," : "", R"({"type": "sphere", "center": [)", i % 100 - 50, ", ",
+                                            (i / 100) % 100 - 50, ", ", -100 - i / 10000, R"(], "radius": )");
+    good += sphere + "0.4}";
+    bad += sphere + (i == 87654 ? "0}" : "0.4}");
+  }
+  good += "]}";
+  bad += "]}";
+  const std::string cli = absl::StrCat(" -o ", dir.path(), "/x.pfm --coordinator ", cluster_->coordinator());
+  RunResult r = RunCli("render " + dir.Write("good.json", good) + cli);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  auto placed_lines = [&] {
+    size_t n = 0;
+    for (int k = 1; k <= 7; ++k)
+      for (size_t at = 0; (at = cluster_->Log(k).find("placed:", at)) != std::string::npos; ++at) ++n;
+    return n;
+  };
+  const size_t placed_before = placed_lines();
+
+  r = RunCli("render " + dir.Write("bad.json", bad) + cli);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("objects[87654].radius"), std::string::npos) << r.output;
+
+  // A binary PLY of 60000 faces whose face 50000 names a vertex it lacks.
+  std::string ply = "ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                    "property float z\nelement face 60000\nproperty list uchar int vertex_indices\nend_header\n";
+  for (float v : {0.f, 0.f, -5.f, 1.f, 0.f, -5.f, 0.f, 1.f, -5.f, 1.f, 1.f, -5.f})
+    ply.append(reinterpret_cast<const char*>(&v), sizeof v);
+  for (int f = 1; f <= 60000; ++f) {
+    ply.push_back(3);
+    const int32_t idx[3] = {0, f % 2 + 1, f == 50000 ? 7 : 3};
+    ply.append(reinterpret_cast<const char*>(idx), sizeof idx);
+  }
+  dir.Write("big.ply", ply);
+  r = RunCli("render " +
+             dir.Write("mesh.json", head + R"({"type": "mesh", "file": "big.ply"}]})") + cli);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("objects[0].file"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("face 50000"), std::string::npos) << r.output;
+
+  EXPECT_EQ(placed_lines(), placed_before);
+  r = RunCli(absl::StrCat("status --coordinator ", cluster_->coordinator()));
+  EXPECT_NE(r.output.find("scene loaded (100000 elements)"), std::string::npos) << r.output;
+}
+
 TEST_F(SevenNodeCluster, NodeAskingForASlotOutsideTheTreeIsRefused) {
   const std::string cmd = absl::StrCat("timeout 10 ", TREERAY_BIN_DIR, "/treeray-node --listen 127.0.0.1:0 --coordinator ",
                                        cluster_->coordinator(), " --slot 9 2>&1");
@@ -209,6 +264,44 @@ TEST(ClusterFailure, RestartedNodeIsRefilledFromTheKeptScene) {
   ASSERT_TRUE(diff.ok());
   EXPECT_EQ(diff->max_abs, 0.0);
   EXPECT_NE(cluster.Log(0).find("slot 2 re-registered"), std::string::npos) << cluster.Log(0);
+  EXPECT_TRUE(cluster.Stop());
+}
+
+// Capacity is memory: a node that cannot hold its share fails placement
+// naming its slot and the shortfall, before any frame and leaving nothing
+// placed (the same node with room then renders the scene); a cluster that
+// cannot hold the scene at all fails before anything moves.
+TEST(ClusterCapacity, ShareBeyondANodesMemoryFailsPlacementNamingTheSlot) {
+  LocalCluster cluster;
+  cluster.SetNodeArgs(2, {"--memory", "1M"});
+  ASSERT_TRUE(cluster.Start(3, 1).ok());
+  ScratchDir dir;
+  const std::string args = absl::StrCat("render ", ScenePath("bunny.json"), " --width 48 --height 36 --coordinator ",
+                                        cluster.coordinator());
+  RunResult r = RunCli(args + " -o " + dir.path() + "/a.pfm");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("slot 2"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("does not fit"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("bytes short"), std::string::npos) << r.output;
+  EXPECT_EQ(cluster.Log(0).find("frame"), std::string::npos) << cluster.Log(0);
+  cluster.SetNodeArgs(2, {});
+  ASSERT_TRUE(cluster.Restart(2).ok());
+  r = RunCli(args + " -o " + dir.path() + "/b.pfm");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(cluster.Stop());
+}
+
+TEST(ClusterCapacity, SceneBeyondTheClustersMemoryFailsBeforePlacement) {
+  LocalCluster cluster;
+  for (int k = 1; k <= 3; ++k) cluster.SetNodeArgs(k, {"--memory", "2M"});
+  ASSERT_TRUE(cluster.Start(3, 1).ok());
+  ScratchDir dir;
+  RunResult r = RunCli(absl::StrCat("render ", ScenePath("bunny.json"), " -o ", dir.path(), "/a.pfm --coordinator ",
+                                    cluster.coordinator()));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("does not fit the cluster"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("6291456 together"), std::string::npos) << r.output;
+  for (int k = 1; k <= 3; ++k) EXPECT_EQ(cluster.Log(k).find("placed:"), std::string::npos) << cluster.Log(k);
   EXPECT_TRUE(cluster.Stop());
 }
 

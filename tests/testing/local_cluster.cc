@@ -101,9 +101,11 @@ absl::Status LocalCluster::Start(int nodes, int threads) {
 
 absl::StatusOr<LocalCluster::Daemon> LocalCluster::StartNode(int slot) {
   const std::string bin = TREERAY_BIN_DIR;
-  return Spawn({bin + "/treeray-node", "--listen", "127.0.0.1:0", "--coordinator", coordinator_, "--slot",
-                std::to_string(slot), "--threads", std::to_string(threads_)},
-               absl::StrCat(dir_.path(), "/node", slot, "-", ++starts_, ".log"));
+  std::vector<std::string> argv = {bin + "/treeray-node", "--listen",  "127.0.0.1:0",          "--coordinator",
+                                   coordinator_,          "--slot",    std::to_string(slot), "--threads",
+                                   std::to_string(threads_)};
+  if (auto it = node_args_.find(slot); it != node_args_.end()) argv.insert(argv.end(), it->second.begin(), it->second.end());
+  return Spawn(argv, absl::StrCat(dir_.path(), "/node", slot, "-", ++starts_, ".log"));
 }
 
 absl::Status LocalCluster::Restart(int slot) {

@@ -6,6 +6,7 @@
 
 #include <sys/types.h>
 
+#include <map>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,8 @@ class LocalCluster {
   // Starts the coordinator and `nodes` nodes (node k asks for slot k) and
   // waits until each has logged that it is ready.
   absl::Status Start(int nodes, int threads_per_node);
+  // More flags for slot `slot`'s node from its next start (Start, Restart).
+  void SetNodeArgs(int slot, std::vector<std::string> args) { node_args_[slot] = std::move(args); }
   const std::string& coordinator() const { return coordinator_; }
   const std::string& node_address(int slot) const { return nodes_[slot - 1].address; }
   // SIGKILL: the node is gone without a word.
@@ -54,6 +57,7 @@ class LocalCluster {
   std::vector<Daemon> nodes_;
   std::string coordinator_;
   int threads_ = 1;
+  std::map<int, std::vector<std::string>> node_args_;
   int starts_ = 0;
 };
 
