@@ -13,6 +13,7 @@
 #include <assimp/scene.h>
 #include <tiny_obj_loader.h>
 
+#include "absl/base/attributes.h"
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
@@ -261,20 +262,37 @@ class BlockReader {
   size_t begin_ = 0, end_ = 0;
 };
 
-// One scalar of PLY type `t` (size `size`) at p, as a double.
-double PlyValue(const char* p, const std::string& t, int size, bool swap) {
+// PLY's scalar types, decided once per property (not per value).
+enum class PlyType : uint8_t { kI8, kU8, kI16, kU16, kI32, kU32, kF32, kF64 };
+PlyType PlyTypeOf(const std::string& t, int size) {
+  const bool u = t[0] == 'u';
+  if (size == 1) return u ? PlyType::kU8 : PlyType::kI8;
+  if (size == 2) return u ? PlyType::kU16 : PlyType::kI16;
+  if (size == 8) return PlyType::kF64;
+  if (t[0] == 'f') return PlyType::kF32;
+  return u ? PlyType::kU32 : PlyType::kI32;
+}
+
+// One scalar of type `t` (size `size`) at p, as a double.
+double PlyValue(const char* p, PlyType t, int size, bool swap) {
   char b[8];
-  std::memcpy(b, p, size);
+  std::memcpy(b, p, 8 > size ? size : 8);
   if (swap) std::reverse(b, b + size);
   auto get = [&b](auto v) {
     std::memcpy(&v, b, sizeof v);
     return static_cast<double>(v);
   };
-  if (size == 1) return t[0] == 'u' ? get(uint8_t{}) : get(int8_t{});
-  if (size == 2) return t[0] == 'u' ? get(uint16_t{}) : get(int16_t{});
-  if (size == 8) return get(double{});
-  if (t[0] == 'f') return get(float{});
-  return t[0] == 'u' ? get(uint32_t{}) : get(int32_t{});
+  switch (t) {
+    case PlyType::kI8: return get(int8_t{});
+    case PlyType::kU8: return get(uint8_t{});
+    case PlyType::kI16: return get(int16_t{});
+    case PlyType::kU16: return get(uint16_t{});
+    case PlyType::kI32: return get(int32_t{});
+    case PlyType::kU32: return get(uint32_t{});
+    case PlyType::kF32: return get(float{});
+    case PlyType::kF64: return get(double{});
+  }
+  return 0;
 }
 
 // A binary PLY body read directly: vertex x, y, z (and nx, ny, nz when
@@ -288,7 +306,8 @@ std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHe
   const bool swap = h.big_endian != (std::endian::native == std::endian::big);
   struct Field {
     int size = 0, count_size = 0;
-    std::string type, count_type;
+    std::string type;
+    PlyType kind = PlyType::kU8, count_kind = PlyType::kU8;
     int role = -1;  // vertex: 0..5 = x y z nx ny nz; face: 6 = the index list
   };
   std::vector<std::vector<Field>> layout;
@@ -303,10 +322,11 @@ std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHe
       f.type = p.type;
       f.size = PlyTypeSize(p.type);
       if (f.size == 0) return std::nullopt;
+      f.kind = PlyTypeOf(p.type, f.size);
       if (!p.count_type.empty()) {
-        f.count_type = p.count_type;
         f.count_size = PlyTypeSize(p.count_type);
         if (f.count_size == 0) return std::nullopt;
+        f.count_kind = PlyTypeOf(p.count_type, f.count_size);
       }
       static const char* kNames[] = {"x", "y", "z", "nx", "ny", "nz"};
       if (el.name == "vertex" && p.count_type.empty())
@@ -368,30 +388,31 @@ std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHe
                                                    el == "vertex" ? "vertices" : el + "s", " but ", el, " ", i + 1,
                                                    " is missing"));
   };
+  double vals[6] = {};
+  size_t vertices_read = 0;  // (the faces' bound; kept here, not divided out of the buffers)
   for (size_t e = 0; e < h.elements.size(); ++e) {
     const PlyHeader::Element& el = h.elements[e];
     const std::vector<Field>& fields = layout[e];
     for (size_t i = 0; i < el.count; ++i) {
-      double vals[6] = {};
       v.clear();
       for (const Field& f : fields) {
         if (f.count_size == 0) {
           const char* p = in.Take(f.size);
           if (p == nullptr) return missing(el.name, i, el.count);
-          if (f.role >= 0 && static_cast<int>(e) == vertex_el) vals[f.role] = PlyValue(p, f.type, f.size, swap);
+          if (f.role >= 0 && static_cast<int>(e) == vertex_el) vals[f.role] = PlyValue(p, f.kind, f.size, swap);
           continue;
         }
         const char* c = in.Take(f.count_size);
         if (c == nullptr) return missing(el.name, i, el.count);
-        const double count = PlyValue(c, f.count_type, f.count_size, swap);
+        const double count = PlyValue(c, f.count_kind, f.count_size, swap);
         if (!(count >= 0) || count > 1e6)
           return absl::InvalidArgumentError(absl::StrCat(path, ": ", el.name, " ", i + 1, ": bad list count ", count));
         for (size_t k = 0; k < static_cast<size_t>(count); ++k) {
           const char* p = in.Take(f.size);
           if (p == nullptr) return missing(el.name, i, el.count);
           if (f.role != 6 || static_cast<int>(e) != face_el) continue;
-          const double idx = PlyValue(p, f.type, f.size, swap);
-          if (!(idx >= 0) || idx >= static_cast<double>(verts.positions()))
+          const double idx = PlyValue(p, f.kind, f.size, swap);
+          if (!(idx >= 0) || idx >= static_cast<double>(vertices_read))
             return absl::InvalidArgumentError(absl::StrCat(path, ": face ", i + 1, ": vertex index out of range"));
           v.push_back(static_cast<uint32_t>(idx));
         }
@@ -399,12 +420,14 @@ std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHe
       if (static_cast<int>(e) == vertex_el) {
         const Vec3 p(vals[0], vals[1], vals[2]);
         verts.AddPosition(p);
+        ++vertices_read;
         finite.push_back(IsFinite(p));
         if (normals) {
           const Vec3 q(vals[3], vals[4], vals[5]);
           verts.AddNormal(q);
           normal_finite.push_back(IsFinite(q));
         }
+        std::fill(vals, vals + 6, 0.0);
       } else if (static_cast<int>(e) == face_el) {
         n.clear();
         for (uint32_t k : v) {

@@ -11,18 +11,21 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <numeric>
 #include <string>
 #include <vector>
 
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "common/camera.h"
 #include "common/image.h"
+#include "common/mesh_loader.h"
 #include "common/scene_loader.h"
 #include "coordinator/frame_renderer.h"
 #include "node/processor.h"
@@ -534,6 +537,56 @@ int RoutingBench(const std::string& scene_path, const std::string& csv, const st
   }
   return 0;
 }
+
+// Input speed (issue 9): a binary PLY read by ReadMesh, or a scene JSON
+// parsed by StreamScene with its elements counted and dropped (the
+// coordinator's validation of an upload), best of `repeat` after one
+// warm-up read, in MB/s of the file.
+int ReadBench(const std::string& path, int repeat) {
+  std::error_code ec;
+  const double mb = static_cast<double>(std::filesystem::file_size(path, ec)) / 1e6;
+  if (ec) {
+    std::fprintf(stderr, "%s: cannot read\n", path.c_str());
+    return 1;
+  }
+  const bool json = absl::EndsWith(path, ".json");
+  struct Counter final : ElementSink {
+    absl::Status Add(const Element&) override {
+      ++n;
+      return absl::OkStatus();
+    }
+    uint64_t n = 0;
+  };
+  double best = 1e30;
+  uint64_t elements = 0;
+  for (int r = 0; r <= repeat; ++r) {
+    const auto t0 = std::chrono::steady_clock::now();
+    absl::Status st;
+    Counter counter;
+    if (json) {
+      std::ifstream in(path, std::ios::binary);
+      const std::string base = std::filesystem::path(path).parent_path().string();
+      auto parsed = StreamScene(in, [&base](const std::string& f) { return base + "/" + f; }, counter);
+      st = parsed.status();
+    } else {
+      st = ReadMesh(path, [&counter](const MeshVertices&, absl::Span<const MeshTriangle> tris) {
+        counter.n += tris.size();
+        return absl::OkStatus();
+      });
+    }
+    if (!st.ok()) {
+      std::fprintf(stderr, "%s\n", std::string(st.message()).c_str());
+      return 1;
+    }
+    elements = counter.n;
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (r > 0) best = std::min(best, s);
+  }
+  std::printf("file,megabytes,elements,best_s,megabytes_per_s\n%s,%.1f,%llu,%.3f,%.0f\n", path.c_str(), mb,
+              static_cast<unsigned long long>(elements), best, mb / best);
+  return 0;
+}
+
 }  // namespace treeray
 
 int main(int argc, char** argv) {
@@ -582,7 +635,12 @@ int main(int argc, char** argv) {
     return treeray::RoutingBench(a[1], a[2], counts);
   }
   if (a.size() == 3 && a[0] == "compare") return treeray::CompareFiles(a[1], a[2]);
+  if (a.size() >= 2 && a[0] == "read") {
+    int repeat = 3;
+    if (a.size() >= 4 && a[2] == "--repeat") (void)absl::SimpleAtoi(a[3], &repeat);
+    return treeray::ReadBench(a[1], repeat);
+  }
   if (a.size() == 3 && a[0] == "export-pov") return treeray::ExportPov(a[1], a[2]);
-  std::fprintf(stderr, "usage: treeray_bench error-time|embree-raw|export-pov SCENE OUT [...]\n");
+  std::fprintf(stderr, "usage: treeray_bench error-time|embree-raw|export-pov SCENE OUT [...] | read FILE\n");
   return 2;
 }
