@@ -25,4 +25,14 @@ target_link_libraries(treeray_common
   PUBLIC absl::status absl::statusor absl::strings absl::str_format absl::synchronization
          absl::flat_hash_map absl::flat_hash_set absl::btree glm::glm embree Threads::Threads
   PRIVATE treeray_warnings nlohmann_json::nlohmann_json assimp::assimp tinyobjloader::tinyobjloader
-          PkgConfig::OIIO)
+          ${CMAKE_DL_LIBS})
+
+# OpenImageIO and the 300-odd libraries it pulls in live in a module that
+# common/image.cc loads on first use, beside the executables.
+add_library(treeray_image_io MODULE image_io_module.cc)
+set_target_properties(treeray_image_io PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}
+                                                  CXX_VISIBILITY_PRESET hidden)
+target_include_directories(treeray_image_io PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(treeray_image_io PRIVATE treeray_warnings PkgConfig::OIIO)
+# Whatever links the common library may write images: the module is built with it.
+add_dependencies(treeray_common treeray_image_io)

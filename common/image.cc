@@ -1,20 +1,67 @@
-// Image I/O is kept in this file alone: OpenImageIO 2.4's headers break
-// protobuf 3.21's when both are in one translation unit.
 #include "common/image.h"
 
-#include <OpenImageIO/imageio.h>
+#include <dlfcn.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <fstream>
+#include <mutex>
+#include <thread>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "common/image_io_module.h"
 #include "common/optics.h"
 
 namespace treeray {
 namespace {
+
+// The image-file module, loaded once: from $TREERAY_IMAGE_IO when it is
+// set, else beside the running executable, else wherever the dynamic
+// loader finds it.
+struct ImageIo {
+  decltype(&treeray_image_write) write = nullptr;
+  decltype(&treeray_image_read) read = nullptr;
+  decltype(&treeray_image_free) release = nullptr;
+  std::string error;  // why it could not be loaded
+};
+
+const ImageIo& LoadImageIo() {
+  static ImageIo& io = *new ImageIo();  // never destroyed: a preload may outlive statics
+  static std::once_flag once;
+  std::call_once(once, [] {
+    constexpr const char* kName = "libtreeray_image_io.so";
+    std::vector<std::string> tries;
+    if (const char* env = std::getenv("TREERAY_IMAGE_IO"); env != nullptr && *env != '\0') {
+      tries.push_back(env);  // said where: only there
+    } else {
+      std::error_code ec;
+      const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+      if (!ec) tries.push_back((exe.parent_path() / kName).string());
+      tries.push_back(kName);
+    }
+    void* handle = nullptr;
+    for (const std::string& t : tries) {
+      handle = dlopen(t.c_str(), RTLD_NOW | RTLD_LOCAL);
+      if (handle != nullptr) break;
+      const char* why = dlerror();
+      io.error = absl::StrCat("image files: cannot load ", t, ": ", why != nullptr ? why : "unknown error");
+    }
+    if (handle == nullptr) return;
+    io.write = reinterpret_cast<decltype(&treeray_image_write)>(dlsym(handle, "treeray_image_write"));
+    io.read = reinterpret_cast<decltype(&treeray_image_read)>(dlsym(handle, "treeray_image_read"));
+    io.release = reinterpret_cast<decltype(&treeray_image_free)>(dlsym(handle, "treeray_image_free"));
+    if (io.write == nullptr || io.read == nullptr || io.release == nullptr) {
+      io.write = nullptr;
+      io.error = "image files: the module lacks its functions (an older libtreeray_image_io.so?)";
+    }
+  });
+  return io;
+}
 
 enum class Kind { kEightBit, kFloat, kUnknown };
 
@@ -63,43 +110,59 @@ absl::Status WriteImage(const Image& image, const std::string& path) {
   const Kind kind = KindOf(path);
   if (kind == Kind::kUnknown) return CheckOutputPath(path);
   if (absl::EndsWith(absl::AsciiStrToLower(path), ".pfm")) return WritePfm(image, path);
-  auto out = OIIO::ImageOutput::create(path);
-  if (!out) return absl::InternalError(absl::StrCat(path, ": ", OIIO::geterror()));
+  const ImageIo& io = LoadImageIo();
+  if (io.write == nullptr) return absl::InternalError(absl::StrCat(path, ": ", io.error));
   const size_t n = image.pixels.size();
+  char error[512] = "";
+  int failed = 0;
   if (kind == Kind::kEightBit) {
     std::vector<unsigned char> buf(3 * n);
     for (size_t i = 0; i < n; ++i)
       for (int c = 0; c < 3; ++c) buf[3 * i + c] = EncodeSrgb8(image.pixels[i][c]);
-    OIIO::ImageSpec spec(image.width, image.height, 3, OIIO::TypeDesc::UINT8);
-    spec.attribute("oiio:ColorSpace", "sRGB");
-    if (!out->open(path, spec) || !out->write_image(OIIO::TypeDesc::UINT8, buf.data()))
-      return absl::InternalError(absl::StrCat(path, ": ", out->geterror()));
+    failed = io.write(path.c_str(), image.width, image.height, buf.data(), nullptr, error, sizeof error);
   } else {
     std::vector<float> buf(3 * n);
     for (size_t i = 0; i < n; ++i)
       for (int c = 0; c < 3; ++c) buf[3 * i + c] = static_cast<float>(image.pixels[i][c]);
-    OIIO::ImageSpec spec(image.width, image.height, 3, OIIO::TypeDesc::FLOAT);
-    spec.channelnames = {"R", "G", "B"};
-    if (!out->open(path, spec) || !out->write_image(OIIO::TypeDesc::FLOAT, buf.data()))
-      return absl::InternalError(absl::StrCat(path, ": ", out->geterror()));
+    failed = io.write(path.c_str(), image.width, image.height, nullptr, buf.data(), error, sizeof error);
   }
-  if (!out->close()) return absl::InternalError(absl::StrCat(path, ": ", out->geterror()));
+  if (failed != 0) return absl::InternalError(absl::StrCat(path, ": ", error));
   return absl::OkStatus();
 }
 
+namespace {
+std::mutex preload_mu;
+std::thread* preload = nullptr;  // started once, joined by AwaitImageIo
+}  // namespace
+
+void PreloadImageIo() {
+  std::lock_guard<std::mutex> lock(preload_mu);
+  if (preload == nullptr) preload = new std::thread([] { LoadImageIo(); });
+}
+
+void AwaitImageIo() {
+  std::lock_guard<std::mutex> lock(preload_mu);
+  if (preload != nullptr && preload->joinable()) preload->join();
+}
+
 absl::StatusOr<Image> ReadImage(const std::string& path) {
-  auto in = OIIO::ImageInput::open(path);
-  if (!in) return absl::NotFoundError(absl::StrCat(path, ": ", OIIO::geterror()));
-  const OIIO::ImageSpec& spec = in->spec();
-  if (spec.nchannels < 3) return absl::InvalidArgumentError(absl::StrCat(path, ": fewer than 3 channels"));
-  std::vector<float> buf(static_cast<size_t>(spec.width) * spec.height * spec.nchannels);
-  if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, buf.data()))
-    return absl::InternalError(absl::StrCat(path, ": ", in->geterror()));
-  const bool eight_bit = spec.format == OIIO::TypeDesc::UINT8;
-  Image img(spec.width, spec.height);
+  const ImageIo& io = LoadImageIo();
+  if (io.read == nullptr) return absl::InternalError(absl::StrCat(path, ": ", io.error));
+  int width = 0, height = 0, channels = 0, eight_bit = 0;
+  float* buf = nullptr;
+  char error[512] = "";
+  if (io.read(path.c_str(), &width, &height, &channels, &eight_bit, &buf, error, sizeof error) != 0)
+    return absl::NotFoundError(absl::StrCat(path, ": ", error));
+  struct Release {
+    const ImageIo& io;
+    float* p;
+    ~Release() { io.release(p); }
+  } release{io, buf};
+  if (channels < 3) return absl::InvalidArgumentError(absl::StrCat(path, ": fewer than 3 channels"));
+  Image img(width, height);
   for (size_t i = 0; i < img.pixels.size(); ++i)
     for (int c = 0; c < 3; ++c) {
-      const double x = buf[i * spec.nchannels + c];
+      const double x = buf[i * channels + c];
       img.pixels[i][c] = eight_bit ? SrgbToLinear(x) : x;
     }
   return img;

@@ -1,5 +1,7 @@
-// A linear-RGB image (the film a frame is assembled into) and its output
-// through OpenImageIO: PNG/JPEG as 8-bit sRGB, EXR/PFM as linear float.
+// A linear-RGB image (the film a frame is assembled into) and its files:
+// PNG/JPEG as 8-bit sRGB, EXR/PFM as linear float, through OpenImageIO in
+// a module loaded on first use (common/image_io_module.h); PFM is written
+// here.
 #pragma once
 
 #include <string>
@@ -28,6 +30,12 @@ unsigned char EncodeSrgb8(double linear);
 // Checks that `path` has an extension we can write, before any work.
 absl::Status CheckOutputPath(const std::string& path);
 absl::Status WriteImage(const Image& image, const std::string& path);
+// Loads the image-file module on a thread of its own, so that a process
+// that will write an image has it by then. A process that called it calls
+// AwaitImageIo before it exits (the loader must not be mid-way through
+// the module's constructors while exit runs destructors).
+void PreloadImageIo();
+void AwaitImageIo();
 // Reads an image back as linear RGB (8-bit files are decoded from sRGB).
 absl::StatusOr<Image> ReadImage(const std::string& path);
 

@@ -14,6 +14,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "coordinator/frame_renderer.h"
@@ -240,6 +241,8 @@ int RunRender(const std::vector<char*>& args) {
   if (out.empty()) out = absl::GetFlag(FLAGS_output);
   if (out.empty()) return Fail(absl::InvalidArgumentError("-o OUT is required"));
   if (auto st = CheckOutputPath(out); !st.ok()) return Fail(st);
+  // The image-file module loads while the scene does (PFM needs none).
+  if (!absl::EndsWith(absl::AsciiStrToLower(out), ".pfm")) PreloadImageIo();
   auto mode = ParseRecursionMode(absl::GetFlag(FLAGS_mode));
   if (!mode.ok()) return Fail(mode.status());
 
@@ -325,7 +328,11 @@ int main(int argc, char** argv) {
     return 2;
   }
   const std::string cmd = args[1];
-  if (cmd == "render") return treeray::RunRender(args);
+  if (cmd == "render") {
+    const int code = treeray::RunRender(args);
+    treeray::AwaitImageIo();
+    return code;
+  }
   if (cmd == "tree") return treeray::RunTree(args);
   if (cmd == "status") return treeray::RunStatus(args);
   if (cmd == "health") return treeray::RunHealth(args);

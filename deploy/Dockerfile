@@ -17,7 +17,7 @@ RUN apt-get update -qq \
       libprotobuf32 libtinyobjloader2rc10 \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --uid 10001 --home-dir /var/lib/treeray --create-home treeray
-COPY --from=build /build/bin/treeray /build/bin/treeray-node /build/bin/treeray-coordinator /usr/local/bin/
+COPY --from=build /build/bin/treeray /build/bin/treeray-node /build/bin/treeray-coordinator /build/bin/libtreeray_image_io.so /usr/local/bin/
 COPY --from=build /src/scenes /scenes
 USER treeray
 WORKDIR /var/lib/treeray

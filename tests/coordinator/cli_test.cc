@@ -36,6 +36,29 @@ TEST(Cli, RendersWithSummaryAndStats) {
   EXPECT_GT(j["rays"]["shadow"].get<int>(), 0);
 }
 
+// OpenImageIO is not linked into the CLI (its libraries took most of a
+// second to bind at every start); the image-file module is loaded when an
+// image is written, and a missing module is an error naming it.
+TEST(Cli, ImageLibrariesAreLoadedOnlyToWriteImages) {
+  const RunResult deps = ::treeray::testing::RunShell(absl::StrCat("readelf -d ", TREERAY_BIN_DIR, "/treeray"));
+  ASSERT_EQ(deps.exit_code, 0) << deps.output;
+  EXPECT_NE(deps.output.find("NEEDED"), std::string::npos) << deps.output;
+  EXPECT_EQ(deps.output.find("OpenImageIO"), std::string::npos) << deps.output;
+  ScratchDir dir;
+  const std::string scene = ::treeray::testing::ScenePath("cornell.json");
+  RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/a.pfm --width 8 --height 6"));
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  r = ::treeray::testing::RunShell(absl::StrCat("TREERAY_IMAGE_IO=", dir.path(), "/none.so ", TREERAY_BIN_DIR,
+                                                "/treeray render ", scene, " -o ", dir.path(), "/b.png --width 8 --height 6"));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("image files: cannot load " + dir.path() + "/none.so"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(dir.path() + "/b.png"));
+  // PFM is written without the module.
+  r = ::treeray::testing::RunShell(absl::StrCat("TREERAY_IMAGE_IO=", dir.path(), "/none.so ", TREERAY_BIN_DIR,
+                                                "/treeray render ", scene, " -o ", dir.path(), "/c.pfm --width 8 --height 6"));
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+}
+
 TEST(Cli, BadSceneExitsTwoAndWritesNothing) {
   ScratchDir dir;
   const std::string scene = dir.Write("bad.json", R"({"image": {"width": 4, "height": 4},

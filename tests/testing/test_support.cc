@@ -54,8 +54,10 @@ absl::StatusOr<FrameResult> RenderProjectScene(const std::string& name, int widt
   return RenderFrame(*std::move(scene), options);
 }
 
-RunResult RunCli(const std::string& args) {
-  const std::string cmd = absl::StrCat(TREERAY_BIN_DIR, "/treeray ", args, " 2>&1");
+RunResult RunCli(const std::string& args) { return RunShell(absl::StrCat(TREERAY_BIN_DIR, "/treeray ", args)); }
+
+RunResult RunShell(const std::string& command) {
+  const std::string cmd = command + " 2>&1";
   FILE* p = popen(cmd.c_str(), "r");
   std::string out;
   char buf[4096];

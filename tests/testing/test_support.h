@@ -42,5 +42,7 @@ struct RunResult {
 };
 // Runs build/bin/treeray with `args` (a shell word list).
 RunResult RunCli(const std::string& args);
+// Runs `command` through the shell, stdout and stderr together.
+RunResult RunShell(const std::string& command);
 
 }  // namespace treeray::testing

@@ -1,0 +1,64 @@
+// OpenImageIO behind the C interface of common/image_io_module.h. OIIO
+// 2.4's headers break protobuf 3.21's in one translation unit; here they
+// are alone.
+#include "common/image_io_module.h"
+
+#include <OpenImageIO/imageio.h>
+
+#include <cstdlib>
+#include <cstring>
+#include <string>
+
+namespace {
+
+int Fail(const std::string& message, char* error, size_t error_size) {
+  if (error != nullptr && error_size > 0) {
+    std::strncpy(error, message.c_str(), error_size - 1);
+    error[error_size - 1] = '\0';
+  }
+  return 1;
+}
+
+}  // namespace
+
+extern "C" {
+
+__attribute__((visibility("default"))) int treeray_image_write(const char* path, int width, int height,
+                                                               const unsigned char* srgb8, const float* linear,
+                                                               char* error, size_t error_size) {
+  auto out = OIIO::ImageOutput::create(path);
+  if (!out) return Fail(OIIO::geterror(), error, error_size);
+  const OIIO::TypeDesc type = srgb8 != nullptr ? OIIO::TypeDesc::UINT8 : OIIO::TypeDesc::FLOAT;
+  OIIO::ImageSpec spec(width, height, 3, type);
+  if (srgb8 != nullptr) spec.attribute("oiio:ColorSpace", "sRGB");
+  else spec.channelnames = {"R", "G", "B"};
+  const void* data = srgb8 != nullptr ? static_cast<const void*>(srgb8) : static_cast<const void*>(linear);
+  if (!out->open(path, spec) || !out->write_image(type, data)) return Fail(out->geterror(), error, error_size);
+  if (!out->close()) return Fail(out->geterror(), error, error_size);
+  return 0;
+}
+
+__attribute__((visibility("default"))) int treeray_image_read(const char* path, int* width, int* height,
+                                                              int* channels, int* eight_bit, float** pixels,
+                                                              char* error, size_t error_size) {
+  auto in = OIIO::ImageInput::open(path);
+  if (!in) return Fail(OIIO::geterror(), error, error_size);
+  const OIIO::ImageSpec& spec = in->spec();
+  const size_t count = static_cast<size_t>(spec.width) * spec.height * spec.nchannels;
+  float* buf = static_cast<float*>(std::malloc(count * sizeof(float) + 1));
+  if (buf == nullptr) return Fail("out of memory", error, error_size);
+  if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, buf)) {
+    std::free(buf);
+    return Fail(in->geterror(), error, error_size);
+  }
+  *width = spec.width;
+  *height = spec.height;
+  *channels = spec.nchannels;
+  *eight_bit = spec.format == OIIO::TypeDesc::UINT8 ? 1 : 0;
+  *pixels = buf;
+  return 0;
+}
+
+__attribute__((visibility("default"))) void treeray_image_free(float* pixels) { std::free(pixels); }
+
+}  // extern "C"
