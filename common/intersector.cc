@@ -1,8 +1,10 @@
 #include "common/intersector.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "common/primitives.h"
@@ -184,18 +186,39 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(st
 
   if (triangles > 0) {
     // Covers are made once, then copied into Embree's buffer and freed
-    // before the BVH is built (whose scratch is the build's peak).
-    std::vector<float> covers;
-    covers.reserve(9 * triangles);
-    x->cover_owner_.reserve(triangles);
-    for (uint32_t entry : entries) {
-      if (elements.kind(entry) != ElementKind::kTriangle) continue;
-      const std::array<Vec3, 3> v = elements.TriangleVerts(entry);
-      const double mag = std::max({MaxAbsComponent(v[0]), MaxAbsComponent(v[1]), MaxAbsComponent(v[2])});
-      for (int i = AppendCover(v, kCoverMargin * (mag + x->ray_reach_), covers); i > 0; --i)
-        x->cover_owner_.push_back(entry);
+    // before the BVH is built (whose scratch is the build's peak). Each
+    // core makes the covers of a contiguous part of the entries; joined
+    // in order, they are the one-pass covers exactly.
+    const size_t parts = std::clamp<size_t>(std::thread::hardware_concurrency(), 1,
+                                            std::max<size_t>(1, entries.size() / 65536));
+    std::vector<std::vector<float>> covers(parts);
+    std::vector<std::vector<uint32_t>> owners(parts);
+    auto make = [&](size_t part) {
+      const size_t begin = entries.size() * part / parts, end = entries.size() * (part + 1) / parts;
+      covers[part].reserve(9 * (end - begin));
+      owners[part].reserve(end - begin);
+      for (size_t k = begin; k < end; ++k) {
+        const uint32_t entry = entries[k];
+        if (elements.kind(entry) != ElementKind::kTriangle) continue;
+        const std::array<Vec3, 3> v = elements.TriangleVerts(entry);
+        const double mag = std::max({MaxAbsComponent(v[0]), MaxAbsComponent(v[1]), MaxAbsComponent(v[2])});
+        for (int i = AppendCover(v, kCoverMargin * (mag + x->ray_reach_), covers[part]); i > 0; --i)
+          owners[part].push_back(entry);
+      }
+    };
+    {
+      std::vector<std::thread> helpers;
+      for (size_t part = 1; part < parts; ++part) helpers.emplace_back(make, part);
+      make(0);
+      for (std::thread& t : helpers) t.join();
     }
-    x->cover_owner_.shrink_to_fit();
+    size_t total = 0;
+    for (const std::vector<uint32_t>& o : owners) total += o.size();
+    x->cover_owner_.reserve(total);
+    for (std::vector<uint32_t>& o : owners) {
+      x->cover_owner_.insert(x->cover_owner_.end(), o.begin(), o.end());
+      std::vector<uint32_t>().swap(o);
+    }
     const size_t n = x->cover_owner_.size();
     if (n > 0) {
       RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
@@ -207,8 +230,10 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(st
         rtcReleaseGeometry(g);
         return x->device_->TakeError();
       }
-      std::copy(covers.begin(), covers.end(), verts);
-      std::vector<float>().swap(covers);
+      for (std::vector<float>& c : covers) {
+        verts = std::copy(c.begin(), c.end(), verts);
+        std::vector<float>().swap(c);
+      }
       for (size_t i = 0; i < 3 * n; ++i) idx[i] = static_cast<unsigned>(i);
       rtcSetGeometryIntersectFilterFunction(g, &ElementIntersector::TriangleFilter);
       rtcSetGeometryOccludedFilterFunction(g, &ElementIntersector::TriangleOccludedFilter);
