@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -18,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -243,26 +245,52 @@ int ExportPov(const std::string& scene_path, const std::string& pov) {
   };
   // Triangles of one material go into one mesh2 (POV-Ray's fast mesh).
   for (MaterialId mid = 0; mid < s->materials.size(); ++mid) {
-    std::vector<const Element*> tris;
-    for (const Element& e : s->elements)
-      if (e.material == mid && e.kind == ElementKind::kTriangle) tris.push_back(&e);
+    // By value: the store makes each element on demand (no references
+    // into it outlive the loop).
+    std::vector<Element> tris;
+    for (size_t i = 0; i < s->elements.size(); ++i)
+      if (s->elements.material(i) == mid && s->elements.kind(i) == ElementKind::kTriangle)
+        tris.push_back(s->elements.Get(i));
     if (!tris.empty()) {
-      o << "mesh2 { vertex_vectors { " << 3 * tris.size();
-      for (const Element* e : tris)
-        for (const Vec3& v : e->v) o << ", " << p(v);
-      const bool smooth = std::any_of(tris.begin(), tris.end(), [](const Element* e) { return e->smooth; });
-      if (smooth) {  // flat triangles among smooth ones get their face normal thrice
-        o << " }\n normal_vectors { " << 3 * tris.size();
-        for (const Element* e : tris) {
-          const Vec3 ng = glm::normalize(glm::cross(e->v[1] - e->v[0], e->v[2] - e->v[0]));
-          for (const Vec3& n : e->n) o << ", " << p(e->smooth && n != Vec3(0) ? n : ng);
+      // Bit-equal points written once, as the mesh file shares them (POV-Ray
+      // parses text: a mesh of unshared corners would time its parser).
+      struct Shared {
+        std::vector<Vec3> points;
+        absl::flat_hash_map<std::array<uint64_t, 3>, size_t> index;
+        size_t Of(const Vec3& q) {
+          std::array<uint64_t, 3> key;
+          std::memcpy(key.data(), &q[0], sizeof key);
+          auto [it, fresh] = index.try_emplace(key, points.size());
+          if (fresh) points.push_back(q);
+          return it->second;
+        }
+      } verts, normals;
+      const bool smooth = std::any_of(tris.begin(), tris.end(), [](const Element& e) { return e.smooth; });
+      std::vector<std::array<size_t, 3>> vi(tris.size()), ni(smooth ? tris.size() : 0);
+      for (size_t t = 0; t < tris.size(); ++t) {
+        const Element& e = tris[t];
+        const Vec3 ng = glm::normalize(glm::cross(e.v[1] - e.v[0], e.v[2] - e.v[0]));
+        for (int k = 0; k < 3; ++k) {
+          vi[t][k] = verts.Of(e.v[k]);
+          // flat triangles among smooth ones get their face normal thrice
+          if (smooth) ni[t][k] = normals.Of(e.smooth && e.n[k] != Vec3(0) ? e.n[k] : ng);
         }
       }
-      o << " }\n face_indices { " << tris.size();
-      for (size_t i = 0; i < tris.size(); ++i) o << ", <" << 3 * i << "," << 3 * i + 1 << "," << 3 * i + 2 << ">";
+      auto indices = [&o](const std::vector<std::array<size_t, 3>>& ix) {
+        o << ix.size();
+        for (const auto& f : ix) o << ", <" << f[0] << "," << f[1] << "," << f[2] << ">";
+      };
+      o << "mesh2 { vertex_vectors { " << verts.points.size();
+      for (const Vec3& v : verts.points) o << ", " << p(v);
       if (smooth) {
-        o << " }\n normal_indices { " << tris.size();
-        for (size_t i = 0; i < tris.size(); ++i) o << ", <" << 3 * i << "," << 3 * i + 1 << "," << 3 * i + 2 << ">";
+        o << " }\n normal_vectors { " << normals.points.size();
+        for (const Vec3& n : normals.points) o << ", " << p(n);
+      }
+      o << " }\n face_indices { ";
+      indices(vi);
+      if (smooth) {
+        o << " }\n normal_indices { ";
+        indices(ni);
       }
       o << " }\n " << finish(s->materials[mid]) << " }\n";
     }

@@ -11,6 +11,8 @@ out="$here/results"
 mkdir -p "$out"
 threads="$(nproc)"
 
+# ONLY=povray runs the POV-Ray comparison alone.
+if [ "${ONLY:-all}" = all ]; then
 echo "== error against run time"
 : > "$out/error_time.csv"
 for s in cornell bunny; do
@@ -42,28 +44,50 @@ echo "== intersection throughput against raw Embree"
 head -1 "$out/embree_bunny.csv" > "$out/embree_raw.csv"
 tail -q -n +2 "$out/embree_bunny.csv" "$out/embree_dragon.csv" >> "$out/embree_raw.csv"
 
-echo "== against POV-Ray ($threads threads)"
-echo "scene,width,height,threads,treeray_s,povray_s,speedup,rmse,psnr_db" > "$out/povray.csv"
-for s in bunny stanford-dragon cornell; do
-  "$bin/treeray_bench" export-pov "$root/scenes/$s.json" "$out/$s.pov"
-  read -r W H < <(python3 -c "import json,sys; i=json.load(open('$root/scenes/$s.json'))['image']; print(i['width'], i['height'])")
-  for scale in 1 4; do
-    w=$((W * scale)); h=$((H * scale))
+fi
+
+echo "== against POV-Ray ($threads threads; whole processes, alternating, median of 3)"
+# The scenes, and the 1M-triangle displaced mesh (gen_displaced.py) at
+# 1024 x 1024. Each row: medians of three alternating runs of each
+# renderer, the image difference, treeray's phase times (--stats) and its
+# start-up (`treeray --help`).
+mesh_dir="$(mktemp -d)"
+trap 'rm -rf "$mesh_dir"' EXIT
+python3 "$root/scenes/gen_displaced.py" "$mesh_dir/displaced-1m.ply" --width 1024 --height 1024 > /dev/null
+startup=$( { /usr/bin/time -f "%e" "$bin/treeray" --help > /dev/null 2>/dev/null; } 2>&1 | tail -1)
+echo "scene,width,height,threads,treeray_s,povray_s,speedup,rmse,psnr_db,load_s,setup_s,trace_s,startup_s" > "$out/povray.csv"
+pov_row() {  # SCENE_JSON NAME W H
+  local json="$1" s="$2" w="$3" h="$4" dir
+  dir="$(dirname "$json")"
+  "$bin/treeray_bench" export-pov "$json" "$out/$s.pov"
+  local times=()
+  for round in 1 2 3; do
     t0=$(date +%s.%N)
-    "$bin/treeray" render "$root/scenes/$s.json" -o "$out/${s}_treeray_$w.png" --width $w --height $h --threads "$threads" > /dev/null
+    "$bin/treeray" render "$json" -o "$out/${s}_treeray_$w.png" --width "$w" --height "$h" --threads "$threads" \
+      --stats "$out/${s}_stats.json" > /dev/null
     t1=$(date +%s.%N)
-    (cd "$out" && povray "+I$s.pov" "+O${s}_povray_$w.png" +W$w +H$h +WT$threads -D -A +FN -GA > /dev/null 2>&1)
+    (cd "$dir" && povray "+I$out/$s.pov" "+O$out/${s}_povray_$w.png" +W"$w" +H"$h" +WT"$threads" -D -A +FN -GA > /dev/null 2>&1)
     t2=$(date +%s.%N)
-    diff=$("$bin/treeray_bench" compare "$out/${s}_treeray_$w.png" "$out/${s}_povray_$w.png")
-    rmse=$(sed -E 's/.*rmse=([^ ]+).*/\1/' <<< "$diff"); psnr=$(sed -E 's/.*psnr_db=([^ ]+).*/\1/' <<< "$diff")
-    python3 - "$s" $w $h "$threads" "$t0" "$t1" "$t2" "$rmse" "$psnr" >> "$out/povray.csv" <<'PY'
-import sys
-s, w, h, th, t0, t1, t2, rmse, psnr = sys.argv[1:]
-tr, pv = float(t1) - float(t0), float(t2) - float(t1)
-print(f"{s},{w},{h},{th},{tr:.3f},{pv:.3f},{pv/tr:.2f},{rmse},{psnr}")
-PY
+    times+=("$t0" "$t1" "$t2")
   done
-  rm -f "$out/$s.pov"
+  diff=$("$bin/treeray_bench" compare "$out/${s}_treeray_$w.png" "$out/${s}_povray_$w.png")
+  rmse=$(sed -E 's/.*rmse=([^ ]+).*/\1/' <<< "$diff"); psnr=$(sed -E 's/.*psnr_db=([^ ]+).*/\1/' <<< "$diff")
+  python3 - "$s" "$w" "$h" "$threads" "$rmse" "$psnr" "$out/${s}_stats.json" "$startup" "${times[@]}" >> "$out/povray.csv" <<'PY'
+import json, statistics, sys
+s, w, h, th, rmse, psnr, stats, startup = sys.argv[1:9]
+t = [float(x) for x in sys.argv[9:]]
+tr = statistics.median(t[i + 1] - t[i] for i in range(0, len(t), 3))
+pv = statistics.median(t[i + 2] - t[i + 1] for i in range(0, len(t), 3))
+sec = json.load(open(stats))["seconds"]
+print(f"{s},{w},{h},{th},{tr:.3f},{pv:.3f},{pv/tr:.2f},{rmse},{psnr},{sec['load']:.3f},{sec['setup']:.3f},"
+      f"{sec['trace']:.3f},{startup}")
+PY
+  rm -f "$out/$s.pov" "$out/${s}_stats.json"
+}
+for s in bunny stanford-dragon cornell spheres; do
+  read -r W H < <(python3 -c "import json,sys; i=json.load(open('$root/scenes/$s.json'))['image']; print(i['width'], i['height'])")
+  for scale in 1 4; do pov_row "$root/scenes/$s.json" "$s" $((W * scale)) $((H * scale)); done
 done
+pov_row "$mesh_dir/displaced-1m.json" displaced-1m 1024 1024
 cat "$out/povray.csv"
 echo "results in $out"
