@@ -31,6 +31,10 @@ find_package(GTest REQUIRED)
 # OpenImageIO's CMake config names OpenCV's include dir; pkg-config does not.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
+find_package(PNG REQUIRED)
+# A binary records only the shared libraries it uses (the daemons link the
+# common library but never its PNG writer).
+add_link_options(LINKER:--as-needed)
 
 enable_testing()
 add_subdirectory(proto)

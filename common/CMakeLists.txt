@@ -25,7 +25,7 @@ target_link_libraries(treeray_common
   PUBLIC absl::status absl::statusor absl::strings absl::str_format absl::synchronization
          absl::flat_hash_map absl::flat_hash_set absl::btree glm::glm embree Threads::Threads
   PRIVATE treeray_warnings nlohmann_json::nlohmann_json assimp::assimp tinyobjloader::tinyobjloader
-          ${CMAKE_DL_LIBS})
+          ${CMAKE_DL_LIBS} PNG::PNG)
 
 # OpenImageIO and the 300-odd libraries it pulls in live in a module that
 # common/image.cc loads on first use, beside the executables.

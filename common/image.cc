@@ -1,11 +1,13 @@
 #include "common/image.h"
 
 #include <dlfcn.h>
+#include <png.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
@@ -92,6 +94,24 @@ absl::Status WritePfm(const Image& image, const std::string& path) {
   return absl::OkStatus();
 }
 
+// PNG through libpng's simplified API: the format a render is most often
+// written in, without the image-file module's start-up (a small render
+// took longer to load OpenImageIO than to trace).
+absl::Status WritePng(const std::vector<unsigned char>& rgb, int width, int height, const std::string& path) {
+  png_image png;
+  std::memset(&png, 0, sizeof png);
+  png.version = PNG_IMAGE_VERSION;
+  png.width = static_cast<png_uint_32>(width);
+  png.height = static_cast<png_uint_32>(height);
+  png.format = PNG_FORMAT_RGB;  // 8-bit, sRGB-encoded
+  if (png_image_write_to_file(&png, path.c_str(), 0, rgb.data(), 0, nullptr) == 0) {
+    const std::string why = png.message;
+    png_image_free(&png);
+    return absl::InternalError(absl::StrCat(path, ": cannot write PNG: ", why));
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 unsigned char EncodeSrgb8(double linear) {
@@ -109,7 +129,14 @@ absl::Status CheckOutputPath(const std::string& path) {
 absl::Status WriteImage(const Image& image, const std::string& path) {
   const Kind kind = KindOf(path);
   if (kind == Kind::kUnknown) return CheckOutputPath(path);
-  if (absl::EndsWith(absl::AsciiStrToLower(path), ".pfm")) return WritePfm(image, path);
+  const std::string lower = absl::AsciiStrToLower(path);
+  if (absl::EndsWith(lower, ".pfm")) return WritePfm(image, path);
+  if (absl::EndsWith(lower, ".png")) {
+    std::vector<unsigned char> buf(3 * image.pixels.size());
+    for (size_t i = 0; i < image.pixels.size(); ++i)
+      for (int c = 0; c < 3; ++c) buf[3 * i + c] = EncodeSrgb8(image.pixels[i][c]);
+    return WritePng(buf, image.width, image.height, path);
+  }
   const ImageIo& io = LoadImageIo();
   if (io.write == nullptr) return absl::InternalError(absl::StrCat(path, ": ", io.error));
   const size_t n = image.pixels.size();

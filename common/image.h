@@ -1,7 +1,7 @@
 // A linear-RGB image (the film a frame is assembled into) and its files:
 // PNG/JPEG as 8-bit sRGB, EXR/PFM as linear float, through OpenImageIO in
-// a module loaded on first use (common/image_io_module.h); PFM is written
-// here.
+// a module loaded on first use (common/image_io_module.h); PNG (libpng)
+// and PFM are written here.
 #pragma once
 
 #include <string>

@@ -241,8 +241,11 @@ int RunRender(const std::vector<char*>& args) {
   if (out.empty()) out = absl::GetFlag(FLAGS_output);
   if (out.empty()) return Fail(absl::InvalidArgumentError("-o OUT is required"));
   if (auto st = CheckOutputPath(out); !st.ok()) return Fail(st);
-  // The image-file module loads while the scene does (PFM needs none).
-  if (!absl::EndsWith(absl::AsciiStrToLower(out), ".pfm")) PreloadImageIo();
+  // The image-file module loads while the scene does (PNG and PFM are
+  // written without it).
+  if (const std::string lower = absl::AsciiStrToLower(out);
+      !absl::EndsWith(lower, ".pfm") && !absl::EndsWith(lower, ".png"))
+    PreloadImageIo();
   auto mode = ParseRecursionMode(absl::GetFlag(FLAGS_mode));
   if (!mode.ok()) return Fail(mode.status());
 

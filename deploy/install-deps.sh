@@ -9,7 +9,7 @@ packages=(
   # wire format and RPC
   protobuf-compiler libprotobuf-dev libgrpc++-dev protobuf-compiler-grpc
   # core libraries
-  libabsl-dev libglm-dev libopenimageio-dev openimageio-tools libembree-dev
+  libabsl-dev libglm-dev libopenimageio-dev openimageio-tools libembree-dev libpng-dev
   # scene loading: JSON, PLY (assimp), OBJ (tinyobjloader)
   nlohmann-json3-dev libassimp-dev libtinyobjloader-dev
   # tests

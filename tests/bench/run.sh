@@ -54,7 +54,8 @@ echo "== against POV-Ray ($threads threads; whole processes, alternating, median
 mesh_dir="$(mktemp -d)"
 trap 'rm -rf "$mesh_dir"' EXIT
 python3 "$root/scenes/gen_displaced.py" "$mesh_dir/displaced-1m.ply" --width 1024 --height 1024 > /dev/null
-startup=$( { /usr/bin/time -f "%e" "$bin/treeray" --help > /dev/null 2>/dev/null; } 2>&1 | tail -1)
+/usr/bin/time -f "%e" -o "$mesh_dir/startup" "$bin/treeray" --help > /dev/null 2>&1 || true
+startup=$(tail -1 "$mesh_dir/startup")
 echo "scene,width,height,threads,treeray_s,povray_s,speedup,rmse,psnr_db,load_s,setup_s,trace_s,startup_s" > "$out/povray.csv"
 pov_row() {  # SCENE_JSON NAME W H
   local json="$1" s="$2" w="$3" h="$4" dir

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
+#include "common/image.h"
 #include "tests/testing/test_support.h"
 
 namespace treeray {
@@ -49,11 +50,20 @@ TEST(Cli, ImageLibrariesAreLoadedOnlyToWriteImages) {
   RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/a.pfm --width 8 --height 6"));
   EXPECT_EQ(r.exit_code, 0) << r.output;
   r = ::treeray::testing::RunShell(absl::StrCat("TREERAY_IMAGE_IO=", dir.path(), "/none.so ", TREERAY_BIN_DIR,
-                                                "/treeray render ", scene, " -o ", dir.path(), "/b.png --width 8 --height 6"));
+                                                "/treeray render ", scene, " -o ", dir.path(), "/b.exr --width 8 --height 6"));
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("image files: cannot load " + dir.path() + "/none.so"), std::string::npos) << r.output;
-  EXPECT_FALSE(std::filesystem::exists(dir.path() + "/b.png"));
-  // PFM is written without the module.
+  EXPECT_FALSE(std::filesystem::exists(dir.path() + "/b.exr"));
+  // PFM and PNG are written without the module; the PNG reads back (through it) as the PFM, to 8 bits.
+  r = ::treeray::testing::RunShell(absl::StrCat("TREERAY_IMAGE_IO=", dir.path(), "/none.so ", TREERAY_BIN_DIR,
+                                                "/treeray render ", scene, " -o ", dir.path(), "/d.png --width 8 --height 6"));
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  auto png = ReadImage(dir.path() + "/d.png");
+  auto pfm = ReadImage(dir.path() + "/a.pfm");
+  ASSERT_TRUE(png.ok() && pfm.ok());
+  auto diff = CompareImagesClamped(*png, *pfm);
+  ASSERT_TRUE(diff.ok());
+  EXPECT_LT(diff->max_abs, 0.01);
   r = ::treeray::testing::RunShell(absl::StrCat("TREERAY_IMAGE_IO=", dir.path(), "/none.so ", TREERAY_BIN_DIR,
                                                 "/treeray render ", scene, " -o ", dir.path(), "/c.pfm --width 8 --height 6"));
   EXPECT_EQ(r.exit_code, 0) << r.output;
