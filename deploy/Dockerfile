@@ -14,7 +14,7 @@ FROM debian:12-slim AS runtime
 RUN apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
       libabsl20220623 libassimp5 libembree3-3 libgrpc++1.51 libgrpc29 libopenimageio2.4 \
-      libprotobuf32 libtinyobjloader2rc10 \
+      libpng16-16 libprotobuf32 libtinyobjloader2rc10 \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --uid 10001 --home-dir /var/lib/treeray --create-home treeray
 COPY --from=build /build/bin/treeray /build/bin/treeray-node /build/bin/treeray-coordinator /build/bin/libtreeray_image_io.so /usr/local/bin/
