@@ -193,7 +193,7 @@ absl::StatusOr<wire::PlaceReply> NodeHost::PlaceWhole(std::shared_ptr<const Elem
   return reply;
 }
 
-grpc::Status NodeHost::Place(grpc::ServerContext*, grpc::ServerReader<wire::ElementBatch>* reader,
+grpc::Status NodeHost::Place(grpc::ServerContext* context, grpc::ServerReader<wire::ElementBatch>* reader,
                              wire::PlaceReply* reply) {
   std::shared_ptr<const Config> cfg;
   {
@@ -216,6 +216,13 @@ grpc::Status NodeHost::Place(grpc::ServerContext*, grpc::ServerReader<wire::Elem
       return Fail(ToGrpc(st).error_code(), where + std::string(st.message()));
   }
   const double receive_s = since(t0);
+  // A sender that gave up (the coordinator's parse failed, a parent
+  // died) leaves a part of a scene: nothing of it is placed or passed on.
+  if (context->IsCancelled())
+    return Fail(grpc::StatusCode::CANCELLED, where + "the sender cancelled; nothing placed");
+  if (cfg->slot == kRootSlot && received != cfg->element_count)
+    return Fail(grpc::StatusCode::INVALID_ARGUMENT, absl::StrCat(where, received, " elements received, configured for ",
+                                                                 cfg->element_count, "; nothing placed"));
   if (absl::Status st = placement.Balance(); !st.ok())
     return Fail(ToGrpc(st).error_code(), where + std::string(st.message()));
   const double balance_s = since(t0) - receive_s;

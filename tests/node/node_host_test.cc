@@ -4,6 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <thread>
+
+#include <chrono>
+
 #include <cmath>
 
 #include "common/scene_loader.h"
@@ -125,6 +129,60 @@ TEST(NodeHost, BadElementsAreRejectedNamingSlotAndElement) {
   wire::FrameSetup setup;
   st = stub->StartFrame(&fctx, setup, &empty);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << st.error_message();
+}
+
+// A placement stream that ends short of the configured count, or that its
+// sender cancels part-way (the coordinator's parse failed), places
+// nothing: no slot of the tree holds a part of a scene.
+TEST(NodeHost, ShortOrCancelledPlacementPlacesNothing) {
+  auto loaded = LoadSceneFile(::treeray::testing::ScenePath("bunny.json"));
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  Scene scene = *loaded;
+  const Slot n = 3;
+  auto nodes = InProcessNodes::Start(n, 1);
+  ASSERT_TRUE(nodes.ok()) << nodes.status();
+  std::vector<std::unique_ptr<wire::NodeService::Stub>> stubs;
+  for (Slot k = 1; k <= n; ++k) {
+    stubs.push_back(wire::NodeService::NewStub((*nodes)->channels()(InProcessNodes::Address(k))));
+    grpc::ClientContext ctx;
+    wire::Empty empty;
+    ASSERT_TRUE(
+        stubs.back()
+            ->Configure(&ctx, Config(scene, k, n, IntervalTree::DefaultCapacity(scene.elements.size(), n)), &empty)
+            .ok());
+  }
+  auto holds_nothing = [&] {
+    for (Slot k = 1; k <= n; ++k) {
+      grpc::ClientContext ctx;
+      wire::NodeStatus status;
+      EXPECT_TRUE(stubs[k - 1]->GetStatus(&ctx, wire::Empty(), &status).ok());
+      EXPECT_EQ(status.elements(), 0u) << "slot " << k;
+    }
+  };
+  ElementBatchWriter half;
+  for (ElementId id = 0; id < scene.elements.size() / 2; ++id) half.Add(id, scene.elements[id]);
+  const wire::ElementBatch first_half = half.Take();
+  wire::PlaceReply reply;
+  grpc::Status st = Place(*stubs[0], first_half, &reply);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+  EXPECT_NE(st.error_message().find("nothing placed"), std::string::npos) << st.error_message();
+  holds_nothing();
+  {
+    grpc::ClientContext ctx;
+    auto writer = stubs[0]->Place(&ctx, &reply);
+    ASSERT_TRUE(writer->Write(first_half));
+    ctx.TryCancel();
+    st = writer->Finish();
+    EXPECT_FALSE(st.ok());
+  }
+  // The handler may still be finishing its read: give it a moment, bounded.
+  for (int i = 0; i < 50; ++i) {
+    grpc::ClientContext ctx;
+    wire::NodeStatus status;
+    ASSERT_TRUE(stubs[0]->GetStatus(&ctx, wire::Empty(), &status).ok());
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  holds_nothing();
 }
 
 }  // namespace
