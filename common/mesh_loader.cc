@@ -13,7 +13,6 @@
 #include <assimp/scene.h>
 #include <tiny_obj_loader.h>
 
-#include "absl/base/attributes.h"
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
@@ -276,7 +275,7 @@ PlyType PlyTypeOf(const std::string& t, int size) {
 // One scalar of type `t` (size `size`) at p, as a double.
 double PlyValue(const char* p, PlyType t, int size, bool swap) {
   char b[8];
-  std::memcpy(b, p, 8 > size ? size : 8);
+  std::memcpy(b, p, size);
   if (swap) std::reverse(b, b + size);
   auto get = [&b](auto v) {
     std::memcpy(&v, b, sizeof v);
@@ -381,6 +380,7 @@ std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHe
   constexpr size_t kTrianglesPerBlock = 1 << 16;
   std::vector<MeshTriangle> tris;
   tris.reserve(kTrianglesPerBlock + 64);
+  bool gave_a_block = false;
   std::vector<uint32_t> v;
   std::vector<int32_t> n;
   auto missing = [&](const std::string& el, size_t i, size_t count) {
@@ -389,7 +389,7 @@ std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHe
                                                    " is missing"));
   };
   double vals[6] = {};
-  size_t vertices_read = 0;  // (the faces' bound; kept here, not divided out of the buffers)
+  size_t vertices_read = 0;  // what face indices must stay below
   for (size_t e = 0; e < h.elements.size(); ++e) {
     const PlyHeader::Element& el = h.elements[e];
     const std::vector<Field>& fields = layout[e];
@@ -439,12 +439,14 @@ std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHe
         if (tris.size() >= kTrianglesPerBlock) {
           if (auto st = block(verts, tris); !st.ok()) return st;
           tris.clear();
+          gave_a_block = true;
         }
       }
     }
   }
-  if (!tris.empty())
-    if (auto st = block(verts, tris); !st.ok()) return st;
+  // At least one block, as for a mesh read whole: a mesh with no faces
+  // still gives its vertices.
+  if (!tris.empty() || !gave_a_block) return block(verts, tris);
   return absl::OkStatus();
 }
 
@@ -585,13 +587,6 @@ void MeshVertices::Reset(bool single, size_t positions, size_t normals) {
   } else {
     pd_.reserve(3 * positions);
     nd_.reserve(3 * normals);
-  }
-}
-
-void MeshVertices::Put(std::vector<double>* d, std::vector<float>* f, const Vec3& p) {
-  for (int a = 0; a < 3; ++a) {
-    if (d != nullptr) d->push_back(p[a]);
-    if (f != nullptr) f->push_back(static_cast<float>(p[a]));
   }
 }
 

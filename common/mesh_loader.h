@@ -42,15 +42,18 @@ class MeshVertices {
 
   // Building: `single` when every coordinate is a float's.
   void Reset(bool single, size_t positions, size_t normals);
-  void AddPosition(const Vec3& p) { Put(single_ ? nullptr : &pd_, single_ ? &pf_ : nullptr, p); }
-  void AddNormal(const Vec3& n) { Put(single_ ? nullptr : &nd_, single_ ? &nf_ : nullptr, n); }
+  void AddPosition(const Vec3& p) { single_ ? Put(pf_, p) : Put(pd_, p); }
+  void AddNormal(const Vec3& n) { single_ ? Put(nf_, n) : Put(nd_, n); }
 
  private:
   template <typename T>
   static Vec3 Get(const std::vector<T>& a, size_t i) {
     return Vec3(a[3 * i], a[3 * i + 1], a[3 * i + 2]);
   }
-  static void Put(std::vector<double>* d, std::vector<float>* f, const Vec3& p);
+  template <typename T>
+  static void Put(std::vector<T>& a, const Vec3& p) {
+    for (int i = 0; i < 3; ++i) a.push_back(static_cast<T>(p[i]));
+  }
   bool single_ = false;
   std::vector<float> pf_, nf_;
   std::vector<double> pd_, nd_;
@@ -60,8 +63,8 @@ class MeshVertices {
 // face) and its next triangles in file order.
 using MeshBlockFn = std::function<absl::Status(const MeshVertices&, absl::Span<const MeshTriangle>)>;
 
-// Reads the mesh at `path` a block of triangles at a time, until every
-// triangle is given or `block` fails. A binary PLY body is read in blocks
+// Reads the mesh at `path` a block of triangles at a time (at least one
+// block, perhaps empty), until every triangle is given or `block` fails. A binary PLY body is read in blocks
 // and its faces are never held whole; other files are read whole and
 // given as one block. Errors name the file and the face or vertex.
 absl::Status ReadMesh(const std::string& path, const MeshBlockFn& block);

@@ -515,17 +515,18 @@ class ObjectsReader {
                 ElementSink& sink, bool keep_objects)
       : resolve_(resolve), s_(s), materials_(materials), sink_(sink), keep_objects_(keep_objects) {}
   absl::Status Add(const Json& j, size_t i);
-  absl::Status Finish() const {
-    if (elements_ > 0xFFFFFFF0u) return PathError("objects", "too many elements");
-    return absl::OkStatus();
-  }
   uint64_t elements() const { return elements_; }
   uint64_t degenerate_dropped() const { return degenerate_dropped_; }
 
  private:
-  absl::Status Emit(const Element& e) {
+  // Counts the next element, which ids must be able to name.
+  absl::Status Count() {
     if (elements_ >= 0xFFFFFFF0u) return PathError("objects", "too many elements");
     ++elements_;
+    return absl::OkStatus();
+  }
+  absl::Status Emit(const Element& e) {
+    TR_RETURN_IF_ERROR(Count());
     return sink_.Add(e);
   }
   const MeshResolver& resolve_;
@@ -654,10 +655,9 @@ absl::Status ObjectsReader::Add(const Json& j, size_t i) {
             ++obj.degenerate_dropped;
             continue;
           }
-          if (elements_ >= 0xFFFFFFF0u) own = PathError("objects", "too many elements");
+          own = Count();
           if (own.ok()) own = sink_.AddMeshTriangle(*e, t.v, t.n);
           if (!own.ok()) return own;
-          ++elements_;
           ++obj.count;
         }
         return absl::OkStatus();
@@ -803,7 +803,6 @@ absl::StatusOr<StreamedScene> ParseSceneInto(Input&& json, const MeshResolver& r
   if (!materials_read) TR_RETURN_IF_ERROR(ReadMaterials(root, s, materials));
   TR_RETURN_IF_ERROR(ReadLights(root, s));
   TR_RETURN_IF_ERROR(ReadObjects(root, objects));  // what was not streamed
-  TR_RETURN_IF_ERROR(objects.Finish());
   return StreamedScene{std::move(s), objects.elements(), objects.degenerate_dropped()};
 }
 

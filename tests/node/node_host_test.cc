@@ -4,11 +4,9 @@
 
 #include <gtest/gtest.h>
 
-#include <thread>
-
 #include <chrono>
-
 #include <cmath>
+#include <thread>
 
 #include "common/scene_loader.h"
 #include "common/scene_tree.h"
@@ -32,6 +30,19 @@ wire::NodeConfig Config(const Scene& scene, Slot slot, Slot n, uint64_t capacity
   return c;
 }
 
+// A stub for each of the `n` in-process nodes, each configured for its slot.
+std::vector<std::unique_ptr<wire::NodeService::Stub>> ConfiguredTree(InProcessNodes& nodes, const Scene& scene,
+                                                                     Slot n, uint64_t capacity) {
+  std::vector<std::unique_ptr<wire::NodeService::Stub>> stubs;
+  for (Slot k = 1; k <= n; ++k) {
+    stubs.push_back(wire::NodeService::NewStub(nodes.channels()(InProcessNodes::Address(k))));
+    grpc::ClientContext ctx;
+    wire::Empty empty;
+    EXPECT_TRUE(stubs.back()->Configure(&ctx, Config(scene, k, n, capacity), &empty).ok()) << "slot " << k;
+  }
+  return stubs;
+}
+
 grpc::Status Place(wire::NodeService::Stub& root, const wire::ElementBatch& batch, wire::PlaceReply* reply) {
   grpc::ClientContext ctx;
   auto writer = root.Place(&ctx, reply);
@@ -53,13 +64,7 @@ TEST(NodeHost, PlacementThroughTheNodesEqualsTheInMemoryTree) {
     const uint64_t capacity = IntervalTree::DefaultCapacity(scene.elements.size(), n);
     auto nodes = InProcessNodes::Start(n, 1);
     ASSERT_TRUE(nodes.ok()) << nodes.status();
-    std::vector<std::unique_ptr<wire::NodeService::Stub>> stubs;
-    for (Slot k = 1; k <= n; ++k) {
-      stubs.push_back(wire::NodeService::NewStub((*nodes)->channels()(InProcessNodes::Address(k))));
-      grpc::ClientContext ctx;
-      wire::Empty empty;
-      ASSERT_TRUE(stubs.back()->Configure(&ctx, Config(scene, k, n, capacity), &empty).ok());
-    }
+    const auto stubs = ConfiguredTree(**nodes, scene, n, capacity);
     wire::PlaceReply reply;
     const grpc::Status st = Place(*stubs[0], elements, &reply);
     ASSERT_TRUE(st.ok()) << st.error_message();
@@ -141,16 +146,7 @@ TEST(NodeHost, ShortOrCancelledPlacementPlacesNothing) {
   const Slot n = 3;
   auto nodes = InProcessNodes::Start(n, 1);
   ASSERT_TRUE(nodes.ok()) << nodes.status();
-  std::vector<std::unique_ptr<wire::NodeService::Stub>> stubs;
-  for (Slot k = 1; k <= n; ++k) {
-    stubs.push_back(wire::NodeService::NewStub((*nodes)->channels()(InProcessNodes::Address(k))));
-    grpc::ClientContext ctx;
-    wire::Empty empty;
-    ASSERT_TRUE(
-        stubs.back()
-            ->Configure(&ctx, Config(scene, k, n, IntervalTree::DefaultCapacity(scene.elements.size(), n)), &empty)
-            .ok());
-  }
+  const auto stubs = ConfiguredTree(**nodes, scene, n, IntervalTree::DefaultCapacity(scene.elements.size(), n));
   auto holds_nothing = [&] {
     for (Slot k = 1; k <= n; ++k) {
       grpc::ClientContext ctx;
