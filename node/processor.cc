@@ -48,13 +48,21 @@ absl::StatusOr<std::unique_ptr<Processor>> Processor::Create(std::shared_ptr<Emb
 
 absl::StatusOr<Element> Processor::element(ElementId id) const {
   const ElementStore& st = *elements_;
+  auto id_at = [&](size_t i) { return st.id(by_id_.empty() ? i : by_id_[i]); };
+  // Ids are mostly contiguous (one slot holding the scene, a share of one
+  // mesh): the position id - first id is tried before a search, which
+  // costs some twenty cache misses in a store of a million.
+  if (st.size() > 0 && id >= id_at(0)) {
+    const size_t guess = id - id_at(0);
+    if (guess < st.size() && id_at(guess) == id) return st.Get(by_id_.empty() ? guess : by_id_[guess]);
+  }
   size_t lo = 0, hi = st.size();  // the first entry whose id is >= id
   while (lo < hi) {
     const size_t mid = (lo + hi) / 2;
-    if (st.id(by_id_.empty() ? mid : by_id_[mid]) < id) lo = mid + 1;
+    if (id_at(mid) < id) lo = mid + 1;
     else hi = mid;
   }
-  if (lo == st.size() || st.id(by_id_.empty() ? lo : by_id_[lo]) != id)
+  if (lo == st.size() || id_at(lo) != id)
     return absl::InvalidArgumentError(absl::StrCat("element ", id, " is not held here"));
   return st.Get(by_id_.empty() ? lo : by_id_[lo]);
 }

@@ -95,8 +95,13 @@ void SlotNode::StartRay(RayPacket p, Outbox& out, SlotCounters& c) {
   p.t_best = kInfinity;
   p.best = kNoElement;
   p.best_slot = 0;
-  if (routing_->Plan(p.ray.origin, p.ray.dir, p.ray.tmin, p.ray.tmax, p.route, slot_) != kRootSlot)
+  if (routing_->slot_count() == 1) {
+    // One slot: its C box is the scene's hull, which Embree's root test
+    // culls as fast as a route would.
+    p.route.assign(1, slot_);
+  } else if (routing_->Plan(p.ray.origin, p.ray.dir, p.ray.tmin, p.ray.tmax, p.route, slot_) != kRootSlot) {
     ++c.private_starts;
+  }
   SendOn(std::move(p), out, c);
 }
 

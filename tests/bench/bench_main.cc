@@ -2,6 +2,7 @@
 // that its ratios compare like with like. Not a test; never run by CTest.
 //   treeray_bench error-time SCENE OUT.csv [--spps 1,2,...] [--ref 256]
 //   treeray_bench embree-raw SCENE OUT.csv [--repeat R]
+//   treeray_bench frame-raw SCENE OUT.csv [--threads T] [--repeat R] [--image RAW.pfm] [--width W --height H]
 //   treeray_bench export-pov SCENE OUT.pov
 //   treeray_bench compare A.png B.png
 //   treeray_bench tree CSV_PREFIX [--elements N] [SCENE...]
@@ -34,6 +35,7 @@
 #include "common/interval_tree.h"
 #include "common/scene_tree.h"
 #include "node/routing.h"
+#include "tests/bench/raw_frame.h"
 #include <random>
 
 namespace treeray {
@@ -615,6 +617,57 @@ int ReadBench(const std::string& path, int repeat) {
   return 0;
 }
 
+// Whole frames: treeray's embedded N = 1 (the CLI's code) against the raw
+// Embree tracer of raw_frame.h, same scene, size and threads, alternating
+// `repeat` times in this process; the medians of each one's trace phase.
+int FrameRaw(const std::string& scene_path, const std::string& csv, int threads, int repeat,
+             const std::string& raw_image, int width, int height) {
+  auto scene = LoadSceneFile(scene_path);
+  if (!scene.ok()) return Die(scene.status());
+  if (width > 0) scene->image.width = width;
+  if (height > 0) scene->image.height = height;
+  std::vector<double> ours_s, raw_s;
+  FrameResult ours;
+  RawFrame raw;
+  for (int rep = 0; rep < repeat; ++rep) {
+    RenderOptions o;
+    o.threads = threads;
+    auto r = RenderFrame(*scene, o);
+    if (!r.ok()) return Die(r.status());
+    ours_s.push_back(r->stats.trace_seconds);
+    ours = std::move(*r);
+    auto x = RenderRawFrame(*scene, threads);
+    if (!x.ok()) return Die(x.status());
+    raw_s.push_back(x->trace_seconds);
+    raw = std::move(*x);
+  }
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  const double ot = median(ours_s), rt = median(raw_s);
+  const TraceCounters& c = ours.stats.counters;
+  const double ours_rays = static_cast<double>(c.TotalRays()), raw_rays = static_cast<double>(raw.total_rays());
+  auto diff = CompareImagesClamped(ours.image, raw.image);
+  if (!diff.ok()) return Die(diff.status());
+  if (!raw_image.empty())
+    if (absl::Status st = WriteImage(raw.image, raw_image); !st.ok()) return Die(st);
+  std::ofstream out(csv, std::ios::app);
+  if (out.tellp() == 0)
+    out << "scene,width,height,spp,threads,treeray_rays,raw_rays,treeray_primary,treeray_shadow,"
+           "treeray_reflected,treeray_refracted,raw_primary,raw_shadow,raw_reflected,raw_refracted,"
+           "treeray_trace_s,raw_trace_s,treeray_mrays_s,raw_mrays_s,ratio,rmse_vs_raw\n";
+  const double om = ours_rays / ot / 1e6, rm = raw_rays / rt / 1e6;
+  out << absl::StrFormat("%s,%d,%d,%d,%d,%.0f,%.0f,%d,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f,%.3f,%.3f,%.3f,%.5f\n",
+                         scene_path, scene->image.width, scene->image.height, scene->render.spp, threads, ours_rays,
+                         raw_rays, c.rays[0], c.rays[1], c.rays[2], c.rays[3], raw.rays[0], raw.rays[1],
+                         raw.rays[2], raw.rays[3], ot, rt, om, rm, om / rm, diff->rmse);
+  std::printf("%s: treeray %.2f Mrays/s (%.0f rays, %.3f s), raw Embree %.2f Mrays/s (%.0f rays, %.3f s): "
+              "%.3fx; RMSE between the images %.5f\n",
+              scene_path.c_str(), om, ours_rays, ot, rm, raw_rays, rt, om / rm, diff->rmse);
+  return 0;
+}
+
 }  // namespace treeray
 
 int main(int argc, char** argv) {
@@ -638,6 +691,18 @@ int main(int argc, char** argv) {
     int repeat = 5;
     if (a.size() >= 5 && a[3] == "--repeat") (void)absl::SimpleAtoi(a[4], &repeat);
     return treeray::EmbreeRaw(a[1], a[2], repeat);
+  }
+  if (a.size() >= 3 && a[0] == "frame-raw") {
+    int threads = 2, repeat = 3, width = 0, height = 0;
+    std::string image;
+    for (size_t i = 3; i + 1 < a.size(); i += 2) {
+      if (a[i] == "--threads") (void)absl::SimpleAtoi(a[i + 1], &threads);
+      if (a[i] == "--repeat") (void)absl::SimpleAtoi(a[i + 1], &repeat);
+      if (a[i] == "--image") image = a[i + 1];
+      if (a[i] == "--width") (void)absl::SimpleAtoi(a[i + 1], &width);
+      if (a[i] == "--height") (void)absl::SimpleAtoi(a[i + 1], &height);
+    }
+    return treeray::FrameRaw(a[1], a[2], threads, std::max(1, repeat), image, width, height);
   }
   if (a.size() >= 2 && a[0] == "tree") {
     size_t big = 1000000;
@@ -669,6 +734,6 @@ int main(int argc, char** argv) {
     return treeray::ReadBench(a[1], repeat);
   }
   if (a.size() == 3 && a[0] == "export-pov") return treeray::ExportPov(a[1], a[2]);
-  std::fprintf(stderr, "usage: treeray_bench error-time|embree-raw|export-pov SCENE OUT [...] | read FILE\n");
+  std::fprintf(stderr, "usage: treeray_bench error-time|embree-raw|frame-raw|export-pov SCENE OUT [...] | read FILE\n");
   return 2;
 }
