@@ -29,10 +29,12 @@ target_link_libraries(treeray_common
 
 # OpenImageIO and the 300-odd libraries it pulls in live in a module that
 # common/image.cc loads on first use, beside the executables.
-add_library(treeray_image_io MODULE image_io_module.cc)
-set_target_properties(treeray_image_io PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}
-                                                  CXX_VISIBILITY_PRESET hidden)
-target_include_directories(treeray_image_io PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(treeray_image_io PRIVATE treeray_warnings PkgConfig::OIIO)
-# Whatever links the common library may write images: the module is built with it.
-add_dependencies(treeray_common treeray_image_io)
+if(TREERAY_IMAGE_IO)
+  add_library(treeray_image_io MODULE image_io_module.cc)
+  set_target_properties(treeray_image_io PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}
+                                                    CXX_VISIBILITY_PRESET hidden)
+  target_include_directories(treeray_image_io PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(treeray_image_io PRIVATE treeray_warnings PkgConfig::OIIO)
+  # Whatever links the common library may write images: the module is built with it.
+  add_dependencies(treeray_common treeray_image_io)
+endif()

@@ -105,10 +105,10 @@ int AppendCover(const std::array<Vec3, 3>& v, double m, std::vector<float>& out)
 
 }  // namespace
 
-// Extends Embree's context with the double ray and the running (t, id)
-// best. Embree passes it back to our callbacks.
-struct ElementIntersector::Context {
-  RTCIntersectContext rtc;  // first member: Embree sees only this part
+// One ray's query: the double ray and its running (t, id) best. A packet
+// query has one per lane; Embree's ray id names the lane, since callbacks
+// may see a packet reordered or split.
+struct ElementIntersector::Lane {
   const ElementIntersector* self;
   RaySegment ray;      // tmax: the inclusive limit of this query
   double origin_mag;   // |origin|, componentwise max
@@ -123,7 +123,6 @@ struct ElementIntersector::Context {
     return RoundUp(t + kFloatT * (t + origin_mag) - base);
   }
   void Init(const ElementIntersector* s, const RaySegment& r) {
-    rtcInitIntersectContext(&rtc);
     self = s;
     ray = r;
     origin_mag = MaxAbsComponent(r.origin);
@@ -148,6 +147,14 @@ struct ElementIntersector::Context {
     return IntersectElement(self->elements_->Get(entry), id, r);
   }
   bool Beats(double t, ElementId id) const { return t < best_t || (t == best_t && id < best); }
+};
+
+// Extends Embree's context with the lanes of the query. Embree passes it
+// back to our callbacks.
+struct ElementIntersector::Context {
+  RTCIntersectContext rtc;  // first member: Embree sees only this part
+  Lane* lanes;
+  Lane& lane(RTCRayN* ray, unsigned n, unsigned i) const { return lanes[RTCRayN_id(ray, n, i)]; }
 };
 
 ElementIntersector::~ElementIntersector() {
@@ -262,31 +269,37 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(st
 }
 
 void ElementIntersector::TriangleFilter(const RTCFilterFunctionNArguments* args) {
-  if (args->valid[0] == 0) return;
-  auto* ctx = reinterpret_cast<Context*>(args->context);
-  const unsigned prim = RTCHitN_primID(args->hit, args->N, 0);
-  const uint32_t entry = ctx->self->cover_owner_[prim];
-  const ElementId id = ctx->self->elements_->id(entry);
-  float& tfar = RTCRayN_tfar(args->ray, args->N, 0);  // the candidate's float t
-  const auto t = ctx->TestCover(entry, id);
-  if (!t || tfar > ctx->FloatLimit(*t) || !ctx->Beats(*t, id)) {
-    args->valid[0] = 0;  // Embree restores the previous culling distance
-    return;
+  auto* ctx = reinterpret_cast<const Context*>(args->context);
+  for (unsigned i = 0; i < args->N; ++i) {
+    if (args->valid[i] == 0) continue;
+    Lane& lane = ctx->lane(args->ray, args->N, i);
+    const unsigned prim = RTCHitN_primID(args->hit, args->N, i);
+    const uint32_t entry = lane.self->cover_owner_[prim];
+    const ElementId id = lane.self->elements_->id(entry);
+    float& tfar = RTCRayN_tfar(args->ray, args->N, i);  // the candidate's float t
+    const auto t = lane.TestCover(entry, id);
+    if (!t || tfar > lane.FloatLimit(*t) || !lane.Beats(*t, id)) {
+      args->valid[i] = 0;  // Embree restores the previous culling distance
+      continue;
+    }
+    lane.best_t = *t;
+    lane.best = id;
+    lane.found = true;
+    tfar = lane.FloatLimit(*t);  // kept: Embree culls by it from now on
   }
-  ctx->best_t = *t;
-  ctx->best = id;
-  ctx->found = true;
-  tfar = ctx->FloatLimit(*t);  // kept: Embree culls by it from now on
 }
 
 void ElementIntersector::TriangleOccludedFilter(const RTCFilterFunctionNArguments* args) {
-  if (args->valid[0] == 0) return;
-  auto* ctx = reinterpret_cast<Context*>(args->context);
-  const unsigned prim = RTCHitN_primID(args->hit, args->N, 0);
-  const float tfar = RTCRayN_tfar(args->ray, args->N, 0);
-  const uint32_t entry = ctx->self->cover_owner_[prim];
-  const auto t = ctx->TestCover(entry, ctx->self->elements_->id(entry));
-  if (!t || tfar > ctx->FloatLimit(*t)) args->valid[0] = 0;
+  auto* ctx = reinterpret_cast<const Context*>(args->context);
+  for (unsigned i = 0; i < args->N; ++i) {
+    if (args->valid[i] == 0) continue;
+    const Lane& lane = ctx->lane(args->ray, args->N, i);
+    const unsigned prim = RTCHitN_primID(args->hit, args->N, i);
+    const float tfar = RTCRayN_tfar(args->ray, args->N, i);
+    const uint32_t entry = lane.self->cover_owner_[prim];
+    const auto t = lane.TestCover(entry, lane.self->elements_->id(entry));
+    if (!t || tfar > lane.FloatLimit(*t)) args->valid[i] = 0;
+  }
 }
 
 void ElementIntersector::AnalyticBounds(const RTCBoundsFunctionArguments* args) {
@@ -303,27 +316,34 @@ void ElementIntersector::AnalyticBounds(const RTCBoundsFunctionArguments* args) 
 }
 
 void ElementIntersector::AnalyticIntersect(const RTCIntersectFunctionNArguments* args) {
-  if (args->valid[0] == 0) return;
-  auto* ctx = reinterpret_cast<Context*>(args->context);
-  const uint32_t entry = ctx->self->analytic_[args->primID];
-  const ElementId id = ctx->self->elements_->id(entry);
-  const auto h = ctx->Test(entry, id);
-  if (!h || !ctx->Beats(h->t, id)) return;
-  ctx->best_t = h->t;
-  ctx->best = id;
-  ctx->found = true;
-  RTCRayHit* rh = reinterpret_cast<RTCRayHit*>(args->rayhit);
-  rh->ray.tfar = ctx->FloatLimit(h->t);
-  rh->hit.geomID = args->geomID;
-  rh->hit.primID = args->primID;
-  rh->hit.u = rh->hit.v = 0;
+  auto* ctx = reinterpret_cast<const Context*>(args->context);
+  RTCRayN* ray = RTCRayHitN_RayN(args->rayhit, args->N);
+  RTCHitN* hit = RTCRayHitN_HitN(args->rayhit, args->N);
+  for (unsigned i = 0; i < args->N; ++i) {
+    if (args->valid[i] == 0) continue;
+    Lane& lane = ctx->lane(ray, args->N, i);
+    const uint32_t entry = lane.self->analytic_[args->primID];
+    const ElementId id = lane.self->elements_->id(entry);
+    const auto h = lane.Test(entry, id);
+    if (!h || !lane.Beats(h->t, id)) continue;
+    lane.best_t = h->t;
+    lane.best = id;
+    lane.found = true;
+    RTCRayN_tfar(ray, args->N, i) = lane.FloatLimit(h->t);
+    RTCHitN_geomID(hit, args->N, i) = args->geomID;
+    RTCHitN_primID(hit, args->N, i) = args->primID;
+    RTCHitN_u(hit, args->N, i) = RTCHitN_v(hit, args->N, i) = 0;
+  }
 }
 
 void ElementIntersector::AnalyticOccluded(const RTCOccludedFunctionNArguments* args) {
-  if (args->valid[0] == 0) return;
-  auto* ctx = reinterpret_cast<Context*>(args->context);
-  const uint32_t entry = ctx->self->analytic_[args->primID];
-  if (ctx->Test(entry, ctx->self->elements_->id(entry))) reinterpret_cast<RTCRay*>(args->ray)->tfar = -INFINITY;
+  auto* ctx = reinterpret_cast<const Context*>(args->context);
+  for (unsigned i = 0; i < args->N; ++i) {
+    if (args->valid[i] == 0) continue;
+    const Lane& lane = ctx->lane(args->ray, args->N, i);
+    const uint32_t entry = lane.self->analytic_[args->primID];
+    if (lane.Test(entry, lane.self->elements_->id(entry))) RTCRayN_tfar(args->ray, args->N, i) = -INFINITY;
+  }
 }
 
 void ElementIntersector::FillRtcRay(const RaySegment& r, RTCRay& ray) {
@@ -342,31 +362,103 @@ void ElementIntersector::FillRtcRay(const RaySegment& r, RTCRay& ray) {
 }
 
 Hit ElementIntersector::Nearest(const RaySegment& r, double best_t, ElementId best) const {
-  if (entry_count_ == 0 || !(r.tmax > r.tmin)) return Hit{};
-  Context ctx;
-  ctx.Init(this, r);
-  ctx.best_t = best_t;
-  ctx.best = best;
-  RTCRayHit rh;
-  FillRtcRay(r, rh.ray);
-  rh.ray.tfar = ctx.FloatLimit(std::min(r.tmax, best_t));
-  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-  rtcIntersect1(scene_, &ctx.rtc, &rh);
-  if (!ctx.found) return Hit{};
-  return Hit{ctx.best_t, ctx.best};
+  Hit h;
+  NearestPacket(&r, 1, &best_t, &best, &h, /*coherent=*/false);
+  return h;
 }
 
 bool ElementIntersector::Occluded(const RaySegment& r) const {
-  if (entry_count_ == 0 || !(r.tmax > r.tmin)) return false;
+  bool blocked = false;
+  OccludedPacket(&r, 1, &blocked);
+  return blocked;
+}
+
+namespace {
+// Lane k of a packet from a single float ray.
+void SetLane(const RTCRay& r, unsigned k, RTCRay8& p) {
+  p.org_x[k] = r.org_x, p.org_y[k] = r.org_y, p.org_z[k] = r.org_z;
+  p.dir_x[k] = r.dir_x, p.dir_y[k] = r.dir_y, p.dir_z[k] = r.dir_z;
+  p.tnear[k] = r.tnear, p.tfar[k] = r.tfar, p.time[k] = r.time;
+  p.mask[k] = r.mask, p.flags[k] = r.flags, p.id[k] = k;
+}
+}  // namespace
+
+void ElementIntersector::NearestPacket(const RaySegment* rays, size_t n, const double* best_t,
+                                       const ElementId* best, Hit* out, bool coherent) const {
+  Lane lanes[kPacket];
   Context ctx;
-  ctx.Init(this, r);
-  ctx.ray.tmax = std::nextafter(r.tmax, -kInfinity);  // the open end
-  RTCRay ray;
-  FillRtcRay(r, ray);
-  ray.tfar = ctx.FloatLimit(ctx.ray.tmax);
-  rtcOccluded1(scene_, &ctx.rtc, &ray);
-  return ray.tfar < 0;
+  ctx.lanes = lanes;
+  alignas(32) int valid[kPacket] = {};
+  alignas(32) RTCRayHit8 rh;
+  bool any = false;
+  for (size_t k = 0; k < n; ++k) {
+    out[k] = Hit{};
+    const RaySegment& r = rays[k];
+    if (entry_count_ == 0 || !(r.tmax > r.tmin)) continue;
+    lanes[k].Init(this, r);
+    lanes[k].best_t = best_t[k];
+    lanes[k].best = best[k];
+    RTCRay one;
+    FillRtcRay(r, one);
+    one.tfar = lanes[k].FloatLimit(std::min(r.tmax, best_t[k]));
+    SetLane(one, static_cast<unsigned>(k), rh.ray);
+    rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
+    valid[k] = -1;
+    any = true;
+  }
+  if (!any) return;
+  rtcInitIntersectContext(&ctx.rtc);
+  ctx.rtc.flags = coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
+  if (n == 1) {
+    // One ray: Embree's single-ray traversal, no packet set-up.
+    RTCRayHit one;
+    FillRtcRay(rays[0], one.ray);
+    one.ray.tfar = rh.ray.tfar[0];
+    one.ray.id = 0;
+    one.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+    one.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+    rtcIntersect1(scene_, &ctx.rtc, &one);
+  } else {
+    rtcIntersect8(valid, scene_, &ctx.rtc, &rh);
+  }
+  for (size_t k = 0; k < n; ++k)
+    if (valid[k] != 0 && lanes[k].found) out[k] = Hit{lanes[k].best_t, lanes[k].best};
+}
+
+void ElementIntersector::OccludedPacket(const RaySegment* rays, size_t n, bool* blocked) const {
+  Lane lanes[kPacket];
+  Context ctx;
+  ctx.lanes = lanes;
+  alignas(32) int valid[kPacket] = {};
+  alignas(32) RTCRay8 p;
+  bool any = false;
+  for (size_t k = 0; k < n; ++k) {
+    blocked[k] = false;
+    const RaySegment& r = rays[k];
+    if (entry_count_ == 0 || !(r.tmax > r.tmin)) continue;
+    lanes[k].Init(this, r);
+    lanes[k].ray.tmax = std::nextafter(r.tmax, -kInfinity);  // the open end
+    RTCRay one;
+    FillRtcRay(r, one);
+    one.tfar = lanes[k].FloatLimit(lanes[k].ray.tmax);
+    SetLane(one, static_cast<unsigned>(k), p);
+    valid[k] = -1;
+    any = true;
+  }
+  if (!any) return;
+  rtcInitIntersectContext(&ctx.rtc);
+  if (n == 1) {
+    RTCRay one;
+    FillRtcRay(rays[0], one);
+    one.tfar = p.tfar[0];
+    one.id = 0;
+    rtcOccluded1(scene_, &ctx.rtc, &one);
+    blocked[0] = one.tfar < 0;
+    return;
+  }
+  rtcOccluded8(valid, scene_, &ctx.rtc, &p);
+  for (size_t k = 0; k < n; ++k) blocked[k] = valid[k] != 0 && p.tfar[k] < 0;
 }
 
 }  // namespace treeray

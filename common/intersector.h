@@ -64,6 +64,14 @@ class ElementIntersector {
   // Whether any element lies on the open interval (tmin, tmax).
   bool Occluded(const RaySegment& ray) const;
 
+  // The same for up to kPacket rays at once, traced as one Embree packet
+  // (`coherent`: neighbouring camera rays); each answer equals the one-ray
+  // query's.
+  static constexpr size_t kPacket = 8;  // AVX2's width
+  void NearestPacket(const RaySegment* rays, size_t n, const double* best_t, const ElementId* best, Hit* out,
+                     bool coherent) const;
+  void OccludedPacket(const RaySegment* rays, size_t n, bool* blocked) const;
+
   size_t size() const { return entry_count_; }
   const Box& bounds() const { return bounds_; }
   // The Embree scene, for benchmarks that trace the same rays raw.
@@ -72,6 +80,7 @@ class ElementIntersector {
   static void FillRtcRay(const RaySegment& ray, RTCRay& out);
 
  private:
+  struct Lane;
   struct Context;
   ElementIntersector() = default;
   static void TriangleFilter(const RTCFilterFunctionNArguments* args);

@@ -232,11 +232,21 @@ bool FrameTracer::IssuePrimaries(Outbox& out, SlotCounters& c) {
   const uint64_t first = next_pixel_.fetch_add(kPixelsPerIssue);
   const uint64_t last = std::min<uint64_t>(pixels_total_, first + kPixelsPerIssue);
   const uint64_t sent_before = sent_.load();
-  for (uint64_t pixel = first; pixel < last; ++pixel) {
-    for (int s = 0; s < rs.spp; ++s) {
-      RayPacket p;
-      p.ray = MakePrimaryRay(camera_, w, rs.seed, rs.spp, static_cast<uint32_t>(pixel), static_cast<uint32_t>(s));
-      node_->StartRay(std::move(p), out, c);
+  if (node_->TracesRuns()) {
+    thread_local std::vector<RayWork> run;
+    run.clear();
+    for (uint64_t pixel = first; pixel < last; ++pixel)
+      for (int s = 0; s < rs.spp; ++s)
+        run.push_back(
+            MakePrimaryRay(camera_, w, rs.seed, rs.spp, static_cast<uint32_t>(pixel), static_cast<uint32_t>(s)));
+    node_->TraceRun(run, out, c);
+  } else {
+    for (uint64_t pixel = first; pixel < last; ++pixel) {
+      for (int s = 0; s < rs.spp; ++s) {
+        RayPacket p;
+        p.ray = MakePrimaryRay(camera_, w, rs.seed, rs.spp, static_cast<uint32_t>(pixel), static_cast<uint32_t>(s));
+        node_->StartRay(std::move(p), out, c);
+      }
     }
   }
   issued_since_poll_.fetch_add(static_cast<int64_t>(sent_.load() - sent_before));

@@ -131,6 +131,75 @@ void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
   SendOn(std::move(p), out, c);
 }
 
+bool SlotNode::TracesRuns() const {
+  return mode_ == RecursionMode::kAccumulate && routing_->slot_count() == 1;
+}
+
+void SlotNode::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters& c) {
+  constexpr size_t kPacket = ElementIntersector::kPacket;
+  const ElementIntersector& x = processor_->intersector();
+  thread_local std::vector<RayWork> next, spawned;
+  thread_local std::vector<uint32_t> radiance, shadow;  // indexes into the wave
+  bool coherent = true;  // the first wave: camera rays through neighbouring pixels
+  while (!wave.empty()) {
+    next.clear();
+    radiance.clear();
+    shadow.clear();
+    for (uint32_t i = 0; i < wave.size(); ++i) {
+      ++c.trace.rays[static_cast<int>(wave[i].type)];
+      (wave[i].type == RayType::kShadow ? shadow : radiance).push_back(i);
+    }
+    c.visits += wave.size();
+    RaySegment seg[kPacket];
+    for (size_t b = 0; b < radiance.size(); b += kPacket) {
+      const size_t n = std::min(kPacket, radiance.size() - b);
+      double best_t[kPacket];
+      ElementId best[kPacket];
+      Hit hit[kPacket];
+      for (size_t k = 0; k < n; ++k) {
+        seg[k] = SegmentOf(wave[radiance[b + k]]);
+        best_t[k] = kInfinity;
+        best[k] = kNoElement;
+      }
+      x.NearestPacket(seg, n, best_t, best, hit, coherent);
+      for (size_t k = 0; k < n; ++k) {
+        const RayWork& r = wave[radiance[b + k]];
+        if (!hit[k].valid()) {
+          ++c.trace.misses;
+          out.AddToPixel({r.pixel, r.weight * shading_.settings.background});
+          continue;
+        }
+        ++c.trace.hits;
+        const absl::StatusOr<Element> e = processor_->element(hit[k].element);
+        if (!e.ok()) {
+          out.Fail(absl::Status(e.status().code(), absl::StrCat("slot ", slot_, ": shading a ray: ", e.status().message())));
+          return;
+        }
+        spawned.clear();
+        const Vec3 local = treeray::Shade(shading_, r, *e, hit[k].element, hit[k].t, spawned);
+        out.AddToPixel({r.pixel, r.weight * local});
+        next.insert(next.end(), spawned.begin(), spawned.end());
+      }
+    }
+    for (size_t b = 0; b < shadow.size(); b += kPacket) {
+      const size_t n = std::min(kPacket, shadow.size() - b);
+      bool blocked[kPacket];
+      for (size_t k = 0; k < n; ++k) seg[k] = SegmentOf(wave[shadow[b + k]]);
+      x.OccludedPacket(seg, n, blocked);
+      for (size_t k = 0; k < n; ++k) {
+        const RayWork& r = wave[shadow[b + k]];
+        if (blocked[k]) {
+          ++c.trace.shadow_blocked;
+        } else {
+          out.AddToPixel({r.pixel, r.weight});
+        }
+      }
+    }
+    wave.swap(next);
+    coherent = false;
+  }
+}
+
 void SlotNode::Shade(RayPacket p, Outbox& out, SlotCounters& c) {
   ++c.trace.hits;
   // Children are started before this frame returns, so each depth of the

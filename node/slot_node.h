@@ -102,6 +102,15 @@ class SlotNode {
   void HandleReturn(const ReturnPacket& packet, Outbox& out, SlotCounters& c);
   size_t waiting() const;
 
+  // Whether this slot traces runs: at one slot in accumulate mode every ray
+  // starts and ends here and adds straight to its pixel, so camera rays
+  // can be traced breadth first, a wave at a time, in Embree packets.
+  bool TracesRuns() const;
+  // Traces `rays` and everything they spawn that way (`rays` is used up).
+  // The counters and every pixel contribution are the ray-at-a-time
+  // path's, and pixel sums are exact, so the image is the same.
+  void TraceRun(std::vector<RayWork>& rays, Outbox& out, SlotCounters& c);
+
  private:
   // `blocked`: a shadow ray that met an occluder.
   void Finish(const RayPacket& p, const Vec3& radiance_or_factor, Outbox& out, SlotCounters& c,
