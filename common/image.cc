@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -114,9 +115,45 @@ absl::Status WritePng(const std::vector<unsigned char>& rgb, int width, int heig
 
 }  // namespace
 
+namespace {
+
+long SrgbCode(double c) { return std::lround(255.0 * LinearToSrgb(c)); }
+
+// steps[k]: the least linear value in [0, 1] whose code exceeds k, bisected
+// to adjacent doubles on the formula itself, so that counting the steps at
+// or below a value gives the formula's code without a pow per channel.
+const std::array<double, 255>& SrgbSteps() {
+  static const std::array<double, 255> steps = [] {
+    std::array<double, 255> at{};
+    for (int k = 0; k < 255; ++k) {
+      double lo = k == 0 ? 0.0 : at[k - 1], hi = 1.0;  // code(lo) <= k < code(hi)
+      if (SrgbCode(lo) > k) {
+        at[k] = lo;
+        continue;
+      }
+      for (;;) {
+        const double mid = lo + (hi - lo) / 2;
+        if (mid <= lo || mid >= hi) break;
+        (SrgbCode(mid) > k ? hi : lo) = mid;
+      }
+      at[k] = hi;
+    }
+    return at;
+  }();
+  return steps;
+}
+
+}  // namespace
+
 unsigned char EncodeSrgb8(double linear) {
   const double c = std::clamp(std::isnan(linear) ? 0.0 : linear, 0.0, 1.0);
-  return static_cast<unsigned char>(std::lround(255.0 * LinearToSrgb(c)));
+  const std::array<double, 255>& steps = SrgbSteps();
+  return static_cast<unsigned char>(std::upper_bound(steps.begin(), steps.end(), c) - steps.begin());
+}
+
+unsigned char EncodeSrgb8ByFormula(double linear) {
+  const double c = std::clamp(std::isnan(linear) ? 0.0 : linear, 0.0, 1.0);
+  return static_cast<unsigned char>(SrgbCode(c));
 }
 
 absl::Status CheckOutputPath(const std::string& path) {

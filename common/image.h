@@ -26,6 +26,8 @@ struct Image {
 
 // The 8-bit value the spec asks for: round(255 * sRGB(clamp(L, 0, 1))).
 unsigned char EncodeSrgb8(double linear);
+// The same from the formula, a pow per call: what EncodeSrgb8 must equal.
+unsigned char EncodeSrgb8ByFormula(double linear);
 
 // Checks that `path` has an extension we can write, before any work.
 absl::Status CheckOutputPath(const std::string& path);

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <random>
 
 #include "common/image.h"
 
@@ -79,6 +80,34 @@ TEST(Optics, SrgbEncoding) {
   EXPECT_EQ(EncodeSrgb8(0.5), 188);   // 255 * (1.055 * 0.5^(1/2.4) - 0.055) = 187.5
   EXPECT_EQ(EncodeSrgb8(0.002), 7);   // linear segment: 255 * 12.92 * 0.002 = 6.59
   EXPECT_NEAR(LinearToSrgb(0.0031308), 0.04045, 1e-5);  // the two pieces meet
+}
+
+// The step table gives the formula's code everywhere: seeded random values
+// over [0, 1] and on a log scale, and the doubles around every step.
+TEST(Optics, SrgbStepTableEqualsTheFormula) {
+  std::mt19937_64 rng(20261217);
+  std::uniform_real_distribution<double> unit(0, 1), exponent(-30, 0);
+  for (int i = 0; i < 200000; ++i) {
+    const double a = unit(rng), b = std::pow(10.0, exponent(rng));
+    ASSERT_EQ(EncodeSrgb8(a), EncodeSrgb8ByFormula(a)) << a;
+    ASSERT_EQ(EncodeSrgb8(b), EncodeSrgb8ByFormula(b)) << b;
+  }
+  int steps = 0;
+  for (double x = 0; x < 1;) {  // walk the codes: each step found and checked either side
+    const int code = EncodeSrgb8ByFormula(x);
+    double lo = x, hi = 1;
+    while (true) {
+      const double mid = lo + (hi - lo) / 2;
+      if (mid <= lo || mid >= hi) break;
+      (EncodeSrgb8ByFormula(mid) > code ? hi : lo) = mid;
+    }
+    for (double y : {lo, hi, std::nextafter(lo, 0.0), std::nextafter(hi, 2.0)})
+      ASSERT_EQ(EncodeSrgb8(y), EncodeSrgb8ByFormula(y)) << y;
+    ++steps;
+    x = hi;
+    if (EncodeSrgb8ByFormula(x) == 255) break;
+  }
+  EXPECT_EQ(steps, 255);
 }
 
 }  // namespace
