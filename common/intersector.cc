@@ -362,15 +362,39 @@ void ElementIntersector::FillRtcRay(const RaySegment& r, RTCRay& ray) {
 }
 
 Hit ElementIntersector::Nearest(const RaySegment& r, double best_t, ElementId best) const {
-  Hit h;
-  NearestPacket(&r, 1, &best_t, &best, &h, /*coherent=*/false);
-  return h;
+  if (entry_count_ == 0 || !(r.tmax > r.tmin)) return Hit{};
+  Lane lane;
+  lane.Init(this, r);
+  lane.best_t = best_t;
+  lane.best = best;
+  Context ctx;
+  ctx.lanes = &lane;
+  rtcInitIntersectContext(&ctx.rtc);
+  RTCRayHit rh;
+  FillRtcRay(r, rh.ray);
+  rh.ray.tfar = lane.FloatLimit(std::min(r.tmax, best_t));
+  rh.ray.id = 0;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(scene_, &ctx.rtc, &rh);
+  if (!lane.found) return Hit{};
+  return Hit{lane.best_t, lane.best};
 }
 
 bool ElementIntersector::Occluded(const RaySegment& r) const {
-  bool blocked = false;
-  OccludedPacket(&r, 1, &blocked);
-  return blocked;
+  if (entry_count_ == 0 || !(r.tmax > r.tmin)) return false;
+  Lane lane;
+  lane.Init(this, r);
+  lane.ray.tmax = std::nextafter(r.tmax, -kInfinity);  // the open end
+  Context ctx;
+  ctx.lanes = &lane;
+  rtcInitIntersectContext(&ctx.rtc);
+  RTCRay ray;
+  FillRtcRay(r, ray);
+  ray.tfar = lane.FloatLimit(lane.ray.tmax);
+  ray.id = 0;
+  rtcOccluded1(scene_, &ctx.rtc, &ray);
+  return ray.tfar < 0;
 }
 
 namespace {
@@ -385,6 +409,10 @@ void SetLane(const RTCRay& r, unsigned k, RTCRay8& p) {
 
 void ElementIntersector::NearestPacket(const RaySegment* rays, size_t n, const double* best_t,
                                        const ElementId* best, Hit* out, bool coherent) const {
+  if (n == 1) {  // Embree's one-ray traversal: no packet to set up
+    out[0] = Nearest(rays[0], best_t[0], best[0]);
+    return;
+  }
   Lane lanes[kPacket];
   Context ctx;
   ctx.lanes = lanes;
@@ -410,23 +438,16 @@ void ElementIntersector::NearestPacket(const RaySegment* rays, size_t n, const d
   if (!any) return;
   rtcInitIntersectContext(&ctx.rtc);
   ctx.rtc.flags = coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
-  if (n == 1) {
-    // One ray: Embree's single-ray traversal, no packet set-up.
-    RTCRayHit one;
-    FillRtcRay(rays[0], one.ray);
-    one.ray.tfar = rh.ray.tfar[0];
-    one.ray.id = 0;
-    one.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-    one.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-    rtcIntersect1(scene_, &ctx.rtc, &one);
-  } else {
-    rtcIntersect8(valid, scene_, &ctx.rtc, &rh);
-  }
+  rtcIntersect8(valid, scene_, &ctx.rtc, &rh);
   for (size_t k = 0; k < n; ++k)
     if (valid[k] != 0 && lanes[k].found) out[k] = Hit{lanes[k].best_t, lanes[k].best};
 }
 
 void ElementIntersector::OccludedPacket(const RaySegment* rays, size_t n, bool* blocked) const {
+  if (n == 1) {
+    blocked[0] = Occluded(rays[0]);
+    return;
+  }
   Lane lanes[kPacket];
   Context ctx;
   ctx.lanes = lanes;
@@ -448,15 +469,6 @@ void ElementIntersector::OccludedPacket(const RaySegment* rays, size_t n, bool* 
   }
   if (!any) return;
   rtcInitIntersectContext(&ctx.rtc);
-  if (n == 1) {
-    RTCRay one;
-    FillRtcRay(rays[0], one);
-    one.tfar = p.tfar[0];
-    one.id = 0;
-    rtcOccluded1(scene_, &ctx.rtc, &one);
-    blocked[0] = one.tfar < 0;
-    return;
-  }
   rtcOccluded8(valid, scene_, &ctx.rtc, &p);
   for (size_t k = 0; k < n; ++k) blocked[k] = valid[k] != 0 && p.tfar[k] < 0;
 }

@@ -659,7 +659,8 @@ int FrameRaw(const std::string& scene_path, const std::string& csv, int threads,
            "treeray_trace_s,raw_trace_s,treeray_mrays_s,raw_mrays_s,ratio,rmse_vs_raw\n";
   const double om = ours_rays / ot / 1e6, rm = raw_rays / rt / 1e6;
   out << absl::StrFormat("%s,%d,%d,%d,%d,%.0f,%.0f,%d,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f,%.3f,%.3f,%.3f,%.5f\n",
-                         scene_path, scene->image.width, scene->image.height, scene->render.spp, threads, ours_rays,
+                         std::filesystem::path(scene_path).stem().string(), scene->image.width,
+                         scene->image.height, scene->render.spp, threads, ours_rays,
                          raw_rays, c.rays[0], c.rays[1], c.rays[2], c.rays[3], raw.rays[0], raw.rays[1],
                          raw.rays[2], raw.rays[3], ot, rt, om, rm, om / rm, diff->rmse);
   std::printf("%s: treeray %.2f Mrays/s (%.0f rays, %.3f s), raw Embree %.2f Mrays/s (%.0f rays, %.3f s): "

@@ -11,15 +11,32 @@ out="$here/results"
 mkdir -p "$out"
 threads="$(nproc)"
 
-# ONLY=povray runs the POV-Ray comparison alone.
-if [ "${ONLY:-all}" = all ]; then
+# ONLY=SECTION[,SECTION...] runs only those of: error, embree, frame, povray.
+only="${ONLY:-all}"
+want() { [ "$only" = all ] || [[ ",$only," == *",$1,"* ]]; }
+# The 1M-triangle displaced mesh (gen_displaced.py): 1024 x 1024 for the
+# frame and POV-Ray sections, 512 x 512 (the same mesh) for error-time.
+mesh_dir="$(mktemp -d)"
+trap 'rm -rf "$mesh_dir"' EXIT
+python3 "$root/scenes/gen_displaced.py" "$mesh_dir/displaced-1m.ply" --width 1024 --height 1024 > /dev/null
+python3 - "$mesh_dir" <<'PY'
+import json, sys
+d = sys.argv[1]
+s = json.load(open(f"{d}/displaced-1m.json"))
+s["image"] = {"width": 512, "height": 512}
+json.dump(s, open(f"{d}/displaced-1m-512.json", "w"))
+PY
+
+if want error; then
 echo "== error against run time"
 : > "$out/error_time.csv"
 for s in cornell bunny; do
   "$bin/treeray_bench" error-time "$root/scenes/$s.json" "$out/error_time_$s.csv"
 done
+# The mesh: a reference of spp 64 (about 40 M rays) keeps this under a minute.
+"$bin/treeray_bench" error-time "$mesh_dir/displaced-1m-512.json" "$out/error_time_mesh.csv" --spps 1,2,4,8,16 --ref 64
 head -1 "$out/error_time_cornell.csv" > "$out/error_time.csv"
-tail -q -n +2 "$out"/error_time_cornell.csv "$out"/error_time_bunny.csv >> "$out/error_time.csv"
+tail -q -n +2 "$out"/error_time_cornell.csv "$out"/error_time_bunny.csv "$out"/error_time_mesh.csv >> "$out/error_time.csv"
 gnuplot <<GP
 set terminal pngcairo size 900,420
 set output "$out/error_time.png"
@@ -30,14 +47,18 @@ set xlabel "wall time (s)"
 set ylabel "RMSE (display range [0,1])"
 set grid
 plot "$out/error_time_cornell.csv" skip 1 using 3:4 with linespoints title "cornell", \
-     "$out/error_time_bunny.csv" skip 1 using 3:4 with linespoints title "bunny"
+     "$out/error_time_bunny.csv" skip 1 using 3:4 with linespoints title "bunny", \
+     "$out/error_time_mesh.csv" skip 1 using 3:4 with linespoints title "1M mesh 512^2 (ref spp 64)"
 unset logscale y
 set ylabel "PSNR (dB)"
 plot "$out/error_time_cornell.csv" skip 1 using 3:5 with linespoints title "cornell", \
-     "$out/error_time_bunny.csv" skip 1 using 3:5 with linespoints title "bunny"
+     "$out/error_time_bunny.csv" skip 1 using 3:5 with linespoints title "bunny", \
+     "$out/error_time_mesh.csv" skip 1 using 3:5 with linespoints title "1M mesh 512^2"
 unset multiplot
 GP
+fi
 
+if want embree; then
 echo "== intersection throughput against raw Embree"
 "$bin/treeray_bench" embree-raw "$root/scenes/bunny.json" "$out/embree_bunny.csv" --repeat 10
 "$bin/treeray_bench" embree-raw "$root/scenes/stanford-dragon.json" "$out/embree_dragon.csv" --repeat 10
@@ -46,14 +67,28 @@ tail -q -n +2 "$out/embree_bunny.csv" "$out/embree_dragon.csv" >> "$out/embree_r
 
 fi
 
+size_of() {  # SCENE_JSON SCALE -> "W H"
+  python3 -c "import json,sys; i=json.load(open('$1'))['image']; print(i['width'] * $2, i['height'] * $2)"
+}
+
+if want frame; then
+echo "== whole frames against a raw-Embree tracer ($threads threads, alternating, median of 3)"
+# treeray's embedded N = 1 and tests/bench/raw_frame.h render the same
+# frame (same rays, counted) in one process; the ratio is of Mrays/s in
+# the trace phase.
+rm -f "$out/frame_raw.csv"
+"$bin/treeray_bench" frame-raw "$mesh_dir/displaced-1m.json" "$out/frame_raw.csv" --threads "$threads"
+for s in bunny stanford-dragon cornell spheres; do
+  read -r W H < <(size_of "$root/scenes/$s.json" 4)
+  "$bin/treeray_bench" frame-raw "$root/scenes/$s.json" "$out/frame_raw.csv" --threads "$threads" --width "$W" --height "$H"
+done
+fi
+
+want povray || exit 0
 echo "== against POV-Ray ($threads threads; whole processes, alternating, median of 3)"
-# The scenes, and the 1M-triangle displaced mesh (gen_displaced.py) at
-# 1024 x 1024. Each row: medians of three alternating runs of each
-# renderer, the image difference, treeray's phase times (--stats) and its
-# start-up (`treeray --help`).
-mesh_dir="$(mktemp -d)"
-trap 'rm -rf "$mesh_dir"' EXIT
-python3 "$root/scenes/gen_displaced.py" "$mesh_dir/displaced-1m.ply" --width 1024 --height 1024 > /dev/null
+# The scenes, and the mesh at 1024 x 1024. Each row: medians of three
+# alternating runs of each renderer, the image difference, treeray's phase
+# times (--stats) and its start-up (`treeray --help`).
 /usr/bin/time -f "%e" -o "$mesh_dir/startup" "$bin/treeray" --help > /dev/null 2>&1 || true
 startup=$(tail -1 "$mesh_dir/startup")
 echo "scene,width,height,threads,treeray_s,povray_s,speedup,rmse,psnr_db,load_s,setup_s,trace_s,startup_s" > "$out/povray.csv"
@@ -86,7 +121,7 @@ PY
   rm -f "$out/$s.pov" "$out/${s}_stats.json"
 }
 for s in bunny stanford-dragon cornell spheres; do
-  read -r W H < <(python3 -c "import json,sys; i=json.load(open('$root/scenes/$s.json'))['image']; print(i['width'], i['height'])")
+  read -r W H < <(size_of "$root/scenes/$s.json" 1)
   for scale in 1 4; do pov_row "$root/scenes/$s.json" "$s" $((W * scale)) $((H * scale)); done
 done
 pov_row "$mesh_dir/displaced-1m.json" displaced-1m 1024 1024
