@@ -27,10 +27,18 @@ find_package(embree 3 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
 find_package(assimp CONFIG REQUIRED)
 find_package(tinyobjloader CONFIG REQUIRED)
-find_package(GTest REQUIRED)
-# OpenImageIO's CMake config names OpenCV's include dir; pkg-config does not.
-find_package(PkgConfig REQUIRED)
-pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
+# The daemons' container image builds with both off: it needs neither
+# GoogleTest nor OpenImageIO (deploy/Dockerfile).
+option(TREERAY_TESTS "Build the tests and benchmarks" ON)
+option(TREERAY_IMAGE_IO "Build libtreeray_image_io (OpenImageIO: EXR, JPEG, image reading)" ON)
+if(TREERAY_TESTS)
+  find_package(GTest REQUIRED)
+endif()
+if(TREERAY_IMAGE_IO)
+  # OpenImageIO's CMake config names OpenCV's include dir; pkg-config does not.
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
+endif()
 find_package(PNG REQUIRED)
 # A binary records only the shared libraries it uses (the daemons link the
 # common library but never its PNG writer).
@@ -41,4 +49,6 @@ add_subdirectory(proto)
 add_subdirectory(common)
 add_subdirectory(node)
 add_subdirectory(coordinator)
-add_subdirectory(tests)
+if(TREERAY_TESTS)
+  add_subdirectory(tests)
+endif()

@@ -1,24 +1,31 @@
-# treeray: one image for the coordinator, the nodes and the CLI.
+# treeray's daemons: one image for the coordinator and the nodes.
+#   deploy/make-base-image.sh                           (once, where no registry is reachable)
 #   docker build -f deploy/Dockerfile -t treeray .      (from the repository root)
-# Build stage: the same packages as a bare machine (deploy/install-deps.sh).
+# The CLI runs on the host (or anywhere the binaries are built); the image
+# holds `treeray` only for its `health` probe, which needs no image library.
+#
+# Build stage: the packages the three binaries need, no tests, no
+# OpenImageIO (deploy/install-deps.sh daemons).
 FROM debian:12 AS build
+# What the compose test prunes after itself (tests/docker/compose_test.sh).
+LABEL treeray.stage=build
 COPY deploy/install-deps.sh /src/deploy/install-deps.sh
-RUN bash /src/deploy/install-deps.sh
+RUN bash /src/deploy/install-deps.sh daemons
 COPY . /src
-RUN cmake -S /src -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release \
+RUN cmake -S /src -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DTREERAY_TESTS=OFF -DTREERAY_IMAGE_IO=OFF \
  && cmake --build /build --target treeray treeray-node treeray-coordinator
 
 # Runtime stage: the shared libraries the three binaries link (apt brings
-# their own dependencies), the binaries, and the example scenes.
+# their own dependencies) and the binaries.
 FROM debian:12-slim AS runtime
 RUN apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-      libabsl20220623 libassimp5 libembree3-3 libgrpc++1.51 libgrpc29 libopenimageio2.4 \
+      libabsl20220623 libassimp5 libembree3-3 libgrpc++1.51 libgrpc29 \
       libpng16-16 libprotobuf32 libtinyobjloader2rc10 \
- && rm -rf /var/lib/apt/lists/* \
+ && apt-get clean \
+ && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin \
  && useradd --system --uid 10001 --home-dir /var/lib/treeray --create-home treeray
-COPY --from=build /build/bin/treeray /build/bin/treeray-node /build/bin/treeray-coordinator /build/bin/libtreeray_image_io.so /usr/local/bin/
-COPY --from=build /src/scenes /scenes
+COPY --from=build /build/bin/treeray /build/bin/treeray-node /build/bin/treeray-coordinator /usr/local/bin/
 USER treeray
 WORKDIR /var/lib/treeray
 EXPOSE 7000 7100

@@ -1,13 +1,16 @@
 # A coordinator and 7 nodes (slots 1-7) on one host. From the repository root:
+#   deploy/make-base-image.sh        # where no registry is reachable
 #   docker-compose -f deploy/docker-compose.yml up -d --build
 #   build/bin/treeray render scenes/bunny.json -o bunny.png --coordinator 127.0.0.1:7100
 # Only the coordinator's port is published; nodes reach each other on the
-# compose network by service name. The scenes folder (TREERAY_SCENES, default
-# the repository's scenes/) is mounted read-only at /scenes in every container.
+# compose network by service name. TREERAY_IMAGE (default treeray:latest)
+# and TREERAY_PORT (the published port, default 7100) let a test run its
+# own. The scenes folder (TREERAY_SCENES, default the repository's scenes/)
+# is mounted read-only at /scenes in every container.
 version: "3.8"
 
 x-node: &node
-  image: treeray:latest
+  image: ${TREERAY_IMAGE:-treeray:latest}
   restart: unless-stopped
   depends_on:
     - coordinator
@@ -24,7 +27,7 @@ x-node: &node
 
 services:
   coordinator:
-    image: treeray:latest
+    image: ${TREERAY_IMAGE:-treeray:latest}
     build:
       context: ..
       dockerfile: deploy/Dockerfile
@@ -40,7 +43,7 @@ services:
       retries: 3
       start_period: 5s
     ports:
-      - "7100:7100"
+      - "${TREERAY_PORT:-7100}:7100"
     volumes:
       - ${TREERAY_SCENES:-../scenes}:/scenes:ro
   node1:

@@ -1,17 +1,26 @@
 #!/usr/bin/env bash
 # Installs every Debian 12 package that treeray's build, tests and benchmarks
 # need. Idempotent and non-interactive; run as root on a bare machine.
+#   deploy/install-deps.sh            everything (the README's commands, CI)
+#   deploy/install-deps.sh daemons    only what building the three binaries
+#                                     without tests or OpenImageIO needs
+#                                     (deploy/Dockerfile's build stage)
 set -euo pipefail
 
-packages=(
+daemon_packages=(
   # toolchain
-  build-essential cmake ninja-build pkg-config git ca-certificates
+  build-essential cmake ninja-build pkg-config ca-certificates
   # wire format and RPC
   protobuf-compiler libprotobuf-dev libgrpc++-dev protobuf-compiler-grpc
   # core libraries
-  libabsl-dev libglm-dev libopenimageio-dev openimageio-tools libembree-dev libpng-dev
+  libabsl-dev libglm-dev libembree-dev libpng-dev
   # scene loading: JSON, PLY (assimp), OBJ (tinyobjloader)
   nlohmann-json3-dev libassimp-dev libtinyobjloader-dev
+)
+packages=(
+  "${daemon_packages[@]}" git
+  # image formats beyond PNG and PFM, image reading (libtreeray_image_io.so)
+  libopenimageio-dev openimageio-tools
   # tests
   libgtest-dev libgmock-dev
   # benchmarks and reports
@@ -19,6 +28,11 @@ packages=(
   # deployment checks (compose validation, manifest parsing, namespaces)
   iproute2 python3-yaml docker-compose
 )
+case "${1:-all}" in
+  all) ;;
+  daemons) packages=("${daemon_packages[@]}") ;;
+  *) echo "install-deps: unknown set '$1' (all or daemons)" >&2; exit 2 ;;
+esac
 
 export DEBIAN_FRONTEND=noninteractive
 SUDO=""

@@ -48,3 +48,8 @@ set_tests_properties(deploy_compose_config PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME deploy_multi_host_netns
   COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/netns/multi_host_test.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${PROJECT_SOURCE_DIR})
 set_tests_properties(deploy_multi_host_netns PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+# The compose cluster run for real: builds the daemon image (about 10 min on
+# 2 cores), so it runs alone; skipped (77) where dockerd cannot run.
+add_test(NAME docker_compose_cluster
+  COMMAND bash ${PROJECT_SOURCE_DIR}/tests/docker/compose_test.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${PROJECT_SOURCE_DIR})
+set_tests_properties(docker_compose_cluster PROPERTIES LABELS docker SKIP_RETURN_CODE 77 TIMEOUT 3000 RUN_SERIAL TRUE)
