@@ -9,6 +9,8 @@
 #include <memory>
 #include <vector>
 
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "common/exact_sum.h"
 #include "node/slot_node.h"
@@ -22,9 +24,22 @@ class Film {
   explicit Film(uint32_t pixels) : pixels_(pixels), tiles_((pixels + kTilePixels - 1) / kTilePixels) {}
 
   uint32_t pixels() const { return pixels_; }
-  void AddAll(const std::vector<PixelContribution>& batch) {
+  // Adds every contribution that can be summed exactly; an error names the
+  // first that cannot (not finite, or beyond 2^66), which is left out.
+  absl::Status AddAll(const std::vector<PixelContribution>& batch) {
+    absl::Status st;
     absl::MutexLock lock(&mu_);
-    for (const PixelContribution& c : batch) Tile(c.pixel / kTilePixels)[c.pixel % kTilePixels].Add(c.value);
+    for (const PixelContribution& c : batch) {
+      if (!ExactSum::Summable(c.value)) {
+        if (st.ok())
+          st = absl::OutOfRangeError(absl::StrCat("pixel ", c.pixel, ": a contribution of (", c.value.x, ", ",
+                                                  c.value.y, ", ", c.value.z,
+                                                  ") is not finite or beyond 2^66, which pixel sums cannot hold"));
+        continue;
+      }
+      Tile(c.pixel / kTilePixels)[c.pixel % kTilePixels].Add(c.value);
+    }
+    return st;
   }
   // Adds raw sums for pixels [first, first + count), as sent by a node.
   void AddRaw(uint32_t first, const std::vector<ExactSum>& sums) {

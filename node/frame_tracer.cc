@@ -151,7 +151,7 @@ class WorkerOutbox : public Outbox {
   void Fail(absl::Status status) override { fail_(std::move(status)); }
   void FlushPixels() {
     if (pending_.empty()) return;
-    film_.AddAll(pending_);
+    if (absl::Status st = film_.AddAll(pending_); !st.ok()) fail_(std::move(st));
     pending_.clear();
   }
 

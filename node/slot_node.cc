@@ -318,7 +318,13 @@ void SlotNode::HandleReturn(const ReturnPacket& rp, Outbox& out, SlotCounters& c
     Shard& shard = shards_[rp.to.wait_id % kShards];
     absl::MutexLock lock(&shard.mu);
     auto it = shard.waiting.find(rp.to.wait_id);
-    if (it == shard.waiting.end()) return;  // unknown: dropped (validated upstream)
+    if (it == shard.waiting.end()) {
+      // Nothing here waits for it: dropping it would leave a pixel
+      // silently short, so the frame fails instead.
+      out.Fail(absl::InternalError(absl::StrCat("slot ", slot_, ": a return packet for pixel ", rp.pixel,
+                                                " names wait id ", rp.to.wait_id, ", which no ray here awaits")));
+      return;
+    }
     it->second.total.Add(rp.value);
     if (--it->second.remaining > 0) return;
     done = it->second;

@@ -68,7 +68,8 @@ class Outbox {
   virtual void SendReturn(Slot from, Slot to, ReturnPacket packet) = 0;
   virtual void AddToPixel(PixelContribution c) = 0;
   // A packet this slot cannot handle (it names an element the slot does
-  // not hold): the frame fails with `status` rather than a wrong pixel.
+  // not hold, or a wait no ray here has): the frame fails with `status`
+  // rather than a wrong pixel.
   virtual void Fail(absl::Status status) = 0;
 };
 

@@ -29,7 +29,8 @@ treeray_test(common_test
   common/surface_hit_test.cc
   common/tree_slots_test.cc
 )
-treeray_test(node_test node/node_host_test.cc node/peer_links_test.cc node/routing_test.cc node/wire_test.cc)
+treeray_test(node_test node/node_host_test.cc node/peer_links_test.cc node/routing_test.cc node/slot_node_test.cc
+             node/wire_test.cc)
 treeray_test(render_test coordinator/cli_test.cc coordinator/coordinator_test.cc coordinator/golden_test.cc
   coordinator/memory_test.cc coordinator/stiff_scene_test.cc)
 add_dependencies(render_test treeray)

@@ -45,7 +45,7 @@ port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); p
 compose() { TREERAY_IMAGE="$tag" TREERAY_PORT="$port" docker-compose -p "$project" -f "$src/deploy/docker-compose.yml" "$@"; }
 cleanup() {
   set +e
-  compose down -v --remove-orphans > /dev/null 2>&1
+  timeout 300 compose down -v --remove-orphans > /dev/null 2>&1
   docker rmi -f "$tag" > /dev/null 2>&1
   docker image prune -f --filter label=treeray.stage=build > /dev/null 2>&1
   if [ -n "$dockerd_pid" ]; then kill "$dockerd_pid"; wait "$dockerd_pid" 2> /dev/null; fi
@@ -66,7 +66,7 @@ say "image $tag: $((size / 1000000)) MB"
 coordinator="127.0.0.1:$port"
 wait_healthy() {  # until `treeray status` says every slot is ok, at most $1 s
   local until=$(($(date +%s) + $1))
-  while ! "$bin/treeray" status --coordinator "$coordinator" > "$work/status" 2>&1; do
+  while ! timeout 30 "$bin/treeray" status --coordinator "$coordinator" > "$work/status" 2>&1; do
     if [ "$(date +%s)" -ge "$until" ]; then
       cat "$work/status"
       compose ps
@@ -78,15 +78,16 @@ wait_healthy() {  # until `treeray status` says every slot is ok, at most $1 s
   done
 }
 say "up (coordinator on $coordinator)"
-compose up -d --no-build > /dev/null 2>&1
+timeout 300 compose up -d --no-build > "$work/up.log" 2>&1 || { cat "$work/up.log"; echo "FAIL: compose up"; exit 1; }
 wait_healthy 120
 say "healthy: $(head -1 "$work/status")"
 
 render_both() {  # SCENE TAG: the cluster's image must equal the embedded one
   local scene="$src/scenes/$1.json"
-  "$bin/treeray" render "$scene" -o "$work/$1_$2_cluster.pfm" --coordinator "$coordinator" > "$work/render.log" 2>&1 ||
+  timeout 300 "$bin/treeray" render "$scene" -o "$work/$1_$2_cluster.pfm" --coordinator "$coordinator" \
+      > "$work/render.log" 2>&1 ||
     { cat "$work/render.log"; echo "FAIL: $1 through the compose cluster ($2)"; exit 1; }
-  [ -f "$work/$1_embedded.pfm" ] || "$bin/treeray" render "$scene" -o "$work/$1_embedded.pfm" > /dev/null 2>&1
+  [ -f "$work/$1_embedded.pfm" ] || timeout 300 "$bin/treeray" render "$scene" -o "$work/$1_embedded.pfm" > /dev/null 2>&1
   cmp -s "$work/$1_$2_cluster.pfm" "$work/$1_embedded.pfm" ||
     { echo "FAIL: $1 ($2): the compose cluster's image differs from the embedded render"; exit 1; }
   say "$1 ($2): identical to the embedded render"
@@ -110,7 +111,7 @@ say "$victim restarted by its policy"
 wait_healthy 60
 render_both bunny after-kill
 grep -q "^3 .* ok$" "$work/status" || { cat "$work/status"; echo "FAIL: slot 3 is not back"; exit 1; }
-"$bin/treeray" status --coordinator "$coordinator" > "$work/status"
+timeout 30 "$bin/treeray" status --coordinator "$coordinator" > "$work/status"
 grep -q "^7 of 7 slots registered; scene loaded" "$work/status" ||
   { cat "$work/status"; echo "FAIL: treeray status does not show 7 slots and the scene"; exit 1; }
 awk 'NR > 2 && $4 == 0 { bad = 1 } END { exit bad }' "$work/status" ||
