@@ -34,6 +34,18 @@ option(TREERAY_IMAGE_IO "Build libtreeray_image_io (OpenImageIO: EXR, JPEG, imag
 if(TREERAY_TESTS)
   find_package(GTest REQUIRED)
 endif()
+# libFuzzer targets (tests/fuzz/): everything is built with the fuzzer's
+# coverage, AddressSanitizer and UndefinedBehaviorSanitizer (UB aborts, so
+# the fuzzer keeps the input). Needs clang (clang-14, libclang-rt-14-dev).
+option(TREERAY_FUZZ "Build the libFuzzer targets bin/fuzz_* (clang only)" OFF)
+if(TREERAY_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "TREERAY_FUZZ needs clang: -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 if(TREERAY_IMAGE_IO)
   # OpenImageIO's CMake config names OpenCV's include dir; pkg-config does not.
   find_package(PkgConfig REQUIRED)
@@ -51,4 +63,7 @@ add_subdirectory(node)
 add_subdirectory(coordinator)
 if(TREERAY_TESTS)
   add_subdirectory(tests)
+endif()
+if(TREERAY_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

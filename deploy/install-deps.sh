@@ -21,8 +21,8 @@ packages=(
   "${daemon_packages[@]}" git
   # image formats beyond PNG and PFM, image reading (libtreeray_image_io.so)
   libopenimageio-dev openimageio-tools
-  # tests
-  libgtest-dev libgmock-dev
+  # tests; fuzzing (tests/fuzz: clang with libFuzzer and the sanitizers)
+  libgtest-dev libgmock-dev clang-14 libclang-rt-14-dev
   # benchmarks and reports
   povray gnuplot-nox python3
   # deployment checks (compose validation, manifest parsing, namespaces)
