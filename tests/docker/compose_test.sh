@@ -42,10 +42,12 @@ fi
 project="treeray-test-$$"
 tag="treeray:compose-test-$$"
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
-compose() { TREERAY_IMAGE="$tag" TREERAY_PORT="$port" docker-compose -p "$project" -f "$src/deploy/docker-compose.yml" "$@"; }
+compose() {  # bounded: no compose command may hang the test
+  TREERAY_IMAGE="$tag" TREERAY_PORT="$port" timeout 300 docker-compose -p "$project" -f "$src/deploy/docker-compose.yml" "$@"
+}
 cleanup() {
   set +e
-  timeout 300 compose down -v --remove-orphans > /dev/null 2>&1
+  compose down -v --remove-orphans > /dev/null 2>&1
   docker rmi -f "$tag" > /dev/null 2>&1
   docker image prune -f --filter label=treeray.stage=build > /dev/null 2>&1
   if [ -n "$dockerd_pid" ]; then kill "$dockerd_pid"; wait "$dockerd_pid" 2> /dev/null; fi
@@ -78,7 +80,7 @@ wait_healthy() {  # until `treeray status` says every slot is ok, at most $1 s
   done
 }
 say "up (coordinator on $coordinator)"
-timeout 300 compose up -d --no-build > "$work/up.log" 2>&1 || { cat "$work/up.log"; echo "FAIL: compose up"; exit 1; }
+compose up -d --no-build > "$work/up.log" 2>&1 || { cat "$work/up.log"; echo "FAIL: compose up"; exit 1; }
 wait_healthy 120
 say "healthy: $(head -1 "$work/status")"
 
