@@ -398,14 +398,22 @@ bool ElementIntersector::Occluded(const RaySegment& r) const {
 }
 
 namespace {
-// Lane k of a packet from a single float ray.
-void SetLane(const RTCRay& r, unsigned k, RTCRay8& p) {
-  p.org_x[k] = r.org_x, p.org_y[k] = r.org_y, p.org_z[k] = r.org_z;
-  p.dir_x[k] = r.dir_x, p.dir_y[k] = r.dir_y, p.dir_z[k] = r.dir_z;
-  p.tnear[k] = r.tnear, p.tfar[k] = r.tfar, p.time[k] = r.time;
-  p.mask[k] = r.mask, p.flags[k] = r.flags, p.id[k] = k;
+// Lane k of a packet: Embree's float ray for `r`, culled at `tfar`.
+void SetLane(const RaySegment& r, float tfar, unsigned k, RTCRay8& p) {
+  RTCRay one;
+  ElementIntersector::FillRtcRay(r, one);
+  p.org_x[k] = one.org_x, p.org_y[k] = one.org_y, p.org_z[k] = one.org_z;
+  p.dir_x[k] = one.dir_x, p.dir_y[k] = one.dir_y, p.dir_z[k] = one.dir_z;
+  p.tnear[k] = one.tnear, p.tfar[k] = tfar, p.time[k] = one.time;
+  p.mask[k] = one.mask, p.flags[k] = one.flags, p.id[k] = k;
 }
 }  // namespace
+
+bool ElementIntersector::StartLane(const RaySegment& r, Lane& lane) const {
+  if (entry_count_ == 0 || !(r.tmax > r.tmin)) return false;
+  lane.Init(this, r);
+  return true;
+}
 
 void ElementIntersector::NearestPacket(const RaySegment* rays, size_t n, const double* best_t,
                                        const ElementId* best, Hit* out, bool coherent) const {
@@ -422,14 +430,10 @@ void ElementIntersector::NearestPacket(const RaySegment* rays, size_t n, const d
   for (size_t k = 0; k < n; ++k) {
     out[k] = Hit{};
     const RaySegment& r = rays[k];
-    if (entry_count_ == 0 || !(r.tmax > r.tmin)) continue;
-    lanes[k].Init(this, r);
+    if (!StartLane(r, lanes[k])) continue;
     lanes[k].best_t = best_t[k];
     lanes[k].best = best[k];
-    RTCRay one;
-    FillRtcRay(r, one);
-    one.tfar = lanes[k].FloatLimit(std::min(r.tmax, best_t[k]));
-    SetLane(one, static_cast<unsigned>(k), rh.ray);
+    SetLane(r, lanes[k].FloatLimit(std::min(r.tmax, best_t[k])), static_cast<unsigned>(k), rh.ray);
     rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
     rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
     valid[k] = -1;
@@ -457,13 +461,9 @@ void ElementIntersector::OccludedPacket(const RaySegment* rays, size_t n, bool* 
   for (size_t k = 0; k < n; ++k) {
     blocked[k] = false;
     const RaySegment& r = rays[k];
-    if (entry_count_ == 0 || !(r.tmax > r.tmin)) continue;
-    lanes[k].Init(this, r);
+    if (!StartLane(r, lanes[k])) continue;
     lanes[k].ray.tmax = std::nextafter(r.tmax, -kInfinity);  // the open end
-    RTCRay one;
-    FillRtcRay(r, one);
-    one.tfar = lanes[k].FloatLimit(lanes[k].ray.tmax);
-    SetLane(one, static_cast<unsigned>(k), p);
+    SetLane(r, lanes[k].FloatLimit(lanes[k].ray.tmax), static_cast<unsigned>(k), p);
     valid[k] = -1;
     any = true;
   }

@@ -83,6 +83,8 @@ class ElementIntersector {
   struct Lane;
   struct Context;
   ElementIntersector() = default;
+  // Sets up `lane` for `r`; false when the ray can meet nothing here.
+  bool StartLane(const RaySegment& r, Lane& lane) const;
   static void TriangleFilter(const RTCFilterFunctionNArguments* args);
   static void TriangleOccludedFilter(const RTCFilterFunctionNArguments* args);
   static void AnalyticBounds(const RTCBoundsFunctionArguments* args);

@@ -12,6 +12,7 @@
 
 #include "common/camera.h"
 #include "node/wire.h"
+#include "tests/fuzz/fuzz_support.h"
 #include "proto/treeray.pb.h"
 
 namespace {
@@ -77,25 +78,13 @@ void WriteSeeds(const char* dir) {
       w.Add(p);
     }
     if (mode == RecursionMode::kReturn) w.Add(ReturnPacket{{1, 5}, Vec3(0.125f), 12});
-    const std::string bytes = std::string(1, static_cast<char>(mode == RecursionMode::kReturn)) +
-                              w.Take().SerializeAsString();
-    const std::string path = std::string(dir) + "/seed" + std::to_string(n++);
-    if (FILE* f = std::fopen(path.c_str(), "wb")) {
-      std::fwrite(bytes.data(), 1, bytes.size(), f);
-      std::fclose(f);
-    }
+    fuzz::WriteSeed(dir, n++, static_cast<char>(mode == RecursionMode::kReturn), w.Take().SerializeAsString());
   }
 }
 
 }  // namespace
 
-extern "C" int LLVMFuzzerInitialize(int*, char***) {
-  if (const char* dir = std::getenv("TREERAY_FUZZ_SEEDS")) {
-    WriteSeeds(dir);
-    std::exit(0);
-  }
-  return 0;
-}
+extern "C" int LLVMFuzzerInitialize(int*, char***) { return fuzz::SeedsOnRequest(WriteSeeds); }
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size < 1) return 0;

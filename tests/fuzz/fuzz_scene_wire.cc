@@ -11,6 +11,7 @@
 
 #include "node/node_host.h"
 #include "node/scene_wire.h"
+#include "tests/fuzz/fuzz_support.h"
 #include "proto/cluster.pb.h"
 
 namespace {
@@ -21,12 +22,7 @@ constexpr uint32_t kElements = 1000;
 constexpr size_t kMaterials = 4;
 
 void Write(const char* dir, int n, char kind, const google::protobuf::Message& m) {
-  const std::string bytes = std::string(1, kind) + m.SerializeAsString();
-  const std::string path = std::string(dir) + "/seed" + std::to_string(n);
-  if (FILE* f = std::fopen(path.c_str(), "wb")) {
-    std::fwrite(bytes.data(), 1, bytes.size(), f);
-    std::fclose(f);
-  }
+  fuzz::WriteSeed(dir, n, kind, m.SerializeAsString());
 }
 
 void WriteSeeds(const char* dir) {
@@ -86,13 +82,7 @@ NodeHost& Host() {
 
 }  // namespace
 
-extern "C" int LLVMFuzzerInitialize(int*, char***) {
-  if (const char* dir = std::getenv("TREERAY_FUZZ_SEEDS")) {
-    WriteSeeds(dir);
-    std::exit(0);
-  }
-  return 0;
-}
+extern "C" int LLVMFuzzerInitialize(int*, char***) { return fuzz::SeedsOnRequest(WriteSeeds); }
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size < 1) return 0;

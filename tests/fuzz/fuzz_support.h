@@ -6,17 +6,39 @@
 
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <string>
 
 namespace treeray::fuzz {
 
-inline std::string WriteInput(const uint8_t* data, size_t size, const char* extension) {
-  const std::string path = "/tmp/treeray_fuzz_" + std::to_string(getpid()) + extension;
+inline void WriteFile(const std::string& path, const void* data, size_t size) {
   if (FILE* f = std::fopen(path.c_str(), "wb")) {
     std::fwrite(data, 1, size, f);
     std::fclose(f);
   }
+}
+
+inline std::string WriteInput(const uint8_t* data, size_t size, const char* extension) {
+  const std::string path = "/tmp/treeray_fuzz_" + std::to_string(getpid()) + extension;
+  WriteFile(path, data, size);
   return path;
+}
+
+// Seed n of a target whose inputs are one byte (`kind`) then a protobuf.
+inline void WriteSeed(const char* dir, int n, char kind, const std::string& message) {
+  const std::string bytes = std::string(1, kind) + message;
+  WriteFile(std::string(dir) + "/seed" + std::to_string(n), bytes.data(), bytes.size());
+}
+
+// TREERAY_FUZZ_SEEDS=DIR: `write(DIR)` makes the seed corpus and the
+// process exits; for LLVMFuzzerInitialize.
+template <typename Write>
+int SeedsOnRequest(Write write) {
+  if (const char* dir = std::getenv("TREERAY_FUZZ_SEEDS")) {
+    write(dir);
+    std::exit(0);
+  }
+  return 0;
 }
 
 // The mesh loaders' contract: a triangle's corners index the vertices
