@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "common/interval_tree.h"
 #include "common/scene_loader.h"
@@ -98,17 +99,32 @@ absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot want
   if (wanted > n)
     return absl::InvalidArgumentError(absl::StrCat("register: slot ", wanted, " is not a slot of this ", n,
                                                    "-node tree (", address, ")"));
+  const absl::Time now = absl::Now();
   if (wanted == 0) {
     for (Slot k = 1; k <= n && wanted == 0; ++k)
       if (members_[k - 1].address == address) wanted = k;  // the same node again
     for (Slot k = 1; k <= n && wanted == 0; ++k)
       if (members_[k - 1].address.empty()) wanted = k;
-    if (wanted == 0)
-      return absl::ResourceExhaustedError(
-          absl::StrCat("register: all ", n, " slots are taken; ", address, " must name its slot to replace one"));
+    if (wanted == 0) {
+      // Every slot is taken: a spare, until a frame loses a node.
+      auto it = std::find_if(spares_.begin(), spares_.end(), [&](const Member& m) { return m.address == address; });
+      if (it == spares_.end()) {
+        Member& m = spares_.emplace_back();
+        m.address = address;
+        m.stub = wire::NodeService::NewStub(options_.channels(address));
+        it = spares_.end() - 1;
+        if (options_.log) std::fprintf(stderr, "treeray-coordinator: spare registered at %s\n", address.c_str());
+      }
+      it->memory_bytes = memory_bytes;
+      it->last_seen = now;
+      return 0;
+    }
   }
+  // A spare that names a slot leaves the spares.
+  std::erase_if(spares_, [&](const Member& m) { return m.address == address; });
   Member& m = members_[wanted - 1];
   m.memory_bytes = memory_bytes;
+  m.last_seen = now;
   if (m.address == address) return wanted;  // a heartbeat: nothing changed
   if (options_.log)
     std::fprintf(stderr, "treeray-coordinator: slot %u %s %s\n", wanted,
@@ -157,7 +173,7 @@ absl::Status Coordinator::CheckMembers() const {
 absl::Status Coordinator::PlaceScene() {
   std::shared_ptr<const SceneSource> source;
   uint64_t version;
-  std::vector<wire::NodeService::Stub*> stubs;
+  std::vector<std::shared_ptr<wire::NodeService::Stub>> stubs;
   std::vector<std::string> addresses;
   uint64_t memory = 0;  // the nodes' together; 0 = one did not say
   bool all_said = true;
@@ -166,7 +182,7 @@ absl::Status Coordinator::PlaceScene() {
     source = scene_;
     version = scene_version_;
     for (const Member& m : members_) {
-      stubs.push_back(m.stub.get());
+      stubs.push_back(m.stub);
       addresses.push_back(m.address);
       memory += std::min<uint64_t>(m.memory_bytes, uint64_t{1} << 56);  // no sum overflows
       all_said &= m.memory_bytes > 0;
@@ -256,7 +272,8 @@ absl::Status Coordinator::PlaceScene() {
   for (Slot k = 1; k <= n; ++k)
     if (!seen[k]) return absl::InternalError(absl::StrCat("place: ", Where(k), " did not report"));
   absl::MutexLock lock(&mu_);
-  for (Member& m : members_) m.placed_version = version;
+  for (Slot k = 1; k <= n; ++k)
+    if (members_[k - 1].stub == stubs[k - 1]) members_[k - 1].placed_version = version;
   if (options_.log)
     std::fprintf(stderr, "treeray-coordinator: placed %zu elements over %u slots (capacity %llu)\n",
                  static_cast<size_t>(elements), n, static_cast<unsigned long long>(capacity_));
@@ -433,16 +450,170 @@ absl::Status Coordinator::CollectFrames(const std::vector<wire::NodeService::Stu
 
 absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request) {
   absl::MutexLock frame_lock(&frame_mu_);
+  const absl::Duration wait = request.wait_for_node > absl::ZeroDuration() ? request.wait_for_node
+                                                                          : options_.wait_for_node;
+  // How far the frame got, for the report of a loss.
+  uint64_t issued = 0, total = 0;
+  FrameRequest tracked = request;
+  tracked.progress = [&](uint64_t i, uint64_t t, uint64_t rays) {
+    issued = i;
+    total = t;
+    if (request.progress) request.progress(i, t, rays);
+  };
+  std::vector<std::string> events;
+  for (int recoveries = 0;; ++recoveries) {
+    issued = total = 0;
+    auto result = TryFrame(tracked);
+    if (result.ok()) {
+      result->stats.events = std::move(events);
+      return result;
+    }
+    // Bad input, a cancel or a full cluster are not a lost node.
+    const absl::StatusCode code = result.status().code();
+    if (code != absl::StatusCode::kUnavailable && code != absl::StatusCode::kDeadlineExceeded &&
+        code != absl::StatusCode::kInternal && code != absl::StatusCode::kAborted)
+      return result.status();
+    const std::vector<std::pair<Slot, std::string>> lost = LostSlots();
+    if (lost.empty()) return result.status();
+    if (recoveries >= options_.max_recoveries)
+      return absl::UnavailableError(absl::StrCat("render: gave up after losing ", recoveries,
+                                                 " nodes in one frame; last: ", result.status().message()));
+    // The frame is re-run whole on the repaired tree: every sample is a
+    // function of the scene and the pixel alone, so the image is the one
+    // an undisturbed frame makes.
+    const std::string at = total > 0 ? absl::StrCat(issued * 100 / total, " %") : "the frame's start";
+    const auto t0 = Clock::now();
+    std::vector<std::string> how;
+    for (const auto& [k, address] : lost) {
+      auto replaced = ReplaceNode(k, address, wait);
+      if (!replaced.ok())
+        return absl::Status(replaced.status().code(),
+                            absl::StrCat(replaced.status().message(), " (", result.status().message(), ")"));
+      how.push_back(*std::move(replaced));
+    }
+    // Refilled from the kept scene now, so that the time said is the repair's.
+    std::vector<std::shared_ptr<wire::NodeService::Stub>> held;
+    std::vector<wire::NodeService::Stub*> stubs;
+    {
+      absl::MutexLock lock(&mu_);
+      for (const Member& m : members_) held.push_back(m.stub);
+    }
+    for (const auto& h : held) stubs.push_back(h.get());
+    absl::Status refilled = CheckMembers();
+    if (refilled.ok()) refilled = EnsurePlaced(stubs, true);
+    if (!refilled.ok())
+      return absl::Status(refilled.code(), absl::StrCat("slot ", lost.front().first, " lost at ", at,
+                                                        ": refilling the tree failed: ", refilled.message()));
+    const double seconds = Seconds(t0);
+    for (size_t i = 0; i < lost.size(); ++i) {
+      std::string event =
+          absl::StrCat("slot ", lost[i].first, " lost at ", at, ", ", how[i], absl::StrFormat(" in %.1f s", seconds));
+      if (options_.log) std::fprintf(stderr, "treeray-coordinator: %s\n", event.c_str());
+      if (request.event) request.event(event);
+      events.push_back(std::move(event));
+    }
+  }
+}
+
+std::vector<std::pair<Slot, std::string>> Coordinator::LostSlots() {
+  // Every member at once, briefly: gone is unreachable, or back at its
+  // address but holding no scene (it restarted).
+  std::vector<std::shared_ptr<wire::NodeService::Stub>> held;
+  std::vector<std::string> addresses;
+  std::vector<uint64_t> placed;
+  {
+    absl::MutexLock lock(&mu_);
+    for (const Member& m : members_) {
+      held.push_back(m.stub);
+      addresses.push_back(m.address);
+      placed.push_back(m.placed_version);
+    }
+  }
+  std::vector<Slot> all;
+  for (Slot k = 1; k <= held.size(); ++k)
+    if (held[k - 1]) all.push_back(k);
+  std::vector<wire::NodeStatus> states;
+  const wire::Empty empty;
+  const std::vector<grpc::Status> rpcs = CallEach(
+      all, Contexts(all.size(), absl::Seconds(1)), states,
+      [&](Slot k, grpc::ClientContext* ctx, wire::NodeStatus* reply, std::function<void(grpc::Status)> done) {
+        held[k - 1]->async()->GetStatus(ctx, &empty, reply, std::move(done));
+      });
+  std::vector<std::pair<Slot, std::string>> lost;
+  for (size_t i = 0; i < all.size(); ++i) {
+    const Slot k = all[i];
+    if (!rpcs[i].ok() || states[i].scene_version() != placed[k - 1]) lost.emplace_back(k, addresses[k - 1]);
+  }
+  return lost;
+}
+
+absl::StatusOr<std::string> Coordinator::ReplaceNode(Slot k, const std::string& lost_address, absl::Duration wait) {
+  const absl::Time until = absl::Now() + wait;
+  for (;;) {
+    std::shared_ptr<wire::NodeService::Stub> own;
+    std::string own_address;
+    Member spare;
+    bool have_spare = false;
+    {
+      absl::MutexLock lock(&mu_);
+      own = members_[k - 1].stub;
+      own_address = members_[k - 1].address;
+      // Spares not heard from lately are gone.
+      const absl::Time stale = absl::Now() - options_.heartbeat_timeout;
+      std::erase_if(spares_, [&](const Member& m) { return m.last_seen < stale; });
+      if (!spares_.empty()) {
+        spare = std::move(spares_.front());
+        spares_.erase(spares_.begin());
+        have_spare = true;
+      }
+    }
+    auto alive = [this](wire::NodeService::Stub* stub) {
+      wire::NodeStatus st;
+      auto ctx = Context(absl::Seconds(1));
+      return stub->GetStatus(ctx.get(), wire::Empty(), &st).ok();
+    };
+    // The slot's own node, back (restarted in place, or registered again
+    // for this slot at another address): it is refilled as it is.
+    if (own && alive(own.get())) {
+      if (have_spare) {
+        absl::MutexLock lock(&mu_);
+        spares_.insert(spares_.begin(), std::move(spare));
+      }
+      return own_address == lost_address ? absl::StrCat("its node returned at ", own_address)
+                                         : absl::StrCat("its node returned at ", own_address, " (was ", lost_address, ")");
+    }
+    if (have_spare && alive(spare.stub.get())) {
+      absl::MutexLock lock(&mu_);
+      Member& m = members_[k - 1];
+      if (m.stub != own) {  // the slot registered anew meanwhile: use that, keep the spare
+        spares_.insert(spares_.begin(), std::move(spare));
+        continue;
+      }
+      const std::string address = spare.address;
+      m = std::move(spare);
+      m.placed_version = 0;
+      return absl::StrCat("refilled from spare ", address);
+    }
+    if (absl::Now() >= until)
+      return absl::UnavailableError(absl::StrCat("slot ", k, " (", lost_address, ") was lost and no spare or returning node came within ",
+                                                 absl::FormatDuration(wait)));
+    absl::SleepFor(absl::Milliseconds(100));
+  }
+}
+
+absl::StatusOr<FrameResult> Coordinator::TryFrame(const FrameRequest& request) {
   const auto t0 = Clock::now();
   TR_RETURN_IF_ERROR(CheckMembers());
   const Slot n = options_.nodes;
   std::shared_ptr<const SceneSource> source;
   std::vector<wire::NodeService::Stub*> stubs;
+  std::vector<std::shared_ptr<wire::NodeService::Stub>> held;
   bool need_place = false;
   {
     absl::MutexLock lock(&mu_);
     source = scene_;
     for (const Member& m : members_) {
+      held.push_back(m.stub);
       stubs.push_back(m.stub.get());
       need_place |= m.placed_version != scene_version_;
     }
@@ -506,17 +677,22 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
 
 wire::ClusterStatus Coordinator::Status() {
   wire::ClusterStatus out;
-  std::vector<std::pair<std::string, wire::NodeService::Stub*>> members;
+  std::vector<std::pair<std::string, std::shared_ptr<wire::NodeService::Stub>>> members;
   std::vector<uint64_t> memory;
+  std::vector<absl::Duration> quiet;  // since each member's last heartbeat
   {
     absl::MutexLock lock(&mu_);
     out.set_slot_count(static_cast<uint32_t>(members_.size()));
     out.set_scene_loaded(scene_ != nullptr);
     out.set_elements(scene_ ? scene_->element_count() : 0);
+    const absl::Time now = absl::Now();
     for (const Member& m : members_) {
-      members.emplace_back(m.address, m.stub.get());
+      members.emplace_back(m.address, m.stub);
       memory.push_back(m.memory_bytes);
+      quiet.push_back(now - m.last_seen);
     }
+    for (const Member& m : spares_)
+      if (now - m.last_seen < options_.heartbeat_timeout) out.add_spares(m.address);
   }
   uint32_t registered = 0;
   for (size_t i = 0; i < members.size(); ++i) {
@@ -541,7 +717,11 @@ wire::ClusterStatus Coordinator::Status() {
     h.set_elements(st.elements());
     h.set_fill(st.capacity() > 0 ? static_cast<double>(st.elements()) / st.capacity() : 0);
     h.set_rays_handled(st.rays_handled());
-    h.set_health("ok");
+    // Answering but not registering: it would not find the coordinator
+    // again (a wrong --coordinator after a move, say).
+    h.set_health(quiet[i] > options_.heartbeat_timeout
+                     ? absl::StrCat("no heartbeat for ", absl::ToInt64Seconds(quiet[i]), " s")
+                     : std::string("ok"));
   }
   out.set_registered(registered);
   return out;
@@ -640,6 +820,12 @@ grpc::Status CoordinatorServiceImpl::Render(grpc::ServerContext* ctx, const wire
   fr.spp = static_cast<int>(request->spp());
   fr.mode = request->mode() == wire::MODE_ACCUMULATE ? RecursionMode::kAccumulate : RecursionMode::kReturn;
   fr.cancelled = [ctx] { return ctx->IsCancelled(); };
+  fr.wait_for_node = absl::Milliseconds(request->wait_for_node_ms());
+  fr.event = [writer](const std::string& event) {
+    wire::RenderUpdate u;
+    u.set_event(event);
+    writer->Write(u);
+  };
   const auto start = Clock::now();
   auto last = start - std::chrono::seconds(1);
   fr.progress = [&](uint64_t issued, uint64_t total, uint64_t rays) {
@@ -686,6 +872,7 @@ void ToWire(const FrameStats& s, wire::FrameSummary& out) {
   out.set_elements(s.elements);
   out.set_threads(static_cast<uint32_t>(s.threads));
   out.set_spp(static_cast<uint32_t>(s.spp));
+  for (const std::string& e : s.events) out.add_events(e);
   const size_t n1 = s.per_slot.size() + 1;
   for (size_t k = 0; k < s.per_slot.size(); ++k) {
     wire::NodeFrameStats& ns = *out.add_slots();
@@ -708,6 +895,7 @@ FrameStats FromWire(const wire::FrameSummary& in) {
   s.elements = in.elements();
   s.threads = static_cast<int>(in.threads());
   s.spp = static_cast<int>(in.spp());
+  s.events.assign(in.events().begin(), in.events().end());
   const size_t n = in.slots_size();
   s.per_slot.resize(n);
   s.links.resize((n + 1) * (n + 1));

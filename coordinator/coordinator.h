@@ -33,6 +33,16 @@ struct CoordinatorOptions {
   absl::Duration poll_interval = absl::Milliseconds(5);
   // A node that does not answer a poll in this long is taken for dead.
   absl::Duration rpc_deadline = absl::Seconds(3);
+  // A frame that lost a node waits this long for a spare or for the node
+  // to come back (treeray-coordinator --wait-for-node), then fails naming
+  // the slot.
+  absl::Duration wait_for_node = absl::Seconds(30);
+  // Nodes a frame may lose before it gives up (each costs a re-run).
+  int max_recoveries = 8;
+  // A registered node not heard from (heartbeat) in this long shows as
+  // such in the status; a spare that quiet is dropped. The daemon's nodes
+  // register every 5 s; in-process nodes register once.
+  absl::Duration heartbeat_timeout = absl::InfiniteDuration();
   bool log = false;
   // When set and the tree has one slot, placement hands the scene's
   // elements to the slot in this process instead of streaming them
@@ -48,6 +58,9 @@ struct FrameRequest {
   std::function<void(uint64_t pixels_issued, uint64_t pixels_total, uint64_t rays_traced)> progress;
   // Asked at each poll: true ends the frame (the client went away).
   std::function<bool()> cancelled;
+  // What the frame survived, as it happens (a lost node, its refill).
+  std::function<void(const std::string&)> event;
+  absl::Duration wait_for_node = absl::ZeroDuration();  // 0 = the coordinator's
 };
 
 struct FrameStats {
@@ -66,6 +79,8 @@ struct FrameStats {
   // CPU the frame took: the nodes' processes summed; when the slots share
   // one process (embedded), that process's alone.
   double cpu_seconds = 0;
+  // Nodes lost during the frame and how each was replaced, in order.
+  std::vector<std::string> events;
 };
 
 struct FrameResult {
@@ -84,9 +99,11 @@ class Coordinator {
   explicit Coordinator(CoordinatorOptions options);
 
   Slot slot_count() const { return options_.nodes; }
-  // A node at `address` joins as slot `wanted` (0 = the lowest free one).
-  // A slot that registers again (a restarted node) gets the scene again
-  // before the next frame.
+  // A node at `address` joins as slot `wanted` (0 = the lowest free one,
+  // or its own again). With every slot taken, a node that names none
+  // becomes a spare (returns 0): a frame that loses a node takes it. A
+  // slot that registers again (a restarted node) gets the scene again
+  // before the next frame; registering again is the node's heartbeat.
   // `memory_bytes`: what the node may hold (0 = not said).
   absl::StatusOr<Slot> Register(const std::string& address, Slot wanted, uint64_t memory_bytes = 0);
   // Takes a validated scene; it is placed over the nodes at the next frame.
@@ -101,10 +118,23 @@ class Coordinator {
  private:
   struct Member {
     std::string address;
-    std::unique_ptr<wire::NodeService::Stub> stub;
+    // Shared: a frame keeps the stubs it started with while a node
+    // registers anew.
+    std::shared_ptr<wire::NodeService::Stub> stub;
     uint64_t placed_version = 0;  // scene version it holds
     uint64_t memory_bytes = 0;
+    absl::Time last_seen;  // its last registration (heartbeat)
   };
+  // One try at a frame on the members as they are.
+  absl::StatusOr<FrameResult> TryFrame(const FrameRequest& request) ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
+  // After a failed try: the slots whose node is gone (unreachable, or
+  // back but empty), each with the address it had. None = the failure was
+  // not a lost node.
+  std::vector<std::pair<Slot, std::string>> LostSlots() ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
+  // Gives lost slot `k` a node (a spare, or its own returned) within
+  // `wait`, and says which; fails naming the slot.
+  absl::StatusOr<std::string> ReplaceNode(Slot k, const std::string& lost_address, absl::Duration wait)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   absl::Status CheckMembers() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   absl::Status PlaceScene() ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   // The steps of a frame, in order. Placement when a node lacks the scene
@@ -133,6 +163,7 @@ class Coordinator {
   const CoordinatorOptions options_;
   mutable absl::Mutex mu_;     // membership and scene
   std::vector<Member> members_ ABSL_GUARDED_BY(mu_);  // index = slot - 1
+  std::vector<Member> spares_ ABSL_GUARDED_BY(mu_);   // in the order they came
   std::shared_ptr<const SceneSource> scene_ ABSL_GUARDED_BY(mu_);
   uint64_t scene_version_ ABSL_GUARDED_BY(mu_) = 0;
   uint64_t fingerprint_ ABSL_GUARDED_BY(mu_) = 0;  // 0 = not from an upload

@@ -34,6 +34,12 @@ void ProgressBar::Update(uint64_t done, uint64_t total, uint64_t rays) {
   std::fflush(stderr);
 }
 
+void ProgressBar::Say(const std::string& line) {
+  absl::MutexLock lock(&mu_);
+  std::fprintf(stderr, "%s%s\n", drawn_ ? "\r\033[K" : "", line.c_str());
+  std::fflush(stderr);
+}
+
 void ProgressBar::Finish() {
   absl::MutexLock lock(&mu_);
   if (drawn_) std::fprintf(stderr, "\r\033[K");

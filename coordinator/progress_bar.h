@@ -19,6 +19,9 @@ class ProgressBar {
   void Update(uint64_t done, uint64_t total, uint64_t rays = 0);
   // Clears the line if anything was drawn.
   void Finish();
+  // A line of its own on stderr (e.g. "slot 4 lost at 41 %, ..."), above
+  // the bar; always shown, terminal or not.
+  void Say(const std::string& line);
 
  private:
   const std::string label_;

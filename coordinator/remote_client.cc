@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "common/scene_loader.h"
 #include "node/grpc_status.h"
 #include "proto/health.grpc.pb.h"
@@ -86,6 +87,7 @@ absl::StatusOr<RemoteRender> RenderRemote(const std::string& coordinator, const 
   req.set_height(static_cast<uint32_t>(request.height));
   req.set_spp(static_cast<uint32_t>(request.spp));
   req.set_mode(request.mode == RecursionMode::kAccumulate ? wire::MODE_ACCUMULATE : wire::MODE_RETURN);
+  req.set_wait_for_node_ms(static_cast<uint32_t>(absl::ToInt64Milliseconds(request.wait_for_node)));
   grpc::ClientContext ctx;
   auto reader = stub->Render(&ctx, req);
   wire::RenderUpdate u;
@@ -102,6 +104,8 @@ absl::StatusOr<RemoteRender> RenderRemote(const std::string& coordinator, const 
         return absl::InternalError(absl::StrCat("coordinator ", coordinator, ": an image tile outside the image"));
       for (size_t i = 0; i < count; ++i)
         img.pixels[t.first_pixel() + i] = Vec3(t.rgb(3 * i), t.rgb(3 * i + 1), t.rgb(3 * i + 2));
+    } else if (u.has_event()) {
+      if (request.event) request.event(u.event());
     } else if (u.has_summary()) {
       out.result.stats = FromWire(u.summary());
       have_summary = true;
@@ -142,6 +146,7 @@ std::string StatusText(const wire::ClusterStatus& s) {
                                     static_cast<unsigned long long>(s.elements()));
   out += absl::StrFormat("%-5s %-8s %-24s %10s %6s %14s  %s\n", "slot", "code", "address", "elements", "fill",
                          "rays handled", "health");
+  if (s.spares_size() > 0) out += absl::StrCat("spares: ", absl::StrJoin(s.spares(), ", "), "\n");
   for (const wire::SlotHealth& h : s.slots())
     out += absl::StrFormat("%-5u %-8s %-24s %10llu %6.2f %14llu  %s\n", h.slot(), h.code(),
                            h.address().empty() ? "-" : h.address(), static_cast<unsigned long long>(h.elements()),

@@ -18,7 +18,8 @@ struct RemoteRender {
   double upload_seconds = 0;
 };
 
-// `progress(pixels_issued, pixels_total, rays_traced)` is called as updates come.
+// `progress(pixels_issued, pixels_total, rays_traced)` is called as updates
+// come, and `request.event` with what the frame survived (a lost node).
 absl::StatusOr<RemoteRender> RenderRemote(
     const std::string& coordinator, const std::string& scene_path, const FrameRequest& request,
     const std::function<void(uint64_t, uint64_t, uint64_t)>& progress);

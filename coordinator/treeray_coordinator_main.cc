@@ -7,12 +7,16 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/synchronization/mutex.h"
+#include "common/flag_names.h"
 #include "coordinator/coordinator.h"
 #include "node/daemon.h"
 
 ABSL_FLAG(std::string, listen, "0.0.0.0:7100", "HOST:PORT to serve the coordinator service on (port 0 = any free one)");
 ABSL_FLAG(int, nodes, 0, "slots of the tree: node daemons to wait for (required)");
 ABSL_FLAG(uint64_t, capacity, 0, "elements a slot holds before it balances (0 = ceil(E/N))");
+ABSL_FLAG(absl::Duration, wait_for_node, absl::Seconds(30),
+          "how long a frame that lost a node waits for a spare or for the node to return before it fails "
+          "naming the slot (a render's own --wait-for-node overrides it)");
 
 namespace treeray {
 namespace {
@@ -27,6 +31,12 @@ int Main() {
   options.nodes = static_cast<Slot>(nodes);
   options.capacity = absl::GetFlag(FLAGS_capacity);
   options.poll_interval = absl::Milliseconds(5);
+  options.wait_for_node = absl::GetFlag(FLAGS_wait_for_node);
+  if (options.wait_for_node < absl::ZeroDuration() || options.wait_for_node > absl::Hours(24)) {
+    std::fprintf(stderr, "treeray-coordinator: error: --wait-for-node: must be 0..24h\n");
+    return 2;
+  }
+  options.heartbeat_timeout = absl::Seconds(15);  // three of the nodes' 5 s heartbeats
   options.log = true;
   Coordinator coordinator(options);
   CoordinatorServiceImpl service(&coordinator);
@@ -51,6 +61,8 @@ int main(int argc, char** argv) {
   treeray::BlockTerminationSignals();
   absl::SetProgramUsageMessage("treeray-coordinator --listen HOST:PORT --nodes N [--capacity K]");
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
+  std::vector<std::string> flag_names;
+  treeray::AcceptDashedFlagNames(argc, argv, flag_names);
   absl::ParseCommandLine(argc, argv);
   return treeray::Main();
 }

@@ -17,6 +17,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "common/flag_names.h"
 #include "coordinator/frame_renderer.h"
 #include "coordinator/progress_bar.h"
 #include "common/scene_loader.h"
@@ -41,6 +42,9 @@ ABSL_FLAG(std::string, capacity, "0",
 ABSL_FLAG(std::string, coordinator, "",
           "render/status: HOST:PORT of a running treeray-coordinator; render uploads the scene and its meshes "
           "there instead of running the cluster in this process");
+ABSL_FLAG(absl::Duration, wait_for_node, absl::ZeroDuration(),
+          "render --coordinator: how long a frame that lost a node waits for a spare or for the node to return "
+          "(0 = the coordinator's --wait-for-node, 30 s by default)");
 ABSL_FLAG(int, edits, 0, "tree: random edits to apply first");
 ABSL_FLAG(uint32_t, seed, 1, "tree: seed for --edits");
 ABSL_FLAG(bool, json, false, "tree: print one JSON object");
@@ -88,6 +92,7 @@ nlohmann::json StatsJson(const FrameResult& r, uint64_t degenerate_dropped, Recu
   j["threads"] = r.stats.threads;
   j["elements"] = r.stats.elements;
   j["degenerate_dropped"] = degenerate_dropped;
+  j["events"] = r.stats.events;  // nodes the frame lost and how each was replaced
   j["seconds"] = {{"wall", wall_s}, {"load", load_s}, {"setup", r.stats.setup_seconds},
                   {"trace", r.stats.trace_seconds}};
   nlohmann::json rays;
@@ -195,7 +200,11 @@ int RunRemoteRender(const std::string& scene_path, const std::string& out, Recur
   request.height = absl::GetFlag(FLAGS_height);
   request.spp = absl::GetFlag(FLAGS_spp);
   request.mode = mode;
+  request.wait_for_node = absl::GetFlag(FLAGS_wait_for_node);
+  if (request.wait_for_node < absl::ZeroDuration() || request.wait_for_node > absl::Hours(24))
+    return Fail(absl::InvalidArgumentError("--wait-for-node: must be 0..24h"));
   ProgressBar bar("rendering");
+  request.event = [&bar](const std::string& e) { bar.Say("treeray: " + e); };
   auto remote = RenderRemote(absl::GetFlag(FLAGS_coordinator), scene_path, request,
                              [&bar](uint64_t issued, uint64_t total, uint64_t rays) { bar.Update(issued, total, rays); });
   bar.Finish();
@@ -325,6 +334,8 @@ int main(int argc, char** argv) {
   // (GraphCycles), which costs more than the tracing it guards; the tests
   // keep it on.
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
+  std::vector<std::string> flag_names;
+  treeray::AcceptDashedFlagNames(argc, argv, flag_names);
   std::vector<char*> args = absl::ParseCommandLine(argc, argv);
   if (args.size() < 2) {
     std::fprintf(stderr, "usage: treeray render SCENE.json -o OUT.png [flags]\n");

@@ -64,6 +64,10 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
  public:
   Stream(PeerLinks* links, Slot to, wire::NodeService::Stub* stub) : links_(links), to_(to) {
     stub->async()->Exchange(&ctx_, &summary_, this);
+    // Workers start writes from outside the reactor's callbacks: the hold
+    // keeps OnDone (and the call's end) from coming before Close says no
+    // more will start, even when the peer is gone.
+    AddHold();
     StartCall();
   }
 
@@ -71,7 +75,7 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
     const uint64_t bytes = b.records().size();
     {
       absl::MutexLock lock(&mu_);
-      if (done_ || failed_) return Broken();
+      if (done_ || failed_ || closing_) return Broken();
       if (writing_) {
         queue_.push_back(std::move(b));
         links_->Queued(bytes);
@@ -89,10 +93,14 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
     bool start_done = false;
     {
       absl::MutexLock lock(&mu_);
+      if (closing_) return absl::InternalError("stream closed twice");
       closing_ = true;
-      if (!writing_ && !writes_done_) start_done = writes_done_ = true;
+      // A broken stream gets no WritesDone; a write in flight starts it
+      // from its own callback.
+      if (!writing_ && !writes_done_ && !failed_) start_done = writes_done_ = true;
     }
     if (start_done) StartWritesDone();
+    RemoveHold();  // nothing starts from outside from here on
     absl::MutexLock lock(&mu_);
     // A peer that is gone may never answer: give it a bound, then cancel.
     if (!mu_.AwaitWithTimeout(absl::Condition(&done_), absl::Seconds(5))) {

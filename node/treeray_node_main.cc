@@ -13,6 +13,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
+#include "common/flag_names.h"
 #include "node/daemon.h"
 #include "node/grpc_status.h"
 #include "node/node_host.h"
@@ -115,6 +116,7 @@ int Main() {
   std::thread registrar([&] {
     auto stub = wire::CoordinatorService::NewStub(TcpChannels()(coordinator));
     bool ready = false;
+    int64_t said_slot = -1;  // the slot last logged (0 = spare)
     std::string last_error;
     do {
       grpc::ClientContext ctx;
@@ -125,12 +127,20 @@ int Main() {
       req.set_memory_bytes(memory);
       wire::RegisterReply reply;
       const grpc::Status st = stub->Register(&ctx, req, &reply);
-      if (st.ok() && !ready) {
+      if (st.ok()) {
         ready = true;
-        std::fprintf(stderr, "treeray-node: slot %u of %u ready at %s (listening on %s, coordinator %s)\n",
-                     reply.slot(), reply.slot_count(), address.c_str(), WithPort(listen, server->port).c_str(),
-                     coordinator.c_str());
-      } else if (!st.ok()) {
+        // A spare waits, heartbeating, until a frame that lost a node
+        // gives it the slot (it learns which from its configuration).
+        if (reply.slot() != said_slot && reply.slot() == 0)
+          std::fprintf(stderr, "treeray-node: spare ready at %s (all %u slots are taken; listening on %s, coordinator %s)\n",
+                       address.c_str(), reply.slot_count(), WithPort(listen, server->port).c_str(), coordinator.c_str());
+        else if (reply.slot() != said_slot)
+          std::fprintf(stderr, "treeray-node: slot %u of %u ready at %s (listening on %s, coordinator %s)\n",
+                       reply.slot(), reply.slot_count(), address.c_str(), WithPort(listen, server->port).c_str(),
+                       coordinator.c_str());
+        said_slot = reply.slot();
+        last_error.clear();
+      } else {
         if (st.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
             st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED) {
           std::fprintf(stderr, "treeray-node: error: coordinator %s refused: %s\n", coordinator.c_str(),
@@ -140,8 +150,8 @@ int Main() {
           return;
         }
         if (st.error_message() != last_error)
-          std::fprintf(stderr, "treeray-node: coordinator %s not reachable yet (%s); retrying\n",
-                       coordinator.c_str(), st.error_message().c_str());
+          std::fprintf(stderr, "treeray-node: coordinator %s not reachable %s(%s); retrying\n", coordinator.c_str(),
+                       ready ? "" : "yet ", st.error_message().c_str());
         last_error = st.error_message();
       }
     } while (!stop.WaitForNotificationWithTimeout(ready ? absl::Seconds(5) : absl::Seconds(1)));
@@ -162,6 +172,8 @@ int main(int argc, char** argv) {
   treeray::BlockTerminationSignals();
   absl::SetProgramUsageMessage("treeray-node --listen HOST:PORT --coordinator HOST:PORT [--slot K] [--advertise HOST:PORT]");
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
+  std::vector<std::string> flag_names;
+  treeray::AcceptDashedFlagNames(argc, argv, flag_names);
   absl::ParseCommandLine(argc, argv);
   return treeray::Main();
 }

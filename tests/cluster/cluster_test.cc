@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <functional>
 #include <future>
 #include <thread>
 
@@ -219,8 +220,8 @@ TEST(ClusterFailure, KilledNodeFailsTheRenderNamingItWithinTenSeconds) {
   ScratchDir dir;
   // Long enough to be killed mid-frame: bunny at spp 64.
   auto render = std::async(std::launch::async, [&] {
-    return RunCli(absl::StrCat("render ", ScenePath("bunny.json"), " -o ", dir.path(), "/x.png --spp 64 --coordinator ",
-                               cluster.coordinator()));
+    return RunCli(absl::StrCat("render ", ScenePath("bunny.json"), " -o ", dir.path(),
+                               "/x.png --spp 64 --wait-for-node 2s --coordinator ", cluster.coordinator()));
   });
   // Wait (bounded) until the frame runs at the camera's slot's neighbours.
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
@@ -236,9 +237,97 @@ TEST(ClusterFailure, KilledNodeFailsTheRenderNamingItWithinTenSeconds) {
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("slot 4"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find(cluster.node_address(4)), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("no spare or returning node came within 2s"), std::string::npos) << r.output;
   EXPECT_LT(seconds, 10.0);
   std::printf("render failed %.2f s after the kill: %s", seconds, r.output.c_str());
   EXPECT_TRUE(cluster.Stop()) << "a surviving daemon did not stop cleanly";
+}
+
+// A lost node costs its work, not the frame: a node SIGKILLed mid-frame is
+// replaced (by a spare, or by itself restarted on another port), the tree
+// refilled from the kept scene and the frame re-run; the image is the
+// undisturbed one, bit for bit, and the CLI says what happened.
+class LostNode : public ::testing::Test {
+ protected:
+  static constexpr const char* kArgs = " --width 320 --height 240 --spp 24 --mode return";
+  // Renders bunny, and once node `victim`'s frame runs, calls `disturb`.
+  RunResult RenderDisturbed(LocalCluster& cluster, int victim, const std::string& out,
+                            const std::function<void()>& disturb) {
+    const size_t log_before = cluster.Log(victim).size();
+    auto render = std::async(std::launch::async, [&] {
+      return RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", out, " --stats ", out,
+                                 ".json --wait-for-node 20s --coordinator ", cluster.coordinator()));
+    });
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    while (cluster.Log(victim).find("frame", log_before) == std::string::npos &&
+           std::chrono::steady_clock::now() < until)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    EXPECT_NE(cluster.Log(victim).find("frame", log_before), std::string::npos) << "the frame never started";
+    std::this_thread::sleep_for(std::chrono::milliseconds(150));
+    disturb();
+    if (render.wait_for(std::chrono::seconds(90)) != std::future_status::ready) return RunResult{-1, "render hangs"};
+    return render.get();
+  }
+  static void ExpectSameImage(const std::string& a_path, const std::string& b_path) {
+    auto a = ReadImage(a_path), b = ReadImage(b_path);
+    ASSERT_TRUE(a.ok() && b.ok());
+    auto diff = CompareImages(*a, *b, 0);
+    ASSERT_TRUE(diff.ok()) << diff.status();
+    EXPECT_EQ(diff->max_abs, 0.0);
+  }
+};
+
+TEST_F(LostNode, SpareTakesTheSlotAndTheImageIsExact) {
+  LocalCluster cluster;
+  ASSERT_TRUE(cluster.Start(7, 1).ok());
+  auto spare = cluster.AddSpare();
+  ASSERT_TRUE(spare.ok()) << spare.status();
+  EXPECT_EQ(cluster.SlotOf(*spare), 0);
+  RunResult r = RunCli(absl::StrCat("status --coordinator ", cluster.coordinator()));
+  EXPECT_NE(r.output.find("spares: " + cluster.node_address(*spare)), std::string::npos) << r.output;
+  ScratchDir dir;
+  r = RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", dir.path(), "/a.pfm --coordinator ",
+                          cluster.coordinator()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto t0 = std::chrono::steady_clock::now();
+  r = RenderDisturbed(cluster, 4, dir.path() + "/b.pfm", [&] { cluster.Kill(4); });
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_EQ(r.exit_code, 0) << r.output << cluster.Log(0);
+  EXPECT_NE(r.output.find("slot 4 lost at "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("refilled from spare " + cluster.node_address(*spare) + " in "), std::string::npos) << r.output;
+  ExpectSameImage(dir.path() + "/a.pfm", dir.path() + "/b.pfm");
+  std::ifstream sf(dir.path() + "/b.pfm.json");
+  const nlohmann::json j = nlohmann::json::parse(sf);
+  ASSERT_EQ(j["events"].size(), 1u) << j["events"];
+  // The spare says it holds slot 4 at its next heartbeat (5 s).
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(15);
+  while (cluster.SlotOf(*spare) != 4 && std::chrono::steady_clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  EXPECT_EQ(cluster.SlotOf(*spare), 4) << cluster.Log(*spare);
+  r = RunCli(absl::StrCat("status --coordinator ", cluster.coordinator()));
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("7 of 7 slots registered"), std::string::npos) << r.output;
+  std::printf("killed mid-frame, replaced by the spare; the render took %.2f s: %s", seconds, r.output.c_str());
+  EXPECT_TRUE(cluster.Stop());
+}
+
+TEST_F(LostNode, TheSlotsOwnNodeReturningCompletesTheFrame) {
+  LocalCluster cluster;
+  ASSERT_TRUE(cluster.Start(3, 1).ok());
+  ScratchDir dir;
+  RunResult r = RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", dir.path(), "/a.pfm --coordinator ",
+                                    cluster.coordinator()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = RenderDisturbed(cluster, 2, dir.path() + "/b.pfm", [&] {
+    cluster.Kill(2);
+    std::this_thread::sleep_for(std::chrono::milliseconds(800));
+    EXPECT_TRUE(cluster.Restart(2).ok());
+  });
+  ASSERT_EQ(r.exit_code, 0) << r.output << cluster.Log(0);
+  EXPECT_NE(r.output.find("slot 2 lost at "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("its node returned at " + cluster.node_address(2)), std::string::npos) << r.output;
+  ExpectSameImage(dir.path() + "/a.pfm", dir.path() + "/b.pfm");
+  EXPECT_TRUE(cluster.Stop());
 }
 
 TEST(ClusterFailure, RestartedNodeIsRefilledFromTheKeptScene) {
@@ -250,7 +339,7 @@ TEST(ClusterFailure, RestartedNodeIsRefilledFromTheKeptScene) {
   RunResult r = RunCli(args + " -o " + dir.path() + "/a.pfm");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   cluster.Kill(2);
-  r = RunCli(args + " -o " + dir.path() + "/b.pfm");
+  r = RunCli(args + " -o " + dir.path() + "/b.pfm --wait-for-node 1s");
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("slot 2"), std::string::npos) << r.output;
   // The same slot comes back empty (another port); the coordinator still

@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "common/status_macros.h"
 
 namespace treeray::testing {
 namespace {
@@ -74,8 +75,10 @@ absl::StatusOr<std::string> LocalCluster::AwaitLine(const Daemon& d, const std::
 
 absl::Status LocalCluster::Start(int nodes, int threads) {
   const std::string bin = TREERAY_BIN_DIR;
-  auto c = Spawn({bin + "/treeray-coordinator", "--listen", "127.0.0.1:0", "--nodes", std::to_string(nodes)},
-                 dir_.path() + "/coordinator.log");
+  std::vector<std::string> argv = {bin + "/treeray-coordinator", "--listen", "127.0.0.1:0", "--nodes",
+                                   std::to_string(nodes)};
+  argv.insert(argv.end(), coordinator_args_.begin(), coordinator_args_.end());
+  auto c = Spawn(argv, dir_.path() + "/coordinator.log");
   if (!c.ok()) return c.status();
   coord_ = *c;
   auto line = AwaitLine(coord_, "ready on ", 10);
@@ -90,32 +93,53 @@ absl::Status LocalCluster::Start(int nodes, int threads) {
     if (!n.ok()) return n.status();
     nodes_[k - 1] = *n;
   }
-  for (Daemon& d : nodes_) {
-    auto ready = AwaitLine(d, " ready at ", 10);
-    if (!ready.ok()) return ready.status();
-    const size_t at = ready->find(" ready at ") + 10;
-    d.address = ready->substr(at, ready->find(' ', at) - at);
-  }
+  for (Daemon& d : nodes_) TR_RETURN_IF_ERROR(AwaitReady(d));
   return absl::OkStatus();
+}
+
+absl::Status LocalCluster::AwaitReady(Daemon& d) {
+  auto ready = AwaitLine(d, " ready at ", 10);
+  if (!ready.ok()) return ready.status();
+  const size_t at = ready->find(" ready at ") + 10;
+  d.address = ready->substr(at, ready->find(' ', at) - at);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<int> LocalCluster::AddSpare() {
+  auto n = StartNode(0);
+  if (!n.ok()) return n.status();
+  nodes_.push_back(*n);
+  TR_RETURN_IF_ERROR(AwaitReady(nodes_.back()));
+  return static_cast<int>(nodes_.size());
+}
+
+int LocalCluster::SlotOf(int node) const {
+  const std::string text = ReadAll(nodes_[node - 1].log);
+  // The last "slot K of N ready at" or "spare ready at" line.
+  const size_t slot_at = text.rfind("treeray-node: slot "), spare_at = text.rfind("treeray-node: spare ready at");
+  if (slot_at == std::string::npos && spare_at == std::string::npos) return -1;
+  if (slot_at == std::string::npos || (spare_at != std::string::npos && spare_at > slot_at)) return 0;
+  int k = -1;
+  std::sscanf(text.c_str() + slot_at, "treeray-node: slot %d", &k);
+  return k;
 }
 
 absl::StatusOr<LocalCluster::Daemon> LocalCluster::StartNode(int slot) {
   const std::string bin = TREERAY_BIN_DIR;
-  std::vector<std::string> argv = {bin + "/treeray-node", "--listen",  "127.0.0.1:0",          "--coordinator",
-                                   coordinator_,          "--slot",    std::to_string(slot), "--threads",
-                                   std::to_string(threads_)};
+  std::vector<std::string> argv = {bin + "/treeray-node", "--listen", "127.0.0.1:0", "--coordinator", coordinator_,
+                                   "--threads", std::to_string(threads_)};
+  if (slot > 0) argv.insert(argv.end(), {"--slot", std::to_string(slot)});
   if (auto it = node_args_.find(slot); it != node_args_.end()) argv.insert(argv.end(), it->second.begin(), it->second.end());
-  return Spawn(argv, absl::StrCat(dir_.path(), "/node", slot, "-", ++starts_, ".log"));
+  auto d = Spawn(argv, absl::StrCat(dir_.path(), "/node", slot, "-", ++starts_, ".log"));
+  if (d.ok()) d->slot = slot;
+  return d;
 }
 
 absl::Status LocalCluster::Restart(int slot) {
   Kill(slot);
-  auto n = StartNode(slot);
+  auto n = StartNode(nodes_[slot - 1].slot);
   if (!n.ok()) return n.status();
-  auto ready = AwaitLine(*n, " ready at ", 10);
-  if (!ready.ok()) return ready.status();
-  const size_t at = ready->find(" ready at ") + 10;
-  n->address = ready->substr(at, ready->find(' ', at) - at);
+  TR_RETURN_IF_ERROR(AwaitReady(*n));
   nodes_[slot - 1] = *n;
   return absl::OkStatus();
 }

@@ -27,16 +27,31 @@ class LocalCluster {
   absl::Status Start(int nodes, int threads_per_node);
   // More flags for slot `slot`'s node from its next start (Start, Restart).
   void SetNodeArgs(int slot, std::vector<std::string> args) { node_args_[slot] = std::move(args); }
+  // More flags for the coordinator (before Start).
+  void SetCoordinatorArgs(std::vector<std::string> args) { coordinator_args_ = std::move(args); }
+  // One more node, started without --slot: a spare while every slot is
+  // taken. Returns its number (after the N slots' nodes: N + 1, ...), which
+  // Kill, Restart and Log take like a slot's.
+  absl::StatusOr<int> AddSpare();
+  int daemon_count() const { return static_cast<int>(nodes_.size()); }
   const std::string& coordinator() const { return coordinator_; }
   const std::string& node_address(int slot) const { return nodes_[slot - 1].address; }
+  // Nodes are numbered as started: node k (k <= N) asked for slot k; the
+  // rest are spares. After a frame gave a spare a slot, SlotOf says which.
   // SIGKILL: the node is gone without a word.
   void Kill(int slot);
   // SIGSTOP / SIGCONT: the node stalls (reads nothing, answers nothing)
   // and then goes on where it was.
   void Pause(int slot);
   void Resume(int slot);
-  // A fresh node for `slot` (after Kill), on a new port.
+  // A fresh node for `slot` (after Kill), on a new port, with the flags it
+  // had (a spare's none).
   absl::Status Restart(int slot);
+  // The slot node `node` last said it is ready for (0 = a spare, -1 = none).
+  int SlotOf(int node) const;
+  bool Running(int node) const { return nodes_[node - 1].pid > 0; }
+  // The node's process id (for its memory), -1 when not running.
+  int Pid(int node) const { return nodes_[node - 1].pid; }
   // SIGTERM to everything; true when each daemon still running exited 0
   // within `seconds`.
   bool Stop(double seconds = 10);
@@ -47,8 +62,10 @@ class LocalCluster {
     pid_t pid = -1;
     std::string log;
     std::string address;
+    int slot = 0;  // what it asked for; 0 = none (a spare)
   };
   absl::StatusOr<Daemon> StartNode(int slot);
+  absl::Status AwaitReady(Daemon& d);
   static absl::StatusOr<Daemon> Spawn(const std::vector<std::string>& argv, const std::string& log);
   static absl::StatusOr<std::string> AwaitLine(const Daemon& d, const std::string& marker, double seconds);
 
@@ -58,6 +75,7 @@ class LocalCluster {
   std::string coordinator_;
   int threads_ = 1;
   std::map<int, std::vector<std::string>> node_args_;
+  std::vector<std::string> coordinator_args_;
   int starts_ = 0;
 };
 
