@@ -9,6 +9,7 @@
 #include <map>
 #include <thread>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -20,6 +21,7 @@
 #include "node/grpc_status.h"
 #include "node/placement.h"
 #include "node/scene_wire.h"
+#include "node/transport.h"
 
 namespace treeray {
 namespace {
@@ -727,8 +729,29 @@ wire::ClusterStatus Coordinator::Status() {
   return out;
 }
 
-grpc::Status CoordinatorServiceImpl::Register(grpc::ServerContext*, const wire::RegisterRequest* request,
+grpc::Status CoordinatorServiceImpl::Authorize(grpc::ServerContext* ctx, const char* what, bool node_call) const {
+  if (node_call && options_.tls) {
+    if (ctx->auth_context() && ctx->auth_context()->IsPeerAuthenticated()) return grpc::Status::OK;
+    if (options_.token.empty())
+      return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
+                          absl::StrCat("unauthenticated: ", what, ": a node must show a certificate from the "
+                                       "cluster's CA (--tls-cert, --tls-key)"));
+  }
+  if (options_.token.empty()) return grpc::Status::OK;
+  const auto& md = ctx->client_metadata();
+  const auto it = md.find(kTokenMetadata);
+  if (it == md.end())
+    return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
+                        "unauthenticated: no token was sent (--token-file or TREERAY_TOKEN)");
+  const std::string_view given(it->second.data(), it->second.size());
+  if (given.substr(0, 7) != "Bearer " || !SameToken(given.substr(7), options_.token))
+    return grpc::Status(grpc::StatusCode::UNAUTHENTICATED, "unauthenticated: wrong token");
+  return grpc::Status::OK;
+}
+
+grpc::Status CoordinatorServiceImpl::Register(grpc::ServerContext* ctx, const wire::RegisterRequest* request,
                                               wire::RegisterReply* reply) {
+  if (grpc::Status auth = Authorize(ctx, "register", true); !auth.ok()) return auth;
   auto slot = coordinator_->Register(request->address(), request->slot(), request->memory_bytes());
   if (!slot.ok()) return ToGrpc(slot.status());
   reply->set_slot(*slot);
@@ -736,8 +759,9 @@ grpc::Status CoordinatorServiceImpl::Register(grpc::ServerContext*, const wire::
   return grpc::Status::OK;
 }
 
-grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext*, grpc::ServerReader<wire::FileChunk>* reader,
+grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext* ctx, grpc::ServerReader<wire::FileChunk>* reader,
                                                  wire::SceneInfo* info) {
+  if (grpc::Status auth = Authorize(ctx, "upload", false); !auth.ok()) return auth;
   // Files go to a private folder under their own names (f0.ply, ...), so
   // that no uploaded path can point outside it.
   std::string tmpl = (std::filesystem::temp_directory_path() / "treeray-upload-XXXXXX").string();
@@ -766,7 +790,10 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext*, grpc::Ser
     fingerprint = (fingerprint * 1099511628211ull) ^ std::hash<std::string>()(chunk.path());
     fingerprint = (fingerprint * 1099511628211ull) ^ std::hash<std::string>()(chunk.data());
     total += chunk.data().size();
-    if (total > (8ull << 30)) return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "upload: more than 8 GiB");
+    if (total > options_.max_upload_bytes)
+      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                          absl::StrCat("upload: more than ", options_.max_upload_bytes,
+                                       " bytes (the coordinator's --max-upload)"));
     if (chunk.is_scene()) {
       scene_file.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
       have_scene = true;
@@ -812,6 +839,16 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext*, grpc::Ser
 
 grpc::Status CoordinatorServiceImpl::Render(grpc::ServerContext* ctx, const wire::RenderRequest* request,
                                             grpc::ServerWriter<wire::RenderUpdate>* writer) {
+  if (grpc::Status auth = Authorize(ctx, "render", false); !auth.ok()) return auth;
+  // Frames run one at a time; a bounded number wait for their turn.
+  struct Admission {
+    std::atomic<int>& n;
+    ~Admission() { n.fetch_sub(1); }
+  } admission{renders_};
+  if (renders_.fetch_add(1) >= options_.max_renders)
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        absl::StrCat("render: ", options_.max_renders,
+                                     " renders are already running or waiting (the coordinator's --max-renders)"));
   if (!wire::RecursionMode_IsValid(request->mode()))
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "render: unknown mode");
   FrameRequest fr;
@@ -858,7 +895,8 @@ grpc::Status CoordinatorServiceImpl::Render(grpc::ServerContext* ctx, const wire
   return grpc::Status::OK;
 }
 
-grpc::Status CoordinatorServiceImpl::Status(grpc::ServerContext*, const wire::Empty*, wire::ClusterStatus* status) {
+grpc::Status CoordinatorServiceImpl::Status(grpc::ServerContext* ctx, const wire::Empty*, wire::ClusterStatus* status) {
+  if (grpc::Status auth = Authorize(ctx, "status", false); !auth.ok()) return auth;
   *status = coordinator_->Status();
   return grpc::Status::OK;
 }

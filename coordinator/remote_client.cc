@@ -17,15 +17,20 @@ namespace {
 
 constexpr size_t kChunkBytes = 1 << 20;
 
-std::unique_ptr<wire::CoordinatorService::Stub> Connect(const std::string& address) {
-  return wire::CoordinatorService::NewStub(TcpChannels()(address));
+std::unique_ptr<wire::CoordinatorService::Stub> Connect(const RemoteCluster& c) {
+  return wire::CoordinatorService::NewStub(c.transport.Channels()(c.address));
 }
 
-absl::Status Remote(const std::string& address, const char* what, const grpc::Status& st) {
+void Authenticate(const RemoteCluster& c, grpc::ClientContext& ctx) {
+  if (!c.token.empty()) ctx.AddMetadata(kTokenMetadata, "Bearer " + c.token);
+}
+
+absl::Status Remote(const RemoteCluster& c, const char* what, const grpc::Status& st) {
   const absl::Status s = ToAbsl(st);
   // The coordinator's own words for bad input stay bad input (exit 2).
   if (s.code() == absl::StatusCode::kInvalidArgument || s.code() == absl::StatusCode::kNotFound) return s;
-  return absl::Status(s.code(), absl::StrCat("coordinator ", address, ": ", what, ": ", s.message()));
+  return absl::Status(s.code(),
+                      absl::StrCat("coordinator ", c.address, ": ", what, ": ", s.message(), c.transport.Hint(st)));
 }
 
 absl::Status SendFile(grpc::ClientWriter<wire::FileChunk>& writer, const std::string& local,
@@ -50,7 +55,7 @@ absl::Status SendFile(grpc::ClientWriter<wire::FileChunk>& writer, const std::st
 
 }  // namespace
 
-absl::StatusOr<RemoteRender> RenderRemote(const std::string& coordinator, const std::string& scene_path,
+absl::StatusOr<RemoteRender> RenderRemote(const RemoteCluster& coordinator, const std::string& scene_path,
                                           const FrameRequest& request,
                                           const std::function<void(uint64_t, uint64_t, uint64_t)>& progress) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -69,6 +74,7 @@ absl::StatusOr<RemoteRender> RenderRemote(const std::string& coordinator, const 
   RemoteRender out;
   {
     grpc::ClientContext ctx;
+    Authenticate(coordinator, ctx);
     wire::SceneInfo info;
     auto writer = stub->UploadScene(&ctx, &info);
     absl::Status st = SendFile(*writer, scene_path, "scene.json", true);
@@ -89,6 +95,7 @@ absl::StatusOr<RemoteRender> RenderRemote(const std::string& coordinator, const 
   req.set_mode(request.mode == RecursionMode::kAccumulate ? wire::MODE_ACCUMULATE : wire::MODE_RETURN);
   req.set_wait_for_node_ms(static_cast<uint32_t>(absl::ToInt64Milliseconds(request.wait_for_node)));
   grpc::ClientContext ctx;
+  Authenticate(coordinator, ctx);
   auto reader = stub->Render(&ctx, req);
   wire::RenderUpdate u;
   Image& img = out.result.image;
@@ -101,7 +108,7 @@ absl::StatusOr<RemoteRender> RenderRemote(const std::string& coordinator, const 
       if (img.pixels.empty()) img = Image(static_cast<int>(t.width()), static_cast<int>(t.height()));
       const size_t count = static_cast<size_t>(t.rgb_size()) / 3;
       if (t.rgb_size() % 3 != 0 || t.first_pixel() + count > img.pixels.size())
-        return absl::InternalError(absl::StrCat("coordinator ", coordinator, ": an image tile outside the image"));
+        return absl::InternalError(absl::StrCat("coordinator ", coordinator.address, ": an image tile outside the image"));
       for (size_t i = 0; i < count; ++i)
         img.pixels[t.first_pixel() + i] = Vec3(t.rgb(3 * i), t.rgb(3 * i + 1), t.rgb(3 * i + 2));
     } else if (u.has_event()) {
@@ -114,13 +121,14 @@ absl::StatusOr<RemoteRender> RenderRemote(const std::string& coordinator, const 
   const grpc::Status st = reader->Finish();
   if (!st.ok()) return Remote(coordinator, "render", st);
   if (img.pixels.empty() || !have_summary)
-    return absl::InternalError(absl::StrCat("coordinator ", coordinator, ": render ended without an image"));
+    return absl::InternalError(absl::StrCat("coordinator ", coordinator.address, ": render ended without an image"));
   return out;
 }
 
-absl::StatusOr<wire::ClusterStatus> RemoteStatus(const std::string& coordinator) {
+absl::StatusOr<wire::ClusterStatus> RemoteStatus(const RemoteCluster& coordinator) {
   auto stub = Connect(coordinator);
   grpc::ClientContext ctx;
+  Authenticate(coordinator, ctx);
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
   wire::ClusterStatus status;
   const grpc::Status st = stub->Status(&ctx, wire::Empty(), &status);
@@ -128,13 +136,14 @@ absl::StatusOr<wire::ClusterStatus> RemoteStatus(const std::string& coordinator)
   return status;
 }
 
-absl::Status CheckHealth(const std::string& address) {
-  auto stub = grpc::health::v1::Health::NewStub(TcpChannels()(address));
+absl::Status CheckHealth(const std::string& address, const Transport& transport) {
+  auto stub = grpc::health::v1::Health::NewStub(transport.Channels()(address));
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(3));
   grpc::health::v1::HealthCheckResponse reply;
   const grpc::Status st = stub->Check(&ctx, grpc::health::v1::HealthCheckRequest(), &reply);
-  if (!st.ok()) return absl::UnavailableError(absl::StrCat(address, ": health: ", st.error_message()));
+  if (!st.ok())
+    return absl::UnavailableError(absl::StrCat(address, ": health: ", st.error_message(), transport.Hint(st)));
   if (reply.status() != grpc::health::v1::HealthCheckResponse::SERVING)
     return absl::UnavailableError(absl::StrCat(address, ": not serving"));
   return absl::OkStatus();

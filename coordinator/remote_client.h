@@ -8,9 +8,17 @@
 
 #include "absl/status/statusor.h"
 #include "coordinator/coordinator.h"
+#include "node/transport.h"
 #include "proto/cluster.grpc.pb.h"
 
 namespace treeray {
+
+// A coordinator as the CLI reaches it.
+struct RemoteCluster {
+  std::string address;  // HOST:PORT
+  Transport transport;  // plaintext, or TLS with the cluster's CA
+  std::string token;    // sent when not empty
+};
 
 struct RemoteRender {
   FrameResult result;
@@ -21,13 +29,13 @@ struct RemoteRender {
 // `progress(pixels_issued, pixels_total, rays_traced)` is called as updates
 // come, and `request.event` with what the frame survived (a lost node).
 absl::StatusOr<RemoteRender> RenderRemote(
-    const std::string& coordinator, const std::string& scene_path, const FrameRequest& request,
+    const RemoteCluster& coordinator, const std::string& scene_path, const FrameRequest& request,
     const std::function<void(uint64_t, uint64_t, uint64_t)>& progress);
 
-absl::StatusOr<wire::ClusterStatus> RemoteStatus(const std::string& coordinator);
+absl::StatusOr<wire::ClusterStatus> RemoteStatus(const RemoteCluster& coordinator);
 // The gRPC health service of a node or coordinator at `address`: OK when it
 // says SERVING.
-absl::Status CheckHealth(const std::string& address);
+absl::Status CheckHealth(const std::string& address, const Transport& transport);
 // One line per slot: slot, code, address, elements, fill, rays handled, health.
 std::string StatusText(const wire::ClusterStatus& status);
 

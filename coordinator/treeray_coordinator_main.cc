@@ -8,12 +8,17 @@
 #include "absl/flags/usage.h"
 #include "absl/synchronization/mutex.h"
 #include "common/flag_names.h"
+#include "common/byte_count.h"
 #include "coordinator/coordinator.h"
 #include "node/daemon.h"
+#include "node/transport_flags.h"
 
 ABSL_FLAG(std::string, listen, "0.0.0.0:7100", "HOST:PORT to serve the coordinator service on (port 0 = any free one)");
 ABSL_FLAG(int, nodes, 0, "slots of the tree: node daemons to wait for (required)");
 ABSL_FLAG(uint64_t, capacity, 0, "elements a slot holds before it balances (0 = ceil(E/N))");
+ABSL_FLAG(std::string, max_upload, "8G",
+          "BYTES a scene upload may hold, files together (suffix K, M, G or T for powers of 1024)");
+ABSL_FLAG(int, max_renders, 4, "renders running or waiting at once; more are refused (RESOURCE_EXHAUSTED)");
 ABSL_FLAG(absl::Duration, wait_for_node, absl::Seconds(30),
           "how long a frame that lost a node waits for a spare or for the node to return before it fails "
           "naming the slot (a render's own --wait-for-node overrides it)");
@@ -37,11 +42,37 @@ int Main() {
     return 2;
   }
   options.heartbeat_timeout = absl::Seconds(15);  // three of the nodes' 5 s heartbeats
+  auto transport = TransportFromFlags(/*daemon=*/true);
+  if (!transport.ok()) {
+    std::fprintf(stderr, "treeray-coordinator: error: %s\n", std::string(transport.status().message()).c_str());
+    return 2;
+  }
+  ServiceOptions service_options;
+  auto token = TokenFromFlags();
+  if (!token.ok()) {
+    std::fprintf(stderr, "treeray-coordinator: error: %s\n", std::string(token.status().message()).c_str());
+    return 2;
+  }
+  service_options.token = *token;
+  service_options.tls = transport->secure();
+  auto max_upload = ParseByteCount(absl::GetFlag(FLAGS_max_upload));
+  if (!max_upload.ok()) {
+    std::fprintf(stderr, "treeray-coordinator: error: --max-upload: %s\n", std::string(max_upload.status().message()).c_str());
+    return 2;
+  }
+  service_options.max_upload_bytes = *max_upload;
+  if (absl::GetFlag(FLAGS_max_renders) < 1) {
+    std::fprintf(stderr, "treeray-coordinator: error: --max-renders: must be >= 1\n");
+    return 2;
+  }
+  service_options.max_renders = absl::GetFlag(FLAGS_max_renders);
+  options.channels = transport->Channels();
   options.log = true;
   Coordinator coordinator(options);
-  CoordinatorServiceImpl service(&coordinator);
+  CoordinatorServiceImpl service(&coordinator, service_options);
   const std::string listen = absl::GetFlag(FLAGS_listen);
-  auto server = StartServer(listen, &service);
+  // Nodes show a certificate (mTLS); a CLI need not, and gives the token.
+  auto server = StartServer(listen, &service, transport->ServerCredentials(ClientCerts::kVerifyIfGiven));
   if (!server.ok()) {
     std::fprintf(stderr, "treeray-coordinator: error: %s\n", std::string(server.status().message()).c_str());
     return 1;
@@ -59,7 +90,9 @@ int Main() {
 
 int main(int argc, char** argv) {
   treeray::BlockTerminationSignals();
-  absl::SetProgramUsageMessage("treeray-coordinator --listen HOST:PORT --nodes N [--capacity K]");
+  absl::SetProgramUsageMessage(
+      "treeray-coordinator --listen HOST:PORT --nodes N [--capacity K] [--tls-cert F --tls-key F --tls-ca F] "
+      "[--token-file F] [--max-upload BYTES] [--max-renders N] [--wait-for-node 30s]");
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   std::vector<std::string> flag_names;
   treeray::AcceptDashedFlagNames(argc, argv, flag_names);

@@ -24,6 +24,7 @@
 #include "common/scene_tree.h"
 #include "coordinator/remote_client.h"
 #include "coordinator/tree_report.h"
+#include "node/transport_flags.h"
 
 ABSL_FLAG(std::string, o, "", "output image (.png, .jpg, .exr, .pfm)");
 ABSL_FLAG(std::string, output, "", "same as -o");
@@ -165,6 +166,19 @@ absl::StatusOr<uint64_t> ParseCapacity(const std::string& text) {
   return n;
 }
 
+// The coordinator of --coordinator, reached with the TLS and token flags.
+absl::StatusOr<RemoteCluster> RemoteFromFlags() {
+  RemoteCluster c;
+  c.address = absl::GetFlag(FLAGS_coordinator);
+  auto transport = TransportFromFlags(/*daemon=*/false);
+  if (!transport.ok()) return transport.status();
+  c.transport = *std::move(transport);
+  auto token = TokenFromFlags("TREERAY_TOKEN");
+  if (!token.ok()) return token.status();
+  c.token = *std::move(token);
+  return c;
+}
+
 int Report(const std::string& out, const FrameResult& result, uint64_t degenerate, RecursionMode mode,
            double load_s, double wall_s) {
   const TraceCounters& c = result.stats.counters;
@@ -205,7 +219,9 @@ int RunRemoteRender(const std::string& scene_path, const std::string& out, Recur
     return Fail(absl::InvalidArgumentError("--wait-for-node: must be 0..24h"));
   ProgressBar bar("rendering");
   request.event = [&bar](const std::string& e) { bar.Say("treeray: " + e); };
-  auto remote = RenderRemote(absl::GetFlag(FLAGS_coordinator), scene_path, request,
+  auto cluster = RemoteFromFlags();
+  if (!cluster.ok()) return Fail(cluster.status());
+  auto remote = RenderRemote(*cluster, scene_path, request,
                              [&bar](uint64_t issued, uint64_t total, uint64_t rays) { bar.Update(issued, total, rays); });
   bar.Finish();
   if (!remote.ok()) return Fail(remote.status());
@@ -220,7 +236,9 @@ int RunStatus(const std::vector<char*>& args) {
     std::fprintf(stderr, "usage: treeray status --coordinator HOST:PORT\n");
     return kExitBadInput;
   }
-  auto status = RemoteStatus(address);
+  auto cluster = RemoteFromFlags();
+  if (!cluster.ok()) return Fail(cluster.status());
+  auto status = RemoteStatus(*cluster);
   if (!status.ok()) return Fail(status.status());
   std::printf("%s", StatusText(*status).c_str());
   for (const wire::SlotHealth& h : status->slots())
@@ -233,7 +251,9 @@ int RunHealth(const std::vector<char*>& args) {
     std::fprintf(stderr, "usage: treeray health HOST:PORT\n");
     return kExitBadInput;
   }
-  if (absl::Status st = CheckHealth(args[2]); !st.ok()) {
+  auto transport = TransportFromFlags(/*daemon=*/false);
+  if (!transport.ok()) return Fail(transport.status());
+  if (absl::Status st = CheckHealth(args[2], *transport); !st.ok()) {
     std::fprintf(stderr, "treeray: %s\n", std::string(st.message()).c_str());
     return kExitFailure;
   }

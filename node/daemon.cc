@@ -34,12 +34,13 @@ int WaitForTermination() {
   return sig;
 }
 
-absl::StatusOr<ListeningServer> StartServer(const std::string& listen, grpc::Service* service) {
+absl::StatusOr<ListeningServer> StartServer(const std::string& listen, grpc::Service* service,
+                                            std::shared_ptr<grpc::ServerCredentials> credentials) {
   grpc::EnableDefaultHealthCheckService(true);
   ListeningServer out;
   grpc::ServerBuilder builder;
   builder.SetMaxReceiveMessageSize(kMaxMessageBytes);
-  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &out.port);
+  builder.AddListeningPort(listen, std::move(credentials), &out.port);
   builder.RegisterService(service);
   out.server = builder.BuildAndStart();
   if (!out.server || out.port == 0)

@@ -23,8 +23,9 @@ struct ListeningServer {
   int port = 0;  // the bound port (the one asked for, or the kernel's for :0)
 };
 // Builds and starts a server on `listen` (HOST:PORT) with `service` and the
-// health service.
-absl::StatusOr<ListeningServer> StartServer(const std::string& listen, grpc::Service* service);
+// health service, secured by `credentials`.
+absl::StatusOr<ListeningServer> StartServer(const std::string& listen, grpc::Service* service,
+                                            std::shared_ptr<grpc::ServerCredentials> credentials);
 
 // HOST:PORT with the port replaced by `port` when it was 0.
 std::string WithPort(const std::string& listen, int port);

@@ -14,9 +14,11 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
 #include "common/flag_names.h"
+#include "common/byte_count.h"
 #include "node/daemon.h"
 #include "node/grpc_status.h"
 #include "node/node_host.h"
+#include "node/transport_flags.h"
 
 ABSL_FLAG(std::string, listen, "0.0.0.0:7000", "HOST:PORT to serve the node service on (port 0 = any free one)");
 ABSL_FLAG(std::string, coordinator, "", "HOST:PORT of the treeray-coordinator to register with (required)");
@@ -33,24 +35,6 @@ ABSL_FLAG(std::string, memory, "",
 
 namespace treeray {
 namespace {
-
-// "1048576", "512M", "8G": bytes, the suffixes powers of 1024.
-absl::StatusOr<uint64_t> ParseByteCount(const std::string& given) {
-  std::string text = given;
-  uint64_t scale = 1;
-  if (!text.empty()) {
-    const char last = static_cast<char>(std::toupper(static_cast<unsigned char>(text.back())));
-    const std::string units = "KMGT";
-    if (const size_t at = units.find(last); at != std::string::npos) {
-      scale = uint64_t{1} << (10 * (at + 1));
-      text.pop_back();
-    }
-  }
-  uint64_t n = 0;
-  if (!absl::SimpleAtoi(text, &n) || n == 0 || n > UINT64_MAX / scale)
-    return absl::InvalidArgumentError(absl::StrCat("'", given, "' is not a positive byte count (e.g. 4294967296 or 4G)"));
-  return n * scale;
-}
 
 std::string AdvertisedAddress(const std::string& listen, int port) {
   if (!absl::GetFlag(FLAGS_advertise).empty()) return absl::GetFlag(FLAGS_advertise);
@@ -99,10 +83,23 @@ int Main() {
     options.memory_bytes = *bytes;
   }
   const uint64_t memory = options.memory_bytes > 0 ? options.memory_bytes : PhysicalMemoryBytes();
+  auto transport = TransportFromFlags(/*daemon=*/true);
+  if (!transport.ok()) {
+    std::fprintf(stderr, "treeray-node: error: %s\n", std::string(transport.status().message()).c_str());
+    return 2;
+  }
+  auto token = TokenFromFlags();
+  if (!token.ok()) {
+    std::fprintf(stderr, "treeray-node: error: %s\n", std::string(token.status().message()).c_str());
+    return 2;
+  }
+  options.channels = transport->Channels();
   options.log = true;
   NodeHost host(options);
   const std::string listen = absl::GetFlag(FLAGS_listen);
-  auto server = StartServer(listen, &host);
+  // Only daemons of the cluster talk to a node: with TLS they show a
+  // certificate from the cluster's CA.
+  auto server = StartServer(listen, &host, transport->ServerCredentials(ClientCerts::kRequire));
   if (!server.ok()) {
     std::fprintf(stderr, "treeray-node: error: %s\n", std::string(server.status().message()).c_str());
     return 1;
@@ -114,13 +111,14 @@ int Main() {
   absl::Notification stop;
   int exit_code = 0;
   std::thread registrar([&] {
-    auto stub = wire::CoordinatorService::NewStub(TcpChannels()(coordinator));
+    auto stub = wire::CoordinatorService::NewStub(transport->Channels()(coordinator));
     bool ready = false;
     int64_t said_slot = -1;  // the slot last logged (0 = spare)
     std::string last_error;
     do {
       grpc::ClientContext ctx;
       ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+      if (!token->empty()) ctx.AddMetadata(kTokenMetadata, "Bearer " + *token);
       wire::RegisterRequest req;
       req.set_address(address);
       req.set_slot(slot);
@@ -142,7 +140,8 @@ int Main() {
         last_error.clear();
       } else {
         if (st.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
-            st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED) {
+            st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED ||
+            st.error_code() == grpc::StatusCode::UNAUTHENTICATED) {
           std::fprintf(stderr, "treeray-node: error: coordinator %s refused: %s\n", coordinator.c_str(),
                        st.error_message().c_str());
           exit_code = 2;
@@ -150,8 +149,8 @@ int Main() {
           return;
         }
         if (st.error_message() != last_error)
-          std::fprintf(stderr, "treeray-node: coordinator %s not reachable %s(%s); retrying\n", coordinator.c_str(),
-                       ready ? "" : "yet ", st.error_message().c_str());
+          std::fprintf(stderr, "treeray-node: coordinator %s not reachable %s(%s%s); retrying\n", coordinator.c_str(),
+                       ready ? "" : "yet ", st.error_message().c_str(), transport->Hint(st).c_str());
         last_error = st.error_message();
       }
     } while (!stop.WaitForNotificationWithTimeout(ready ? absl::Seconds(5) : absl::Seconds(1)));
