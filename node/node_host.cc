@@ -143,6 +143,7 @@ grpc::Status NodeHost::Configure(grpc::ServerContext*, const wire::NodeConfig* i
   if (old) CloseFrame(old);
   absl::MutexLock lock(&mu_);
   config_ = cfg;
+  placement_taken_ = false;
   state_ = std::make_unique<SlotState>(cfg->slot, cfg->slot_count);
   processor_.reset();
   peers_.clear();
@@ -166,13 +167,46 @@ absl::Status NodeHost::EnsureDevice() {
   return absl::OkStatus();
 }
 
-absl::StatusOr<wire::PlaceReply> NodeHost::PlaceWhole(std::shared_ptr<const ElementStore> elements) {
-  std::shared_ptr<const Config> cfg;
-  {
-    absl::MutexLock lock(&mu_);
-    cfg = config_;
+std::shared_ptr<const NodeHost::Config> NodeHost::ClaimPlacement(grpc::Status* error) {
+  absl::MutexLock lock(&mu_);
+  if (!config_) {
+    *error = Fail(grpc::StatusCode::FAILED_PRECONDITION, "place: node not configured");
+    return nullptr;
   }
-  if (!cfg) return absl::FailedPreconditionError("place: node not configured");
+  if (placement_taken_) {
+    *error = Fail(grpc::StatusCode::FAILED_PRECONDITION,
+                  absl::StrCat("slot ", config_->slot, ": place: already placed (or placing) for scene version ",
+                               config_->scene_version, "; a placement follows a configuration"));
+    return nullptr;
+  }
+  placement_taken_ = true;
+  return config_;
+}
+
+void NodeHost::ReleasePlacement(const std::shared_ptr<const Config>& cfg) {
+  absl::MutexLock lock(&mu_);
+  if (config_ == cfg) placement_taken_ = false;
+}
+
+namespace {
+// Gives the claim back on every return but the one that placed.
+template <typename Release>
+struct ClaimGuard {
+  Release release;
+  bool placed = false;
+  ~ClaimGuard() {
+    if (!placed) release();
+  }
+};
+template <typename Release>
+ClaimGuard(Release) -> ClaimGuard<Release>;
+}  // namespace
+
+absl::StatusOr<wire::PlaceReply> NodeHost::PlaceWhole(std::shared_ptr<const ElementStore> elements) {
+  grpc::Status claim;
+  std::shared_ptr<const Config> cfg = ClaimPlacement(&claim);
+  if (!cfg) return ToAbsl(claim);
+  ClaimGuard guard{[this, cfg] { ReleasePlacement(cfg); }};
   const std::string where = absl::StrCat("slot ", cfg->slot, ": place: ");
   if (cfg->slot_count != 1 || cfg->slot != kRootSlot)
     return absl::FailedPreconditionError(where + "a whole scene is kept only by a tree of one slot");
@@ -190,17 +224,16 @@ absl::StatusOr<wire::PlaceReply> NodeHost::PlaceWhole(std::shared_ptr<const Elem
   // The slot's interval state stays empty: with no children there is
   // nothing to balance, and its summary is in the reply.
   processor_ = *std::move(proc);
+  guard.placed = true;
   return reply;
 }
 
 grpc::Status NodeHost::Place(grpc::ServerContext* context, grpc::ServerReader<wire::ElementBatch>* reader,
                              wire::PlaceReply* reply) {
-  std::shared_ptr<const Config> cfg;
-  {
-    absl::MutexLock lock(&mu_);
-    cfg = config_;
-  }
-  if (!cfg) return Fail(grpc::StatusCode::FAILED_PRECONDITION, "place: node not configured");
+  grpc::Status claim;
+  std::shared_ptr<const Config> cfg = ClaimPlacement(&claim);
+  if (!cfg) return claim;
+  ClaimGuard guard{[this, cfg] { ReleasePlacement(cfg); }};
   const std::string where = absl::StrCat("slot ", cfg->slot, ": place: ");
   SlotPlacement placement({cfg->slot, cfg->slot_count, cfg->capacity, cfg->element_count, cfg->materials.size(),
                            options_.memory_bytes > 0 ? options_.memory_bytes : PhysicalMemoryBytes()});
@@ -280,6 +313,7 @@ grpc::Status NodeHost::Place(grpc::ServerContext* context, grpc::ServerReader<wi
   if (config_ != cfg) return Fail(grpc::StatusCode::ABORTED, where + "reconfigured while placing");
   state_ = placement.TakeState();
   processor_ = std::move(processor);
+  guard.placed = true;
   return grpc::Status::OK;
 }
 

@@ -95,6 +95,11 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
   // The Embree device placement builds with: the one given, else one made once.
   absl::Status EnsureDevice();
   std::shared_ptr<FrameTracer> CurrentFrame(uint64_t id, grpc::Status* error);
+  // The configuration, claimed for one placement; null with `error` set
+  // when not configured or already placed since.
+  std::shared_ptr<const Config> ClaimPlacement(grpc::Status* error);
+  // Gives a failed placement's claim back (when still configured so).
+  void ReleasePlacement(const std::shared_ptr<const Config>& cfg);
 
   const NodeOptions options_;
   const int threads_;
@@ -104,6 +109,10 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::shared_ptr<const Config> config_ ABSL_GUARDED_BY(mu_);
   std::unique_ptr<SlotState> state_ ABSL_GUARDED_BY(mu_);
+  // One placement per configuration: a second Place (a stray or hostile
+  // call) would replace the slot's share behind the coordinator's back. A
+  // placement that fails places nothing and gives the claim back.
+  bool placement_taken_ ABSL_GUARDED_BY(mu_) = false;
   std::shared_ptr<const Processor> processor_ ABSL_GUARDED_BY(mu_);
   std::vector<std::unique_ptr<wire::NodeService::Stub>> peers_ ABSL_GUARDED_BY(mu_);  // index = slot
   std::shared_ptr<FrameTracer> frame_ ABSL_GUARDED_BY(mu_);   // the frame running, if any
