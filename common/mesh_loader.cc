@@ -294,18 +294,75 @@ double PlyValue(const char* p, PlyType t, int size, bool swap) {
   return 0;
 }
 
-// A binary PLY body read directly: vertex x, y, z (and nx, ny, nz when
-// all three are there) and the faces' vertex lists, in file order, every
-// other element and property skipped; triangles go to `block` as they are
-// read. The rules are assimp's path's: indices in range, referenced
-// vertices finite, faces of three or more vertices fanned from their
-// first, a short file an error naming what is missing. nullopt: a layout
-// this reader does not take (assimp does).
-std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHeader& h, const MeshBlockFn& block) {
-  const bool swap = h.big_endian != (std::endian::native == std::endian::big);
+// The values of one PLY record at a time, from a binary body (each
+// property's bytes) or an ASCII one (one line per record, one token per
+// value): the reader below takes both alike.
+class PlyRecords {
+ public:
+  PlyRecords(const std::string& path, const PlyHeader& h)
+      : ascii_(h.ascii), swap_(h.big_endian != (std::endian::native == std::endian::big)), bin_(path),
+        text_(path, std::ios::binary) {
+    bin_.Seek(h.body_start);
+    text_.seekg(h.body_start);
+  }
+  bool ok() const { return ascii_ ? static_cast<bool>(text_) : bin_.ok(); }
+  // Starts the next record (an ASCII line); false at the end.
+  bool Begin() {
+    if (!ascii_) return true;
+    do {
+      if (!std::getline(text_, line_)) return false;
+    } while (absl::StripAsciiWhitespace(line_).empty());
+    tokens_ = absl::StrSplit(absl::StripAsciiWhitespace(line_), absl::ByAnyChar(" \t\r"), absl::SkipEmpty());
+    at_ = 0;
+    return true;
+  }
+  // The next value, as the property's type holds it; nullopt at the end
+  // of the data (binary) or of the line (ASCII: `short_line` set).
+  std::optional<double> Next(PlyType kind, int size, bool* short_line, absl::Status* bad) {
+    if (!ascii_) {
+      const char* p = bin_.Take(static_cast<size_t>(size));
+      if (p == nullptr) return std::nullopt;
+      return PlyValue(p, kind, size, swap_);
+    }
+    if (at_ >= tokens_.size()) {
+      *short_line = true;
+      return std::nullopt;
+    }
+    const absl::string_view t = tokens_[at_++];
+    if (kind == PlyType::kF32) {
+      float f = 0;  // rounded once, as a float property is
+      if (absl::SimpleAtof(t, &f)) return static_cast<double>(f);
+    } else {
+      double d = 0;
+      if (absl::SimpleAtod(t, &d)) return d;
+    }
+    *bad = absl::InvalidArgumentError(absl::StrCat("'", t, "' is not a number"));
+    return std::nullopt;
+  }
+  // ASCII: values left on the record's line (the header declares fewer).
+  size_t Left() const { return ascii_ ? tokens_.size() - at_ : 0; }
+  size_t OnLine() const { return tokens_.size(); }
+
+ private:
+  const bool ascii_, swap_;
+  BlockReader bin_;
+  std::ifstream text_;
+  std::string line_;
+  std::vector<absl::string_view> tokens_;
+  size_t at_ = 0;
+};
+
+// A PLY body read directly, ASCII or binary, either byte order: vertex
+// x, y, z (and nx, ny, nz when all three are there) of the first "vertex"
+// element and the vertex lists of the first "face" element, in file order,
+// every other element and property skipped; triangles go to `block` as
+// they are read. Indices in range, referenced vertices finite, faces of
+// three or more vertices fanned from their first, a short file an error
+// naming what is missing. Every body is read here: nothing of an upload
+// reaches a third-party parser.
+absl::Status StreamPly(const std::string& path, const PlyHeader& h, const MeshBlockFn& block) {
   struct Field {
     int size = 0, count_size = 0;
-    std::string type;
     PlyType kind = PlyType::kU8, count_kind = PlyType::kU8;
     int role = -1;  // vertex: 0..5 = x y z nx ny nz; face: 6 = the index list
   };
@@ -315,42 +372,54 @@ std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHe
   bool single = true;  // every vertex coordinate is exactly a float
   for (size_t e = 0; e < h.elements.size(); ++e) {
     const PlyHeader::Element& el = h.elements[e];
+    const bool is_vertex = el.name == "vertex" && vertex_el < 0, is_face = el.name == "face" && face_el < 0;
+    if (is_vertex) vertex_el = static_cast<int>(e);
+    if (is_face) face_el = static_cast<int>(e);
     std::vector<Field> fields;
     for (const PlyHeader::Element::Property& p : el.props) {
       Field f;
-      f.type = p.type;
       f.size = PlyTypeSize(p.type);
-      if (f.size == 0) return std::nullopt;
+      if (f.size == 0)
+        return absl::InvalidArgumentError(absl::StrCat(path, ": element ", el.name, ": property '", p.name,
+                                                       "' has a type PLY does not define ('", p.type, "')"));
       f.kind = PlyTypeOf(p.type, f.size);
       if (!p.count_type.empty()) {
         f.count_size = PlyTypeSize(p.count_type);
-        if (f.count_size == 0) return std::nullopt;
+        if (f.count_size == 0)
+          return absl::InvalidArgumentError(absl::StrCat(path, ": element ", el.name, ": list '", p.name,
+                                                         "' has a count type PLY does not define ('", p.count_type,
+                                                         "')"));
         f.count_kind = PlyTypeOf(p.count_type, f.count_size);
       }
       static const char* kNames[] = {"x", "y", "z", "nx", "ny", "nz"};
-      if (el.name == "vertex" && p.count_type.empty())
+      if (is_vertex && p.count_type.empty())
         for (int r = 0; r < 6; ++r)
           if (p.name == kNames[r]) f.role = r;
-      if (el.name == "face" && !p.count_type.empty() && (p.name == "vertex_indices" || p.name == "vertex_index"))
-        f.role = 6;
+      if (is_face && !p.count_type.empty() && (p.name == "vertex_indices" || p.name == "vertex_index")) f.role = 6;
       if (f.role >= 0) {
-        if (have[f.role]) return std::nullopt;
+        if (have[f.role])
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": element ", el.name, ": property '", p.name, "' is declared twice"));
         have[f.role] = true;
         // floats, and the integers of at most 16 bits that a float holds
-        if (f.role < 6 && !(f.type[0] == 'f' && f.size == 4) && f.size > 2) single = false;
+        if (f.role < 6 && !(f.kind == PlyType::kF32) && f.size > 2) single = false;
       }
       fields.push_back(f);
     }
-    if (el.name == "vertex") vertex_el = static_cast<int>(e);
-    if (el.name == "face") face_el = static_cast<int>(e);
     layout.push_back(std::move(fields));
   }
-  if (vertex_el < 0 || face_el < 0 || face_el < vertex_el || !have[0] || !have[1] || !have[2] || !have[6])
-    return std::nullopt;
+  if (vertex_el < 0 || !have[0] || !have[1] || !have[2])
+    return absl::InvalidArgumentError(absl::StrCat(path, ": no vertex element with x, y and z"));
+  if (face_el >= 0 && !have[6])
+    return absl::InvalidArgumentError(absl::StrCat(path, ": the face element has no vertex_indices list"));
+  if (face_el >= 0 && face_el < vertex_el)
+    return absl::InvalidArgumentError(absl::StrCat(path, ": faces come before the vertices they name"));
   const bool normals = have[3] && have[4] && have[5];
+  const size_t vertex_count = h.elements[vertex_el].count;
   // The counts are the file's word: before anything is reserved, each
   // element's records must fit in the bytes the body has (a record takes
-  // at least its scalars and its lists' counts), and a record takes some.
+  // at least its scalars and its lists' counts; in ASCII two bytes each,
+  // a digit and a separator), and a record takes some.
   std::error_code ec;
   const uint64_t file_size = std::filesystem::file_size(path, ec);
   if (ec) return absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file"));
@@ -358,7 +427,7 @@ std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHe
   uint64_t needed = 0;
   for (size_t e = 0; e < h.elements.size(); ++e) {
     uint64_t least = 0;
-    for (const Field& f : layout[e]) least += f.count_size > 0 ? f.count_size : f.size;
+    for (const Field& f : layout[e]) least += h.ascii ? 2 : f.count_size > 0 ? f.count_size : f.size;
     if (least == 0 && h.elements[e].count > 0)
       return absl::InvalidArgumentError(
           absl::StrCat(path, ": element ", h.elements[e].name, " has records but no properties"));
@@ -368,14 +437,13 @@ std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHe
                        " records, more than the file's ", body, " body bytes can hold"));
     needed += least * h.elements[e].count;
   }
-  BlockReader in(path);
+  PlyRecords in(path, h);
   if (!in.ok()) return absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file"));
-  in.Seek(h.body_start);
   MeshVertices verts;
-  verts.Reset(single, h.vertices, normals ? h.vertices : 0);
+  verts.Reset(single, vertex_count, normals ? vertex_count : 0);
   std::vector<bool> finite, normal_finite;  // per vertex
-  finite.reserve(h.vertices);
-  if (normals) normal_finite.reserve(h.vertices);
+  finite.reserve(vertex_count);
+  if (normals) normal_finite.reserve(vertex_count);
   // Faces go out in blocks: a mesh's triangles are never held whole.
   constexpr size_t kTrianglesPerBlock = 1 << 16;
   std::vector<MeshTriangle> tris;
@@ -394,29 +462,43 @@ std::optional<absl::Status> StreamBinaryPly(const std::string& path, const PlyHe
     const PlyHeader::Element& el = h.elements[e];
     const std::vector<Field>& fields = layout[e];
     for (size_t i = 0; i < el.count; ++i) {
+      if (!in.Begin()) return missing(el.name, i, el.count);
+      const std::string where = absl::StrCat(path, ": ", el.name, " ", i + 1);
+      bool short_line = false;
+      absl::Status bad;
+      // What a value that is not there means: the end of a binary body,
+      // a short ASCII line, or a token that is no number.
+      auto absent = [&]() -> absl::Status {
+        if (!bad.ok()) return absl::InvalidArgumentError(absl::StrCat(where, ": ", bad.message()));
+        if (short_line)
+          return absl::InvalidArgumentError(
+              absl::StrCat(where, ": ", in.OnLine(), " values on its line, fewer than the header declares"));
+        return missing(el.name, i, el.count);
+      };
       v.clear();
       for (const Field& f : fields) {
         if (f.count_size == 0) {
-          const char* p = in.Take(f.size);
-          if (p == nullptr) return missing(el.name, i, el.count);
-          if (f.role >= 0 && static_cast<int>(e) == vertex_el) vals[f.role] = PlyValue(p, f.kind, f.size, swap);
+          const std::optional<double> x = in.Next(f.kind, f.size, &short_line, &bad);
+          if (!x) return absent();
+          if (f.role >= 0 && static_cast<int>(e) == vertex_el) vals[f.role] = *x;
           continue;
         }
-        const char* c = in.Take(f.count_size);
-        if (c == nullptr) return missing(el.name, i, el.count);
-        const double count = PlyValue(c, f.count_kind, f.count_size, swap);
-        if (!(count >= 0) || count > 1e6)
-          return absl::InvalidArgumentError(absl::StrCat(path, ": ", el.name, " ", i + 1, ": bad list count ", count));
-        for (size_t k = 0; k < static_cast<size_t>(count); ++k) {
-          const char* p = in.Take(f.size);
-          if (p == nullptr) return missing(el.name, i, el.count);
+        const std::optional<double> count = in.Next(f.count_kind, f.count_size, &short_line, &bad);
+        if (!count) return absent();
+        if (!(*count >= 0) || *count > 1e6 || *count != std::floor(*count))
+          return absl::InvalidArgumentError(absl::StrCat(where, ": bad list count ", *count));
+        for (size_t k = 0; k < static_cast<size_t>(*count); ++k) {
+          const std::optional<double> idx = in.Next(f.kind, f.size, &short_line, &bad);
+          if (!idx) return absent();
           if (f.role != 6 || static_cast<int>(e) != face_el) continue;
-          const double idx = PlyValue(p, f.kind, f.size, swap);
-          if (!(idx >= 0) || idx >= static_cast<double>(vertices_read))
+          if (!(*idx >= 0) || *idx >= static_cast<double>(vertices_read) || *idx != std::floor(*idx))
             return absl::InvalidArgumentError(absl::StrCat(path, ": face ", i + 1, ": vertex index out of range"));
-          v.push_back(static_cast<uint32_t>(idx));
+          v.push_back(static_cast<uint32_t>(*idx));
         }
       }
+      if (in.Left() > 0)
+        return absl::InvalidArgumentError(absl::StrCat(where, ": ", in.OnLine(), " values on its line, the header declares ",
+                                                       in.OnLine() - in.Left()));
       if (static_cast<int>(e) == vertex_el) {
         const Vec3 p(vals[0], vals[1], vals[2]);
         verts.AddPosition(p);
@@ -561,10 +643,9 @@ absl::StatusOr<MeshData> LoadObj(const std::string& path) {
   return out;
 }
 
-// A PLY (through assimp) or OBJ file read whole.
+// An OBJ file read whole.
 absl::StatusOr<MeshData> LoadMeshWhole(const std::string& path) {
   std::string lower = absl::AsciiStrToLower(path);
-  if (absl::EndsWith(lower, ".ply")) return LoadPlyWithAssimp(path);
   if (absl::EndsWith(lower, ".obj")) return LoadObj(path);
   return absl::InvalidArgumentError(
       absl::StrCat(path, ": unsupported mesh format (expected .ply or .obj)"));
@@ -594,10 +675,8 @@ absl::Status ReadMesh(const std::string& path, const MeshBlockFn& block) {
   if (absl::EndsWith(absl::AsciiStrToLower(path), ".ply")) {
     auto header = ReadPlyHeader(path);
     if (!header.ok()) return header.status();
-    // Binary bodies are read here, at the speed of the disk; ASCII ones
-    // (and layouts this reader does not take) by assimp, checked line by line.
-    if (!header->ascii)
-      if (auto direct = StreamBinaryPly(path, *header, block)) return *direct;
+    // Every PLY body is read here, at the speed of the disk.
+    return StreamPly(path, *header, block);
   }
   auto whole = LoadMeshWhole(path);
   if (!whole.ok()) return whole.status();

@@ -2,7 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 
 #include "absl/strings/str_cat.h"
@@ -299,6 +302,91 @@ TEST(MeshLoader, BinaryPlyReadDirectlyEqualsAssimp) {
     }
   }
   EXPECT_GE(binary, 2);
+}
+
+// ASCII bodies are read by the same reader (no third-party parser sees an
+// upload); on every ASCII PLY the project ships it gives what assimp gives,
+// but for coordinates assimp's fast_atof misses by one float step (this
+// reader rounds each decimal once, correctly: std::strtof's value).
+TEST(MeshLoader, AsciiPlyReadDirectlyEqualsAssimp) {
+  int ascii = 0;
+  for (const char* name : {"meshes/bun_zipper_res4.ply", "meshes/bun_zipper_res3.ply", "meshes/bun_zipper_res2.ply",
+                           "meshes/bun_zipper.ply"}) {
+    const std::string path = ::treeray::testing::ScenePath(name);
+    std::ifstream probe(path, std::ios::binary);
+    std::string head(200, '\0');
+    probe.read(head.data(), 200);
+    if (head.find("format ascii") == std::string::npos) continue;
+    ++ascii;
+    auto direct = LoadMesh(path);
+    auto assimp = LoadPlyWithAssimp(path);
+    ASSERT_TRUE(direct.ok()) << direct.status();
+    ASSERT_TRUE(assimp.ok()) << assimp.status();
+    ASSERT_EQ(direct->positions.size(), assimp->positions.size()) << name;
+    ASSERT_EQ(direct->triangles.size(), assimp->triangles.size()) << name;
+    size_t off_by_a_step = 0;
+    for (size_t i = 0; i < direct->positions.size(); ++i)
+      for (int c = 0; c < 3; ++c) {
+        const float d = static_cast<float>(direct->positions[i][c]), a = static_cast<float>(assimp->positions[i][c]);
+        if (d == a) continue;
+        ASSERT_TRUE(std::nextafter(a, d) == d) << name << " vertex " << i << ": " << d << " vs " << a;
+        ++off_by_a_step;
+      }
+    for (size_t i = 0; i < direct->triangles.size(); ++i) ASSERT_EQ(direct->triangles[i].v, assimp->triangles[i].v) << name;
+    std::printf("%s: %zu of %zu coordinates one float step from assimp's\n", name, off_by_a_step,
+                3 * direct->positions.size());
+  }
+  EXPECT_GE(ascii, 1);
+}
+
+// Layouts once handed to assimp are read here or refused naming what is
+// wrong: a second vertex element is skipped like any other, an unknown
+// type or a property declared twice is an error, a token that is no
+// number names its record.
+TEST(MeshLoader, PlyLayoutsBeyondTheCommonOnes) {
+  ScratchDir dir;
+  const std::string head = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                           "property float z\n";
+  const std::string faces = "element face 1\nproperty list uchar int vertex_indices\nend_header\n";
+  auto m = LoadMesh(dir.Write("two.ply", head + "element vertex 1\nproperty float x\n" + faces +
+                                             "0 0 0\n1 0 0\n0 1 0\n7\n3 0 1 2\n"));
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(m->positions.size(), 3u);
+  EXPECT_EQ(m->triangles.size(), 1u);
+  m = LoadMesh(dir.Write("type.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                                     "property float128 z\n" + faces));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("'z'"), std::string::npos) << m.status();
+  m = LoadMesh(dir.Write("twice.ply", head + "property float x\n" + faces));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("declared twice"), std::string::npos) << m.status();
+  m = LoadMesh(dir.Write("nan.ply", head + faces + "0 0 0\n1 zero 0\n0 1 0\n3 0 1 2\n"));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("vertex 2: 'zero' is not a number"), std::string::npos) << m.status();
+  m = LoadMesh(dir.Write("order.ply", "ply\nformat binary_little_endian 1.0\nelement face 1\n"
+                                      "property list uchar int vertex_indices\nelement vertex 3\nproperty float x\n"
+                                      "property float y\nproperty float z\nend_header\n" + std::string(64, '\0')));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("faces come before"), std::string::npos) << m.status();
+}
+
+// The inputs with which fuzz_mesh_ply broke the heap inside assimp (the
+// loader's old fallback): read without it now, they load or fail cleanly.
+TEST(MeshLoader, FuzzFindingsLoadOrFailCleanly) {
+  const std::string dir = std::string(TREERAY_SOURCE_DIR) + "/tests/fuzz/findings/mesh_ply";
+  int inputs = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+    ScratchDir scratch;
+    std::ifstream in(entry.path(), std::ios::binary);
+    const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    auto m = LoadMesh(scratch.Write("finding.ply", bytes));
+    if (m.ok()) {
+      for (const MeshTriangle& t : m->triangles)
+        for (uint32_t v : t.v) ASSERT_LT(v, m->positions.size());
+    }
+    ++inputs;
+  }
+  EXPECT_GE(inputs, 2);
 }
 
 // A binary PLY streams its faces in blocks, never all at once, and the
