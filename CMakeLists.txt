@@ -46,6 +46,16 @@ if(TREERAY_FUZZ)
                       -fno-omit-frame-pointer -g)
   add_link_options(-fsanitize=address,undefined)
 endif()
+# Sanitizer builds of the tests (CI: "address,undefined", and "thread"):
+# every target is built with them; UB aborts so that a test fails.
+set(TREERAY_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined or thread")
+if(TREERAY_SANITIZE)
+  add_compile_options(-fsanitize=${TREERAY_SANITIZE} -fno-omit-frame-pointer -g)
+  if(TREERAY_SANITIZE MATCHES "undefined")
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
+  add_link_options(-fsanitize=${TREERAY_SANITIZE})
+endif()
 if(TREERAY_IMAGE_IO)
   # OpenImageIO's CMake config names OpenCV's include dir; pkg-config does not.
   find_package(PkgConfig REQUIRED)

@@ -106,7 +106,46 @@ def check_k8s(folder):
                  for o in services.values()), where, "a Service for the coordinator")
 
 
+TLS_FLAGS = ("--tls-cert", "--tls-key", "--tls-ca")
+
+
+def has_flags(args, flags):
+    return all(any(a == f or a.startswith(f + "=") for a in args) for f in flags)
+
+
+def check_tls_overlays():
+    # Compose: every service gets the TLS flags and its secrets; the
+    # coordinator the token too; health checks with the certificate.
+    doc = yaml.safe_load((here / "docker-compose.tls.yml").read_text())
+    base = yaml.safe_load((here / "docker-compose.yml").read_text())
+    need(set(doc.get("services", {})) == set(base.get("services", {})), "docker-compose.tls.yml",
+         "overrides every service of docker-compose.yml")
+    for name, svc in doc.get("services", {}).items():
+        where = f"docker-compose.tls.yml {name}"
+        need(has_flags(svc.get("command", []), TLS_FLAGS), where, "--tls-cert, --tls-key and --tls-ca")
+        need(has_flags(svc.get("healthcheck", {}).get("test", []), TLS_FLAGS), where, "a health check over TLS")
+        if name == "coordinator":
+            need("--token-file" in svc.get("command", []), where, "--token-file")
+        base_cmd = base["services"].get(name, {}).get("command", [])
+        if "--slot" in base_cmd:
+            need(svc["command"][:len(base_cmd)] == base_cmd, where, "the base command, then the TLS flags")
+    # Kubernetes: the kustomize overlay's patches add the flags and mount the Secret.
+    k = here / "k8s" / "tls"
+    kust = yaml.safe_load((k / "kustomization.yaml").read_text())
+    for patch in kust.get("patches", []):
+        o = yaml.safe_load((k / patch["path"]).read_text())
+        where = f"k8s/tls/{patch['path']}"
+        c = container(o)
+        need(has_flags(c.get("args", []), TLS_FLAGS), where, "--tls-cert, --tls-key and --tls-ca")
+        need(any(v.get("secret", {}).get("secretName") == "treeray-tls" for v in o["spec"]["template"]["spec"]["volumes"]),
+             where, "the Secret treeray-tls as a volume")
+        for probe in ("readinessProbe", "livenessProbe"):
+            need(has_flags(c.get(probe, {}).get("exec", {}).get("command", []), TLS_FLAGS), where,
+                 f"{probe} over TLS (Kubernetes' gRPC probe is plaintext)")
+
+
 check_dockerfile(here / "Dockerfile")
+check_tls_overlays()
 check_compose(here / "docker-compose.yml")
 check_k8s(here / "k8s")
 for e in errors:

@@ -42,9 +42,12 @@ fi
 project="treeray-test-$$"
 tag="treeray:compose-test-$$"
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+compose_files=(-f "$src/deploy/docker-compose.yml")
 compose() {  # bounded: no compose command may hang the test
-  TREERAY_IMAGE="$tag" TREERAY_PORT="$port" timeout 300 docker-compose -p "$project" -f "$src/deploy/docker-compose.yml" "$@"
+  TREERAY_IMAGE="$tag" TREERAY_PORT="$port" TREERAY_CERTS="$work/certs" timeout 300 \
+    docker-compose -p "$project" "${compose_files[@]}" "$@"
 }
+cli_args=()  # the CLI's TLS and token flags, once the cluster has them
 cleanup() {
   set +e
   compose down -v --remove-orphans > /dev/null 2>&1
@@ -68,7 +71,7 @@ say "image $tag: $((size / 1000000)) MB"
 coordinator="127.0.0.1:$port"
 wait_healthy() {  # until `treeray status` says every slot is ok, at most $1 s
   local until=$(($(date +%s) + $1))
-  while ! timeout 30 "$bin/treeray" status --coordinator "$coordinator" > "$work/status" 2>&1; do
+  while ! timeout 30 "$bin/treeray" status --coordinator "$coordinator" "${cli_args[@]}" > "$work/status" 2>&1; do
     if [ "$(date +%s)" -ge "$until" ]; then
       cat "$work/status"
       compose ps
@@ -87,7 +90,7 @@ say "healthy: $(head -1 "$work/status")"
 render_both() {  # SCENE TAG: the cluster's image must equal the embedded one
   local scene="$src/scenes/$1.json"
   timeout 300 "$bin/treeray" render "$scene" -o "$work/$1_$2_cluster.pfm" --coordinator "$coordinator" \
-      > "$work/render.log" 2>&1 ||
+      "${cli_args[@]}" > "$work/render.log" 2>&1 ||
     { cat "$work/render.log"; echo "FAIL: $1 through the compose cluster ($2)"; exit 1; }
   [ -f "$work/$1_embedded.pfm" ] || timeout 300 "$bin/treeray" render "$scene" -o "$work/$1_embedded.pfm" > /dev/null 2>&1
   cmp -s "$work/$1_$2_cluster.pfm" "$work/$1_embedded.pfm" ||
@@ -119,4 +122,24 @@ grep -q "^7 of 7 slots registered; scene loaded" "$work/status" ||
 awk 'NR > 2 && $4 == 0 { bad = 1 } END { exit bad }' "$work/status" ||
   { cat "$work/status"; echo "FAIL: a slot holds no elements after the refill"; exit 1; }
 cat "$work/status"
+
+# --- the same cluster with TLS and a token (deploy/docker-compose.tls.yml) ---
+say "TLS: a test CA (deploy/make-certs.sh) and the cluster again with its secrets"
+bash "$src/deploy/make-certs.sh" "$work/certs" > /dev/null
+compose down > /dev/null 2>&1
+compose_files+=(-f "$src/deploy/docker-compose.tls.yml")
+compose up -d --no-build > "$work/up.log" 2>&1 || { cat "$work/up.log"; echo "FAIL: compose up with TLS"; exit 1; }
+cli_args=(--tls-ca "$work/certs/ca.pem" --token-file "$work/certs/token")
+wait_healthy 120
+say "TLS cluster healthy: $(head -1 "$work/status")"
+render_both bunny tls
+if timeout 30 "$bin/treeray" status --coordinator "$coordinator" > "$work/plain" 2>&1 ||
+   ! grep -q "TLS" "$work/plain"; then
+  cat "$work/plain"; echo "FAIL: a plaintext client was not refused naming TLS"; exit 1
+fi
+say "plaintext refused: $(tail -1 "$work/plain" | cut -c1-120)"
+for c in $(compose ps -q); do
+  h=$(docker inspect -f '{{.State.Health.Status}}' "$c" 2> /dev/null || echo none)
+  [ "$h" != unhealthy ] || { compose ps; echo "FAIL: a container's TLS health check fails"; exit 1; }
+done
 say "passed"
