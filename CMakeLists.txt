@@ -56,6 +56,23 @@ if(TREERAY_SANITIZE)
   endif()
   add_link_options(-fsanitize=${TREERAY_SANITIZE})
 endif()
+# ThreadSanitizer sees only what is built with it, and Debian's Abseil is
+# not: every absl::Mutex (ours and gRPC's) would look like no lock at all.
+# Given Debian's Abseil source (TREERAY_ABSL_SOURCE, from `apt-get source
+# abseil`: .ci/sanitizers.sh), its synchronization code is built here with
+# TSan against the installed headers and linked whole into every binary,
+# whose exported definitions then take the place of the shared library's
+# for gRPC too.
+set(TREERAY_ABSL_SOURCE "" CACHE PATH "Debian's Abseil source tree, for TSan builds")
+if(TREERAY_SANITIZE MATCHES "thread" AND TREERAY_ABSL_SOURCE)
+  set(sync ${TREERAY_ABSL_SOURCE}/absl/synchronization)
+  add_library(treeray_tsan_absl_sync STATIC ${sync}/barrier.cc ${sync}/blocking_counter.cc
+    ${sync}/internal/create_thread_identity.cc ${sync}/internal/per_thread_sem.cc ${sync}/internal/waiter.cc
+    ${sync}/internal/graphcycles.cc ${sync}/notification.cc ${sync}/mutex.cc
+    ${TREERAY_ABSL_SOURCE}/absl/base/internal/spinlock.cc)
+  add_link_options(-rdynamic)
+  link_libraries("$<LINK_LIBRARY:WHOLE_ARCHIVE,treeray_tsan_absl_sync>")
+endif()
 if(TREERAY_IMAGE_IO)
   # OpenImageIO's CMake config names OpenCV's include dir; pkg-config does not.
   find_package(PkgConfig REQUIRED)

@@ -50,7 +50,6 @@ std::shared_ptr<const SceneSource> SceneSource::FromScene(Scene scene) {
   Recenter(scene, s->origin_);
   s->scene_ = std::move(scene);
   s->held_ = true;
-  s->store_ = std::shared_ptr<const ElementStore>(s, &s->scene_.elements);
   return s;
 }
 
@@ -81,7 +80,11 @@ SceneSource::~SceneSource() {
   std::filesystem::remove_all(dir_, ec);
 }
 
-std::shared_ptr<const ElementStore> SceneSource::store() const { return held_ ? store_ : nullptr; }
+// Shares the source's ownership, made when asked: a pointer kept in the
+// source itself would own it forever (a cycle).
+std::shared_ptr<const ElementStore> SceneSource::store() const {
+  return held_ ? std::shared_ptr<const ElementStore>(shared_from_this(), &scene_.elements) : nullptr;
+}
 
 absl::Status SceneSource::ForEachElement(const ElementFn& add) const {
   if (held_) {

@@ -16,7 +16,7 @@
 
 namespace treeray {
 
-class SceneSource {
+class SceneSource : public std::enable_shared_from_this<SceneSource> {
  public:
   // A parsed scene, its elements held.
   static std::shared_ptr<const SceneSource> FromScene(Scene scene);
@@ -45,7 +45,6 @@ class SceneSource {
   SceneSource() = default;
   Scene scene_;
   bool held_ = false;
-  std::shared_ptr<const ElementStore> store_;  // aliases scene_.elements when held
   std::filesystem::path dir_;                 // an upload's folder, removed with this
   std::string json_path_;
   MeshResolver resolve_;

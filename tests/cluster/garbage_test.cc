@@ -125,7 +125,7 @@ TEST(Garbage, OnEveryPortLeavesTheClusterHealthyAndItsImagesUnchanged) {
         for (int i = 0; i < 3; ++i) {
           wire::FileChunk chunk;
           chunk.set_is_scene(i == 0 || rng() % 2 == 0);
-          chunk.set_path(RandomBytes(rng, 40));
+          chunk.set_path(absl::StrCat("f", rng() % 1000, rng() % 2 ? ".ply" : ".obj"));  // a string field: UTF-8
           chunk.set_data(RandomBytes(rng, 2048));
           writer->Write(chunk);
         }
