@@ -70,8 +70,10 @@ if(TREERAY_SANITIZE MATCHES "thread" AND TREERAY_ABSL_SOURCE)
     ${sync}/internal/create_thread_identity.cc ${sync}/internal/per_thread_sem.cc ${sync}/internal/waiter.cc
     ${sync}/internal/graphcycles.cc ${sync}/notification.cc ${sync}/mutex.cc
     ${TREERAY_ABSL_SOURCE}/absl/base/internal/spinlock.cc)
+  # What that code calls in the rest of Abseil comes after it on a link line.
+  target_link_libraries(treeray_tsan_absl_sync PUBLIC absl::base absl::spinlock_wait absl::raw_logging_internal
+    absl::malloc_internal absl::stacktrace absl::symbolize absl::time absl::int128)
   add_link_options(-rdynamic)
-  link_libraries("$<LINK_LIBRARY:WHOLE_ARCHIVE,treeray_tsan_absl_sync>")
 endif()
 if(TREERAY_IMAGE_IO)
   # OpenImageIO's CMake config names OpenCV's include dir; pkg-config does not.
@@ -86,6 +88,10 @@ add_link_options(LINKER:--as-needed)
 enable_testing()
 add_subdirectory(proto)
 add_subdirectory(common)
+if(TARGET treeray_tsan_absl_sync)
+  # Once per executable, through the library every binary links.
+  target_link_libraries(treeray_common PUBLIC "$<LINK_LIBRARY:WHOLE_ARCHIVE,treeray_tsan_absl_sync>")
+endif()
 add_subdirectory(node)
 add_subdirectory(coordinator)
 if(TREERAY_TESTS)

@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "node/grpc_status.h"
+#include "node/tsan_handoff.h"
 
 namespace treeray {
 
@@ -15,20 +16,29 @@ class ExchangeReceiver::Reader final : public grpc::ServerReadReactor<wire::RayB
  public:
   Reader(const ExchangeReceiver* receiver, wire::ExchangeSummary* summary, std::shared_ptr<const void> keep_alive)
       : receiver_(receiver), summary_(summary), keep_alive_(std::move(keep_alive)) {
-    StartRead(&batch_);
+    Read();
   }
   void OnReadDone(bool ok) override {
+    HandoffAcquire(this);
     if (!ok) {  // the peer ended the stream (or it broke)
+      HandoffRelease(this);
       Finish(grpc::Status::OK);
       return;
     }
     receiver_->Accept(batch_, *summary_);
     batch_.Clear();
-    if (receiver_->sink_->RoomOrWait([this] { StartRead(&batch_); })) StartRead(&batch_);
+    if (receiver_->sink_->RoomOrWait([this] { Read(); })) Read();
   }
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    HandoffAcquire(this);
+    delete this;
+  }
 
  private:
+  void Read() {
+    HandoffRelease(this);
+    StartRead(&batch_);
+  }
   const ExchangeReceiver* receiver_;
   wire::ExchangeSummary* summary_;
   std::shared_ptr<const void> keep_alive_;
@@ -68,6 +78,7 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
     // keeps OnDone (and the call's end) from coming before Close says no
     // more will start, even when the peer is gone.
     AddHold();
+    HandoffRelease(this);
     StartCall();
   }
 
@@ -85,6 +96,7 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
       current_ = std::move(b);
     }
     links_->Queued(bytes);
+    HandoffRelease(this);
     StartWrite(&current_);
     return absl::OkStatus();
   }
@@ -99,6 +111,7 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
       // from its own callback.
       if (!writing_ && !writes_done_ && !failed_) start_done = writes_done_ = true;
     }
+    HandoffRelease(this);
     if (start_done) StartWritesDone();
     RemoveHold();  // nothing starts from outside from here on
     absl::MutexLock lock(&mu_);
@@ -117,6 +130,7 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
   }
 
   void OnWriteDone(bool ok) override {
+    HandoffAcquire(this);
     links_->Dequeued(current_.records().size());
     bool write_next = false, start_done = false;
     {
@@ -137,11 +151,13 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
         if (closing_ && !writes_done_) start_done = writes_done_ = true;
       }
     }
+    HandoffRelease(this);
     if (write_next) StartWrite(&current_);
     if (start_done) StartWritesDone();
   }
 
   void OnDone(const grpc::Status& s) override {
+    HandoffAcquire(this);
     absl::MutexLock lock(&mu_);
     status_ = s;
     done_ = true;

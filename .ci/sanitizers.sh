@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# The unit, node and cluster tests built with AddressSanitizer and
+# UndefinedBehaviorSanitizer (leaks checked too, daemons included), and
+# the node and cluster tests with ThreadSanitizer. TSan needs Abseil's
+# synchronization built with it (CMakeLists.txt, TREERAY_ABSL_SOURCE): the
+# source of Debian's own package is fetched with a deb-src entry of the
+# mirror apt already uses, kept in a private list.
+#   .ci/sanitizers.sh [asan|tsan]...   (default both)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+which=("$@")
+[ ${#which[@]} -gt 0 ] || which=(asan tsan)
+jobs="$(nproc)"
+bins=(treeray treeray-node treeray-coordinator)
+
+run_gtest() {  # DIR TEST...: each test binary, its failures shown
+  local dir=$1
+  shift
+  for t in "$@"; do
+    echo "== $dir: $t"
+    local start=$SECONDS
+    if ! "$dir/bin/$t" --gtest_brief=1 > "$dir/$t.log" 2>&1; then
+      tail -n 120 "$dir/$t.log"
+      echo "sanitizers: $t failed in $dir (log: $dir/$t.log)"
+      exit 1
+    fi
+    grep -E "tests? ran|PASSED" "$dir/$t.log" | tail -n 2
+    echo "   $((SECONDS - start)) s"
+  done
+}
+
+for w in "${which[@]}"; do
+  case "$w" in
+    asan)
+      cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTREERAY_WERROR=ON \
+        -DTREERAY_SANITIZE=address,undefined > /dev/null
+      cmake --build build-asan -j"$jobs" --target common_test node_test cluster_test "${bins[@]}"
+      export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
+      run_gtest build-asan common_test node_test cluster_test
+      unset ASAN_OPTIONS UBSAN_OPTIONS
+      ;;
+    tsan)
+      src="$PWD/build-tsan-absl"
+      if [ ! -d "$src/absl/synchronization" ]; then
+        list="$(mktemp -d)"
+        sed 's/^Types: deb$/Types: deb-src/' /etc/apt/sources.list.d/debian.sources > "$list/src.sources"
+        apt_src=(-o Dir::Etc::SourceList="$list/src.sources" -o Dir::Etc::SourceParts=/nonexistent
+                 -o Dir::State::Lists="$list/lists")
+        mkdir -p "$list/lists/partial"
+        apt-get "${apt_src[@]}" update -qq
+        (cd "$list" && apt-get "${apt_src[@]}" source --download-only -qq abseil)
+        mkdir -p "$src"
+        tar -C "$src" --strip-components=1 -xzf "$list"/abseil_*.orig.tar.gz
+        rm -rf "$list"
+      fi
+      cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTREERAY_WERROR=ON \
+        -DTREERAY_SANITIZE=thread -DTREERAY_ABSL_SOURCE="$src" > /dev/null
+      cmake --build build-tsan -j"$jobs" --target node_test cluster_test "${bins[@]}"
+      export TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$PWD/.ci/tsan.supp"
+      run_gtest build-tsan node_test cluster_test
+      unset TSAN_OPTIONS
+      ;;
+    *) echo "sanitizers: unknown '$w' (asan or tsan)"; exit 2 ;;
+  esac
+done
+echo "sanitizers: clean (${which[*]})"
