@@ -54,6 +54,10 @@ if(TREERAY_SANITIZE)
   if(TREERAY_SANITIZE MATCHES "undefined")
     add_compile_options(-fno-sanitize-recover=undefined)
   endif()
+  if(TREERAY_SANITIZE MATCHES "thread")
+    # A fence in a header (Abseil's flags) that TSan does not model; none of ours.
+    add_compile_options(-Wno-tsan)
+  endif()
   add_link_options(-fsanitize=${TREERAY_SANITIZE})
 endif()
 # ThreadSanitizer sees only what is built with it, and Debian's Abseil is
