@@ -357,8 +357,13 @@ grpc::Status NodeHost::StartFrame(grpc::ServerContext*, const wire::FrameSetup* 
   fs.peers = [this](Slot k) { return Peer(k); };
   fs.workers = threads_;
   auto f = std::make_shared<FrameTracer>(std::move(fs));
+  // The frame before goes after the lock is let go: its last reference
+  // closes its links, which waits on their streams (and a worker sending on
+  // them takes this lock for a peer's stub: TSan's lock-order report).
+  std::shared_ptr<FrameTracer> previous;
   absl::MutexLock lock(&mu_);
   if (stopping_) return Fail(grpc::StatusCode::UNAVAILABLE, where + "node is stopping");
+  previous = std::move(latest_);
   frame_ = f;
   latest_ = f;
   ++frame_generation_;
