@@ -108,7 +108,10 @@ absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot want
     for (Slot k = 1; k <= n && wanted == 0; ++k)
       if (members_[k - 1].address.empty()) wanted = k;
     if (wanted == 0) {
-      // Every slot is taken: a spare, until a frame loses a node.
+      // Every slot is taken: a spare, until a frame loses a node. Spares
+      // not heard from lately are gone (with their channels).
+      const absl::Time stale = now - options_.heartbeat_timeout;
+      std::erase_if(spares_, [&](const Member& m) { return m.last_seen < stale; });
       auto it = std::find_if(spares_.begin(), spares_.end(), [&](const Member& m) { return m.address == address; });
       if (it == spares_.end()) {
         Member& m = spares_.emplace_back();
@@ -544,7 +547,10 @@ std::vector<std::pair<Slot, std::string>> Coordinator::LostSlots() {
   std::vector<std::pair<Slot, std::string>> lost;
   for (size_t i = 0; i < all.size(); ++i) {
     const Slot k = all[i];
-    if (!rpcs[i].ok() || states[i].scene_version() != placed[k - 1]) lost.emplace_back(k, addresses[k - 1]);
+    // Back but empty: never configured since it started (a node that was
+    // configured for a newer scene and not yet placed is not lost).
+    const bool restarted = rpcs[i].ok() && placed[k - 1] != 0 && states[i].scene_version() == 0;
+    if (!rpcs[i].ok() || restarted) lost.emplace_back(k, addresses[k - 1]);
   }
   return lost;
 }
