@@ -108,10 +108,8 @@ absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot want
     for (Slot k = 1; k <= n && wanted == 0; ++k)
       if (members_[k - 1].address.empty()) wanted = k;
     if (wanted == 0) {
-      // Every slot is taken: a spare, until a frame loses a node. Spares
-      // not heard from lately are gone (with their channels).
-      const absl::Time stale = now - options_.heartbeat_timeout;
-      std::erase_if(spares_, [&](const Member& m) { return m.last_seen < stale; });
+      // Every slot is taken: a spare, until a frame loses a node.
+      DropQuietSpares(now);
       auto it = std::find_if(spares_.begin(), spares_.end(), [&](const Member& m) { return m.address == address; });
       if (it == spares_.end()) {
         Member& m = spares_.emplace_back();
@@ -138,6 +136,11 @@ absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot want
   m.stub = wire::NodeService::NewStub(options_.channels(address));
   m.placed_version = 0;  // a (re)started node holds nothing
   return wanted;
+}
+
+void Coordinator::DropQuietSpares(absl::Time now) {
+  const absl::Time stale = now - options_.heartbeat_timeout;
+  std::erase_if(spares_, [&](const Member& m) { return m.last_seen < stale; });
 }
 
 std::optional<wire::SceneInfo> Coordinator::SceneWithFingerprint(uint64_t fingerprint) const {
@@ -566,9 +569,7 @@ absl::StatusOr<std::string> Coordinator::ReplaceNode(Slot k, const std::string& 
       absl::MutexLock lock(&mu_);
       own = members_[k - 1].stub;
       own_address = members_[k - 1].address;
-      // Spares not heard from lately are gone.
-      const absl::Time stale = absl::Now() - options_.heartbeat_timeout;
-      std::erase_if(spares_, [&](const Member& m) { return m.last_seen < stale; });
+      DropQuietSpares(absl::Now());
       if (!spares_.empty()) {
         spare = std::move(spares_.front());
         spares_.erase(spares_.begin());

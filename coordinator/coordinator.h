@@ -136,6 +136,9 @@ class Coordinator {
   // `wait`, and says which; fails naming the slot.
   absl::StatusOr<std::string> ReplaceNode(Slot k, const std::string& lost_address, absl::Duration wait)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
+  // Spares not heard from within the heartbeat timeout are gone (with
+  // their channels).
+  void DropQuietSpares(absl::Time now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status CheckMembers() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   absl::Status PlaceScene() ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   // The steps of a frame, in order. Placement when a node lacks the scene

@@ -277,15 +277,20 @@ TEST(MeshLoader, SharedMeshesLoadWithTheirFaceCounts) {
 
 // The direct binary reader gives exactly what assimp gives on every
 // binary PLY the project ships (both endians, with and without normals).
+// Whether the first 200 bytes of the PLY at `path` hold `line`.
+bool PlyHeaderSays(const std::string& path, const std::string& line) {
+  std::ifstream probe(path, std::ios::binary);
+  std::string head(200, '\0');
+  probe.read(head.data(), 200);
+  return head.find(line) != std::string::npos;
+}
+
 TEST(MeshLoader, BinaryPlyReadDirectlyEqualsAssimp) {
   int binary = 0;
   for (const char* name : {"meshes/bun_zipper_res4.ply", "meshes/bun_zipper_res2_be.ply", "meshes/bun_zipper.ply",
                            "meshes/stanford_dragon_100k.ply", "meshes/xyzrgb_dragon_100k.ply"}) {
     const std::string path = ::treeray::testing::ScenePath(name);
-    std::ifstream probe(path, std::ios::binary);
-    std::string head(200, '\0');
-    probe.read(head.data(), 200);
-    if (head.find("format binary") == std::string::npos) continue;
+    if (!PlyHeaderSays(path, "format binary")) continue;
     ++binary;
     auto direct = LoadMesh(path);
     auto assimp = LoadPlyWithAssimp(path);
@@ -313,10 +318,7 @@ TEST(MeshLoader, AsciiPlyReadDirectlyEqualsAssimp) {
   for (const char* name : {"meshes/bun_zipper_res4.ply", "meshes/bun_zipper_res3.ply", "meshes/bun_zipper_res2.ply",
                            "meshes/bun_zipper.ply"}) {
     const std::string path = ::treeray::testing::ScenePath(name);
-    std::ifstream probe(path, std::ios::binary);
-    std::string head(200, '\0');
-    probe.read(head.data(), 200);
-    if (head.find("format ascii") == std::string::npos) continue;
+    if (!PlyHeaderSays(path, "format ascii")) continue;
     ++ascii;
     auto direct = LoadMesh(path);
     auto assimp = LoadPlyWithAssimp(path);
