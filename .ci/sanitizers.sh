@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The unit, node and cluster tests built with AddressSanitizer and
 # UndefinedBehaviorSanitizer (leaks checked too, daemons included), and
-# the node tests with ThreadSanitizer (the cluster tests are not clean
-# under it yet: README, "Sanitizers"). TSan needs Abseil's
+# the node and cluster tests with ThreadSanitizer (every daemon they start
+# is a TSan build too; a report makes it exit 66, which fails its test).
+# TSan needs Abseil's
 # synchronization built with it (CMakeLists.txt, TREERAY_ABSL_SOURCE): the
 # source of Debian's own package is fetched with a deb-src entry of the
 # mirror apt already uses, kept in a private list.
@@ -56,9 +57,9 @@ for w in "${which[@]}"; do
       fi
       cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTREERAY_WERROR=ON \
         -DTREERAY_SANITIZE=thread -DTREERAY_ABSL_SOURCE="$src" > /dev/null
-      cmake --build build-tsan -j"$jobs" --target node_test
+      cmake --build build-tsan -j"$jobs" --target node_test cluster_test "${bins[@]}"
       export TSAN_OPTIONS="halt_on_error=1 ignore_noninstrumented_modules=1 suppressions=$PWD/.ci/tsan.supp"
-      run_gtest build-tsan node_test
+      run_gtest build-tsan node_test cluster_test
       unset TSAN_OPTIONS
       ;;
     *) echo "sanitizers: unknown '$w' (asan or tsan)"; exit 2 ;;

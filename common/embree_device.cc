@@ -1,6 +1,7 @@
 #include "common/embree_device.h"
 
 #include "absl/strings/str_cat.h"
+#include "common/tsan_handoff.h"
 
 namespace treeray {
 
@@ -13,6 +14,7 @@ absl::StatusOr<std::shared_ptr<EmbreeDevice>> EmbreeDevice::Create(
         "embree: rtcNewDevice failed (error ", rtcGetDeviceError(nullptr), ")"));
   rtcSetDeviceErrorFunction(d->device_, &EmbreeDevice::OnError, d.get());
   rtcSetDeviceMemoryMonitorFunction(d->device_, &EmbreeDevice::OnMemory, d.get());
+  HandoffRelease(d.get());  // OnMemory and OnError run on Embree's TBB workers
   return d;
 }
 
@@ -22,6 +24,7 @@ EmbreeDevice::~EmbreeDevice() {
 
 void EmbreeDevice::OnError(void* user, RTCError code, const char* message) {
   auto* self = static_cast<EmbreeDevice*>(user);
+  HandoffAcquire(self);
   absl::MutexLock lock(&self->mu_);
   if (self->error_.ok()) {
     auto st_code = code == RTC_ERROR_OUT_OF_MEMORY ? absl::StatusCode::kResourceExhausted
@@ -33,6 +36,7 @@ void EmbreeDevice::OnError(void* user, RTCError code, const char* message) {
 
 bool EmbreeDevice::OnMemory(void* user, ssize_t bytes, bool) {
   auto* self = static_cast<EmbreeDevice*>(user);
+  HandoffAcquire(self);
   const int64_t now = self->bytes_.fetch_add(bytes, std::memory_order_relaxed) + bytes;
   int64_t peak = self->peak_bytes_.load(std::memory_order_relaxed);
   while (now > peak && !self->peak_bytes_.compare_exchange_weak(peak, now, std::memory_order_relaxed)) {

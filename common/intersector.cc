@@ -8,6 +8,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/primitives.h"
+#include "common/tsan_handoff.h"
 
 namespace treeray {
 
@@ -263,7 +264,9 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(st
     rtcAttachGeometryByID(x->scene_, g, kAnalyticGeom);
     rtcReleaseGeometry(g);
   }
+  HandoffRelease(x.get());  // AnalyticBounds runs on Embree's TBB workers
   rtcCommitScene(x->scene_);
+  HandoffAcquire(x.get());
   if (absl::Status st = x->device_->TakeError(); !st.ok()) return st;
   return x;
 }
@@ -304,6 +307,7 @@ void ElementIntersector::TriangleOccludedFilter(const RTCFilterFunctionNArgument
 
 void ElementIntersector::AnalyticBounds(const RTCBoundsFunctionArguments* args) {
   auto* self = static_cast<const ElementIntersector*>(args->geometryUserPtr);
+  HandoffAcquire(self);
   const Box b = self->elements_->Bounds(self->analytic_[args->primID]);
   const double m = kCoverMargin * (MaxAbs(b) + self->ray_reach_);
   RTCBounds* o = args->bounds_o;
@@ -313,6 +317,7 @@ void ElementIntersector::AnalyticBounds(const RTCBoundsFunctionArguments* args) 
   o->upper_x = RoundUp(b.hi.x + m);
   o->upper_y = RoundUp(b.hi.y + m);
   o->upper_z = RoundUp(b.hi.z + m);
+  HandoffRelease(self);
 }
 
 void ElementIntersector::AnalyticIntersect(const RTCIntersectFunctionNArguments* args) {

@@ -47,25 +47,32 @@ std::unique_ptr<grpc::ClientContext> Coordinator::Context(absl::Duration deadlin
 
 namespace {
 
-// One unary RPC to many slots at once over the stubs' callback API, and a
-// wait for every answer: a frame's start and each poll cost one round trip,
-// not one per slot. `start(k, ctx, reply, done)` begins slot k's call.
+// One unary RPC to many slots at once and a wait for every answer: a
+// frame's start and each poll cost one round trip, not one per slot.
+// `start(k, ctx, cq)` begins slot k's call on `cq` (a stub's PrepareAsync*
+// and StartCall). The answers are taken from a completion queue on this
+// thread, so every reply is parsed here: nothing of ours runs on gRPC's
+// threads (and ThreadSanitizer has no handoff to miss).
 template <typename Reply, typename Start>
 std::vector<grpc::Status> CallEach(const std::vector<Slot>& slots, std::vector<std::unique_ptr<grpc::ClientContext>> ctxs,
                                    std::vector<Reply>& replies, Start start) {
   const size_t m = slots.size();
   std::vector<grpc::Status> status(m);
   replies.assign(m, Reply());
-  absl::Mutex mu;
-  size_t left = m;
-  for (size_t i = 0; i < m; ++i)
-    start(slots[i], ctxs[i].get(), &replies[i], [&status, &mu, &left, i](grpc::Status s) {
-      status[i] = std::move(s);
-      absl::MutexLock lock(&mu);
-      --left;
-    });
-  absl::MutexLock lock(&mu);
-  mu.Await(absl::Condition(+[](size_t* n) { return *n == 0; }, &left));
+  grpc::CompletionQueue cq;
+  std::vector<std::unique_ptr<grpc::ClientAsyncResponseReader<Reply>>> calls(m);
+  for (size_t i = 0; i < m; ++i) {
+    calls[i] = start(slots[i], ctxs[i].get(), &cq);
+    calls[i]->Finish(&replies[i], &status[i], reinterpret_cast<void*>(i));
+  }
+  void* tag = nullptr;
+  bool ok = false;
+  // Every call ends (each has a deadline in its context), so this takes m tags.
+  for (size_t done = 0; done < m && cq.Next(&tag, &ok); ++done) {
+  }
+  cq.Shutdown();
+  while (cq.Next(&tag, &ok)) {
+  }
   return status;
 }
 
@@ -334,8 +341,8 @@ absl::Status Coordinator::StartEverywhere(const std::vector<wire::NodeService::S
     std::vector<wire::Empty> empty;
     const std::vector<grpc::Status> st = CallEach(
         group, Contexts(group.size(), options_.rpc_deadline), empty,
-        [&](Slot k, grpc::ClientContext* ctx, wire::Empty* reply, std::function<void(grpc::Status)> done) {
-          stubs[k - 1]->async()->StartFrame(ctx, &setup, reply, std::move(done));
+        [&](Slot k, grpc::ClientContext* ctx, grpc::CompletionQueue* cq) {
+          return stubs[k - 1]->AsyncStartFrame(ctx, setup, cq);
         });
     for (size_t i = 0; i < group.size(); ++i)
       if (!st[i].ok()) return NodeError(group[i], "start frame", st[i]);
@@ -370,8 +377,8 @@ absl::Status Coordinator::AwaitFrameEnd(const std::vector<wire::NodeService::Stu
     std::vector<wire::FrameState> states;
     const std::vector<grpc::Status> rpcs = CallEach(
         all_slots, Contexts(n, options_.rpc_deadline), states,
-        [&](Slot k, grpc::ClientContext* ctx, wire::FrameState* reply, std::function<void(grpc::Status)> done) {
-          stubs[k - 1]->async()->Poll(ctx, &q, reply, std::move(done));
+        [&](Slot k, grpc::ClientContext* ctx, grpc::CompletionQueue* cq) {
+          return stubs[k - 1]->AsyncPoll(ctx, q, cq);
         });
     for (Slot k = 1; k <= n; ++k) {
       const wire::FrameState& st = states[k - 1];
@@ -544,8 +551,8 @@ std::vector<std::pair<Slot, std::string>> Coordinator::LostSlots() {
   const wire::Empty empty;
   const std::vector<grpc::Status> rpcs = CallEach(
       all, Contexts(all.size(), absl::Seconds(1)), states,
-      [&](Slot k, grpc::ClientContext* ctx, wire::NodeStatus* reply, std::function<void(grpc::Status)> done) {
-        held[k - 1]->async()->GetStatus(ctx, &empty, reply, std::move(done));
+      [&](Slot k, grpc::ClientContext* ctx, grpc::CompletionQueue* cq) {
+        return held[k - 1]->AsyncGetStatus(ctx, empty, cq);
       });
   std::vector<std::pair<Slot, std::string>> lost;
   for (size_t i = 0; i < all.size(); ++i) {

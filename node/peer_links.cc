@@ -6,7 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "node/grpc_status.h"
-#include "node/tsan_handoff.h"
+#include "common/tsan_handoff.h"
 
 namespace treeray {
 

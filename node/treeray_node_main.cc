@@ -2,6 +2,7 @@
 //   treeray-node --listen HOST:PORT --coordinator HOST:PORT [--slot K]
 #include <unistd.h>
 
+#include <atomic>
 #include <csignal>
 #include <cstdio>
 #include <string>
@@ -109,7 +110,9 @@ int Main() {
   // Registers, then keeps registering as a heartbeat: a coordinator that
   // restarted learns the node again.
   absl::Notification stop;
-  int exit_code = 0;
+  // Set by the registrar, read here after the signal it sends (a handoff
+  // through the kernel that no sanitizer sees).
+  std::atomic<int> exit_code{0};
   std::thread registrar([&] {
     auto stub = wire::CoordinatorService::NewStub(transport->Channels()(coordinator));
     bool ready = false;
@@ -156,12 +159,12 @@ int Main() {
     } while (!stop.WaitForNotificationWithTimeout(ready ? absl::Seconds(5) : absl::Seconds(1)));
   });
   const int sig = WaitForTermination();
-  if (exit_code == 0) std::fprintf(stderr, "treeray-node: signal %d, stopping\n", sig);
+  if (exit_code.load() == 0) std::fprintf(stderr, "treeray-node: signal %d, stopping\n", sig);
   stop.Notify();
   registrar.join();
   server->server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
   host.Stop();
-  return exit_code;
+  return exit_code.load();
 }
 
 }  // namespace

@@ -21,6 +21,7 @@
 namespace treeray {
 namespace {
 
+using ::treeray::testing::kSlowdown;
 using ::treeray::testing::LocalCluster;
 using ::treeray::testing::RunCli;
 using ::treeray::testing::RunResult;
@@ -249,7 +250,10 @@ TEST(ClusterFailure, KilledNodeFailsTheRenderNamingItWithinTenSeconds) {
 // undisturbed one, bit for bit, and the CLI says what happened.
 class LostNode : public ::testing::Test {
  protected:
-  static constexpr const char* kArgs = " --width 320 --height 240 --spp 24 --mode return";
+  // A smaller frame under ThreadSanitizer, so that the kill still lands mid-frame
+  // and the frame ends within the waits.
+  static constexpr const char* kArgs =
+      kSlowdown > 1 ? " --width 160 --height 120 --spp 8 --mode return" : " --width 320 --height 240 --spp 24 --mode return";
   // Renders bunny, and once node `victim`'s frame runs, calls `disturb`.
   RunResult RenderDisturbed(LocalCluster& cluster, int victim, const std::string& out,
                             const std::function<void()>& disturb) {
@@ -265,7 +269,8 @@ class LostNode : public ::testing::Test {
     EXPECT_NE(cluster.Log(victim).find("frame", log_before), std::string::npos) << "the frame never started";
     std::this_thread::sleep_for(std::chrono::milliseconds(150));
     disturb();
-    if (render.wait_for(std::chrono::seconds(90)) != std::future_status::ready) return RunResult{-1, "render hangs"};
+    if (render.wait_for(std::chrono::seconds(90 * kSlowdown)) != std::future_status::ready)
+      return RunResult{-1, "render hangs"};
     return render.get();
   }
   static void ExpectSameImage(const std::string& a_path, const std::string& b_path) {

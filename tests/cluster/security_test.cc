@@ -19,6 +19,7 @@
 namespace treeray {
 namespace {
 
+using ::treeray::testing::kSlowdown;
 using ::treeray::testing::LocalCluster;
 using ::treeray::testing::RunCli;
 using ::treeray::testing::RunResult;
@@ -109,7 +110,8 @@ TEST(ClusterLimits, UploadsAndRendersAreBounded) {
   // One render at a time here: a second, while the first runs, is refused.
   const std::string scene = ScenePath("cornell.json");
   auto first = std::async(std::launch::async, [&] {
-    return RunCli(absl::StrCat("render ", scene, " --width 240 --height 240 --spp 4 -o ", dir.path(),
+    const int size = kSlowdown > 1 ? 96 : 240;  // long enough to overlap the second
+    return RunCli(absl::StrCat("render ", scene, " --width ", size, " --height ", size, " --spp 4 -o ", dir.path(),
                                "/a.pfm --coordinator ", cluster.coordinator()));
   });
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
@@ -120,7 +122,7 @@ TEST(ClusterLimits, UploadsAndRendersAreBounded) {
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("already running or waiting (the coordinator's --max-renders)"), std::string::npos)
       << r.output;
-  ASSERT_EQ(first.wait_for(std::chrono::seconds(60)), std::future_status::ready);
+  ASSERT_EQ(first.wait_for(std::chrono::seconds(60 * kSlowdown)), std::future_status::ready);
   r = first.get();
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(cluster.Stop());

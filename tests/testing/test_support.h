@@ -45,4 +45,13 @@ RunResult RunCli(const std::string& args);
 // Runs `command` through the shell, stdout and stderr together.
 RunResult RunShell(const std::string& command);
 
+// How many times slower this build runs than a plain one, for the waits
+// and workloads of the multi-process tests: ThreadSanitizer's daemons
+// trace about 10x slower (and uninstrumented Embree still runs at speed).
+#if defined(__SANITIZE_THREAD__)
+inline constexpr int kSlowdown = 10;
+#else
+inline constexpr int kSlowdown = 1;
+#endif
+
 }  // namespace treeray::testing
