@@ -25,12 +25,15 @@ void Authenticate(const RemoteCluster& c, grpc::ClientContext& ctx) {
   if (!c.token.empty()) ctx.AddMetadata(kTokenMetadata, "Bearer " + c.token);
 }
 
-absl::Status Remote(const RemoteCluster& c, const char* what, const grpc::Status& st) {
+// `reached`: an earlier call on this connection got through, so a failure
+// now is the coordinator going away, not a transport mismatch to hint at.
+absl::Status Remote(const RemoteCluster& c, const char* what, const grpc::Status& st, bool reached = false) {
   const absl::Status s = ToAbsl(st);
   // The coordinator's own words for bad input stay bad input (exit 2).
   if (s.code() == absl::StatusCode::kInvalidArgument || s.code() == absl::StatusCode::kNotFound) return s;
   return absl::Status(s.code(),
-                      absl::StrCat("coordinator ", c.address, ": ", what, ": ", s.message(), c.transport.Hint(st)));
+                      absl::StrCat("coordinator ", c.address, ": ", what, ": ", s.message(),
+                                   reached ? std::string() : c.transport.Hint(st)));
 }
 
 absl::Status SendFile(grpc::ClientWriter<wire::FileChunk>& writer, const std::string& local,
@@ -119,7 +122,7 @@ absl::StatusOr<RemoteRender> RenderRemote(const RemoteCluster& coordinator, cons
     }
   }
   const grpc::Status st = reader->Finish();
-  if (!st.ok()) return Remote(coordinator, "render", st);
+  if (!st.ok()) return Remote(coordinator, "render", st, /*reached=*/true);  // the upload got through
   if (img.pixels.empty() || !have_summary)
     return absl::InternalError(absl::StrCat("coordinator ", coordinator.address, ": render ended without an image"));
   return out;

@@ -335,6 +335,40 @@ TEST_F(LostNode, TheSlotsOwnNodeReturningCompletesTheFrame) {
   EXPECT_TRUE(cluster.Stop());
 }
 
+// A coordinator that dies mid-frame fails that render cleanly (the CLI
+// names it and exits 1, no hang); started again on its address it relearns
+// its nodes from their heartbeats and renders the same image.
+TEST_F(LostNode, ARestartedCoordinatorFailsTheRenderInFlightAndRelearnsItsNodes) {
+  LocalCluster cluster;
+  ASSERT_TRUE(cluster.Start(3, 1).ok());
+  ScratchDir dir;
+  RunResult r = RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", dir.path(), "/a.pfm --coordinator ",
+                                    cluster.coordinator()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto t0 = std::chrono::steady_clock::now();
+  r = RenderDisturbed(cluster, 1, dir.path() + "/b.pfm", [&] { EXPECT_TRUE(cluster.RestartCoordinator().ok()); });
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("coordinator " + cluster.coordinator()), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("TLS"), std::string::npos) << "no transport hint once the upload got through: " << r.output;
+  EXPECT_LT(seconds, 20.0 * kSlowdown);
+  const std::string failed = r.output;
+  // Nodes heartbeat every 5 s and register again with the new coordinator.
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  do {
+    r = RunCli(absl::StrCat("status --coordinator ", cluster.coordinator()));
+    if (r.output.find("3 of 3 slots registered") != std::string::npos) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  } while (std::chrono::steady_clock::now() < until);
+  ASSERT_NE(r.output.find("3 of 3 slots registered"), std::string::npos) << r.output << cluster.Log(0);
+  r = RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", dir.path(), "/c.pfm --coordinator ",
+                          cluster.coordinator()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  ExpectSameImage(dir.path() + "/a.pfm", dir.path() + "/c.pfm");
+  std::printf("the render in flight ended %.2f s after it began: %s", seconds, failed.c_str());
+  EXPECT_TRUE(cluster.Stop());
+}
+
 TEST(ClusterFailure, RestartedNodeIsRefilledFromTheKeptScene) {
   LocalCluster cluster;
   ASSERT_TRUE(cluster.Start(3, 1).ok());

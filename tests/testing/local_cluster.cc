@@ -73,12 +73,12 @@ absl::StatusOr<std::string> LocalCluster::AwaitLine(const Daemon& d, const std::
   return absl::DeadlineExceededError(absl::StrCat(d.log, ": no '", marker, "' within ", seconds, " s:\n", ReadAll(d.log)));
 }
 
-absl::Status LocalCluster::Start(int nodes, int threads) {
+absl::Status LocalCluster::StartCoordinator(const std::string& listen) {
   const std::string bin = TREERAY_BIN_DIR;
-  std::vector<std::string> argv = {bin + "/treeray-coordinator", "--listen", "127.0.0.1:0", "--nodes",
-                                   std::to_string(nodes)};
+  std::vector<std::string> argv = {bin + "/treeray-coordinator", "--listen", listen, "--nodes",
+                                   std::to_string(slots_)};
   argv.insert(argv.end(), coordinator_args_.begin(), coordinator_args_.end());
-  auto c = Spawn(argv, dir_.path() + "/coordinator.log");
+  auto c = Spawn(argv, absl::StrCat(dir_.path(), "/coordinator-", ++starts_, ".log"));
   if (!c.ok()) return c.status();
   coord_ = *c;
   auto line = AwaitLine(coord_, "ready on ", 10);
@@ -86,6 +86,22 @@ absl::Status LocalCluster::Start(int nodes, int threads) {
   // "treeray-coordinator: ready on 127.0.0.1:PORT, waiting ..."
   const size_t at = line->find("ready on ") + 9;
   coordinator_ = line->substr(at, line->find(',', at) - at);
+  return absl::OkStatus();
+}
+
+absl::Status LocalCluster::RestartCoordinator() {
+  if (coord_.pid > 0) {
+    kill(coord_.pid, SIGKILL);
+    int status = 0;
+    WaitExit(coord_.pid, 5, &status);
+    coord_.pid = -1;
+  }
+  return StartCoordinator(coordinator_);
+}
+
+absl::Status LocalCluster::Start(int nodes, int threads) {
+  slots_ = nodes;
+  TR_RETURN_IF_ERROR(StartCoordinator("127.0.0.1:0"));
   threads_ = threads;
   nodes_.resize(nodes);
   for (int k = 1; k <= nodes; ++k) {

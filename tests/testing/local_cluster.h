@@ -47,6 +47,9 @@ class LocalCluster {
   // A fresh node for `slot` (after Kill), on a new port, with the flags it
   // had (a spare's none).
   absl::Status Restart(int slot);
+  // SIGKILLs the coordinator and starts a fresh one on the same address
+  // with the same flags (the nodes find it again by themselves).
+  absl::Status RestartCoordinator();
   // The slot node `node` last said it is ready for (0 = a spare, -1 = none).
   int SlotOf(int node) const;
   bool Running(int node) const { return nodes_[node - 1].pid > 0; }
@@ -68,12 +71,14 @@ class LocalCluster {
   absl::Status AwaitReady(Daemon& d);
   static absl::StatusOr<Daemon> Spawn(const std::vector<std::string>& argv, const std::string& log);
   static absl::StatusOr<std::string> AwaitLine(const Daemon& d, const std::string& marker, double seconds);
+  absl::Status StartCoordinator(const std::string& listen);
 
   ScratchDir dir_;
   Daemon coord_;
   std::vector<Daemon> nodes_;
   std::string coordinator_;
   int threads_ = 1;
+  int slots_ = 0;
   std::map<int, std::vector<std::string>> node_args_;
   std::vector<std::string> coordinator_args_;
   int starts_ = 0;
