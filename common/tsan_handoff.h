@@ -10,6 +10,8 @@
 #if defined(__SANITIZE_THREAD__)
 extern "C" void __tsan_acquire(void* addr);
 extern "C" void __tsan_release(void* addr);
+extern "C" void __tsan_ignore_thread_begin();
+extern "C" void __tsan_ignore_thread_end();
 #endif
 
 namespace treeray {
@@ -25,5 +27,21 @@ inline void HandoffAcquire([[maybe_unused]] const void* reactor) {
   __tsan_acquire(const_cast<void*>(reactor));
 #endif
 }
+
+// Around one of gRPC's Start* calls on a stream (and the stream's
+// creation): the memory accesses this thread makes inside it go
+// unrecorded. gRPC's header code sets up its callback tag there, memory
+// that gRPC's own threads then run and free with a handoff TSan cannot
+// see; only this thread's accesses for the length of the call are
+// dropped, its synchronization still counts.
+class GrpcStartScope {
+ public:
+#if defined(__SANITIZE_THREAD__)
+  GrpcStartScope() { __tsan_ignore_thread_begin(); }
+  ~GrpcStartScope() { __tsan_ignore_thread_end(); }
+#endif
+  GrpcStartScope(const GrpcStartScope&) = delete;
+  GrpcStartScope& operator=(const GrpcStartScope&) = delete;
+};
 
 }  // namespace treeray

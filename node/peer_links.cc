@@ -22,6 +22,7 @@ class ExchangeReceiver::Reader final : public grpc::ServerReadReactor<wire::RayB
     HandoffAcquire(this);
     if (!ok) {  // the peer ended the stream (or it broke)
       HandoffRelease(this);
+      GrpcStartScope grpc_start;
       Finish(grpc::Status::OK);
       return;
     }
@@ -37,6 +38,7 @@ class ExchangeReceiver::Reader final : public grpc::ServerReadReactor<wire::RayB
  private:
   void Read() {
     HandoffRelease(this);
+    GrpcStartScope grpc_start;
     StartRead(&batch_);
   }
   const ExchangeReceiver* receiver_;
@@ -73,12 +75,13 @@ void ExchangeReceiver::Accept(const wire::RayBatch& batch, wire::ExchangeSummary
 class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> {
  public:
   Stream(PeerLinks* links, Slot to, wire::NodeService::Stub* stub) : links_(links), to_(to) {
+    HandoffRelease(this);
+    GrpcStartScope grpc_start;
     stub->async()->Exchange(&ctx_, &summary_, this);
     // Workers start writes from outside the reactor's callbacks: the hold
     // keeps OnDone (and the call's end) from coming before Close says no
     // more will start, even when the peer is gone.
     AddHold();
-    HandoffRelease(this);
     StartCall();
   }
 
@@ -97,6 +100,7 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
     }
     links_->Queued(bytes);
     HandoffRelease(this);
+    GrpcStartScope grpc_start;
     StartWrite(&current_);
     return absl::OkStatus();
   }
@@ -112,8 +116,11 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
       if (!writing_ && !writes_done_ && !failed_) start_done = writes_done_ = true;
     }
     HandoffRelease(this);
-    if (start_done) StartWritesDone();
-    RemoveHold();  // nothing starts from outside from here on
+    if (start_done) {
+      GrpcStartScope grpc_start;
+      StartWritesDone();
+    }
+    RemoveHold();  // nothing starts from outside from here on (it may run OnDone here)
     absl::MutexLock lock(&mu_);
     // A peer that is gone may never answer: give it a bound, then cancel.
     if (!mu_.AwaitWithTimeout(absl::Condition(&done_), absl::Seconds(5))) {
@@ -152,6 +159,7 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
       }
     }
     HandoffRelease(this);
+    GrpcStartScope grpc_start;
     if (write_next) StartWrite(&current_);
     if (start_done) StartWritesDone();
   }
