@@ -14,6 +14,7 @@ add_library(treeray_common
   ray.cc
   sampling.cc
   scene.cc
+  scene_edits.cc
   scene_loader.cc
   scene_tree.cc
   shading.cc

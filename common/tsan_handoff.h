@@ -36,10 +36,16 @@ inline void HandoffAcquire([[maybe_unused]] const void* reactor) {
 // dropped, its synchronization still counts.
 class GrpcStartScope {
  public:
+  GrpcStartScope() {
 #if defined(__SANITIZE_THREAD__)
-  GrpcStartScope() { __tsan_ignore_thread_begin(); }
-  ~GrpcStartScope() { __tsan_ignore_thread_end(); }
+    __tsan_ignore_thread_begin();
 #endif
+  }
+  ~GrpcStartScope() {
+#if defined(__SANITIZE_THREAD__)
+    __tsan_ignore_thread_end();
+#endif
+  }
   GrpcStartScope(const GrpcStartScope&) = delete;
   GrpcStartScope& operator=(const GrpcStartScope&) = delete;
 };

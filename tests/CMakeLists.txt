@@ -24,6 +24,7 @@ treeray_test(common_test
   common/optics_test.cc
   common/primitives_test.cc
   common/sampling_test.cc
+  common/scene_edits_test.cc
   common/scene_loader_test.cc
   common/shading_test.cc
   common/surface_hit_test.cc
