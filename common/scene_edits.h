@@ -1,7 +1,8 @@
-// Edits to a scene file, as `treeray edit` and `treeray animate` give them
-// (README, "Edits"): {"edits": [OP, ...]}, each OP one of insert (objects
-// as in the scene format), remove and move (by object name), camera and
-// lights, applied in order to the scene's JSON, all or none.
+// Edits to a scene file, as `treeray edit` and `treeray animate` are to
+// give them (README, "Edit files"): {"edits": [OP, ...]}, each OP one of
+// insert (objects as in the scene format), remove and move (by object
+// name), camera and lights, applied in order to the scene's JSON, all or
+// none.
 #pragma once
 
 #include <string>

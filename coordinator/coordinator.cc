@@ -49,10 +49,10 @@ namespace {
 
 // One unary RPC to many slots at once and a wait for every answer: a
 // frame's start and each poll cost one round trip, not one per slot.
-// `start(k, ctx, cq)` begins slot k's call on `cq` (a stub's PrepareAsync*
-// and StartCall). The answers are taken from a completion queue on this
-// thread, so every reply is parsed here: nothing of ours runs on gRPC's
-// threads (and ThreadSanitizer has no handoff to miss).
+// `start(k, ctx, cq)` begins slot k's call on `cq` (a stub's Async*).
+// The answers are taken from a completion queue on this thread, so every
+// reply is parsed here: nothing of ours runs on gRPC's threads (and
+// ThreadSanitizer has no handoff to miss).
 template <typename Reply, typename Start>
 std::vector<grpc::Status> CallEach(const std::vector<Slot>& slots, std::vector<std::unique_ptr<grpc::ClientContext>> ctxs,
                                    std::vector<Reply>& replies, Start start) {
