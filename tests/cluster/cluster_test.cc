@@ -254,6 +254,11 @@ class LostNode : public ::testing::Test {
   // and the frame ends within the waits.
   static constexpr const char* kArgs =
       kSlowdown > 1 ? " --width 160 --height 120 --spp 8 --mode return" : " --width 320 --height 240 --spp 24 --mode return";
+  // Renders bunny to `out` through the cluster, nothing disturbed.
+  static RunResult RenderUndisturbed(LocalCluster& cluster, const std::string& out) {
+    return RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", out, " --coordinator ",
+                               cluster.coordinator()));
+  }
   // Renders bunny, and once node `victim`'s frame runs, calls `disturb`.
   RunResult RenderDisturbed(LocalCluster& cluster, int victim, const std::string& out,
                             const std::function<void()>& disturb) {
@@ -291,8 +296,7 @@ TEST_F(LostNode, SpareTakesTheSlotAndTheImageIsExact) {
   RunResult r = RunCli(absl::StrCat("status --coordinator ", cluster.coordinator()));
   EXPECT_NE(r.output.find("spares: " + cluster.node_address(*spare)), std::string::npos) << r.output;
   ScratchDir dir;
-  r = RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", dir.path(), "/a.pfm --coordinator ",
-                          cluster.coordinator()));
+  r = RenderUndisturbed(cluster, dir.path() + "/a.pfm");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto t0 = std::chrono::steady_clock::now();
   r = RenderDisturbed(cluster, 4, dir.path() + "/b.pfm", [&] { cluster.Kill(4); });
@@ -320,8 +324,7 @@ TEST_F(LostNode, TheSlotsOwnNodeReturningCompletesTheFrame) {
   LocalCluster cluster;
   ASSERT_TRUE(cluster.Start(3, 1).ok());
   ScratchDir dir;
-  RunResult r = RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", dir.path(), "/a.pfm --coordinator ",
-                                    cluster.coordinator()));
+  RunResult r = RenderUndisturbed(cluster, dir.path() + "/a.pfm");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   r = RenderDisturbed(cluster, 2, dir.path() + "/b.pfm", [&] {
     cluster.Kill(2);
@@ -342,8 +345,7 @@ TEST_F(LostNode, ARestartedCoordinatorFailsTheRenderInFlightAndRelearnsItsNodes)
   LocalCluster cluster;
   ASSERT_TRUE(cluster.Start(3, 1).ok());
   ScratchDir dir;
-  RunResult r = RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", dir.path(), "/a.pfm --coordinator ",
-                                    cluster.coordinator()));
+  RunResult r = RenderUndisturbed(cluster, dir.path() + "/a.pfm");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto t0 = std::chrono::steady_clock::now();
   r = RenderDisturbed(cluster, 1, dir.path() + "/b.pfm", [&] { EXPECT_TRUE(cluster.RestartCoordinator().ok()); });
@@ -361,8 +363,7 @@ TEST_F(LostNode, ARestartedCoordinatorFailsTheRenderInFlightAndRelearnsItsNodes)
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
   } while (std::chrono::steady_clock::now() < until);
   ASSERT_NE(r.output.find("3 of 3 slots registered"), std::string::npos) << r.output << cluster.Log(0);
-  r = RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", dir.path(), "/c.pfm --coordinator ",
-                          cluster.coordinator()));
+  r = RenderUndisturbed(cluster, dir.path() + "/c.pfm");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   ExpectSameImage(dir.path() + "/a.pfm", dir.path() + "/c.pfm");
   std::printf("the render in flight ended %.2f s after it began: %s", seconds, failed.c_str());
