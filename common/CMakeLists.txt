@@ -1,4 +1,5 @@
 add_library(treeray_common
+  animation.cc
   camera.cc
   element_store.cc
   embree_device.cc

@@ -1,5 +1,6 @@
 #include "common/scene_edits.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <map>
@@ -157,6 +158,8 @@ class Editor {
  public:
   Editor(Json scene, const MeshResolver& resolve) : scene_(std::move(scene)), resolve_(resolve) {
     if (!scene_.contains("objects")) scene_["objects"] = Json::array();
+    for (size_t i = 0; i < objects().size(); ++i) origin_.push_back(static_cast<int>(i));
+    reshaped_.assign(origin_.size(), false);
   }
 
   absl::Status Apply(const Json& op, const std::string& path) {
@@ -172,6 +175,10 @@ class Editor {
 
   Json& scene() { return scene_; }
   int objects_changed() const { return changed_; }
+  const std::vector<int>& origin() const { return origin_; }
+  const std::vector<bool>& reshaped() const { return reshaped_; }
+  bool camera_changed() const { return camera_changed_; }
+  bool lights_changed() const { return lights_changed_; }
 
  private:
   Json& objects() { return scene_["objects"]; }
@@ -234,7 +241,11 @@ class Editor {
           return Error(absl::StrCat(path, ".objects[", i, "].name"),
                        absl::StrCat("\"", name, "\" is already the name of an object of the scene"));
       }
-    for (const Json& o : add) objects().push_back(o);
+    for (const Json& o : add) {
+      objects().push_back(o);
+      origin_.push_back(-1);
+      reshaped_.push_back(true);
+    }
     names_stale_ = true;
     changed_ += static_cast<int>(add.size());
     return absl::OkStatus();
@@ -244,6 +255,8 @@ class Editor {
     TR_RETURN_IF_ERROR(OnlyKeys(op, {"op", "name"}, path));
     TR_ASSIGN_OR_RETURN(const size_t at, Find(op, path));
     objects().erase(objects().begin() + static_cast<std::ptrdiff_t>(at));
+    origin_.erase(origin_.begin() + static_cast<std::ptrdiff_t>(at));
+    reshaped_.erase(reshaped_.begin() + static_cast<std::ptrdiff_t>(at));
     names_stale_ = true;
     ++changed_;
     return absl::OkStatus();
@@ -266,6 +279,7 @@ class Editor {
     TR_RETURN_IF_ERROR(Probe(Json::array({moved}), path,
                              absl::StrCat(field, ": the moved object \"", op["name"].get<std::string>(), "\"")));
     objects()[at] = std::move(moved);
+    reshaped_[at] = true;
     ++changed_;
     return absl::OkStatus();
   }
@@ -277,6 +291,7 @@ class Editor {
     Json before = had ? scene_[key] : Json();
     scene_[key] = op[key];
     absl::Status st = Probe(Json::array(), path);
+    if (st.ok()) (key == "camera" ? camera_changed_ : lights_changed_) = true;
     if (!st.ok()) {
       if (had)
         scene_[key] = std::move(before);
@@ -291,9 +306,29 @@ class Editor {
   std::map<std::string, size_t> names_;
   bool names_stale_ = true;
   int changed_ = 0;
+  std::vector<int> origin_;     // per object now: its index before, -1 = inserted
+  std::vector<bool> reshaped_;  // per object now: inserted or moved
+  bool camera_changed_ = false, lights_changed_ = false;
 };
 
 }  // namespace
+
+absl::StatusOr<std::vector<std::string>> EditMeshFiles(const std::string& edits_json) {
+  const Json edits = Json::parse(edits_json, nullptr, /*allow_exceptions=*/false);
+  if (edits.is_discarded() || !edits.is_object()) return Error("edits", "malformed JSON (expected {\"edits\": [...]})");
+  std::vector<std::string> out;
+  if (!edits.contains("edits") || !edits["edits"].is_array()) return out;  // ApplyEdits names what is wrong
+  for (const Json& op : edits["edits"]) {
+    if (!op.is_object() || op.value("op", "") != "insert" || !op.contains("objects") || !op["objects"].is_array())
+      continue;
+    for (const Json& o : op["objects"])
+      if (o.is_object() && o.value("type", "") == "mesh" && o.contains("file") && o["file"].is_string()) {
+        const std::string f = o["file"].get<std::string>();
+        if (std::find(out.begin(), out.end(), f) == out.end()) out.push_back(f);
+      }
+  }
+  return out;
+}
 
 absl::StatusOr<EditedScene> ApplyEdits(const std::string& scene_json, const std::string& edits_json,
                                        const MeshResolver& resolve) {
@@ -311,6 +346,10 @@ absl::StatusOr<EditedScene> ApplyEdits(const std::string& scene_json, const std:
   out.json = editor.scene().dump(1);
   out.operations = static_cast<int>(ops.size());
   out.objects_changed = editor.objects_changed();
+  out.origin = editor.origin();
+  out.reshaped = editor.reshaped();
+  out.camera_changed = editor.camera_changed();
+  out.lights_changed = editor.lights_changed();
   return out;
 }
 

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "common/scene_loader.h"
@@ -16,6 +17,13 @@ struct EditedScene {
   std::string json;       // the scene file after every operation
   int operations = 0;     // how many were applied
   int objects_changed = 0;  // inserted, removed or moved
+  // Per object of the edited scene: its index in the scene before
+  // (-1 = inserted), and whether its geometry is new (inserted or moved).
+  // Objects of the scene before that no entry names were removed.
+  std::vector<int> origin;
+  std::vector<bool> reshaped;
+  bool camera_changed = false;
+  bool lights_changed = false;
 };
 
 // Applies the edit file `edits_json` to the scene file `scene_json`. Every
@@ -27,6 +35,10 @@ struct EditedScene {
 // A move keeps each object's kind: a sphere takes a translation, rotation
 // and uniform scale; a box a translation and positive scale per axis; a
 // triangle or mesh any transform the format allows.
+// The "file" strings of the mesh objects the edit file's inserts bring, in
+// order and without repeats: what a remote edit uploads.
+absl::StatusOr<std::vector<std::string>> EditMeshFiles(const std::string& edits_json);
+
 absl::StatusOr<EditedScene> ApplyEdits(const std::string& scene_json, const std::string& edits_json,
                                        const MeshResolver& resolve);
 

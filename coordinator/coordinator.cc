@@ -225,7 +225,11 @@ absl::Status Coordinator::PlaceScene() {
   for (const Light& l : scene.lights) ToWire(l, *config.add_lights());
   config.set_element_count(static_cast<uint32_t>(elements));
   config.set_scene_version(version);
-  config.set_ray_reach(source->ray_reach());
+  // Twice the scene's reach: edits that move geometry a little further
+  // out (or the camera) keep the nodes' float margins valid without a
+  // placement (Edit places again past it).
+  configured_reach_ = 2 * source->ray_reach();
+  config.set_ray_reach(configured_reach_);
   for (Slot k = 1; k <= n; ++k) {
     config.set_slot(k);
     wire::Empty empty;
@@ -311,7 +315,7 @@ absl::Status Coordinator::EnsurePlaced(const std::vector<wire::NodeService::Stub
   return absl::OkStatus();
 }
 
-Slot Coordinator::CameraSlot() const {
+Slot Coordinator::CameraSlot(const Vec3& eye) const {
   const Slot n = options_.nodes;
   // The camera's node: the deepest slot whose subtree box holds the eye
   // (the local origin), among subtrees that hold anything.
@@ -322,7 +326,7 @@ Slot Coordinator::CameraSlot() const {
   for (;;) {
     Slot next = 0;
     for (Slot c : {LeftSlot(camera_slot), RightSlot(camera_slot)})
-      if (c <= n && subtree[c] > 0 && subtree_boxes_[c].Contains(Vec3(0))) next = c;
+      if (c <= n && subtree[c] > 0 && subtree_boxes_[c].Contains(eye)) next = c;
     if (next == 0) break;
     camera_slot = next;
   }
@@ -645,7 +649,7 @@ absl::StatusOr<FrameResult> Coordinator::TryFrame(const FrameRequest& request) {
   if (request.width > 0) settings.image.width = request.width;
   if (request.height > 0) settings.image.height = request.height;
   if (request.spp > 0) settings.render.spp = request.spp;
-  const Slot camera_slot = CameraSlot();
+  const Slot camera_slot = CameraSlot(scene.camera.position);
 
   const uint64_t frame = ++frame_id_;
   wire::FrameSetup setup;
@@ -653,6 +657,7 @@ absl::StatusOr<FrameResult> Coordinator::TryFrame(const FrameRequest& request) {
   ToWire(settings, *setup.mutable_settings());
   setup.set_camera_slot(camera_slot);
   for (Slot k = 1; k <= n; ++k) ToWire(c_boxes_[k], *setup.add_c_boxes());
+  setup.set_element_count(static_cast<uint32_t>(source->element_count()));
   auto abort = [&](absl::Status why) {
     wire::FrameQuery q;
     q.set_frame(frame);
@@ -840,10 +845,7 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext* ctx, grpc:
   // Validated as a stream, its elements not kept: the coordinator's memory
   // does not grow with the scene.
   cleanup.d.clear();
-  auto scene = SceneSource::FromUpload(dir, scene_path, [stored, dir](const std::string& f) {
-    auto it = stored.find(f);
-    return it != stored.end() ? it->second : (dir / "not-uploaded" / f).string();
-  });
+  auto scene = SceneSource::FromUpload(dir, scene_path, stored);
   if (!scene.ok()) return ToGrpc(scene.status());
   info->set_elements((*scene)->element_count());
   info->set_degenerate_dropped((*scene)->degenerate_dropped());
@@ -962,6 +964,231 @@ FrameStats FromWire(const wire::FrameSummary& in) {
   s.counters = s.totals.trace;
   s.cpu_seconds = s.totals.cpu_seconds;
   return s;
+}
+
+}  // namespace treeray
+
+// ------------------------------------------------------------------ edits
+
+namespace treeray {
+namespace {
+
+// An edit bigger than this goes as a placement: one message down the
+// tree per edit, and past this a whole placement is the cheaper path.
+constexpr size_t kMaxEditElements = 200000;
+
+}  // namespace
+
+absl::StatusOr<wire::EditSummary> Coordinator::Edit(const std::string& edits_json,
+                                                    std::map<std::string, std::string> files) {
+  absl::MutexLock frame_lock(&frame_mu_);  // an edit during a frame waits for it
+  const auto t0 = Clock::now();
+  std::shared_ptr<const SceneSource> source;
+  std::shared_ptr<wire::NodeService::Stub> root;
+  bool placed = true;
+  {
+    absl::MutexLock lock(&mu_);
+    if (!scene_) return absl::FailedPreconditionError("edit: no scene is loaded");
+    source = scene_;
+    for (const Member& m : members_) placed &= m.stub != nullptr && m.placed_version == scene_version_;
+    root = members_.empty() ? nullptr : members_[0].stub;
+  }
+  // The edit's mesh files join the scene's folder (they are the scene's now).
+  if (!files.empty()) {
+    TR_ASSIGN_OR_RETURN(const std::filesystem::path dir, source->WorkDir());
+    static std::atomic<uint64_t> serial{0};
+    for (auto& [name, path] : files) {
+      const std::filesystem::path to =
+          dir / absl::StrCat("e", serial.fetch_add(1), std::filesystem::path(name).extension().string());
+      std::error_code ec;
+      std::filesystem::rename(path, to, ec);
+      if (ec) std::filesystem::copy_file(path, to, ec);
+      if (ec) return absl::InternalError(absl::StrCat("edit: cannot keep the mesh file ", name, ": ", ec.message()));
+      path = to.string();
+    }
+  }
+  TR_ASSIGN_OR_RETURN(SceneEdit change, source->Edit(edits_json, files));
+  wire::EditSummary summary;
+  summary.set_operations(static_cast<uint32_t>(change.operations));
+  summary.set_objects_changed(static_cast<uint32_t>(change.objects_changed));
+  summary.set_elements_removed(change.removals.size());
+  summary.set_elements_inserted(change.inserts.size());
+  summary.set_elements(change.next->element_count());
+  // The edited scene is the loaded one from here; `replace`: its tree is
+  // placed again, whole, at the next frame.
+  auto commit = [&](bool replace, const std::string& why) {
+    absl::MutexLock lock(&mu_);
+    scene_ = change.next;
+    fingerprint_ = 0;  // the loaded scene is no longer the uploaded bytes
+    scene_info_.set_elements(change.next->element_count());
+    scene_info_.set_degenerate_dropped(change.next->degenerate_dropped());
+    if (replace) {
+      ++scene_version_;
+      summary.set_replaced(true);
+      summary.set_why_replaced(why);
+    }
+    summary.set_seconds(Seconds(t0));
+    if (options_.log)
+      std::fprintf(stderr, "treeray-coordinator: edit: %d operations, %zu elements out, %zu in%s%s\n",
+                   change.operations, change.removals.size(), change.inserts.size(), replace ? "; placed again: " : "",
+                   why.c_str());
+  };
+  // Nodes that hold no tree yet get the edited scene placed at the next frame.
+  if (!placed || !root) {
+    commit(false, "");
+    return summary;
+  }
+  if (change.next->ray_reach() > configured_reach_) {
+    commit(true, "the scene now reaches beyond the float margins the nodes were set up with");
+    return summary;
+  }
+  if (change.removals.size() + change.inserts.size() > kMaxEditElements) {
+    commit(true, absl::StrCat("the edit changes ", change.removals.size() + change.inserts.size(),
+                              " elements (more than ", kMaxEditElements, ")"));
+    return summary;
+  }
+  const bool touches_tree = !change.removals.empty() || !change.inserts.empty() || !change.renumber.empty() ||
+                            change.lights_changed;
+  if (touches_tree) {
+    wire::EditBatch batch;
+    for (const auto& [id, box] : change.removals) {
+      wire::ElementRemoval& r = *batch.add_removals();
+      r.set_id(id);
+      ToWire(box, *r.mutable_box());
+    }
+    ElementBatchWriter inserts;
+    for (const auto& [id, e] : change.inserts) inserts.Add(id, e);
+    *batch.mutable_inserts() = inserts.Take();
+    for (const IdRange& r : change.renumber) {
+      wire::IdRange& w = *batch.add_renumber();
+      w.set_first(r.first);
+      w.set_count(r.count);
+      w.set_to(r.to);
+    }
+    batch.set_element_count(static_cast<uint32_t>(change.next->element_count()));
+    if (change.lights_changed) {
+      batch.set_set_lights(true);
+      for (const Light& l : change.next->scene().lights) ToWire(l, *batch.add_lights());
+    }
+    batch.set_everywhere(!change.renumber.empty() || change.lights_changed);
+    wire::EditReply reply;
+    auto ctx = Context(absl::Minutes(10));
+    const grpc::Status st = root->Edit(ctx.get(), batch, &reply);
+    if (!st.ok()) {
+      commit(true, "a node failed to apply it");
+      const absl::Status err = NodeError(1, "edit", st);
+      return absl::Status(err.code(), absl::StrCat(err.message(), " (the edit is kept: the scene is placed again at the next frame)"));
+    }
+    if (reply.not_found_size() > 0) {
+      commit(true, "the tree lacked an element");
+      return absl::InternalError(absl::StrCat("edit: no slot holds element ", reply.not_found(0), " (", reply.not_found_size(),
+                                              " removals not found; the scene is placed again at the next frame)"));
+    }
+    const Slot n = options_.nodes;
+    for (const wire::SlotSummary& s : reply.slots()) {
+      if (s.slot() < 1 || s.slot() > n) continue;
+      auto c = FromWire(s.c_box(), "c_box");
+      auto sub = FromWire(s.subtree_box(), "subtree_box");
+      if (!c.ok() || !sub.ok()) continue;
+      c_boxes_[s.slot()] = *c;
+      subtree_boxes_[s.slot()] = *sub;
+      counts_[s.slot()] = s.elements();
+    }
+    summary.set_transfers(reply.transfers());
+    summary.set_slots_rebuilt(reply.rebuilt());
+  }
+  commit(false, "");
+  return summary;
+}
+
+absl::Status Coordinator::Place() {
+  absl::MutexLock frame_lock(&frame_mu_);
+  TR_RETURN_IF_ERROR(CheckMembers());
+  std::vector<std::shared_ptr<wire::NodeService::Stub>> held;
+  std::vector<wire::NodeService::Stub*> stubs;
+  bool need_place = false;
+  {
+    absl::MutexLock lock(&mu_);
+    for (const Member& m : members_) {
+      held.push_back(m.stub);
+      stubs.push_back(m.stub.get());
+      need_place |= m.placed_version != scene_version_;
+    }
+  }
+  return EnsurePlaced(stubs, need_place);
+}
+
+absl::StatusOr<std::vector<wire::NodeStatus>> Coordinator::InspectSlots() {
+  absl::MutexLock frame_lock(&frame_mu_);
+  std::vector<std::shared_ptr<wire::NodeService::Stub>> held;
+  {
+    absl::MutexLock lock(&mu_);
+    for (const Member& m : members_) held.push_back(m.stub);
+  }
+  std::vector<wire::NodeStatus> out(held.size());
+  for (size_t i = 0; i < held.size(); ++i) {
+    const Slot k = static_cast<Slot>(i + 1);
+    if (!held[i]) return absl::UnavailableError(absl::StrCat("inspect: ", Where(k), " is not registered"));
+    auto ctx = Context(absl::Seconds(30));
+    const grpc::Status st = held[i]->Inspect(ctx.get(), wire::Empty(), &out[i]);
+    if (!st.ok()) return NodeError(k, "inspect", st);
+  }
+  return out;
+}
+
+grpc::Status CoordinatorServiceImpl::EditScene(grpc::ServerContext* ctx, grpc::ServerReader<wire::FileChunk>* reader,
+                                               wire::EditSummary* summary) {
+  if (grpc::Status auth = Authorize(ctx, "edit", false); !auth.ok()) return auth;
+  // The edit file in memory (it is small); mesh files to a private
+  // folder under their own names, as for an upload.
+  std::string tmpl = (std::filesystem::temp_directory_path() / "treeray-edit-XXXXXX").string();
+  if (mkdtemp(tmpl.data()) == nullptr) return grpc::Status(grpc::StatusCode::INTERNAL, "edit: cannot make a folder");
+  struct Cleanup {
+    std::filesystem::path d;
+    ~Cleanup() {
+      std::error_code ec;
+      std::filesystem::remove_all(d, ec);
+    }
+  } cleanup{tmpl};
+  std::string edits;
+  bool have_edits = false;
+  std::map<std::string, std::string> stored;
+  std::string current;
+  std::ofstream file;
+  wire::FileChunk chunk;
+  uint64_t total = 0;
+  while (reader->Read(&chunk)) {
+    total += chunk.data().size();
+    if (total > options_.max_upload_bytes)
+      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                          absl::StrCat("edit: more than ", options_.max_upload_bytes,
+                                       " bytes (the coordinator's --max-upload)"));
+    if (chunk.is_scene()) {
+      edits += chunk.data();
+      have_edits = true;
+      continue;
+    }
+    if (chunk.path() != current || !file.is_open()) {
+      if (file.is_open()) file.close();
+      current = chunk.path();
+      auto it = stored.find(current);
+      if (it == stored.end()) {
+        const std::string ext = std::filesystem::path(current).extension().string();
+        it = stored.emplace(current, (cleanup.d / absl::StrCat("f", stored.size(), ext)).string()).first;
+        file.open(it->second, std::ios::binary);
+      } else {
+        file.open(it->second, std::ios::binary | std::ios::app);
+      }
+      if (!file) return grpc::Status(grpc::StatusCode::INTERNAL, "edit: cannot store " + current);
+    }
+    file.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
+  }
+  if (file.is_open()) file.close();
+  if (!have_edits) return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "edit: no edit file was sent");
+  auto result = coordinator_->Edit(edits, std::move(stored));
+  if (!result.ok()) return ToGrpc(result.status());
+  *summary = *std::move(result);
+  return grpc::Status::OK;
 }
 
 }  // namespace treeray

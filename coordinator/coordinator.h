@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <functional>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -114,6 +115,18 @@ class Coordinator {
   // What is held, when it came from exactly these bytes.
   std::optional<wire::SceneInfo> SceneWithFingerprint(uint64_t fingerprint) const;
   absl::StatusOr<FrameResult> RenderFrame(const FrameRequest& request);
+  // Places the loaded scene over the nodes now when they do not hold it
+  // (a frame does it anyway): edits after it go to the tree.
+  absl::Status Place();
+  // Applies an edit file to the loaded scene (README, "Edit files") and
+  // to the tree the nodes hold, by the interval rules: only the slots
+  // whose elements change rebuild. Waits for a frame in flight. A bad
+  // edit fails whole, naming the operation and field, and changes
+  // nothing. `files`: mesh files the edit's inserted objects name ("file"
+  // string -> a path here; moved into the scene's folder).
+  absl::StatusOr<wire::EditSummary> Edit(const std::string& edits_json, std::map<std::string, std::string> files);
+  // Each slot's interval state and store check (NodeService.Inspect).
+  absl::StatusOr<std::vector<wire::NodeStatus>> InspectSlots();
   wire::ClusterStatus Status();
 
  private:
@@ -145,8 +158,9 @@ class Coordinator {
   // (`need_place`, or a node that restarted empty):
   absl::Status EnsurePlaced(const std::vector<wire::NodeService::Stub*>& stubs, bool need_place)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
-  // The camera's node: the deepest slot whose subtree box holds the eye.
-  Slot CameraSlot() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
+  // The camera's node: the deepest slot whose subtree box holds the eye
+  // (camera-relative: the origin until an edit moves the camera).
+  Slot CameraSlot(const Vec3& eye) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   // Every other node at once, then the camera's.
   absl::Status StartEverywhere(const std::vector<wire::NodeService::Stub*>& stubs, const wire::FrameSetup& setup,
                                Slot camera_slot);
@@ -179,6 +193,7 @@ class Coordinator {
   std::vector<Box> subtree_boxes_ ABSL_GUARDED_BY(frame_mu_);
   std::vector<uint64_t> counts_ ABSL_GUARDED_BY(frame_mu_);
   uint64_t capacity_ ABSL_GUARDED_BY(frame_mu_) = 0;
+  double configured_reach_ ABSL_GUARDED_BY(frame_mu_) = 0;  // what the nodes' margins allow
 };
 
 // The CoordinatorService over a Coordinator: registration, scene upload
@@ -204,6 +219,8 @@ class CoordinatorServiceImpl final : public wire::CoordinatorService::Service {
   grpc::Status Render(grpc::ServerContext*, const wire::RenderRequest* request,
                       grpc::ServerWriter<wire::RenderUpdate>* writer) override;
   grpc::Status Status(grpc::ServerContext*, const wire::Empty*, wire::ClusterStatus* status) override;
+  grpc::Status EditScene(grpc::ServerContext*, grpc::ServerReader<wire::FileChunk>* reader,
+                         wire::EditSummary* summary) override;
 
  private:
   // OK when the caller may make call `what`: it sent the token, or (for a

@@ -5,12 +5,15 @@
 #pragma once
 
 #include <functional>
+#include <memory>
 
 #include "absl/status/statusor.h"
 #include "common/scene.h"
 #include "coordinator/coordinator.h"
 
 namespace treeray {
+
+class InProcessNodes;
 
 struct RenderOptions {
   int threads = 0;  // workers per node; 0 = all cores
@@ -19,6 +22,25 @@ struct RenderOptions {
   uint64_t capacity = 0;  // elements per slot before balancing; 0 = ceil(E/N)
   // Called now and then with (pixels issued, pixels in all).
   std::function<void(uint64_t, uint64_t)> progress;
+};
+
+// The nodes and the coordinator, kept for frames and edits one after
+// another (`treeray edit`, `treeray animate` without --coordinator).
+class EmbeddedCluster {
+ public:
+  static absl::StatusOr<std::unique_ptr<EmbeddedCluster>> Start(const RenderOptions& options);
+  ~EmbeddedCluster();
+  Coordinator& coordinator() { return *coordinator_; }
+  // A frame of what is loaded, with the options' mode and progress.
+  absl::StatusOr<FrameResult> Render(const FrameRequest& request = {});
+  int threads() const { return threads_; }
+
+ private:
+  EmbeddedCluster() = default;
+  RenderOptions options_;
+  int threads_ = 0;
+  std::unique_ptr<InProcessNodes> nodes_;
+  std::unique_ptr<Coordinator> coordinator_;
 };
 
 absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& options);

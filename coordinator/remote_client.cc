@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "common/scene_edits.h"
 #include "common/scene_loader.h"
 #include "node/grpc_status.h"
 #include "proto/health.grpc.pb.h"
@@ -58,10 +59,7 @@ absl::Status SendFile(grpc::ClientWriter<wire::FileChunk>& writer, const std::st
 
 }  // namespace
 
-absl::StatusOr<RemoteRender> RenderRemote(const RemoteCluster& coordinator, const std::string& scene_path,
-                                          const FrameRequest& request,
-                                          const std::function<void(uint64_t, uint64_t, uint64_t)>& progress) {
-  const auto t0 = std::chrono::steady_clock::now();
+absl::StatusOr<wire::SceneInfo> UploadRemote(const RemoteCluster& coordinator, const std::string& scene_path) {
   std::ifstream in(scene_path, std::ios::binary);
   if (!in) return absl::NotFoundError(absl::StrCat(scene_path, ": cannot open scene file"));
   // Only the mesh file names are read here; the coordinator parses and
@@ -72,24 +70,33 @@ absl::StatusOr<RemoteRender> RenderRemote(const RemoteCluster& coordinator, cons
   for (const std::string& m : *meshes)
     if (!std::filesystem::exists(base / m))
       return absl::NotFoundError(absl::StrCat(scene_path, ": mesh file not found: ", (base / m).string()));
-
   auto stub = Connect(coordinator);
+  grpc::ClientContext ctx;
+  Authenticate(coordinator, ctx);
+  wire::SceneInfo info;
+  auto writer = stub->UploadScene(&ctx, &info);
+  absl::Status st = SendFile(*writer, scene_path, "scene.json", true);
+  for (const std::string& m : *meshes)
+    if (st.ok()) st = SendFile(*writer, (base / m).string(), m, false);
+  writer->WritesDone();
+  const grpc::Status done = writer->Finish();
+  if (!done.ok()) return Remote(coordinator, "upload", done);
+  if (!st.ok()) return st;
+  return info;
+}
+
+absl::StatusOr<RemoteRender> RenderRemote(const RemoteCluster& coordinator, const std::string& scene_path,
+                                          const FrameRequest& request,
+                                          const std::function<void(uint64_t, uint64_t, uint64_t)>& progress) {
+  const auto t0 = std::chrono::steady_clock::now();
   RemoteRender out;
-  {
-    grpc::ClientContext ctx;
-    Authenticate(coordinator, ctx);
-    wire::SceneInfo info;
-    auto writer = stub->UploadScene(&ctx, &info);
-    absl::Status st = SendFile(*writer, scene_path, "scene.json", true);
-    for (const std::string& m : *meshes)
-      if (st.ok()) st = SendFile(*writer, (base / m).string(), m, false);
-    writer->WritesDone();
-    const grpc::Status done = writer->Finish();
-    if (!done.ok()) return Remote(coordinator, "upload", done);
-    if (!st.ok()) return st;
-    out.degenerate_dropped = info.degenerate_dropped();
+  if (!scene_path.empty()) {
+    auto info = UploadRemote(coordinator, scene_path);
+    if (!info.ok()) return info.status();
+    out.degenerate_dropped = info->degenerate_dropped();
   }
   out.upload_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  auto stub = Connect(coordinator);
 
   wire::RenderRequest req;
   req.set_width(static_cast<uint32_t>(request.width));
@@ -126,6 +133,33 @@ absl::StatusOr<RemoteRender> RenderRemote(const RemoteCluster& coordinator, cons
   if (img.pixels.empty() || !have_summary)
     return absl::InternalError(absl::StrCat("coordinator ", coordinator.address, ": render ended without an image"));
   return out;
+}
+
+absl::StatusOr<wire::EditSummary> EditRemote(const RemoteCluster& coordinator, const std::string& edits_json,
+                                             const std::string& base_dir) {
+  auto meshes = EditMeshFiles(edits_json);
+  if (!meshes.ok()) return meshes.status();
+  const std::filesystem::path base(base_dir);
+  for (const std::string& m : *meshes)
+    if (!std::filesystem::exists(base / m))
+      return absl::NotFoundError(absl::StrCat("edits: mesh file not found: ", (base / m).string()));
+  auto stub = Connect(coordinator);
+  grpc::ClientContext ctx;
+  Authenticate(coordinator, ctx);
+  wire::EditSummary summary;
+  auto writer = stub->EditScene(&ctx, &summary);
+  wire::FileChunk chunk;
+  chunk.set_path("edits.json");
+  chunk.set_is_scene(true);
+  chunk.set_data(edits_json);
+  absl::Status st = writer->Write(chunk) ? absl::OkStatus() : absl::UnavailableError("edit stream broke");
+  for (const std::string& m : *meshes)
+    if (st.ok()) st = SendFile(*writer, (base / m).string(), m, false);
+  writer->WritesDone();
+  const grpc::Status done = writer->Finish();
+  if (!done.ok()) return Remote(coordinator, "edit", done);
+  if (!st.ok()) return st;
+  return summary;
 }
 
 absl::StatusOr<wire::ClusterStatus> RemoteStatus(const RemoteCluster& coordinator) {

@@ -28,9 +28,20 @@ struct RemoteRender {
 
 // `progress(pixels_issued, pixels_total, rays_traced)` is called as updates
 // come, and `request.event` with what the frame survived (a lost node).
+// An empty `scene_path` renders what the coordinator has loaded (as
+// edited), uploading nothing.
 absl::StatusOr<RemoteRender> RenderRemote(
     const RemoteCluster& coordinator, const std::string& scene_path, const FrameRequest& request,
     const std::function<void(uint64_t, uint64_t, uint64_t)>& progress);
+
+// Uploads a scene file and the mesh files it names; loaded (and
+// placed at the next frame) unless the coordinator holds those bytes.
+absl::StatusOr<wire::SceneInfo> UploadRemote(const RemoteCluster& coordinator, const std::string& scene_path);
+
+// Sends an edit file (its text; inserted objects' mesh files are read
+// relative to `base_dir`) to the loaded scene.
+absl::StatusOr<wire::EditSummary> EditRemote(const RemoteCluster& coordinator, const std::string& edits_json,
+                                             const std::string& base_dir);
 
 absl::StatusOr<wire::ClusterStatus> RemoteStatus(const RemoteCluster& coordinator);
 // The gRPC health service of a node or coordinator at `address`: OK when it

@@ -1,22 +1,41 @@
 #include "coordinator/scene_source.h"
 
 #include <fstream>
+#include <numeric>
 #include <system_error>
 
+#include <nlohmann/json.hpp>
+
+#include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
+#include "common/interval_rules.h"
+#include "common/scene_edits.h"
 #include "common/status_macros.h"
 
 namespace treeray {
+
+// A folder the scene owns: an upload's files, what edits brought.
+struct SceneSource::Folder {
+  std::filesystem::path path;
+  ~Folder() {
+    std::error_code ec;
+    if (!path.empty()) std::filesystem::remove_all(path, ec);
+  }
+};
+
 namespace {
 
-// Counts a streamed scene's elements and bounds them in world space.
+// Counts a streamed scene's elements per object and bounds them in world space.
 class BoundsSink final : public ElementSink {
  public:
   absl::Status Add(const Element& e) override {
     bounds.Extend(e.Bounds());
+    if (counts.size() <= e.object) counts.resize(e.object + 1, 0);
+    ++counts[e.object];
     return absl::OkStatus();
   }
   Box bounds;
+  std::vector<uint32_t> counts;
 };
 
 // Translates each element of the stream and hands it on, numbered.
@@ -36,15 +55,25 @@ class TranslatingSink final : public ElementSink {
   ElementId next_ = 0;
 };
 
+std::vector<uint32_t> ObjectCounts(const Scene& scene) {
+  std::vector<uint32_t> counts(scene.objects.size());
+  for (size_t i = 0; i < scene.objects.size(); ++i) counts[i] = scene.objects[i].count;
+  return counts;
+}
+
+using Json = nlohmann::ordered_json;
+
 }  // namespace
 
 std::shared_ptr<const SceneSource> SceneSource::FromScene(Scene scene) {
   std::shared_ptr<SceneSource> s(new SceneSource());
   const Box world = scene.Bounds();
+  s->bounds_ = world;
   s->origin_ = scene.camera.position;
   s->ray_reach_ = RayReach(world, s->origin_);
   s->elements_ = scene.elements.size();
   s->degenerate_dropped_ = scene.DegenerateDropped();
+  s->counts_ = std::make_shared<const std::vector<uint32_t>>(ObjectCounts(scene));
   // Geometry far from the world origin keeps its precision relative to
   // the camera: every position becomes camera-relative, in double.
   Recenter(scene, s->origin_);
@@ -53,37 +82,101 @@ std::shared_ptr<const SceneSource> SceneSource::FromScene(Scene scene) {
   return s;
 }
 
+std::shared_ptr<const SceneSource> SceneSource::FromSceneFile(Scene scene, std::string json_path,
+                                                              MeshResolver resolve) {
+  auto held = FromScene(std::move(scene));
+  auto* s = const_cast<SceneSource*>(held.get());  // just made: not yet shared
+  s->editable_ = true;
+  s->json_path_ = std::move(json_path);
+  s->resolve_ = std::move(resolve);
+  return held;
+}
+
 absl::StatusOr<std::shared_ptr<const SceneSource>> SceneSource::FromUpload(std::filesystem::path dir,
                                                                            std::string json_path,
-                                                                           MeshResolver resolve) {
+                                                                           std::map<std::string, std::string> files) {
   std::shared_ptr<SceneSource> s(new SceneSource());
-  s->dir_ = std::move(dir);  // removed with `s`, also when the scene is refused
+  {
+    absl::MutexLock lock(&s->mu_);
+    s->folder_ = std::make_shared<Folder>();
+    s->folder_->path = std::move(dir);  // removed with `s`, also when the scene is refused
+  }
+  s->files_ = std::move(files);
+  const std::filesystem::path missing = std::filesystem::path(json_path).parent_path() / "not-uploaded";
+  s->resolve_ = [missing](const std::string& f) { return (missing / f).string(); };
   std::ifstream in(json_path, std::ios::binary);
   if (!in) return absl::InternalError(absl::StrCat("upload: cannot read the stored scene ", json_path));
   BoundsSink sink;
-  auto parsed = StreamScene(in, resolve, sink);
+  auto parsed = StreamScene(in, [&s](const std::string& f) { return s->Resolve(f); }, sink);
   if (!parsed.ok()) return parsed.status();
   s->origin_ = parsed->scene.camera.position;
+  s->bounds_ = sink.bounds;
   s->ray_reach_ = RayReach(sink.bounds, s->origin_);
   s->elements_ = parsed->elements;
   s->degenerate_dropped_ = parsed->degenerate_dropped;
+  s->counts_ = std::make_shared<const std::vector<uint32_t>>(std::move(sink.counts));
   Recenter(parsed->scene, s->origin_);
   s->scene_ = std::move(parsed->scene);
   s->json_path_ = std::move(json_path);
-  s->resolve_ = std::move(resolve);
+  s->editable_ = true;
   return std::shared_ptr<const SceneSource>(std::move(s));
 }
 
 SceneSource::~SceneSource() {
-  if (dir_.empty()) return;
-  std::error_code ec;
-  std::filesystem::remove_all(dir_, ec);
+  absl::MutexLock lock(&mu_);
+  if (!written_.empty()) {
+    std::error_code ec;
+    std::filesystem::remove(written_, ec);
+  }
+}
+
+std::string SceneSource::Resolve(const std::string& file) const {
+  auto it = files_.find(file);
+  return it != files_.end() ? it->second : resolve_(file);
 }
 
 // Shares the source's ownership, made when asked: a pointer kept in the
 // source itself would own it forever (a cycle).
 std::shared_ptr<const ElementStore> SceneSource::store() const {
   return held_ ? std::shared_ptr<const ElementStore>(shared_from_this(), &scene_.elements) : nullptr;
+}
+
+absl::StatusOr<std::filesystem::path> SceneSource::WorkDir() const {
+  absl::MutexLock lock(&mu_);
+  if (!folder_) {
+    std::string tmpl = (std::filesystem::temp_directory_path() / "treeray-edits-XXXXXX").string();
+    if (mkdtemp(tmpl.data()) == nullptr) return absl::InternalError("edit: cannot make a folder for the edit's files");
+    folder_ = std::make_shared<Folder>();
+    folder_->path = tmpl;
+  }
+  return folder_->path;
+}
+
+absl::StatusOr<std::shared_ptr<const SceneDocument>> SceneSource::Document() const {
+  {
+    absl::MutexLock lock(&mu_);
+    if (document_) return document_;
+  }
+  TR_ASSIGN_OR_RETURN(const std::string path, JsonPath());
+  TR_ASSIGN_OR_RETURN(auto doc, SceneDocument::Index(path));
+  absl::MutexLock lock(&mu_);
+  document_ = std::move(doc);
+  return document_;
+}
+
+absl::StatusOr<std::string> SceneSource::JsonPath() const {
+  if (!json_path_.empty()) return json_path_;
+  TR_ASSIGN_OR_RETURN(const std::filesystem::path dir, WorkDir());
+  absl::MutexLock lock(&mu_);
+  if (!written_.empty()) return written_;
+  if (!document_) return absl::InternalError("scene: an edited scene without its document");
+  const std::string path = (dir / absl::StrCat("scene-", reinterpret_cast<uintptr_t>(this), ".json")).string();
+  std::ofstream out(path, std::ios::binary);
+  TR_RETURN_IF_ERROR(document_->Write(out));
+  out.close();
+  if (!out) return absl::InternalError(absl::StrCat("scene: cannot write ", path));
+  written_ = path;
+  return written_;
 }
 
 absl::Status SceneSource::ForEachElement(const ElementFn& add) const {
@@ -93,15 +186,239 @@ absl::Status SceneSource::ForEachElement(const ElementFn& add) const {
   }
   // The files were validated when they came; they are read again now,
   // as they are read, and must still say the same.
-  std::ifstream in(json_path_, std::ios::binary);
-  if (!in) return absl::InternalError(absl::StrCat("scene: cannot read the stored scene ", json_path_));
+  TR_ASSIGN_OR_RETURN(const std::string path, JsonPath());
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::InternalError(absl::StrCat("scene: cannot read the stored scene ", path));
   TranslatingSink sink(-origin_, add);
-  auto parsed = StreamScene(in, resolve_, sink);
+  auto parsed = StreamScene(in, [this](const std::string& f) { return Resolve(f); }, sink);
   if (!parsed.ok()) return parsed.status();
   if (parsed->elements != elements_)
     return absl::InternalError(absl::StrCat("scene: the stored files now give ", parsed->elements,
-                                            " elements; they gave ", elements_, " when uploaded"));
+                                            " elements; they gave ", elements_, " when loaded and edited"));
   return absl::OkStatus();
+}
+
+absl::StatusOr<SceneEdit> SceneSource::Edit(const std::string& edits_json,
+                                            const std::map<std::string, std::string>& new_files) const {
+  if (!editable_) return absl::FailedPreconditionError("edit: this scene was loaded without its file");
+  TR_ASSIGN_OR_RETURN(std::shared_ptr<const SceneDocument> doc, Document());
+  // The objects the edit names, in file order: the excerpt it works on.
+  std::vector<size_t> indexes;
+  const Json ops = Json::parse(edits_json, nullptr, /*allow_exceptions=*/false);
+  if (ops.is_object() && ops.contains("edits") && ops["edits"].is_array()) {
+    absl::flat_hash_set<size_t> named;
+    for (const Json& op : ops["edits"]) {
+      if (!op.is_object() || !op.contains("name") || !op["name"].is_string()) continue;
+      if (auto i = doc->Find(op["name"].get<std::string>())) named.insert(*i);
+    }
+    indexes.assign(named.begin(), named.end());
+    std::sort(indexes.begin(), indexes.end());
+    const absl::flat_hash_set<size_t> in_excerpt(indexes.begin(), indexes.end());
+    for (size_t k = 0; k < ops["edits"].size(); ++k) {
+      const Json& op = ops["edits"][k];
+      if (!op.is_object() || op.value("op", "") != "insert" || !op.contains("objects") || !op["objects"].is_array())
+        continue;
+      for (size_t i = 0; i < op["objects"].size(); ++i) {
+        const Json& o = op["objects"][i];
+        if (!o.is_object() || !o.contains("name") || !o["name"].is_string()) continue;
+        const std::string name = o["name"].get<std::string>();
+        if (auto at = doc->Find(name); at && !in_excerpt.contains(*at))
+          return absl::InvalidArgumentError(absl::StrCat("edits[", k, "].objects[", i, "].name: \"", name,
+                                                         "\" is already the name of an object of the scene"));
+      }
+    }
+  }
+  TR_ASSIGN_OR_RETURN(const std::string excerpt, doc->Excerpt(indexes));
+  std::map<std::string, std::string> files = files_;
+  for (const auto& [name, path] : new_files) files.emplace(name, path);  // the scene's own names stay
+  const MeshResolver base_resolve = resolve_;
+  MeshResolver resolve = [files, base_resolve](const std::string& f) {
+    auto it = files.find(f);
+    return it != files.end() ? it->second : base_resolve(f);
+  };
+  TR_ASSIGN_OR_RETURN(EditedScene edited, ApplyEdits(excerpt, edits_json, resolve));
+
+  // The edited excerpt: its settings, and the text of every object whose
+  // geometry changed.
+  const Json after = Json::parse(edited.json, nullptr, false);
+  const Json before = Json::parse(excerpt, nullptr, false);
+  if (!after.is_object() || !before.is_object()) return absl::InternalError("edit: the edited excerpt is not JSON");
+  SceneDocument::ExcerptEdit ee;
+  Json settings_only = Json::object();
+  for (auto it = after.begin(); it != after.end(); ++it) {
+    if (it.key() == "objects") continue;
+    settings_only[it.key()] = it.value();
+    if (!ee.settings.empty()) ee.settings += ",";
+    ee.settings += Json(it.key()).dump() + ":" + it.value().dump();
+  }
+  const Json& new_objects = after.contains("objects") ? after["objects"] : Json::array();
+  const Json& old_objects = before["objects"];
+  Json reshaped = Json::array();  // the objects to parse for their new elements
+  for (size_t k = 0; k < new_objects.size(); ++k) {
+    ee.origin.push_back(edited.origin[k]);
+    ee.text.push_back(edited.reshaped[k] ? new_objects[k].dump() : std::string());
+    ee.names.push_back(new_objects[k].is_object() ? new_objects[k].value("name", "") : "");
+    if (edited.reshaped[k]) reshaped.push_back(new_objects[k]);
+  }
+  for (const Json& o : old_objects) ee.excerpt_names.push_back(o.is_object() ? o.value("name", "") : "");
+
+  SceneEdit out;
+  out.operations = edited.operations;
+  out.objects_changed = edited.objects_changed;
+  out.lights_changed = edited.lights_changed;
+  out.camera_changed = edited.camera_changed;
+  auto next = std::shared_ptr<SceneSource>(new SceneSource());
+  {
+    absl::MutexLock lock(&next->mu_);
+    next->document_ = doc->Edited(indexes, ee);
+  }
+
+  // What leaves: every element of the excerpt's removed and reshaped
+  // objects, with the box the tree holds it by.
+  const std::vector<uint32_t>& counts = *counts_;
+  std::vector<uint64_t> first(doc->object_count() + 1, 0);
+  for (size_t i = 0; i < doc->object_count(); ++i) first[i + 1] = first[i] + (i < counts.size() ? counts[i] : 0);
+  std::vector<char> kept(indexes.size(), 0), kept_reshaped(indexes.size(), 0);
+  for (size_t k = 0; k < ee.origin.size(); ++k)
+    if (ee.origin[k] >= 0) {
+      kept[ee.origin[k]] = 1;
+      kept_reshaped[ee.origin[k]] = edited.reshaped[k];
+    }
+  uint64_t dropped = degenerate_dropped_;
+  {
+    TR_ASSIGN_OR_RETURN(Scene old, ParseScene(excerpt, resolve));
+    for (size_t j = 0; j < indexes.size(); ++j) {
+      const ObjectInfo& info = old.objects[j];
+      const uint32_t held = indexes[j] < counts.size() ? counts[indexes[j]] : 0;
+      if (info.count != held)
+        return absl::InternalError(absl::StrCat("edit: object ", indexes[j], " now gives ", info.count,
+                                                " elements; it gave ", held));
+      if (kept[j] && !kept_reshaped[j]) continue;
+      dropped -= info.degenerate_dropped;
+      for (uint32_t l = 0; l < info.count; ++l) {
+        Element e = old.elements[info.first + l];
+        e.Translate(-origin_);
+        out.removals.emplace_back(static_cast<ElementId>(first[indexes[j]] + l), PaddedBox(e.Bounds()));
+      }
+    }
+  }
+  // What enters: the reshaped objects' elements, parsed with the edited
+  // settings.
+  Json probe = settings_only;
+  probe["objects"] = reshaped;
+  TR_ASSIGN_OR_RETURN(Scene fresh, ParseScene(probe.dump(), resolve));
+  // Elements per object after the edit, and the ids they start at.
+  auto new_counts = std::make_shared<std::vector<uint32_t>>();
+  new_counts->reserve(doc->object_count() + reshaped.size());
+  {
+    std::vector<int> slot_of(indexes.size(), -1);  // excerpt object -> its reshaped entry
+    std::vector<int> inserted;                     // reshaped entries of inserted objects
+    for (size_t k = 0, r = 0; k < ee.origin.size(); ++k) {
+      if (!edited.reshaped[k]) continue;
+      if (ee.origin[k] >= 0) slot_of[ee.origin[k]] = static_cast<int>(r);
+      else inserted.push_back(static_cast<int>(r));
+      ++r;
+    }
+    size_t j = 0;  // the next excerpt object
+    for (size_t i = 0; i < doc->object_count(); ++i) {
+      const uint32_t c = i < counts.size() ? counts[i] : 0;
+      if (j < indexes.size() && indexes[j] == i) {
+        if (kept[j]) new_counts->push_back(slot_of[j] >= 0 ? fresh.objects[slot_of[j]].count : c);
+        ++j;
+        continue;
+      }
+      new_counts->push_back(c);
+    }
+    for (int r : inserted) new_counts->push_back(fresh.objects[r].count);
+  }
+  std::vector<uint64_t> new_first(new_counts->size() + 1, 0);
+  for (size_t i = 0; i < new_counts->size(); ++i) new_first[i + 1] = new_first[i] + (*new_counts)[i];
+  if (new_first.back() >= 0xFFFFFFF0u) return absl::InvalidArgumentError("edit: too many elements");
+  // Kept ids: renumbered when an object before them left or changed its
+  // element count.
+  {
+    bool shifted = false;
+    size_t j = 0, now = 0;  // excerpt cursor, index after the edit
+    std::vector<IdRange> ranges;
+    for (size_t i = 0; i < doc->object_count(); ++i) {
+      const bool in_excerpt = j < indexes.size() && indexes[j] == i;
+      const bool stays = !in_excerpt || (kept[j] && !kept_reshaped[j]);
+      const bool exists = !in_excerpt || kept[j];
+      if (in_excerpt) ++j;
+      if (stays) {
+        const uint32_t c = i < counts.size() ? counts[i] : 0;
+        const ElementId a = static_cast<ElementId>(first[i]), b = static_cast<ElementId>(new_first[now]);
+        shifted |= a != b;
+        if (c > 0) {
+          if (!ranges.empty() && ranges.back().first + ranges.back().count == a &&
+              ranges.back().to + ranges.back().count == b)
+            ranges.back().count += c;
+          else
+            ranges.push_back({a, c, b});
+        }
+      }
+      if (exists) ++now;
+    }
+    if (shifted) out.renumber = std::move(ranges);
+  }
+  Box bounds = bounds_;
+  {
+    // Reshaped entries in order, with the object index each has now.
+    std::vector<size_t> index_now;
+    size_t j = 0, now = 0;
+    std::vector<size_t> excerpt_now(indexes.size(), 0);
+    for (size_t i = 0; i < doc->object_count(); ++i) {
+      const bool in_excerpt = j < indexes.size() && indexes[j] == i;
+      if (in_excerpt) {
+        if (kept[j]) excerpt_now[j] = now++;
+        ++j;
+      } else {
+        ++now;
+      }
+    }
+    for (size_t k = 0; k < ee.origin.size(); ++k) {
+      if (!edited.reshaped[k]) continue;
+      index_now.push_back(ee.origin[k] >= 0 ? excerpt_now[ee.origin[k]] : now++);
+    }
+    for (size_t r = 0; r < index_now.size(); ++r) {
+      const ObjectInfo& info = fresh.objects[r];
+      dropped += info.degenerate_dropped;
+      for (uint32_t l = 0; l < info.count; ++l) {
+        Element e = fresh.elements[info.first + l];
+        bounds.Extend(e.Bounds());
+        e.Translate(-origin_);
+        e.object = static_cast<uint32_t>(index_now[r]);
+        out.inserts.emplace_back(static_cast<ElementId>(new_first[index_now[r]] + l), e);
+      }
+    }
+  }
+  // The scene after the edit: its settings, in the frame it was loaded in.
+  Scene settings = std::move(fresh);
+  settings.elements = ElementStore();
+  settings.objects.clear();
+  bounds.Extend(Box{settings.camera.position, settings.camera.position});
+  Recenter(settings, origin_);
+  next->scene_ = std::move(settings);
+  next->editable_ = true;
+  next->resolve_ = base_resolve;
+  next->files_ = std::move(files);
+  next->origin_ = origin_;
+  next->elements_ = new_first.back();
+  next->degenerate_dropped_ = dropped;
+  next->bounds_ = bounds;
+  next->ray_reach_ = RayReach(bounds, origin_);
+  next->counts_ = std::move(new_counts);
+  std::shared_ptr<Folder> folder;
+  {
+    absl::MutexLock lock(&mu_);
+    folder = folder_;
+  }
+  {
+    absl::MutexLock lock(&next->mu_);
+    next->folder_ = std::move(folder);
+  }
+  out.next = std::move(next);
+  return out;
 }
 
 }  // namespace treeray

@@ -1,7 +1,10 @@
 // The treeray CLI: `treeray render SCENE -o OUT [flags]`.
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
+#include <map>
+#include <sstream>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -20,6 +23,8 @@
 #include "common/flag_names.h"
 #include "coordinator/frame_renderer.h"
 #include "coordinator/progress_bar.h"
+#include "common/animation.h"
+#include "common/scene_edits.h"
 #include "common/scene_loader.h"
 #include "common/scene_tree.h"
 #include "coordinator/remote_client.h"
@@ -262,8 +267,10 @@ int RunHealth(const std::vector<char*>& args) {
 }
 
 int RunRender(const std::vector<char*>& args) {
-  if (args.size() != 3) {
-    std::fprintf(stderr, "usage: treeray render SCENE.json -o OUT.png [flags]\n");
+  const bool loaded = args.size() == 2 && !absl::GetFlag(FLAGS_coordinator).empty();
+  if (args.size() != 3 && !loaded) {
+    std::fprintf(stderr, "usage: treeray render SCENE.json -o OUT.png [flags]\n"
+                         "       treeray render -o OUT.png --coordinator HOST:PORT   (what the cluster has loaded)\n");
     return kExitBadInput;
   }
   std::string out = absl::GetFlag(FLAGS_o);
@@ -279,7 +286,7 @@ int RunRender(const std::vector<char*>& args) {
   if (!mode.ok()) return Fail(mode.status());
 
   const auto t0 = std::chrono::steady_clock::now();
-  if (!absl::GetFlag(FLAGS_coordinator).empty()) return RunRemoteRender(args[2], out, *mode, t0);
+  if (!absl::GetFlag(FLAGS_coordinator).empty()) return RunRemoteRender(loaded ? "" : args[2], out, *mode, t0);
   auto scene = LoadSceneFile(args[2]);
   if (!scene.ok()) return Fail(scene.status());
   if (auto st = ApplyOverrides(*scene); !st.ok()) return Fail(st);
@@ -307,6 +314,238 @@ int RunRender(const std::vector<char*>& args) {
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
   return Report(out, *result, scene->DegenerateDropped(), *mode, load_s, wall_s);
+}
+
+absl::StatusOr<std::string> ReadText(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open"));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::string EditLine(const std::string& what, const wire::EditSummary& s) {
+  std::string line = absl::StrFormat(
+      "treeray: %s: %u operations, %u objects changed; %llu elements out, %llu in; %llu passed between slots; "
+      "%u slots rebuilt; %llu elements; %.3f s",
+      what, s.operations(), s.objects_changed(), static_cast<unsigned long long>(s.elements_removed()),
+      static_cast<unsigned long long>(s.elements_inserted()), static_cast<unsigned long long>(s.transfers()),
+      s.slots_rebuilt(), static_cast<unsigned long long>(s.elements()), s.seconds());
+  if (s.replaced()) absl::StrAppend(&line, "; placed again at the next frame: ", s.why_replaced());
+  return line;
+}
+
+// Mesh files an edit's inserts name, read from the edit file's folder.
+std::map<std::string, std::string> EditFiles(const std::string& edits_json, const std::string& base_dir) {
+  std::map<std::string, std::string> files;
+  auto meshes = EditMeshFiles(edits_json);
+  if (meshes.ok())
+    for (const std::string& m : *meshes) files[m] = (std::filesystem::path(base_dir) / m).string();
+  return files;
+}
+
+std::string Folder(const std::string& path) {
+  const std::string d = std::filesystem::path(path).parent_path().string();
+  return d.empty() ? "." : d;
+}
+
+// The embedded cluster of --nodes with the scene at `scene_path` loaded
+// (editable) and placed.
+absl::StatusOr<std::unique_ptr<EmbeddedCluster>> EmbeddedWithScene(const std::string& scene_path, RecursionMode mode) {
+  auto scene = LoadSceneFile(scene_path);
+  if (!scene.ok()) return scene.status();
+  // Checked here; given with each frame (an edit file's scene keeps its own).
+  Scene checked;
+  if (auto st = ApplyOverrides(checked); !st.ok()) return st;
+  RenderOptions options;
+  options.threads = absl::GetFlag(FLAGS_threads);
+  options.mode = mode;
+  if (absl::GetFlag(FLAGS_nodes) < 0 || absl::GetFlag(FLAGS_nodes) > 4095)
+    return absl::InvalidArgumentError("--nodes: must be 1..4095");
+  options.nodes = absl::GetFlag(FLAGS_nodes) > 0 ? absl::GetFlag(FLAGS_nodes) : 1;
+  auto capacity = ParseCapacity(absl::GetFlag(FLAGS_capacity));
+  if (!capacity.ok()) return capacity.status();
+  options.capacity = *capacity;
+  auto cluster = EmbeddedCluster::Start(options);
+  if (!cluster.ok()) return cluster.status();
+  const std::string dir = Folder(scene_path);
+  wire::SceneInfo info;
+  info.set_elements(scene->elements.size());
+  info.set_degenerate_dropped(scene->DegenerateDropped());
+  (*cluster)->coordinator().LoadScene(
+      SceneSource::FromSceneFile(*std::move(scene), scene_path,
+                                 [dir](const std::string& f) { return (std::filesystem::path(dir) / f).string(); }),
+      0, info);
+  if (absl::Status st = (*cluster)->coordinator().Place(); !st.ok()) return st;
+  return cluster;
+}
+
+// The frame flags (--width, --height, --spp) for a frame of what is loaded.
+FrameRequest FrameFlags(RecursionMode mode) {
+  FrameRequest request;
+  request.width = absl::GetFlag(FLAGS_width);
+  request.height = absl::GetFlag(FLAGS_height);
+  request.spp = absl::GetFlag(FLAGS_spp);
+  request.mode = mode;
+  return request;
+}
+
+// `treeray edit --coordinator H:P EDITS.json...`: each edit file to the
+// loaded scene, in order. `treeray edit SCENE EDITS.json... -o OUT`: the
+// same in this process (placed first), then a render.
+int RunEdit(const std::vector<char*>& args) {
+  const bool remote = !absl::GetFlag(FLAGS_coordinator).empty();
+  std::string out = absl::GetFlag(FLAGS_o);
+  if (out.empty()) out = absl::GetFlag(FLAGS_output);
+  if ((remote && args.size() < 3) || (!remote && (args.size() < 4 || out.empty()))) {
+    std::fprintf(stderr, "usage: treeray edit --coordinator HOST:PORT EDITS.json...\n"
+                         "       treeray edit SCENE.json EDITS.json... -o OUT.png [--nodes N]\n");
+    return kExitBadInput;
+  }
+  if (remote) {
+    auto cluster = RemoteFromFlags();
+    if (!cluster.ok()) return Fail(cluster.status());
+    for (size_t i = 2; i < args.size(); ++i) {
+      auto text = ReadText(args[i]);
+      if (!text.ok()) return Fail(text.status());
+      auto summary = EditRemote(*cluster, *text, Folder(args[i]));
+      if (!summary.ok()) return Fail(summary.status());
+      std::printf("%s\n", EditLine(args[i], *summary).c_str());
+    }
+    return 0;
+  }
+  if (auto st = CheckOutputPath(out); !st.ok()) return Fail(st);
+  auto mode = ParseRecursionMode(absl::GetFlag(FLAGS_mode));
+  if (!mode.ok()) return Fail(mode.status());
+  const auto t0 = std::chrono::steady_clock::now();
+  auto cluster = EmbeddedWithScene(args[2], *mode);
+  if (!cluster.ok()) return Fail(cluster.status());
+  for (size_t i = 3; i < args.size(); ++i) {
+    auto text = ReadText(args[i]);
+    if (!text.ok()) return Fail(text.status());
+    auto summary = (*cluster)->coordinator().Edit(*text, EditFiles(*text, Folder(args[i])));
+    if (!summary.ok()) return Fail(summary.status());
+    std::printf("%s\n", EditLine(args[i], *summary).c_str());
+  }
+  auto result = (*cluster)->Render(FrameFlags(*mode));
+  if (!result.ok()) return Fail(result.status());
+  if (auto st = WriteImage(result->image, out); !st.ok()) return Fail(st);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return Report(out, *result, 0, *mode, 0, wall_s);
+}
+
+// "frame%04d.png" with frame k: one %d (a width and zero flag allowed),
+// %% for a percent sign.
+absl::StatusOr<std::string> FramePath(const std::string& pattern, int k) {
+  std::string out;
+  int conversions = 0;
+  for (size_t i = 0; i < pattern.size(); ++i) {
+    if (pattern[i] != '%') {
+      out += pattern[i];
+      continue;
+    }
+    if (i + 1 < pattern.size() && pattern[i + 1] == '%') {
+      out += '%';
+      ++i;
+      continue;
+    }
+    size_t j = i + 1;
+    const bool zero = j < pattern.size() && pattern[j] == '0';
+    if (zero) ++j;
+    int width = 0;
+    while (j < pattern.size() && absl::ascii_isdigit(pattern[j]) && width < 100) width = width * 10 + (pattern[j++] - '0');
+    if (j >= pattern.size() || pattern[j] != 'd')
+      return absl::InvalidArgumentError(absl::StrCat("-o ", pattern, ": expected one %d (such as %04d) for the frame"));
+    std::string num = absl::StrCat(k);
+    while (static_cast<int>(num.size()) < width) num.insert(num.begin(), zero ? '0' : ' ');
+    out += num;
+    ++conversions;
+    i = j;
+  }
+  if (conversions != 1)
+    return absl::InvalidArgumentError(absl::StrCat("-o ", pattern, ": expected exactly one %d for the frame number"));
+  return out;
+}
+
+// `treeray animate SCENE ANIM.json -o frame%04d.png`: each frame rendered
+// after its edits (common/animation.h), with no placement between frames.
+int RunAnimate(const std::vector<char*>& args) {
+  std::string out = absl::GetFlag(FLAGS_o);
+  if (out.empty()) out = absl::GetFlag(FLAGS_output);
+  if (args.size() != 4 || out.empty()) {
+    std::fprintf(stderr, "usage: treeray animate SCENE.json ANIM.json -o frame%%04d.png [--coordinator HOST:PORT | --nodes N]\n");
+    return kExitBadInput;
+  }
+  auto anim_text = ReadText(args[3]);
+  if (!anim_text.ok()) return Fail(anim_text.status());
+  auto anim = ParseAnimation(*anim_text);
+  if (!anim.ok()) return Fail(absl::InvalidArgumentError(absl::StrCat(args[3], ": ", anim.status().message())));
+  for (int k : {0, anim->frames - 1}) {
+    auto path = FramePath(out, k);
+    if (!path.ok()) return Fail(path.status());
+    if (auto st = CheckOutputPath(*path); !st.ok()) return Fail(st);
+  }
+  auto scene_text = ReadText(args[2]);
+  if (!scene_text.ok()) return Fail(scene_text.status());
+  const nlohmann::json scene_json = nlohmann::json::parse(*scene_text, nullptr, false);
+  const std::string camera =
+      scene_json.is_object() && scene_json.contains("camera") ? scene_json["camera"].dump() : std::string("{}");
+  auto mode = ParseRecursionMode(absl::GetFlag(FLAGS_mode));
+  if (!mode.ok()) return Fail(mode.status());
+  const bool remote = !absl::GetFlag(FLAGS_coordinator).empty();
+  std::unique_ptr<EmbeddedCluster> embedded;
+  RemoteCluster cluster;
+  if (remote) {
+    auto c = RemoteFromFlags();
+    if (!c.ok()) return Fail(c.status());
+    cluster = *std::move(c);
+    auto info = UploadRemote(cluster, args[2]);
+    if (!info.ok()) return Fail(info.status());
+  } else {
+    auto c = EmbeddedWithScene(args[2], *mode);
+    if (!c.ok()) return Fail(c.status());
+    embedded = *std::move(c);
+  }
+  nlohmann::json stats = nlohmann::json::array();
+  for (int k = 0; k < anim->frames; ++k) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::string edits = FrameEdits(*anim, k, camera);
+    auto summary = remote ? EditRemote(cluster, edits, Folder(args[3]))
+                          : embedded->coordinator().Edit(edits, EditFiles(edits, Folder(args[3])));
+    if (!summary.ok()) return Fail(summary.status());
+    const auto t1 = std::chrono::steady_clock::now();
+    absl::StatusOr<FrameResult> result;
+    if (remote) {
+      auto r = RenderRemote(cluster, "", FrameFlags(*mode), nullptr);
+      if (r.ok()) result = std::move(r->result);
+      else result = r.status();
+    } else {
+      result = embedded->Render(FrameFlags(*mode));
+    }
+    if (!result.ok()) return Fail(result.status());
+    const std::string path = *FramePath(out, k);
+    if (auto st = WriteImage(result->image, path); !st.ok()) return Fail(st);
+    const double edit_s = std::chrono::duration<double>(t1 - t0).count();
+    const double frame_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+    std::printf("treeray: frame %d -> %s: edit %.3f s (%llu elements out, %llu in, %llu passed, %u slots rebuilt%s), "
+                "frame %.3f s (setup %.3f s)\n",
+                k, path.c_str(), edit_s, static_cast<unsigned long long>(summary->elements_removed()),
+                static_cast<unsigned long long>(summary->elements_inserted()),
+                static_cast<unsigned long long>(summary->transfers()), summary->slots_rebuilt(),
+                summary->replaced() ? "; placed again" : "", frame_s, result->stats.setup_seconds);
+    stats.push_back({{"frame", k}, {"output", path}, {"edit_seconds", edit_s}, {"frame_seconds", frame_s},
+                     {"setup_seconds", result->stats.setup_seconds}, {"trace_seconds", result->stats.trace_seconds},
+                     {"elements_removed", summary->elements_removed()}, {"elements_inserted", summary->elements_inserted()},
+                     {"transfers", summary->transfers()}, {"slots_rebuilt", summary->slots_rebuilt()},
+                     {"replaced", summary->replaced()}});
+  }
+  const std::string stats_path = absl::GetFlag(FLAGS_stats);
+  if (!stats_path.empty()) {
+    std::ofstream f(stats_path);
+    f << stats.dump(2) << "\n";
+    if (!f) return Fail(absl::InternalError(absl::StrCat(stats_path, ": cannot write stats")));
+  }
+  return 0;
 }
 
 int RunTree(const std::vector<char*>& args) {
@@ -347,6 +586,10 @@ int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("treeray render SCENE.json -o OUT.png [--width W] [--height H] [--spp N] "
                                "[--threads T] [--stats FILE.json] [--mode accumulate|return] [--nodes N] [--capacity K] "
                                "[--coordinator HOST:PORT]\n"
+                               "       treeray render -o OUT.png --coordinator HOST:PORT   (the loaded scene, as edited)\n"
+                               "       treeray edit --coordinator HOST:PORT EDITS.json...\n"
+                               "       treeray edit SCENE.json EDITS.json... -o OUT.png [--nodes N]\n"
+                               "       treeray animate SCENE.json ANIM.json -o frame%04d.png [--coordinator HOST:PORT | --nodes N]\n"
                                "       treeray status --coordinator HOST:PORT\n"
                                "       treeray health HOST:PORT\n"
                                "       treeray tree SCENE.json --nodes N [--capacity K] [--edits M --seed S] [--json]");
@@ -368,8 +611,19 @@ int main(int argc, char** argv) {
     return code;
   }
   if (cmd == "tree") return treeray::RunTree(args);
+  if (cmd == "edit") {
+    const int code = treeray::RunEdit(args);
+    treeray::AwaitImageIo();
+    return code;
+  }
+  if (cmd == "animate") {
+    const int code = treeray::RunAnimate(args);
+    treeray::AwaitImageIo();
+    return code;
+  }
   if (cmd == "status") return treeray::RunStatus(args);
   if (cmd == "health") return treeray::RunHealth(args);
-  std::fprintf(stderr, "treeray: unknown command '%s' (expected: render, tree, status or health)\n", cmd.c_str());
+  std::fprintf(stderr, "treeray: unknown command '%s' (expected: render, edit, animate, tree, status or health)\n",
+               cmd.c_str());
   return 2;
 }

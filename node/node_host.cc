@@ -8,12 +8,14 @@
 #include <cmath>
 #include <cstdio>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "common/interval_rules.h"
 #include "common/thread_pool.h"
 #include "node/grpc_status.h"
 #include "node/placement.h"
 #include "node/scene_wire.h"
+#include "node/tree_edit.h"
 
 namespace treeray {
 namespace {
@@ -353,7 +355,7 @@ grpc::Status NodeHost::StartFrame(grpc::ServerContext*, const wire::FrameSetup* 
   fs.materials = &cfg->materials;
   fs.lights = &cfg->lights;
   fs.owner = cfg;
-  fs.element_count = cfg->element_count;
+  fs.element_count = setup->element_count() > 0 ? setup->element_count() : cfg->element_count;
   fs.peers = [this](Slot k) { return Peer(k); };
   fs.workers = threads_;
   auto f = std::make_shared<FrameTracer>(std::move(fs));
@@ -454,6 +456,391 @@ grpc::ServerReadReactor<wire::RayBatch>* NodeHost::Exchange(grpc::CallbackServer
   if (!f) return new RefusedStream(Fail(grpc::StatusCode::FAILED_PRECONDITION, "exchange: no frame is running here"));
   // The stream holds the frame; closing the frame resumes a paused one.
   return f->NewReader(summary, f);
+}
+
+}  // namespace treeray
+
+// ------------------------------------------------------------------ edits
+
+namespace treeray {
+
+struct NodeHost::EditHold {
+  std::shared_ptr<const Config> config;
+  std::shared_ptr<const Config> new_config;  // set when the edit changes it
+  std::shared_ptr<const Processor> processor;
+  std::unique_ptr<SlotState> state;
+  std::string where;  // "slot 3: edit: "
+};
+
+absl::StatusOr<NodeHost::EditHold> NodeHost::HoldForEdit(const char* step) {
+  absl::MutexLock lock(&mu_);
+  if (!config_ || !processor_ || !state_)
+    return absl::FailedPreconditionError(absl::StrCat(step, ": node holds no scene"));
+  EditHold h;
+  h.config = config_;
+  h.processor = processor_;
+  h.state = std::move(state_);
+  h.where = absl::StrCat("slot ", config_->slot, ": ", step, ": ");
+  return h;
+}
+
+void NodeHost::Summarize(const SlotState& state, wire::SlotSummary& out) {
+  out.set_slot(state.slot());
+  ToWire(state.size() > 0 ? state.CBox() : Box(), *out.mutable_c_box());
+  ToWire(state.SubtreeBox(), *out.mutable_subtree_box());
+  out.set_elements(state.size());
+  out.set_subtree_elements(state.SubtreeCount());
+}
+
+absl::Status NodeHost::Release(EditHold& hold, SlotEdit& edit, uint32_t* rebuilt) {
+  const std::shared_ptr<const Config>& cfg = hold.new_config ? hold.new_config : hold.config;
+  std::shared_ptr<const Processor> processor = hold.processor;
+  absl::Status built;
+  if (edit.changed()) {
+    // Only a slot whose elements changed builds its intersector again.
+    built = EnsureDevice();
+    if (built.ok()) {
+      auto proc = Processor::Create(device_, edit.Store(), ShadingContext{&cfg->materials, &cfg->lights, RenderSettings{}},
+                                    cfg->ray_reach);
+      if (proc.ok()) {
+        processor = *std::move(proc);
+        ++*rebuilt;
+      }
+      built = proc.status();
+    }
+  }
+  absl::MutexLock lock(&mu_);
+  if (config_ != hold.config) return absl::AbortedError(hold.where + "reconfigured while editing");
+  // The state goes back also when the intersector failed: it and the
+  // store then disagree, which Inspect reports and a placement repairs.
+  state_ = std::move(hold.state);
+  processor_ = std::move(processor);
+  if (hold.new_config) {
+    retired_configs_.push_back(config_);
+    config_ = hold.new_config;
+  }
+  if (edit.changed()) ++edits_applied_;
+  return built.ok() ? absl::OkStatus() : absl::InternalError(hold.where + std::string(built.message()));
+}
+
+absl::Status NodeHost::RepairRules(const Config& cfg, SlotState& s, SlotEdit& edit,
+                                   google::protobuf::RepeatedPtrField<wire::SlotSummary>* slots, uint64_t* transfers,
+                                   uint32_t* rebuilt) {
+  // As IntervalTree::Repair: only a shrinking C breaks a rule (C.lo at or
+  // past R.lo, C.hi at or below L.hi), and an empty C over a non-empty
+  // subtree is refilled; each time the element that defines R.lo (or
+  // L.hi) comes up from the child's subtree, which leaves this slot's
+  // subtree, and so everything above it, unchanged.
+  for (;;) {
+    const Interval c = s.C(), l = s.ChildInterval(kLeftSide), r = s.ChildInterval(kRightSide);
+    const bool has_l = s.ChildCount(kLeftSide) > 0, has_r = s.ChildCount(kRightSide) > 0;
+    int side;
+    if (c.Empty()) {
+      if (!has_l && !has_r) return absl::OkStatus();
+      side = has_l ? kLeftSide : kRightSide;
+    } else if (has_r && !(c.lo < r.lo)) {
+      side = kRightSide;
+    } else if (has_l && !(c.hi > l.hi)) {
+      side = kLeftSide;
+    } else {
+      return absl::OkStatus();
+    }
+    const Slot child = side == kLeftSide ? LeftSlot(cfg.slot) : RightSlot(cfg.slot);
+    wire::NodeService::Stub* stub = Peer(child);
+    if (stub == nullptr) return absl::FailedPreconditionError(absl::StrCat("no channel to slot ", child));
+    wire::ExtremeRequest q;
+    q.set_axis(static_cast<uint32_t>(s.axis()));
+    q.set_least_lo(side == kRightSide);
+    q.set_take(true);
+    wire::ExtremeReply got;
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(5));
+    const grpc::Status st = stub->Extreme(&ctx, q, &got);
+    if (!st.ok())
+      return absl::Status(ToAbsl(st).code(), absl::StrCat("slot ", child, " at ", cfg.peers[child - 1], ": repair: ",
+                                                          st.error_message()));
+    for (const wire::SlotSummary& sum : got.slots()) {
+      *slots->Add() = sum;
+      if (sum.slot() != child) continue;
+      auto box = FromWire(sum.subtree_box(), "subtree_box");
+      if (!box.ok()) return box.status();
+      s.SetChildSummary(side, *box, sum.subtree_elements());
+    }
+    *transfers += got.transfers();
+    *rebuilt += got.rebuilt();
+    if (!got.found()) return absl::OkStatus();
+    absl::Status added = DecodeElements(got.element(), kNoElement, cfg.materials.size(),
+                                        [&](ElementId id, const Element& e, absl::string_view) {
+                                          edit.Add(id, e);
+                                          return absl::OkStatus();
+                                        });
+    if (!added.ok()) return added;
+    ++*transfers;
+  }
+}
+
+grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wire::EditReply* reply) {
+  absl::MutexLock serial(&edit_mu_);
+  auto held = HoldForEdit("edit");
+  if (!held.ok()) return ToGrpc(held.status());
+  EditHold& hold = *held;
+  const Config& cfg = *hold.config;
+  SlotState& state = *hold.state;
+  SlotEdit edit(state, hold.processor->shared_elements());
+  uint32_t rebuilt = 0;
+  // Every early return puts the state back as it is by then.
+  absl::Status failed;
+  auto finish = [&](absl::Status st) {
+    // The summary is read before the state goes back (a Configure may
+    // replace it the moment it is back).
+    wire::SlotSummary own;
+    Summarize(state, own);
+    absl::Status released = Release(hold, edit, &rebuilt);
+    if (st.ok()) st = released;
+    if (!st.ok()) return grpc::Status(ToGrpc(st).error_code(), std::string(st.message()));
+    reply->set_rebuilt(reply->rebuilt() + rebuilt);
+    *reply->add_slots() = std::move(own);
+    return grpc::Status::OK;
+  };
+  auto bad = [&](const std::string& what) { return finish(absl::InvalidArgumentError(hold.where + what)); };
+  if (in->element_count() == 0 && (in->inserts().count() > 0 || in->renumber_size() > 0))
+    return bad("element_count is 0");
+  // 1. What leaves: held here, or sent on towards every child whose
+  //    interval may hold it (the stored summaries only ever cover more
+  //    than the children hold).
+  wire::EditBatch down[2];
+  absl::flat_hash_map<ElementId, int> asked;  // removal -> children asked
+  for (const wire::ElementRemoval& r : in->removals()) {
+    auto box = FromWire(r.box(), "removals.box");
+    if (!box.ok()) return bad(std::string(box.status().message()));
+    if (edit.Remove(r.id())) continue;
+    const SlotState::Where w = state.MayHold(*box);
+    int sent = 0;
+    for (int side = 0; side < 2; ++side)
+      if ((side == kLeftSide ? w.left : w.right) && state.HasChild(side)) {
+        *down[side].add_removals() = r;
+        ++sent;
+      }
+    if (sent == 0) reply->add_not_found(r.id());
+    else asked[r.id()] += sent;
+  }
+  // 2. Kept ids as they are after the edit.
+  std::vector<IdRange> ranges;
+  for (const wire::IdRange& r : in->renumber()) {
+    if (!ranges.empty() && r.first() < ranges.back().first + ranges.back().count)
+      return bad("renumber ranges overlap or are out of order");
+    if (uint64_t{r.to()} + r.count() > in->element_count()) return bad("a renumber range ends past element_count");
+    ranges.push_back({r.first(), r.count(), r.to()});
+  }
+  if (absl::Status st = edit.Renumber(ranges); !st.ok()) return finish(absl::InternalError(hold.where + std::string(st.message())));
+  // 3. New lights, and the scene's element count, in the configuration.
+  if (in->set_lights() || in->element_count() != cfg.element_count) {
+    auto next = std::make_shared<Config>(cfg);
+    if (in->element_count() > 0) next->element_count = in->element_count();
+    if (in->set_lights()) {
+      next->lights.clear();
+      for (int i = 0; i < in->lights_size(); ++i) {
+        auto l = FromWire(in->lights(i), i);
+        if (!l.ok()) return bad(std::string(l.status().message()));
+        next->lights.push_back(*l);
+      }
+    }
+    hold.new_config = std::move(next);
+  }
+  // 4. What enters: into this slot's C area.
+  const uint32_t element_count = in->element_count() > 0 ? in->element_count() : cfg.element_count;
+  absl::Status inserted = DecodeElements(in->inserts(), element_count, cfg.materials.size(),
+                                         [&](ElementId id, const Element& e, absl::string_view) {
+                                           if (state.BoxOf(id) != nullptr)
+                                             return absl::InvalidArgumentError(absl::StrCat("element ", id, " is already held"));
+                                           edit.Add(id, e);
+                                           return absl::OkStatus();
+                                         });
+  if (!inserted.ok()) return bad(absl::StrCat("inserts: ", inserted.message()));
+  // 5. Balancing, as placement: the slot's extremes towards the less full
+  //    child while it holds more than its capacity and a move keeps every rule.
+  uint64_t transfers = 0;
+  ElementBatchWriter out[2];
+  while (auto m = state.ChooseMove(cfg.capacity)) {
+    const Box b = *state.BoxOf(m->id);
+    auto e = edit.Take(m->id);
+    if (!e.ok()) return finish(absl::InternalError(hold.where + std::string(e.status().message())));
+    Box grown = state.ChildBox(m->side);
+    grown.Extend(b);
+    state.SetChildSummary(m->side, grown, state.ChildCount(m->side) + 1);
+    out[m->side].Add(m->id, *e);
+    ++transfers;
+  }
+  // 6. The children's shares, at once.
+  wire::EditReply answers[2];
+  grpc::Status calls[2];
+  Slot children[2] = {0, 0};
+  std::vector<std::thread> senders;
+  for (int side = 0; side < 2; ++side) {
+    if (!state.HasChild(side)) continue;
+    wire::EditBatch& d = down[side];
+    if (d.removals_size() == 0 && out[side].count() == 0 && !in->everywhere()) continue;
+    *d.mutable_inserts() = out[side].Take();
+    *d.mutable_renumber() = in->renumber();
+    d.set_element_count(in->element_count());
+    d.set_set_lights(in->set_lights());
+    *d.mutable_lights() = in->lights();
+    d.set_everywhere(in->everywhere());
+    children[side] = side == kLeftSide ? LeftSlot(cfg.slot) : RightSlot(cfg.slot);
+    senders.emplace_back([this, &d, &answers, &calls, &children, side] {
+      wire::NodeService::Stub* stub = Peer(children[side]);
+      if (stub == nullptr) {
+        calls[side] = grpc::Status(grpc::StatusCode::FAILED_PRECONDITION, "no channel");
+        return;
+      }
+      grpc::ClientContext ctx;
+      ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(10));
+      calls[side] = stub->Edit(&ctx, d, &answers[side]);
+    });
+  }
+  for (std::thread& t : senders) t.join();
+  for (int side = 0; side < 2; ++side) {
+    if (children[side] == 0) continue;
+    const Slot child = children[side];
+    if (!calls[side].ok())
+      return finish(absl::Status(ToAbsl(calls[side]).code(),
+                                 absl::StrCat(hold.where, "slot ", child, " at ", cfg.peers[child - 1], ": ",
+                                              calls[side].error_message())));
+    for (const wire::SlotSummary& sum : answers[side].slots()) {
+      *reply->add_slots() = sum;
+      if (sum.slot() != child) continue;
+      auto box = FromWire(sum.subtree_box(), "subtree_box");
+      if (!box.ok()) return finish(box.status());
+      state.SetChildSummary(side, *box, sum.subtree_elements());
+    }
+    transfers += answers[side].transfers();
+    rebuilt += answers[side].rebuilt();
+    for (uint32_t id : answers[side].not_found())
+      if (--asked[id] == 0) reply->add_not_found(id);
+  }
+  // 7. What this slot's removals and balancing took from C.
+  absl::Status repaired = RepairRules(cfg, state, edit, reply->mutable_slots(), &transfers, &rebuilt);
+  reply->set_transfers(transfers);
+  if (!repaired.ok()) return finish(absl::Status(repaired.code(), hold.where + std::string(repaired.message())));
+  return finish(absl::OkStatus());
+}
+
+grpc::Status NodeHost::Extreme(grpc::ServerContext*, const wire::ExtremeRequest* q, wire::ExtremeReply* reply) {
+  absl::MutexLock serial(&edit_mu_);
+  auto held = HoldForEdit("extreme");
+  if (!held.ok()) return ToGrpc(held.status());
+  EditHold& hold = *held;
+  const Config& cfg = *hold.config;
+  SlotState& state = *hold.state;
+  SlotEdit edit(state, hold.processor->shared_elements());
+  uint32_t rebuilt = 0;
+  auto finish = [&](absl::Status st) {
+    wire::SlotSummary own;
+    Summarize(state, own);
+    absl::Status released = Release(hold, edit, &rebuilt);
+    if (st.ok()) st = released;
+    if (!st.ok()) return grpc::Status(ToGrpc(st).error_code(), std::string(st.message()));
+    reply->set_rebuilt(reply->rebuilt() + rebuilt);
+    if (q->take()) *reply->add_slots() = std::move(own);
+    return grpc::Status::OK;
+  };
+  if (q->axis() > 2) return finish(absl::InvalidArgumentError(hold.where + "axis must be 0, 1 or 2"));
+  const int axis = static_cast<int>(q->axis());
+  const bool least = q->least_lo();
+  // The best of this subtree, pruned by the children's boxes, ties to the
+  // lower id (IntervalTree::TakeExtreme).
+  std::optional<TreeElement> own = state.Extreme(axis, least);
+  bool found = own.has_value();
+  double value = found ? (least ? own->box.lo[axis] : own->box.hi[axis]) : 0;
+  ElementId id = found ? own->id : kNoElement;
+  int where = -1;  // -1 = here, else the child's side
+  for (int side = 0; side < 2; ++side) {
+    if (state.ChildCount(side) == 0) continue;
+    const Box& cb = state.ChildBox(side);
+    const double bound = least ? cb.lo[axis] : cb.hi[axis];
+    if (found && (least ? bound > value : bound < value)) continue;
+    const Slot child = side == kLeftSide ? LeftSlot(cfg.slot) : RightSlot(cfg.slot);
+    wire::NodeService::Stub* stub = Peer(child);
+    if (stub == nullptr) return finish(absl::FailedPreconditionError(absl::StrCat(hold.where, "no channel to slot ", child)));
+    wire::ExtremeRequest peek = *q;
+    peek.set_take(false);
+    wire::ExtremeReply got;
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(5));
+    const grpc::Status st = stub->Extreme(&ctx, peek, &got);
+    if (!st.ok())
+      return finish(absl::Status(ToAbsl(st).code(), absl::StrCat(hold.where, "slot ", child, ": ", st.error_message())));
+    if (!got.found()) continue;
+    if (!found || (least ? got.value() < value : got.value() > value) || (got.value() == value && got.id() < id)) {
+      found = true;
+      value = got.value();
+      id = got.id();
+      where = side;
+    }
+  }
+  reply->set_found(found);
+  reply->set_value(value);
+  reply->set_id(id);
+  if (!q->take() || !found) return finish(absl::OkStatus());
+  uint64_t transfers = 0;
+  if (where < 0) {
+    auto e = edit.Take(id);
+    if (!e.ok()) return finish(absl::InternalError(hold.where + std::string(e.status().message())));
+    ElementBatchWriter w;
+    w.Add(id, *e);
+    *reply->mutable_element() = w.Take();
+    absl::Status repaired = RepairRules(cfg, state, edit, reply->mutable_slots(), &transfers, &rebuilt);
+    reply->set_transfers(transfers);
+    return finish(repaired.ok() ? repaired : absl::Status(repaired.code(), hold.where + std::string(repaired.message())));
+  }
+  const Slot child = where == kLeftSide ? LeftSlot(cfg.slot) : RightSlot(cfg.slot);
+  wire::ExtremeReply got;
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(5));
+  const grpc::Status st = Peer(child)->Extreme(&ctx, *q, &got);
+  if (!st.ok())
+    return finish(absl::Status(ToAbsl(st).code(), absl::StrCat(hold.where, "slot ", child, ": ", st.error_message())));
+  if (!got.found() || got.id() != id)
+    return finish(absl::InternalError(absl::StrCat(hold.where, "slot ", child, " gave element ", got.id(),
+                                                   " where it offered ", id)));
+  for (const wire::SlotSummary& sum : got.slots()) {
+    *reply->add_slots() = sum;
+    if (sum.slot() != child) continue;
+    auto box = FromWire(sum.subtree_box(), "subtree_box");
+    if (!box.ok()) return finish(box.status());
+    state.SetChildSummary(where, *box, sum.subtree_elements());
+  }
+  *reply->mutable_element() = got.element();
+  reply->set_transfers(got.transfers());
+  rebuilt += got.rebuilt();
+  return finish(absl::OkStatus());
+}
+
+grpc::Status NodeHost::Inspect(grpc::ServerContext* ctx, const wire::Empty* empty, wire::NodeStatus* status) {
+  if (grpc::Status st = GetStatus(ctx, empty, status); !st.ok()) return st;
+  absl::MutexLock serial(&edit_mu_);
+  absl::MutexLock lock(&mu_);
+  status->set_edits(edits_applied_);
+  if (!state_) return grpc::Status::OK;
+  const SlotState& s = *state_;
+  ToWire(s.size() > 0 ? s.CBox() : Box(), *status->mutable_c_box());
+  for (int side = 0; side < 2; ++side) {
+    ToWire(s.ChildBox(side), *status->add_child_boxes());
+    status->add_child_counts(s.ChildCount(side));
+  }
+  status->set_violation(s.Violation());
+  // A tree of one slot keeps its scene whole with no state until an edit.
+  bool matches = processor_ != nullptr;
+  if (matches && (s.size() > 0 || processor_->size() == 0)) {
+    const ElementStore& st = processor_->elements();
+    matches = st.size() == s.size();
+    for (size_t i = 0; i < st.size() && matches; ++i) {
+      const Box* b = s.BoxOf(st.id(i));
+      matches = b != nullptr && b->lo == PaddedBox(st.Bounds(i)).lo && b->hi == PaddedBox(st.Bounds(i)).hi;
+    }
+  }
+  status->set_store_matches(matches);
+  return grpc::Status::OK;
 }
 
 }  // namespace treeray

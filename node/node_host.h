@@ -24,6 +24,8 @@
 
 namespace treeray {
 
+class SlotEdit;
+
 // How a process reaches an address: TCP for daemons, an in-process
 // server's channel for the embedded renderer.
 using ChannelFactory = std::function<std::shared_ptr<grpc::Channel>(const std::string& address)>;
@@ -71,6 +73,9 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
                             grpc::ServerWriter<wire::FrameOutput>* writer) override;
   grpc::Status AbortFrame(grpc::ServerContext*, const wire::FrameQuery* query, wire::Empty*) override;
   grpc::Status GetStatus(grpc::ServerContext*, const wire::Empty*, wire::NodeStatus* status) override;
+  grpc::Status Inspect(grpc::ServerContext*, const wire::Empty*, wire::NodeStatus* status) override;
+  grpc::Status Edit(grpc::ServerContext*, const wire::EditBatch* batch, wire::EditReply* reply) override;
+  grpc::Status Extreme(grpc::ServerContext*, const wire::ExtremeRequest* request, wire::ExtremeReply* reply) override;
   grpc::ServerReadReactor<wire::RayBatch>* Exchange(grpc::CallbackServerContext*,
                                                     wire::ExchangeSummary* summary) override;
 
@@ -101,6 +106,21 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
   // Gives a failed placement's claim back (when still configured so).
   void ReleasePlacement(const std::shared_ptr<const Config>& cfg);
 
+  // An edit's hold on the slot (under edit_mu_): its configuration,
+  // intersector and interval state, taken out and put back once done.
+  struct EditHold;
+  absl::StatusOr<EditHold> HoldForEdit(const char* step);
+  // Puts the state back, with the slot's new intersector when its
+  // elements changed (built here) and its new configuration.
+  absl::Status Release(EditHold& hold, SlotEdit& edit, uint32_t* rebuilt);
+  // After an element left the C area of `state`: pulls the extreme
+  // element of a child's subtree up while a rule fails (IntervalTree::Repair
+  // across nodes). Summaries of the slots changed below go to `slots`.
+  absl::Status RepairRules(const Config& cfg, SlotState& state, SlotEdit& edit,
+                           google::protobuf::RepeatedPtrField<wire::SlotSummary>* slots, uint64_t* transfers,
+                           uint32_t* rebuilt);
+  static void Summarize(const SlotState& state, wire::SlotSummary& out);
+
   const NodeOptions options_;
   const int threads_;
   std::shared_ptr<EmbreeDevice> device_;
@@ -119,6 +139,13 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
   std::shared_ptr<FrameTracer> latest_ ABSL_GUARDED_BY(mu_);  // the last one started
   uint64_t frame_generation_ ABSL_GUARDED_BY(mu_) = 0;
   std::atomic<uint64_t> rays_handled_{0};  // since start, for status
+  // One edit (or extreme query) at a time; a slot asks only its children,
+  // so the tree's edits cannot wait on each other in a cycle.
+  absl::Mutex edit_mu_ ABSL_ACQUIRED_BEFORE(mu_);
+  uint64_t edits_applied_ ABSL_GUARDED_BY(mu_) = 0;
+  // Configurations an edit replaced (new lights): intersectors built
+  // before still point at their materials and lights.
+  std::vector<std::shared_ptr<const Config>> retired_configs_ ABSL_GUARDED_BY(mu_);
   std::vector<std::thread> workers_;
 };
 

@@ -40,6 +40,7 @@ class Processor {
   absl::StatusOr<Element> element(ElementId id) const;
   size_t size() const { return elements_->size(); }
   const ElementStore& elements() const { return *elements_; }
+  const std::shared_ptr<const ElementStore>& shared_elements() const { return elements_; }
   const ShadingContext& shading() const { return shading_; }
 
  private:
