@@ -164,8 +164,8 @@ void Coordinator::LoadScene(std::shared_ptr<const SceneSource> scene, uint64_t f
   ++scene_version_;
 }
 
-void Coordinator::LoadScene(Scene scene) {
-  auto source = SceneSource::FromScene(std::move(scene));
+void Coordinator::LoadScene(Scene scene, std::optional<Vec3> origin) {
+  auto source = SceneSource::FromScene(std::move(scene), origin);
   absl::MutexLock lock(&mu_);
   fingerprint_ = 0;
   scene_ = std::move(source);
@@ -1011,8 +1011,8 @@ absl::StatusOr<wire::EditSummary> Coordinator::Edit(const std::string& edits_jso
   wire::EditSummary summary;
   summary.set_operations(static_cast<uint32_t>(change.operations));
   summary.set_objects_changed(static_cast<uint32_t>(change.objects_changed));
-  summary.set_elements_removed(change.removals.size());
-  summary.set_elements_inserted(change.inserts.size());
+  summary.set_elements_removed(change.removals.size() + change.moves.size());
+  summary.set_elements_inserted(change.inserts.size() + change.moves.size());
   summary.set_elements(change.next->element_count());
   // The edited scene is the loaded one from here; `replace`: its tree is
   // placed again, whole, at the next frame.
@@ -1042,13 +1042,12 @@ absl::StatusOr<wire::EditSummary> Coordinator::Edit(const std::string& edits_jso
     commit(true, "the scene now reaches beyond the float margins the nodes were set up with");
     return summary;
   }
-  if (change.removals.size() + change.inserts.size() > kMaxEditElements) {
-    commit(true, absl::StrCat("the edit changes ", change.removals.size() + change.inserts.size(),
-                              " elements (more than ", kMaxEditElements, ")"));
+  const size_t changed = change.removals.size() + change.inserts.size() + 2 * change.moves.size();
+  if (changed > kMaxEditElements) {
+    commit(true, absl::StrCat("the edit changes ", changed, " elements (more than ", kMaxEditElements, ")"));
     return summary;
   }
-  const bool touches_tree = !change.removals.empty() || !change.inserts.empty() || !change.renumber.empty() ||
-                            change.lights_changed;
+  const bool touches_tree = changed > 0 || !change.renumber.empty() || change.lights_changed;
   if (touches_tree) {
     wire::EditBatch batch;
     for (const auto& [id, box] : change.removals) {
@@ -1059,6 +1058,14 @@ absl::StatusOr<wire::EditSummary> Coordinator::Edit(const std::string& edits_jso
     ElementBatchWriter inserts;
     for (const auto& [id, e] : change.inserts) inserts.Add(id, e);
     *batch.mutable_inserts() = inserts.Take();
+    ElementBatchWriter moved;
+    for (const SceneEdit::Move& m : change.moves) {
+      wire::ElementRemoval& r = *batch.add_move_from();
+      r.set_id(m.from);
+      ToWire(m.box, *r.mutable_box());
+      moved.Add(m.to, m.element);
+    }
+    *batch.mutable_moved() = moved.Take();
     for (const IdRange& r : change.renumber) {
       wire::IdRange& w = *batch.add_renumber();
       w.set_first(r.first);
@@ -1134,6 +1141,21 @@ absl::StatusOr<std::vector<wire::NodeStatus>> Coordinator::InspectSlots() {
     if (!st.ok()) return NodeError(k, "inspect", st);
   }
   return out;
+}
+
+uint64_t Coordinator::element_count() const {
+  absl::MutexLock lock(&mu_);
+  return scene_ ? scene_->element_count() : 0;
+}
+
+grpc::Status CoordinatorServiceImpl::InspectTree(grpc::ServerContext* ctx, const wire::Empty*,
+                                                 wire::TreeInspection* out) {
+  if (grpc::Status auth = Authorize(ctx, "inspect", false); !auth.ok()) return auth;
+  auto slots = coordinator_->InspectSlots();
+  if (!slots.ok()) return ToGrpc(slots.status());
+  for (wire::NodeStatus& s : *slots) *out->add_slots() = std::move(s);
+  out->set_elements(coordinator_->element_count());
+  return grpc::Status::OK;
 }
 
 grpc::Status CoordinatorServiceImpl::EditScene(grpc::ServerContext* ctx, grpc::ServerReader<wire::FileChunk>* reader,

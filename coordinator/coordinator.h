@@ -109,7 +109,8 @@ class Coordinator {
   // `memory_bytes`: what the node may hold (0 = not said).
   absl::StatusOr<Slot> Register(const std::string& address, Slot wanted, uint64_t memory_bytes = 0);
   // Takes a validated scene; it is placed over the nodes at the next frame.
-  void LoadScene(Scene scene);
+  // `origin`: what positions are made relative to (default: the camera).
+  void LoadScene(Scene scene, std::optional<Vec3> origin = std::nullopt);
   // An uploaded scene, with a fingerprint of the bytes it came from.
   void LoadScene(std::shared_ptr<const SceneSource> scene, uint64_t fingerprint, wire::SceneInfo info);
   // What is held, when it came from exactly these bytes.
@@ -127,6 +128,7 @@ class Coordinator {
   absl::StatusOr<wire::EditSummary> Edit(const std::string& edits_json, std::map<std::string, std::string> files);
   // Each slot's interval state and store check (NodeService.Inspect).
   absl::StatusOr<std::vector<wire::NodeStatus>> InspectSlots();
+  uint64_t element_count() const;  // the loaded scene's, as edited
   wire::ClusterStatus Status();
 
  private:
@@ -221,6 +223,7 @@ class CoordinatorServiceImpl final : public wire::CoordinatorService::Service {
   grpc::Status Status(grpc::ServerContext*, const wire::Empty*, wire::ClusterStatus* status) override;
   grpc::Status EditScene(grpc::ServerContext*, grpc::ServerReader<wire::FileChunk>* reader,
                          wire::EditSummary* summary) override;
+  grpc::Status InspectTree(grpc::ServerContext*, const wire::Empty*, wire::TreeInspection* out) override;
 
  private:
   // OK when the caller may make call `what`: it sent the token, or (for a

@@ -56,7 +56,7 @@ absl::StatusOr<FrameResult> EmbeddedCluster::Render(const FrameRequest& base) {
 absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& options) {
   auto cluster = EmbeddedCluster::Start(options);
   if (!cluster.ok()) return cluster.status();
-  (*cluster)->coordinator().LoadScene(std::move(scene));
+  (*cluster)->coordinator().LoadScene(std::move(scene), options.origin);
   return (*cluster)->Render();
 }
 

@@ -6,6 +6,7 @@
 
 #include <functional>
 #include <memory>
+#include <optional>
 
 #include "absl/status/statusor.h"
 #include "common/scene.h"
@@ -22,6 +23,8 @@ struct RenderOptions {
   uint64_t capacity = 0;  // elements per slot before balancing; 0 = ceil(E/N)
   // Called now and then with (pixels issued, pixels in all).
   std::function<void(uint64_t, uint64_t)> progress;
+  // What positions are made relative to (default: the camera's).
+  std::optional<Vec3> origin;
 };
 
 // The nodes and the coordinator, kept for frames and edits one after

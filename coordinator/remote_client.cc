@@ -162,6 +162,17 @@ absl::StatusOr<wire::EditSummary> EditRemote(const RemoteCluster& coordinator, c
   return summary;
 }
 
+absl::StatusOr<wire::TreeInspection> RemoteInspect(const RemoteCluster& coordinator) {
+  auto stub = Connect(coordinator);
+  grpc::ClientContext ctx;
+  Authenticate(coordinator, ctx);
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  wire::TreeInspection out;
+  const grpc::Status st = stub->InspectTree(&ctx, wire::Empty(), &out);
+  if (!st.ok()) return Remote(coordinator, "inspect", st);
+  return out;
+}
+
 absl::StatusOr<wire::ClusterStatus> RemoteStatus(const RemoteCluster& coordinator) {
   auto stub = Connect(coordinator);
   grpc::ClientContext ctx;

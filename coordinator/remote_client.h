@@ -43,6 +43,9 @@ absl::StatusOr<wire::SceneInfo> UploadRemote(const RemoteCluster& coordinator, c
 absl::StatusOr<wire::EditSummary> EditRemote(const RemoteCluster& coordinator, const std::string& edits_json,
                                              const std::string& base_dir);
 
+// Every slot's interval state, for the invariant check.
+absl::StatusOr<wire::TreeInspection> RemoteInspect(const RemoteCluster& coordinator);
+
 absl::StatusOr<wire::ClusterStatus> RemoteStatus(const RemoteCluster& coordinator);
 // The gRPC health service of a node or coordinator at `address`: OK when it
 // says SERVING.

@@ -65,11 +65,11 @@ using Json = nlohmann::ordered_json;
 
 }  // namespace
 
-std::shared_ptr<const SceneSource> SceneSource::FromScene(Scene scene) {
+std::shared_ptr<const SceneSource> SceneSource::FromScene(Scene scene, std::optional<Vec3> origin) {
   std::shared_ptr<SceneSource> s(new SceneSource());
   const Box world = scene.Bounds();
   s->bounds_ = world;
-  s->origin_ = scene.camera.position;
+  s->origin_ = origin.value_or(scene.camera.position);
   s->ray_reach_ = RayReach(world, s->origin_);
   s->elements_ = scene.elements.size();
   s->degenerate_dropped_ = scene.DegenerateDropped();
@@ -285,6 +285,10 @@ absl::StatusOr<SceneEdit> SceneSource::Edit(const std::string& edits_json,
       kept_reshaped[ee.origin[k]] = edited.reshaped[k];
     }
   uint64_t dropped = degenerate_dropped_;
+  // Where each kept, reshaped excerpt object's elements went in the
+  // removals and came back in the inserts: paired as moves when their
+  // counts agree.
+  std::vector<std::pair<size_t, size_t>> old_range(indexes.size(), {0, 0}), new_range(indexes.size(), {0, 0});
   {
     TR_ASSIGN_OR_RETURN(Scene old, ParseScene(excerpt, resolve));
     for (size_t j = 0; j < indexes.size(); ++j) {
@@ -295,6 +299,7 @@ absl::StatusOr<SceneEdit> SceneSource::Edit(const std::string& edits_json,
                                                 " elements; it gave ", held));
       if (kept[j] && !kept_reshaped[j]) continue;
       dropped -= info.degenerate_dropped;
+      if (kept[j]) old_range[j] = {out.removals.size(), out.removals.size() + info.count};
       for (uint32_t l = 0; l < info.count; ++l) {
         Element e = old.elements[info.first + l];
         e.Translate(-origin_);
@@ -380,9 +385,13 @@ absl::StatusOr<SceneEdit> SceneSource::Edit(const std::string& edits_json,
       if (!edited.reshaped[k]) continue;
       index_now.push_back(ee.origin[k] >= 0 ? excerpt_now[ee.origin[k]] : now++);
     }
+    std::vector<int> origin_of;  // per reshaped entry: its excerpt object, -1 = inserted
+    for (size_t k = 0; k < ee.origin.size(); ++k)
+      if (edited.reshaped[k]) origin_of.push_back(ee.origin[k]);
     for (size_t r = 0; r < index_now.size(); ++r) {
       const ObjectInfo& info = fresh.objects[r];
       dropped += info.degenerate_dropped;
+      if (origin_of[r] >= 0) new_range[origin_of[r]] = {out.inserts.size(), out.inserts.size() + info.count};
       for (uint32_t l = 0; l < info.count; ++l) {
         Element e = fresh.elements[info.first + l];
         bounds.Extend(e.Bounds());
@@ -391,6 +400,24 @@ absl::StatusOr<SceneEdit> SceneSource::Edit(const std::string& edits_json,
         out.inserts.emplace_back(static_cast<ElementId>(new_first[index_now[r]] + l), e);
       }
     }
+  }
+  {
+    std::vector<char> gone_removal(out.removals.size(), 0), gone_insert(out.inserts.size(), 0);
+    for (size_t j = 0; j < indexes.size(); ++j) {
+      const auto [ob, oe] = old_range[j];
+      const auto [nb, ne] = new_range[j];
+      if (oe - ob != ne - nb || oe == ob) continue;
+      for (size_t l = 0; l < oe - ob; ++l) {
+        out.moves.push_back({out.removals[ob + l].first, out.removals[ob + l].second, out.inserts[nb + l].first,
+                             out.inserts[nb + l].second});
+        gone_removal[ob + l] = 1;
+        gone_insert[nb + l] = 1;
+      }
+    }
+    size_t i = 0;
+    std::erase_if(out.removals, [&](const auto&) { return gone_removal[i++] != 0; });
+    i = 0;
+    std::erase_if(out.inserts, [&](const auto&) { return gone_insert[i++] != 0; });
   }
   // The scene after the edit: its settings, in the frame it was loaded in.
   Scene settings = std::move(fresh);

@@ -11,6 +11,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -34,6 +35,14 @@ struct SceneEdit {
   std::vector<std::pair<ElementId, Box>> removals;     // ids before; padded boxes
   std::vector<std::pair<ElementId, Element>> inserts;  // ids after
   std::vector<IdRange> renumber;                       // empty: kept ids stay
+  // Elements of moved objects that keep their count: changed in place.
+  struct Move {
+    ElementId from;  // id before
+    Box box;         // padded box before
+    ElementId to;    // id after
+    Element element;
+  };
+  std::vector<Move> moves;
   bool lights_changed = false;
   bool camera_changed = false;
   int operations = 0;
@@ -43,7 +52,10 @@ struct SceneEdit {
 class SceneSource : public std::enable_shared_from_this<SceneSource> {
  public:
   // A parsed scene, its elements held; without its file it cannot be edited.
-  static std::shared_ptr<const SceneSource> FromScene(Scene scene);
+  // Positions are made relative to `origin`, by default the camera's
+  // (an edited scene keeps the frame it was loaded in: a test renders a
+  // fresh one in that frame to compare bit for bit).
+  static std::shared_ptr<const SceneSource> FromScene(Scene scene, std::optional<Vec3> origin = std::nullopt);
   // The same with the file it was parsed from (which must stay as it is),
   // its meshes where `resolve` says: it can be edited.
   static std::shared_ptr<const SceneSource> FromSceneFile(Scene scene, std::string json_path, MeshResolver resolve);

@@ -2,6 +2,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "common/interval_rules.h"
+#include "common/tree_slots.h"
+#include "node/scene_wire.h"
 
 namespace treeray {
 namespace {
@@ -80,6 +83,65 @@ std::string TreeReportText(const nlohmann::json& j) {
     absl::StrAppendFormat(&out, "edits: %d applied first; %d element transfers between slots\n", j["edits"].get<int>(),
                           j["edit_transfers"].get<uint64_t>());
   return out;
+}
+
+}  // namespace treeray
+
+namespace treeray {
+
+absl::Status CheckTreeInvariants(const std::vector<wire::NodeStatus>& slots, uint64_t elements) {
+  const Slot n = static_cast<Slot>(slots.size());
+  std::vector<Box> hull(n + 2);
+  std::vector<uint64_t> count(n + 2, 0);
+  uint64_t sum = 0, squares = 0, held = 0;
+  for (Slot k = n; k >= 1; --k) {
+    const wire::NodeStatus& s = slots[k - 1];
+    const std::string at = absl::StrCat("slot ", k, " (", PathCode(k), ")");
+    if (s.slot() != k) return absl::InternalError(absl::StrCat(at, ": answered as slot ", s.slot()));
+    if (!s.store_matches()) return absl::InternalError(absl::StrCat(at, ": its intersector's elements are not its state's"));
+    if (!s.violation().empty()) return absl::InternalError(absl::StrCat(at, ": ", s.violation()));
+    auto c = FromWire(s.c_box(), "c_box");
+    if (!c.ok()) return c.status();
+    Box t = *c;
+    uint64_t m = s.elements();
+    for (int side = 0; side < 2; ++side) {
+      const Slot ch = side == 0 ? LeftSlot(k) : RightSlot(k);
+      if (ch > n) continue;
+      if (s.child_boxes_size() != 2 || s.child_counts_size() != 2)
+        return absl::InternalError(absl::StrCat(at, ": no child summaries"));
+      auto stored = FromWire(s.child_boxes(side), "child_boxes");
+      if (!stored.ok()) return stored.status();
+      const bool both_empty = stored->Empty() && hull[ch].Empty();
+      if (!both_empty && (stored->lo != hull[ch].lo || stored->hi != hull[ch].hi))
+        return absl::InternalError(absl::StrCat(at, ": stored box of child ", ch, " ", stored->ToString(),
+                                                " != its true hull ", hull[ch].ToString()));
+      if (s.child_counts(side) != count[ch])
+        return absl::InternalError(absl::StrCat(at, ": stored count of child ", ch, " ", s.child_counts(side),
+                                                " != ", count[ch]));
+      t.Extend(hull[ch]);
+      m += count[ch];
+    }
+    // The rules again on the true hulls (equal to the stored ones by now).
+    const int a = DividingAxis(k);
+    const Interval l = LeftSlot(k) <= n ? AxisInterval(hull[LeftSlot(k)], a) : Interval{};
+    const Interval r = RightSlot(k) <= n ? AxisInterval(hull[RightSlot(k)], a) : Interval{};
+    if (std::string v = RuleViolation(s.elements() > 0 ? AxisInterval(*c, a) : Interval{}, l, r); !v.empty())
+      return absl::InternalError(absl::StrCat(at, ": ", v));
+    hull[k] = t;
+    count[k] = m;
+    held += s.elements();
+    sum += s.id_sum();
+    squares += s.id_square_sum();
+  }
+  uint64_t want_sum = 0, want_squares = 0;
+  for (uint64_t id = 1; id <= elements; ++id) {
+    want_sum += id;
+    want_squares += id * id;
+  }
+  if (held != elements || sum != want_sum || squares != want_squares)
+    return absl::InternalError(absl::StrCat("the slots hold ", held, " elements of ", elements,
+                                            held == elements ? ", but not each id once" : ""));
+  return absl::OkStatus();
 }
 
 }  // namespace treeray

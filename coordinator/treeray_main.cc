@@ -54,6 +54,9 @@ ABSL_FLAG(absl::Duration, wait_for_node, absl::ZeroDuration(),
 ABSL_FLAG(int, edits, 0, "tree: random edits to apply first");
 ABSL_FLAG(uint32_t, seed, 1, "tree: seed for --edits");
 ABSL_FLAG(bool, json, false, "tree: print one JSON object");
+ABSL_FLAG(bool, check, false,
+          "status: also check every invariant of the tree the nodes hold (the interval rules on true hulls, "
+          "stored summaries, each element once); exit 1 when one fails");
 
 namespace treeray {
 namespace {
@@ -248,6 +251,18 @@ int RunStatus(const std::vector<char*>& args) {
   std::printf("%s", StatusText(*status).c_str());
   for (const wire::SlotHealth& h : status->slots())
     if (h.health() != "ok") return kExitFailure;
+  if (absl::GetFlag(FLAGS_check)) {
+    auto tree = RemoteInspect(*cluster);
+    if (!tree.ok()) return Fail(tree.status());
+    const std::vector<wire::NodeStatus> slots(tree->slots().begin(), tree->slots().end());
+    const absl::Status st = CheckTreeInvariants(slots, tree->elements());
+    uint64_t edits = 0;
+    for (const wire::NodeStatus& s : slots) edits += s.edits();
+    std::printf("tree invariants: %s (%llu elements; %llu slot edits since placement)\n",
+                st.ok() ? "ok" : std::string(st.message()).c_str(), static_cast<unsigned long long>(tree->elements()),
+                static_cast<unsigned long long>(edits));
+    if (!st.ok()) return kExitFailure;
+  }
   return 0;
 }
 
@@ -590,7 +605,7 @@ int main(int argc, char** argv) {
                                "       treeray edit --coordinator HOST:PORT EDITS.json...\n"
                                "       treeray edit SCENE.json EDITS.json... -o OUT.png [--nodes N]\n"
                                "       treeray animate SCENE.json ANIM.json -o frame%04d.png [--coordinator HOST:PORT | --nodes N]\n"
-                               "       treeray status --coordinator HOST:PORT\n"
+                               "       treeray status --coordinator HOST:PORT [--check]\n"
                                "       treeray health HOST:PORT\n"
                                "       treeray tree SCENE.json --nodes N [--capacity K] [--edits M --seed S] [--json]");
   // Debian's Abseil checks every Mutex acquisition for lock-order cycles

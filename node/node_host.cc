@@ -624,6 +624,71 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
     if (sent == 0) reply->add_not_found(r.id());
     else asked[r.id()] += sent;
   }
+  // 1b. What changes shape in place: kept where it is held, or sent on
+  //     towards its holder while this slot's rules hold with the new box
+  //     in that child's hull (the child's true hull after the move lies
+  //     within); else it enters this C (which breaks no rule here or above:
+  //     every slot above checked the same box) and only the removal goes on.
+  std::vector<std::pair<ElementId, Element>> moved;  // new id, element: for C after renumbering
+  {
+    std::vector<std::pair<ElementId, Element>> news;
+    absl::Status decoded = DecodeElements(in->moved(), in->element_count() > 0 ? in->element_count() : cfg.element_count,
+                                          cfg.materials.size(), [&](ElementId id, const Element& e, absl::string_view) {
+                                            news.emplace_back(id, e);
+                                            return absl::OkStatus();
+                                          });
+    if (!decoded.ok()) return bad(absl::StrCat("moved: ", decoded.message()));
+    if (news.size() != static_cast<size_t>(in->move_from_size())) return bad("moved and move_from differ in length");
+    std::vector<uint32_t> move_down[2];  // indexes into news
+    for (size_t i = 0; i < news.size(); ++i) {
+      const wire::ElementRemoval& r = in->move_from(static_cast<int>(i));
+      auto box = FromWire(r.box(), "move_from.box");
+      if (!box.ok()) return bad(std::string(box.status().message()));
+      if (edit.Remove(r.id())) {
+        moved.push_back(std::move(news[i]));
+        continue;
+      }
+      const SlotState::Where w = state.MayHold(*box);
+      const bool left = w.left && state.HasChild(kLeftSide), right = w.right && state.HasChild(kRightSide);
+      if (!left && !right) {
+        reply->add_not_found(r.id());
+        continue;
+      }
+      int side = left ? kLeftSide : kRightSide;
+      bool below = left != right;
+      const Box now = PaddedBox(news[i].second.Bounds());
+      if (below) {
+        Interval l = state.ChildInterval(kLeftSide), rr = state.ChildInterval(kRightSide);
+        (side == kLeftSide ? l : rr).Extend(AxisInterval(now, state.axis()));
+        below = RulesHold(state.C(), l, rr);
+      }
+      if (below) {
+        // The child's summary covers the new box from here on, so that
+        // the next move's check and balancing see it (its reply gives
+        // the true hull).
+        Box grown = state.ChildBox(side);
+        grown.Extend(now);
+        state.SetChildSummary(side, grown, state.ChildCount(side));
+        move_down[side].push_back(static_cast<uint32_t>(i));
+        continue;
+      }
+      for (int s2 = 0; s2 < 2; ++s2)
+        if (s2 == kLeftSide ? left : right) {
+          *down[s2].add_removals() = r;
+          ++asked[r.id()];
+        }
+      moved.push_back(std::move(news[i]));
+    }
+    for (int side = 0; side < 2; ++side) {
+      ElementBatchWriter w;
+      for (uint32_t i : move_down[side]) {
+        *down[side].add_move_from() = in->move_from(static_cast<int>(i));
+        w.Add(news[i].first, news[i].second);
+        ++asked[in->move_from(static_cast<int>(i)).id()];
+      }
+      *down[side].mutable_moved() = w.Take();
+    }
+  }
   // 2. Kept ids as they are after the edit.
   std::vector<IdRange> ranges;
   for (const wire::IdRange& r : in->renumber()) {
@@ -657,6 +722,10 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
                                            return absl::OkStatus();
                                          });
   if (!inserted.ok()) return bad(absl::StrCat("inserts: ", inserted.message()));
+  for (auto& [id, e] : moved) {
+    if (state.BoxOf(id) != nullptr) return bad(absl::StrCat("moved: element ", id, " is already held"));
+    edit.Add(id, e);
+  }
   // 5. Balancing, as placement: the slot's extremes towards the less full
   //    child while it holds more than its capacity and a move keeps every rule.
   uint64_t transfers = 0;
@@ -679,7 +748,7 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
   for (int side = 0; side < 2; ++side) {
     if (!state.HasChild(side)) continue;
     wire::EditBatch& d = down[side];
-    if (d.removals_size() == 0 && out[side].count() == 0 && !in->everywhere()) continue;
+    if (d.removals_size() == 0 && d.move_from_size() == 0 && out[side].count() == 0 && !in->everywhere()) continue;
     *d.mutable_inserts() = out[side].Take();
     *d.mutable_renumber() = in->renumber();
     d.set_element_count(in->element_count());
@@ -831,12 +900,23 @@ grpc::Status NodeHost::Inspect(grpc::ServerContext* ctx, const wire::Empty* empt
   status->set_violation(s.Violation());
   // A tree of one slot keeps its scene whole with no state until an edit.
   bool matches = processor_ != nullptr;
-  if (matches && (s.size() > 0 || processor_->size() == 0)) {
+  if (matches) {
     const ElementStore& st = processor_->elements();
-    matches = st.size() == s.size();
-    for (size_t i = 0; i < st.size() && matches; ++i) {
-      const Box* b = s.BoxOf(st.id(i));
-      matches = b != nullptr && b->lo == PaddedBox(st.Bounds(i)).lo && b->hi == PaddedBox(st.Bounds(i)).hi;
+    uint64_t sum = 0, squares = 0;
+    for (size_t i = 0; i < st.size(); ++i) {
+      const uint64_t v = uint64_t{st.id(i)} + 1;
+      sum += v;
+      squares += v * v;
+    }
+    status->set_id_sum(sum);
+    status->set_id_square_sum(squares);
+    if (s.size() > 0 || st.size() == 0) {
+      matches = st.size() == s.size();
+      for (size_t i = 0; i < st.size() && matches; ++i) {
+        const Box* b = s.BoxOf(st.id(i));
+        const Box p = PaddedBox(st.Bounds(i));
+        matches = b != nullptr && b->lo == p.lo && b->hi == p.hi;
+      }
     }
   }
   status->set_store_matches(matches);

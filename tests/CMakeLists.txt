@@ -1,7 +1,7 @@
 include(GoogleTest)
 
 # Shared fixtures: paths to the project's scenes, scratch files, renders.
-add_library(treeray_testing testing/local_cluster.cc testing/reference_render.cc testing/test_support.cc)
+add_library(treeray_testing testing/edit_sequences.cc testing/local_cluster.cc testing/reference_render.cc testing/test_support.cc)
 target_include_directories(treeray_testing PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(treeray_testing PUBLIC TREERAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   TREERAY_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
@@ -32,7 +32,7 @@ treeray_test(common_test
 )
 treeray_test(node_test node/node_host_test.cc node/peer_links_test.cc node/routing_test.cc node/slot_node_test.cc
              node/wire_test.cc)
-treeray_test(render_test coordinator/cli_test.cc coordinator/coordinator_test.cc coordinator/golden_test.cc
+treeray_test(render_test coordinator/cli_test.cc coordinator/coordinator_test.cc coordinator/edit_test.cc coordinator/golden_test.cc
   coordinator/memory_test.cc coordinator/stiff_scene_test.cc)
 add_dependencies(render_test treeray)
 # Real daemons on 127.0.0.1 ephemeral ports.
