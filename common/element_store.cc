@@ -34,6 +34,23 @@ void ElementStore::Add(ElementId id, const Element& e) {
   }
 }
 
+ElementStore ElementStore::Without(const std::vector<char>& drop, const std::vector<ElementId>& ids) const {
+  ElementStore out;
+  out.entries_.reserve(entries_.size());
+  for (size_t i = 0; i < entries_.size(); ++i) {
+    if (i < drop.size() && drop[i]) continue;
+    out.entries_.push_back(entries_[i]);
+    if (!ids.empty()) out.entries_.back().id = ids[i];
+  }
+  out.faces_ = faces_;
+  out.face_normals_ = face_normals_;
+  out.verts_ = verts_;
+  out.normals_ = normals_;
+  out.spheres_ = spheres_;
+  out.boxes_ = boxes_;
+  return out;
+}
+
 Element ElementStore::Get(size_t i) const {
   const Entry& en = entries_[i];
   Element e;

@@ -53,6 +53,11 @@ class ElementStore {
   void Add(ElementId id, const Element& e);
   // Frees what building reserved beyond the elements.
   void ShrinkToFit();
+  // This store without the entries `drop` marks (one flag per entry), the
+  // others in order: their geometry is shared by index, so what the
+  // dropped ones used stays unused (an edit's cost follows the change,
+  // not the slot's size). `ids`, when not empty, gives every entry's id.
+  ElementStore Without(const std::vector<char>& drop, const std::vector<ElementId>& ids = {}) const;
   // What the store holds on the heap, in bytes.
   size_t HeapBytes() const;
 

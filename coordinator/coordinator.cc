@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <random>
 #include <thread>
 
 #include "absl/strings/match.h"
@@ -230,6 +231,11 @@ absl::Status Coordinator::PlaceScene() {
   // placement (Edit places again past it).
   configured_reach_ = 2 * source->ray_reach();
   config.set_ray_reach(configured_reach_);
+  {
+    std::random_device random;
+    do edit_key_ = (uint64_t{random()} << 32) ^ random(); while (edit_key_ == 0);
+  }
+  config.set_edit_key(edit_key_);
   for (Slot k = 1; k <= n; ++k) {
     config.set_slot(k);
     wire::Empty empty;
@@ -1078,6 +1084,7 @@ absl::StatusOr<wire::EditSummary> Coordinator::Edit(const std::string& edits_jso
       for (const Light& l : change.next->scene().lights) ToWire(l, *batch.add_lights());
     }
     batch.set_everywhere(!change.renumber.empty() || change.lights_changed);
+    batch.set_edit_key(edit_key_);
     wire::EditReply reply;
     auto ctx = Context(absl::Minutes(10));
     const grpc::Status st = root->Edit(ctx.get(), batch, &reply);

@@ -196,6 +196,7 @@ class Coordinator {
   std::vector<uint64_t> counts_ ABSL_GUARDED_BY(frame_mu_);
   uint64_t capacity_ ABSL_GUARDED_BY(frame_mu_) = 0;
   double configured_reach_ ABSL_GUARDED_BY(frame_mu_) = 0;  // what the nodes' margins allow
+  uint64_t edit_key_ ABSL_GUARDED_BY(frame_mu_) = 0;        // the placement's (NodeConfig.edit_key)
 };
 
 // The CoordinatorService over a Coordinator: registration, scene upload

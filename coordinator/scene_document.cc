@@ -89,6 +89,13 @@ std::string Decode(const std::string& token) {
   return j.is_string() ? j.get<std::string>() : std::string();
 }
 
+// A key token's text: as it is when it has no escape (every key the scan
+// looks for), else decoded.
+std::string Key(const std::string& token) {
+  if (token.find('\\') == std::string::npos && token.size() >= 2) return token.substr(1, token.size() - 2);
+  return Decode(token);
+}
+
 }  // namespace
 
 absl::StatusOr<std::shared_ptr<const SceneDocument>> SceneDocument::Index(const std::string& path) {
@@ -107,7 +114,7 @@ absl::StatusOr<std::shared_ptr<const SceneDocument>> SceneDocument::Index(const 
     if (absl::Status st = s.String(&key); !st.ok()) return st;
     if (absl::Status st = s.Expect(':'); !st.ok()) return st;
     s.Space();
-    if (Decode(key) == "objects" && s.Peek() == '[') {
+    if (Key(key) == "objects" && s.Peek() == '[') {
       s.Get();
       for (;;) {
         s.Space();
@@ -130,7 +137,7 @@ absl::StatusOr<std::shared_ptr<const SceneDocument>> SceneDocument::Index(const 
             if (absl::Status st = s.String(&k); !st.ok()) return st;
             if (absl::Status st = s.Expect(':'); !st.ok()) return st;
             s.Space();
-            if (Decode(k) == "name" && s.Peek() == '"') {
+            if (Key(k) == "name" && s.Peek() == '"') {
               std::string v;
               if (absl::Status st = s.String(&v); !st.ok()) return st;
               name = Decode(v);
@@ -160,8 +167,9 @@ absl::StatusOr<std::shared_ptr<const SceneDocument>> SceneDocument::Index(const 
     if (s.Peek() == ',') s.Get();
     else if (s.Peek() != '}') return s.Error("expected ',' or '}'");
   }
-  doc->order_.resize(base->begin.size());
-  for (size_t i = 0; i < doc->order_.size(); ++i) doc->order_[i] = static_cast<Entry>(i);
+  auto order = std::make_shared<std::vector<Entry>>(base->begin.size());
+  for (size_t i = 0; i < order->size(); ++i) (*order)[i] = static_cast<Entry>(i);
+  doc->order_ = std::move(order);
   doc->base_ = std::move(base);
   doc->names_ = std::move(names);
   doc->replaced_ = std::make_shared<absl::flat_hash_map<Entry, std::string>>();
@@ -180,11 +188,12 @@ std::optional<size_t> SceneDocument::Find(const std::string& name) const {
   }
   // Base entries come first, ascending; brought ones after, in arrival
   // order (-1, -2, ...).
-  const auto split = std::partition_point(order_.begin(), order_.end(), [](Entry x) { return x >= 0; });
-  auto it = e >= 0 ? std::lower_bound(order_.begin(), split, e)
-                   : std::lower_bound(split, order_.end(), e, std::greater<Entry>());
-  if (it == order_.end() || *it != e) return std::nullopt;
-  return static_cast<size_t>(it - order_.begin());
+  const std::vector<Entry>& order = *order_;
+  const auto split = std::partition_point(order.begin(), order.end(), [](Entry x) { return x >= 0; });
+  auto it = e >= 0 ? std::lower_bound(order.begin(), split, e)
+                   : std::lower_bound(split, order.end(), e, std::greater<Entry>());
+  if (it == order.end() || *it != e) return std::nullopt;
+  return static_cast<size_t>(it - order.begin());
 }
 
 absl::StatusOr<std::string> SceneDocument::Text(Entry e) const {
@@ -202,8 +211,8 @@ absl::StatusOr<std::string> SceneDocument::Text(Entry e) const {
 absl::StatusOr<std::string> SceneDocument::Excerpt(const std::vector<size_t>& indexes) const {
   std::string out = "{" + settings_ + (settings_.empty() ? "" : ",") + "\"objects\":[";
   for (size_t i = 0; i < indexes.size(); ++i) {
-    if (indexes[i] >= order_.size()) return absl::InternalError("scene document: no such object");
-    auto t = Text(order_[indexes[i]]);
+    if (indexes[i] >= order_->size()) return absl::InternalError("scene document: no such object");
+    auto t = Text((*order_)[indexes[i]]);
     if (!t.ok()) return t.status();
     if (i > 0) out += ",";
     out += *t;
@@ -216,9 +225,10 @@ absl::Status SceneDocument::Write(std::ostream& out) const {
   if (!in) return absl::InternalError(absl::StrCat("scene document: cannot read ", base_->path));
   out << "{" << settings_ << (settings_.empty() ? "" : ",") << "\"objects\":[\n";
   std::string buf;
-  for (size_t i = 0; i < order_.size();) {
+  const std::vector<Entry>& order = *order_;
+  for (size_t i = 0; i < order.size();) {
     if (i > 0) out << ",\n";
-    const Entry e = order_[i];
+    const Entry e = order[i];
     if (e < 0 || replaced_->contains(e)) {
       auto t = Text(e);
       if (!t.ok()) return t.status();
@@ -229,8 +239,8 @@ absl::Status SceneDocument::Write(std::ostream& out) const {
     // A run of base objects that follow each other in the file is copied
     // as one range, separators and all.
     size_t j = i + 1;
-    while (j < order_.size() && order_[j] == order_[j - 1] + 1 && !replaced_->contains(order_[j])) ++j;
-    const uint64_t b = base_->begin[e], n = base_->end[order_[j - 1]] - b;
+    while (j < order.size() && order[j] == order[j - 1] + 1 && !replaced_->contains(order[j])) ++j;
+    const uint64_t b = base_->begin[e], n = base_->end[order[j - 1]] - b;
     in.seekg(static_cast<std::streamoff>(b));
     for (uint64_t left = n; left > 0;) {
       buf.resize(std::min<uint64_t>(left, 1 << 20));
@@ -255,7 +265,7 @@ std::shared_ptr<const SceneDocument> SceneDocument::Edited(const std::vector<siz
   for (size_t k = 0; k < edit.origin.size(); ++k) {
     if (edit.origin[k] >= 0) {
       kept[edit.origin[k]] = 1;
-      if (!edit.text[k].empty()) (*replaced)[order_[indexes[edit.origin[k]]]] = edit.text[k];
+      if (!edit.text[k].empty()) (*replaced)[(*order_)[indexes[edit.origin[k]]]] = edit.text[k];
       continue;
     }
     const Entry e = --next->brought_;
@@ -266,7 +276,7 @@ std::shared_ptr<const SceneDocument> SceneDocument::Edited(const std::vector<siz
   absl::flat_hash_set<Entry> gone;
   for (size_t j = 0; j < indexes.size(); ++j) {
     if (kept[j]) continue;
-    const Entry e = order_[indexes[j]];
+    const Entry e = (*order_)[indexes[j]];
     gone.insert(e);
     replaced->erase(e);
     if (!edit.excerpt_names[j].empty() && !next->name_delta_.contains(edit.excerpt_names[j]))
@@ -274,8 +284,12 @@ std::shared_ptr<const SceneDocument> SceneDocument::Edited(const std::vector<siz
     else if (!edit.excerpt_names[j].empty() && next->name_delta_[edit.excerpt_names[j]] == e)
       next->name_delta_[edit.excerpt_names[j]] = kGone;
   }
-  if (!gone.empty()) std::erase_if(next->order_, [&gone](Entry e) { return gone.contains(e); });
-  next->order_.insert(next->order_.end(), appended.begin(), appended.end());
+  if (!gone.empty() || !appended.empty()) {
+    auto order = std::make_shared<std::vector<Entry>>(*order_);
+    if (!gone.empty()) std::erase_if(*order, [&gone](Entry e) { return gone.contains(e); });
+    order->insert(order->end(), appended.begin(), appended.end());
+    next->order_ = std::move(order);
+  }
   next->replaced_ = std::move(replaced);
   return next;
 }

@@ -28,7 +28,7 @@ class SceneDocument {
   // document lives). Fails naming the byte offset where the JSON breaks.
   static absl::StatusOr<std::shared_ptr<const SceneDocument>> Index(const std::string& path);
 
-  size_t object_count() const { return order_.size(); }
+  size_t object_count() const { return order_->size(); }
   // The current index of the object named `name`.
   std::optional<size_t> Find(const std::string& name) const;
   // A scene file of the settings (every key but "objects") and the objects
@@ -61,7 +61,9 @@ class SceneDocument {
 
   std::shared_ptr<const Base> base_;
   std::string settings_;          // "key": value, ... (no braces)
-  std::vector<Entry> order_;      // the objects now, in file order
+  // The objects now, in file order (shared by versions an edit did not
+  // reorder: a move changes a text, not the order).
+  std::shared_ptr<const std::vector<Entry>> order_;
   // Base objects whose text an edit replaced, and objects edits brought.
   std::shared_ptr<const absl::flat_hash_map<Entry, std::string>> replaced_;
   // Names of the file's objects, shared by every version, and what edits

@@ -63,6 +63,13 @@ std::vector<uint32_t> ObjectCounts(const Scene& scene) {
 
 using Json = nlohmann::ordered_json;
 
+// The first element id of each object, and the total last.
+std::shared_ptr<const std::vector<uint64_t>> FirstIds(const std::vector<uint32_t>& counts) {
+  auto first = std::make_shared<std::vector<uint64_t>>(counts.size() + 1, 0);
+  for (size_t i = 0; i < counts.size(); ++i) (*first)[i + 1] = (*first)[i] + counts[i];
+  return first;
+}
+
 }  // namespace
 
 std::shared_ptr<const SceneSource> SceneSource::FromScene(Scene scene, std::optional<Vec3> origin) {
@@ -74,6 +81,7 @@ std::shared_ptr<const SceneSource> SceneSource::FromScene(Scene scene, std::opti
   s->elements_ = scene.elements.size();
   s->degenerate_dropped_ = scene.DegenerateDropped();
   s->counts_ = std::make_shared<const std::vector<uint32_t>>(ObjectCounts(scene));
+  s->first_ = FirstIds(*s->counts_);
   // Geometry far from the world origin keeps its precision relative to
   // the camera: every position becomes camera-relative, in double.
   Recenter(scene, s->origin_);
@@ -115,6 +123,7 @@ absl::StatusOr<std::shared_ptr<const SceneSource>> SceneSource::FromUpload(std::
   s->elements_ = parsed->elements;
   s->degenerate_dropped_ = parsed->degenerate_dropped;
   s->counts_ = std::make_shared<const std::vector<uint32_t>>(std::move(sink.counts));
+  s->first_ = FirstIds(*s->counts_);
   Recenter(parsed->scene, s->origin_);
   s->scene_ = std::move(parsed->scene);
   s->json_path_ = std::move(json_path);
@@ -275,9 +284,17 @@ absl::StatusOr<SceneEdit> SceneSource::Edit(const std::string& edits_json,
 
   // What leaves: every element of the excerpt's removed and reshaped
   // objects, with the box the tree holds it by.
-  const std::vector<uint32_t>& counts = *counts_;
-  std::vector<uint64_t> first(doc->object_count() + 1, 0);
-  for (size_t i = 0; i < doc->object_count(); ++i) first[i + 1] = first[i] + (i < counts.size() ? counts[i] : 0);
+  // Objects after the last that gave an element gave none.
+  std::shared_ptr<const std::vector<uint32_t>> counts_now = counts_;
+  std::shared_ptr<const std::vector<uint64_t>> first_now = first_;
+  if (counts_->size() < doc->object_count()) {
+    auto padded = std::make_shared<std::vector<uint32_t>>(*counts_);
+    padded->resize(doc->object_count(), 0);
+    first_now = FirstIds(*padded);
+    counts_now = std::move(padded);
+  }
+  const std::vector<uint32_t>& counts = *counts_now;
+  const std::vector<uint64_t>& first = *first_now;
   std::vector<char> kept(indexes.size(), 0), kept_reshaped(indexes.size(), 0);
   for (size_t k = 0; k < ee.origin.size(); ++k)
     if (ee.origin[k] >= 0) {
@@ -312,18 +329,25 @@ absl::StatusOr<SceneEdit> SceneSource::Edit(const std::string& edits_json,
   Json probe = settings_only;
   probe["objects"] = reshaped;
   TR_ASSIGN_OR_RETURN(Scene fresh, ParseScene(probe.dump(), resolve));
-  // Elements per object after the edit, and the ids they start at.
-  auto new_counts = std::make_shared<std::vector<uint32_t>>();
-  new_counts->reserve(doc->object_count() + reshaped.size());
-  {
-    std::vector<int> slot_of(indexes.size(), -1);  // excerpt object -> its reshaped entry
-    std::vector<int> inserted;                     // reshaped entries of inserted objects
-    for (size_t k = 0, r = 0; k < ee.origin.size(); ++k) {
-      if (!edited.reshaped[k]) continue;
-      if (ee.origin[k] >= 0) slot_of[ee.origin[k]] = static_cast<int>(r);
-      else inserted.push_back(static_cast<int>(r));
-      ++r;
-    }
+  // Elements per object after the edit, and the ids they start at. An
+  // edit that removes and inserts no object and keeps every moved one's
+  // count keeps them all (and every id): nothing here is of the scene's size.
+  std::vector<int> slot_of(indexes.size(), -1);  // excerpt object -> its reshaped entry
+  std::vector<int> inserted;                     // reshaped entries of inserted objects
+  for (size_t k = 0, r = 0; k < ee.origin.size(); ++k) {
+    if (!edited.reshaped[k]) continue;
+    if (ee.origin[k] >= 0) slot_of[ee.origin[k]] = static_cast<int>(r);
+    else inserted.push_back(static_cast<int>(r));
+    ++r;
+  }
+  bool same_structure = inserted.empty();
+  for (size_t j = 0; j < indexes.size() && same_structure; ++j)
+    same_structure = kept[j] && (slot_of[j] < 0 || fresh.objects[slot_of[j]].count == counts[indexes[j]]);
+  std::shared_ptr<const std::vector<uint32_t>> new_counts_shared = counts_now;
+  std::shared_ptr<const std::vector<uint64_t>> new_first_shared = first_now;
+  if (!same_structure) {
+    auto new_counts = std::make_shared<std::vector<uint32_t>>();
+    new_counts->reserve(doc->object_count() + reshaped.size());
     size_t j = 0;  // the next excerpt object
     for (size_t i = 0; i < doc->object_count(); ++i) {
       const uint32_t c = i < counts.size() ? counts[i] : 0;
@@ -335,13 +359,16 @@ absl::StatusOr<SceneEdit> SceneSource::Edit(const std::string& edits_json,
       new_counts->push_back(c);
     }
     for (int r : inserted) new_counts->push_back(fresh.objects[r].count);
+    auto new_first = std::make_shared<std::vector<uint64_t>>(new_counts->size() + 1, 0);
+    for (size_t i = 0; i < new_counts->size(); ++i) (*new_first)[i + 1] = (*new_first)[i] + (*new_counts)[i];
+    if (new_first->back() >= 0xFFFFFFF0u) return absl::InvalidArgumentError("edit: too many elements");
+    new_counts_shared = std::move(new_counts);
+    new_first_shared = std::move(new_first);
   }
-  std::vector<uint64_t> new_first(new_counts->size() + 1, 0);
-  for (size_t i = 0; i < new_counts->size(); ++i) new_first[i + 1] = new_first[i] + (*new_counts)[i];
-  if (new_first.back() >= 0xFFFFFFF0u) return absl::InvalidArgumentError("edit: too many elements");
+  const std::vector<uint64_t>& new_first = *new_first_shared;
   // Kept ids: renumbered when an object before them left or changed its
   // element count.
-  {
+  if (!same_structure) {
     bool shifted = false;
     size_t j = 0, now = 0;  // excerpt cursor, index after the edit
     std::vector<IdRange> ranges;
@@ -368,19 +395,16 @@ absl::StatusOr<SceneEdit> SceneSource::Edit(const std::string& edits_json,
   }
   Box bounds = bounds_;
   {
-    // Reshaped entries in order, with the object index each has now.
+    // Reshaped entries in order, with the object index each has now: a
+    // kept one's index less the removed before it; inserted ones last.
     std::vector<size_t> index_now;
-    size_t j = 0, now = 0;
     std::vector<size_t> excerpt_now(indexes.size(), 0);
-    for (size_t i = 0; i < doc->object_count(); ++i) {
-      const bool in_excerpt = j < indexes.size() && indexes[j] == i;
-      if (in_excerpt) {
-        if (kept[j]) excerpt_now[j] = now++;
-        ++j;
-      } else {
-        ++now;
-      }
+    size_t removed = 0;
+    for (size_t j = 0; j < indexes.size(); ++j) {
+      if (kept[j]) excerpt_now[j] = indexes[j] - removed;
+      else ++removed;
     }
+    size_t now = doc->object_count() - removed;
     for (size_t k = 0; k < ee.origin.size(); ++k) {
       if (!edited.reshaped[k]) continue;
       index_now.push_back(ee.origin[k] >= 0 ? excerpt_now[ee.origin[k]] : now++);
@@ -434,7 +458,8 @@ absl::StatusOr<SceneEdit> SceneSource::Edit(const std::string& edits_json,
   next->degenerate_dropped_ = dropped;
   next->bounds_ = bounds;
   next->ray_reach_ = RayReach(bounds, origin_);
-  next->counts_ = std::move(new_counts);
+  next->counts_ = std::move(new_counts_shared);
+  next->first_ = std::move(new_first_shared);
   std::shared_ptr<Folder> folder;
   {
     absl::MutexLock lock(&mu_);

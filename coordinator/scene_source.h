@@ -113,6 +113,7 @@ class SceneSource : public std::enable_shared_from_this<SceneSource> {
   Box bounds_;  // world; for an edited scene, a hull over its history
   // Elements per object, in file order (object ids are contiguous).
   std::shared_ptr<const std::vector<uint32_t>> counts_;
+  std::shared_ptr<const std::vector<uint64_t>> first_;  // per object its first id; the total last
   mutable absl::Mutex mu_;
   mutable std::shared_ptr<Folder> folder_ ABSL_GUARDED_BY(mu_);
   mutable std::shared_ptr<const SceneDocument> document_ ABSL_GUARDED_BY(mu_);

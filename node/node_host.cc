@@ -137,6 +137,7 @@ grpc::Status NodeHost::Configure(grpc::ServerContext*, const wire::NodeConfig* i
     return Fail(grpc::StatusCode::INVALID_ARGUMENT, absl::StrCat("configure: ray_reach ", in->ray_reach(),
                                                                  " is not finite and >= 0"));
   cfg->ray_reach = in->ray_reach();
+  cfg->edit_key = in->edit_key();
   std::shared_ptr<FrameTracer> old;
   {
     absl::MutexLock lock(&mu_);
@@ -472,10 +473,14 @@ struct NodeHost::EditHold {
   std::string where;  // "slot 3: edit: "
 };
 
-absl::StatusOr<NodeHost::EditHold> NodeHost::HoldForEdit(const char* step) {
+absl::StatusOr<NodeHost::EditHold> NodeHost::HoldForEdit(const char* step, uint64_t key) {
   absl::MutexLock lock(&mu_);
   if (!config_ || !processor_ || !state_)
     return absl::FailedPreconditionError(absl::StrCat(step, ": node holds no scene"));
+  if (key == 0 || key != config_->edit_key)
+    return absl::PermissionDeniedError(absl::StrCat("slot ", config_->slot, ": ", step,
+                                                    ": the edit key is not this configuration's (edits come from "
+                                                    "the coordinator that placed the scene)"));
   EditHold h;
   h.config = config_;
   h.processor = processor_;
@@ -492,22 +497,28 @@ void NodeHost::Summarize(const SlotState& state, wire::SlotSummary& out) {
   out.set_subtree_elements(state.SubtreeCount());
 }
 
-absl::Status NodeHost::Release(EditHold& hold, SlotEdit& edit, uint32_t* rebuilt) {
+absl::StatusOr<std::shared_ptr<const Processor>> NodeHost::BuildFor(const EditHold& hold,
+                                                                    std::shared_ptr<const ElementStore> store) {
   const std::shared_ptr<const Config>& cfg = hold.new_config ? hold.new_config : hold.config;
+  if (absl::Status st = EnsureDevice(); !st.ok()) return st;
+  auto proc = Processor::Create(device_, std::move(store), ShadingContext{&cfg->materials, &cfg->lights, RenderSettings{}},
+                                cfg->ray_reach);
+  if (!proc.ok()) return proc.status();
+  return std::shared_ptr<const Processor>(*std::move(proc));
+}
+
+absl::Status NodeHost::Release(EditHold& hold, SlotEdit& edit, uint32_t* rebuilt,
+                               absl::StatusOr<std::shared_ptr<const Processor>> prebuilt, uint64_t prebuilt_at) {
   std::shared_ptr<const Processor> processor = hold.processor;
   absl::Status built;
   if (edit.changed()) {
     // Only a slot whose elements changed builds its intersector again.
-    built = EnsureDevice();
-    if (built.ok()) {
-      auto proc = Processor::Create(device_, edit.Store(), ShadingContext{&cfg->materials, &cfg->lights, RenderSettings{}},
-                                    cfg->ray_reach);
-      if (proc.ok()) {
-        processor = *std::move(proc);
-        ++*rebuilt;
-      }
-      built = proc.status();
+    if (!prebuilt.ok() || *prebuilt == nullptr || prebuilt_at != edit.changes()) prebuilt = BuildFor(hold, edit.Store());
+    if (prebuilt.ok()) {
+      processor = *std::move(prebuilt);
+      ++*rebuilt;
     }
+    built = prebuilt.status();
   }
   absl::MutexLock lock(&mu_);
   if (config_ != hold.config) return absl::AbortedError(hold.where + "reconfigured while editing");
@@ -552,6 +563,7 @@ absl::Status NodeHost::RepairRules(const Config& cfg, SlotState& s, SlotEdit& ed
     q.set_axis(static_cast<uint32_t>(s.axis()));
     q.set_least_lo(side == kRightSide);
     q.set_take(true);
+    q.set_edit_key(cfg.edit_key);
     wire::ExtremeReply got;
     grpc::ClientContext ctx;
     ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(5));
@@ -581,21 +593,25 @@ absl::Status NodeHost::RepairRules(const Config& cfg, SlotState& s, SlotEdit& ed
 
 grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wire::EditReply* reply) {
   absl::MutexLock serial(&edit_mu_);
-  auto held = HoldForEdit("edit");
+  auto held = HoldForEdit("edit", in->edit_key());
   if (!held.ok()) return ToGrpc(held.status());
   EditHold& hold = *held;
   const Config& cfg = *hold.config;
   SlotState& state = *hold.state;
-  SlotEdit edit(state, hold.processor->shared_elements());
+  SlotEdit edit(state, hold.processor);
   uint32_t rebuilt = 0;
+  // The intersector built beside the children's edits (step 6).
+  absl::StatusOr<std::shared_ptr<const Processor>> prebuilt = nullptr;
+  uint64_t prebuilt_at = 0;
+  std::thread builder;
   // Every early return puts the state back as it is by then.
-  absl::Status failed;
   auto finish = [&](absl::Status st) {
+    if (builder.joinable()) builder.join();
     // The summary is read before the state goes back (a Configure may
     // replace it the moment it is back).
     wire::SlotSummary own;
     Summarize(state, own);
-    absl::Status released = Release(hold, edit, &rebuilt);
+    absl::Status released = Release(hold, edit, &rebuilt, std::move(prebuilt), prebuilt_at);
     if (st.ok()) st = released;
     if (!st.ok()) return grpc::Status(ToGrpc(st).error_code(), std::string(st.message()));
     reply->set_rebuilt(reply->rebuilt() + rebuilt);
@@ -740,7 +756,13 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
     out[m->side].Add(m->id, *e);
     ++transfers;
   }
-  // 6. The children's shares, at once.
+  // 6. The children's shares, at once, while this slot builds its
+  //    intersector over what it holds now (a repair below may change it
+  //    again; then it is built once more).
+  if (edit.changed()) {
+    prebuilt_at = edit.changes();
+    builder = std::thread([this, &hold, &edit, &prebuilt] { prebuilt = BuildFor(hold, edit.Store()); });
+  }
   wire::EditReply answers[2];
   grpc::Status calls[2];
   Slot children[2] = {0, 0};
@@ -755,6 +777,7 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
     d.set_set_lights(in->set_lights());
     *d.mutable_lights() = in->lights();
     d.set_everywhere(in->everywhere());
+    d.set_edit_key(in->edit_key());
     children[side] = side == kLeftSide ? LeftSlot(cfg.slot) : RightSlot(cfg.slot);
     senders.emplace_back([this, &d, &answers, &calls, &children, side] {
       wire::NodeService::Stub* stub = Peer(children[side]);
@@ -787,6 +810,7 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
     for (uint32_t id : answers[side].not_found())
       if (--asked[id] == 0) reply->add_not_found(id);
   }
+  if (builder.joinable()) builder.join();
   // 7. What this slot's removals and balancing took from C.
   absl::Status repaired = RepairRules(cfg, state, edit, reply->mutable_slots(), &transfers, &rebuilt);
   reply->set_transfers(transfers);
@@ -796,12 +820,12 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
 
 grpc::Status NodeHost::Extreme(grpc::ServerContext*, const wire::ExtremeRequest* q, wire::ExtremeReply* reply) {
   absl::MutexLock serial(&edit_mu_);
-  auto held = HoldForEdit("extreme");
+  auto held = HoldForEdit("extreme", q->edit_key());
   if (!held.ok()) return ToGrpc(held.status());
   EditHold& hold = *held;
   const Config& cfg = *hold.config;
   SlotState& state = *hold.state;
-  SlotEdit edit(state, hold.processor->shared_elements());
+  SlotEdit edit(state, hold.processor);
   uint32_t rebuilt = 0;
   auto finish = [&](absl::Status st) {
     wire::SlotSummary own;

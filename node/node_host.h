@@ -90,6 +90,7 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
     uint32_t element_count = 0;
     uint64_t scene_version = 0;
     double ray_reach = 0;
+    uint64_t edit_key = 0;
   };
 
   // Joins every frame started, in turn, until Stop().
@@ -109,10 +110,14 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
   // An edit's hold on the slot (under edit_mu_): its configuration,
   // intersector and interval state, taken out and put back once done.
   struct EditHold;
-  absl::StatusOr<EditHold> HoldForEdit(const char* step);
+  // Fails unless `key` is the configuration's edit key.
+  absl::StatusOr<EditHold> HoldForEdit(const char* step, uint64_t key);
   // Puts the state back, with the slot's new intersector when its
   // elements changed (built here) and its new configuration.
-  absl::Status Release(EditHold& hold, SlotEdit& edit, uint32_t* rebuilt);
+  absl::Status Release(EditHold& hold, SlotEdit& edit, uint32_t* rebuilt,
+                       absl::StatusOr<std::shared_ptr<const Processor>> prebuilt = nullptr, uint64_t prebuilt_at = 0);
+  absl::StatusOr<std::shared_ptr<const Processor>> BuildFor(const EditHold& hold,
+                                                            std::shared_ptr<const ElementStore> store);
   // After an element left the C area of `state`: pulls the extreme
   // element of a child's subtree up while a rule fails (IntervalTree::Repair
   // across nodes). Summaries of the slots changed below go to `slots`.

@@ -46,7 +46,7 @@ absl::StatusOr<std::unique_ptr<Processor>> Processor::Create(std::shared_ptr<Emb
   return p;
 }
 
-absl::StatusOr<Element> Processor::element(ElementId id) const {
+std::optional<size_t> Processor::EntryOf(ElementId id) const {
   const ElementStore& st = *elements_;
   auto id_at = [&](size_t i) { return st.id(by_id_.empty() ? i : by_id_[i]); };
   // Ids are mostly contiguous (one slot holding the scene, a share of one
@@ -54,7 +54,7 @@ absl::StatusOr<Element> Processor::element(ElementId id) const {
   // costs some twenty cache misses in a store of a million.
   if (st.size() > 0 && id >= id_at(0)) {
     const size_t guess = id - id_at(0);
-    if (guess < st.size() && id_at(guess) == id) return st.Get(by_id_.empty() ? guess : by_id_[guess]);
+    if (guess < st.size() && id_at(guess) == id) return by_id_.empty() ? guess : by_id_[guess];
   }
   size_t lo = 0, hi = st.size();  // the first entry whose id is >= id
   while (lo < hi) {
@@ -62,9 +62,14 @@ absl::StatusOr<Element> Processor::element(ElementId id) const {
     if (id_at(mid) < id) lo = mid + 1;
     else hi = mid;
   }
-  if (lo == st.size() || id_at(lo) != id)
-    return absl::InvalidArgumentError(absl::StrCat("element ", id, " is not held here"));
-  return st.Get(by_id_.empty() ? lo : by_id_[lo]);
+  if (lo == st.size() || id_at(lo) != id) return std::nullopt;
+  return by_id_.empty() ? lo : by_id_[lo];
+}
+
+absl::StatusOr<Element> Processor::element(ElementId id) const {
+  const std::optional<size_t> entry = EntryOf(id);
+  if (!entry) return absl::InvalidArgumentError(absl::StrCat("element ", id, " is not held here"));
+  return elements_->Get(*entry);
 }
 
 }  // namespace treeray

@@ -6,6 +6,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -38,6 +39,8 @@ class Processor {
   // The element with scene id `id`; an error names the id when this slot
   // does not hold it.
   absl::StatusOr<Element> element(ElementId id) const;
+  // The store entry holding scene id `id`, if this slot holds it.
+  std::optional<size_t> EntryOf(ElementId id) const;
   size_t size() const { return elements_->size(); }
   const ElementStore& elements() const { return *elements_; }
   const std::shared_ptr<const ElementStore>& shared_elements() const { return elements_; }

@@ -17,31 +17,38 @@ std::optional<ElementId> Renumbered(ElementId id, const std::vector<IdRange>& ra
   return it->to + (id - it->first);
 }
 
-SlotEdit::SlotEdit(SlotState& state, std::shared_ptr<const ElementStore> own) : state_(state), own_(std::move(own)) {
-  const size_t n = own_ ? own_->size() : 0;
-  id_of_.resize(n);
-  gone_.assign(n, 0);
-  entry_.reserve(n);
-  std::vector<TreeElement> fill;
-  const bool unfilled = state_.size() == 0 && n > 0;
-  for (uint32_t i = 0; i < n; ++i) {
-    id_of_[i] = own_->id(i);
-    entry_[own_->id(i)] = i;
-    if (unfilled) fill.push_back({own_->id(i), PaddedBox(own_->Bounds(i))});
+SlotEdit::SlotEdit(SlotState& state, std::shared_ptr<const Processor> own) : state_(state), own_(std::move(own)) {
+  size_ = own_ ? own_->size() : 0;
+  if (state_.size() == 0 && size_ > 0) {
+    std::vector<TreeElement> fill;
+    fill.reserve(size_);
+    const ElementStore& st = own_->elements();
+    for (uint32_t i = 0; i < size_; ++i) fill.push_back({st.id(i), PaddedBox(st.Bounds(i))});
+    state_.AcceptBatch(fill);
   }
-  if (unfilled) state_.AcceptBatch(fill);
+}
+
+std::optional<uint32_t> SlotEdit::Entry(ElementId id) const {
+  std::optional<uint32_t> e;
+  if (renumbered_) {
+    if (auto it = entry_.find(id); it != entry_.end()) e = it->second;
+  } else if (own_) {
+    if (auto found = own_->EntryOf(id)) e = static_cast<uint32_t>(*found);
+  }
+  if (e && !gone_.empty() && gone_[*e]) return std::nullopt;
+  return e;
 }
 
 bool SlotEdit::Remove(ElementId id) {
   if (state_.BoxOf(id) == nullptr) return false;
   state_.Remove(id);
-  if (auto it = entry_.find(id); it != entry_.end()) {
-    gone_[it->second] = 1;
-    entry_.erase(it);
+  if (auto e = Entry(id)) {
+    if (gone_.empty()) gone_.assign(size_, 0);
+    gone_[*e] = 1;
   } else {
     added_.erase(id);
   }
-  changed_ = true;
+  ++changes_;
   return true;
 }
 
@@ -61,33 +68,39 @@ absl::Status SlotEdit::Renumber(const std::vector<IdRange>& ranges) {
   for (const auto& [id, box] : state_.elements()) ids.push_back(id);
   for (ElementId id : ids) state_.Remove(id);
   state_.AcceptBatch(all);
-  absl::flat_hash_map<ElementId, uint32_t> entry;
-  entry.reserve(entry_.size());
-  for (const auto& [id, i] : entry_) {
-    const ElementId to = *Renumbered(id, ranges);  // every held id was in the state
-    id_of_[i] = to;
-    entry[to] = i;
+  // Every entry still held, by its new id.
+  id_of_.assign(size_, kNoElement);
+  entry_.clear();
+  entry_.reserve(size_);
+  if (gone_.empty()) gone_.assign(size_, 0);
+  for (uint32_t i = 0; i < size_; ++i) {
+    if (gone_[i]) continue;
+    const ElementId old = renumbered_ ? id_of_[i] : own_->elements().id(i);
+    const std::optional<ElementId> to = Renumbered(old, ranges);
+    if (!to) return absl::InternalError(absl::StrCat("renumber: element ", old, " is in no kept range"));
+    id_of_[i] = *to;
+    entry_[*to] = i;
   }
-  entry_ = std::move(entry);
+  renumbered_ = true;
   absl::flat_hash_map<ElementId, Element> added;
   for (auto& [id, e] : added_) added[*Renumbered(id, ranges)] = e;
   added_ = std::move(added);
-  changed_ = true;
+  ++changes_;
   return absl::OkStatus();
 }
 
 void SlotEdit::Add(ElementId id, const Element& e) {
   state_.Accept({id, PaddedBox(e.Bounds())});
   added_[id] = e;
-  changed_ = true;
+  ++changes_;
 }
 
 absl::StatusOr<Element> SlotEdit::Take(ElementId id) {
   Element e;
-  if (auto it = entry_.find(id); it != entry_.end()) {
-    e = own_->Get(it->second);
-    gone_[it->second] = 1;
-    entry_.erase(it);
+  if (auto entry = Entry(id)) {
+    e = own_->elements().Get(*entry);
+    if (gone_.empty()) gone_.assign(size_, 0);
+    gone_[*entry] = 1;
   } else if (auto a = added_.find(id); a != added_.end()) {
     e = a->second;
     added_.erase(a);
@@ -95,30 +108,19 @@ absl::StatusOr<Element> SlotEdit::Take(ElementId id) {
     return absl::InternalError(absl::StrCat("element ", id, " is in the slot's state but not among its elements"));
   }
   state_.Remove(id);
-  changed_ = true;
+  ++changes_;
   return e;
 }
 
 std::shared_ptr<const ElementStore> SlotEdit::Store() const {
-  auto store = std::make_shared<ElementStore>();
+  auto store = std::make_shared<ElementStore>(own_ ? own_->elements().Without(gone_, renumbered_ ? id_of_ : std::vector<ElementId>{})
+                                                   : ElementStore());
   VertexSharingBuilder b(*store);
-  // In id order, as placement builds a slot's store.
   std::vector<std::pair<ElementId, const Element*>> added;
   added.reserve(added_.size());
   for (const auto& [id, e] : added_) added.emplace_back(id, &e);
-  std::sort(added.begin(), added.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-  std::vector<std::pair<ElementId, uint32_t>> kept;
-  kept.reserve(entry_.size());
-  for (uint32_t i = 0; i < gone_.size(); ++i)
-    if (!gone_[i]) kept.emplace_back(id_of_[i], i);
-  std::sort(kept.begin(), kept.end());
-  size_t a = 0;
-  for (const auto& [id, i] : kept) {
-    for (; a < added.size() && added[a].first < id; ++a) b.Add(added[a].first, *added[a].second);
-    b.Add(id, own_->Get(i));
-  }
-  for (; a < added.size(); ++a) b.Add(added[a].first, *added[a].second);
-  store->ShrinkToFit();
+  std::sort(added.begin(), added.end(), [](const auto& a, const auto& c) { return a.first < c.first; });
+  for (const auto& [id, e] : added) b.Add(id, *e);
   return store;
 }
 

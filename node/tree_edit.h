@@ -16,6 +16,7 @@
 #include "absl/status/statusor.h"
 #include "common/element_store.h"
 #include "common/interval_tree.h"
+#include "node/processor.h"
 
 namespace treeray {
 
@@ -28,10 +29,11 @@ struct IdRange {
 
 class SlotEdit {
  public:
-  // `state` is the slot's, changed in place; `own` the elements its
-  // intersector holds now (null = none). A slot whose state was never
-  // filled (a tree of one slot keeps its scene whole) gets it filled here.
-  SlotEdit(SlotState& state, std::shared_ptr<const ElementStore> own);
+  // `state` is the slot's, changed in place; `own` the slot's intersector
+  // now (null = none): its elements and its id lookup. A slot whose state
+  // was never filled (a tree of one slot keeps its scene whole) gets it
+  // filled here.
+  SlotEdit(SlotState& state, std::shared_ptr<const Processor> own);
 
   // Takes the element out when this slot holds it.
   bool Remove(ElementId id);
@@ -43,18 +45,26 @@ class SlotEdit {
   // Out of the C area, for a child or a parent; the element as held.
   absl::StatusOr<Element> Take(ElementId id);
 
-  bool changed() const { return changed_; }
-  // The slot's elements now, vertices shared as they were.
+  bool changed() const { return changes_ > 0; }
+  // Counts every change: a store made at one count is current while it holds.
+  uint64_t changes() const { return changes_; }
+  // The slot's elements now: the kept ones copied as stored (no element
+  // is decoded again), the new ones added with their vertices shared.
   std::shared_ptr<const ElementStore> Store() const;
 
  private:
+  // The entry of the intersector's store that holds current id `id`.
+  std::optional<uint32_t> Entry(ElementId id) const;
+
   SlotState& state_;
-  std::shared_ptr<const ElementStore> own_;
-  absl::flat_hash_map<ElementId, uint32_t> entry_;  // current id -> entry of own_
-  std::vector<ElementId> id_of_;                    // per entry: its current id
-  std::vector<char> gone_;                          // per entry: removed or taken
+  std::shared_ptr<const Processor> own_;
+  size_t size_ = 0;  // entries in own_'s store
+  std::vector<char> gone_;         // per entry: removed or taken
+  bool renumbered_ = false;
+  std::vector<ElementId> id_of_;   // after a renumbering: per entry, its id
+  absl::flat_hash_map<ElementId, uint32_t> entry_;  // after a renumbering: id -> entry
   absl::flat_hash_map<ElementId, Element> added_;   // current id -> element
-  bool changed_ = false;
+  uint64_t changes_ = 0;
 };
 
 // The id `id` takes, or nullopt when no range covers it.

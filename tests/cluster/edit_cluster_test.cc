@@ -70,24 +70,29 @@ TEST(LiveEditsOnDaemons, SeededEditsMatchFreshRendersTheTreeHoldsAndASpareGetsTh
   const std::string scene = dir.Write("scene.json", seq.scene_json());
   RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/first.pfm", c));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  const int edits = kSlowdown > 1 ? 20 : 80;
-  for (int i = 1; i <= edits; ++i) {
-    const std::string file = dir.Write(absl::StrCat("e", i, ".json"), seq.Next(6));
-    r = RunCli(absl::StrCat("edit ", file, c));
+  // Edit files go ten to a `treeray edit` call (each its own edit at the
+  // coordinator); the tree is checked every 50 and the image every 100.
+  const int edits = kSlowdown > 1 ? 40 : 300;
+  for (int i = 10; i <= edits; i += 10) {
+    std::string files;
+    for (int j = i - 9; j <= i; ++j) absl::StrAppend(&files, " ", dir.Write(absl::StrCat("e", j, ".json"), seq.Next(6)));
+    r = RunCli("edit" + files + c);
     ASSERT_EQ(r.exit_code, 0) << r.output;
     ASSERT_EQ(r.output.find("placed again"), std::string::npos) << r.output;
-    if (i % 10 == 0) {
+    if (i % 50 == 0) {
       r = RunCli("status --check" + c);
       ASSERT_EQ(r.exit_code, 0) << r.output;
       EXPECT_NE(r.output.find("tree invariants: ok"), std::string::npos) << r.output;
     }
-    if (i % 20 == 0) {
+    if (i % 100 == 0 || i == edits) {
       const std::string out = dir.path() + "/live.pfm";
       r = RunCli(absl::StrCat("render -o ", out, c));
       ASSERT_EQ(r.exit_code, 0) << r.output;
       ASSERT_EQ(MaxDifference(out, Fresh(dir, seq.scene_json())), 0) << "after edit " << i;
     }
   }
+  std::printf("%d edit files, %d operations\n", edits, seq.operations());
+  EXPECT_GT(seq.operations(), kSlowdown > 1 ? 100 : 1000);
   // A node lost now is refilled from the edited scene: the spare's image
   // equals the fresh one too.
   cluster.Kill(3);

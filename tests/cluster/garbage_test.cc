@@ -92,9 +92,11 @@ TEST(Garbage, OnEveryPortLeavesTheClusterHealthyAndItsImagesUnchanged) {
   std::vector<std::string> ports = {cluster.coordinator()};
   for (int k = 1; k <= 3; ++k) ports.push_back(cluster.node_address(k));
   const std::string preface = "PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n";
-  const std::vector<std::string> node_methods = {"Configure", "Place", "StartFrame", "Poll", "CollectFrame",
-                                                 "AbortFrame", "GetStatus", "Exchange"};
-  const std::vector<std::string> coordinator_methods = {"Register", "UploadScene", "Render", "Status"};
+  const std::vector<std::string> node_methods = {"Configure", "Place", "StartFrame", "Poll",   "CollectFrame",
+                                                 "AbortFrame", "GetStatus", "Exchange", "Edit", "Extreme",
+                                                 "Inspect"};
+  const std::vector<std::string> coordinator_methods = {"Register", "UploadScene", "Render", "Status", "EditScene",
+                                                        "InspectTree"};
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
   size_t raw = 0, calls = 0, batches = 0, uploads = 0;
   for (int round = 0; round < 30 && std::chrono::steady_clock::now() < until; ++round) {
@@ -157,6 +159,24 @@ TEST(Garbage, OnEveryPortLeavesTheClusterHealthyAndItsImagesUnchanged) {
   }
   std::printf("sent %zu raw garbage connections, %zu garbage calls, %zu random ray batches, %zu random uploads\n", raw,
               calls, batches, uploads);
+  // A well-formed edit that would remove real elements, without the
+  // placement's key: refused, nothing removed.
+  for (int k = 1; k <= 3; ++k) {
+    auto stub = wire::NodeService::NewStub(TcpChannels()(cluster.node_address(k)));
+    wire::EditBatch edit;
+    for (uint32_t id = 0; id < 8; ++id) {
+      wire::ElementRemoval& rm = *edit.add_removals();
+      rm.set_id(id);
+      rm.mutable_box()->mutable_lo()->set_x(-1e30);
+      rm.mutable_box()->mutable_hi()->set_x(1e30);
+    }
+    edit.set_edit_key(rng() | 1);
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    wire::EditReply reply;
+    const grpc::Status st = stub->Edit(&ctx, edit, &reply);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::PERMISSION_DENIED) << st.error_message();
+  }
 
   for (const std::string& p : ports) {
     r = RunCli("health " + p);
