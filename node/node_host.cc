@@ -1,5 +1,6 @@
 #include "node/node_host.h"
 
+#include <malloc.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -8,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "common/interval_rules.h"
@@ -593,6 +595,14 @@ absl::Status NodeHost::RepairRules(const Config& cfg, SlotState& s, SlotEdit& ed
 
 grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wire::EditReply* reply) {
   absl::MutexLock serial(&edit_mu_);
+  // The slot's store and BVH are made again here and the ones before
+  // freed: glibc keeps what each thread's arena freed unless told, and a
+  // node's resident set would grow with every edit. Runs last, after
+  // everything of the edit is gone.
+  bool trim = false;
+  absl::Cleanup trim_at_end = [&trim] {
+    if (trim) malloc_trim(0);
+  };
   auto held = HoldForEdit("edit", in->edit_key());
   if (!held.ok()) return ToGrpc(held.status());
   EditHold& hold = *held;
@@ -612,6 +622,7 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
     wire::SlotSummary own;
     Summarize(state, own);
     absl::Status released = Release(hold, edit, &rebuilt, std::move(prebuilt), prebuilt_at);
+    trim = edit.changed();
     if (st.ok()) st = released;
     if (!st.ok()) return grpc::Status(ToGrpc(st).error_code(), std::string(st.message()));
     reply->set_rebuilt(reply->rebuilt() + rebuilt);
@@ -820,6 +831,14 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
 
 grpc::Status NodeHost::Extreme(grpc::ServerContext*, const wire::ExtremeRequest* q, wire::ExtremeReply* reply) {
   absl::MutexLock serial(&edit_mu_);
+  // The slot's store and BVH are made again here and the ones before
+  // freed: glibc keeps what each thread's arena freed unless told, and a
+  // node's resident set would grow with every edit. Runs last, after
+  // everything of the edit is gone.
+  bool trim = false;
+  absl::Cleanup trim_at_end = [&trim] {
+    if (trim) malloc_trim(0);
+  };
   auto held = HoldForEdit("extreme", q->edit_key());
   if (!held.ok()) return ToGrpc(held.status());
   EditHold& hold = *held;
@@ -831,6 +850,7 @@ grpc::Status NodeHost::Extreme(grpc::ServerContext*, const wire::ExtremeRequest*
     wire::SlotSummary own;
     Summarize(state, own);
     absl::Status released = Release(hold, edit, &rebuilt);
+    trim = edit.changed();
     if (st.ok()) st = released;
     if (!st.ok()) return grpc::Status(ToGrpc(st).error_code(), std::string(st.message()));
     reply->set_rebuilt(reply->rebuilt() + rebuilt);

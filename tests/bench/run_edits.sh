@@ -91,6 +91,7 @@ start=$(date +%s.%N)
 "$cli" edit --coordinator "$coord" "${mover_files[@]}" > "$work/mover.out"
 mover_wall=$(echo "$(date +%s.%N) - $start" | bc)
 "$cli" render -o "$work/after_mover.pfm" --coordinator "$coord" $frame --stats "$work/after_mover.json" > /dev/null
+nodes_rss_m=$(nodes_rss)
 
 # Random moves of the named spheres (seeded), and the same moves applied
 # to the scene file for the fresh placement.
@@ -152,11 +153,11 @@ PY
 "$cli" status --check --coordinator "$coord" > "$work/status_fresh.txt"
 
 python3 - "$work" "$out" "$nodes" "$mover_wall" "$random_wall" "$check_wall" "$coord_rss_0" "$coord_rss_1" \
-  "$nodes_rss_0" "$nodes_rss_1" "$coord_hwm" <<'PY'
+  "$nodes_rss_0" "$nodes_rss_1" "$coord_hwm" "$nodes_rss_m" <<'PY'
 import json, re, struct, sys, statistics as st
 work, out, nodes = sys.argv[1], sys.argv[2], int(sys.argv[3])
 mover_wall, random_wall, check_wall = map(float, sys.argv[4:7])
-c0, c1, n0, n1, chwm = map(int, sys.argv[7:12])
+c0, c1, n0, n1, chwm, nm = map(int, sys.argv[7:13])
 def stats(name): return json.load(open(f"{work}/{name}.json"))
 def pfm(path):
     with open(path, "rb") as f:
@@ -200,7 +201,7 @@ summary = {
     "balance_after_edits": b_edit, "balance_fresh": b_fresh, "check_wall_s": check_wall,
     "edited_vs_fresh_max_abs_diff": diff,
     "coordinator_rss_mb_before": c0 / 1024, "coordinator_rss_mb_after": c1 / 1024, "coordinator_peak_mb": chwm / 1024,
-    "nodes_rss_mb_before": n0 / 1024, "nodes_rss_mb_after": n1 / 1024,
+    "nodes_rss_mb_before": n0 / 1024, "nodes_rss_mb_after_mover": nm / 1024, "nodes_rss_mb_after": n1 / 1024,
     "invariants_after_edits": open(f"{work}/status_edited.txt").read().strip().split("\n")[-1],
 }
 with open(f"{out}/edits_summary.csv", "w") as f:
@@ -223,7 +224,7 @@ with open(f"{out}/edits.md", "w") as f:
             f"the edited file. Image after the edits vs the fresh placement's: max abs diff {diff}.\n")
     f.write(f"- `treeray status --check` after the edits: {s['invariants_after_edits']} ({check_wall:.1f} s).\n")
     f.write(f"- Resident memory: coordinator {s['coordinator_rss_mb_before']:.0f} -> {s['coordinator_rss_mb_after']:.0f} MB "
-            f"(peak {s['coordinator_peak_mb']:.0f}), nodes together {s['nodes_rss_mb_before']:.0f} -> "
-            f"{s['nodes_rss_mb_after']:.0f} MB.\n")
+            f"(peak {s['coordinator_peak_mb']:.0f}), nodes together {s['nodes_rss_mb_before']:.0f} MB before the edits, "
+            f"{s['nodes_rss_mb_after_mover']:.0f} after the 20 mover edits, {s['nodes_rss_mb_after']:.0f} after all.\n")
 print(open(f"{out}/edits.md").read())
 PY
