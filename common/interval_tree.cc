@@ -125,6 +125,18 @@ std::optional<SlotState::Move> SlotState::ChooseMove(uint64_t capacity) const {
   return std::nullopt;
 }
 
+std::optional<int> SlotState::RepairSide() const {
+  const Interval c = C(), l = ChildInterval(kLeftSide), r = ChildInterval(kRightSide);
+  const bool has_l = ChildCount(kLeftSide) > 0, has_r = ChildCount(kRightSide) > 0;
+  if (c.Empty()) {
+    if (!has_l && !has_r) return std::nullopt;
+    return has_l ? kLeftSide : kRightSide;
+  }
+  if (has_r && !(c.lo < r.lo)) return kRightSide;
+  if (has_l && !(c.hi > l.hi)) return kLeftSide;
+  return std::nullopt;
+}
+
 SlotState::Where SlotState::MayHold(const Box& b) const {
   const Interval e = AxisInterval(b, axis_);
   Where w;
@@ -393,20 +405,8 @@ void IntervalTree::Repair(Slot k) {
   // element that defines R.lo (or L.hi) is pulled up into C; that leaves
   // k's subtree unchanged, so nothing above k is affected.
   SlotState& s = slots_[k];
-  for (;;) {
-    const Interval c = s.C(), l = s.ChildInterval(kLeftSide), r = s.ChildInterval(kRightSide);
-    const bool has_l = s.ChildCount(kLeftSide) > 0, has_r = s.ChildCount(kRightSide) > 0;
-    int side;
-    if (c.Empty()) {
-      if (!has_l && !has_r) return;
-      side = has_l ? kLeftSide : kRightSide;
-    } else if (has_r && !(c.lo < r.lo)) {
-      side = kRightSide;
-    } else if (has_l && !(c.hi > l.hi)) {
-      side = kLeftSide;
-    } else {
-      return;
-    }
+  while (const std::optional<int> pull = s.RepairSide()) {
+    const int side = *pull;
     const Slot child = side == kLeftSide ? LeftSlot(k) : RightSlot(k);
     auto e = TakeExtreme(child, s.axis(), /*least_lo=*/side == kRightSide);
     Report(child);

@@ -71,6 +71,11 @@ class SlotState {
   // nothing is to move or nothing may.
   std::optional<Move> ChooseMove(uint64_t capacity) const;
   bool MoveKeepsRules(ElementId id, int side) const;
+  // After C shrank: the child whose subtree's extreme must come up into
+  // C (IntervalTree::Repair), or nullopt when every rule holds. Only a
+  // shrinking C breaks a rule (C.lo at or past R.lo, C.hi at or below
+  // L.hi), and an empty C over a non-empty subtree is refilled too.
+  std::optional<int> RepairSide() const;
 
   // Which parts may hold an element with padded box `b`, by the rules.
   struct Where {

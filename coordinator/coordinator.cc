@@ -784,6 +784,53 @@ grpc::Status CoordinatorServiceImpl::Register(grpc::ServerContext* ctx, const wi
   return grpc::Status::OK;
 }
 
+namespace {
+
+// Reads a stream of file chunks as an upload sends them: the chunks of the
+// main file (is_scene) go to `main`, every other file into `dir` under a
+// name of its own (f0.ply, ...: no sent path can point outside it), with
+// `stored` mapping its "file" string to that path. `what` names the call in
+// errors; `fingerprint` hashes every path and byte that came.
+grpc::Status ReceiveFiles(grpc::ServerReader<wire::FileChunk>* reader, const std::filesystem::path& dir,
+                          uint64_t max_bytes, const char* what, const std::function<void(const std::string&)>& main,
+                          std::map<std::string, std::string>& stored, bool* have_main, uint64_t* fingerprint) {
+  std::string current;
+  std::ofstream file;
+  wire::FileChunk chunk;
+  uint64_t total = 0;
+  *fingerprint = 1469598103934665603ull;
+  while (reader->Read(&chunk)) {
+    *fingerprint = (*fingerprint * 1099511628211ull) ^ std::hash<std::string>()(chunk.path());
+    *fingerprint = (*fingerprint * 1099511628211ull) ^ std::hash<std::string>()(chunk.data());
+    total += chunk.data().size();
+    if (total > max_bytes)
+      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                          absl::StrCat(what, ": more than ", max_bytes, " bytes (the coordinator's --max-upload)"));
+    if (chunk.is_scene()) {
+      main(chunk.data());
+      *have_main = true;
+      continue;
+    }
+    if (chunk.path() != current || !file.is_open()) {
+      if (file.is_open()) file.close();
+      current = chunk.path();
+      auto it = stored.find(current);
+      if (it == stored.end()) {
+        const std::string ext = std::filesystem::path(current).extension().string();
+        it = stored.emplace(current, (dir / absl::StrCat("f", stored.size(), ext)).string()).first;
+        file.open(it->second, std::ios::binary);
+      } else {
+        file.open(it->second, std::ios::binary | std::ios::app);
+      }
+      if (!file) return grpc::Status(grpc::StatusCode::INTERNAL, absl::StrCat(what, ": cannot store ", current));
+    }
+    file.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
+  }
+  return grpc::Status::OK;
+}
+
+}  // namespace
+
 grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext* ctx, grpc::ServerReader<wire::FileChunk>* reader,
                                                  wire::SceneInfo* info) {
   if (grpc::Status auth = Authorize(ctx, "upload", false); !auth.ok()) return auth;
@@ -806,40 +853,14 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext* ctx, grpc:
   if (!scene_file) return grpc::Status(grpc::StatusCode::INTERNAL, "upload: cannot store the scene");
   bool have_scene = false;
   std::map<std::string, std::string> stored;  // "file" string -> path here
-  std::string current;
-  std::ofstream file;
-  wire::FileChunk chunk;
-  uint64_t total = 0;
-  uint64_t fingerprint = 1469598103934665603ull;
-  while (reader->Read(&chunk)) {
-    fingerprint = (fingerprint * 1099511628211ull) ^ std::hash<std::string>()(chunk.path());
-    fingerprint = (fingerprint * 1099511628211ull) ^ std::hash<std::string>()(chunk.data());
-    total += chunk.data().size();
-    if (total > options_.max_upload_bytes)
-      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                          absl::StrCat("upload: more than ", options_.max_upload_bytes,
-                                       " bytes (the coordinator's --max-upload)"));
-    if (chunk.is_scene()) {
-      scene_file.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
-      have_scene = true;
-      continue;
-    }
-    if (chunk.path() != current || !file.is_open()) {
-      if (file.is_open()) file.close();
-      current = chunk.path();
-      auto it = stored.find(current);
-      if (it == stored.end()) {
-        const std::string ext = std::filesystem::path(current).extension().string();
-        it = stored.emplace(current, (dir / absl::StrCat("f", stored.size(), ext)).string()).first;
-        file.open(it->second, std::ios::binary);
-      } else {
-        file.open(it->second, std::ios::binary | std::ios::app);
-      }
-      if (!file) return grpc::Status(grpc::StatusCode::INTERNAL, "upload: cannot store " + current);
-    }
-    file.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
-  }
-  if (file.is_open()) file.close();
+  uint64_t fingerprint = 0;
+  const grpc::Status received = ReceiveFiles(
+      reader, dir, options_.max_upload_bytes, "upload",
+      [&scene_file](const std::string& data) {
+        scene_file.write(data.data(), static_cast<std::streamsize>(data.size()));
+      },
+      stored, &have_scene, &fingerprint);
+  if (!received.ok()) return received;
   if (!have_scene) return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "upload: no scene file was sent");
   // The scene already held, byte for byte: nothing to load or place again.
   if (auto same = coordinator_->SceneWithFingerprint(fingerprint)) {
@@ -1182,37 +1203,11 @@ grpc::Status CoordinatorServiceImpl::EditScene(grpc::ServerContext* ctx, grpc::S
   std::string edits;
   bool have_edits = false;
   std::map<std::string, std::string> stored;
-  std::string current;
-  std::ofstream file;
-  wire::FileChunk chunk;
-  uint64_t total = 0;
-  while (reader->Read(&chunk)) {
-    total += chunk.data().size();
-    if (total > options_.max_upload_bytes)
-      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                          absl::StrCat("edit: more than ", options_.max_upload_bytes,
-                                       " bytes (the coordinator's --max-upload)"));
-    if (chunk.is_scene()) {
-      edits += chunk.data();
-      have_edits = true;
-      continue;
-    }
-    if (chunk.path() != current || !file.is_open()) {
-      if (file.is_open()) file.close();
-      current = chunk.path();
-      auto it = stored.find(current);
-      if (it == stored.end()) {
-        const std::string ext = std::filesystem::path(current).extension().string();
-        it = stored.emplace(current, (cleanup.d / absl::StrCat("f", stored.size(), ext)).string()).first;
-        file.open(it->second, std::ios::binary);
-      } else {
-        file.open(it->second, std::ios::binary | std::ios::app);
-      }
-      if (!file) return grpc::Status(grpc::StatusCode::INTERNAL, "edit: cannot store " + current);
-    }
-    file.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
-  }
-  if (file.is_open()) file.close();
+  uint64_t fingerprint = 0;
+  const grpc::Status received = ReceiveFiles(
+      reader, cleanup.d, options_.max_upload_bytes, "edit", [&edits](const std::string& data) { edits += data; },
+      stored, &have_edits, &fingerprint);
+  if (!received.ok()) return received;
   if (!have_edits) return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "edit: no edit file was sent");
   auto result = coordinator_->Edit(edits, std::move(stored));
   if (!result.ok()) return ToGrpc(result.status());

@@ -544,20 +544,8 @@ absl::Status NodeHost::RepairRules(const Config& cfg, SlotState& s, SlotEdit& ed
   // subtree is refilled; each time the element that defines R.lo (or
   // L.hi) comes up from the child's subtree, which leaves this slot's
   // subtree, and so everything above it, unchanged.
-  for (;;) {
-    const Interval c = s.C(), l = s.ChildInterval(kLeftSide), r = s.ChildInterval(kRightSide);
-    const bool has_l = s.ChildCount(kLeftSide) > 0, has_r = s.ChildCount(kRightSide) > 0;
-    int side;
-    if (c.Empty()) {
-      if (!has_l && !has_r) return absl::OkStatus();
-      side = has_l ? kLeftSide : kRightSide;
-    } else if (has_r && !(c.lo < r.lo)) {
-      side = kRightSide;
-    } else if (has_l && !(c.hi > l.hi)) {
-      side = kLeftSide;
-    } else {
-      return absl::OkStatus();
-    }
+  while (const std::optional<int> pull = s.RepairSide()) {
+    const int side = *pull;
     const Slot child = side == kLeftSide ? LeftSlot(cfg.slot) : RightSlot(cfg.slot);
     wire::NodeService::Stub* stub = Peer(child);
     if (stub == nullptr) return absl::FailedPreconditionError(absl::StrCat("no channel to slot ", child));
@@ -591,6 +579,7 @@ absl::Status NodeHost::RepairRules(const Config& cfg, SlotState& s, SlotEdit& ed
     if (!added.ok()) return added;
     ++*transfers;
   }
+  return absl::OkStatus();
 }
 
 grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wire::EditReply* reply) {
