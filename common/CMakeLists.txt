@@ -8,9 +8,11 @@ add_library(treeray_common
   interval_rules.cc
   interval_tree.cc
   intersector.cc
+  slot_intersector.cc
   mesh_loader.cc
   optics.cc
   primitives.cc
+  process_memory.cc
   surface_hit.cc
   ray.cc
   sampling.cc

@@ -111,6 +111,8 @@ int AppendCover(const std::array<Vec3, 3>& v, double m, std::vector<float>& out)
 // may see a packet reordered or split.
 struct ElementIntersector::Lane {
   const ElementIntersector* self;
+  const ElementStore* store;  // where entries are read
+  const uint32_t* current;    // built entry -> store entry; null: the same
   RaySegment ray;      // tmax: the inclusive limit of this query
   double origin_mag;   // |origin|, componentwise max
   double base;         // Embree's t' = t - base
@@ -123,8 +125,10 @@ struct ElementIntersector::Lane {
     if (std::isinf(t)) return INFINITY;
     return RoundUp(t + kFloatT * (t + origin_mag) - base);
   }
-  void Init(const ElementIntersector* s, const RaySegment& r) {
+  void Init(const ElementIntersector* s, const RaySegment& r, EntryView view) {
     self = s;
+    store = view.store != nullptr ? view.store : s->elements_;
+    current = view.current;
     ray = r;
     origin_mag = MaxAbsComponent(r.origin);
     base = FloatBase(r);
@@ -132,11 +136,13 @@ struct ElementIntersector::Lane {
     best = kNoElement;
     found = false;
   }
-  // The exact test of cover `prim`'s triangle within the current best
-  // (the triangle the ray leaves is never met again).
+  // The store entry of built entry `built`; kGone when it was removed.
+  uint32_t Current(uint32_t built) const { return current == nullptr ? built : current[built]; }
+  // The exact test of store entry `entry`'s triangle within the current
+  // best (the triangle the ray leaves is never met again).
   std::optional<double> TestCover(uint32_t entry, ElementId id) const {
     if (id == ray.leaves) return std::nullopt;
-    const std::array<Vec3, 3> v = self->elements_->TriangleVerts(entry);
+    const std::array<Vec3, 3> v = store->TriangleVerts(entry);
     auto h = IntersectTriangle(ray.origin, ray.dir, v[0], v[1], v[2], ray.tmin, std::min(ray.tmax, best_t));
     if (!h) return std::nullopt;
     return h->t;
@@ -145,7 +151,7 @@ struct ElementIntersector::Lane {
   std::optional<ElementHit> Test(uint32_t entry, ElementId id) const {
     RaySegment r = ray;
     r.tmax = std::min(r.tmax, best_t);
-    return IntersectElement(self->elements_->Get(entry), id, r);
+    return IntersectElement(store->Get(entry), id, r);
   }
   bool Beats(double t, ElementId id) const { return t < best_t || (t == best_t && id < best); }
 };
@@ -277,8 +283,12 @@ void ElementIntersector::TriangleFilter(const RTCFilterFunctionNArguments* args)
     if (args->valid[i] == 0) continue;
     Lane& lane = ctx->lane(args->ray, args->N, i);
     const unsigned prim = RTCHitN_primID(args->hit, args->N, i);
-    const uint32_t entry = lane.self->cover_owner_[prim];
-    const ElementId id = lane.self->elements_->id(entry);
+    const uint32_t entry = lane.Current(lane.self->cover_owner_[prim]);
+    if (entry == EntryView::kGone) {
+      args->valid[i] = 0;
+      continue;
+    }
+    const ElementId id = lane.store->id(entry);
     float& tfar = RTCRayN_tfar(args->ray, args->N, i);  // the candidate's float t
     const auto t = lane.TestCover(entry, id);
     if (!t || tfar > lane.FloatLimit(*t) || !lane.Beats(*t, id)) {
@@ -299,8 +309,12 @@ void ElementIntersector::TriangleOccludedFilter(const RTCFilterFunctionNArgument
     const Lane& lane = ctx->lane(args->ray, args->N, i);
     const unsigned prim = RTCHitN_primID(args->hit, args->N, i);
     const float tfar = RTCRayN_tfar(args->ray, args->N, i);
-    const uint32_t entry = lane.self->cover_owner_[prim];
-    const auto t = lane.TestCover(entry, lane.self->elements_->id(entry));
+    const uint32_t entry = lane.Current(lane.self->cover_owner_[prim]);
+    if (entry == EntryView::kGone) {
+      args->valid[i] = 0;
+      continue;
+    }
+    const auto t = lane.TestCover(entry, lane.store->id(entry));
     if (!t || tfar > lane.FloatLimit(*t)) args->valid[i] = 0;
   }
 }
@@ -327,8 +341,9 @@ void ElementIntersector::AnalyticIntersect(const RTCIntersectFunctionNArguments*
   for (unsigned i = 0; i < args->N; ++i) {
     if (args->valid[i] == 0) continue;
     Lane& lane = ctx->lane(ray, args->N, i);
-    const uint32_t entry = lane.self->analytic_[args->primID];
-    const ElementId id = lane.self->elements_->id(entry);
+    const uint32_t entry = lane.Current(lane.self->analytic_[args->primID]);
+    if (entry == EntryView::kGone) continue;
+    const ElementId id = lane.store->id(entry);
     const auto h = lane.Test(entry, id);
     if (!h || !lane.Beats(h->t, id)) continue;
     lane.best_t = h->t;
@@ -346,8 +361,9 @@ void ElementIntersector::AnalyticOccluded(const RTCOccludedFunctionNArguments* a
   for (unsigned i = 0; i < args->N; ++i) {
     if (args->valid[i] == 0) continue;
     const Lane& lane = ctx->lane(args->ray, args->N, i);
-    const uint32_t entry = lane.self->analytic_[args->primID];
-    if (lane.Test(entry, lane.self->elements_->id(entry))) RTCRayN_tfar(args->ray, args->N, i) = -INFINITY;
+    const uint32_t entry = lane.Current(lane.self->analytic_[args->primID]);
+    if (entry == EntryView::kGone) continue;
+    if (lane.Test(entry, lane.store->id(entry))) RTCRayN_tfar(args->ray, args->N, i) = -INFINITY;
   }
 }
 
@@ -366,10 +382,10 @@ void ElementIntersector::FillRtcRay(const RaySegment& r, RTCRay& ray) {
   ray.flags = 0;
 }
 
-Hit ElementIntersector::Nearest(const RaySegment& r, double best_t, ElementId best) const {
+Hit ElementIntersector::Nearest(const RaySegment& r, double best_t, ElementId best, EntryView view) const {
   if (entry_count_ == 0 || !(r.tmax > r.tmin)) return Hit{};
   Lane lane;
-  lane.Init(this, r);
+  lane.Init(this, r, view);
   lane.best_t = best_t;
   lane.best = best;
   Context ctx;
@@ -386,10 +402,10 @@ Hit ElementIntersector::Nearest(const RaySegment& r, double best_t, ElementId be
   return Hit{lane.best_t, lane.best};
 }
 
-bool ElementIntersector::Occluded(const RaySegment& r) const {
+bool ElementIntersector::Occluded(const RaySegment& r, EntryView view) const {
   if (entry_count_ == 0 || !(r.tmax > r.tmin)) return false;
   Lane lane;
-  lane.Init(this, r);
+  lane.Init(this, r, view);
   lane.ray.tmax = std::nextafter(r.tmax, -kInfinity);  // the open end
   Context ctx;
   ctx.lanes = &lane;
@@ -414,16 +430,16 @@ void SetLane(const RaySegment& r, float tfar, unsigned k, RTCRay8& p) {
 }
 }  // namespace
 
-bool ElementIntersector::StartLane(const RaySegment& r, Lane& lane) const {
+bool ElementIntersector::StartLane(const RaySegment& r, EntryView view, Lane& lane) const {
   if (entry_count_ == 0 || !(r.tmax > r.tmin)) return false;
-  lane.Init(this, r);
+  lane.Init(this, r, view);
   return true;
 }
 
 void ElementIntersector::NearestPacket(const RaySegment* rays, size_t n, const double* best_t,
-                                       const ElementId* best, Hit* out, bool coherent) const {
+                                       const ElementId* best, Hit* out, bool coherent, EntryView view) const {
   if (n == 1) {  // Embree's one-ray traversal: no packet to set up
-    out[0] = Nearest(rays[0], best_t[0], best[0]);
+    out[0] = Nearest(rays[0], best_t[0], best[0], view);
     return;
   }
   Lane lanes[kPacket];
@@ -435,7 +451,7 @@ void ElementIntersector::NearestPacket(const RaySegment* rays, size_t n, const d
   for (size_t k = 0; k < n; ++k) {
     out[k] = Hit{};
     const RaySegment& r = rays[k];
-    if (!StartLane(r, lanes[k])) continue;
+    if (!StartLane(r, view, lanes[k])) continue;
     lanes[k].best_t = best_t[k];
     lanes[k].best = best[k];
     SetLane(r, lanes[k].FloatLimit(std::min(r.tmax, best_t[k])), static_cast<unsigned>(k), rh.ray);
@@ -452,9 +468,9 @@ void ElementIntersector::NearestPacket(const RaySegment* rays, size_t n, const d
     if (valid[k] != 0 && lanes[k].found) out[k] = Hit{lanes[k].best_t, lanes[k].best};
 }
 
-void ElementIntersector::OccludedPacket(const RaySegment* rays, size_t n, bool* blocked) const {
+void ElementIntersector::OccludedPacket(const RaySegment* rays, size_t n, bool* blocked, EntryView view) const {
   if (n == 1) {
-    blocked[0] = Occluded(rays[0]);
+    blocked[0] = Occluded(rays[0], view);
     return;
   }
   Lane lanes[kPacket];
@@ -466,7 +482,7 @@ void ElementIntersector::OccludedPacket(const RaySegment* rays, size_t n, bool* 
   for (size_t k = 0; k < n; ++k) {
     blocked[k] = false;
     const RaySegment& r = rays[k];
-    if (!StartLane(r, lanes[k])) continue;
+    if (!StartLane(r, view, lanes[k])) continue;
     lanes[k].ray.tmax = std::nextafter(r.tmax, -kInfinity);  // the open end
     SetLane(r, lanes[k].FloatLimit(lanes[k].ray.tmax), static_cast<unsigned>(k), p);
     valid[k] = -1;

@@ -42,6 +42,17 @@ struct Hit {
   bool valid() const { return element != kNoElement; }
 };
 
+// Where a query reads the entries an intersector was built over. One kept
+// across a slot's edits (common/slot_intersector.h) is queried against the
+// slot's store now, whose geometry of a kept entry is the one it was built
+// from, bit for bit: its entry i is `current[i]` there, with the id it has
+// now, or kGone when it was removed since.
+struct EntryView {
+  static constexpr uint32_t kGone = 0xFFFFFFFFu;
+  const ElementStore* store = nullptr;  // null: the store it was built over
+  const uint32_t* current = nullptr;    // null: entry i is entry i
+};
+
 class ElementIntersector {
  public:
   // Builds over the entries `entries` of `elements`, which must outlive
@@ -60,20 +71,23 @@ class ElementIntersector {
 
   // The nearest hit in (tmin, tmax] that beats (best_t, best) in (t, id)
   // order; invalid when none does.
-  Hit Nearest(const RaySegment& ray, double best_t = kInfinity, ElementId best = kNoElement) const;
+  Hit Nearest(const RaySegment& ray, double best_t = kInfinity, ElementId best = kNoElement,
+              EntryView view = {}) const;
   // Whether any element lies on the open interval (tmin, tmax).
-  bool Occluded(const RaySegment& ray) const;
+  bool Occluded(const RaySegment& ray, EntryView view = {}) const;
 
   // The same for up to kPacket rays at once, traced as one Embree packet
   // (`coherent`: neighbouring camera rays); each answer equals the one-ray
   // query's.
   static constexpr size_t kPacket = 8;  // AVX2's width
   void NearestPacket(const RaySegment* rays, size_t n, const double* best_t, const ElementId* best, Hit* out,
-                     bool coherent) const;
-  void OccludedPacket(const RaySegment* rays, size_t n, bool* blocked) const;
+                     bool coherent, EntryView view = {}) const;
+  void OccludedPacket(const RaySegment* rays, size_t n, bool* blocked, EntryView view = {}) const;
 
   size_t size() const { return entry_count_; }
   const Box& bounds() const { return bounds_; }
+  // The reach the float margins were made for (given, or derived).
+  double ray_reach() const { return ray_reach_; }
   // The Embree scene, for benchmarks that trace the same rays raw.
   RTCScene rtc_scene() const { return scene_; }
   // Embree's float ray for `ray` (origin pulled back, see intersector.cc).
@@ -84,7 +98,7 @@ class ElementIntersector {
   struct Context;
   ElementIntersector() = default;
   // Sets up `lane` for `r`; false when the ray can meet nothing here.
-  bool StartLane(const RaySegment& r, Lane& lane) const;
+  bool StartLane(const RaySegment& r, EntryView view, Lane& lane) const;
   static void TriangleFilter(const RTCFilterFunctionNArguments* args);
   static void TriangleOccludedFilter(const RTCFilterFunctionNArguments* args);
   static void AnalyticBounds(const RTCBoundsFunctionArguments* args);
@@ -92,6 +106,7 @@ class ElementIntersector {
   static void AnalyticOccluded(const RTCOccludedFunctionNArguments* args);
 
   std::shared_ptr<EmbreeDevice> device_;
+  // The store built over: read while building, and by queries without a view.
   const ElementStore* elements_ = nullptr;
   size_t entry_count_ = 0;
   // Embree triangle primID -> store entry. A candidate reads its owner's

@@ -744,6 +744,8 @@ wire::ClusterStatus Coordinator::Status() {
     h.set_elements(st.elements());
     h.set_fill(st.capacity() > 0 ? static_cast<double>(st.elements()) / st.capacity() : 0);
     h.set_rays_handled(st.rays_handled());
+    h.set_resident_bytes(st.resident_bytes());
+    h.set_heap_in_use_bytes(st.heap_in_use_bytes());
     // Answering but not registering: it would not find the coordinator
     // again (a wrong --coordinator after a move, say).
     h.set_health(quiet[i] > options_.heartbeat_timeout
@@ -1131,6 +1133,7 @@ absl::StatusOr<wire::EditSummary> Coordinator::Edit(const std::string& edits_jso
     }
     summary.set_transfers(reply.transfers());
     summary.set_slots_rebuilt(reply.rebuilt());
+    summary.set_elements_built(reply.built());
   }
   commit(false, "");
   return summary;

@@ -201,13 +201,14 @@ std::string StatusText(const wire::ClusterStatus& s) {
   std::string out = absl::StrFormat("%u of %u slots registered; scene %s (%llu elements)\n", s.registered(),
                                     s.slot_count(), s.scene_loaded() ? "loaded" : "not loaded",
                                     static_cast<unsigned long long>(s.elements()));
-  out += absl::StrFormat("%-5s %-8s %-24s %10s %6s %14s  %s\n", "slot", "code", "address", "elements", "fill",
-                         "rays handled", "health");
+  out += absl::StrFormat("%-5s %-8s %-24s %10s %6s %14s %9s %9s  %s\n", "slot", "code", "address", "elements", "fill",
+                         "rays handled", "rss MB", "heap MB", "health");
   if (s.spares_size() > 0) out += absl::StrCat("spares: ", absl::StrJoin(s.spares(), ", "), "\n");
   for (const wire::SlotHealth& h : s.slots())
-    out += absl::StrFormat("%-5u %-8s %-24s %10llu %6.2f %14llu  %s\n", h.slot(), h.code(),
+    out += absl::StrFormat("%-5u %-8s %-24s %10llu %6.2f %14llu %9.1f %9.1f  %s\n", h.slot(), h.code(),
                            h.address().empty() ? "-" : h.address(), static_cast<unsigned long long>(h.elements()),
-                           h.fill(), static_cast<unsigned long long>(h.rays_handled()), h.health());
+                           h.fill(), static_cast<unsigned long long>(h.rays_handled()), h.resident_bytes() / 1048576.0,
+                           h.heap_in_use_bytes() / 1048576.0, h.health());
   return out;
 }
 

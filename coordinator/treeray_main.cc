@@ -342,10 +342,11 @@ absl::StatusOr<std::string> ReadText(const std::string& path) {
 std::string EditLine(const std::string& what, const wire::EditSummary& s) {
   std::string line = absl::StrFormat(
       "treeray: %s: %u operations, %u objects changed; %llu elements out, %llu in; %llu passed between slots; "
-      "%u slots rebuilt; %llu elements; %.3f s",
+      "%u slots rebuilt (%llu elements built); %llu elements; %.3f s",
       what, s.operations(), s.objects_changed(), static_cast<unsigned long long>(s.elements_removed()),
       static_cast<unsigned long long>(s.elements_inserted()), static_cast<unsigned long long>(s.transfers()),
-      s.slots_rebuilt(), static_cast<unsigned long long>(s.elements()), s.seconds());
+      s.slots_rebuilt(), static_cast<unsigned long long>(s.elements_built()),
+      static_cast<unsigned long long>(s.elements()), s.seconds());
   if (s.replaced()) absl::StrAppend(&line, "; placed again at the next frame: ", s.why_replaced());
   return line;
 }
@@ -552,7 +553,7 @@ int RunAnimate(const std::vector<char*>& args) {
                      {"setup_seconds", result->stats.setup_seconds}, {"trace_seconds", result->stats.trace_seconds},
                      {"elements_removed", summary->elements_removed()}, {"elements_inserted", summary->elements_inserted()},
                      {"transfers", summary->transfers()}, {"slots_rebuilt", summary->slots_rebuilt()},
-                     {"replaced", summary->replaced()}});
+                     {"elements_built", summary->elements_built()}, {"replaced", summary->replaced()}});
   }
   const std::string stats_path = absl::GetFlag(FLAGS_stats);
   if (!stats_path.empty()) {

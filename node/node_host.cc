@@ -13,6 +13,7 @@
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "common/interval_rules.h"
+#include "common/process_memory.h"
 #include "common/thread_pool.h"
 #include "node/grpc_status.h"
 #include "node/placement.h"
@@ -446,6 +447,10 @@ grpc::Status NodeHost::GetStatus(grpc::ServerContext*, const wire::Empty*, wire:
   }
   status->set_elements(processor_ ? processor_->size() : 0);
   status->set_rays_handled(rays_handled_.load());
+  const ProcessMemory memory = ReadProcessMemory();
+  status->set_resident_bytes(memory.resident_bytes);
+  status->set_heap_in_use_bytes(memory.heap_in_use_bytes);
+  status->set_heap_free_bytes(memory.heap_free_bytes);
   return grpc::Status::OK;
 }
 
@@ -499,26 +504,31 @@ void NodeHost::Summarize(const SlotState& state, wire::SlotSummary& out) {
   out.set_subtree_elements(state.SubtreeCount());
 }
 
-absl::StatusOr<std::shared_ptr<const Processor>> NodeHost::BuildFor(const EditHold& hold,
-                                                                    std::shared_ptr<const ElementStore> store) {
+absl::StatusOr<std::shared_ptr<const Processor>> NodeHost::BuildFor(const EditHold& hold, const SlotEdit& edit) {
   const std::shared_ptr<const Config>& cfg = hold.new_config ? hold.new_config : hold.config;
-  if (absl::Status st = EnsureDevice(); !st.ok()) return st;
-  auto proc = Processor::Create(device_, std::move(store), ShadingContext{&cfg->materials, &cfg->lights, RenderSettings{}},
-                                cfg->ray_reach);
+  const ShadingContext shading{&cfg->materials, &cfg->lights, RenderSettings{}};
+  absl::StatusOr<std::unique_ptr<Processor>> proc;
+  if (hold.processor != nullptr) {
+    proc = Processor::Edited(*hold.processor, edit.gone(), edit.Store(), shading);
+  } else {
+    if (absl::Status st = EnsureDevice(); !st.ok()) return st;
+    proc = Processor::Create(device_, edit.Store(), shading, cfg->ray_reach);
+  }
   if (!proc.ok()) return proc.status();
   return std::shared_ptr<const Processor>(*std::move(proc));
 }
 
-absl::Status NodeHost::Release(EditHold& hold, SlotEdit& edit, uint32_t* rebuilt,
+absl::Status NodeHost::Release(EditHold& hold, SlotEdit& edit, Rebuilds* rebuilt,
                                absl::StatusOr<std::shared_ptr<const Processor>> prebuilt, uint64_t prebuilt_at) {
   std::shared_ptr<const Processor> processor = hold.processor;
   absl::Status built;
   if (edit.changed()) {
     // Only a slot whose elements changed builds its intersector again.
-    if (!prebuilt.ok() || *prebuilt == nullptr || prebuilt_at != edit.changes()) prebuilt = BuildFor(hold, edit.Store());
+    if (!prebuilt.ok() || *prebuilt == nullptr || prebuilt_at != edit.changes()) prebuilt = BuildFor(hold, edit);
     if (prebuilt.ok()) {
       processor = *std::move(prebuilt);
-      ++*rebuilt;
+      ++rebuilt->slots;
+      rebuilt->elements += processor->intersector().built();
     }
     built = prebuilt.status();
   }
@@ -538,7 +548,7 @@ absl::Status NodeHost::Release(EditHold& hold, SlotEdit& edit, uint32_t* rebuilt
 
 absl::Status NodeHost::RepairRules(const Config& cfg, SlotState& s, SlotEdit& edit,
                                    google::protobuf::RepeatedPtrField<wire::SlotSummary>* slots, uint64_t* transfers,
-                                   uint32_t* rebuilt) {
+                                   Rebuilds* rebuilt) {
   // As IntervalTree::Repair: only a shrinking C breaks a rule (C.lo at or
   // past R.lo, C.hi at or below L.hi), and an empty C over a non-empty
   // subtree is refilled; each time the element that defines R.lo (or
@@ -569,7 +579,7 @@ absl::Status NodeHost::RepairRules(const Config& cfg, SlotState& s, SlotEdit& ed
       s.SetChildSummary(side, *box, sum.subtree_elements());
     }
     *transfers += got.transfers();
-    *rebuilt += got.rebuilt();
+    rebuilt->AddFrom(got);
     if (!got.found()) return absl::OkStatus();
     absl::Status added = DecodeElements(got.element(), kNoElement, cfg.materials.size(),
                                         [&](ElementId id, const Element& e, absl::string_view) {
@@ -598,7 +608,7 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
   const Config& cfg = *hold.config;
   SlotState& state = *hold.state;
   SlotEdit edit(state, hold.processor);
-  uint32_t rebuilt = 0;
+  Rebuilds rebuilt;
   // The intersector built beside the children's edits (step 6).
   absl::StatusOr<std::shared_ptr<const Processor>> prebuilt = nullptr;
   uint64_t prebuilt_at = 0;
@@ -614,7 +624,7 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
     trim = edit.changed();
     if (st.ok()) st = released;
     if (!st.ok()) return grpc::Status(ToGrpc(st).error_code(), std::string(st.message()));
-    reply->set_rebuilt(reply->rebuilt() + rebuilt);
+    rebuilt.AddTo(*reply);
     *reply->add_slots() = std::move(own);
     return grpc::Status::OK;
   };
@@ -761,7 +771,7 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
   //    again; then it is built once more).
   if (edit.changed()) {
     prebuilt_at = edit.changes();
-    builder = std::thread([this, &hold, &edit, &prebuilt] { prebuilt = BuildFor(hold, edit.Store()); });
+    builder = std::thread([this, &hold, &edit, &prebuilt] { prebuilt = BuildFor(hold, edit); });
   }
   wire::EditReply answers[2];
   grpc::Status calls[2];
@@ -806,7 +816,7 @@ grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wir
       state.SetChildSummary(side, *box, sum.subtree_elements());
     }
     transfers += answers[side].transfers();
-    rebuilt += answers[side].rebuilt();
+    rebuilt.AddFrom(answers[side]);
     for (uint32_t id : answers[side].not_found())
       if (--asked[id] == 0) reply->add_not_found(id);
   }
@@ -834,7 +844,7 @@ grpc::Status NodeHost::Extreme(grpc::ServerContext*, const wire::ExtremeRequest*
   const Config& cfg = *hold.config;
   SlotState& state = *hold.state;
   SlotEdit edit(state, hold.processor);
-  uint32_t rebuilt = 0;
+  Rebuilds rebuilt;
   auto finish = [&](absl::Status st) {
     wire::SlotSummary own;
     Summarize(state, own);
@@ -842,7 +852,7 @@ grpc::Status NodeHost::Extreme(grpc::ServerContext*, const wire::ExtremeRequest*
     trim = edit.changed();
     if (st.ok()) st = released;
     if (!st.ok()) return grpc::Status(ToGrpc(st).error_code(), std::string(st.message()));
-    reply->set_rebuilt(reply->rebuilt() + rebuilt);
+    rebuilt.AddTo(*reply);
     if (q->take()) *reply->add_slots() = std::move(own);
     return grpc::Status::OK;
   };
@@ -914,7 +924,7 @@ grpc::Status NodeHost::Extreme(grpc::ServerContext*, const wire::ExtremeRequest*
   }
   *reply->mutable_element() = got.element();
   reply->set_transfers(got.transfers());
-  rebuilt += got.rebuilt();
+  rebuilt.AddFrom(got);
   return finish(absl::OkStatus());
 }
 

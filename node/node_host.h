@@ -114,16 +114,32 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
   absl::StatusOr<EditHold> HoldForEdit(const char* step, uint64_t key);
   // Puts the state back, with the slot's new intersector when its
   // elements changed (built here) and its new configuration.
-  absl::Status Release(EditHold& hold, SlotEdit& edit, uint32_t* rebuilt,
+  // What an edit built: slots whose intersector changed, and the
+  // elements those builds put into a BVH (only what changed, mostly).
+  struct Rebuilds {
+    uint32_t slots = 0;
+    uint64_t elements = 0;
+    template <typename Reply>
+    void AddFrom(const Reply& r) {
+      slots += r.rebuilt();
+      elements += r.built();
+    }
+    template <typename Reply>
+    void AddTo(Reply& r) const {
+      r.set_rebuilt(r.rebuilt() + slots);
+      r.set_built(r.built() + elements);
+    }
+  };
+  absl::Status Release(EditHold& hold, SlotEdit& edit, Rebuilds* rebuilt,
                        absl::StatusOr<std::shared_ptr<const Processor>> prebuilt = nullptr, uint64_t prebuilt_at = 0);
-  absl::StatusOr<std::shared_ptr<const Processor>> BuildFor(const EditHold& hold,
-                                                            std::shared_ptr<const ElementStore> store);
+  // The slot's processor after `edit` (Processor::Edited over its store now).
+  absl::StatusOr<std::shared_ptr<const Processor>> BuildFor(const EditHold& hold, const SlotEdit& edit);
   // After an element left the C area of `state`: pulls the extreme
   // element of a child's subtree up while a rule fails (IntervalTree::Repair
   // across nodes). Summaries of the slots changed below go to `slots`.
   absl::Status RepairRules(const Config& cfg, SlotState& state, SlotEdit& edit,
                            google::protobuf::RepeatedPtrField<wire::SlotSummary>* slots, uint64_t* transfers,
-                           uint32_t* rebuilt);
+                           Rebuilds* rebuilt);
   static void Summarize(const SlotState& state, wire::SlotSummary& out);
 
   const NodeOptions options_;

@@ -20,9 +20,8 @@ uint64_t TraceCounters::TotalRays() const {
   return n;
 }
 
-absl::StatusOr<std::unique_ptr<Processor>> Processor::Create(std::shared_ptr<EmbreeDevice> device,
-                                                             std::shared_ptr<const ElementStore> elements,
-                                                             ShadingContext shading, double ray_reach) {
+absl::StatusOr<std::unique_ptr<Processor>> Processor::Over(std::shared_ptr<const ElementStore> elements,
+                                                           ShadingContext shading) {
   if (elements == nullptr) return absl::InvalidArgumentError("processor: no element store");
   std::unique_ptr<Processor> p(new Processor());
   p->elements_ = std::move(elements);
@@ -38,11 +37,28 @@ absl::StatusOr<std::unique_ptr<Processor>> Processor::Create(std::shared_ptr<Emb
       if (st.id(p->by_id_[i]) == st.id(p->by_id_[i - 1]))
         return absl::InvalidArgumentError(absl::StrCat("processor: element ", st.id(p->by_id_[i]), " held twice"));
   }
-  std::vector<uint32_t> entries(st.size());
-  std::iota(entries.begin(), entries.end(), 0u);
-  auto x = ElementIntersector::Build(std::move(device), st, std::move(entries), ray_reach);
+  return p;
+}
+
+absl::StatusOr<std::unique_ptr<Processor>> Processor::Create(std::shared_ptr<EmbreeDevice> device,
+                                                             std::shared_ptr<const ElementStore> elements,
+                                                             ShadingContext shading, double ray_reach) {
+  auto p = Over(std::move(elements), shading);
+  if (!p.ok()) return p.status();
+  auto x = SlotIntersector::Build(std::move(device), *(*p)->elements_, ray_reach);
   if (!x.ok()) return x.status();
-  p->intersector_ = std::move(x).value();
+  (*p)->intersector_ = *std::move(x);
+  return p;
+}
+
+absl::StatusOr<std::unique_ptr<Processor>> Processor::Edited(const Processor& before, const std::vector<char>& gone,
+                                                             std::shared_ptr<const ElementStore> elements,
+                                                             ShadingContext shading) {
+  auto p = Over(std::move(elements), shading);
+  if (!p.ok()) return p.status();
+  auto x = SlotIntersector::Edited(*before.intersector_, gone, *(*p)->elements_);
+  if (!x.ok()) return x.status();
+  (*p)->intersector_ = *std::move(x);
   return p;
 }
 

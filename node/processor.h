@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "common/intersector.h"
+#include "common/slot_intersector.h"
 #include "common/ray.h"
 #include "common/shading.h"
 
@@ -34,8 +34,15 @@ class Processor {
   static absl::StatusOr<std::unique_ptr<Processor>> Create(std::shared_ptr<EmbreeDevice> device,
                                                            std::shared_ptr<const ElementStore> elements,
                                                            ShadingContext shading, double ray_reach = 0);
+  // After an edit of `before`: `elements` holds before's entries that
+  // `gone` does not mark, in order, then the new ones (SlotEdit::Store).
+  // Builds only what the edit added while that stays a small share
+  // (common/slot_intersector.h).
+  static absl::StatusOr<std::unique_ptr<Processor>> Edited(const Processor& before, const std::vector<char>& gone,
+                                                           std::shared_ptr<const ElementStore> elements,
+                                                           ShadingContext shading);
 
-  const ElementIntersector& intersector() const { return *intersector_; }
+  const SlotIntersector& intersector() const { return *intersector_; }
   // The element with scene id `id`; an error names the id when this slot
   // does not hold it.
   absl::StatusOr<Element> element(ElementId id) const;
@@ -48,10 +55,13 @@ class Processor {
 
  private:
   Processor() = default;
+  // The store, its id order and the shading; the intersector is left to the caller.
+  static absl::StatusOr<std::unique_ptr<Processor>> Over(std::shared_ptr<const ElementStore> elements,
+                                                         ShadingContext shading);
   std::shared_ptr<const ElementStore> elements_;
   // Store entries in ascending id order; empty when the store already is.
   std::vector<uint32_t> by_id_;
-  std::unique_ptr<ElementIntersector> intersector_;
+  std::unique_ptr<SlotIntersector> intersector_;
   ShadingContext shading_;
 };
 

@@ -112,7 +112,7 @@ void SlotNode::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
   }
   ++c.visits;
   const RayWork& r = p.ray;
-  const ElementIntersector& x = processor_->intersector();
+  const SlotIntersector& x = processor_->intersector();
   if (r.type == RayType::kShadow) {
     if (x.Occluded(SegmentOf(r))) {
       ++c.trace.shadow_blocked;
@@ -136,8 +136,8 @@ bool SlotNode::TracesRuns() const {
 }
 
 void SlotNode::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters& c) {
-  constexpr size_t kPacket = ElementIntersector::kPacket;
-  const ElementIntersector& x = processor_->intersector();
+  constexpr size_t kPacket = SlotIntersector::kPacket;
+  const SlotIntersector& x = processor_->intersector();
   thread_local std::vector<RayWork> next, spawned;
   thread_local std::vector<uint32_t> radiance, shadow;  // indexes into the wave
   bool coherent = true;  // the first wave: camera rays through neighbouring pixels

@@ -51,6 +51,8 @@ class SlotEdit {
   // The slot's elements now: the kept ones copied as stored (no element
   // is decoded again), the new ones added with their vertices shared.
   std::shared_ptr<const ElementStore> Store() const;
+  // Per entry of the intersector's store: removed or taken (empty: none).
+  const std::vector<char>& gone() const { return gone_; }
 
  private:
   // The entry of the intersector's store that holds current id `id`.

@@ -18,6 +18,7 @@ treeray_test(common_test
   common/camera_test.cc
   common/geometry_test.cc
   common/intersector_test.cc
+  common/slot_intersector_test.cc
   common/interval_rules_test.cc
   common/element_store_test.cc
   common/interval_tree_test.cc

@@ -93,7 +93,7 @@ int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat)
   ShadingContext shading{&scene.materials, &scene.lights, scene.render};
   auto proc = Processor::Create(*device, std::make_shared<const ElementStore>(scene.elements), shading);
   if (!proc.ok()) return Die(proc.status());
-  const ElementIntersector& ours = (*proc)->intersector();
+  const SlotIntersector& ours = (*proc)->intersector();
 
   // Rays from a real render: primary rays, and the shadow rays their hits spawn.
   const Camera cam(scene.camera, scene.image);

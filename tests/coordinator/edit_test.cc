@@ -158,15 +158,23 @@ TEST(LiveEdits, ABadEditChangesNothing) {
   }
   auto slots_after = c.InspectSlots();
   ASSERT_TRUE(slots_after.ok());
+  // Every field but the process's memory, which is not the slot's state.
+  auto state = [](wire::NodeStatus s) {
+    s.clear_resident_bytes();
+    s.clear_heap_in_use_bytes();
+    s.clear_heap_free_bytes();
+    return s.SerializeAsString();
+  };
   for (size_t k = 0; k < slots_before->size(); ++k)
-    EXPECT_EQ((*slots_before)[k].SerializeAsString(), (*slots_after)[k].SerializeAsString()) << "slot " << k + 1;
+    EXPECT_EQ(state((*slots_before)[k]), state((*slots_after)[k])) << "slot " << k + 1;
   auto after = cluster->Render();
   ASSERT_TRUE(after.ok());
   EXPECT_TRUE(SameBits(before->image, after->image));
 }
 
 // Moving one object of a mesh touches its elements and their slots, not
-// the scene: a translation keeps ids, so no slot is renumbered.
+// the scene: a translation keeps ids, so no slot is renumbered, and the
+// slot builds only the moved element into a BVH (common/slot_intersector.h).
 TEST(LiveEdits, AMoveRebuildsOnlyTheSlotsItTouches) {
   ScratchDir dir;
   EditSequence seq(5, 200, false);
@@ -176,7 +184,13 @@ TEST(LiveEdits, AMoveRebuildsOnlyTheSlotsItTouches) {
   EXPECT_EQ(r->elements_removed(), 1u);
   EXPECT_EQ(r->elements_inserted(), 1u);
   EXPECT_EQ(r->slots_rebuilt(), 1u) << "a small move in place rebuilt more than its slot";
+  EXPECT_EQ(r->elements_built(), 1u) << "the slot built more than the moved element";
   EXPECT_EQ(r->transfers(), 0u);
+  EXPECT_TRUE(TreeHolds(cluster->coordinator()).ok());
+  // Again: the slot's small BVH holds the element where it is now only.
+  r = cluster->coordinator().Edit(R"({"edits": [{"op": "move", "name": "s17", "translate": [0.01, 0, 0]}]})", {});
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->elements_built(), 1u);
   EXPECT_TRUE(TreeHolds(cluster->coordinator()).ok());
 }
 

@@ -83,6 +83,10 @@ TEST(NodeHost, PlacementThroughTheNodesEqualsTheInMemoryTree) {
       wire::NodeStatus status;
       ASSERT_TRUE(stubs[s.slot() - 1]->GetStatus(&ctx, wire::Empty(), &status).ok());
       EXPECT_EQ(status.elements(), m.size());
+      // The process's memory, as `treeray status` shows it: the heap in
+      // use holds at least this slot's elements.
+      EXPECT_GT(status.resident_bytes(), status.heap_in_use_bytes() / 2);
+      EXPECT_GT(status.heap_in_use_bytes(), m.size() * sizeof(double) * 4);
     }
   }
 }

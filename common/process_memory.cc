@@ -1,0 +1,27 @@
+#include "common/process_memory.h"
+
+#include <malloc.h>
+
+#include <fstream>
+#include <string>
+
+namespace treeray {
+
+ProcessMemory ReadProcessMemory() {
+  ProcessMemory m;
+  std::ifstream in("/proc/self/status");
+  std::string key;
+  uint64_t kb = 0;
+  while (in >> key) {
+    if (key == "VmRSS:" && in >> kb) m.resident_bytes = kb * 1024;
+    else if (key == "VmHWM:" && in >> kb) m.peak_resident_bytes = kb * 1024;
+  }
+#if defined(__GLIBC__) && (__GLIBC__ > 2 || __GLIBC_MINOR__ >= 33)
+  const struct mallinfo2 mi = mallinfo2();
+  m.heap_in_use_bytes = mi.uordblks + mi.hblkhd;
+  m.heap_free_bytes = mi.fordblks;
+#endif
+  return m;
+}
+
+}  // namespace treeray
