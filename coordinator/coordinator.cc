@@ -475,6 +475,56 @@ absl::Status Coordinator::CollectFrames(const std::vector<wire::NodeService::Stu
 
 absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request) {
   absl::MutexLock frame_lock(&frame_mu_);
+  if (request.passes == 1) return RenderSamples(request, 0, 0);
+  int spp = request.spp;
+  {
+    absl::MutexLock lock(&mu_);
+    if (!scene_) return absl::FailedPreconditionError("render: no scene is loaded");
+    if (spp <= 0) spp = scene_->scene().render.spp;
+  }
+  if (request.passes < 1 || request.passes > spp)
+    return absl::InvalidArgumentError(
+        absl::StrCat("passes: ", request.passes, " is not between 1 and the frame's ", spp, " samples per pixel"));
+  // Pass k traces samples [spp k / K, spp (k + 1) / K); the sums add
+  // exactly, so the last image is the one-pass frame's.
+  const auto t0 = Clock::now();
+  std::shared_ptr<Film> total;
+  FrameResult out;
+  for (int k = 0; k < request.passes; ++k) {
+    const int first = spp * k / request.passes, end = spp * (k + 1) / request.passes;
+    auto pass = RenderSamples(request, first, end - first);
+    if (!pass.ok()) return absl::Status(pass.status().code(), absl::StrCat("pass ", k + 1, " of ", request.passes,
+                                                                           ": ", pass.status().message()));
+    if (k == 0) {
+      total = std::make_shared<Film>(pass->sums->pixels());
+      out.stats = pass->stats;
+    } else {
+      FrameStats& s = out.stats;
+      s.setup_seconds += pass->stats.setup_seconds;
+      s.trace_seconds += pass->stats.trace_seconds;
+      s.cpu_seconds += pass->stats.cpu_seconds;
+      s.totals.Add(pass->stats.totals);
+      for (size_t i = 0; i < s.per_slot.size() && i < pass->stats.per_slot.size(); ++i)
+        s.per_slot[i].Add(pass->stats.per_slot[i]);
+      for (size_t i = 0; i < s.links.size() && i < pass->stats.links.size(); ++i) s.links[i].Add(pass->stats.links[i]);
+      for (std::string& e : pass->stats.events) s.events.push_back(std::move(e));
+    }
+    pass->sums->ForEachTile([&](uint32_t first_pixel, const ExactSum* sums, uint32_t count) {
+      total->AddRaw(first_pixel, std::vector<ExactSum>(sums, sums + count));
+    });
+    out.image = Image(pass->image.width, pass->image.height);
+    for (uint32_t i = 0; i < total->pixels(); ++i) out.image.pixels[i] = total->Value(i) / static_cast<double>(end);
+    if (request.on_pass) request.on_pass(PassImage{k + 1, request.passes, end, spp, Seconds(t0), &out.image});
+  }
+  out.stats.counters = out.stats.totals.trace;
+  out.stats.spp = spp;
+  out.stats.passes = request.passes;
+  out.sums = std::move(total);
+  return out;
+}
+
+absl::StatusOr<FrameResult> Coordinator::RenderSamples(const FrameRequest& request, int sample_first,
+                                                       int sample_count) {
   const absl::Duration wait = request.wait_for_node > absl::ZeroDuration() ? request.wait_for_node
                                                                           : options_.wait_for_node;
   // How far the frame got, for the report of a loss.
@@ -488,7 +538,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
   std::vector<std::string> events;
   for (int recoveries = 0;; ++recoveries) {
     issued = total = 0;
-    auto result = TryFrame(tracked);
+    auto result = TryFrame(tracked, sample_first, sample_count);
     if (result.ok()) {
       result->stats.events = std::move(events);
       return result;
@@ -627,7 +677,7 @@ absl::StatusOr<std::string> Coordinator::ReplaceNode(Slot k, const std::string& 
   }
 }
 
-absl::StatusOr<FrameResult> Coordinator::TryFrame(const FrameRequest& request) {
+absl::StatusOr<FrameResult> Coordinator::TryFrame(const FrameRequest& request, int sample_first, int sample_count) {
   const auto t0 = Clock::now();
   TR_RETURN_IF_ERROR(CheckMembers());
   const Slot n = options_.nodes;
@@ -655,6 +705,8 @@ absl::StatusOr<FrameResult> Coordinator::TryFrame(const FrameRequest& request) {
   if (request.width > 0) settings.image.width = request.width;
   if (request.height > 0) settings.image.height = request.height;
   if (request.spp > 0) settings.render.spp = request.spp;
+  settings.sample_first = sample_first;
+  settings.sample_count = sample_count;
   const Slot camera_slot = CameraSlot(scene.camera.position);
 
   const uint64_t frame = ++frame_id_;
@@ -684,7 +736,8 @@ absl::StatusOr<FrameResult> Coordinator::TryFrame(const FrameRequest& request) {
   result.stats.trace_seconds = Seconds(t1);
 
   // Each node's pixel sums and counters; the sums add exactly in any order.
-  Film film(static_cast<uint32_t>(pixels_total));
+  auto sums = std::make_shared<Film>(static_cast<uint32_t>(pixels_total));
+  Film& film = *sums;
   double first_pixel = -1;
   if (absl::Status st = CollectFrames(stubs, frame, pixels_total, film, result.stats, &first_pixel); !st.ok())
     return abort(st);
@@ -697,8 +750,9 @@ absl::StatusOr<FrameResult> Coordinator::TryFrame(const FrameRequest& request) {
   result.stats.counters = result.stats.totals.trace;
   result.stats.cpu_seconds = result.stats.totals.cpu_seconds;
   result.image = Image(settings.image.width, settings.image.height);
-  for (uint32_t i = 0; i < pixels_total; ++i)
-    result.image.pixels[i] = film.Value(i) / static_cast<double>(settings.render.spp);
+  const double samples = settings.end_sample() - settings.first_sample();
+  for (uint32_t i = 0; i < pixels_total; ++i) result.image.pixels[i] = film.Value(i) / samples;
+  result.sums = std::move(sums);
   return result;
 }
 
@@ -920,20 +974,43 @@ grpc::Status CoordinatorServiceImpl::Render(grpc::ServerContext* ctx, const wire
     u.mutable_progress()->set_seconds(Seconds(start));
     writer->Write(u);
   };
+  // An image as tiles, in order.
+  auto send_image = [writer](const Image& img) {
+    const uint32_t pixels = static_cast<uint32_t>(img.pixels.size());
+    for (uint32_t first = 0; first < pixels; first += kPixelsPerImageTile) {
+      wire::RenderUpdate u;
+      wire::ImageTile& t = *u.mutable_tile();
+      t.set_width(static_cast<uint32_t>(img.width));
+      t.set_height(static_cast<uint32_t>(img.height));
+      t.set_first_pixel(first);
+      for (uint32_t i = first; i < std::min(pixels, first + kPixelsPerImageTile); ++i)
+        for (int c = 0; c < 3; ++c) t.add_rgb(img.pixels[i][c]);
+      if (!writer->Write(u)) return false;
+    }
+    return true;
+  };
+  fr.passes = request->passes() > 1 ? static_cast<int>(request->passes()) : 1;
+  bool gone = false;
+  if (fr.passes > 1)
+    fr.on_pass = [&](const PassImage& p) {
+      if (gone || !send_image(*p.image)) {
+        gone = true;
+        return;
+      }
+      wire::RenderUpdate u;
+      wire::PassDone& d = *u.mutable_pass();
+      d.set_pass(static_cast<uint32_t>(p.pass));
+      d.set_passes(static_cast<uint32_t>(p.passes));
+      d.set_samples(static_cast<uint32_t>(p.samples));
+      d.set_spp(static_cast<uint32_t>(p.spp));
+      d.set_seconds(p.seconds);
+      gone = !writer->Write(u);
+    };
   auto result = coordinator_->RenderFrame(fr);
   if (!result.ok()) return ToGrpc(result.status());
-  const Image& img = result->image;
-  const uint32_t pixels = static_cast<uint32_t>(img.pixels.size());
-  for (uint32_t first = 0; first < pixels; first += kPixelsPerImageTile) {
-    wire::RenderUpdate u;
-    wire::ImageTile& t = *u.mutable_tile();
-    t.set_width(static_cast<uint32_t>(img.width));
-    t.set_height(static_cast<uint32_t>(img.height));
-    t.set_first_pixel(first);
-    for (uint32_t i = first; i < std::min(pixels, first + kPixelsPerImageTile); ++i)
-      for (int c = 0; c < 3; ++c) t.add_rgb(img.pixels[i][c]);
-    if (!writer->Write(u)) return grpc::Status(grpc::StatusCode::CANCELLED, "render: client went away");
-  }
+  // A progressive frame's last pass sent the final image already.
+  if (gone || (fr.passes == 1 && !send_image(result->image)))
+    return grpc::Status(grpc::StatusCode::CANCELLED, "render: client went away");
   wire::RenderUpdate u;
   ToWire(result->stats, *u.mutable_summary());
   writer->Write(u);

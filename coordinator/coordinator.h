@@ -53,9 +53,23 @@ struct CoordinatorOptions {
   std::function<absl::StatusOr<wire::PlaceReply>(std::shared_ptr<const ElementStore>)> place_whole;
 };
 
+// A progressive frame's image after one of its passes.
+struct PassImage {
+  int pass = 0, passes = 1;  // pass counts from 1
+  int samples = 0;           // per pixel so far, of spp
+  int spp = 0;
+  double seconds = 0;        // since the frame's start
+  const Image* image = nullptr;  // the samples so far, averaged
+};
+
 struct FrameRequest {
   int width = 0, height = 0, spp = 0;  // 0 = the scene's
   RecursionMode mode = RecursionMode::kAccumulate;
+  // Progressive: spp in `passes` passes over the samples, `on_pass`
+  // called after each (from the frame's thread); the last pass's image is
+  // the one-pass frame's bit for bit (exact pixel sums). 1 = one pass.
+  int passes = 1;
+  std::function<void(const PassImage&)> on_pass;
   // Called from the frame's thread at each poll.
   std::function<void(uint64_t pixels_issued, uint64_t pixels_total, uint64_t rays_traced)> progress;
   // Asked at each poll: true ends the frame (the client went away).
@@ -74,6 +88,7 @@ struct FrameStats {
   Slot camera_slot = 1;
   uint64_t elements = 0;
   int spp = 1;
+  int passes = 1;
   TraceCounters counters;              // all slots
   SlotCounters totals;                 // all slots
   std::vector<SlotCounters> per_slot;  // index = slot - 1
@@ -88,6 +103,8 @@ struct FrameStats {
 struct FrameResult {
   Image image;
   FrameStats stats;
+  // The frame's exact pixel sums (passes add them up).
+  std::shared_ptr<const Film> sums;
 };
 
 // What a node's failed `step` means to the coordinator's caller: the
@@ -141,8 +158,13 @@ class Coordinator {
     uint64_t memory_bytes = 0;
     absl::Time last_seen;  // its last registration (heartbeat)
   };
-  // One try at a frame on the members as they are.
-  absl::StatusOr<FrameResult> TryFrame(const FrameRequest& request) ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
+  // The samples [sample_first, sample_first + sample_count) of a frame
+  // (0, 0: all), re-run whole on the repaired tree when a node is lost.
+  absl::StatusOr<FrameResult> RenderSamples(const FrameRequest& request, int sample_first, int sample_count)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
+  // One try at that on the members as they are.
+  absl::StatusOr<FrameResult> TryFrame(const FrameRequest& request, int sample_first, int sample_count)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   // After a failed try: the slots whose node is gone (unreachable, or
   // back but empty), each with the address it had. None = the failure was
   // not a lost node.

@@ -40,6 +40,10 @@ EmbeddedCluster::~EmbeddedCluster() { coordinator_.reset(); }
 absl::StatusOr<FrameResult> EmbeddedCluster::Render(const FrameRequest& base) {
   FrameRequest request = base;
   request.mode = options_.mode;
+  if (request.passes == 1 && !request.on_pass) {
+    request.passes = options_.passes;
+    request.on_pass = options_.on_pass;
+  }
   if (options_.progress && !request.progress)
     request.progress = [this](uint64_t issued, uint64_t total, uint64_t) { options_.progress(issued, total); };
   auto result = coordinator_->RenderFrame(request);

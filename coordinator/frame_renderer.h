@@ -25,6 +25,9 @@ struct RenderOptions {
   std::function<void(uint64_t, uint64_t)> progress;
   // What positions are made relative to (default: the camera's).
   std::optional<Vec3> origin;
+  // Progressive frames (FrameRequest::passes), unless the request says.
+  int passes = 1;
+  std::function<void(const PassImage&)> on_pass;
 };
 
 // The nodes and the coordinator, kept for frames and edits one after

@@ -104,6 +104,7 @@ absl::StatusOr<RemoteRender> RenderRemote(const RemoteCluster& coordinator, cons
   req.set_spp(static_cast<uint32_t>(request.spp));
   req.set_mode(request.mode == RecursionMode::kAccumulate ? wire::MODE_ACCUMULATE : wire::MODE_RETURN);
   req.set_wait_for_node_ms(static_cast<uint32_t>(absl::ToInt64Milliseconds(request.wait_for_node)));
+  req.set_passes(static_cast<uint32_t>(std::max(1, request.passes)));
   grpc::ClientContext ctx;
   Authenticate(coordinator, ctx);
   auto reader = stub->Render(&ctx, req);
@@ -121,6 +122,13 @@ absl::StatusOr<RemoteRender> RenderRemote(const RemoteCluster& coordinator, cons
         return absl::InternalError(absl::StrCat("coordinator ", coordinator.address, ": an image tile outside the image"));
       for (size_t i = 0; i < count; ++i)
         img.pixels[t.first_pixel() + i] = Vec3(t.rgb(3 * i), t.rgb(3 * i + 1), t.rgb(3 * i + 2));
+    } else if (u.has_pass()) {
+      if (img.pixels.empty())
+        return absl::InternalError(absl::StrCat("coordinator ", coordinator.address, ": a pass without an image"));
+      const wire::PassDone& d = u.pass();
+      if (request.on_pass)
+        request.on_pass(PassImage{static_cast<int>(d.pass()), static_cast<int>(d.passes()), static_cast<int>(d.samples()),
+                                  static_cast<int>(d.spp()), d.seconds(), &img});
     } else if (u.has_event()) {
       if (request.event) request.event(u.event());
     } else if (u.has_summary()) {

@@ -27,7 +27,8 @@ struct RemoteRender {
 };
 
 // `progress(pixels_issued, pixels_total, rays_traced)` is called as updates
-// come, and `request.event` with what the frame survived (a lost node).
+// come, `request.event` with what the frame survived (a lost node), and
+// `request.on_pass` after each pass of a progressive frame.
 // An empty `scene_path` renders what the coordinator has loaded (as
 // edited), uploading nothing.
 absl::StatusOr<RemoteRender> RenderRemote(

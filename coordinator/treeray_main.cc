@@ -37,6 +37,9 @@ ABSL_FLAG(int, width, 0, "override image.width");
 ABSL_FLAG(int, height, 0, "override image.height");
 ABSL_FLAG(int, spp, 0, "override render.spp");
 ABSL_FLAG(int, threads, 0, "worker threads (0 = all cores)");
+ABSL_FLAG(int, passes, 1,
+          "render spp in this many passes, writing -o after each with the previous pass's estimated error "
+          "(RMSE against the pass after it); the last image equals a one-pass render bit for bit");
 ABSL_FLAG(std::string, stats, "", "write run statistics as JSON to this file");
 ABSL_FLAG(std::string, mode, "accumulate", "recursion mode: accumulate or return");
 ABSL_FLAG(int, nodes, 0,
@@ -207,6 +210,36 @@ int Report(const std::string& out, const FrameResult& result, uint64_t degenerat
   return 0;
 }
 
+// `--passes`: after each pass the image so far goes to `out`, and the
+// previous pass's estimated error (RMSE against this one) is printed.
+std::function<void(const PassImage&)> PassWriter(const std::string& out) {
+  auto previous = std::make_shared<std::optional<Image>>();
+  return [out, previous](const PassImage& p) {
+    std::string line = absl::StrFormat("treeray: pass %d/%d: %d of %d spp, %.2f s", p.pass, p.passes, p.samples, p.spp,
+                                       p.seconds);
+    if (previous->has_value()) {
+      if (auto d = CompareImages(**previous, *p.image); d.ok())
+        absl::StrAppend(&line, absl::StrFormat("; pass %d's estimated error: RMSE %.3g (PSNR %.1f dB)", p.pass - 1,
+                                               d->rmse, d->psnr));
+    }
+    if (p.pass < p.passes) {  // the last is written as a one-pass frame is
+      if (absl::Status st = WriteImage(*p.image, out); !st.ok())
+        absl::StrAppend(&line, "; not written: ", st.message());
+      else
+        absl::StrAppend(&line, " -> ", out);
+    }
+    std::printf("%s\n", line.c_str());
+    std::fflush(stdout);
+    *previous = *p.image;
+  };
+}
+
+absl::Status CheckPasses() {
+  const int passes = absl::GetFlag(FLAGS_passes);
+  if (passes < 1 || passes > 65536) return absl::InvalidArgumentError(absl::StrCat("--passes: ", passes, " out of range 1..65536"));
+  return absl::OkStatus();
+}
+
 // The scene and its meshes go to a running cluster; the image comes back.
 int RunRemoteRender(const std::string& scene_path, const std::string& out, RecursionMode mode,
                     std::chrono::steady_clock::time_point t0) {
@@ -222,6 +255,9 @@ int RunRemoteRender(const std::string& scene_path, const std::string& out, Recur
   request.height = absl::GetFlag(FLAGS_height);
   request.spp = absl::GetFlag(FLAGS_spp);
   request.mode = mode;
+  if (auto st = CheckPasses(); !st.ok()) return Fail(st);
+  request.passes = absl::GetFlag(FLAGS_passes);
+  if (request.passes > 1) request.on_pass = PassWriter(out);
   request.wait_for_node = absl::GetFlag(FLAGS_wait_for_node);
   if (request.wait_for_node < absl::ZeroDuration() || request.wait_for_node > absl::Hours(24))
     return Fail(absl::InvalidArgumentError("--wait-for-node: must be 0..24h"));
@@ -322,6 +358,9 @@ int RunRender(const std::vector<char*>& args) {
   if (!capacity.ok()) return Fail(capacity.status());
   options.capacity = *capacity;
   options.progress = [&bar](uint64_t done, uint64_t total) { bar.Update(done, total); };
+  if (auto st = CheckPasses(); !st.ok()) return Fail(st);
+  options.passes = absl::GetFlag(FLAGS_passes);
+  if (options.passes > 1) options.on_pass = PassWriter(out);
   auto result = RenderFrame(*scene, options);
   bar.Finish();
   if (!result.ok()) return Fail(result.status());

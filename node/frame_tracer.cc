@@ -236,13 +236,13 @@ bool FrameTracer::IssuePrimaries(Outbox& out, SlotCounters& c) {
     thread_local std::vector<RayWork> run;
     run.clear();
     for (uint64_t pixel = first; pixel < last; ++pixel)
-      for (int s = 0; s < rs.spp; ++s)
+      for (int s = setup_.settings.first_sample(); s < setup_.settings.end_sample(); ++s)
         run.push_back(
             MakePrimaryRay(camera_, w, rs.seed, rs.spp, static_cast<uint32_t>(pixel), static_cast<uint32_t>(s)));
     node_->TraceRun(run, out, c);
   } else {
     for (uint64_t pixel = first; pixel < last; ++pixel) {
-      for (int s = 0; s < rs.spp; ++s) {
+      for (int s = setup_.settings.first_sample(); s < setup_.settings.end_sample(); ++s) {
         RayPacket p;
         p.ray = MakePrimaryRay(camera_, w, rs.seed, rs.spp, static_cast<uint32_t>(pixel), static_cast<uint32_t>(s));
         node_->StartRay(std::move(p), out, c);

@@ -205,6 +205,8 @@ void ToWire(const FrameSettings& s, wire::RenderSettings& out) {
   ToWire(s.camera.up, *out.mutable_camera_up());
   out.set_camera_vfov_deg(s.camera.vfov_deg);
   out.set_mode(s.mode == RecursionMode::kAccumulate ? wire::MODE_ACCUMULATE : wire::MODE_RETURN);
+  out.set_sample_first(static_cast<uint32_t>(s.sample_first));
+  out.set_sample_count(static_cast<uint32_t>(s.sample_count));
 }
 
 absl::StatusOr<FrameSettings> FromWire(const wire::RenderSettings& in) {
@@ -212,11 +214,15 @@ absl::StatusOr<FrameSettings> FromWire(const wire::RenderSettings& in) {
   if (in.width() < 1 || in.width() > 16384 || in.height() < 1 || in.height() > 16384)
     return Bad("settings: image size out of range 1..16384");
   if (in.spp() < 1 || in.spp() > 65536) return Bad("settings: spp out of range 1..65536");
+  if (in.sample_count() > 0 && uint64_t{in.sample_first()} + in.sample_count() > in.spp())
+    return Bad(absl::StrCat("settings: samples ", in.sample_first(), " + ", in.sample_count(), " past spp ", in.spp()));
   if (in.max_depth() > 64) return Bad("settings: max_depth out of range 0..64");
   if (!wire::RecursionMode_IsValid(in.mode())) return Bad("settings: unknown recursion mode");
   s.image = {static_cast<int>(in.width()), static_cast<int>(in.height())};
   s.render.max_depth = static_cast<int>(in.max_depth());
   s.render.spp = static_cast<int>(in.spp());
+  s.sample_first = static_cast<int>(in.sample_first());
+  s.sample_count = static_cast<int>(in.sample_count());
   s.render.seed = in.seed();
   TR_ASSIGN_OR_RETURN(s.render.background, FiniteVec(in.background(), "settings.background"));
   TR_ASSIGN_OR_RETURN(s.render.ambient, FiniteVec(in.ambient(), "settings.ambient"));

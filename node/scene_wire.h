@@ -60,6 +60,14 @@ struct FrameSettings {
   CameraSpec camera;
   RenderSettings render;
   RecursionMode mode = RecursionMode::kAccumulate;
+  // The samples of [0, render.spp) traced: [sample_first, sample_first +
+  // sample_count); sample_count 0 = all. Each sample is a function of the
+  // pixel and its index alone, and pixel sums are exact, so passes over
+  // the samples add up to the one-pass frame bit for bit.
+  int sample_first = 0;
+  int sample_count = 0;
+  int first_sample() const { return sample_count > 0 ? sample_first : 0; }
+  int end_sample() const { return sample_count > 0 ? sample_first + sample_count : render.spp; }
 };
 void ToWire(const FrameSettings& s, wire::RenderSettings& out);
 absl::StatusOr<FrameSettings> FromWire(const wire::RenderSettings& in);

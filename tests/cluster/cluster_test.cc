@@ -79,6 +79,31 @@ TEST_F(SevenNodeCluster, RemoteRenderIsBitIdenticalToEmbeddedOneSlot) {
   }
 }
 
+// `--passes` against daemons: the image after each pass reaches the CLI
+// (written to -o, with the previous pass's estimated error), and the last
+// equals a one-pass render's bit for bit.
+TEST_F(SevenNodeCluster, ProgressivePassesEndInTheOnePassImage) {
+  ScratchDir dir;
+  const std::string one = dir.path() + "/one.pfm", three = dir.path() + "/three.pfm";
+  const std::string args = absl::StrCat(" --width 64 --height 48 --spp 4 --coordinator ", cluster_->coordinator());
+  RunResult r = RunCli(absl::StrCat("render ", ScenePath("cornell.json"), " -o ", one, args));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = RunCli(absl::StrCat("render ", ScenePath("cornell.json"), " -o ", three, args, " --passes 3"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("pass 1/3: 1 of 4 spp"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("pass 2/3: 2 of 4 spp"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("pass 3/3: 4 of 4 spp"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("pass 2's estimated error: RMSE"), std::string::npos) << r.output;
+  auto a = ReadImage(one), b = ReadImage(three);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->pixels, b->pixels);
+  // More passes than samples: bad input, exit 2.
+  r = RunCli(absl::StrCat("render ", ScenePath("cornell.json"), " -o ", three, args, " --passes 5"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("passes: 5 is not between 1 and the frame's 4 samples per pixel"), std::string::npos)
+      << r.output;
+}
+
 TEST_F(SevenNodeCluster, StatusListsEverySlotHealthy) {
   const RunResult r = RunCli(absl::StrCat("status --coordinator ", cluster_->coordinator()));
   ASSERT_EQ(r.exit_code, 0) << r.output;

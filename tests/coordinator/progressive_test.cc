@@ -1,0 +1,87 @@
+// Progressive frames (`--passes`): spp in K passes over the samples, the
+// image after each; the last equals the one-pass frame bit for bit in
+// every layout and mode, since each sample is a function of its pixel and
+// index and the pixel sums are exact.
+#include <gtest/gtest.h>
+
+#include "common/scene_loader.h"
+#include "coordinator/frame_renderer.h"
+#include "tests/testing/test_support.h"
+
+namespace treeray {
+namespace {
+
+using ::treeray::testing::ScenePath;
+
+struct Layout {
+  const char* scene;
+  int nodes;
+  RecursionMode mode;
+};
+
+class ProgressiveTest : public ::testing::TestWithParam<Layout> {};
+
+Scene Small(const char* name) {
+  auto scene = LoadSceneFile(ScenePath(name));
+  EXPECT_TRUE(scene.ok()) << scene.status();
+  scene->image = {40, 30};
+  scene->render.spp = 5;  // passes of unequal sizes
+  return *std::move(scene);
+}
+
+TEST_P(ProgressiveTest, LastPassIsTheOnePassFrameBitForBit) {
+  const Layout l = GetParam();
+  RenderOptions o;
+  o.nodes = l.nodes;
+  o.threads = 2;
+  o.mode = l.mode;
+  auto one = RenderFrame(Small(l.scene), o);
+  ASSERT_TRUE(one.ok()) << one.status();
+  for (int passes : {2, 3, 5}) {
+    std::vector<PassImage> seen;
+    std::vector<Image> images;
+    o.passes = passes;
+    o.on_pass = [&](const PassImage& p) {
+      seen.push_back(p);
+      images.push_back(*p.image);
+    };
+    auto progressive = RenderFrame(Small(l.scene), o);
+    ASSERT_TRUE(progressive.ok()) << progressive.status();
+    ASSERT_EQ(seen.size(), static_cast<size_t>(passes));
+    for (int k = 0; k < passes; ++k) {
+      EXPECT_EQ(seen[k].pass, k + 1);
+      EXPECT_EQ(seen[k].passes, passes);
+      EXPECT_EQ(seen[k].samples, 5 * (k + 1) / passes);
+      EXPECT_EQ(seen[k].spp, 5);
+    }
+    EXPECT_EQ(progressive->image.pixels, one->image.pixels) << passes << " passes";
+    EXPECT_EQ(images.back().pixels, one->image.pixels) << passes << " passes";
+    EXPECT_EQ(progressive->stats.counters.TotalRays(), one->stats.counters.TotalRays()) << passes << " passes";
+    EXPECT_EQ(progressive->stats.passes, passes);
+    // The passes before differ: fewer samples.
+    EXPECT_NE(images.front().pixels, one->image.pixels) << passes << " passes";
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Layouts, ProgressiveTest,
+                         ::testing::Values(Layout{"cornell.json", 1, RecursionMode::kAccumulate},
+                                           Layout{"cornell.json", 7, RecursionMode::kAccumulate},
+                                           Layout{"stiff-glass.json", 7, RecursionMode::kReturn}),
+                         [](const auto& info) {
+                           return absl::StrCat(info.index, "_nodes", info.param.nodes,
+                                               info.param.mode == RecursionMode::kReturn ? "_return" : "_accumulate");
+                         });
+
+TEST(Progressive, MorePassesThanSamplesIsBadInput) {
+  RenderOptions o;
+  o.passes = 6;
+  auto r = RenderFrame(Small("cornell.json"), o);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("passes: 6 is not between 1 and the frame's 5 samples per pixel"),
+            std::string::npos)
+      << r.status();
+}
+
+}  // namespace
+}  // namespace treeray
