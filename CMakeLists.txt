@@ -27,6 +27,14 @@ find_package(embree 3 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
 find_package(assimp CONFIG REQUIRED)
 find_package(tinyobjloader CONFIG REQUIRED)
+# civetweb (the /metrics endpoints and the coordinator's web view): its
+# CMake package in Debian 12 names a civetweb executable the -dev package
+# does not ship, so the header and library are found directly.
+find_path(CIVETWEB_INCLUDE_DIR civetweb.h REQUIRED)
+find_library(CIVETWEB_LIBRARY civetweb REQUIRED)
+add_library(civetweb::civetweb UNKNOWN IMPORTED)
+set_target_properties(civetweb::civetweb PROPERTIES IMPORTED_LOCATION ${CIVETWEB_LIBRARY}
+                                                    INTERFACE_INCLUDE_DIRECTORIES ${CIVETWEB_INCLUDE_DIR})
 # The daemons' container image builds with both off: it needs neither
 # GoogleTest nor OpenImageIO (deploy/Dockerfile).
 option(TREERAY_TESTS "Build the tests and benchmarks" ON)

@@ -4,9 +4,11 @@ add_library(treeray_common
   element_store.cc
   embree_device.cc
   geometry.cc
+  http_server.cc
   image.cc
   interval_rules.cc
   interval_tree.cc
+  log_line.cc
   intersector.cc
   slot_intersector.cc
   mesh_loader.cc
@@ -29,7 +31,7 @@ target_link_libraries(treeray_common
   PUBLIC absl::status absl::statusor absl::strings absl::str_format absl::synchronization
          absl::flat_hash_map absl::flat_hash_set absl::btree glm::glm embree Threads::Threads
   PRIVATE treeray_warnings nlohmann_json::nlohmann_json assimp::assimp tinyobjloader::tinyobjloader
-          ${CMAKE_DL_LIBS} PNG::PNG)
+          ${CMAKE_DL_LIBS} PNG::PNG civetweb::civetweb)
 
 # OpenImageIO and the 300-odd libraries it pulls in live in a module that
 # common/image.cc loads on first use, beside the executables.

@@ -23,6 +23,7 @@
 #include "node/placement.h"
 #include "node/scene_wire.h"
 #include "node/transport.h"
+#include "common/log_line.h"
 
 namespace treeray {
 namespace {
@@ -124,7 +125,7 @@ absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot want
         m.address = address;
         m.stub = wire::NodeService::NewStub(options_.channels(address));
         it = spares_.end() - 1;
-        if (options_.log) std::fprintf(stderr, "treeray-coordinator: spare registered at %s\n", address.c_str());
+        if (options_.log) LogF("treeray-coordinator", "spare registered at %s\n", address.c_str());
       }
       it->memory_bytes = memory_bytes;
       it->last_seen = now;
@@ -138,7 +139,7 @@ absl::StatusOr<Slot> Coordinator::Register(const std::string& address, Slot want
   m.last_seen = now;
   if (m.address == address) return wanted;  // a heartbeat: nothing changed
   if (options_.log)
-    std::fprintf(stderr, "treeray-coordinator: slot %u %s %s\n", wanted,
+    LogF("treeray-coordinator", "slot %u %s %s\n", wanted,
                  m.address.empty() ? "registered at" : "re-registered at", address.c_str());
   m.address = address;
   m.stub = wire::NodeService::NewStub(options_.channels(address));
@@ -300,7 +301,7 @@ absl::Status Coordinator::PlaceScene() {
   for (Slot k = 1; k <= n; ++k)
     if (members_[k - 1].stub == stubs[k - 1]) members_[k - 1].placed_version = version;
   if (options_.log)
-    std::fprintf(stderr, "treeray-coordinator: placed %zu elements over %u slots (capacity %llu)\n",
+    LogF("treeray-coordinator", "placed %zu elements over %u slots (capacity %llu)\n",
                  static_cast<size_t>(elements), n, static_cast<unsigned long long>(capacity_));
   return absl::OkStatus();
 }
@@ -316,8 +317,12 @@ absl::Status Coordinator::EnsurePlaced(const std::vector<wire::NodeService::Stub
     absl::MutexLock lock(&mu_);
     need_place |= st.scene_version() != scene_version_;
   }
-  if (need_place) TR_RETURN_IF_ERROR(PlaceScene());
-
+  if (need_place) {
+    const auto t0 = Clock::now();
+    const absl::Status placed = PlaceScene();
+    Record("placement", placed, Seconds(t0));
+    TR_RETURN_IF_ERROR(placed);
+  }
   return absl::OkStatus();
 }
 
@@ -473,8 +478,49 @@ absl::Status Coordinator::CollectFrames(const std::vector<wire::NodeService::Stu
   return absl::OkStatus();
 }
 
+Activity Coordinator::activity() const {
+  absl::MutexLock lock(&activity_mu_);
+  return activity_;
+}
+
+void Coordinator::Record(const char* step, const absl::Status& status, double seconds, const FrameResult* frame) {
+  absl::MutexLock lock(&activity_mu_);
+  Activity::Step& s = std::string(step) == "frame" ? activity_.frames
+                      : std::string(step) == "placement" ? activity_.placements
+                                                          : activity_.edits;
+  ++s.count;
+  s.seconds += seconds;
+  if (!status.ok()) ++activity_.errors[{step, absl::StatusCodeToString(status.code())}];
+  if (frame != nullptr) {
+    activity_.trace_seconds += frame->stats.trace_seconds;
+    activity_.last = frame->stats;
+  }
+}
+
+void Coordinator::RecordImage(const Image& image, int pass, int passes) {
+  auto copy = std::make_shared<const Image>(image);
+  absl::MutexLock lock(&activity_mu_);
+  activity_.image = std::move(copy);
+  activity_.pass = pass;
+  activity_.passes = passes;
+  ++activity_.image_version;
+}
+
 absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request) {
   absl::MutexLock frame_lock(&frame_mu_);
+  const auto t0 = Clock::now();
+  FrameRequest recorded = request;
+  recorded.on_pass = [this, &request](const PassImage& p) {
+    RecordImage(*p.image, p.pass, p.passes);
+    if (request.on_pass) request.on_pass(p);
+  };
+  auto result = RenderPasses(recorded);
+  Record("frame", result.status(), Seconds(t0), result.ok() ? &*result : nullptr);
+  if (result.ok() && request.passes == 1) RecordImage(result->image, 1, 1);
+  return result;
+}
+
+absl::StatusOr<FrameResult> Coordinator::RenderPasses(const FrameRequest& request) {
   if (request.passes == 1) return RenderSamples(request, 0, 0);
   int spp = request.spp;
   {
@@ -583,7 +629,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderSamples(const FrameRequest& reque
     for (size_t i = 0; i < lost.size(); ++i) {
       std::string event =
           absl::StrCat("slot ", lost[i].first, " lost at ", at, ", ", how[i], absl::StrFormat(" in %.1f s", seconds));
-      if (options_.log) std::fprintf(stderr, "treeray-coordinator: %s\n", event.c_str());
+      if (options_.log) LogF("treeray-coordinator", "%s\n", event.c_str());
       if (request.event) request.event(event);
       events.push_back(std::move(event));
     }
@@ -1089,6 +1135,14 @@ absl::StatusOr<wire::EditSummary> Coordinator::Edit(const std::string& edits_jso
                                                     std::map<std::string, std::string> files) {
   absl::MutexLock frame_lock(&frame_mu_);  // an edit during a frame waits for it
   const auto t0 = Clock::now();
+  auto summary = ApplyEdit(edits_json, std::move(files));
+  Record("edit", summary.status(), Seconds(t0));
+  return summary;
+}
+
+absl::StatusOr<wire::EditSummary> Coordinator::ApplyEdit(const std::string& edits_json,
+                                                         std::map<std::string, std::string> files) {
+  const auto t0 = Clock::now();
   std::shared_ptr<const SceneSource> source;
   std::shared_ptr<wire::NodeService::Stub> root;
   bool placed = true;
@@ -1135,7 +1189,7 @@ absl::StatusOr<wire::EditSummary> Coordinator::Edit(const std::string& edits_jso
     }
     summary.set_seconds(Seconds(t0));
     if (options_.log)
-      std::fprintf(stderr, "treeray-coordinator: edit: %d operations, %zu elements out, %zu in%s%s\n",
+      LogF("treeray-coordinator", "edit: %d operations, %zu elements out, %zu in%s%s\n",
                    change.operations, change.removals.size(), change.inserts.size(), replace ? "; placed again: " : "",
                    why.c_str());
   };

@@ -113,6 +113,24 @@ struct FrameResult {
 // transport failure (UNAVAILABLE, DEADLINE_EXCEEDED) says it is unreachable.
 absl::Status NodeStepError(const std::string& where, const std::string& step, const grpc::Status& st);
 
+// What the coordinator did since it started, for /metrics and the web
+// view: counts and seconds of frames, placements and edits, failures by
+// step and code, and the latest frame's figures and image (a progressive
+// frame's after each pass).
+struct Activity {
+  struct Step {
+    uint64_t count = 0;
+    double seconds = 0;
+  };
+  Step frames, placements, edits;
+  double trace_seconds = 0;
+  std::map<std::pair<std::string, std::string>, uint64_t> errors;  // (step, code)
+  std::optional<FrameStats> last;  // the latest frame that ended
+  std::shared_ptr<const Image> image;  // the latest image, whole or a pass's
+  int pass = 0, passes = 0;            // of that image
+  uint64_t image_version = 0;          // grows with each image
+};
+
 class Coordinator {
  public:
   explicit Coordinator(CoordinatorOptions options);
@@ -147,6 +165,7 @@ class Coordinator {
   absl::StatusOr<std::vector<wire::NodeStatus>> InspectSlots();
   uint64_t element_count() const;  // the loaded scene's, as edited
   wire::ClusterStatus Status();
+  Activity activity() const;
 
  private:
   struct Member {
@@ -158,6 +177,10 @@ class Coordinator {
     uint64_t memory_bytes = 0;
     absl::Time last_seen;  // its last registration (heartbeat)
   };
+  absl::StatusOr<wire::EditSummary> ApplyEdit(const std::string& edits_json, std::map<std::string, std::string> files)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
+  // RenderFrame under the frame lock: one pass, or `passes` of them.
+  absl::StatusOr<FrameResult> RenderPasses(const FrameRequest& request) ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   // The samples [sample_first, sample_first + sample_count) of a frame
   // (0, 0: all), re-run whole on the repaired tree when a node is lost.
   absl::StatusOr<FrameResult> RenderSamples(const FrameRequest& request, int sample_first, int sample_count)
@@ -203,6 +226,12 @@ class Coordinator {
   std::unique_ptr<grpc::ClientContext> Context(absl::Duration deadline) const;
 
   const CoordinatorOptions options_;
+  // Records a step's end (and an image) in activity_.
+  void Record(const char* step, const absl::Status& status, double seconds, const FrameResult* frame = nullptr);
+  void RecordImage(const Image& image, int pass, int passes);
+  mutable absl::Mutex activity_mu_;
+  Activity activity_ ABSL_GUARDED_BY(activity_mu_);
+
   mutable absl::Mutex mu_;     // membership and scene
   std::vector<Member> members_ ABSL_GUARDED_BY(mu_);  // index = slot - 1
   std::vector<Member> spares_ ABSL_GUARDED_BY(mu_);   // in the order they came

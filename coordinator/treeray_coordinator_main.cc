@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <string>
 
+#include "coordinator/web_view.h"
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
@@ -12,13 +13,18 @@
 #include "coordinator/coordinator.h"
 #include "node/daemon.h"
 #include "node/transport_flags.h"
+#include "common/log_line.h"
 
 ABSL_FLAG(std::string, listen, "0.0.0.0:7100", "HOST:PORT to serve the coordinator service on (port 0 = any free one)");
 ABSL_FLAG(int, nodes, 0, "slots of the tree: node daemons to wait for (required)");
+ABSL_FLAG(std::string, log_format, "text", "stderr lines: text (\"program: message\") or json (one object per line)");
 ABSL_FLAG(uint64_t, capacity, 0, "elements a slot holds before it balances (0 = ceil(E/N))");
 ABSL_FLAG(std::string, max_upload, "8G",
           "BYTES a scene upload may hold, files together (suffix K, M, G or T for powers of 1024)");
 ABSL_FLAG(int, max_renders, 4, "renders running or waiting at once; more are refused (RESOURCE_EXHAUSTED)");
+ABSL_FLAG(std::string, http, "",
+          "HOST:PORT for the read-only web view of the tree and /metrics over HTTP (port 0 = any free one); "
+          "off when empty");
 ABSL_FLAG(absl::Duration, wait_for_node, absl::Seconds(30),
           "how long a frame that lost a node waits for a spare or for the node to return before it fails "
           "naming the slot (a render's own --wait-for-node overrides it)");
@@ -27,9 +33,13 @@ namespace treeray {
 namespace {
 
 int Main() {
+  if (absl::Status st = SetLogFormat(absl::GetFlag(FLAGS_log_format)); !st.ok()) {
+    std::fprintf(stderr, "%s: error: %s\n", "treeray-coordinator", std::string(st.message()).c_str());
+    return 2;
+  }
   const int nodes = absl::GetFlag(FLAGS_nodes);
   if (nodes < 1 || nodes > 1 << 20) {
-    std::fprintf(stderr, "treeray-coordinator: error: --nodes: must be 1..1048576\n");
+    LogF("treeray-coordinator", "error: --nodes: must be 1..1048576\n");
     return 2;
   }
   CoordinatorOptions options;
@@ -38,31 +48,31 @@ int Main() {
   options.poll_interval = absl::Milliseconds(5);
   options.wait_for_node = absl::GetFlag(FLAGS_wait_for_node);
   if (options.wait_for_node < absl::ZeroDuration() || options.wait_for_node > absl::Hours(24)) {
-    std::fprintf(stderr, "treeray-coordinator: error: --wait-for-node: must be 0..24h\n");
+    LogF("treeray-coordinator", "error: --wait-for-node: must be 0..24h\n");
     return 2;
   }
   options.heartbeat_timeout = absl::Seconds(15);  // three of the nodes' 5 s heartbeats
   auto transport = TransportFromFlags(/*daemon=*/true);
   if (!transport.ok()) {
-    std::fprintf(stderr, "treeray-coordinator: error: %s\n", std::string(transport.status().message()).c_str());
+    LogF("treeray-coordinator", "error: %s\n", std::string(transport.status().message()).c_str());
     return 2;
   }
   ServiceOptions service_options;
   auto token = TokenFromFlags();
   if (!token.ok()) {
-    std::fprintf(stderr, "treeray-coordinator: error: %s\n", std::string(token.status().message()).c_str());
+    LogF("treeray-coordinator", "error: %s\n", std::string(token.status().message()).c_str());
     return 2;
   }
   service_options.token = *token;
   service_options.tls = transport->secure();
   auto max_upload = ParseByteCount(absl::GetFlag(FLAGS_max_upload));
   if (!max_upload.ok()) {
-    std::fprintf(stderr, "treeray-coordinator: error: --max-upload: %s\n", std::string(max_upload.status().message()).c_str());
+    LogF("treeray-coordinator", "error: --max-upload: %s\n", std::string(max_upload.status().message()).c_str());
     return 2;
   }
   service_options.max_upload_bytes = *max_upload;
   if (absl::GetFlag(FLAGS_max_renders) < 1) {
-    std::fprintf(stderr, "treeray-coordinator: error: --max-renders: must be >= 1\n");
+    LogF("treeray-coordinator", "error: --max-renders: must be >= 1\n");
     return 2;
   }
   service_options.max_renders = absl::GetFlag(FLAGS_max_renders);
@@ -74,13 +84,24 @@ int Main() {
   // Nodes show a certificate (mTLS); a CLI need not, and gives the token.
   auto server = StartServer(listen, &service, transport->ServerCredentials(ClientCerts::kVerifyIfGiven));
   if (!server.ok()) {
-    std::fprintf(stderr, "treeray-coordinator: error: %s\n", std::string(server.status().message()).c_str());
+    LogF("treeray-coordinator", "error: %s\n", std::string(server.status().message()).c_str());
     return 1;
   }
-  std::fprintf(stderr, "treeray-coordinator: ready on %s, waiting for %d nodes\n",
+  std::unique_ptr<HttpServer> http;
+  if (const std::string at = absl::GetFlag(FLAGS_http); !at.empty()) {
+    auto started = StartWebView(at, &coordinator);
+    if (!started.ok()) {
+      LogF("treeray-coordinator", "error: --http: %s\n", std::string(started.status().message()).c_str());
+      return 1;
+    }
+    http = *std::move(started);
+    LogF("treeray-coordinator", "web view at http://%s/ (metrics at /metrics)\n", http->address().c_str());
+  }
+  LogF("treeray-coordinator", "ready on %s, waiting for %d nodes\n",
                WithPort(listen, server->port).c_str(), nodes);
   const int sig = WaitForTermination();
-  std::fprintf(stderr, "treeray-coordinator: signal %d, stopping\n", sig);
+  LogF("treeray-coordinator", "signal %d, stopping\n", sig);
+  http.reset();
   server->server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
   return 0;
 }

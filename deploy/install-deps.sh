@@ -16,6 +16,8 @@ daemon_packages=(
   libabsl-dev libglm-dev libembree-dev libpng-dev
   # scene loading: JSON, PLY (assimp), OBJ (tinyobjloader)
   nlohmann-json3-dev libassimp-dev libtinyobjloader-dev
+  # HTTP: /metrics and the coordinator's web view
+  libcivetweb-dev
 )
 packages=(
   "${daemon_packages[@]}" git
@@ -27,6 +29,8 @@ packages=(
   povray gnuplot-nox python3
   # deployment checks (compose validation, manifest parsing, namespaces)
   iproute2 python3-yaml docker-compose
+  # the web view's test (headless)
+  chromium
 )
 case "${1:-all}" in
   all) ;;

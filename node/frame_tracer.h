@@ -80,6 +80,8 @@ class FrameTracer {
   SlotCounters counters();
   std::vector<LinkTraffic> traffic();
   double first_pixel_seconds() const { return first_pixel_seconds_.load(); }
+  // Since the frame started here.
+  double seconds() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
 
   // The reactor for one peer's incoming stream; it holds `self` (this
   // frame's owner) until the stream ends.

@@ -19,6 +19,7 @@
 #include "node/placement.h"
 #include "node/scene_wire.h"
 #include "node/tree_edit.h"
+#include "common/log_line.h"
 
 namespace treeray {
 namespace {
@@ -155,7 +156,7 @@ grpc::Status NodeHost::Configure(grpc::ServerContext*, const wire::NodeConfig* i
   peers_.clear();
   peers_.resize(cfg->slot_count + 1);
   if (options_.log)
-    std::fprintf(stderr, "treeray-node: slot %u of %u configured (scene version %llu)\n", cfg->slot,
+    LogF("treeray-node", "slot %u of %u configured (scene version %llu)\n", cfg->slot,
                  cfg->slot_count, static_cast<unsigned long long>(cfg->scene_version));
   return grpc::Status::OK;
 }
@@ -236,6 +237,14 @@ absl::StatusOr<wire::PlaceReply> NodeHost::PlaceWhole(std::shared_ptr<const Elem
 
 grpc::Status NodeHost::Place(grpc::ServerContext* context, grpc::ServerReader<wire::ElementBatch>* reader,
                              wire::PlaceReply* reply) {
+  const auto t0 = std::chrono::steady_clock::now();
+  grpc::Status st = PlaceSlot(context, reader, reply);
+  metrics_.Step("place", st, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  return st;
+}
+
+grpc::Status NodeHost::PlaceSlot(grpc::ServerContext* context, grpc::ServerReader<wire::ElementBatch>* reader,
+                                 wire::PlaceReply* reply) {
   grpc::Status claim;
   std::shared_ptr<const Config> cfg = ClaimPlacement(&claim);
   if (!cfg) return claim;
@@ -302,8 +311,8 @@ grpc::Status NodeHost::Place(grpc::ServerContext* context, grpc::ServerReader<wi
   const double build_s = since(t0) - receive_s - balance_s;
   for (std::thread& t : senders) t.join();
   if (options_.log)
-    std::fprintf(stderr,
-                 "treeray-node: slot %u: placed: %llu elements received in %.2f s, balanced in %.2f s, built in "
+    LogF("treeray-node",
+                 "slot %u: placed: %llu elements received in %.2f s, balanced in %.2f s, built in "
                  "%.2f s, children done at %.2f s\n",
                  cfg->slot, static_cast<unsigned long long>(received), receive_s, balance_s, build_s, since(t0));
   if (!built.ok()) return Fail(grpc::StatusCode::INTERNAL, where + std::string(built.message()));
@@ -374,7 +383,7 @@ grpc::Status NodeHost::StartFrame(grpc::ServerContext*, const wire::FrameSetup* 
   latest_ = f;
   ++frame_generation_;
   if (options_.log)
-    std::fprintf(stderr, "treeray-node: slot %u: frame %llu started\n", cfg->slot,
+    LogF("treeray-node", "slot %u: frame %llu started\n", cfg->slot,
                  static_cast<unsigned long long>(f->id()));
   return grpc::Status::OK;
 }
@@ -400,6 +409,7 @@ grpc::Status NodeHost::CollectFrame(grpc::ServerContext*, const wire::FrameQuery
   std::shared_ptr<FrameTracer> f = CurrentFrame(query->frame(), &error);
   if (!f) return error;
   CloseFrame(f);
+  metrics_.Frame(f->counters(), f->traffic(), f->seconds(), f->error());
   if (absl::Status st = f->error(); !st.ok()) return ToGrpc(st);
   bool ok = true;
   f->film().ForEachTile([&](uint32_t first, const ExactSum* sums, uint32_t count) {
@@ -436,6 +446,25 @@ grpc::Status NodeHost::AbortFrame(grpc::ServerContext*, const wire::FrameQuery* 
   }
   CloseFrame(f);
   return grpc::Status::OK;
+}
+
+std::string NodeHost::MetricsText() {
+  NodeMetrics::Gauges g;
+  {
+    absl::MutexLock lock(&mu_);
+    if (config_) {
+      g.slot = config_->slot;
+      g.slot_count = config_->slot_count;
+      g.capacity = config_->capacity;
+    }
+    if (processor_) {
+      g.elements = processor_->size();
+      g.store_bytes = processor_->elements().HeapBytes();
+    }
+  }
+  g.rays_handled = rays_handled_.load();
+  g.memory = ReadProcessMemory();
+  return metrics_.Text(g);
 }
 
 grpc::Status NodeHost::GetStatus(grpc::ServerContext*, const wire::Empty*, wire::NodeStatus* status) {
@@ -593,6 +622,13 @@ absl::Status NodeHost::RepairRules(const Config& cfg, SlotState& s, SlotEdit& ed
 }
 
 grpc::Status NodeHost::Edit(grpc::ServerContext*, const wire::EditBatch* in, wire::EditReply* reply) {
+  const auto t0 = std::chrono::steady_clock::now();
+  grpc::Status st = EditSlot(in, reply);
+  metrics_.Step("edit", st, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  return st;
+}
+
+grpc::Status NodeHost::EditSlot(const wire::EditBatch* in, wire::EditReply* reply) {
   absl::MutexLock serial(&edit_mu_);
   // The slot's store and BVH are made again here and the ones before
   // freed: glibc keeps what each thread's arena freed unless told, and a

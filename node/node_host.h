@@ -19,6 +19,7 @@
 #include "common/embree_device.h"
 #include "common/interval_tree.h"
 #include "node/frame_tracer.h"
+#include "node/node_metrics.h"
 #include "node/processor.h"
 #include "proto/cluster.grpc.pb.h"
 
@@ -67,6 +68,8 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
   absl::StatusOr<wire::PlaceReply> PlaceWhole(std::shared_ptr<const ElementStore> elements);
   grpc::Status Place(grpc::ServerContext*, grpc::ServerReader<wire::ElementBatch>* reader,
                      wire::PlaceReply* reply) override;
+  // What it counted since it started, as Prometheus text (/metrics).
+  std::string MetricsText();
   grpc::Status StartFrame(grpc::ServerContext*, const wire::FrameSetup* setup, wire::Empty*) override;
   grpc::Status Poll(grpc::ServerContext*, const wire::FrameQuery* query, wire::FrameState* state) override;
   grpc::Status CollectFrame(grpc::ServerContext*, const wire::FrameQuery* query,
@@ -142,8 +145,13 @@ class NodeHost final : public wire::NodeService::WithCallbackMethod_Exchange<wir
                            Rebuilds* rebuilt);
   static void Summarize(const SlotState& state, wire::SlotSummary& out);
 
+  // Place and Edit, timed and counted by the overrides.
+  grpc::Status PlaceSlot(grpc::ServerContext*, grpc::ServerReader<wire::ElementBatch>* reader, wire::PlaceReply* reply);
+  grpc::Status EditSlot(const wire::EditBatch* batch, wire::EditReply* reply);
+
   const NodeOptions options_;
   const int threads_;
+  NodeMetrics metrics_;
   std::shared_ptr<EmbreeDevice> device_;
 
   absl::Mutex mu_;

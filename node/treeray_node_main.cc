@@ -8,6 +8,8 @@
 #include <string>
 #include <thread>
 
+#include "common/http_server.h"
+#include "common/metrics_text.h"
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
@@ -20,6 +22,7 @@
 #include "node/grpc_status.h"
 #include "node/node_host.h"
 #include "node/transport_flags.h"
+#include "common/log_line.h"
 
 ABSL_FLAG(std::string, listen, "0.0.0.0:7000", "HOST:PORT to serve the node service on (port 0 = any free one)");
 ABSL_FLAG(std::string, coordinator, "", "HOST:PORT of the treeray-coordinator to register with (required)");
@@ -30,6 +33,9 @@ ABSL_FLAG(std::string, advertise, "",
           "HOST:PORT the coordinator and peers reach this node at; default: --listen's host (this host's name "
           "when it is 0.0.0.0) with the bound port");
 ABSL_FLAG(int, threads, 0, "tracing workers (0 = all cores)");
+ABSL_FLAG(std::string, log_format, "text", "stderr lines: text (\"program: message\") or json (one object per line)");
+ABSL_FLAG(std::string, metrics, "",
+          "HOST:PORT to serve /metrics on over HTTP (Prometheus text format; port 0 = any free one); off when empty");
 ABSL_FLAG(std::string, memory, "",
           "BYTES this node may hold (suffix K, M, G or T for powers of 1024); a share that needs more fails "
           "placement naming the slot; default: the machine's physical memory");
@@ -50,9 +56,13 @@ std::string AdvertisedAddress(const std::string& listen, int port) {
 }
 
 int Main() {
+  if (absl::Status st = SetLogFormat(absl::GetFlag(FLAGS_log_format)); !st.ok()) {
+    std::fprintf(stderr, "%s: error: %s\n", "treeray-node", std::string(st.message()).c_str());
+    return 2;
+  }
   const std::string coordinator = absl::GetFlag(FLAGS_coordinator);
   if (coordinator.empty()) {
-    std::fprintf(stderr, "treeray-node: error: --coordinator HOST:PORT is required\n");
+    LogF("treeray-node", "error: --coordinator HOST:PORT is required\n");
     return 2;
   }
   uint32_t slot = absl::GetFlag(FLAGS_slot);
@@ -63,14 +73,14 @@ int Main() {
     const size_t dash = host.rfind('-');
     uint32_t ordinal = 0;
     if (dash == std::string::npos || !absl::SimpleAtoi(host.substr(dash + 1), &ordinal)) {
-      std::fprintf(stderr, "treeray-node: error: --slot_from_ordinal: host name '%s' does not end in -ORDINAL\n",
+      LogF("treeray-node", "error: --slot_from_ordinal: host name '%s' does not end in -ORDINAL\n",
                    host.c_str());
       return 2;
     }
     slot = ordinal + 1;
   }
   if (absl::GetFlag(FLAGS_threads) < 0) {
-    std::fprintf(stderr, "treeray-node: error: --threads: must be >= 0\n");
+    LogF("treeray-node", "error: --threads: must be >= 0\n");
     return 2;
   }
   NodeOptions options;
@@ -78,7 +88,7 @@ int Main() {
   if (!absl::GetFlag(FLAGS_memory).empty()) {
     auto bytes = ParseByteCount(absl::GetFlag(FLAGS_memory));
     if (!bytes.ok()) {
-      std::fprintf(stderr, "treeray-node: error: --memory: %s\n", std::string(bytes.status().message()).c_str());
+      LogF("treeray-node", "error: --memory: %s\n", std::string(bytes.status().message()).c_str());
       return 2;
     }
     options.memory_bytes = *bytes;
@@ -86,12 +96,12 @@ int Main() {
   const uint64_t memory = options.memory_bytes > 0 ? options.memory_bytes : PhysicalMemoryBytes();
   auto transport = TransportFromFlags(/*daemon=*/true);
   if (!transport.ok()) {
-    std::fprintf(stderr, "treeray-node: error: %s\n", std::string(transport.status().message()).c_str());
+    LogF("treeray-node", "error: %s\n", std::string(transport.status().message()).c_str());
     return 2;
   }
   auto token = TokenFromFlags();
   if (!token.ok()) {
-    std::fprintf(stderr, "treeray-node: error: %s\n", std::string(token.status().message()).c_str());
+    LogF("treeray-node", "error: %s\n", std::string(token.status().message()).c_str());
     return 2;
   }
   options.channels = transport->Channels();
@@ -102,10 +112,22 @@ int Main() {
   // certificate from the cluster's CA.
   auto server = StartServer(listen, &host, transport->ServerCredentials(ClientCerts::kRequire));
   if (!server.ok()) {
-    std::fprintf(stderr, "treeray-node: error: %s\n", std::string(server.status().message()).c_str());
+    LogF("treeray-node", "error: %s\n", std::string(server.status().message()).c_str());
     return 1;
   }
   const std::string address = AdvertisedAddress(listen, server->port);
+  std::unique_ptr<HttpServer> metrics;
+  if (const std::string at = absl::GetFlag(FLAGS_metrics); !at.empty()) {
+    auto started = HttpServer::Start(at, {{"/metrics", [&host](const std::string&) {
+                                            return HttpResponse{200, MetricsText::kContentType, host.MetricsText()};
+                                          }}});
+    if (!started.ok()) {
+      LogF("treeray-node", "error: --metrics: %s\n", std::string(started.status().message()).c_str());
+      return 1;
+    }
+    metrics = *std::move(started);
+    LogF("treeray-node", "metrics at http://%s/metrics\n", metrics->address().c_str());
+  }
 
   // Registers, then keeps registering as a heartbeat: a coordinator that
   // restarted learns the node again.
@@ -133,10 +155,10 @@ int Main() {
         // A spare waits, heartbeating, until a frame that lost a node
         // gives it the slot (it learns which from its configuration).
         if (reply.slot() != said_slot && reply.slot() == 0)
-          std::fprintf(stderr, "treeray-node: spare ready at %s (all %u slots are taken; listening on %s, coordinator %s)\n",
+          LogF("treeray-node", "spare ready at %s (all %u slots are taken; listening on %s, coordinator %s)\n",
                        address.c_str(), reply.slot_count(), WithPort(listen, server->port).c_str(), coordinator.c_str());
         else if (reply.slot() != said_slot)
-          std::fprintf(stderr, "treeray-node: slot %u of %u ready at %s (listening on %s, coordinator %s)\n",
+          LogF("treeray-node", "slot %u of %u ready at %s (listening on %s, coordinator %s)\n",
                        reply.slot(), reply.slot_count(), address.c_str(), WithPort(listen, server->port).c_str(),
                        coordinator.c_str());
         said_slot = reply.slot();
@@ -145,23 +167,24 @@ int Main() {
         if (st.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
             st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED ||
             st.error_code() == grpc::StatusCode::UNAUTHENTICATED) {
-          std::fprintf(stderr, "treeray-node: error: coordinator %s refused: %s\n", coordinator.c_str(),
+          LogF("treeray-node", "error: coordinator %s refused: %s\n", coordinator.c_str(),
                        st.error_message().c_str());
           exit_code = 2;
           kill(getpid(), SIGTERM);
           return;
         }
         if (st.error_message() != last_error)
-          std::fprintf(stderr, "treeray-node: coordinator %s not reachable %s(%s%s); retrying\n", coordinator.c_str(),
+          LogF("treeray-node", "coordinator %s not reachable %s(%s%s); retrying\n", coordinator.c_str(),
                        ready ? "" : "yet ", st.error_message().c_str(), transport->Hint(st).c_str());
         last_error = st.error_message();
       }
     } while (!stop.WaitForNotificationWithTimeout(ready ? absl::Seconds(5) : absl::Seconds(1)));
   });
   const int sig = WaitForTermination();
-  if (exit_code.load() == 0) std::fprintf(stderr, "treeray-node: signal %d, stopping\n", sig);
+  if (exit_code.load() == 0) LogF("treeray-node", "signal %d, stopping\n", sig);
   stop.Notify();
   registrar.join();
+  metrics.reset();
   server->server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
   host.Stop();
   return exit_code.load();
