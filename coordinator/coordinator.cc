@@ -514,52 +514,78 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
     RecordImage(*p.image, p.pass, p.passes);
     if (request.on_pass) request.on_pass(p);
   };
+  recorded.on_tile = [this, &request](const PassImage& p) {
+    RecordImage(*p.image, p.pass, p.passes);
+    if (request.on_tile) request.on_tile(p);
+  };
   auto result = RenderPasses(recorded);
   Record("frame", result.status(), Seconds(t0), result.ok() ? &*result : nullptr);
-  if (result.ok() && request.passes == 1) RecordImage(result->image, 1, 1);
+  if (result.ok() && request.passes == 1 && request.tiles == 1) RecordImage(result->image, 1, 1);
   return result;
 }
 
 absl::StatusOr<FrameResult> Coordinator::RenderPasses(const FrameRequest& request) {
-  if (request.passes == 1) return RenderSamples(request, 0, 0);
+  if (request.passes == 1 && request.tiles == 1) return RenderSamples(request, FrameSlice{});
   int spp = request.spp;
+  uint64_t pixels = 0;
   {
     absl::MutexLock lock(&mu_);
     if (!scene_) return absl::FailedPreconditionError("render: no scene is loaded");
-    if (spp <= 0) spp = scene_->scene().render.spp;
+    const Scene& scene = scene_->scene();
+    if (spp <= 0) spp = scene.render.spp;
+    pixels = static_cast<uint64_t>(request.width > 0 ? request.width : scene.image.width) *
+             static_cast<uint64_t>(request.height > 0 ? request.height : scene.image.height);
   }
   if (request.passes < 1 || request.passes > spp)
     return absl::InvalidArgumentError(
         absl::StrCat("passes: ", request.passes, " is not between 1 and the frame's ", spp, " samples per pixel"));
-  // Pass k traces samples [spp k / K, spp (k + 1) / K); the sums add
-  // exactly, so the last image is the one-pass frame's.
+  if (request.tiles < 1 || static_cast<uint64_t>(request.tiles) > std::min<uint64_t>(pixels, 65536))
+    return absl::InvalidArgumentError(
+        absl::StrCat("tiles: ", request.tiles, " is not between 1 and the frame's ", pixels, " pixels (at most 65536)"));
+  // Pass k traces samples [spp k / K, spp (k + 1) / K), tile t pixels
+  // [P t / T, P (t + 1) / T) (row-major: strips of rows); every (pixel,
+  // sample) once, and the sums add exactly, so the last image is the
+  // one-pass frame's.
   const auto t0 = Clock::now();
   std::shared_ptr<Film> total;
   FrameResult out;
   for (int k = 0; k < request.passes; ++k) {
     const int first = spp * k / request.passes, end = spp * (k + 1) / request.passes;
-    auto pass = RenderSamples(request, first, end - first);
-    if (!pass.ok()) return absl::Status(pass.status().code(), absl::StrCat("pass ", k + 1, " of ", request.passes,
-                                                                           ": ", pass.status().message()));
-    if (k == 0) {
-      total = std::make_shared<Film>(pass->sums->pixels());
-      out.stats = pass->stats;
-    } else {
-      FrameStats& s = out.stats;
-      s.setup_seconds += pass->stats.setup_seconds;
-      s.trace_seconds += pass->stats.trace_seconds;
-      s.cpu_seconds += pass->stats.cpu_seconds;
-      s.totals.Add(pass->stats.totals);
-      for (size_t i = 0; i < s.per_slot.size() && i < pass->stats.per_slot.size(); ++i)
-        s.per_slot[i].Add(pass->stats.per_slot[i]);
-      for (size_t i = 0; i < s.links.size() && i < pass->stats.links.size(); ++i) s.links[i].Add(pass->stats.links[i]);
-      for (std::string& e : pass->stats.events) s.events.push_back(std::move(e));
+    for (int t = 0; t < request.tiles; ++t) {
+      const uint64_t p0 = pixels * static_cast<uint64_t>(t) / static_cast<uint64_t>(request.tiles);
+      const uint64_t p1 = pixels * static_cast<uint64_t>(t + 1) / static_cast<uint64_t>(request.tiles);
+      const FrameSlice slice{first, end - first, static_cast<uint32_t>(p0), static_cast<uint32_t>(p1 - p0)};
+      auto part = RenderSamples(request, slice);
+      if (!part.ok())
+        return absl::Status(part.status().code(),
+                            absl::StrCat("pass ", k + 1, " of ", request.passes,
+                                         request.tiles > 1 ? absl::StrCat(", tile ", t + 1, " of ", request.tiles) : "",
+                                         ": ", part.status().message()));
+      if (!total) {
+        total = std::make_shared<Film>(part->sums->pixels());
+        out.stats = part->stats;
+        out.image = Image(part->image.width, part->image.height);
+      } else {
+        FrameStats& s = out.stats;
+        s.setup_seconds += part->stats.setup_seconds;
+        s.trace_seconds += part->stats.trace_seconds;
+        s.cpu_seconds += part->stats.cpu_seconds;
+        s.totals.Add(part->stats.totals);
+        for (size_t i = 0; i < s.per_slot.size() && i < part->stats.per_slot.size(); ++i)
+          s.per_slot[i].Add(part->stats.per_slot[i]);
+        for (size_t i = 0; i < s.links.size() && i < part->stats.links.size(); ++i) s.links[i].Add(part->stats.links[i]);
+        for (std::string& e : part->stats.events) s.events.push_back(std::move(e));
+      }
+      part->sums->ForEachTile([&](uint32_t first_pixel, const ExactSum* sums, uint32_t count) {
+        total->AddRaw(first_pixel, std::vector<ExactSum>(sums, sums + count));
+      });
+      // The tile's pixels now hold `end` samples; the others keep theirs.
+      for (uint64_t i = p0; i < p1; ++i)
+        out.image.pixels[i] = total->Value(static_cast<uint32_t>(i)) / static_cast<double>(end);
+      if (request.tiles > 1 && request.on_tile)
+        request.on_tile(PassImage{k + 1, request.passes, end, spp, Seconds(t0), &out.image, t + 1, request.tiles,
+                                  static_cast<uint32_t>(p0), static_cast<uint32_t>(p1 - p0)});
     }
-    pass->sums->ForEachTile([&](uint32_t first_pixel, const ExactSum* sums, uint32_t count) {
-      total->AddRaw(first_pixel, std::vector<ExactSum>(sums, sums + count));
-    });
-    out.image = Image(pass->image.width, pass->image.height);
-    for (uint32_t i = 0; i < total->pixels(); ++i) out.image.pixels[i] = total->Value(i) / static_cast<double>(end);
     if (request.on_pass) request.on_pass(PassImage{k + 1, request.passes, end, spp, Seconds(t0), &out.image});
   }
   out.stats.counters = out.stats.totals.trace;
@@ -569,8 +595,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderPasses(const FrameRequest& reques
   return out;
 }
 
-absl::StatusOr<FrameResult> Coordinator::RenderSamples(const FrameRequest& request, int sample_first,
-                                                       int sample_count) {
+absl::StatusOr<FrameResult> Coordinator::RenderSamples(const FrameRequest& request, const FrameSlice& slice) {
   const absl::Duration wait = request.wait_for_node > absl::ZeroDuration() ? request.wait_for_node
                                                                           : options_.wait_for_node;
   // How far the frame got, for the report of a loss.
@@ -584,7 +609,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderSamples(const FrameRequest& reque
   std::vector<std::string> events;
   for (int recoveries = 0;; ++recoveries) {
     issued = total = 0;
-    auto result = TryFrame(tracked, sample_first, sample_count);
+    auto result = TryFrame(tracked, slice);
     if (result.ok()) {
       result->stats.events = std::move(events);
       return result;
@@ -723,7 +748,7 @@ absl::StatusOr<std::string> Coordinator::ReplaceNode(Slot k, const std::string& 
   }
 }
 
-absl::StatusOr<FrameResult> Coordinator::TryFrame(const FrameRequest& request, int sample_first, int sample_count) {
+absl::StatusOr<FrameResult> Coordinator::TryFrame(const FrameRequest& request, const FrameSlice& slice) {
   const auto t0 = Clock::now();
   TR_RETURN_IF_ERROR(CheckMembers());
   const Slot n = options_.nodes;
@@ -751,8 +776,10 @@ absl::StatusOr<FrameResult> Coordinator::TryFrame(const FrameRequest& request, i
   if (request.width > 0) settings.image.width = request.width;
   if (request.height > 0) settings.image.height = request.height;
   if (request.spp > 0) settings.render.spp = request.spp;
-  settings.sample_first = sample_first;
-  settings.sample_count = sample_count;
+  settings.sample_first = slice.sample_first;
+  settings.sample_count = slice.sample_count;
+  settings.pixel_first = slice.pixel_first;
+  settings.pixel_count = slice.pixel_count;
   const Slot camera_slot = CameraSlot(scene.camera.position);
 
   const uint64_t frame = ++frame_id_;
@@ -1020,42 +1047,52 @@ grpc::Status CoordinatorServiceImpl::Render(grpc::ServerContext* ctx, const wire
     u.mutable_progress()->set_seconds(Seconds(start));
     writer->Write(u);
   };
-  // An image as tiles, in order.
-  auto send_image = [writer](const Image& img) {
-    const uint32_t pixels = static_cast<uint32_t>(img.pixels.size());
-    for (uint32_t first = 0; first < pixels; first += kPixelsPerImageTile) {
+  // Pixels [first, end) of an image as ImageTile messages, in order.
+  auto send_pixels = [writer](const Image& img, uint32_t from, uint32_t end) {
+    for (uint32_t first = from; first < end; first += kPixelsPerImageTile) {
       wire::RenderUpdate u;
       wire::ImageTile& t = *u.mutable_tile();
       t.set_width(static_cast<uint32_t>(img.width));
       t.set_height(static_cast<uint32_t>(img.height));
       t.set_first_pixel(first);
-      for (uint32_t i = first; i < std::min(pixels, first + kPixelsPerImageTile); ++i)
+      for (uint32_t i = first; i < std::min(end, first + kPixelsPerImageTile); ++i)
         for (int c = 0; c < 3; ++c) t.add_rgb(img.pixels[i][c]);
       if (!writer->Write(u)) return false;
     }
     return true;
   };
+  auto send_image = [&](const Image& img) { return send_pixels(img, 0, static_cast<uint32_t>(img.pixels.size())); };
+  auto send_done = [writer](const PassImage& p) {
+    wire::RenderUpdate u;
+    wire::PassDone& d = *u.mutable_pass();
+    d.set_pass(static_cast<uint32_t>(p.pass));
+    d.set_passes(static_cast<uint32_t>(p.passes));
+    d.set_samples(static_cast<uint32_t>(p.samples));
+    d.set_spp(static_cast<uint32_t>(p.spp));
+    d.set_seconds(p.seconds);
+    d.set_tile(static_cast<uint32_t>(p.tile));
+    d.set_tiles(static_cast<uint32_t>(p.tiles));
+    d.set_first_pixel(p.first_pixel);
+    d.set_pixel_count(p.pixel_count);
+    return writer->Write(u);
+  };
   fr.passes = request->passes() > 1 ? static_cast<int>(request->passes()) : 1;
+  fr.tiles = request->tiles() > 1 ? static_cast<int>(request->tiles()) : 1;
+  const bool whole = fr.passes == 1 && fr.tiles == 1;
   bool gone = false;
-  if (fr.passes > 1)
+  if (fr.tiles > 1)
+    fr.on_tile = [&](const PassImage& p) {
+      gone = gone || !send_pixels(*p.image, p.first_pixel, p.first_pixel + p.pixel_count) || !send_done(p);
+    };
+  if (!whole)
     fr.on_pass = [&](const PassImage& p) {
-      if (gone || !send_image(*p.image)) {
-        gone = true;
-        return;
-      }
-      wire::RenderUpdate u;
-      wire::PassDone& d = *u.mutable_pass();
-      d.set_pass(static_cast<uint32_t>(p.pass));
-      d.set_passes(static_cast<uint32_t>(p.passes));
-      d.set_samples(static_cast<uint32_t>(p.samples));
-      d.set_spp(static_cast<uint32_t>(p.spp));
-      d.set_seconds(p.seconds);
-      gone = !writer->Write(u);
+      // In tiles, every pixel of the pass went already.
+      gone = gone || (fr.tiles == 1 && !send_image(*p.image)) || !send_done(p);
     };
   auto result = coordinator_->RenderFrame(fr);
   if (!result.ok()) return ToGrpc(result.status());
-  // A progressive frame's last pass sent the final image already.
-  if (gone || (fr.passes == 1 && !send_image(result->image)))
+  // A progressive or tiled frame sent the final image already.
+  if (gone || (whole && !send_image(result->image)))
     return grpc::Status(grpc::StatusCode::CANCELLED, "render: client went away");
   wire::RenderUpdate u;
   ToWire(result->stats, *u.mutable_summary());

@@ -60,6 +60,17 @@ struct PassImage {
   int spp = 0;
   double seconds = 0;        // since the frame's start
   const Image* image = nullptr;  // the samples so far, averaged
+  // After a tile (FrameRequest::tiles): which, and its pixels; tile 0 = a
+  // pass's end.
+  int tile = 0, tiles = 1;
+  uint32_t first_pixel = 0, pixel_count = 0;
+};
+
+// The part of a frame one run traces: samples [sample_first, +sample_count)
+// of pixels [pixel_first, +pixel_count) (row-major); counts 0 = all.
+struct FrameSlice {
+  int sample_first = 0, sample_count = 0;
+  uint32_t pixel_first = 0, pixel_count = 0;
 };
 
 struct FrameRequest {
@@ -70,6 +81,10 @@ struct FrameRequest {
   // the one-pass frame's bit for bit (exact pixel sums). 1 = one pass.
   int passes = 1;
   std::function<void(const PassImage&)> on_pass;
+  // Each pass in `tiles` strips of rows, run one after another: each
+  // tile's pixels reach `on_tile` (with the image so far) as it ends.
+  int tiles = 1;
+  std::function<void(const PassImage&)> on_tile;
   // Called from the frame's thread at each poll.
   std::function<void(uint64_t pixels_issued, uint64_t pixels_total, uint64_t rays_traced)> progress;
   // Asked at each poll: true ends the frame (the client went away).
@@ -181,12 +196,11 @@ class Coordinator {
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   // RenderFrame under the frame lock: one pass, or `passes` of them.
   absl::StatusOr<FrameResult> RenderPasses(const FrameRequest& request) ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
-  // The samples [sample_first, sample_first + sample_count) of a frame
-  // (0, 0: all), re-run whole on the repaired tree when a node is lost.
-  absl::StatusOr<FrameResult> RenderSamples(const FrameRequest& request, int sample_first, int sample_count)
+  // One slice of a frame, re-run whole on the repaired tree when a node is lost.
+  absl::StatusOr<FrameResult> RenderSamples(const FrameRequest& request, const FrameSlice& slice)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   // One try at that on the members as they are.
-  absl::StatusOr<FrameResult> TryFrame(const FrameRequest& request, int sample_first, int sample_count)
+  absl::StatusOr<FrameResult> TryFrame(const FrameRequest& request, const FrameSlice& slice)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   // After a failed try: the slots whose node is gone (unreachable, or
   // back but empty), each with the address it had. None = the failure was

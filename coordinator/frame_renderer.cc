@@ -44,6 +44,10 @@ absl::StatusOr<FrameResult> EmbeddedCluster::Render(const FrameRequest& base) {
     request.passes = options_.passes;
     request.on_pass = options_.on_pass;
   }
+  if (request.tiles == 1 && !request.on_tile) {
+    request.tiles = options_.tiles;
+    request.on_tile = options_.on_tile;
+  }
   if (options_.progress && !request.progress)
     request.progress = [this](uint64_t issued, uint64_t total, uint64_t) { options_.progress(issued, total); };
   auto result = coordinator_->RenderFrame(request);

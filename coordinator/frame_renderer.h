@@ -28,6 +28,8 @@ struct RenderOptions {
   // Progressive frames (FrameRequest::passes), unless the request says.
   int passes = 1;
   std::function<void(const PassImage&)> on_pass;
+  int tiles = 1;
+  std::function<void(const PassImage&)> on_tile;
 };
 
 // The nodes and the coordinator, kept for frames and edits one after

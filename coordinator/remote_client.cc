@@ -105,6 +105,7 @@ absl::StatusOr<RemoteRender> RenderRemote(const RemoteCluster& coordinator, cons
   req.set_mode(request.mode == RecursionMode::kAccumulate ? wire::MODE_ACCUMULATE : wire::MODE_RETURN);
   req.set_wait_for_node_ms(static_cast<uint32_t>(absl::ToInt64Milliseconds(request.wait_for_node)));
   req.set_passes(static_cast<uint32_t>(std::max(1, request.passes)));
+  req.set_tiles(static_cast<uint32_t>(std::max(1, request.tiles)));
   grpc::ClientContext ctx;
   Authenticate(coordinator, ctx);
   auto reader = stub->Render(&ctx, req);
@@ -126,9 +127,12 @@ absl::StatusOr<RemoteRender> RenderRemote(const RemoteCluster& coordinator, cons
       if (img.pixels.empty())
         return absl::InternalError(absl::StrCat("coordinator ", coordinator.address, ": a pass without an image"));
       const wire::PassDone& d = u.pass();
-      if (request.on_pass)
-        request.on_pass(PassImage{static_cast<int>(d.pass()), static_cast<int>(d.passes()), static_cast<int>(d.samples()),
-                                  static_cast<int>(d.spp()), d.seconds(), &img});
+      const PassImage p{static_cast<int>(d.pass()),  static_cast<int>(d.passes()), static_cast<int>(d.samples()),
+                        static_cast<int>(d.spp()),   d.seconds(),                &img,
+                        static_cast<int>(d.tile()),  static_cast<int>(d.tiles()), d.first_pixel(),
+                        d.pixel_count()};
+      const auto& callback = d.tile() > 0 ? request.on_tile : request.on_pass;
+      if (callback) callback(p);
     } else if (u.has_event()) {
       if (request.event) request.event(u.event());
     } else if (u.has_summary()) {

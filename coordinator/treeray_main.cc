@@ -37,6 +37,9 @@ ABSL_FLAG(int, width, 0, "override image.width");
 ABSL_FLAG(int, height, 0, "override image.height");
 ABSL_FLAG(int, spp, 0, "override render.spp");
 ABSL_FLAG(int, threads, 0, "worker threads (0 = all cores)");
+ABSL_FLAG(int, tiles, 1,
+          "render each pass in this many strips of rows, one after another, writing -o after each so the frame "
+          "fills in; the image stays bit-identical");
 ABSL_FLAG(int, passes, 1,
           "render spp in this many passes, writing -o after each with the previous pass's estimated error "
           "(RMSE against the pass after it); the last image equals a one-pass render bit for bit");
@@ -235,9 +238,25 @@ std::function<void(const PassImage&)> PassWriter(const std::string& out) {
 }
 
 absl::Status CheckPasses() {
-  const int passes = absl::GetFlag(FLAGS_passes);
+  const int passes = absl::GetFlag(FLAGS_passes), tiles = absl::GetFlag(FLAGS_tiles);
   if (passes < 1 || passes > 65536) return absl::InvalidArgumentError(absl::StrCat("--passes: ", passes, " out of range 1..65536"));
+  if (tiles < 1 || tiles > 65536) return absl::InvalidArgumentError(absl::StrCat("--tiles: ", tiles, " out of range 1..65536"));
   return absl::OkStatus();
+}
+
+// `--tiles`: after each tile the image so far goes to `out`.
+std::function<void(const PassImage&)> TileWriter(const std::string& out) {
+  return [out](const PassImage& p) {
+    const bool last = p.tile == p.tiles && p.pass == p.passes;  // written as a one-pass frame is
+    std::string line = absl::StrFormat("treeray: tile %d/%d of pass %d/%d: pixels %u..%u, %.2f s", p.tile, p.tiles,
+                                       p.pass, p.passes, p.first_pixel, p.first_pixel + p.pixel_count - 1, p.seconds);
+    if (!last) {
+      if (absl::Status st = WriteImage(*p.image, out); !st.ok()) absl::StrAppend(&line, "; not written: ", st.message());
+      else absl::StrAppend(&line, " -> ", out);
+    }
+    std::printf("%s\n", line.c_str());
+    std::fflush(stdout);
+  };
 }
 
 // The scene and its meshes go to a running cluster; the image comes back.
@@ -258,6 +277,8 @@ int RunRemoteRender(const std::string& scene_path, const std::string& out, Recur
   if (auto st = CheckPasses(); !st.ok()) return Fail(st);
   request.passes = absl::GetFlag(FLAGS_passes);
   if (request.passes > 1) request.on_pass = PassWriter(out);
+  request.tiles = absl::GetFlag(FLAGS_tiles);
+  if (request.tiles > 1) request.on_tile = TileWriter(out);
   request.wait_for_node = absl::GetFlag(FLAGS_wait_for_node);
   if (request.wait_for_node < absl::ZeroDuration() || request.wait_for_node > absl::Hours(24))
     return Fail(absl::InvalidArgumentError("--wait-for-node: must be 0..24h"));
@@ -361,6 +382,8 @@ int RunRender(const std::vector<char*>& args) {
   if (auto st = CheckPasses(); !st.ok()) return Fail(st);
   options.passes = absl::GetFlag(FLAGS_passes);
   if (options.passes > 1) options.on_pass = PassWriter(out);
+  options.tiles = absl::GetFlag(FLAGS_tiles);
+  if (options.tiles > 1) options.on_tile = TileWriter(out);
   auto result = RenderFrame(*scene, options);
   bar.Finish();
   if (!result.ok()) return Fail(result.status());

@@ -171,6 +171,7 @@ class WorkerOutbox : public Outbox {
 FrameTracer::FrameTracer(Setup setup)
     : setup_(std::move(setup)),
       pixels_total_(static_cast<uint64_t>(setup_.settings.image.width) * setup_.settings.image.height),
+      pixel_end_(setup_.settings.end_pixel()),
       cpu_start_(ProcessCpuSeconds()),
       routing_(setup_.c_boxes),
       camera_(setup_.settings.camera, setup_.settings.image),
@@ -199,7 +200,7 @@ FrameTracer::FrameTracer(Setup setup)
 FrameTracer::~FrameTracer() { Close(); }
 
 bool FrameTracer::IssuingDone() const {
-  return !IsCamera() || (next_pixel_.load() >= pixels_total_ && issuing_.load() == 0);
+  return !IsCamera() || (next_pixel_.load() >= pixel_end_ && issuing_.load() == 0);
 }
 
 void FrameTracer::Fail(const absl::Status& st) {
@@ -223,14 +224,14 @@ bool FrameTracer::IssuePrimaries(Outbox& out, SlotCounters& c) {
   const int64_t in_flight = setup_.slot_count == 1 ? static_cast<int64_t>(sent_.load() - handled_.load())
                                                    : cluster_in_flight_.load() + issued_since_poll_.load();
   if (!IsCamera() || in_flight >= kMaxInFlight || links_.queued_bytes() >= kMaxQueuedBytes ||
-      next_pixel_.load() >= pixels_total_)
+      next_pixel_.load() >= pixel_end_)
     return false;
   issuing_.fetch_add(1);
   const RenderSettings& rs = setup_.settings.render;
   const int w = setup_.settings.image.width;
   const auto busy_from = Clock::now();
   const uint64_t first = next_pixel_.fetch_add(kPixelsPerIssue);
-  const uint64_t last = std::min<uint64_t>(pixels_total_, first + kPixelsPerIssue);
+  const uint64_t last = std::min<uint64_t>(pixel_end_, first + kPixelsPerIssue);
   const uint64_t sent_before = sent_.load();
   if (node_->TracesRuns()) {
     thread_local std::vector<RayWork> run;
@@ -341,7 +342,7 @@ FrameTracer::State FrameTracer::Poll(int64_t cluster_in_flight) {
   s.handled = handled_.load(std::memory_order_acquire);
   s.sent = sent_.load(std::memory_order_acquire);
   s.issuing_done = IssuingDone();
-  s.pixels_issued = std::min<uint64_t>(next_pixel_.load(), pixels_total_);
+  s.pixels_issued = std::min<uint64_t>(next_pixel_.load(), pixel_end_);
   for (const auto& r : rays_by_worker_) s.rays_traced += r.load(std::memory_order_relaxed);
   s.error = error();
   return s;

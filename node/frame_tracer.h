@@ -98,6 +98,7 @@ class FrameTracer {
 
   const Setup setup_;
   const uint64_t pixels_total_;
+  const uint64_t pixel_end_;  // the camera issues [first_pixel, pixel_end_)
   const Clock::time_point start_ = Clock::now();
   const double cpu_start_;
   RoutingTable routing_;
@@ -110,7 +111,7 @@ class FrameTracer {
 
   // Termination (the coordinator's double count) and admission.
   std::atomic<uint64_t> sent_{0}, handled_{0};
-  std::atomic<uint64_t> next_pixel_{0};
+  std::atomic<uint64_t> next_pixel_{setup_.settings.first_pixel()};
   std::atomic<int> issuing_{0};
   std::atomic<int64_t> cluster_in_flight_{0};
   std::atomic<int64_t> issued_since_poll_{0};

@@ -207,6 +207,8 @@ void ToWire(const FrameSettings& s, wire::RenderSettings& out) {
   out.set_mode(s.mode == RecursionMode::kAccumulate ? wire::MODE_ACCUMULATE : wire::MODE_RETURN);
   out.set_sample_first(static_cast<uint32_t>(s.sample_first));
   out.set_sample_count(static_cast<uint32_t>(s.sample_count));
+  out.set_pixel_first(s.pixel_first);
+  out.set_pixel_count(s.pixel_count);
 }
 
 absl::StatusOr<FrameSettings> FromWire(const wire::RenderSettings& in) {
@@ -223,6 +225,11 @@ absl::StatusOr<FrameSettings> FromWire(const wire::RenderSettings& in) {
   s.render.spp = static_cast<int>(in.spp());
   s.sample_first = static_cast<int>(in.sample_first());
   s.sample_count = static_cast<int>(in.sample_count());
+  if (in.pixel_count() > 0 && uint64_t{in.pixel_first()} + in.pixel_count() > uint64_t{in.width()} * in.height())
+    return Bad(absl::StrCat("settings: pixels ", in.pixel_first(), " + ", in.pixel_count(), " past the image's ",
+                            uint64_t{in.width()} * in.height()));
+  s.pixel_first = in.pixel_first();
+  s.pixel_count = in.pixel_count();
   s.render.seed = in.seed();
   TR_ASSIGN_OR_RETURN(s.render.background, FiniteVec(in.background(), "settings.background"));
   TR_ASSIGN_OR_RETURN(s.render.ambient, FiniteVec(in.ambient(), "settings.ambient"));

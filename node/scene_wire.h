@@ -68,6 +68,13 @@ struct FrameSettings {
   int sample_count = 0;
   int first_sample() const { return sample_count > 0 ? sample_first : 0; }
   int end_sample() const { return sample_count > 0 ? sample_first + sample_count : render.spp; }
+  // The pixels traced, by row-major index, the same way: [pixel_first,
+  // pixel_first + pixel_count); pixel_count 0 = all.
+  uint32_t pixel_first = 0;
+  uint32_t pixel_count = 0;
+  uint64_t pixels() const { return static_cast<uint64_t>(image.width) * static_cast<uint64_t>(image.height); }
+  uint64_t first_pixel() const { return pixel_count > 0 ? pixel_first : 0; }
+  uint64_t end_pixel() const { return pixel_count > 0 ? uint64_t{pixel_first} + pixel_count : pixels(); }
 };
 void ToWire(const FrameSettings& s, wire::RenderSettings& out);
 absl::StatusOr<FrameSettings> FromWire(const wire::RenderSettings& in);

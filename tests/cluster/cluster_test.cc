@@ -79,17 +79,19 @@ TEST_F(SevenNodeCluster, RemoteRenderIsBitIdenticalToEmbeddedOneSlot) {
   }
 }
 
-// `--passes` against daemons: the image after each pass reaches the CLI
-// (written to -o, with the previous pass's estimated error), and the last
-// equals a one-pass render's bit for bit.
+// `--passes` and `--tiles` against daemons: the image after each tile and
+// pass reaches the CLI (written to -o, with the previous pass's estimated
+// error), and the last equals a one-pass render's bit for bit.
 TEST_F(SevenNodeCluster, ProgressivePassesEndInTheOnePassImage) {
   ScratchDir dir;
   const std::string one = dir.path() + "/one.pfm", three = dir.path() + "/three.pfm";
   const std::string args = absl::StrCat(" --width 64 --height 48 --spp 4 --coordinator ", cluster_->coordinator());
   RunResult r = RunCli(absl::StrCat("render ", ScenePath("cornell.json"), " -o ", one, args));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  r = RunCli(absl::StrCat("render ", ScenePath("cornell.json"), " -o ", three, args, " --passes 3"));
+  r = RunCli(absl::StrCat("render ", ScenePath("cornell.json"), " -o ", three, args, " --passes 3 --tiles 2"));
   ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("tile 1/2 of pass 1/3: pixels 0..1535"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("tile 2/2 of pass 3/3: pixels 1536..3071"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("pass 1/3: 1 of 4 spp"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("pass 2/3: 2 of 4 spp"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("pass 3/3: 4 of 4 spp"), std::string::npos) << r.output;

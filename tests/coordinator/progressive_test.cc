@@ -4,6 +4,7 @@
 // index and the pixel sums are exact.
 #include <gtest/gtest.h>
 
+#include "absl/strings/str_cat.h"
 #include "common/scene_loader.h"
 #include "coordinator/frame_renderer.h"
 #include "tests/testing/test_support.h"
@@ -63,6 +64,53 @@ TEST_P(ProgressiveTest, LastPassIsTheOnePassFrameBitForBit) {
   }
 }
 
+// In tiles: each pass in strips of rows, run one after another; a tile's
+// pixels are final for the pass when it ends (at one pass, the final
+// image's), so the frame fills in during the frame, and the whole is the
+// one-pass frame's bit for bit.
+TEST_P(ProgressiveTest, TilesFillTheFrameInAndEndInTheOnePassFrame) {
+  const Layout l = GetParam();
+  RenderOptions o;
+  o.nodes = l.nodes;
+  o.threads = 2;
+  o.mode = l.mode;
+  auto one = RenderFrame(Small(l.scene), o);
+  ASSERT_TRUE(one.ok()) << one.status();
+  const uint32_t pixels = 40 * 30;
+  for (const auto& [passes, tiles] : {std::pair{1, 4}, std::pair{2, 7}}) {
+    SCOPED_TRACE(absl::StrCat(passes, " passes, ", tiles, " tiles"));
+    std::vector<PassImage> seen;
+    int pass_ends = 0;
+    o.passes = passes;
+    o.tiles = tiles;
+    o.on_pass = [&](const PassImage&) { ++pass_ends; };
+    o.on_tile = [&](const PassImage& p) {
+      seen.push_back(p);
+      if (p.pass != passes) return;
+      // The last pass: the tile's pixels are final.
+      for (uint32_t i = p.first_pixel; i < p.first_pixel + p.pixel_count; ++i)
+        ASSERT_EQ(p.image->pixels[i], one->image.pixels[i]) << "pixel " << i << " after tile " << p.tile;
+    };
+    auto tiled = RenderFrame(Small(l.scene), o);
+    ASSERT_TRUE(tiled.ok()) << tiled.status();
+    EXPECT_EQ(tiled->image.pixels, one->image.pixels);
+    EXPECT_EQ(pass_ends, passes);
+    ASSERT_EQ(seen.size(), static_cast<size_t>(passes * tiles));
+    // Each pass's tiles cover every pixel once, in order.
+    for (int k = 0; k < passes; ++k) {
+      uint32_t next = 0;
+      for (int t = 0; t < tiles; ++t) {
+        const PassImage& p = seen[k * tiles + t];
+        EXPECT_EQ(p.pass, k + 1);
+        EXPECT_EQ(p.tile, t + 1);
+        EXPECT_EQ(p.first_pixel, next);
+        next += p.pixel_count;
+      }
+      EXPECT_EQ(next, pixels);
+    }
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Layouts, ProgressiveTest,
                          ::testing::Values(Layout{"cornell.json", 1, RecursionMode::kAccumulate},
                                            Layout{"cornell.json", 7, RecursionMode::kAccumulate},
@@ -71,6 +119,16 @@ INSTANTIATE_TEST_SUITE_P(Layouts, ProgressiveTest,
                            return absl::StrCat(info.index, "_nodes", info.param.nodes,
                                                info.param.mode == RecursionMode::kReturn ? "_return" : "_accumulate");
                          });
+
+TEST(Progressive, MoreTilesThanPixelsIsBadInput) {
+  RenderOptions o;
+  o.tiles = 40 * 30 + 1;
+  auto r = RenderFrame(Small("cornell.json"), o);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("tiles: 1201 is not between 1 and the frame's 1200 pixels"), std::string::npos)
+      << r.status();
+}
 
 TEST(Progressive, MorePassesThanSamplesIsBadInput) {
   RenderOptions o;
