@@ -498,6 +498,7 @@ void Coordinator::Record(const char* step, const absl::Status& status, double se
 }
 
 void Coordinator::RecordImage(const Image& image, int pass, int passes) {
+  if (!options_.keep_latest_image) return;
   auto copy = std::make_shared<const Image>(image);
   absl::MutexLock lock(&activity_mu_);
   activity_.image = std::move(copy);

@@ -46,6 +46,9 @@ struct CoordinatorOptions {
   // register every 5 s; in-process nodes register once.
   absl::Duration heartbeat_timeout = absl::InfiniteDuration();
   bool log = false;
+  // Keep a copy of the latest image (a pass's, a tile's) in activity():
+  // for the web view only, which is what asks for it.
+  bool keep_latest_image = false;
   // When set and the tree has one slot, placement hands the scene's
   // elements to the slot in this process instead of streaming them
   // (node/node_host.h PlaceWhole): nothing a one-slot layout does not need.

@@ -78,6 +78,7 @@ int Main() {
   service_options.max_renders = absl::GetFlag(FLAGS_max_renders);
   options.channels = transport->Channels();
   options.log = true;
+  options.keep_latest_image = !absl::GetFlag(FLAGS_http).empty();
   Coordinator coordinator(options);
   CoordinatorServiceImpl service(&coordinator, service_options);
   const std::string listen = absl::GetFlag(FLAGS_listen);

@@ -18,6 +18,8 @@
 namespace treeray {
 
 // Routes: "/" (the page), "/api/tree" (JSON), "/frame.bmp", "/metrics".
+// The frame shown is the coordinator's latest image, kept only with
+// CoordinatorOptions::keep_latest_image.
 absl::StatusOr<std::unique_ptr<HttpServer>> StartWebView(const std::string& address, Coordinator* coordinator);
 
 // The parts, for tests.

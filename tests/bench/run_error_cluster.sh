@@ -9,7 +9,8 @@
 # render at the reference spp. Wall seconds are the CLI's (load, placement
 # or upload, and tracing); the cluster's scene is uploaded and placed once
 # before the sweep (that first render's wall time is printed apart).
-# Writes results/error_cluster.csv and results/error_cluster.png.
+# Writes results/error_cluster.csv and results/error_cluster.png, and
+# results/tiles_overhead.csv (what --tiles and --passes cost there).
 # Usage: tests/bench/run_error_cluster.sh [BUILD_DIR] [SCENE] [WIDTH HEIGHT] [SPPS] [REF_SPP]
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -54,6 +55,21 @@ for spp in $spps; do
     echo "$config,$spp,$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['seconds']['wall'])" "$work/$config-$spp.json")" >> "$work/times.csv"
   done
 done
+
+# What --tiles and --passes cost on the daemons: the same 8-spp frame whole,
+# in 8 and 32 tiles, and in 4 passes of 8 tiles (each tile one more frame
+# start, poll and collect); each image must equal the whole frame's.
+echo "tiles,passes,wall_s,same_bits" > "$out/tiles_overhead.csv"
+"$cli" render "$scene" -o "$work/tiles-whole.pfm" $size --spp 8 --coordinator "$coord" --stats "$work/tw.json" > /dev/null
+for tp in "1 1" "8 1" "32 1" "8 4" "1 1"; do
+  set -- $tp
+  "$cli" render "$scene" -o "$work/tiles.pfm" $size --spp 8 --tiles "$1" --passes "$2" --coordinator "$coord" \
+    --stats "$work/t.json" > /dev/null
+  same=$(cmp -s "$work/tiles.pfm" "$work/tiles-whole.pfm" && echo 1 || echo 0)
+  echo "$1,$2,$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['seconds']['wall'])" "$work/t.json"),$same" \
+    >> "$out/tiles_overhead.csv"
+done
+cat "$out/tiles_overhead.csv"
 
 python3 - "$work" "$out" "$scene" "$width" "$height" "$ref" <<'PY'
 import csv, math, struct, sys
