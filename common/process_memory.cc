@@ -2,7 +2,9 @@
 
 #include <malloc.h>
 
+#include <chrono>
 #include <fstream>
+#include <mutex>
 #include <string>
 
 namespace treeray {
@@ -22,6 +24,19 @@ ProcessMemory ReadProcessMemory() {
   m.heap_free_bytes = mi.fordblks;
 #endif
   return m;
+}
+
+ProcessMemory RecentProcessMemory() {
+  static std::mutex mu;
+  static ProcessMemory last;
+  static std::chrono::steady_clock::time_point at;
+  std::lock_guard<std::mutex> lock(mu);
+  const auto now = std::chrono::steady_clock::now();
+  if (at.time_since_epoch().count() == 0 || now - at > std::chrono::seconds(1)) {
+    last = ReadProcessMemory();
+    at = now;
+  }
+  return last;
 }
 
 }  // namespace treeray

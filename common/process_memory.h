@@ -16,7 +16,10 @@ struct ProcessMemory {
   uint64_t heap_free_bytes = 0;    // freed, kept by malloc
 };
 
-// Zeros where the platform does not tell.
+// Zeros where the platform does not tell. mallinfo2 walks every arena's
+// free lists under its lock: not for a hot path.
 ProcessMemory ReadProcessMemory();
+// The same, read at most once per second (status and metrics ask often).
+ProcessMemory RecentProcessMemory();
 
 }  // namespace treeray

@@ -15,6 +15,7 @@ absl::StatusOr<std::unique_ptr<SlotIntersector>> SlotIntersector::Build(std::sha
   std::unique_ptr<SlotIntersector> x(new SlotIntersector());
   x->device_ = std::move(device);
   x->store_ = &store;
+  x->requested_reach_ = ray_reach;
   x->ray_reach_ = (*base)->ray_reach();
   x->base_ = *std::move(base);
   x->base_live_ = store.size();
@@ -51,15 +52,26 @@ absl::StatusOr<std::unique_ptr<SlotIntersector>> SlotIntersector::Edited(const S
   std::vector<uint32_t> added;
   for (uint32_t i = 0; i < store.size(); ++i)
     if (!in_base[i]) added.push_back(i);
+  // A reach derived from the elements is what a whole build over this
+  // store would derive; margins made for less could miss candidates.
+  double reach = before.requested_reach_;
+  if (reach == 0) {
+    Box all;
+    for (uint32_t i : added) all.Extend(store.Bounds(i));
+    const double derived = all.Empty() ? 0 : 3 * std::max(MaxAbsComponent(all.lo), MaxAbsComponent(all.hi));
+    if (before.base_->size() == 0 || derived > before.ray_reach_) return Build(before.device_, store, 0);
+    reach = before.ray_reach_;
+  }
   const double share = kRebuildShare;
   if (static_cast<double>(added.size()) > share * static_cast<double>(store.size()) ||
       static_cast<double>(base_size - live) > share * static_cast<double>(base_size))
-    return Build(before.device_, store, before.ray_reach_);
+    return Build(before.device_, store, before.requested_reach_);
 
   std::unique_ptr<SlotIntersector> x(new SlotIntersector());
   x->device_ = before.device_;
   x->store_ = &store;
-  x->ray_reach_ = before.ray_reach_;
+  x->requested_reach_ = before.requested_reach_;
+  x->ray_reach_ = reach;
   x->base_ = before.base_;
   if (!identity) x->current_ = std::move(current);
   x->base_live_ = live;

@@ -2,9 +2,9 @@
 // last whole build, kept with its entries mapped to the slot's store now
 // (removed ones masked, kept ones read with their ids now), plus one small
 // BVH over what was added since. An edit builds only the geometry it
-// changed, not the slot; once the additions or the removals pass a share
-// of the slot (kRebuildShare), the next edit builds whole again, so the
-// masked and the added stay a bounded cost per ray.
+// changed, not the slot; an edit whose additions or removals since the
+// last whole build pass a share of the slot (kRebuildShare) builds whole
+// again, so the masked and the added stay a bounded cost per ray.
 //
 // Every layer proposes every element the exact ray meets and the double
 // test decides in (t, id) order across them (common/intersector.h), so a
@@ -34,7 +34,8 @@ class SlotIntersector {
   // After an edit: `store` holds `before`'s entries that `gone` does not
   // mark (one flag per entry of before's store; empty: none), in order and
   // with their geometry as it was, then the new ones. Shares `before`'s
-  // whole build where the edit allows.
+  // whole build where the edit allows and its margins still cover the rays
+  // (a reach derived from the elements that grew builds whole).
   static absl::StatusOr<std::unique_ptr<SlotIntersector>> Edited(const SlotIntersector& before,
                                                                  const std::vector<char>& gone,
                                                                  const ElementStore& store);
@@ -49,9 +50,10 @@ class SlotIntersector {
   size_t size() const { return store_->size(); }
   // Covers every element held (and maybe some removed since the last whole build).
   Box bounds() const;
-  // The last whole build, for benchmarks that trace the same rays raw.
-  const ElementIntersector& base() const { return *base_; }
-  // Whether the last build was whole, and how many entries it built.
+  // Whether the last build was whole, and how many entries it built. (The
+  // whole build itself is not handed out: after an edit the store it was
+  // built over may be gone, and only this class queries it against the
+  // store now.)
   bool whole() const { return delta_ == nullptr && current_ == nullptr; }
   size_t built() const { return built_; }
 
@@ -61,7 +63,8 @@ class SlotIntersector {
 
   std::shared_ptr<EmbreeDevice> device_;
   const ElementStore* store_ = nullptr;
-  double ray_reach_ = 0;
+  double requested_reach_ = 0;  // as given to Build: 0 = derived from the elements
+  double ray_reach_ = 0;        // the whole build's margins were made for this
   std::shared_ptr<const ElementIntersector> base_;
   // base_'s entry -> store_'s entry (EntryView::kGone); null: the same.
   std::shared_ptr<const std::vector<uint32_t>> current_;

@@ -526,17 +526,22 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
 }
 
 absl::StatusOr<FrameResult> Coordinator::RenderPasses(const FrameRequest& request) {
-  if (request.passes == 1 && request.tiles == 1) return RenderSamples(request, FrameSlice{});
-  int spp = request.spp;
-  uint64_t pixels = 0;
+  int recoveries = 0;
+  if (request.passes == 1 && request.tiles == 1) return RenderSamples(request, FrameSlice{}, &recoveries);
+  // Every slice traces the scene loaded now, at the size and spp resolved now.
+  FrameRequest fixed = request;
+  uint64_t version = 0;
   {
     absl::MutexLock lock(&mu_);
     if (!scene_) return absl::FailedPreconditionError("render: no scene is loaded");
     const Scene& scene = scene_->scene();
-    if (spp <= 0) spp = scene.render.spp;
-    pixels = static_cast<uint64_t>(request.width > 0 ? request.width : scene.image.width) *
-             static_cast<uint64_t>(request.height > 0 ? request.height : scene.image.height);
+    if (fixed.spp <= 0) fixed.spp = scene.render.spp;
+    if (fixed.width <= 0) fixed.width = scene.image.width;
+    if (fixed.height <= 0) fixed.height = scene.image.height;
+    version = scene_version_;
   }
+  const int spp = fixed.spp;
+  const uint64_t pixels = static_cast<uint64_t>(fixed.width) * static_cast<uint64_t>(fixed.height);
   if (request.passes < 1 || request.passes > spp)
     return absl::InvalidArgumentError(
         absl::StrCat("passes: ", request.passes, " is not between 1 and the frame's ", spp, " samples per pixel"));
@@ -550,18 +555,22 @@ absl::StatusOr<FrameResult> Coordinator::RenderPasses(const FrameRequest& reques
   const auto t0 = Clock::now();
   std::shared_ptr<Film> total;
   FrameResult out;
+  const auto sample_at = [&](int k) { return static_cast<int>(int64_t{spp} * k / request.passes); };
   for (int k = 0; k < request.passes; ++k) {
-    const int first = spp * k / request.passes, end = spp * (k + 1) / request.passes;
+    const int first = sample_at(k), end = sample_at(k + 1);
     for (int t = 0; t < request.tiles; ++t) {
       const uint64_t p0 = pixels * static_cast<uint64_t>(t) / static_cast<uint64_t>(request.tiles);
       const uint64_t p1 = pixels * static_cast<uint64_t>(t + 1) / static_cast<uint64_t>(request.tiles);
-      const FrameSlice slice{first, end - first, static_cast<uint32_t>(p0), static_cast<uint32_t>(p1 - p0)};
-      auto part = RenderSamples(request, slice);
+      const FrameSlice slice{first, end - first, static_cast<uint32_t>(p0), static_cast<uint32_t>(p1 - p0), version};
+      auto part = RenderSamples(fixed, slice, &recoveries);
       if (!part.ok())
         return absl::Status(part.status().code(),
                             absl::StrCat("pass ", k + 1, " of ", request.passes,
                                          request.tiles > 1 ? absl::StrCat(", tile ", t + 1, " of ", request.tiles) : "",
                                          ": ", part.status().message()));
+      if (part->sums->pixels() != pixels)
+        return absl::InternalError(absl::StrCat("render: a slice came back with ", part->sums->pixels(),
+                                                " pixels of the frame's ", pixels));
       if (!total) {
         total = std::make_shared<Film>(part->sums->pixels());
         out.stats = part->stats;
@@ -596,7 +605,8 @@ absl::StatusOr<FrameResult> Coordinator::RenderPasses(const FrameRequest& reques
   return out;
 }
 
-absl::StatusOr<FrameResult> Coordinator::RenderSamples(const FrameRequest& request, const FrameSlice& slice) {
+absl::StatusOr<FrameResult> Coordinator::RenderSamples(const FrameRequest& request, const FrameSlice& slice,
+                                                       int* recoveries_so_far) {
   const absl::Duration wait = request.wait_for_node > absl::ZeroDuration() ? request.wait_for_node
                                                                           : options_.wait_for_node;
   // How far the frame got, for the report of a loss.
@@ -608,7 +618,7 @@ absl::StatusOr<FrameResult> Coordinator::RenderSamples(const FrameRequest& reque
     if (request.progress) request.progress(i, t, rays);
   };
   std::vector<std::string> events;
-  for (int recoveries = 0;; ++recoveries) {
+  for (int& recoveries = *recoveries_so_far;; ++recoveries) {
     issued = total = 0;
     auto result = TryFrame(tracked, slice);
     if (result.ok()) {
@@ -759,6 +769,9 @@ absl::StatusOr<FrameResult> Coordinator::TryFrame(const FrameRequest& request, c
   bool need_place = false;
   {
     absl::MutexLock lock(&mu_);
+    if (slice.scene_version != 0 && scene_version_ != slice.scene_version)
+      return absl::FailedPreconditionError(
+          "render: the scene was replaced during this progressive or tiled frame; render again");
     source = scene_;
     for (const Member& m : members_) {
       held.push_back(m.stub);

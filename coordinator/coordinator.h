@@ -74,6 +74,9 @@ struct PassImage {
 struct FrameSlice {
   int sample_first = 0, sample_count = 0;
   uint32_t pixel_first = 0, pixel_count = 0;
+  // When set: the scene version the slice must find loaded (the slices of
+  // one frame all trace one scene).
+  uint64_t scene_version = 0;
 };
 
 struct FrameRequest {
@@ -200,7 +203,9 @@ class Coordinator {
   // RenderFrame under the frame lock: one pass, or `passes` of them.
   absl::StatusOr<FrameResult> RenderPasses(const FrameRequest& request) ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   // One slice of a frame, re-run whole on the repaired tree when a node is lost.
-  absl::StatusOr<FrameResult> RenderSamples(const FrameRequest& request, const FrameSlice& slice)
+  // `recoveries`: the frame's lost nodes so far (its slices share the
+  // frame's --max-recoveries).
+  absl::StatusOr<FrameResult> RenderSamples(const FrameRequest& request, const FrameSlice& slice, int* recoveries)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(frame_mu_);
   // One try at that on the members as they are.
   absl::StatusOr<FrameResult> TryFrame(const FrameRequest& request, const FrameSlice& slice)

@@ -244,10 +244,11 @@ absl::Status CheckPasses() {
   return absl::OkStatus();
 }
 
-// `--tiles`: after each tile the image so far goes to `out`.
+// `--tiles`: after each tile the image so far goes to `out` (a pass's
+// last tile is written by the pass's writer when there are passes).
 std::function<void(const PassImage&)> TileWriter(const std::string& out) {
   return [out](const PassImage& p) {
-    const bool last = p.tile == p.tiles && p.pass == p.passes;  // written as a one-pass frame is
+    const bool last = p.tile == p.tiles && (p.pass == p.passes || p.passes > 1);
     std::string line = absl::StrFormat("treeray: tile %d/%d of pass %d/%d: pixels %u..%u, %.2f s", p.tile, p.tiles,
                                        p.pass, p.passes, p.first_pixel, p.first_pixel + p.pixel_count - 1, p.seconds);
     if (!last) {

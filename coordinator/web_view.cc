@@ -215,18 +215,34 @@ std::string EncodeBmp(const Image& image) {
 }
 
 absl::StatusOr<std::unique_ptr<HttpServer>> StartWebView(const std::string& address, Coordinator* c) {
+  // The cluster's status asks every node: at most once a second, however
+  // many pages and scrapers poll.
+  struct StatusCache {
+    absl::Mutex mu;
+    wire::ClusterStatus status ABSL_GUARDED_BY(mu);
+    absl::Time at ABSL_GUARDED_BY(mu) = absl::InfinitePast();
+  };
+  auto cache = std::make_shared<StatusCache>();
+  auto status = [c, cache] {
+    absl::MutexLock lock(&cache->mu);
+    if (absl::Now() - cache->at > absl::Seconds(1)) {
+      cache->status = c->Status();
+      cache->at = absl::Now();
+    }
+    return cache->status;
+  };
   std::map<std::string, HttpServer::Handler> routes;
   routes["/"] = [](const std::string&) { return HttpResponse{200, "text/html; charset=utf-8", kPage}; };
-  routes["/api/tree"] = [c](const std::string&) {
-    return HttpResponse{200, "application/json", TreeJson(c->Status(), c->activity())};
+  routes["/api/tree"] = [c, status](const std::string&) {
+    return HttpResponse{200, "application/json", TreeJson(status(), c->activity())};
   };
   routes["/frame.bmp"] = [c](const std::string&) {
     const Activity a = c->activity();
     if (!a.image) return HttpResponse{404, "text/plain; charset=utf-8", "no frame yet\n"};
     return HttpResponse{200, "image/bmp", EncodeBmp(*a.image)};
   };
-  routes["/metrics"] = [c](const std::string&) {
-    return HttpResponse{200, MetricsText::kContentType, CoordinatorMetrics(c->Status(), c->activity())};
+  routes["/metrics"] = [c, status](const std::string&) {
+    return HttpResponse{200, MetricsText::kContentType, CoordinatorMetrics(status(), c->activity())};
   };
   return HttpServer::Start(address, std::move(routes));
 }

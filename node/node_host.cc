@@ -463,11 +463,15 @@ std::string NodeHost::MetricsText() {
     }
   }
   g.rays_handled = rays_handled_.load();
-  g.memory = ReadProcessMemory();
+  g.memory = RecentProcessMemory();
   return metrics_.Text(g);
 }
 
 grpc::Status NodeHost::GetStatus(grpc::ServerContext*, const wire::Empty*, wire::NodeStatus* status) {
+  const ProcessMemory memory = RecentProcessMemory();  // not under mu_: the tracers take it
+  status->set_resident_bytes(memory.resident_bytes);
+  status->set_heap_in_use_bytes(memory.heap_in_use_bytes);
+  status->set_heap_free_bytes(memory.heap_free_bytes);
   absl::MutexLock lock(&mu_);
   if (config_) {
     status->set_slot(config_->slot);
@@ -476,10 +480,6 @@ grpc::Status NodeHost::GetStatus(grpc::ServerContext*, const wire::Empty*, wire:
   }
   status->set_elements(processor_ ? processor_->size() : 0);
   status->set_rays_handled(rays_handled_.load());
-  const ProcessMemory memory = ReadProcessMemory();
-  status->set_resident_bytes(memory.resident_bytes);
-  status->set_heap_in_use_bytes(memory.heap_in_use_bytes);
-  status->set_heap_free_bytes(memory.heap_free_bytes);
   return grpc::Status::OK;
 }
 

@@ -169,7 +169,7 @@ TEST(SlotIntersectorTest, AnEditBuildsOnlyWhatItAdds) {
   auto m = SlotIntersector::Edited(**e, {}, more);
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ((*m)->built(), 6u);
-  EXPECT_EQ(&(*m)->base(), &(*x)->base());
+  EXPECT_FALSE((*m)->whole());
   // Past the share: whole again.
   ElementStore big = more.Without({});
   for (ElementId id = 3000; id < 3400; ++id) big.Add(id, RandomElement(rng));
@@ -177,6 +177,40 @@ TEST(SlotIntersectorTest, AnEditBuildsOnlyWhatItAdds) {
   ASSERT_TRUE(b.ok()) << b.status();
   EXPECT_TRUE((*b)->whole());
   EXPECT_EQ((*b)->built(), big.size());
+}
+
+// Margins derived from the elements (reach 0) must cover what a whole
+// build over the edited store derives: an element added far beyond them
+// makes the edit build whole.
+TEST(SlotIntersectorTest, ADerivedReachThatGrowsBuildsWhole) {
+  auto device = EmbreeDevice::Create();
+  ASSERT_TRUE(device.ok()) << device.status();
+  std::mt19937_64 rng(11);
+  ElementStore store;
+  for (ElementId id = 0; id < 100; ++id) store.Add(id, RandomElement(rng));
+  auto x = SlotIntersector::Build(*device, store, 0);
+  ASSERT_TRUE(x.ok()) << x.status();
+  ElementStore near = store.Without({});
+  near.Add(100, RandomElement(rng));
+  auto e = SlotIntersector::Edited(**x, {}, near);
+  ASSERT_TRUE(e.ok()) << e.status();
+  EXPECT_FALSE((*e)->whole());
+  ElementStore far = near.Without({});
+  Element big = RandomElement(rng);
+  big.kind = ElementKind::kSphere;
+  big.v[0] = Vec3(1000, 0, 0);
+  big.radius = 1;
+  far.Add(101, big);
+  auto f = SlotIntersector::Edited(**e, {}, far);
+  ASSERT_TRUE(f.ok()) << f.status();
+  EXPECT_TRUE((*f)->whole());
+  // From an empty slot: whole, not an error.
+  ElementStore none;
+  auto empty = SlotIntersector::Build(*device, none, 0);
+  ASSERT_TRUE(empty.ok()) << empty.status();
+  auto filled = SlotIntersector::Edited(**empty, {}, store);
+  ASSERT_TRUE(filled.ok()) << filled.status();
+  EXPECT_TRUE((*filled)->whole());
 }
 
 TEST(SlotIntersectorTest, RemovalFlagsMustMatchTheStoreBefore) {
