@@ -55,6 +55,13 @@ std::vector<RaySegment> RandomRays(std::mt19937_64& rng, const ElementStore& sto
   return rays;
 }
 
+// `n` random elements, ids 0..n-1.
+ElementStore RandomStore(std::mt19937_64& rng, ElementId n) {
+  ElementStore store;
+  for (ElementId id = 0; id < n; ++id) store.Add(id, RandomElement(rng));
+  return store;
+}
+
 void ExpectSameAnswers(const SlotIntersector& edited, const SlotIntersector& whole, const std::vector<RaySegment>& rays,
                        int step) {
   for (size_t i = 0; i < rays.size(); ++i) {
@@ -148,8 +155,7 @@ TEST(SlotIntersectorTest, AnEditBuildsOnlyWhatItAdds) {
   auto device = EmbreeDevice::Create();
   ASSERT_TRUE(device.ok()) << device.status();
   std::mt19937_64 rng(7);
-  ElementStore store;
-  for (ElementId id = 0; id < 1000; ++id) store.Add(id, RandomElement(rng));
+  const ElementStore store = RandomStore(rng, 1000);
   auto x = SlotIntersector::Build(*device, store, 8);
   ASSERT_TRUE(x.ok()) << x.status();
   EXPECT_TRUE((*x)->whole());
@@ -186,8 +192,7 @@ TEST(SlotIntersectorTest, ADerivedReachThatGrowsBuildsWhole) {
   auto device = EmbreeDevice::Create();
   ASSERT_TRUE(device.ok()) << device.status();
   std::mt19937_64 rng(11);
-  ElementStore store;
-  for (ElementId id = 0; id < 100; ++id) store.Add(id, RandomElement(rng));
+  const ElementStore store = RandomStore(rng, 100);
   auto x = SlotIntersector::Build(*device, store, 0);
   ASSERT_TRUE(x.ok()) << x.status();
   ElementStore near = store.Without({});
@@ -217,8 +222,7 @@ TEST(SlotIntersectorTest, RemovalFlagsMustMatchTheStoreBefore) {
   auto device = EmbreeDevice::Create();
   ASSERT_TRUE(device.ok()) << device.status();
   std::mt19937_64 rng(9);
-  ElementStore store;
-  for (ElementId id = 0; id < 10; ++id) store.Add(id, RandomElement(rng));
+  const ElementStore store = RandomStore(rng, 10);
   auto x = SlotIntersector::Build(*device, store, 8);
   ASSERT_TRUE(x.ok()) << x.status();
   auto e = SlotIntersector::Edited(**x, std::vector<char>(9, 0), store);
