@@ -7,7 +7,7 @@
 
 #include <cmath>
 #include <map>
-#include <regex>
+#include <cctype>
 #include <set>
 
 #include <nlohmann/json.hpp>
@@ -30,35 +30,70 @@ using ::treeray::testing::ScratchDir;
 
 constexpr int kNodes = 7;
 
+// A metric or label name: [a-zA-Z_:][a-zA-Z0-9_:]* (labels without ':').
+size_t NameEnd(const std::string& s, size_t at, bool colon) {
+  auto ok = [&](char c, bool first) {
+    return std::isalpha(static_cast<unsigned char>(c)) || c == '_' || (colon && c == ':') ||
+           (!first && std::isdigit(static_cast<unsigned char>(c)));
+  };
+  if (at >= s.size() || !ok(s[at], true)) return std::string::npos;
+  while (at < s.size() && ok(s[at], false)) ++at;
+  return at;
+}
+
+// One sample line of the text format: NAME[{LABEL="VALUE",...}] NUMBER.
+// Its name and number, or false when the line is not one.
+bool ParseSample(const std::string& line, std::string* name, std::string* number) {
+  size_t at = NameEnd(line, 0, true);
+  if (at == std::string::npos) return false;
+  *name = line.substr(0, at);
+  if (at < line.size() && line[at] == '{') {
+    ++at;
+    while (at < line.size() && line[at] != '}') {
+      at = NameEnd(line, at, false);
+      if (at == std::string::npos || line.compare(at, 2, "=\"") != 0) return false;
+      at += 2;
+      while (at < line.size() && line[at] != '"') at += line[at] == '\\' ? 2 : 1;
+      if (at >= line.size()) return false;
+      ++at;  // the closing quote
+      if (at < line.size() && line[at] == ',') ++at;
+    }
+    if (at >= line.size()) return false;
+    ++at;  // '}'
+  }
+  if (at >= line.size() || line[at] != ' ') return false;
+  *number = line.substr(at + 1);
+  return !number->empty() && number->find(' ') == std::string::npos;
+}
+
 // A scrape, parsed: sample (name{labels}) -> value. Fails the test on any
 // line the text format does not allow: a sample before its family's TYPE,
 // a family whose samples are apart, a value that is not a number.
 std::map<std::string, double> ParseMetrics(const std::string& text) {
-  static const std::regex sample(R"(^([a-zA-Z_:][a-zA-Z0-9_:]*)(\{([a-zA-Z_][a-zA-Z0-9_]*="([^"\\]|\\.)*",?)*\})? (\S+)$)");
-  static const std::regex type(R"(^# TYPE ([a-zA-Z_:][a-zA-Z0-9_:]*) (counter|gauge|histogram|summary|untyped)$)");
+  static const std::set<std::string> kTypes = {"counter", "gauge", "histogram", "summary", "untyped"};
   std::map<std::string, double> out;
-  std::set<std::string> typed, ended;
+  std::set<std::string> typed;
   std::string current;
   for (const absl::string_view line_view : absl::StrSplit(text, '\n', absl::SkipEmpty())) {
     const std::string line(line_view);
-    std::smatch m;
     if (absl::StartsWith(line, "# HELP ")) continue;
-    if (std::regex_match(line, m, type)) {
-      EXPECT_FALSE(typed.count(m[1])) << "TYPE twice: " << line;
-      typed.insert(m[1]);
-      if (!current.empty()) ended.insert(current);
-      current = m[1];
+    if (absl::StartsWith(line, "# TYPE ")) {
+      const std::vector<std::string> f = absl::StrSplit(line.substr(7), ' ');
+      EXPECT_TRUE(f.size() == 2 && NameEnd(f[0], 0, true) == f[0].size() && kTypes.count(f[1])) << line;
+      if (f.empty()) continue;
+      EXPECT_FALSE(typed.count(f[0])) << "TYPE twice: " << line;
+      typed.insert(f[0]);
+      current = f[0];
       continue;
     }
-    if (!std::regex_match(line, m, sample)) {
+    std::string name, v;
+    if (!ParseSample(line, &name, &v)) {
       ADD_FAILURE() << "not a sample line: '" << line << "'";
       continue;
     }
-    const std::string name = m[1];
     EXPECT_TRUE(typed.count(name)) << "sample before its TYPE: " << line;
     EXPECT_EQ(name, current) << "samples of " << name << " apart: " << line;
     char* end = nullptr;
-    const std::string v = m[5];
     const double value = std::strtod(v.c_str(), &end);
     EXPECT_TRUE(end != nullptr && *end == '\0') << "not a number: " << line;
     const std::string key = line.substr(0, line.rfind(' '));
