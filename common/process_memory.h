@@ -16,7 +16,8 @@ struct ProcessMemory {
   uint64_t heap_free_bytes = 0;    // freed, kept by malloc
 };
 
-// Zeros where the platform does not tell. mallinfo2 walks every arena's
+// Zeros where the platform does not tell (the heap figures, under ASan or
+// TSan, whose allocators answer mallinfo2 with zeros). mallinfo2 walks every arena's
 // free lists under its lock: not for a hot path.
 ProcessMemory ReadProcessMemory();
 // The same, read at most once per second (status and metrics ask often).

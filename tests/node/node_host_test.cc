@@ -86,7 +86,10 @@ TEST(NodeHost, PlacementThroughTheNodesEqualsTheInMemoryTree) {
       // The process's memory, as `treeray status` shows it: the heap in
       // use holds at least this slot's elements.
       EXPECT_GT(status.resident_bytes(), status.heap_in_use_bytes() / 2);
+#if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+      // (A sanitizer's allocator answers mallinfo2 with zeros.)
       EXPECT_GT(status.heap_in_use_bytes(), m.size() * sizeof(double) * 4);
+#endif
     }
   }
 }
