@@ -21,16 +21,9 @@ width="${3:-320}"; height="${4:-240}"
 spps="${5:-1 2 4 8 16}"
 ref="${6:-64}"
 out="$here/results"
-work="$(mktemp -d)"
-pids=()
-cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; rm -rf "$work"; }
-trap cleanup EXIT
+source "$here/daemons.sh"
 mkdir -p "$out"
 cli="$build/bin/treeray"
-await() {  # FILE PATTERN: the line, within 60 s
-  for _ in $(seq 600); do grep -m1 "$2" "$1" 2>/dev/null && return 0; sleep 0.1; done
-  echo "no '$2' in $1" >&2; cat "$1" >&2; return 1
-}
 "$build/bin/treeray-coordinator" --listen 127.0.0.1:0 --nodes 7 2> "$work/coordinator.log" & pids+=($!)
 coord=$(await "$work/coordinator.log" "ready on" | sed -E 's/.*ready on ([0-9.:]+),.*/\1/')
 for k in $(seq 7); do

@@ -12,16 +12,9 @@ build="${1:-$root/build}"
 nodes="${2:-15}"
 scene="${3:-$root/scenes/bunny.json}"
 out="$here/results"
-work="$(mktemp -d)"
-pids=()
-cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; rm -rf "$work"; }
-trap cleanup EXIT
+source "$here/daemons.sh"
 browser="$(command -v chromium || command -v chromium-browser || true)"
 [ -n "$browser" ] || { echo "run_web_view: chromium is not installed (apt-get install chromium)" >&2; exit 77; }
-await() {  # FILE PATTERN: the line, within 60 s
-  for _ in $(seq 600); do grep -m1 "$2" "$1" 2>/dev/null && return 0; sleep 0.1; done
-  echo "no '$2' in $1" >&2; cat "$1" >&2; return 1
-}
 "$build/bin/treeray-coordinator" --listen 127.0.0.1:0 --nodes "$nodes" --http 127.0.0.1:0 2> "$work/coordinator.log" & pids+=($!)
 coord=$(await "$work/coordinator.log" "ready on" | sed -E 's/.*ready on ([0-9.:]+),.*/\1/')
 http=$(grep -m1 "web view at" "$work/coordinator.log" | sed -E 's|.*http://([0-9.:]+)/.*|\1|')

@@ -30,12 +30,17 @@ Scene Small(const char* name) {
   return *std::move(scene);
 }
 
-TEST_P(ProgressiveTest, LastPassIsTheOnePassFrameBitForBit) {
-  const Layout l = GetParam();
+RenderOptions OptionsFor(const Layout& l) {
   RenderOptions o;
   o.nodes = l.nodes;
   o.threads = 2;
   o.mode = l.mode;
+  return o;
+}
+
+TEST_P(ProgressiveTest, LastPassIsTheOnePassFrameBitForBit) {
+  const Layout l = GetParam();
+  RenderOptions o = OptionsFor(l);
   auto one = RenderFrame(Small(l.scene), o);
   ASSERT_TRUE(one.ok()) << one.status();
   for (int passes : {2, 3, 5}) {
@@ -70,10 +75,7 @@ TEST_P(ProgressiveTest, LastPassIsTheOnePassFrameBitForBit) {
 // one-pass frame's bit for bit.
 TEST_P(ProgressiveTest, TilesFillTheFrameInAndEndInTheOnePassFrame) {
   const Layout l = GetParam();
-  RenderOptions o;
-  o.nodes = l.nodes;
-  o.threads = 2;
-  o.mode = l.mode;
+  RenderOptions o = OptionsFor(l);
   auto one = RenderFrame(Small(l.scene), o);
   ASSERT_TRUE(one.ok()) << one.status();
   const uint32_t pixels = 40 * 30;
