@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The unit, node and cluster tests built with AddressSanitizer and
-# UndefinedBehaviorSanitizer (leaks checked too, daemons included), and
+# The unit, node, render and cluster tests built with AddressSanitizer and
+# UndefinedBehaviorSanitizer (leaks checked in the unit tests; daemons
+# included in the cluster tests), and
 # the node and cluster tests with ThreadSanitizer (every daemon they start
 # is a TSan build too; a report makes it exit 66, which fails its test).
 # TSan needs Abseil's
@@ -15,13 +16,15 @@ which=("$@")
 jobs="$(nproc)"
 bins=(treeray treeray-node treeray-coordinator)
 
-run_gtest() {  # DIR TEST...: each test binary, its failures shown
+run_gtest() {  # DIR TEST[:FILTER]...: each test binary, its failures shown
   local dir=$1
   shift
-  for t in "$@"; do
-    echo "== $dir: $t"
+  for spec in "$@"; do
+    local t=${spec%%:*} filter="*"
+    [ "$spec" = "$t" ] || filter=${spec#*:}
+    echo "== $dir: $t ($filter)"
     local start=$SECONDS
-    if ! "$dir/bin/$t" --gtest_brief=1 > "$dir/$t.log" 2>&1; then
+    if ! "$dir/bin/$t" --gtest_brief=1 --gtest_filter="$filter" > "$dir/$t.log" 2>&1; then
       tail -n 120 "$dir/$t.log"
       echo "sanitizers: $t failed in $dir (log: $dir/$t.log)"
       exit 1
@@ -36,9 +39,16 @@ for w in "${which[@]}"; do
     asan)
       cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTREERAY_WERROR=ON \
         -DTREERAY_SANITIZE=address,undefined > /dev/null
-      cmake --build build-asan -j"$jobs" --target common_test node_test cluster_test "${bins[@]}"
+      cmake --build build-asan -j"$jobs" --target common_test node_test render_test cluster_test "${bins[@]}"
       export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
-      run_gtest build-asan common_test node_test cluster_test
+      run_gtest build-asan common_test
+      # LeakSanitizer's exit-time tracer crashed ("Tracer caught signal
+      # 11") in CI's sandbox in processes with gRPC's many threads, the
+      # cluster test and a daemon it started, and failed a clean run: in
+      # the gRPC-heavy tests leaks are checked by hand (detect_leaks=1),
+      # not in CI; address and undefined-behaviour errors still fail them.
+      export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1
+      run_gtest build-asan node_test render_test cluster_test
       unset ASAN_OPTIONS UBSAN_OPTIONS
       ;;
     tsan)
@@ -59,6 +69,11 @@ for w in "${which[@]}"; do
         -DTREERAY_SANITIZE=thread -DTREERAY_ABSL_SOURCE="$src" > /dev/null
       cmake --build build-tsan -j"$jobs" --target node_test cluster_test "${bins[@]}"
       export TSAN_OPTIONS="halt_on_error=1 ignore_noninstrumented_modules=1 suppressions=$PWD/.ci/tsan.supp"
+      # render_test stays out of CI under TSan: its in-process streams (all
+      # N slots in one process) meet gRPC's callback tags in ways our
+      # anchored suppressions do not cover, flagged in 1 of 3 runs inside
+      # gRPC's own header code. Run it by hand with
+      #   build-tsan/bin/render_test --gtest_filter='*Layout*:StiffScene.*:*Progressive*:LiveEdits.*-*dragon*:*/bunny*'
       run_gtest build-tsan node_test cluster_test
       unset TSAN_OPTIONS
       ;;

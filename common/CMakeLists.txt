@@ -16,6 +16,7 @@ add_library(treeray_common
   primitives.cc
   process_memory.cc
   surface_hit.cc
+  token.cc
   ray.cc
   sampling.cc
   scene.cc

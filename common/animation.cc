@@ -1,16 +1,15 @@
 #include "common/animation.h"
 
 #include <cmath>
-
 #include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
+#include "common/transform.h"
 
 namespace treeray {
 namespace {
 
 using Json = nlohmann::ordered_json;
-using Mat = std::array<double, 16>;  // row-major 4x4
 
 absl::Status Error(const std::string& path, const std::string& what) {
   return absl::InvalidArgumentError(absl::StrCat(path, ": ", what));
@@ -29,9 +28,11 @@ absl::StatusOr<std::vector<double>> Numbers(const Json& v, size_t n, const std::
 }
 
 absl::StatusOr<int> Frame(const Json& key, int frames, const std::string& path) {
-  if (!key.contains("frame") || !key["frame"].is_number_integer()) return Error(path + ".frame", "expected an integer");
+  if (!key.contains("frame") || !key["frame"].is_number_integer())
+    return Error(path + ".frame", "expected an integer");
   const int f = key["frame"].get<int>();
-  if (f < 0 || f >= frames) return Error(path + ".frame", absl::StrCat(f, " is not a frame of 0..", frames - 1));
+  if (f < 0 || f >= frames)
+    return Error(path + ".frame", absl::StrCat(f, " is not a frame of 0..", frames - 1));
   return f;
 }
 
@@ -52,18 +53,6 @@ std::vector<double> Interpolate(const std::vector<Key>& keys, int f, Get get) {
   return out;
 }
 
-Mat Identity() { return {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1}; }
-Mat Multiply(const Mat& a, const Mat& b) {
-  Mat c{};
-  for (int r = 0; r < 4; ++r)
-    for (int k = 0; k < 4; ++k) {
-      double s = 0;
-      for (int i = 0; i < 4; ++i) s += a[4 * r + i] * b[4 * i + k];
-      c[4 * r + k] = s;
-    }
-  return c;
-}
-Mat Translation(double x, double y, double z) { return {1, 0, 0, x, 0, 1, 0, y, 0, 0, 1, z, 0, 0, 0, 1}; }
 Mat Rotation(int axis, double deg) {
   const double r = deg * M_PI / 180, c = std::cos(r), s = std::sin(r);
   if (axis == 0) return {1, 0, 0, 0, 0, c, -s, 0, 0, s, c, 0, 0, 0, 0, 1};
@@ -72,10 +61,11 @@ Mat Rotation(int axis, double deg) {
 }
 // A rigid motion's inverse: the rotation transposed.
 Mat RigidInverse(const Mat& m) {
-  Mat inv = Identity();
+  Mat inv = IdentityMat();
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) inv[4 * r + c] = m[4 * c + r];
-  for (int r = 0; r < 3; ++r) inv[4 * r + 3] = -(inv[4 * r] * m[3] + inv[4 * r + 1] * m[7] + inv[4 * r + 2] * m[11]);
+  for (int r = 0; r < 3; ++r)
+    inv[4 * r + 3] = -(inv[4 * r] * m[3] + inv[4 * r + 1] * m[7] + inv[4 * r + 2] * m[11]);
   return inv;
 }
 
@@ -84,22 +74,102 @@ struct PoseAt {
 };
 PoseAt PoseOf(const Animation::Track& track, int f) {
   if (f < 0) return {{0, 0, 0}, {0, 0, 0}};
-  return {Interpolate(track.keys, f, [](const Animation::Pose& p) { return std::vector<double>(p.translate.begin(), p.translate.end()); }),
-          Interpolate(track.keys, f, [](const Animation::Pose& p) { return std::vector<double>(p.rotate_deg.begin(), p.rotate_deg.end()); })};
+  return {Interpolate(track.keys, f,
+                      [](const Animation::Pose& p) {
+                        return std::vector<double>(p.translate.begin(), p.translate.end());
+                      }),
+          Interpolate(track.keys, f, [](const Animation::Pose& p) {
+            return std::vector<double>(p.rotate_deg.begin(), p.rotate_deg.end());
+          })};
 }
 Mat Matrix(const PoseAt& p, const std::array<double, 3>& pivot) {
   // Turned about the pivot, then translated.
-  return Multiply(Translation(p.t[0] + pivot[0], p.t[1] + pivot[1], p.t[2] + pivot[2]),
+  return Multiply(TranslationMat(p.t[0] + pivot[0], p.t[1] + pivot[1], p.t[2] + pivot[2]),
                   Multiply(Rotation(2, p.rot[2]),
                            Multiply(Rotation(1, p.rot[1]),
-                                    Multiply(Rotation(0, p.rot[0]), Translation(-pivot[0], -pivot[1], -pivot[2])))));
+                                    Multiply(Rotation(0, p.rot[0]),
+                                             TranslationMat(-pivot[0], -pivot[1], -pivot[2])))));
 }
 
 }  // namespace
 
+// One object's track: its pivot and keys, within `frames`.
+absl::StatusOr<Animation::Track> ParseTrack(const Json& t, const std::string& path, int frames) {
+  if (!t.is_object()) return Error(path, "expected an object with keys");
+  Animation::Track track;
+  for (auto k = t.begin(); k != t.end(); ++k)
+    if (k.key() != "pivot" && k.key() != "keys")
+      return Error(path + "." + k.key(), "unknown key (pivot or keys)");
+  if (t.contains("pivot")) {
+    auto p = Numbers(t["pivot"], 3, path + ".pivot");
+    if (!p.ok()) return p.status();
+    track.pivot = {(*p)[0], (*p)[1], (*p)[2]};
+  }
+  if (!t.contains("keys") || !t["keys"].is_array() || t["keys"].empty())
+    return Error(path + ".keys", "expected a non-empty array");
+  for (size_t i = 0; i < t["keys"].size(); ++i) {
+    const Json& k = t["keys"][i];
+    const std::string kp = absl::StrCat(path, ".keys[", i, "]");
+    if (!k.is_object()) return Error(kp, "expected an object");
+    for (auto f = k.begin(); f != k.end(); ++f)
+      if (f.key() != "frame" && f.key() != "translate" && f.key() != "rotate_deg")
+        return Error(kp + "." + f.key(), "unknown key (frame, translate or rotate_deg)");
+    Animation::Pose pose;
+    auto frame = Frame(k, frames, kp);
+    if (!frame.ok()) return frame.status();
+    pose.frame = *frame;
+    if (!track.keys.empty() && pose.frame <= track.keys.back().frame)
+      return Error(kp + ".frame", "keys must come in ascending frames");
+    if (k.contains("translate")) {
+      auto v = Numbers(k["translate"], 3, kp + ".translate");
+      if (!v.ok()) return v.status();
+      pose.translate = {(*v)[0], (*v)[1], (*v)[2]};
+    }
+    if (k.contains("rotate_deg")) {
+      auto v = Numbers(k["rotate_deg"], 3, kp + ".rotate_deg");
+      if (!v.ok()) return v.status();
+      pose.rotate_deg = {(*v)[0], (*v)[1], (*v)[2]};
+    }
+    track.keys.push_back(pose);
+  }
+  return track;
+}
+
+// The camera's keys, within `frames`.
+absl::StatusOr<std::vector<Animation::CameraKey>> ParseCameraKeys(const Json& c, int frames) {
+  std::vector<Animation::CameraKey> camera;
+  if (!c.is_object() || !c.contains("keys") || !c["keys"].is_array() || c["keys"].empty())
+    return Error("camera", "expected {\"keys\": [...]}");
+  for (auto k = c.begin(); k != c.end(); ++k)
+    if (k.key() != "keys") return Error("camera." + k.key(), "unknown key (keys)");
+  for (size_t i = 0; i < c["keys"].size(); ++i) {
+    const Json& k = c["keys"][i];
+    const std::string kp = absl::StrCat("camera.keys[", i, "]");
+    if (!k.is_object()) return Error(kp, "expected an object");
+    Animation::CameraKey key;
+    auto frame = Frame(k, frames, kp);
+    if (!frame.ok()) return frame.status();
+    key.frame = *frame;
+    if (!camera.empty() && key.frame <= camera.back().frame)
+      return Error(kp + ".frame", "keys must come in ascending frames");
+    for (auto f = k.begin(); f != k.end(); ++f) {
+      if (f.key() == "frame") continue;
+      const size_t n = f.key() == "vfov_deg" ? 1 : 3;
+      if (f.key() != "position" && f.key() != "look_at" && f.key() != "up" && f.key() != "vfov_deg")
+        return Error(kp + "." + f.key(), "unknown key (frame, position, look_at, up or vfov_deg)");
+      auto v = Numbers(f.value(), n, kp + "." + f.key());
+      if (!v.ok()) return v.status();
+      key.values[f.key()] = *v;
+    }
+    camera.push_back(std::move(key));
+  }
+  return camera;
+}
+
 absl::StatusOr<Animation> ParseAnimation(const std::string& text) {
   const Json j = Json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded() || !j.is_object()) return Error("animation", "malformed JSON (expected an object)");
+  if (j.is_discarded() || !j.is_object())
+    return Error("animation", "malformed JSON (expected an object)");
   for (auto it = j.begin(); it != j.end(); ++it)
     if (it.key() != "frames" && it.key() != "objects" && it.key() != "camera")
       return Error(it.key(), "unknown key (frames, objects or camera)");
@@ -111,74 +181,15 @@ absl::StatusOr<Animation> ParseAnimation(const std::string& text) {
   if (j.contains("objects")) {
     if (!j["objects"].is_object()) return Error("objects", "expected an object of name -> track");
     for (auto it = j["objects"].begin(); it != j["objects"].end(); ++it) {
-      const std::string path = "objects." + it.key();
-      const Json& t = it.value();
-      if (!t.is_object()) return Error(path, "expected an object with keys");
-      Animation::Track track;
-      for (auto k = t.begin(); k != t.end(); ++k)
-        if (k.key() != "pivot" && k.key() != "keys") return Error(path + "." + k.key(), "unknown key (pivot or keys)");
-      if (t.contains("pivot")) {
-        auto p = Numbers(t["pivot"], 3, path + ".pivot");
-        if (!p.ok()) return p.status();
-        track.pivot = {(*p)[0], (*p)[1], (*p)[2]};
-      }
-      if (!t.contains("keys") || !t["keys"].is_array() || t["keys"].empty())
-        return Error(path + ".keys", "expected a non-empty array");
-      for (size_t i = 0; i < t["keys"].size(); ++i) {
-        const Json& k = t["keys"][i];
-        const std::string kp = absl::StrCat(path, ".keys[", i, "]");
-        if (!k.is_object()) return Error(kp, "expected an object");
-        for (auto f = k.begin(); f != k.end(); ++f)
-          if (f.key() != "frame" && f.key() != "translate" && f.key() != "rotate_deg")
-            return Error(kp + "." + f.key(), "unknown key (frame, translate or rotate_deg)");
-        Animation::Pose pose;
-        auto frame = Frame(k, a.frames, kp);
-        if (!frame.ok()) return frame.status();
-        pose.frame = *frame;
-        if (!track.keys.empty() && pose.frame <= track.keys.back().frame)
-          return Error(kp + ".frame", "keys must come in ascending frames");
-        if (k.contains("translate")) {
-          auto v = Numbers(k["translate"], 3, kp + ".translate");
-          if (!v.ok()) return v.status();
-          pose.translate = {(*v)[0], (*v)[1], (*v)[2]};
-        }
-        if (k.contains("rotate_deg")) {
-          auto v = Numbers(k["rotate_deg"], 3, kp + ".rotate_deg");
-          if (!v.ok()) return v.status();
-          pose.rotate_deg = {(*v)[0], (*v)[1], (*v)[2]};
-        }
-        track.keys.push_back(pose);
-      }
-      a.objects[it.key()] = std::move(track);
+      auto track = ParseTrack(it.value(), "objects." + it.key(), a.frames);
+      if (!track.ok()) return track.status();
+      a.objects[it.key()] = *std::move(track);
     }
   }
   if (j.contains("camera")) {
-    const Json& c = j["camera"];
-    if (!c.is_object() || !c.contains("keys") || !c["keys"].is_array() || c["keys"].empty())
-      return Error("camera", "expected {\"keys\": [...]}");
-    for (auto k = c.begin(); k != c.end(); ++k)
-      if (k.key() != "keys") return Error("camera." + k.key(), "unknown key (keys)");
-    for (size_t i = 0; i < c["keys"].size(); ++i) {
-      const Json& k = c["keys"][i];
-      const std::string kp = absl::StrCat("camera.keys[", i, "]");
-      if (!k.is_object()) return Error(kp, "expected an object");
-      Animation::CameraKey key;
-      auto frame = Frame(k, a.frames, kp);
-      if (!frame.ok()) return frame.status();
-      key.frame = *frame;
-      if (!a.camera.empty() && key.frame <= a.camera.back().frame)
-        return Error(kp + ".frame", "keys must come in ascending frames");
-      for (auto f = k.begin(); f != k.end(); ++f) {
-        if (f.key() == "frame") continue;
-        const size_t n = f.key() == "vfov_deg" ? 1 : 3;
-        if (f.key() != "position" && f.key() != "look_at" && f.key() != "up" && f.key() != "vfov_deg")
-          return Error(kp + "." + f.key(), "unknown key (frame, position, look_at, up or vfov_deg)");
-        auto v = Numbers(f.value(), n, kp + "." + f.key());
-        if (!v.ok()) return v.status();
-        key.values[f.key()] = *v;
-      }
-      a.camera.push_back(std::move(key));
-    }
+    auto camera = ParseCameraKeys(j["camera"], a.frames);
+    if (!camera.ok()) return camera.status();
+    a.camera = *std::move(camera);
   }
   return a;
 }

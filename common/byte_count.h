@@ -25,7 +25,8 @@ inline absl::StatusOr<uint64_t> ParseByteCount(const std::string& given) {
   }
   uint64_t n = 0;
   if (!absl::SimpleAtoi(text, &n) || n == 0 || n > UINT64_MAX / scale)
-    return absl::InvalidArgumentError(absl::StrCat("'", given, "' is not a positive byte count (e.g. 4294967296 or 4G)"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("'", given, "' is not a positive byte count (e.g. 4294967296 or 4G)"));
   return n * scale;
 }
 

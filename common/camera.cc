@@ -5,9 +5,7 @@
 namespace treeray {
 
 Camera::Camera(const CameraSpec& spec, ImageSize image)
-    : position_(spec.position),
-      width_(image.width),
-      height_(image.height) {
+    : position_(spec.position), width_(image.width), height_(image.height) {
   f_ = glm::normalize(spec.look_at - spec.position);
   r_ = glm::normalize(glm::cross(f_, spec.up));
   u_ = glm::cross(r_, f_);

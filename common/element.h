@@ -26,10 +26,10 @@ struct Element {
   bool smooth = false;
   bool flip_normal = false;
   MaterialId material = 0;
-  uint32_t object = 0;     // index into Scene::objects
-  std::array<Vec3, 3> v{}; // triangle: vertices; sphere: v[0] centre; box: v[0] min, v[1] max
-  double radius = 0;       // sphere
-  std::array<Vec3, 3> n{}; // smooth triangle: unit vertex normals (zero = none)
+  uint32_t object = 0;      // index into Scene::objects
+  std::array<Vec3, 3> v{};  // triangle: vertices; sphere: v[0] centre; box: v[0] min, v[1] max
+  double radius = 0;        // sphere
+  std::array<Vec3, 3> n{};  // smooth triangle: unit vertex normals (zero = none)
 
   Box Bounds() const;
   // Every position moved by `offset` (as ElementStore::Translate moves them).

@@ -6,10 +6,12 @@ namespace treeray {
 
 void ElementStore::AddTriangle(ElementId id, MaterialId material, uint32_t object, bool flip,
                                std::array<uint32_t, 3> verts, std::array<uint32_t, 3> normals) {
-  entries_.push_back({id, material, object, static_cast<uint32_t>(faces_.size()), ElementKind::kTriangle, flip});
+  entries_.push_back(
+      {id, material, object, static_cast<uint32_t>(faces_.size()), ElementKind::kTriangle, flip});
   faces_.push_back(verts);
   const bool smooth = normals[0] != kNoNormal;
-  if (smooth && face_normals_.empty()) face_normals_.assign(faces_.size() - 1, {kNoNormal, kNoNormal, kNoNormal});
+  if (smooth && face_normals_.empty())
+    face_normals_.assign(faces_.size() - 1, {kNoNormal, kNoNormal, kNoNormal});
   if (smooth || !face_normals_.empty()) face_normals_.push_back(normals);
 }
 
@@ -24,17 +26,20 @@ void ElementStore::Add(ElementId id, const Element& e) {
       return;
     }
     case ElementKind::kSphere:
-      entries_.push_back({id, e.material, e.object, static_cast<uint32_t>(spheres_.size()), e.kind, false});
+      entries_.push_back(
+          {id, e.material, e.object, static_cast<uint32_t>(spheres_.size()), e.kind, false});
       spheres_.push_back({e.v[0], e.radius});
       return;
     case ElementKind::kBox:
-      entries_.push_back({id, e.material, e.object, static_cast<uint32_t>(boxes_.size()), e.kind, false});
+      entries_.push_back(
+          {id, e.material, e.object, static_cast<uint32_t>(boxes_.size()), e.kind, false});
       boxes_.push_back(Box{e.v[0], e.v[1]});
       return;
   }
 }
 
-ElementStore ElementStore::Without(const std::vector<char>& drop, const std::vector<ElementId>& ids) const {
+ElementStore ElementStore::Without(const std::vector<char>& drop,
+                                   const std::vector<ElementId>& ids) const {
   ElementStore out;
   out.entries_.reserve(entries_.size());
   for (size_t i = 0; i < entries_.size(); ++i) {
@@ -110,7 +115,8 @@ void ElementStore::ShrinkToFit() {
 size_t ElementStore::HeapBytes() const {
   return entries_.capacity() * sizeof(Entry) + faces_.capacity() * sizeof(faces_[0]) +
          face_normals_.capacity() * sizeof(face_normals_[0]) + verts_.capacity() * sizeof(Vec3) +
-         normals_.capacity() * sizeof(Vec3) + spheres_.capacity() * sizeof(Sphere) + boxes_.capacity() * sizeof(Box);
+         normals_.capacity() * sizeof(Vec3) + spheres_.capacity() * sizeof(Sphere) +
+         boxes_.capacity() * sizeof(Box);
 }
 
 void Element::Translate(const Vec3& offset) {
@@ -150,7 +156,8 @@ void VertexSharingBuilder::Add(ElementId id, const Element& e) {
     store_.Add(id, e);
     return;
   }
-  std::array<uint32_t, 3> v{}, n{ElementStore::kNoNormal, ElementStore::kNoNormal, ElementStore::kNoNormal};
+  std::array<uint32_t, 3> v{},
+      n{ElementStore::kNoNormal, ElementStore::kNoNormal, ElementStore::kNoNormal};
   for (int k = 0; k < 3; ++k) v[k] = Vertex(e.v[k], verts_, false);
   if (e.smooth)
     for (int k = 0; k < 3; ++k) n[k] = Vertex(e.n[k], normals_, true);

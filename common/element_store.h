@@ -48,7 +48,8 @@ class ElementStore {
     return static_cast<uint32_t>(normals_.size() - 1);
   }
   // `normals` kNoNormal (each) for a flat triangle; else unit normals.
-  void AddTriangle(ElementId id, MaterialId material, uint32_t object, bool flip, std::array<uint32_t, 3> verts,
+  void AddTriangle(ElementId id, MaterialId material, uint32_t object, bool flip,
+                   std::array<uint32_t, 3> verts,
                    std::array<uint32_t, 3> normals = {kNoNormal, kNoNormal, kNoNormal});
   void Add(ElementId id, const Element& e);
   // Frees what building reserved beyond the elements.
@@ -97,7 +98,7 @@ class ElementStore {
     uint32_t object;
     uint32_t index;  // into faces_, spheres_ or boxes_ by kind
     ElementKind kind;
-    bool flip;       // triangle: the mesh's transform mirrors it
+    bool flip;  // triangle: the mesh's transform mirrors it
   };
   struct Sphere {
     Vec3 center;
@@ -134,7 +135,9 @@ class VertexSharingBuilder {
     }
   };
   struct BitsEq {
-    bool operator()(const Bits& a, const Bits& b) const { return a[0] == b[0] && a[1] == b[1] && a[2] == b[2]; }
+    bool operator()(const Bits& a, const Bits& b) const {
+      return a[0] == b[0] && a[1] == b[1] && a[2] == b[2];
+    }
   };
   using Map = absl::flat_hash_map<Bits, uint32_t, BitsHash, BitsEq>;
   uint32_t Vertex(const Vec3& p, Map& map, bool normal);

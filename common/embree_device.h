@@ -2,12 +2,12 @@
 // an absl::Status that callers collect after each Embree step.
 #pragma once
 
+#include <embree3/rtcore.h>
+
 #include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
-
-#include <embree3/rtcore.h>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
@@ -18,8 +18,7 @@ namespace treeray {
 
 class EmbreeDevice {
  public:
-  static absl::StatusOr<std::shared_ptr<EmbreeDevice>> Create(
-      const std::string& config = "");
+  static absl::StatusOr<std::shared_ptr<EmbreeDevice>> Create(const std::string& config = "");
   ~EmbreeDevice();
   EmbreeDevice(const EmbreeDevice&) = delete;
   EmbreeDevice& operator=(const EmbreeDevice&) = delete;

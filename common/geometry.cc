@@ -4,18 +4,15 @@
 
 namespace treeray {
 
-std::string ToString(const Vec3& v) {
-  return absl::StrFormat("[%.9g, %.9g, %.9g]", v.x, v.y, v.z);
-}
+std::string ToString(const Vec3& v) { return absl::StrFormat("[%.9g, %.9g, %.9g]", v.x, v.y, v.z); }
 
 std::string Box::ToString() const {
   if (Empty()) return "Box{empty}";
-  return absl::StrFormat("Box{%s..%s}", treeray::ToString(lo),
-                         treeray::ToString(hi));
+  return absl::StrFormat("Box{%s..%s}", treeray::ToString(lo), treeray::ToString(hi));
 }
 
-SlabResult IntersectSlabs(const Box& box, const Vec3& origin, const Vec3& dir,
-                          double tmin, double tmax) {
+SlabResult IntersectSlabs(const Box& box, const Vec3& origin, const Vec3& dir, double tmin,
+                          double tmax) {
   return IntersectSlabs(box, origin, dir, Inverse(dir), tmin, tmax);
 }
 

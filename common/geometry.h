@@ -4,10 +4,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <glm/glm.hpp>
 #include <limits>
 #include <string>
-
-#include <glm/glm.hpp>
 
 namespace treeray {
 
@@ -41,8 +40,7 @@ struct Box {
   }
   Vec3 Center() const { return 0.5 * (lo + hi); }
   bool Contains(const Vec3& p) const {
-    return p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y &&
-           p.z >= lo.z && p.z <= hi.z;
+    return p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y && p.z >= lo.z && p.z <= hi.z;
   }
   std::string ToString() const;
 };
@@ -57,8 +55,8 @@ struct SlabResult {
   int enter_axis = -1;  // axis whose slab gives t_enter (lowest on a tie)
   int exit_axis = -1;   // axis whose slab gives t_exit (lowest on a tie)
 };
-SlabResult IntersectSlabs(const Box& box, const Vec3& origin, const Vec3& dir,
-                          double tmin, double tmax);
+SlabResult IntersectSlabs(const Box& box, const Vec3& origin, const Vec3& dir, double tmin,
+                          double tmax);
 // The same with 1/dir computed once for many boxes (Inverse(dir)).
 inline Vec3 Inverse(const Vec3& dir) { return Vec3(1.0) / dir; }
 SlabResult IntersectSlabs(const Box& box, const Vec3& origin, const Vec3& dir, const Vec3& inv_dir,

@@ -27,10 +27,13 @@ class HttpServer {
   // `query`: what follows '?' in the URL (may be empty).
   using Handler = std::function<HttpResponse(const std::string& query)>;
 
-  // Listens on `address` (HOST:PORT; port 0 = any free one) and serves
-  // each path of `routes` exactly; any other path is 404.
+  // Listens on `address` (HOST:PORT, or PORT or :PORT for 127.0.0.1 only;
+  // port 0 = any free one) and serves each path of `routes` exactly; any
+  // other path is 404. With a `token`, every request must give it in its
+  // Authorization header (common/token.h), else 401.
   static absl::StatusOr<std::unique_ptr<HttpServer>> Start(const std::string& address,
-                                                           std::map<std::string, Handler> routes);
+                                                           std::map<std::string, Handler> routes,
+                                                           std::string token = "");
   ~HttpServer();
   HttpServer(const HttpServer&) = delete;
   HttpServer& operator=(const HttpServer&) = delete;
@@ -44,10 +47,13 @@ class HttpServer {
 
   mg_context* ctx_ = nullptr;
   std::map<std::string, Handler> routes_;
+  std::string token_;
   std::string address_;
 };
 
-// GET http://HOST:PORT/path; the status and body, or an error naming the address.
-absl::StatusOr<HttpResponse> HttpGet(const std::string& address, const std::string& path, int timeout_ms = 5000);
+// GET http://HOST:PORT/path (with "Authorization: Bearer TOKEN" when a
+// token is given); the status and body, or an error naming the address.
+absl::StatusOr<HttpResponse> HttpGet(const std::string& address, const std::string& path,
+                                     int timeout_ms = 5000, const std::string& token = "");
 
 }  // namespace treeray

@@ -52,12 +52,15 @@ const ImageIo& LoadImageIo() {
       handle = dlopen(t.c_str(), RTLD_NOW | RTLD_LOCAL);
       if (handle != nullptr) break;
       const char* why = dlerror();
-      io.error = absl::StrCat("image files: cannot load ", t, ": ", why != nullptr ? why : "unknown error");
+      io.error = absl::StrCat("image files: cannot load ", t, ": ",
+                              why != nullptr ? why : "unknown error");
     }
     if (handle == nullptr) return;
-    io.write = reinterpret_cast<decltype(&treeray_image_write)>(dlsym(handle, "treeray_image_write"));
+    io.write =
+        reinterpret_cast<decltype(&treeray_image_write)>(dlsym(handle, "treeray_image_write"));
     io.read = reinterpret_cast<decltype(&treeray_image_read)>(dlsym(handle, "treeray_image_read"));
-    io.release = reinterpret_cast<decltype(&treeray_image_free)>(dlsym(handle, "treeray_image_free"));
+    io.release =
+        reinterpret_cast<decltype(&treeray_image_free)>(dlsym(handle, "treeray_image_free"));
     if (io.write == nullptr || io.read == nullptr || io.release == nullptr) {
       io.write = nullptr;
       io.error = "image files: the module lacks its functions (an older libtreeray_image_io.so?)";
@@ -72,8 +75,46 @@ Kind KindOf(const std::string& path) {
   const std::string p = absl::AsciiStrToLower(path);
   if (absl::EndsWith(p, ".png") || absl::EndsWith(p, ".jpg") || absl::EndsWith(p, ".jpeg"))
     return Kind::kEightBit;
-  if (absl::EndsWith(p, ".exr") || absl::EndsWith(p, ".pfm")) return Kind::kFloat;
+  if (absl::EndsWith(p, ".exr") || absl::EndsWith(p, ".pfm") || absl::EndsWith(p, ".f64"))
+    return Kind::kFloat;
   return Kind::kUnknown;
+}
+
+// The image exactly as rendered, for comparisons bit for bit (a float
+// format rounds): "TRF64\n", "W H\n", then W·H·3 little-endian doubles,
+// rows top to bottom.
+constexpr char kF64Magic[] = "TRF64\n";
+
+absl::Status WriteF64(const Image& image, const std::string& path) {
+  std::ofstream out(path, std::ios::binary);
+  out << kF64Magic << image.width << " " << image.height << "\n";
+  for (const Vec3& p : image.pixels)
+    for (int c = 0; c < 3; ++c) {
+      const double v = p[c];
+      out.write(reinterpret_cast<const char*>(&v), sizeof v);
+    }
+  if (!out) return absl::InternalError(absl::StrCat(path, ": cannot write the double image"));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Image> ReadF64(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot read"));
+  std::string magic(sizeof kF64Magic - 1, '\0');
+  in.read(magic.data(), static_cast<std::streamsize>(magic.size()));
+  int width = 0, height = 0;
+  if (magic != kF64Magic || !(in >> width >> height) || in.get() != '\n' || width < 1 ||
+      height < 1 || width > 65536 || height > 65536)
+    return absl::InvalidArgumentError(absl::StrCat(path, ": not a treeray double image (TRF64)"));
+  Image img(width, height);
+  for (Vec3& p : img.pixels)
+    for (int c = 0; c < 3; ++c) {
+      double v = 0;
+      if (!in.read(reinterpret_cast<char*>(&v), sizeof v))
+        return absl::InvalidArgumentError(absl::StrCat(path, ": the double image ends early"));
+      p[c] = v;
+    }
+  return img;
 }
 
 double SrgbToLinear(double s) {
@@ -89,7 +130,8 @@ absl::Status WritePfm(const Image& image, const std::string& path) {
   for (int y = image.height - 1; y >= 0; --y) {
     for (int x = 0; x < image.width; ++x)
       for (int c = 0; c < 3; ++c) row[3 * x + c] = static_cast<float>(image.at(x, y)[c]);
-    out.write(reinterpret_cast<const char*>(row.data()), static_cast<std::streamsize>(row.size() * sizeof(float)));
+    out.write(reinterpret_cast<const char*>(row.data()),
+              static_cast<std::streamsize>(row.size() * sizeof(float)));
   }
   if (!out) return absl::InternalError(absl::StrCat(path, ": cannot write PFM"));
   return absl::OkStatus();
@@ -98,7 +140,8 @@ absl::Status WritePfm(const Image& image, const std::string& path) {
 // PNG through libpng's simplified API: the format a render is most often
 // written in, without the image-file module's start-up (a small render
 // took longer to load OpenImageIO than to trace).
-absl::Status WritePng(const std::vector<unsigned char>& rgb, int width, int height, const std::string& path) {
+absl::Status WritePng(const std::vector<unsigned char>& rgb, int width, int height,
+                      const std::string& path) {
   png_image png;
   std::memset(&png, 0, sizeof png);
   png.version = PNG_IMAGE_VERSION;
@@ -148,7 +191,8 @@ const std::array<double, 255>& SrgbSteps() {
 unsigned char EncodeSrgb8(double linear) {
   const double c = std::clamp(std::isnan(linear) ? 0.0 : linear, 0.0, 1.0);
   const std::array<double, 255>& steps = SrgbSteps();
-  return static_cast<unsigned char>(std::upper_bound(steps.begin(), steps.end(), c) - steps.begin());
+  return static_cast<unsigned char>(std::upper_bound(steps.begin(), steps.end(), c) -
+                                    steps.begin());
 }
 
 unsigned char EncodeSrgb8ByFormula(double linear) {
@@ -158,8 +202,8 @@ unsigned char EncodeSrgb8ByFormula(double linear) {
 
 absl::Status CheckOutputPath(const std::string& path) {
   if (KindOf(path) == Kind::kUnknown)
-    return absl::InvalidArgumentError(absl::StrCat(
-        path, ": unsupported output format (use .png, .jpg, .exr or .pfm)"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": unsupported output format (use .png, .jpg, .exr, .pfm or .f64)"));
   return absl::OkStatus();
 }
 
@@ -168,6 +212,7 @@ absl::Status WriteImage(const Image& image, const std::string& path) {
   if (kind == Kind::kUnknown) return CheckOutputPath(path);
   const std::string lower = absl::AsciiStrToLower(path);
   if (absl::EndsWith(lower, ".pfm")) return WritePfm(image, path);
+  if (absl::EndsWith(lower, ".f64")) return WriteF64(image, path);
   if (absl::EndsWith(lower, ".png")) {
     std::vector<unsigned char> buf(3 * image.pixels.size());
     for (size_t i = 0; i < image.pixels.size(); ++i)
@@ -183,12 +228,14 @@ absl::Status WriteImage(const Image& image, const std::string& path) {
     std::vector<unsigned char> buf(3 * n);
     for (size_t i = 0; i < n; ++i)
       for (int c = 0; c < 3; ++c) buf[3 * i + c] = EncodeSrgb8(image.pixels[i][c]);
-    failed = io.write(path.c_str(), image.width, image.height, buf.data(), nullptr, error, sizeof error);
+    failed =
+        io.write(path.c_str(), image.width, image.height, buf.data(), nullptr, error, sizeof error);
   } else {
     std::vector<float> buf(3 * n);
     for (size_t i = 0; i < n; ++i)
       for (int c = 0; c < 3; ++c) buf[3 * i + c] = static_cast<float>(image.pixels[i][c]);
-    failed = io.write(path.c_str(), image.width, image.height, nullptr, buf.data(), error, sizeof error);
+    failed =
+        io.write(path.c_str(), image.width, image.height, nullptr, buf.data(), error, sizeof error);
   }
   if (failed != 0) return absl::InternalError(absl::StrCat(path, ": ", error));
   return absl::OkStatus();
@@ -210,6 +257,7 @@ void AwaitImageIo() {
 }
 
 absl::StatusOr<Image> ReadImage(const std::string& path) {
+  if (absl::EndsWith(absl::AsciiStrToLower(path), ".f64")) return ReadF64(path);
   const ImageIo& io = LoadImageIo();
   if (io.read == nullptr) return absl::InternalError(absl::StrCat(path, ": ", io.error));
   int width = 0, height = 0, channels = 0, eight_bit = 0;
@@ -222,7 +270,8 @@ absl::StatusOr<Image> ReadImage(const std::string& path) {
     float* p;
     ~Release() { io.release(p); }
   } release{io, buf};
-  if (channels < 3) return absl::InvalidArgumentError(absl::StrCat(path, ": fewer than 3 channels"));
+  if (channels < 3)
+    return absl::InvalidArgumentError(absl::StrCat(path, ": fewer than 3 channels"));
   Image img(width, height);
   for (size_t i = 0; i < img.pixels.size(); ++i)
     for (int c = 0; c < 3; ++c) {
@@ -249,7 +298,16 @@ absl::StatusOr<ImageDifference> Compare(const Image& a, const Image& b, double t
         x = std::clamp(x, 0.0, 1.0);
         y = std::clamp(y, 0.0, 1.0);
       }
-      const double e = std::abs(x - y);
+      // A NaN or infinity on either side is a difference, unless both
+      // hold the same infinity: std::max and `>` would pass NaN silently.
+      const bool same_inf = std::isinf(x) && x == y;
+      const double e = same_inf ? 0.0 : std::abs(x - y);
+      if (!std::isfinite(e)) {
+        ++d.non_finite;
+        d.max_abs = std::numeric_limits<double>::infinity();
+        differs = true;
+        continue;
+      }
       sum += e * e;
       d.max_abs = std::max(d.max_abs, e);
       differs = differs || e > threshold;
@@ -257,7 +315,7 @@ absl::StatusOr<ImageDifference> Compare(const Image& a, const Image& b, double t
     differing += differs;
   }
   const double n = std::max<size_t>(1, a.pixels.size());
-  d.rmse = std::sqrt(sum / (3 * n));
+  d.rmse = d.non_finite > 0 ? std::numeric_limits<double>::infinity() : std::sqrt(sum / (3 * n));
   d.psnr = d.rmse > 0 ? 20 * std::log10(1.0 / d.rmse) : std::numeric_limits<double>::infinity();
   d.differing_fraction = differing / n;
   return d;

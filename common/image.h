@@ -29,7 +29,9 @@ unsigned char EncodeSrgb8(double linear);
 // The same from the formula, a pow per call: what EncodeSrgb8 must equal.
 unsigned char EncodeSrgb8ByFormula(double linear);
 
-// Checks that `path` has an extension we can write, before any work.
+// Checks that `path` has an extension we can write, before any work:
+// .png/.jpg (8-bit sRGB), .exr/.pfm (linear float) or .f64 (the linear
+// doubles as rendered, raw: what a bit-for-bit comparison reads).
 absl::Status CheckOutputPath(const std::string& path);
 absl::Status WriteImage(const Image& image, const std::string& path);
 // Loads the image-file module on a thread of its own, so that a process
@@ -42,10 +44,13 @@ void AwaitImageIo();
 absl::StatusOr<Image> ReadImage(const std::string& path);
 
 struct ImageDifference {
-  double rmse = 0;            // over all channels, linear
-  double psnr = 0;            // dB, peak 1.0
-  double max_abs = 0;         // largest channel difference
+  double rmse = 0;                // over all channels, linear
+  double psnr = 0;                // dB, peak 1.0
+  double max_abs = 0;             // largest channel difference
   double differing_fraction = 0;  // pixels with any channel differing by > threshold
+  // Channels where either side is NaN or an infinity the other lacks:
+  // each makes its pixel differ, max_abs and rmse infinite.
+  size_t non_finite = 0;
 };
 absl::StatusOr<ImageDifference> CompareImages(const Image& a, const Image& b,
                                               double threshold = 1.0 / 255);

@@ -23,23 +23,30 @@ int Fail(const std::string& message, char* error, size_t error_size) {
 
 extern "C" {
 
-__attribute__((visibility("default"))) int treeray_image_write(const char* path, int width, int height,
-                                                               const unsigned char* srgb8, const float* linear,
-                                                               char* error, size_t error_size) {
+__attribute__((visibility("default"))) int treeray_image_write(const char* path, int width,
+                                                               int height,
+                                                               const unsigned char* srgb8,
+                                                               const float* linear, char* error,
+                                                               size_t error_size) {
   auto out = OIIO::ImageOutput::create(path);
   if (!out) return Fail(OIIO::geterror(), error, error_size);
   const OIIO::TypeDesc type = srgb8 != nullptr ? OIIO::TypeDesc::UINT8 : OIIO::TypeDesc::FLOAT;
   OIIO::ImageSpec spec(width, height, 3, type);
-  if (srgb8 != nullptr) spec.attribute("oiio:ColorSpace", "sRGB");
-  else spec.channelnames = {"R", "G", "B"};
-  const void* data = srgb8 != nullptr ? static_cast<const void*>(srgb8) : static_cast<const void*>(linear);
-  if (!out->open(path, spec) || !out->write_image(type, data)) return Fail(out->geterror(), error, error_size);
+  if (srgb8 != nullptr)
+    spec.attribute("oiio:ColorSpace", "sRGB");
+  else
+    spec.channelnames = {"R", "G", "B"};
+  const void* data =
+      srgb8 != nullptr ? static_cast<const void*>(srgb8) : static_cast<const void*>(linear);
+  if (!out->open(path, spec) || !out->write_image(type, data))
+    return Fail(out->geterror(), error, error_size);
   if (!out->close()) return Fail(out->geterror(), error, error_size);
   return 0;
 }
 
-__attribute__((visibility("default"))) int treeray_image_read(const char* path, int* width, int* height,
-                                                              int* channels, int* eight_bit, float** pixels,
+__attribute__((visibility("default"))) int treeray_image_read(const char* path, int* width,
+                                                              int* height, int* channels,
+                                                              int* eight_bit, float** pixels,
                                                               char* error, size_t error_size) {
   auto in = OIIO::ImageInput::open(path);
   if (!in) return Fail(OIIO::geterror(), error, error_size);

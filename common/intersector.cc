@@ -8,6 +8,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/primitives.h"
+#include "common/status_macros.h"
 #include "common/tsan_handoff.h"
 
 namespace treeray {
@@ -18,10 +19,28 @@ constexpr unsigned kAnalyticGeom = 1;
 
 // Embree's float t of a candidate differs from the double t of the same
 // element by the float rounding of the ray (2^-24 of |origin| + t) and of
-// the vertices (2^-24 of their magnitude, itself below |origin| + t) over
-// the sine of the angle between the ray and the surface; 2^-17 of
-// |origin| + t covers angles down to about a degree.
-constexpr double kFloatT = 0x1p-17;
+// the cover's vertices (2^-24 of their magnitude M), over the sine of the
+// angle between the ray and the surface: a candidate is refused only when
+// its float t lies beyond 2^-10 of |origin| + t + M of its double t, which
+// holds for rays down to about 0.01 degrees off a surface.
+constexpr double kFloatT = 0x1p-10;
+// Culling must let through every candidate a nearer t allows, so it needs
+// a bound on M over the covers: the largest M here, or, where that is
+// large (a huge triangle near the camera), kNear times |origin| + t plus
+// the covers' slack: a triangle large for its distance from the frame's
+// origin is covered in pieces that shrink towards the origin until each
+// piece's M is at most kNear times its distance.
+constexpr double kNear = 16;
+// kNear and the slack with room for the hit on the cover and the one on
+// the triangle being up to the refusal's bound apart.
+constexpr double kNearBound = 17;
+constexpr double kSlackBound = 1.0625;
+// How far before tmin Embree's float ray starts: a candidate whose float
+// t rounds below the start is still proposed. Narrower than kFloatT (a
+// pull-back by the covers' magnitude would send rays in a node holding a
+// huge triangle far behind their start, to meet everything there): a ray
+// that grazes a surface within float error of its own start may miss it.
+constexpr double kFloatBase = 0x1p-17;
 // Covers and bounds are grown by 2^-19 of (|element| + reach): four times
 // the float rounding of the ray and the vertices together.
 constexpr double kCoverMargin = 0x1p-19;
@@ -29,7 +48,9 @@ constexpr double kCoverMargin = 0x1p-19;
 // The float next to f towards +/- infinity, inline (std::nextafter is a
 // library call, and these run for every candidate). f is finite.
 float FloatStep(float f, bool up) {
-  if (f == 0) return up ? std::numeric_limits<float>::denorm_min() : -std::numeric_limits<float>::denorm_min();
+  if (f == 0)
+    return up ? std::numeric_limits<float>::denorm_min()
+              : -std::numeric_limits<float>::denorm_min();
   uint32_t bits;
   std::memcpy(&bits, &f, sizeof bits);
   bits += ((f > 0) == up) ? 1 : -1;
@@ -50,7 +71,9 @@ double MaxAbs(const Box& b) { return std::max(MaxAbsComponent(b.lo), MaxAbsCompo
 // Where Embree's float ray starts, as a parameter of the double ray: a
 // little before tmin, so that a candidate whose float t rounds below the
 // start is still proposed (Embree's tnear cannot be negative).
-double FloatBase(const RaySegment& r) { return r.tmin - kFloatT * (MaxAbsComponent(r.origin) + r.tmin); }
+double FloatBase(const RaySegment& r) {
+  return r.tmin - kFloatBase * (MaxAbsComponent(r.origin) + r.tmin);
+}
 
 // Appends the float cover of triangle `v`, grown in its plane by `m`, to
 // `out` as 9 floats per cover triangle; returns how many (0 for a
@@ -79,8 +102,10 @@ int AppendCover(const std::array<Vec3, 3>& v, double m, std::vector<float>& out)
     const double half_sin = 0.5 * glm::length(a - b);
     const double bis = glm::length(a + b);
     const double shift = m / half_sin;
-    if (!(bis > 1e-6) || (shift > 16 * m && shift > 0.01 * longest)) grown = false;
-    else g[i] = v[i] - (a + b) * (shift / bis);
+    if (!(bis > 1e-6) || (shift > 16 * m && shift > 0.01 * longest))
+      grown = false;
+    else
+      g[i] = v[i] - (a + b) * (shift / bis);
   }
   if (grown) {
     emit(g[0], g[1], g[2]);
@@ -104,6 +129,96 @@ int AppendCover(const std::array<Vec3, 3>& v, double m, std::vector<float>& out)
   return 2;
 }
 
+// A triangle's cover pieces at the most: a thin triangle through the
+// camera would otherwise be cut without end. Past it a piece stays as it
+// is and its slack says so (culling is looser there, never wrong).
+constexpr int kMaxPieces = 64;
+
+struct Piece {
+  std::array<Vec3, 3> v;
+  double excess;  // > 0: its magnitude may pass kNear times its distance from the origin
+};
+
+Piece MakePiece(const std::array<Vec3, 3>& v) {
+  const Vec3 c = (v[0] + v[1] + v[2]) / 3.0;
+  const double radius =
+      std::max({glm::length(v[0] - c), glm::length(v[1] - c), glm::length(v[2] - c)});
+  return {v, glm::length(c) + radius - kNear * (glm::length(c) - radius)};
+}
+
+// The largest magnitude of a cover's float vertices.
+double CoverMagnitude(const float* f) {
+  float m = 0;
+  for (int i = 0; i < 9; ++i) m = std::max(m, std::abs(f[i]));
+  return m;
+}
+
+// What the covers made so far need from the bounds: the largest float
+// magnitude and the largest slack.
+struct CoverExtent {
+  double magnitude = 0;
+  double slack = 0;
+};
+
+// Appends the cover of one piece; its magnitude and its slack, what that
+// magnitude exceeds kNear times its distance from the origin by, widen
+// `extent`.
+int AppendPieceCover(const std::array<Vec3, 3>& v, double reach, std::vector<float>& out,
+                     CoverExtent& extent) {
+  const double mag =
+      std::max({MaxAbsComponent(v[0]), MaxAbsComponent(v[1]), MaxAbsComponent(v[2])});
+  const size_t first = out.size();
+  const int n = AppendCover(v, kCoverMargin * (mag + reach), out);
+  for (int k = 0; k < n; ++k) {
+    const float* f = out.data() + first + 9 * static_cast<size_t>(k);
+    const Vec3 p[3] = {Vec3(f[0], f[1], f[2]), Vec3(f[3], f[4], f[5]), Vec3(f[6], f[7], f[8])};
+    const double m = CoverMagnitude(f);
+    const Vec3 pc = (p[0] + p[1] + p[2]) / 3.0;
+    const double pr =
+        std::max({glm::length(p[0] - pc), glm::length(p[1] - pc), glm::length(p[2] - pc)});
+    const double near =
+        std::max(0.0, glm::length(pc) - pr);  // no point of the cover is nearer the origin
+    extent.magnitude = std::max(extent.magnitude, m);
+    extent.slack = std::max(extent.slack, m - kNear * near);
+  }
+  return n;
+}
+
+// Appends the covers of triangle `v`, cut into pieces (the worst first,
+// each in two across its longest edge, at most kMaxPieces) until each
+// one's magnitude is at most kNear times its distance from the origin (the
+// frame's: the camera), so that a piece's float vertices are as precise as
+// the rays that meet it need. A function of the triangle alone: the same
+// covers on every slot. Returns how many covers.
+int AppendPieces(const std::array<Vec3, 3>& v, double reach, std::vector<float>& out,
+                 CoverExtent& extent) {
+  Piece whole = MakePiece(v);
+  if (whole.excess <= 0) return AppendPieceCover(v, reach, out, extent);  // nearly every triangle
+  auto less = [](const Piece& a, const Piece& b) { return a.excess < b.excess; };
+  std::vector<Piece> heap{whole};
+  int pieces = 1, n = 0;
+  while (!heap.empty()) {
+    std::pop_heap(heap.begin(), heap.end(), less);
+    const Piece p = heap.back();
+    heap.pop_back();
+    if (p.excess > 0 && pieces < kMaxPieces) {
+      int k = 0;  // the longest edge runs from corner k to k + 1
+      for (int i = 1; i < 3; ++i)
+        if (glm::length(p.v[(i + 1) % 3] - p.v[i]) > glm::length(p.v[(k + 1) % 3] - p.v[k])) k = i;
+      const Vec3 a = p.v[k], b = p.v[(k + 1) % 3], c = p.v[(k + 2) % 3], m = 0.5 * (a + b);
+      for (const std::array<Vec3, 3>& half :
+           {std::array<Vec3, 3>{a, m, c}, std::array<Vec3, 3>{m, b, c}}) {
+        heap.push_back(MakePiece(half));
+        std::push_heap(heap.begin(), heap.end(), less);
+      }
+      ++pieces;
+      continue;
+    }
+    n += AppendPieceCover(p.v, reach, out, extent);
+  }
+  return n;
+}
+
 }  // namespace
 
 // One ray's query: the double ray and its running (t, id) best. A packet
@@ -113,17 +228,29 @@ struct ElementIntersector::Lane {
   const ElementIntersector* self;
   const ElementStore* store;  // where entries are read
   const uint32_t* current;    // built entry -> store entry; null: the same
-  RaySegment ray;      // tmax: the inclusive limit of this query
-  double origin_mag;   // |origin|, componentwise max
-  double base;         // Embree's t' = t - base
+  RaySegment ray;             // tmax: the inclusive limit of this query
+  double origin_mag;          // |origin|, componentwise max
+  double origin_norm;         // |origin|, Euclidean
+  double base;                // Embree's t' = t - base
   double best_t;
   ElementId best;
   bool found;
-  // The largest float t' a candidate with double t may have, and the
-  // culling distance once t is the best: both grow t by the float error.
-  float FloatLimit(double t) const {
+  // The largest float t' a candidate with double t may have on a cover of
+  // magnitude `m` (a function of the ray and the element alone, so the
+  // same on every slot).
+  float FloatLimit(double t, double m) const {
     if (std::isinf(t)) return INFINITY;
-    return RoundUp(t + kFloatT * (t + origin_mag) - base);
+    return RoundUp(t + kFloatT * (t + origin_mag + m) - base);
+  }
+  // The culling distance once t is the best: no candidate that a nearer t
+  // allows is culled (its cover's magnitude is within both bounds).
+  float CullLimit(double t) const {
+    if (std::isinf(t)) return INFINITY;
+    return FloatLimit(t, std::min(self->max_cover_mag_, kNearBound * (origin_norm + t) +
+                                                            kSlackBound * self->cover_slack_));
+  }
+  double CoverMag(unsigned prim) const {
+    return CoverMagnitude(self->cover_verts_ + 9 * static_cast<size_t>(prim));
   }
   void Init(const ElementIntersector* s, const RaySegment& r, EntryView view) {
     self = s;
@@ -131,6 +258,7 @@ struct ElementIntersector::Lane {
     current = view.current;
     ray = r;
     origin_mag = MaxAbsComponent(r.origin);
+    origin_norm = glm::length(r.origin);
     base = FloatBase(r);
     best_t = kInfinity;
     best = kNoElement;
@@ -143,7 +271,8 @@ struct ElementIntersector::Lane {
   std::optional<double> TestCover(uint32_t entry, ElementId id) const {
     if (id == ray.leaves) return std::nullopt;
     const std::array<Vec3, 3> v = store->TriangleVerts(entry);
-    auto h = IntersectTriangle(ray.origin, ray.dir, v[0], v[1], v[2], ray.tmin, std::min(ray.tmax, best_t));
+    auto h = IntersectTriangle(ray.origin, ray.dir, v[0], v[1], v[2], ray.tmin,
+                               std::min(ray.tmax, best_t));
     if (!h) return std::nullopt;
     return h->t;
   }
@@ -168,13 +297,105 @@ ElementIntersector::~ElementIntersector() {
   if (scene_ != nullptr) rtcReleaseScene(scene_);
 }
 
-absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(std::shared_ptr<EmbreeDevice> device,
-                                                                               const ElementStore& elements,
-                                                                               std::vector<uint32_t> entries,
-                                                                               double ray_reach) {
+// The triangles' covers (pieces along their longest edges, widened by
+// the float error of where rays may meet them) into one Embree geometry.
+absl::Status ElementIntersector::AddTriangleCovers(const std::vector<uint32_t>& entries) {
+  ElementIntersector* x = this;
+  const ElementStore& elements = *elements_;
+  RTCDevice dev = device_->get();
+  // Covers are made once, then copied into Embree's buffer and freed
+  // before the BVH is built (whose scratch is the build's peak). Each
+  // core makes the covers of a contiguous part of the entries; joined
+  // in order, they are the one-pass covers exactly.
+  const size_t parts = std::clamp<size_t>(std::thread::hardware_concurrency(), 1,
+                                          std::max<size_t>(1, entries.size() / 65536));
+  std::vector<std::vector<float>> covers(parts);
+  std::vector<CoverExtent> extents(parts);
+  std::vector<std::vector<uint32_t>> owners(parts);
+  auto make = [&](size_t part) {
+    const size_t begin = entries.size() * part / parts, end = entries.size() * (part + 1) / parts;
+    covers[part].reserve(9 * (end - begin));
+    owners[part].reserve(end - begin);
+    for (size_t k = begin; k < end; ++k) {
+      const uint32_t entry = entries[k];
+      if (elements.kind(entry) != ElementKind::kTriangle) continue;
+      for (int i = AppendPieces(elements.TriangleVerts(entry), x->ray_reach_, covers[part],
+                                extents[part]);
+           i > 0; --i)
+        owners[part].push_back(entry);
+    }
+  };
+  {
+    std::vector<std::thread> helpers;
+    for (size_t part = 1; part < parts; ++part) helpers.emplace_back(make, part);
+    make(0);
+    for (std::thread& t : helpers) t.join();
+  }
+  size_t total = 0;
+  for (const std::vector<uint32_t>& o : owners) total += o.size();
+  x->cover_owner_.reserve(total);
+  for (std::vector<uint32_t>& o : owners) {
+    x->cover_owner_.insert(x->cover_owner_.end(), o.begin(), o.end());
+    std::vector<uint32_t>().swap(o);
+  }
+  for (const CoverExtent& e : extents) {
+    x->max_cover_mag_ = std::max(x->max_cover_mag_, e.magnitude);
+    x->cover_slack_ = std::max(x->cover_slack_, e.slack);
+  }
+  const size_t n = x->cover_owner_.size();
+  if (n > 0) {
+    RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
+    auto* verts = static_cast<float*>(rtcSetNewGeometryBuffer(
+        g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), 3 * n));
+    auto* idx = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
+        g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), n));
+    if (verts == nullptr || idx == nullptr) {
+      rtcReleaseGeometry(g);
+      return x->device_->TakeError();
+    }
+    x->cover_verts_ = verts;  // Embree's, kept with the scene
+    for (std::vector<float>& c : covers) {
+      verts = std::copy(c.begin(), c.end(), verts);
+      std::vector<float>().swap(c);
+    }
+    for (size_t i = 0; i < 3 * n; ++i) idx[i] = static_cast<unsigned>(i);
+    rtcSetGeometryIntersectFilterFunction(g, &ElementIntersector::TriangleFilter);
+    rtcSetGeometryOccludedFilterFunction(g, &ElementIntersector::TriangleOccludedFilter);
+    rtcCommitGeometry(g);
+    rtcAttachGeometryByID(x->scene_, g, kTriangleGeom);
+    rtcReleaseGeometry(g);
+  }
+  return absl::OkStatus();
+}
+
+// Spheres and boxes, one Embree user geometry of our exact tests.
+void ElementIntersector::AddAnalytic(const std::vector<uint32_t>& entries) {
+  ElementIntersector* x = this;
+  const ElementStore& elements = *elements_;
+  RTCDevice dev = device_->get();
+  for (uint32_t entry : entries)
+    if (elements.kind(entry) != ElementKind::kTriangle) x->analytic_.push_back(entry);
+  x->analytic_.shrink_to_fit();
+  if (!x->analytic_.empty()) {
+    RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_USER);
+    rtcSetGeometryUserPrimitiveCount(g, static_cast<unsigned>(x->analytic_.size()));
+    rtcSetGeometryUserData(g, x);
+    rtcSetGeometryBoundsFunction(g, &ElementIntersector::AnalyticBounds, x);
+    rtcSetGeometryIntersectFunction(g, &ElementIntersector::AnalyticIntersect);
+    rtcSetGeometryOccludedFunction(g, &ElementIntersector::AnalyticOccluded);
+    rtcCommitGeometry(g);
+    rtcAttachGeometryByID(x->scene_, g, kAnalyticGeom);
+    rtcReleaseGeometry(g);
+  }
+}
+
+absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(
+    std::shared_ptr<EmbreeDevice> device, const ElementStore& elements,
+    std::vector<uint32_t> entries, double ray_reach) {
   std::unique_ptr<ElementIntersector> x(new ElementIntersector());
   if (!(ray_reach >= 0) || !std::isfinite(ray_reach))
-    return absl::InvalidArgumentError(absl::StrCat("intersector: ray reach ", ray_reach, " is not finite and >= 0"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("intersector: ray reach ", ray_reach, " is not finite and >= 0"));
   x->device_ = std::move(device);
   x->elements_ = &elements;
   x->entry_count_ = entries.size();
@@ -182,13 +403,15 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(st
   size_t triangles = 0;
   for (uint32_t entry : entries) {
     if (entry >= elements.size())
-      return absl::InvalidArgumentError(absl::StrCat("intersector: entry ", entry, " out of range"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("intersector: entry ", entry, " out of range"));
     x->bounds_.Extend(elements.Bounds(entry));
     if (elements.kind(entry) == ElementKind::kTriangle) ++triangles;
   }
   x->ray_reach_ = ray_reach > 0 ? ray_reach : 3 * MaxAbs(x->bounds_);
   if (!x->bounds_.Empty() && !(MaxAbs(x->bounds_) + x->ray_reach_ < 1e37))
-    return absl::InvalidArgumentError(absl::StrCat("intersector: coordinates up to ", MaxAbs(x->bounds_),
+    return absl::InvalidArgumentError(absl::StrCat("intersector: coordinates up to ",
+                                                   MaxAbs(x->bounds_),
                                                    " are beyond the float range Embree traverses"));
   x->scene_ = rtcNewScene(dev);
   // Compact: Embree's leaves index the cover buffer instead of copying
@@ -198,78 +421,8 @@ absl::StatusOr<std::unique_ptr<ElementIntersector>> ElementIntersector::Build(st
   rtcSetSceneFlags(x->scene_, RTC_SCENE_FLAG_ROBUST | RTC_SCENE_FLAG_COMPACT);
   rtcSetSceneBuildQuality(x->scene_, RTC_BUILD_QUALITY_HIGH);
 
-  if (triangles > 0) {
-    // Covers are made once, then copied into Embree's buffer and freed
-    // before the BVH is built (whose scratch is the build's peak). Each
-    // core makes the covers of a contiguous part of the entries; joined
-    // in order, they are the one-pass covers exactly.
-    const size_t parts = std::clamp<size_t>(std::thread::hardware_concurrency(), 1,
-                                            std::max<size_t>(1, entries.size() / 65536));
-    std::vector<std::vector<float>> covers(parts);
-    std::vector<std::vector<uint32_t>> owners(parts);
-    auto make = [&](size_t part) {
-      const size_t begin = entries.size() * part / parts, end = entries.size() * (part + 1) / parts;
-      covers[part].reserve(9 * (end - begin));
-      owners[part].reserve(end - begin);
-      for (size_t k = begin; k < end; ++k) {
-        const uint32_t entry = entries[k];
-        if (elements.kind(entry) != ElementKind::kTriangle) continue;
-        const std::array<Vec3, 3> v = elements.TriangleVerts(entry);
-        const double mag = std::max({MaxAbsComponent(v[0]), MaxAbsComponent(v[1]), MaxAbsComponent(v[2])});
-        for (int i = AppendCover(v, kCoverMargin * (mag + x->ray_reach_), covers[part]); i > 0; --i)
-          owners[part].push_back(entry);
-      }
-    };
-    {
-      std::vector<std::thread> helpers;
-      for (size_t part = 1; part < parts; ++part) helpers.emplace_back(make, part);
-      make(0);
-      for (std::thread& t : helpers) t.join();
-    }
-    size_t total = 0;
-    for (const std::vector<uint32_t>& o : owners) total += o.size();
-    x->cover_owner_.reserve(total);
-    for (std::vector<uint32_t>& o : owners) {
-      x->cover_owner_.insert(x->cover_owner_.end(), o.begin(), o.end());
-      std::vector<uint32_t>().swap(o);
-    }
-    const size_t n = x->cover_owner_.size();
-    if (n > 0) {
-      RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
-      auto* verts = static_cast<float*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                                                                3 * sizeof(float), 3 * n));
-      auto* idx = static_cast<unsigned*>(
-          rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), n));
-      if (verts == nullptr || idx == nullptr) {
-        rtcReleaseGeometry(g);
-        return x->device_->TakeError();
-      }
-      for (std::vector<float>& c : covers) {
-        verts = std::copy(c.begin(), c.end(), verts);
-        std::vector<float>().swap(c);
-      }
-      for (size_t i = 0; i < 3 * n; ++i) idx[i] = static_cast<unsigned>(i);
-      rtcSetGeometryIntersectFilterFunction(g, &ElementIntersector::TriangleFilter);
-      rtcSetGeometryOccludedFilterFunction(g, &ElementIntersector::TriangleOccludedFilter);
-      rtcCommitGeometry(g);
-      rtcAttachGeometryByID(x->scene_, g, kTriangleGeom);
-      rtcReleaseGeometry(g);
-    }
-  }
-  for (uint32_t entry : entries)
-    if (elements.kind(entry) != ElementKind::kTriangle) x->analytic_.push_back(entry);
-  x->analytic_.shrink_to_fit();
-  if (!x->analytic_.empty()) {
-    RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_USER);
-    rtcSetGeometryUserPrimitiveCount(g, static_cast<unsigned>(x->analytic_.size()));
-    rtcSetGeometryUserData(g, x.get());
-    rtcSetGeometryBoundsFunction(g, &ElementIntersector::AnalyticBounds, x.get());
-    rtcSetGeometryIntersectFunction(g, &ElementIntersector::AnalyticIntersect);
-    rtcSetGeometryOccludedFunction(g, &ElementIntersector::AnalyticOccluded);
-    rtcCommitGeometry(g);
-    rtcAttachGeometryByID(x->scene_, g, kAnalyticGeom);
-    rtcReleaseGeometry(g);
-  }
+  if (triangles > 0) TR_RETURN_IF_ERROR(x->AddTriangleCovers(entries));
+  x->AddAnalytic(entries);
   HandoffRelease(x.get());  // AnalyticBounds runs on Embree's TBB workers
   rtcCommitScene(x->scene_);
   HandoffAcquire(x.get());
@@ -291,14 +444,14 @@ void ElementIntersector::TriangleFilter(const RTCFilterFunctionNArguments* args)
     const ElementId id = lane.store->id(entry);
     float& tfar = RTCRayN_tfar(args->ray, args->N, i);  // the candidate's float t
     const auto t = lane.TestCover(entry, id);
-    if (!t || tfar > lane.FloatLimit(*t) || !lane.Beats(*t, id)) {
+    if (!t || tfar > lane.FloatLimit(*t, lane.CoverMag(prim)) || !lane.Beats(*t, id)) {
       args->valid[i] = 0;  // Embree restores the previous culling distance
       continue;
     }
     lane.best_t = *t;
     lane.best = id;
     lane.found = true;
-    tfar = lane.FloatLimit(*t);  // kept: Embree culls by it from now on
+    tfar = lane.CullLimit(*t);  // kept: Embree culls by it from now on
   }
 }
 
@@ -315,7 +468,7 @@ void ElementIntersector::TriangleOccludedFilter(const RTCFilterFunctionNArgument
       continue;
     }
     const auto t = lane.TestCover(entry, lane.store->id(entry));
-    if (!t || tfar > lane.FloatLimit(*t)) args->valid[i] = 0;
+    if (!t || tfar > lane.FloatLimit(*t, lane.CoverMag(prim))) args->valid[i] = 0;
   }
 }
 
@@ -349,7 +502,7 @@ void ElementIntersector::AnalyticIntersect(const RTCIntersectFunctionNArguments*
     lane.best_t = h->t;
     lane.best = id;
     lane.found = true;
-    RTCRayN_tfar(ray, args->N, i) = lane.FloatLimit(h->t);
+    RTCRayN_tfar(ray, args->N, i) = lane.CullLimit(h->t);
     RTCHitN_geomID(hit, args->N, i) = args->geomID;
     RTCHitN_primID(hit, args->N, i) = args->primID;
     RTCHitN_u(hit, args->N, i) = RTCHitN_v(hit, args->N, i) = 0;
@@ -382,7 +535,8 @@ void ElementIntersector::FillRtcRay(const RaySegment& r, RTCRay& ray) {
   ray.flags = 0;
 }
 
-Hit ElementIntersector::Nearest(const RaySegment& r, double best_t, ElementId best, EntryView view) const {
+Hit ElementIntersector::Nearest(const RaySegment& r, double best_t, ElementId best,
+                                EntryView view) const {
   if (entry_count_ == 0 || !(r.tmax > r.tmin)) return Hit{};
   Lane lane;
   lane.Init(this, r, view);
@@ -393,7 +547,7 @@ Hit ElementIntersector::Nearest(const RaySegment& r, double best_t, ElementId be
   rtcInitIntersectContext(&ctx.rtc);
   RTCRayHit rh;
   FillRtcRay(r, rh.ray);
-  rh.ray.tfar = lane.FloatLimit(std::min(r.tmax, best_t));
+  rh.ray.tfar = lane.CullLimit(std::min(r.tmax, best_t));
   rh.ray.id = 0;
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
@@ -412,7 +566,7 @@ bool ElementIntersector::Occluded(const RaySegment& r, EntryView view) const {
   rtcInitIntersectContext(&ctx.rtc);
   RTCRay ray;
   FillRtcRay(r, ray);
-  ray.tfar = lane.FloatLimit(lane.ray.tmax);
+  ray.tfar = lane.CullLimit(lane.ray.tmax);
   ray.id = 0;
   rtcOccluded1(scene_, &ctx.rtc, &ray);
   return ray.tfar < 0;
@@ -437,7 +591,8 @@ bool ElementIntersector::StartLane(const RaySegment& r, EntryView view, Lane& la
 }
 
 void ElementIntersector::NearestPacket(const RaySegment* rays, size_t n, const double* best_t,
-                                       const ElementId* best, Hit* out, bool coherent, EntryView view) const {
+                                       const ElementId* best, Hit* out, bool coherent,
+                                       EntryView view) const {
   if (n == 1) {  // Embree's one-ray traversal: no packet to set up
     out[0] = Nearest(rays[0], best_t[0], best[0], view);
     return;
@@ -454,7 +609,7 @@ void ElementIntersector::NearestPacket(const RaySegment* rays, size_t n, const d
     if (!StartLane(r, view, lanes[k])) continue;
     lanes[k].best_t = best_t[k];
     lanes[k].best = best[k];
-    SetLane(r, lanes[k].FloatLimit(std::min(r.tmax, best_t[k])), static_cast<unsigned>(k), rh.ray);
+    SetLane(r, lanes[k].CullLimit(std::min(r.tmax, best_t[k])), static_cast<unsigned>(k), rh.ray);
     rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
     rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
     valid[k] = -1;
@@ -462,13 +617,15 @@ void ElementIntersector::NearestPacket(const RaySegment* rays, size_t n, const d
   }
   if (!any) return;
   rtcInitIntersectContext(&ctx.rtc);
-  ctx.rtc.flags = coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
+  ctx.rtc.flags =
+      coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
   rtcIntersect8(valid, scene_, &ctx.rtc, &rh);
   for (size_t k = 0; k < n; ++k)
     if (valid[k] != 0 && lanes[k].found) out[k] = Hit{lanes[k].best_t, lanes[k].best};
 }
 
-void ElementIntersector::OccludedPacket(const RaySegment* rays, size_t n, bool* blocked, EntryView view) const {
+void ElementIntersector::OccludedPacket(const RaySegment* rays, size_t n, bool* blocked,
+                                        EntryView view) const {
   if (n == 1) {
     blocked[0] = Occluded(rays[0], view);
     return;
@@ -484,7 +641,7 @@ void ElementIntersector::OccludedPacket(const RaySegment* rays, size_t n, bool* 
     const RaySegment& r = rays[k];
     if (!StartLane(r, view, lanes[k])) continue;
     lanes[k].ray.tmax = std::nextafter(r.tmax, -kInfinity);  // the open end
-    SetLane(r, lanes[k].FloatLimit(lanes[k].ray.tmax), static_cast<unsigned>(k), p);
+    SetLane(r, lanes[k].CullLimit(lanes[k].ray.tmax), static_cast<unsigned>(k), p);
     valid[k] = -1;
     any = true;
   }

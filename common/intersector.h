@@ -6,8 +6,12 @@
 //    plane by a margin larger than the float rounding of the ray and of
 //    the vertices, or a pair of triangles around it when it is a sliver),
 //    spheres and boxes as user geometry with bounds grown by the same
-//    margin. So every element the exact ray meets is proposed (rays within
-//    about 2 degrees of a triangle's plane excepted, near its edges).
+//    margin. A triangle large for its distance from the frame's origin
+//    (a huge mirror or ground near the camera) is covered in pieces that
+//    shrink towards the origin, so that each piece's float plane is as
+//    precise as the rays that meet it. So every element the exact ray
+//    meets is proposed, down to rays about 0.01 degrees off its plane
+//    (except a hit within float error of the ray's own start).
 //  - Every candidate is re-intersected in double from the element's own
 //    double geometry and the double ray (common/surface_hit.h). Only that
 //    decides: hit or miss, t, the barycentrics, and ties, which go to the
@@ -20,18 +24,18 @@
 //    that bound of its own double t is refused outright.
 #pragma once
 
+#include <embree3/rtcore.h>
+
 #include <array>
 #include <cstdint>
 #include <limits>
 #include <memory>
 #include <vector>
 
-#include <embree3/rtcore.h>
-
 #include "absl/status/statusor.h"
+#include "common/element_store.h"
 #include "common/embree_device.h"
 #include "common/geometry.h"
-#include "common/element_store.h"
 #include "common/surface_hit.h"
 
 namespace treeray {
@@ -61,10 +65,9 @@ class ElementIntersector {
   // will be traced (0: three times the largest coordinate of these
   // elements, right when they are the whole scene and the camera is at the
   // origin); it sets the float margin of the proposals.
-  static absl::StatusOr<std::unique_ptr<ElementIntersector>> Build(std::shared_ptr<EmbreeDevice> device,
-                                                                   const ElementStore& elements,
-                                                                   std::vector<uint32_t> entries,
-                                                                   double ray_reach = 0);
+  static absl::StatusOr<std::unique_ptr<ElementIntersector>> Build(
+      std::shared_ptr<EmbreeDevice> device, const ElementStore& elements,
+      std::vector<uint32_t> entries, double ray_reach = 0);
   ~ElementIntersector();
   ElementIntersector(const ElementIntersector&) = delete;
   ElementIntersector& operator=(const ElementIntersector&) = delete;
@@ -80,14 +83,16 @@ class ElementIntersector {
   // (`coherent`: neighbouring camera rays); each answer equals the one-ray
   // query's.
   static constexpr size_t kPacket = 8;  // AVX2's width
-  void NearestPacket(const RaySegment* rays, size_t n, const double* best_t, const ElementId* best, Hit* out,
-                     bool coherent, EntryView view = {}) const;
+  void NearestPacket(const RaySegment* rays, size_t n, const double* best_t, const ElementId* best,
+                     Hit* out, bool coherent, EntryView view = {}) const;
   void OccludedPacket(const RaySegment* rays, size_t n, bool* blocked, EntryView view = {}) const;
 
   size_t size() const { return entry_count_; }
   const Box& bounds() const { return bounds_; }
   // The reach the float margins were made for (given, or derived).
   double ray_reach() const { return ray_reach_; }
+  // Float triangles Embree traverses (covers and their pieces).
+  size_t cover_count() const { return cover_owner_.size(); }
   // The Embree scene, for benchmarks that trace the same rays raw.
   RTCScene rtc_scene() const { return scene_; }
   // Embree's float ray for `ray` (origin pulled back, see intersector.cc).
@@ -97,6 +102,9 @@ class ElementIntersector {
   struct Lane;
   struct Context;
   ElementIntersector() = default;
+  // Build's steps: the triangles' covers, and the analytic elements.
+  absl::Status AddTriangleCovers(const std::vector<uint32_t>& entries);
+  void AddAnalytic(const std::vector<uint32_t>& entries);
   // Sets up `lane` for `r`; false when the ray can meet nothing here.
   bool StartLane(const RaySegment& r, EntryView view, Lane& lane) const;
   static void TriangleFilter(const RTCFilterFunctionNArguments* args);
@@ -112,6 +120,12 @@ class ElementIntersector {
   // Embree triangle primID -> store entry. A candidate reads its owner's
   // double vertices from the store's shared buffers.
   std::vector<uint32_t> cover_owner_;
+  // The covers' float vertices (9 per cover, Embree's buffer), their
+  // largest magnitude, and their largest slack (intersector.cc): what
+  // refusal and culling allow for.
+  const float* cover_verts_ = nullptr;
+  double max_cover_mag_ = 0;
+  double cover_slack_ = 0;
   std::vector<uint32_t> analytic_;  // spheres and boxes: Embree primID -> store entry
   double ray_reach_ = 0;
   Box bounds_;

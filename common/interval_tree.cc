@@ -11,7 +11,8 @@ namespace treeray {
 
 // ---------------------------------------------------------------- SlotState
 
-SlotState::SlotState(Slot slot, Slot slot_count) : slot_(slot), axis_(slot ? DividingAxis(slot) : 0) {
+SlotState::SlotState(Slot slot, Slot slot_count)
+    : slot_(slot), axis_(slot ? DividingAxis(slot) : 0) {
   for (int side = 0; side < 2; ++side) {
     const Slot c = side == kLeftSide ? LeftSlot(slot) : RightSlot(slot);
     child_slots_[side] = slot > 0 && c <= slot_count ? SubtreeSlotCount(c, slot_count) : 0;
@@ -85,7 +86,8 @@ void SlotState::SetChildSummary(int side, const Box& box, uint64_t count) {
 
 double SlotState::ChildFill(int side, uint64_t capacity) const {
   if (child_slots_[side] == 0) return kInfinity;
-  return static_cast<double>(child_count_[side]) / (static_cast<double>(capacity) * child_slots_[side]);
+  return static_cast<double>(child_count_[side]) /
+         (static_cast<double>(capacity) * child_slots_[side]);
 }
 
 Interval SlotState::CWithout(ElementId id, const Interval& e) const {
@@ -116,10 +118,12 @@ bool SlotState::MoveKeepsRules(ElementId id, int side) const {
 std::optional<SlotState::Move> SlotState::ChooseMove(uint64_t capacity) const {
   if (boxes_.size() <= capacity) return std::nullopt;
   if (!HasChild(kLeftSide) && !HasChild(kRightSide)) return std::nullopt;
-  const int first = ChildFill(kLeftSide, capacity) <= ChildFill(kRightSide, capacity) ? kLeftSide : kRightSide;
+  const int first =
+      ChildFill(kLeftSide, capacity) <= ChildFill(kRightSide, capacity) ? kLeftSide : kRightSide;
   for (int side : {first, 1 - first}) {
     if (!HasChild(side)) continue;
-    const ElementId candidate = side == kLeftSide ? by_hi_.begin()->second : by_lo_.rbegin()->second;
+    const ElementId candidate =
+        side == kLeftSide ? by_hi_.begin()->second : by_lo_.rbegin()->second;
     if (MoveKeepsRules(candidate, side)) return Move{candidate, side};
   }
   return std::nullopt;
@@ -161,8 +165,9 @@ std::optional<TreeElement> SlotState::Extreme(int axis, bool least_lo) const {
 }
 
 std::string SlotState::ToString() const {
-  return absl::StrFormat("Slot{%d %s axis=%c n=%d C=%s L=%s R=%s}", slot_, PathCode(slot_), "xyz"[axis_],
-                         size(), C().ToString(), ChildInterval(0).ToString(), ChildInterval(1).ToString());
+  return absl::StrFormat("Slot{%d %s axis=%c n=%d C=%s L=%s R=%s}", slot_, PathCode(slot_),
+                         "xyz"[axis_], size(), C().ToString(), ChildInterval(0).ToString(),
+                         ChildInterval(1).ToString());
 }
 
 // ------------------------------------------------------------- IntervalTree
@@ -218,103 +223,80 @@ void IntervalTree::InsertAll(std::vector<TreeElement> elements) {
   BalanceFrom(kRootSlot);
 }
 
-// The same balancing as BalanceFrom (SlotState::ChooseMove), for a node
-// that receives its whole batch at once: the least-hi and greatest-lo
-// candidates come from two sorted arrays instead of ordered sets, and what
-// moves is handed to the children as their batches.
-BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64_t capacity, Slot slot_count,
-                            bool indexes_only) {
-  BatchSplit split;
-  const Slot k = s.slot();
-  const bool has[2] = {s.HasChild(kLeftSide), s.HasChild(kRightSide)};
-  if (batch.size() <= capacity || (!has[0] && !has[1])) {
-    s.AcceptBatch(batch);
-    return split;
-  }
-  const int a = s.axis();
-  const size_t n = batch.size();
-  // (key, id, index): ties in the key fall to the element id, as in
-  // SlotState's sets, with no look into the batch while sorting.
+namespace {
+
+// A batch's elements in the order of their lo and of their hi on the
+// dividing axis, walked from both ends as elements move to a child:
+// (key, id, index) with ties in the key falling to the element id, as in
+// SlotState's sets, and no look into the batch while sorting.
+struct BatchOrders {
   struct Key {
     double key;
     ElementId id;
     uint32_t second;  // index into the batch
     bool operator<(const Key& o) const { return key < o.key || (key == o.key && id < o.id); }
   };
-  std::vector<Key> by_lo(n), by_hi(n);
-  for (uint32_t i = 0; i < n; ++i) {
-    by_lo[i] = {batch[i].box.lo[a], batch[i].id, i};
-    by_hi[i] = {batch[i].box.hi[a], batch[i].id, i};
-  }
-  {
+
+  BatchOrders(const std::vector<TreeElement>& batch, int a)
+      : by_lo(batch.size()), by_hi(batch.size()), moved(batch.size(), 0) {
+    const size_t n = batch.size();
+    for (uint32_t i = 0; i < n; ++i) {
+      by_lo[i] = {batch[i].box.lo[a], batch[i].id, i};
+      by_hi[i] = {batch[i].box.hi[a], batch[i].id, i};
+    }
     // The two orders are independent: a large batch sorts them at once.
     std::thread other;
-    if (n > (1u << 16)) other = std::thread([&by_hi] { std::sort(by_hi.begin(), by_hi.end()); });
+    if (n > (1u << 16)) other = std::thread([this] { std::sort(by_hi.begin(), by_hi.end()); });
     std::sort(by_lo.begin(), by_lo.end());
-    if (other.joinable()) other.join();
-    else std::sort(by_hi.begin(), by_hi.end());
+    if (other.joinable())
+      other.join();
+    else
+      std::sort(by_hi.begin(), by_hi.end());
+    lo_back = hi_back = n - 1;
   }
-  std::vector<char> moved(n, 0);
-  size_t lo_front = 0, lo_back = n - 1, hi_front = 0, hi_back = n - 1;  // live ends
-  auto settle = [&] {
+  // The live ends: past every moved element.
+  void Settle() {
     while (moved[by_lo[lo_front].second]) ++lo_front;
     while (moved[by_lo[lo_back].second]) --lo_back;
     while (moved[by_hi[hi_front].second]) ++hi_front;
     while (moved[by_hi[hi_back].second]) --hi_back;
-  };
+  }
   // C without element i: the next live entry at each end.
-  auto c_without = [&](uint32_t i, size_t live) -> Interval {
+  Interval CWithout(uint32_t i, size_t live) const {
     if (live <= 1) return {};
     size_t f = lo_front, b = hi_back;
-    if (by_lo[f].second == i) do ++f; while (moved[by_lo[f].second]);
-    if (by_hi[b].second == i) do --b; while (moved[by_hi[b].second]);
+    if (by_lo[f].second == i) do
+        ++f;
+      while (moved[by_lo[f].second]);
+    if (by_hi[b].second == i) do
+        --b;
+      while (moved[by_hi[b].second]);
     return {by_lo[f].key, by_hi[b].key};
-  };
-  std::vector<TreeElement>* out = split.to_child;
-  Box out_box[2];
-  Interval child[2];
-  size_t live = n;
-  const uint64_t slots_below[2] = {has[0] ? SubtreeSlotCount(LeftSlot(k), slot_count) : 0,
-                                   has[1] ? SubtreeSlotCount(RightSlot(k), slot_count) : 0};
-  // Moved elements are marked with their side (1 left, 2 right) and
-  // copied out once the sort orders are freed: the step's peak is the
-  // batch and its two orders, not a second copy of the batch besides.
-  uint64_t out_count[2] = {0, 0};
-  auto fill = [&](int side) {
-    return has[side] ? static_cast<double>(out_count[side]) / (static_cast<double>(capacity) * slots_below[side])
-                     : kInfinity;
-  };
-  while (live > capacity) {
-    settle();
-    const int first = fill(kLeftSide) <= fill(kRightSide) ? kLeftSide : kRightSide;
-    bool done = false;
-    for (int side : {first, 1 - first}) {
-      if (!has[side]) continue;
-      const uint32_t cand = side == kLeftSide ? by_hi[hi_front].second : by_lo[lo_back].second;
-      const Interval e = AxisInterval(batch[cand].box, a);
-      Interval l = child[0], r = child[1];
-      (side == kLeftSide ? l : r).Extend(e);
-      if (!RulesHold(c_without(cand, live), l, r)) continue;
-      moved[cand] = static_cast<char>(1 + side);
-      --live;
-      child[side].Extend(e);
-      ++out_count[side];
-      out_box[side].Extend(batch[cand].box);
-      ++split.moved;
-      done = true;
-      break;
-    }
-    if (!done) break;
   }
-  std::vector<Key>().swap(by_lo);
-  std::vector<Key>().swap(by_hi);
+  // The orders are freed (the step's peak is the batch and its two
+  // orders, not a second copy of the batch besides); `moved` stays.
+  void Free() {
+    std::vector<Key>().swap(by_lo);
+    std::vector<Key>().swap(by_hi);
+  }
+
+  std::vector<Key> by_lo, by_hi;
+  std::vector<char> moved;  // per element: 0 kept, 1 + side moved
+  size_t lo_front = 0, lo_back = 0, hi_front = 0, hi_back = 0;
+};
+
+// The elements `moved` marks, copied out to their sides (unless
+// `indexes_only`), the rest kept by `s`.
+void SplitOut(SlotState& s, std::vector<TreeElement>& batch, const std::vector<char>& moved,
+              size_t live, const uint64_t (&out_count)[2], bool indexes_only, BatchSplit& split) {
+  std::vector<TreeElement>* out = split.to_child;
   std::vector<TreeElement> keep;
   keep.reserve(live);
   for (int side = 0; side < 2; ++side) {
     if (!indexes_only) out[side].reserve(out_count[side]);
     split.to_child_index[side].reserve(out_count[side]);
   }
-  for (uint32_t i = 0; i < n; ++i) {
+  for (uint32_t i = 0; i < batch.size(); ++i) {
     if (!moved[i]) {
       keep.push_back(batch[i]);
     } else {
@@ -325,6 +307,63 @@ BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64
   batch.clear();
   batch.shrink_to_fit();
   s.AcceptBatch(keep);
+}
+
+}  // namespace
+
+// The same balancing as BalanceFrom (SlotState::ChooseMove), for a node
+// that receives its whole batch at once: the least-hi and greatest-lo
+// candidates come from two sorted arrays instead of ordered sets, and what
+// moves is handed to the children as their batches.
+BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64_t capacity,
+                            Slot slot_count, bool indexes_only) {
+  BatchSplit split;
+  const Slot k = s.slot();
+  const bool has[2] = {s.HasChild(kLeftSide), s.HasChild(kRightSide)};
+  if (batch.size() <= capacity || (!has[0] && !has[1])) {
+    s.AcceptBatch(batch);
+    return split;
+  }
+  const int a = s.axis();
+  BatchOrders o(batch, a);
+  Box out_box[2];
+  Interval child[2];
+  size_t live = batch.size();
+  const uint64_t slots_below[2] = {has[0] ? SubtreeSlotCount(LeftSlot(k), slot_count) : 0,
+                                   has[1] ? SubtreeSlotCount(RightSlot(k), slot_count) : 0};
+  // Moved elements are marked with their side (1 left, 2 right) and
+  // copied out once the sort orders are freed.
+  uint64_t out_count[2] = {0, 0};
+  auto fill = [&](int side) {
+    return has[side] ? static_cast<double>(out_count[side]) /
+                           (static_cast<double>(capacity) * slots_below[side])
+                     : kInfinity;
+  };
+  while (live > capacity) {
+    o.Settle();
+    const int first = fill(kLeftSide) <= fill(kRightSide) ? kLeftSide : kRightSide;
+    bool done = false;
+    for (int side : {first, 1 - first}) {
+      if (!has[side]) continue;
+      const uint32_t cand =
+          side == kLeftSide ? o.by_hi[o.hi_front].second : o.by_lo[o.lo_back].second;
+      const Interval e = AxisInterval(batch[cand].box, a);
+      Interval l = child[0], r = child[1];
+      (side == kLeftSide ? l : r).Extend(e);
+      if (!RulesHold(o.CWithout(cand, live), l, r)) continue;
+      o.moved[cand] = static_cast<char>(1 + side);
+      --live;
+      child[side].Extend(e);
+      ++out_count[side];
+      out_box[side].Extend(batch[cand].box);
+      ++split.moved;
+      done = true;
+      break;
+    }
+    if (!done) break;
+  }
+  o.Free();
+  SplitOut(s, batch, o.moved, live, out_count, indexes_only, split);
   for (int side = 0; side < 2; ++side)
     if (out_count[side] > 0) s.SetChildSummary(side, out_box[side], out_count[side]);
   return split;
@@ -339,7 +378,8 @@ void IntervalTree::BalanceBatch(Slot k, std::vector<TreeElement> batch) {
 }
 
 absl::Status IntervalTree::Insert(const TreeElement& e) {
-  if (Locate(e.id, e.box)) return absl::AlreadyExistsError(absl::StrCat("element ", e.id, " is already stored"));
+  if (Locate(e.id, e.box))
+    return absl::AlreadyExistsError(absl::StrCat("element ", e.id, " is already stored"));
   // Adding to a node's C never breaks that node's rules.
   slots_[kRootSlot].Accept(e);
   BalanceFrom(kRootSlot);
@@ -386,7 +426,8 @@ std::optional<TreeElement> IntervalTree::TakeExtreme(Slot root, int axis, bool l
     for (int side = 0; side < 2; ++side) {
       if (s.ChildCount(side) == 0) continue;
       const Box& cb = s.ChildBox(side);
-      if (better(least_lo ? cb.lo[axis] : cb.hi[axis])) open.push_back(side == 0 ? LeftSlot(k) : RightSlot(k));
+      if (better(least_lo ? cb.lo[axis] : cb.hi[axis]))
+        open.push_back(side == 0 ? LeftSlot(k) : RightSlot(k));
     }
   }
   if (!best) return std::nullopt;
@@ -478,7 +519,8 @@ absl::Status IntervalTree::CheckInvariants() const {
     for (const auto& [id, b] : s.elements()) {
       c.Extend(b);
       if (!seen.insert(id).second)
-        return absl::InternalError(absl::StrCat("element ", id, " stored twice (again at slot ", k, ")"));
+        return absl::InternalError(
+            absl::StrCat("element ", id, " stored twice (again at slot ", k, ")"));
     }
     Box t = c;
     uint64_t n = s.size();
@@ -490,8 +532,9 @@ absl::Status IntervalTree::CheckInvariants() const {
       const Box& stored = s.ChildBox(side);
       const bool both_empty = stored.Empty() && sub[ch].Empty();
       if (!both_empty && (stored.lo != sub[ch].lo || stored.hi != sub[ch].hi))
-        return absl::InternalError(absl::StrCat("slot ", k, " (", PathCode(k), "): stored box of child ", ch, " ",
-                                                stored.ToString(), " != true hull ", sub[ch].ToString()));
+        return absl::InternalError(
+            absl::StrCat("slot ", k, " (", PathCode(k), "): stored box of child ", ch, " ",
+                         stored.ToString(), " != true hull ", sub[ch].ToString()));
       if (s.ChildCount(side) != count[ch])
         return absl::InternalError(absl::StrCat("slot ", k, ": stored count of child ", ch, " ",
                                                 s.ChildCount(side), " != ", count[ch]));
@@ -549,7 +592,8 @@ double IntervalTree::PrivateShare(Slot k) const {
                        0.5 * (xs[2][m] + xs[2][m + 1]));
         for (const Box& c : cover)
           if (c.Contains(mid)) {
-            covered += (xs[0][i + 1] - xs[0][i]) * (xs[1][j + 1] - xs[1][j]) * (xs[2][m + 1] - xs[2][m]);
+            covered +=
+                (xs[0][i + 1] - xs[0][i]) * (xs[1][j + 1] - xs[1][j]) * (xs[2][m + 1] - xs[2][m]);
             break;
           }
       }

@@ -117,8 +117,8 @@ struct BatchSplit {
 };
 // `indexes_only`: the shares as indexes alone (a daemon holds the
 // elements themselves elsewhere and does not need them copied).
-BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64_t capacity, Slot slot_count,
-                            bool indexes_only = false);
+BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64_t capacity,
+                            Slot slot_count, bool indexes_only = false);
 
 struct TreeBalance {
   uint64_t elements = 0;
@@ -126,9 +126,9 @@ struct TreeBalance {
   double mean_per_slot = 0;
   double max_over_mean = 0;
   uint64_t empty_slots = 0;
-  uint64_t over_capacity = 0;          // elements held above capacity, summed
-  std::vector<double> depth_share;     // share of elements at each depth
-  std::vector<uint64_t> per_slot;      // index = slot - 1
+  uint64_t over_capacity = 0;       // elements held above capacity, summed
+  std::vector<double> depth_share;  // share of elements at each depth
+  std::vector<uint64_t> per_slot;   // index = slot - 1
 };
 
 class IntervalTree {

@@ -2,9 +2,8 @@
 
 #include <cstdarg>
 #include <cstdio>
-#include <vector>
-
 #include <nlohmann/json.hpp>
+#include <vector>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
@@ -20,9 +19,13 @@ LogFormat g_format = LogFormat::kText;
 void SetLogFormat(LogFormat format) { g_format = format; }
 
 absl::Status SetLogFormat(const std::string& name) {
-  if (name == "text") SetLogFormat(LogFormat::kText);
-  else if (name == "json") SetLogFormat(LogFormat::kJson);
-  else return absl::InvalidArgumentError(absl::StrCat("--log-format: '", name, "' is neither text nor json"));
+  if (name == "text")
+    SetLogFormat(LogFormat::kText);
+  else if (name == "json")
+    SetLogFormat(LogFormat::kJson);
+  else
+    return absl::InvalidArgumentError(
+        absl::StrCat("--log-format: '", name, "' is neither text nor json"));
   return absl::OkStatus();
 }
 
@@ -48,10 +51,11 @@ void LogF(const char* program, const char* format, ...) {
   va_end(again);
   std::string message(buf.data());
   while (!message.empty() && message.back() == '\n') message.pop_back();
-  std::string line = g_format == LogFormat::kJson
-                         ? JsonLogLine(absl::FormatTime("%Y-%m-%dT%H:%M:%E3SZ", absl::Now(), absl::UTCTimeZone()),
-                                       program, message)
-                         : absl::StrCat(program, ": ", message);
+  std::string line =
+      g_format == LogFormat::kJson
+          ? JsonLogLine(absl::FormatTime("%Y-%m-%dT%H:%M:%E3SZ", absl::Now(), absl::UTCTimeZone()),
+                        program, message)
+          : absl::StrCat(program, ": ", message);
   line += '\n';
   std::fwrite(line.data(), 1, line.size(), stderr);  // one write: lines do not interleave
 }

@@ -1,23 +1,24 @@
 #include "common/mesh_loader.h"
 
+#include <assimp/scene.h>
+#include <tiny_obj_loader.h>
+
 #include <algorithm>
+#include <assimp/Importer.hpp>
 #include <bit>
 #include <cmath>
 #include <cstring>
-#include <optional>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
-
-#include <assimp/Importer.hpp>
-#include <assimp/scene.h>
-#include <tiny_obj_loader.h>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "common/status_macros.h"
 
 namespace treeray {
 namespace {
@@ -58,8 +59,8 @@ absl::StatusOr<PlyHeader> ReadPlyHeader(const std::string& path) {
   if (absl::StripAsciiWhitespace(line) != "ply")
     return absl::InvalidArgumentError(absl::StrCat(path, ":1: not a PLY file (no 'ply' magic)"));
   for (int lineno = 2; std::getline(in, line); ++lineno) {
-    std::vector<std::string> tok = absl::StrSplit(
-        absl::StripAsciiWhitespace(line), ' ', absl::SkipEmpty());
+    std::vector<std::string> tok =
+        absl::StrSplit(absl::StripAsciiWhitespace(line), ' ', absl::SkipEmpty());
     if (tok.empty()) continue;
     if (tok[0] == "end_header") {
       h.body_start = in.tellg();
@@ -80,9 +81,12 @@ absl::StatusOr<PlyHeader> ReadPlyHeader(const std::string& path) {
       if (current == "face") h.faces = count;
     } else if (tok[0] == "property" && !h.elements.empty()) {
       h.elements.back().is_list.push_back(tok.size() >= 2 && tok[1] == "list");
-      if (tok.size() == 3) h.elements.back().props.push_back({tok[2], tok[1], ""});
-      else if (tok.size() == 5 && tok[1] == "list") h.elements.back().props.push_back({tok[4], tok[3], tok[2]});
-      else h.elements.back().props.push_back({"", "", ""});
+      if (tok.size() == 3)
+        h.elements.back().props.push_back({tok[2], tok[1], ""});
+      else if (tok.size() == 5 && tok[1] == "list")
+        h.elements.back().props.push_back({tok[4], tok[3], tok[2]});
+      else
+        h.elements.back().props.push_back({"", "", ""});
       if (current == "face" && tok.size() == 5 && tok[1] == "list" &&
           (tok[4] == "vertex_indices" || tok[4] == "vertex_index"))
         h.has_face_list = true;
@@ -104,11 +108,11 @@ absl::Status CheckAsciiPly(const std::string& path, const PlyHeader& h) {
     for (size_t i = 0; i < el.count; ++i) {
       do {
         if (!std::getline(in, line))
-          return absl::InvalidArgumentError(
-              absl::StrCat(path, ": truncated file: ", el.name, " ", i + 1, " of ", el.count, " is missing"));
+          return absl::InvalidArgumentError(absl::StrCat(path, ": truncated file: ", el.name, " ",
+                                                         i + 1, " of ", el.count, " is missing"));
       } while (absl::StripAsciiWhitespace(line).empty());
-      const std::vector<absl::string_view> tok =
-          absl::StrSplit(absl::StripAsciiWhitespace(line), absl::ByAnyChar(" \t\r"), absl::SkipEmpty());
+      const std::vector<absl::string_view> tok = absl::StrSplit(
+          absl::StripAsciiWhitespace(line), absl::ByAnyChar(" \t\r"), absl::SkipEmpty());
       size_t at = 0;
       for (bool list : el.is_list) {
         if (!list) {
@@ -117,15 +121,18 @@ absl::Status CheckAsciiPly(const std::string& path, const PlyHeader& h) {
         }
         size_t n = 0;
         if (at >= tok.size() || !absl::SimpleAtoi(tok[at], &n))
-          return absl::InvalidArgumentError(absl::StrCat(path, ": ", el.name, " ", i + 1, ": bad list count"));
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": ", el.name, " ", i + 1, ": bad list count"));
         at += 1 + n;
         if (at > tok.size())
-          return absl::InvalidArgumentError(absl::StrCat(path, ": ", el.name, " ", i + 1, ": list of ", n,
-                                                         " values has only ", tok.size() - (at - n), " on its line"));
+          return absl::InvalidArgumentError(absl::StrCat(path, ": ", el.name, " ", i + 1,
+                                                         ": list of ", n, " values has only ",
+                                                         tok.size() - (at - n), " on its line"));
       }
       if (at != tok.size())
-        return absl::InvalidArgumentError(absl::StrCat(path, ": ", el.name, " ", i + 1, ": ", tok.size(),
-                                                       " values on its line, the header declares ", at));
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ": ", el.name, " ", i + 1, ": ", tok.size(),
+                         " values on its line, the header declares ", at));
     }
   }
   return absl::OkStatus();
@@ -139,11 +146,13 @@ absl::Status CheckObjIndex(absl::string_view text, const char* kind, size_t so_f
   if (text.empty()) return absl::OkStatus();
   long long i = 0;
   if (!absl::SimpleAtoi(text, &i) || i == 0)
-    return absl::InvalidArgumentError(absl::StrCat(where, ": '", text, "' is not a ", kind, " index"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(where, ": '", text, "' is not a ", kind, " index"));
   const bool ok = i > 0 ? static_cast<size_t>(i) <= total : static_cast<size_t>(-i) <= so_far;
   if (!ok)
-    return absl::InvalidArgumentError(absl::StrCat(where, ": ", kind, " index ", i, " out of range (",
-                                                   i > 0 ? total : so_far, " ", kind, " statements)"));
+    return absl::InvalidArgumentError(absl::StrCat(where, ": ", kind, " index ", i,
+                                                   " out of range (", i > 0 ? total : so_far, " ",
+                                                   kind, " statements)"));
   return absl::OkStatus();
 }
 
@@ -173,8 +182,8 @@ absl::Status CheckObjStatements(const std::string& path) {
     if (tok[0] == "v") {
       ++vertices;
       if (tok.size() < 4)
-        return absl::InvalidArgumentError(
-            absl::StrCat(path, ":", lineno, ": vertex ", vertices, " has fewer than 3 coordinates"));
+        return absl::InvalidArgumentError(absl::StrCat(path, ":", lineno, ": vertex ", vertices,
+                                                       " has fewer than 3 coordinates"));
       for (int k = 1; k <= 3; ++k) {
         double d = 0;
         if (!absl::SimpleAtod(tok[k], &d) || !std::isfinite(d))
@@ -189,17 +198,23 @@ absl::Status CheckObjStatements(const std::string& path) {
       ++faces;
       if (tok.size() < 4)
         return absl::InvalidArgumentError(absl::StrCat(path, ":", lineno, ": face ", faces, " has ",
-                                                       tok.size() - 1, " vertices; a face needs at least three"));
+                                                       tok.size() - 1,
+                                                       " vertices; a face needs at least three"));
       const std::string where = absl::StrCat(path, ":", lineno, ": face ", faces);
       for (size_t k = 1; k < tok.size(); ++k) {
         const std::vector<absl::string_view> part = absl::StrSplit(tok[k], '/');
         if (part.size() > 3 || part[0].empty())
-          return absl::InvalidArgumentError(absl::StrCat(where, ": '", tok[k], "' is not a face corner"));
-        if (auto st = CheckObjIndex(part[0], "vertex", vertices, total_v, where); !st.ok()) return st;
+          return absl::InvalidArgumentError(
+              absl::StrCat(where, ": '", tok[k], "' is not a face corner"));
+        if (auto st = CheckObjIndex(part[0], "vertex", vertices, total_v, where); !st.ok())
+          return st;
         if (part.size() > 1)
-          if (auto st = CheckObjIndex(part[1], "texture coordinate", texcoords, total_vt, where); !st.ok()) return st;
+          if (auto st = CheckObjIndex(part[1], "texture coordinate", texcoords, total_vt, where);
+              !st.ok())
+            return st;
         if (part.size() > 2)
-          if (auto st = CheckObjIndex(part[2], "normal", normals, total_vn, where); !st.ok()) return st;
+          if (auto st = CheckObjIndex(part[2], "normal", normals, total_vn, where); !st.ok())
+            return st;
       }
     }
   }
@@ -215,7 +230,8 @@ absl::Status AddFan(const std::string& path, size_t face_number, const std::vect
   for (size_t k = 1; k + 1 < v.size(); ++k) {
     MeshTriangle t;
     t.v = {v[0], v[k], v[k + 1]};
-    t.n = smooth ? std::array<int32_t, 3>{n[0], n[k], n[k + 1]} : std::array<int32_t, 3>{-1, -1, -1};
+    t.n =
+        smooth ? std::array<int32_t, 3>{n[0], n[k], n[k + 1]} : std::array<int32_t, 3>{-1, -1, -1};
     out.push_back(t);
   }
   return absl::OkStatus();
@@ -225,7 +241,8 @@ absl::Status AddFan(const std::string& path, size_t face_number, const std::vect
 int PlyTypeSize(const std::string& t) {
   if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
   if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
-  if (t == "int" || t == "uint" || t == "int32" || t == "uint32" || t == "float" || t == "float32") return 4;
+  if (t == "int" || t == "uint" || t == "int32" || t == "uint32" || t == "float" || t == "float32")
+    return 4;
   if (t == "double" || t == "float64") return 8;
   return 0;
 }
@@ -282,14 +299,22 @@ double PlyValue(const char* p, PlyType t, int size, bool swap) {
     return static_cast<double>(v);
   };
   switch (t) {
-    case PlyType::kI8: return get(int8_t{});
-    case PlyType::kU8: return get(uint8_t{});
-    case PlyType::kI16: return get(int16_t{});
-    case PlyType::kU16: return get(uint16_t{});
-    case PlyType::kI32: return get(int32_t{});
-    case PlyType::kU32: return get(uint32_t{});
-    case PlyType::kF32: return get(float{});
-    case PlyType::kF64: return get(double{});
+    case PlyType::kI8:
+      return get(int8_t{});
+    case PlyType::kU8:
+      return get(uint8_t{});
+    case PlyType::kI16:
+      return get(int16_t{});
+    case PlyType::kU16:
+      return get(uint16_t{});
+    case PlyType::kI32:
+      return get(int32_t{});
+    case PlyType::kU32:
+      return get(uint32_t{});
+    case PlyType::kF32:
+      return get(float{});
+    case PlyType::kF64:
+      return get(double{});
   }
   return 0;
 }
@@ -300,7 +325,9 @@ double PlyValue(const char* p, PlyType t, int size, bool swap) {
 class PlyRecords {
  public:
   PlyRecords(const std::string& path, const PlyHeader& h)
-      : ascii_(h.ascii), swap_(h.big_endian != (std::endian::native == std::endian::big)), bin_(path),
+      : ascii_(h.ascii),
+        swap_(h.big_endian != (std::endian::native == std::endian::big)),
+        bin_(path),
         text_(path, std::ios::binary) {
     bin_.Seek(h.body_start);
     text_.seekg(h.body_start);
@@ -312,7 +339,8 @@ class PlyRecords {
     do {
       if (!std::getline(text_, line_)) return false;
     } while (absl::StripAsciiWhitespace(line_).empty());
-    tokens_ = absl::StrSplit(absl::StripAsciiWhitespace(line_), absl::ByAnyChar(" \t\r"), absl::SkipEmpty());
+    tokens_ = absl::StrSplit(absl::StripAsciiWhitespace(line_), absl::ByAnyChar(" \t\r"),
+                             absl::SkipEmpty());
     at_ = 0;
     return true;
   }
@@ -352,54 +380,62 @@ class PlyRecords {
   size_t at_ = 0;
 };
 
-// A PLY body read directly, ASCII or binary, either byte order: vertex
-// x, y, z (and nx, ny, nz when all three are there) of the first "vertex"
-// element and the vertex lists of the first "face" element, in file order,
-// every other element and property skipped; triangles go to `block` as
-// they are read. Indices in range, referenced vertices finite, faces of
-// three or more vertices fanned from their first, a short file an error
-// naming what is missing. Every body is read here: nothing of an upload
-// reaches a third-party parser.
-absl::Status StreamPly(const std::string& path, const PlyHeader& h, const MeshBlockFn& block) {
-  struct Field {
-    int size = 0, count_size = 0;
-    PlyType kind = PlyType::kU8, count_kind = PlyType::kU8;
-    int role = -1;  // vertex: 0..5 = x y z nx ny nz; face: 6 = the index list
-  };
-  std::vector<std::vector<Field>> layout;
+// How a PLY body's records are laid out: each element's fields, which
+// are the vertex coordinates, normals and face lists we read.
+struct PlyField {
+  int size = 0, count_size = 0;
+  PlyType kind = PlyType::kU8, count_kind = PlyType::kU8;
+  int role = -1;  // vertex: 0..5 = x y z nx ny nz; face: 6 = the index list
+};
+struct PlyLayout {
+  std::vector<std::vector<PlyField>> layout;  // per element
   int vertex_el = -1, face_el = -1;
   bool have[7] = {};
   bool single = true;  // every vertex coordinate is exactly a float
+  bool normals() const { return have[3] && have[4] && have[5]; }
+};
+
+absl::StatusOr<PlyLayout> LayOutPly(const std::string& path, const PlyHeader& h) {
+  PlyLayout out;
+  std::vector<std::vector<PlyField>>& layout = out.layout;
+  int& vertex_el = out.vertex_el;
+  int& face_el = out.face_el;
+  bool* have = out.have;
+  bool& single = out.single;
   for (size_t e = 0; e < h.elements.size(); ++e) {
     const PlyHeader::Element& el = h.elements[e];
-    const bool is_vertex = el.name == "vertex" && vertex_el < 0, is_face = el.name == "face" && face_el < 0;
+    const bool is_vertex = el.name == "vertex" && vertex_el < 0,
+               is_face = el.name == "face" && face_el < 0;
     if (is_vertex) vertex_el = static_cast<int>(e);
     if (is_face) face_el = static_cast<int>(e);
-    std::vector<Field> fields;
+    std::vector<PlyField> fields;
     for (const PlyHeader::Element::Property& p : el.props) {
-      Field f;
+      PlyField f;
       f.size = PlyTypeSize(p.type);
       if (f.size == 0)
-        return absl::InvalidArgumentError(absl::StrCat(path, ": element ", el.name, ": property '", p.name,
-                                                       "' has a type PLY does not define ('", p.type, "')"));
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ": element ", el.name, ": property '", p.name,
+                         "' has a type PLY does not define ('", p.type, "')"));
       f.kind = PlyTypeOf(p.type, f.size);
       if (!p.count_type.empty()) {
         f.count_size = PlyTypeSize(p.count_type);
         if (f.count_size == 0)
-          return absl::InvalidArgumentError(absl::StrCat(path, ": element ", el.name, ": list '", p.name,
-                                                         "' has a count type PLY does not define ('", p.count_type,
-                                                         "')"));
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": element ", el.name, ": list '", p.name,
+                           "' has a count type PLY does not define ('", p.count_type, "')"));
         f.count_kind = PlyTypeOf(p.count_type, f.count_size);
       }
       static const char* kNames[] = {"x", "y", "z", "nx", "ny", "nz"};
       if (is_vertex && p.count_type.empty())
         for (int r = 0; r < 6; ++r)
           if (p.name == kNames[r]) f.role = r;
-      if (is_face && !p.count_type.empty() && (p.name == "vertex_indices" || p.name == "vertex_index")) f.role = 6;
+      if (is_face && !p.count_type.empty() &&
+          (p.name == "vertex_indices" || p.name == "vertex_index"))
+        f.role = 6;
       if (f.role >= 0) {
         if (have[f.role])
-          return absl::InvalidArgumentError(
-              absl::StrCat(path, ": element ", el.name, ": property '", p.name, "' is declared twice"));
+          return absl::InvalidArgumentError(absl::StrCat(
+              path, ": element ", el.name, ": property '", p.name, "' is declared twice"));
         have[f.role] = true;
         // floats, and the integers of at most 16 bits that a float holds
         if (f.role < 6 && !(f.kind == PlyType::kF32) && f.size > 2) single = false;
@@ -411,125 +447,191 @@ absl::Status StreamPly(const std::string& path, const PlyHeader& h, const MeshBl
   if (vertex_el < 0 || !have[0] || !have[1] || !have[2])
     return absl::InvalidArgumentError(absl::StrCat(path, ": no vertex element with x, y and z"));
   if (face_el >= 0 && !have[6])
-    return absl::InvalidArgumentError(absl::StrCat(path, ": the face element has no vertex_indices list"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": the face element has no vertex_indices list"));
   if (face_el >= 0 && face_el < vertex_el)
-    return absl::InvalidArgumentError(absl::StrCat(path, ": faces come before the vertices they name"));
-  const bool normals = have[3] && have[4] && have[5];
-  const size_t vertex_count = h.elements[vertex_el].count;
-  // The counts are the file's word: before anything is reserved, each
-  // element's records must fit in the bytes the body has (a record takes
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": faces come before the vertices they name"));
+  return out;
+}
+
+// The counts are the file's word: before anything is reserved, each
+// element's records must fit in the bytes the body has.
+absl::Status CheckPlyCounts(const std::string& path, const PlyHeader& h, const PlyLayout& lay) {
+  const std::vector<std::vector<PlyField>>& layout = lay.layout;
+  // A record takes
   // at least its scalars and its lists' counts; in ASCII two bytes each,
   // a digit and a separator), and a record takes some.
   std::error_code ec;
   const uint64_t file_size = std::filesystem::file_size(path, ec);
   if (ec) return absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file"));
-  const uint64_t body = file_size - std::min<uint64_t>(file_size, static_cast<uint64_t>(h.body_start));
+  const uint64_t body =
+      file_size - std::min<uint64_t>(file_size, static_cast<uint64_t>(h.body_start));
   uint64_t needed = 0;
   for (size_t e = 0; e < h.elements.size(); ++e) {
     uint64_t least = 0;
-    for (const Field& f : layout[e]) least += h.ascii ? 2 : f.count_size > 0 ? f.count_size : f.size;
+    for (const PlyField& f : layout[e])
+      least += h.ascii ? 2 : f.count_size > 0 ? f.count_size : f.size;
     if (least == 0 && h.elements[e].count > 0)
       return absl::InvalidArgumentError(
           absl::StrCat(path, ": element ", h.elements[e].name, " has records but no properties"));
     if (least > 0 && h.elements[e].count > (body - std::min(body, needed)) / least)
-      return absl::InvalidArgumentError(
-          absl::StrCat(path, ": truncated file: header declares ", h.elements[e].count, " ", h.elements[e].name,
-                       " records, more than the file's ", body, " body bytes can hold"));
+      return absl::InvalidArgumentError(absl::StrCat(
+          path, ": truncated file: header declares ", h.elements[e].count, " ", h.elements[e].name,
+          " records, more than the file's ", body, " body bytes can hold"));
     needed += least * h.elements[e].count;
   }
-  PlyRecords in(path, h);
-  if (!in.ok()) return absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file"));
-  MeshVertices verts;
-  verts.Reset(single, vertex_count, normals ? vertex_count : 0);
-  std::vector<bool> finite, normal_finite;  // per vertex
-  finite.reserve(vertex_count);
-  if (normals) normal_finite.reserve(vertex_count);
+  return absl::OkStatus();
+}
+
+// The body's records, read one by one into the mesh's vertices and, in
+// blocks, its triangles.
+class PlyBody {
+ public:
+  PlyBody(const std::string& path, const PlyHeader& h, const PlyLayout& lay,
+          const MeshBlockFn& block)
+      : path_(path), h_(h), lay_(lay), block_(block), in_(path, h) {}
+
+  absl::Status Read() {
+    const std::string& path = path_;
+    if (!in_.ok()) return absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file"));
+    const size_t vertex_count = h_.elements[lay_.vertex_el].count;
+    verts_.Reset(lay_.single, vertex_count, lay_.normals() ? vertex_count : 0);
+    finite_.reserve(vertex_count);
+    if (lay_.normals()) normal_finite_.reserve(vertex_count);
+    tris_.reserve(kTrianglesPerBlock + 64);
+    for (size_t e = 0; e < h_.elements.size(); ++e)
+      for (size_t i = 0; i < h_.elements[e].count; ++i)
+        if (absl::Status st = Record(e, i); !st.ok()) return st;
+    // At least one block, as for a mesh read whole: a mesh with no faces
+    // still gives its vertices.
+    if (!tris_.empty() || !gave_a_block_) return block_(verts_, tris_);
+    return absl::OkStatus();
+  }
+
+ private:
   // Faces go out in blocks: a mesh's triangles are never held whole.
-  constexpr size_t kTrianglesPerBlock = 1 << 16;
-  std::vector<MeshTriangle> tris;
-  tris.reserve(kTrianglesPerBlock + 64);
-  bool gave_a_block = false;
-  std::vector<uint32_t> v;
-  std::vector<int32_t> n;
-  auto missing = [&](const std::string& el, size_t i, size_t count) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": truncated file: header declares ", count, " ",
-                                                   el == "vertex" ? "vertices" : el + "s", " but ", el, " ", i + 1,
-                                                   " is missing"));
-  };
-  double vals[6] = {};
-  size_t vertices_read = 0;  // what face indices must stay below
-  for (size_t e = 0; e < h.elements.size(); ++e) {
-    const PlyHeader::Element& el = h.elements[e];
-    const std::vector<Field>& fields = layout[e];
-    for (size_t i = 0; i < el.count; ++i) {
-      if (!in.Begin()) return missing(el.name, i, el.count);
-      const std::string where = absl::StrCat(path, ": ", el.name, " ", i + 1);
-      bool short_line = false;
-      absl::Status bad;
-      // What a value that is not there means: the end of a binary body,
-      // a short ASCII line, or a token that is no number.
-      auto absent = [&]() -> absl::Status {
-        if (!bad.ok()) return absl::InvalidArgumentError(absl::StrCat(where, ": ", bad.message()));
-        if (short_line)
-          return absl::InvalidArgumentError(
-              absl::StrCat(where, ": ", in.OnLine(), " values on its line, fewer than the header declares"));
-        return missing(el.name, i, el.count);
-      };
-      v.clear();
-      for (const Field& f : fields) {
-        if (f.count_size == 0) {
-          const std::optional<double> x = in.Next(f.kind, f.size, &short_line, &bad);
-          if (!x) return absent();
-          if (f.role >= 0 && static_cast<int>(e) == vertex_el) vals[f.role] = *x;
-          continue;
-        }
-        const std::optional<double> count = in.Next(f.count_kind, f.count_size, &short_line, &bad);
-        if (!count) return absent();
-        if (!(*count >= 0) || *count > 1e6 || *count != std::floor(*count))
-          return absl::InvalidArgumentError(absl::StrCat(where, ": bad list count ", *count));
-        for (size_t k = 0; k < static_cast<size_t>(*count); ++k) {
-          const std::optional<double> idx = in.Next(f.kind, f.size, &short_line, &bad);
-          if (!idx) return absent();
-          if (f.role != 6 || static_cast<int>(e) != face_el) continue;
-          if (!(*idx >= 0) || *idx >= static_cast<double>(vertices_read) || *idx != std::floor(*idx))
-            return absl::InvalidArgumentError(absl::StrCat(path, ": face ", i + 1, ": vertex index out of range"));
-          v.push_back(static_cast<uint32_t>(*idx));
-        }
+  static constexpr size_t kTrianglesPerBlock = 1 << 16;
+
+  absl::Status missing(const std::string& el, size_t i, size_t count) const {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path_, ": truncated file: header declares ", count, " ",
+        el == "vertex" ? "vertices" : el + "s", " but ", el, " ", i + 1, " is missing"));
+  }
+
+  // Record i of element e.
+  absl::Status Record(size_t e, size_t i) {
+    const std::string& path = path_;
+    const PlyHeader::Element& el = h_.elements[e];
+    const std::vector<PlyField>& fields = lay_.layout[e];
+    const int vertex_el = lay_.vertex_el, face_el = lay_.face_el;
+    const bool normals = lay_.normals();
+    PlyRecords& in = in_;
+    std::vector<uint32_t>& v = v_;
+    std::vector<int32_t>& n = n_;
+    double* vals = vals_;
+    std::vector<bool>& finite = finite_;
+    std::vector<bool>& normal_finite = normal_finite_;
+    size_t& vertices_read = vertices_read_;
+    MeshVertices& verts = verts_;
+    std::vector<MeshTriangle>& tris = tris_;
+    bool& gave_a_block = gave_a_block_;
+    const MeshBlockFn& block = block_;
+    if (!in.Begin()) return missing(el.name, i, el.count);
+    const std::string where = absl::StrCat(path, ": ", el.name, " ", i + 1);
+    bool short_line = false;
+    absl::Status bad;
+    // What a value that is not there means: the end of a binary body,
+    // a short ASCII line, or a token that is no number.
+    auto absent = [&]() -> absl::Status {
+      if (!bad.ok()) return absl::InvalidArgumentError(absl::StrCat(where, ": ", bad.message()));
+      if (short_line)
+        return absl::InvalidArgumentError(absl::StrCat(
+            where, ": ", in.OnLine(), " values on its line, fewer than the header declares"));
+      return missing(el.name, i, el.count);
+    };
+    v.clear();
+    for (const PlyField& f : fields) {
+      if (f.count_size == 0) {
+        const std::optional<double> x = in.Next(f.kind, f.size, &short_line, &bad);
+        if (!x) return absent();
+        if (f.role >= 0 && static_cast<int>(e) == vertex_el) vals[f.role] = *x;
+        continue;
       }
-      if (in.Left() > 0)
-        return absl::InvalidArgumentError(absl::StrCat(where, ": ", in.OnLine(), " values on its line, the header declares ",
-                                                       in.OnLine() - in.Left()));
-      if (static_cast<int>(e) == vertex_el) {
-        const Vec3 p(vals[0], vals[1], vals[2]);
-        verts.AddPosition(p);
-        ++vertices_read;
-        finite.push_back(IsFinite(p));
-        if (normals) {
-          const Vec3 q(vals[3], vals[4], vals[5]);
-          verts.AddNormal(q);
-          normal_finite.push_back(IsFinite(q));
-        }
-        std::fill(vals, vals + 6, 0.0);
-      } else if (static_cast<int>(e) == face_el) {
-        n.clear();
-        for (uint32_t k : v) {
-          if (!finite[k])
-            return absl::InvalidArgumentError(absl::StrCat(path, ": face ", i + 1, ": non-finite vertex coordinate"));
-          if (normals && normal_finite[k]) n.push_back(static_cast<int32_t>(k));
-        }
-        if (auto st = AddFan(path, i + 1, v, n, tris); !st.ok()) return st;
-        if (tris.size() >= kTrianglesPerBlock) {
-          if (auto st = block(verts, tris); !st.ok()) return st;
-          tris.clear();
-          gave_a_block = true;
-        }
+      const std::optional<double> count = in.Next(f.count_kind, f.count_size, &short_line, &bad);
+      if (!count) return absent();
+      if (!(*count >= 0) || *count > 1e6 || *count != std::floor(*count))
+        return absl::InvalidArgumentError(absl::StrCat(where, ": bad list count ", *count));
+      for (size_t k = 0; k < static_cast<size_t>(*count); ++k) {
+        const std::optional<double> idx = in.Next(f.kind, f.size, &short_line, &bad);
+        if (!idx) return absent();
+        if (f.role != 6 || static_cast<int>(e) != face_el) continue;
+        if (!(*idx >= 0) || *idx >= static_cast<double>(vertices_read) || *idx != std::floor(*idx))
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": face ", i + 1, ": vertex index out of range"));
+        v.push_back(static_cast<uint32_t>(*idx));
       }
     }
+    if (in.Left() > 0)
+      return absl::InvalidArgumentError(absl::StrCat(where, ": ", in.OnLine(),
+                                                     " values on its line, the header declares ",
+                                                     in.OnLine() - in.Left()));
+    if (static_cast<int>(e) == vertex_el) {
+      const Vec3 p(vals[0], vals[1], vals[2]);
+      verts.AddPosition(p);
+      ++vertices_read;
+      finite.push_back(IsFinite(p));
+      if (normals) {
+        const Vec3 q(vals[3], vals[4], vals[5]);
+        verts.AddNormal(q);
+        normal_finite.push_back(IsFinite(q));
+      }
+      std::fill(vals, vals + 6, 0.0);
+    } else if (static_cast<int>(e) == face_el) {
+      n.clear();
+      for (uint32_t k : v) {
+        if (!finite[k])
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": face ", i + 1, ": non-finite vertex coordinate"));
+        if (normals && normal_finite[k]) n.push_back(static_cast<int32_t>(k));
+      }
+      if (auto st = AddFan(path, i + 1, v, n, tris); !st.ok()) return st;
+      if (tris.size() >= kTrianglesPerBlock) {
+        if (auto st = block(verts, tris); !st.ok()) return st;
+        tris.clear();
+        gave_a_block = true;
+      }
+    }
+    return absl::OkStatus();
   }
-  // At least one block, as for a mesh read whole: a mesh with no faces
-  // still gives its vertices.
-  if (!tris.empty() || !gave_a_block) return block(verts, tris);
-  return absl::OkStatus();
+
+  const std::string& path_;
+  const PlyHeader& h_;
+  const PlyLayout& lay_;
+  const MeshBlockFn& block_;
+  PlyRecords in_;
+  MeshVertices verts_;
+  std::vector<bool> finite_, normal_finite_;  // per vertex
+  std::vector<MeshTriangle> tris_;
+  bool gave_a_block_ = false;
+  std::vector<uint32_t> v_;
+  std::vector<int32_t> n_;
+  double vals_[6] = {};
+  size_t vertices_read_ = 0;  // what face indices must stay below
+};
+
+// A PLY body read directly, ASCII or binary, either byte order: vertex
+// x, y, z (and nx, ny, nz when all three are there) of the first "vertex"
+// element and the vertex lists of the first "face" element, in file order,
+// every other element and property skipped; triangles go to `block` as
+// they are read. Indices in range, referenced vertices finite, faces of
+// three or more vertices fanned from their first, a short file an error
+// naming what is missing. Every body is read here: nothing of an upload
+// reaches a third-party parser.
+absl::Status StreamPly(const std::string& path, const PlyHeader& h, const MeshBlockFn& block) {
+  TR_ASSIGN_OR_RETURN(const PlyLayout lay, LayOutPly(path, h));
+  TR_RETURN_IF_ERROR(CheckPlyCounts(path, h, lay));
+  return PlyBody(path, h, lay, block).Read();
 }
 
 }  // namespace
@@ -578,15 +680,16 @@ absl::StatusOr<MeshData> LoadPlyWithAssimp(const std::string& path) {
           return absl::InvalidArgumentError(
               absl::StrCat(path, ": face ", faces_read, ": non-finite vertex coordinate"));
         v.push_back(base + idx);
-        if (normals && IsFinite(out.normals[base + idx])) n.push_back(static_cast<int32_t>(base + idx));
+        if (normals && IsFinite(out.normals[base + idx]))
+          n.push_back(static_cast<int32_t>(base + idx));
       }
       if (auto st = AddFan(path, faces_read, v, n, out.triangles); !st.ok()) return st;
     }
   }
   if (header->has_face_list && faces_read < header->faces)
-    return absl::InvalidArgumentError(absl::StrCat(
-        path, ": truncated file: header declares ", header->faces,
-        " faces but face ", faces_read + 1, " is missing"));
+    return absl::InvalidArgumentError(absl::StrCat(path, ": truncated file: header declares ",
+                                                   header->faces, " faces but face ",
+                                                   faces_read + 1, " is missing"));
   return out;
 }
 
@@ -602,8 +705,7 @@ absl::StatusOr<MeshData> LoadObj(const std::string& path) {
   config.mtl_search_path = "/nonexistent/";  // .mtl files are not read
   tinyobj::ObjReader reader;
   if (!reader.ParseFromFile(path, config))
-    return absl::InvalidArgumentError(
-        absl::StrCat(path, ": malformed OBJ: ", reader.Error()));
+    return absl::InvalidArgumentError(absl::StrCat(path, ": malformed OBJ: ", reader.Error()));
   const tinyobj::attrib_t& attrib = reader.GetAttrib();
   MeshData out;
   const size_t nv = attrib.vertices.size() / 3;
@@ -611,11 +713,13 @@ absl::StatusOr<MeshData> LoadObj(const std::string& path) {
   for (size_t i = 0; i < nv; ++i) {
     const Vec3 p(attrib.vertices[3 * i], attrib.vertices[3 * i + 1], attrib.vertices[3 * i + 2]);
     if (!IsFinite(p))
-      return absl::InvalidArgumentError(absl::StrCat(path, ": vertex ", i + 1, ": non-finite coordinate"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": vertex ", i + 1, ": non-finite coordinate"));
     out.positions.push_back(p);
   }
   for (size_t i = 0; i < nn; ++i)
-    out.normals.emplace_back(attrib.normals[3 * i], attrib.normals[3 * i + 1], attrib.normals[3 * i + 2]);
+    out.normals.emplace_back(attrib.normals[3 * i], attrib.normals[3 * i + 1],
+                             attrib.normals[3 * i + 2]);
   std::vector<uint32_t> v;
   std::vector<int32_t> n;
   size_t face_number = 0;
@@ -629,8 +733,8 @@ absl::StatusOr<MeshData> LoadObj(const std::string& path) {
       for (size_t k = 0; k < count; ++k) {
         const tinyobj::index_t& idx = shape.mesh.indices[offset + k];
         if (idx.vertex_index < 0 || static_cast<size_t>(idx.vertex_index) >= nv)
-          return absl::InvalidArgumentError(absl::StrCat(
-              path, ": face ", face_number, ": vertex index out of range"));
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": face ", face_number, ": vertex index out of range"));
         v.push_back(static_cast<uint32_t>(idx.vertex_index));
         if (idx.normal_index >= 0 && static_cast<size_t>(idx.normal_index) < nn &&
             IsFinite(out.normals[idx.normal_index]))

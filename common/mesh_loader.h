@@ -61,12 +61,13 @@ class MeshVertices {
 
 // Receives a streamed mesh: its vertices (all read before the first
 // face) and its next triangles in file order.
-using MeshBlockFn = std::function<absl::Status(const MeshVertices&, absl::Span<const MeshTriangle>)>;
+using MeshBlockFn =
+    std::function<absl::Status(const MeshVertices&, absl::Span<const MeshTriangle>)>;
 
 // Reads the mesh at `path` a block of triangles at a time (at least one
-// block, perhaps empty), until every triangle is given or `block` fails. A binary PLY body is read in blocks
-// and its faces are never held whole; other files are read whole and
-// given as one block. Errors name the file and the face or vertex.
+// block, perhaps empty), until every triangle is given or `block` fails. A binary PLY body is read
+// in blocks and its faces are never held whole; other files are read whole and given as one block.
+// Errors name the file and the face or vertex.
 absl::Status ReadMesh(const std::string& path, const MeshBlockFn& block);
 
 // Errors name the file and the face or vertex (counted from 1).

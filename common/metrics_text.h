@@ -20,7 +20,8 @@ class MetricsText {
   static constexpr const char* kContentType = "text/plain; version=0.0.4; charset=utf-8";
 
   // `type`: "counter" or "gauge". A name already begun only adds a sample.
-  void Add(const std::string& name, const char* type, const char* help, double value, const Labels& labels = {}) {
+  void Add(const std::string& name, const char* type, const char* help, double value,
+           const Labels& labels = {}) {
     if (name != family_) {
       absl::StrAppend(&text_, "# HELP ", name, " ", help, "\n# TYPE ", name, " ", type, "\n");
       family_ = name;
@@ -35,9 +36,12 @@ class MetricsText {
       text_ += '}';
     }
     text_ += ' ';
-    if (std::isnan(value)) text_ += "NaN";
-    else if (std::isinf(value)) text_ += value > 0 ? "+Inf" : "-Inf";
-    else absl::StrAppend(&text_, Number(value));
+    if (std::isnan(value))
+      text_ += "NaN";
+    else if (std::isinf(value))
+      text_ += value > 0 ? "+Inf" : "-Inf";
+    else
+      absl::StrAppend(&text_, Number(value));
     text_ += '\n';
   }
   const std::string& text() const { return text_; }
@@ -52,10 +56,14 @@ class MetricsText {
   static std::string Escape(const std::string& v) {
     std::string out;
     for (char c : v) {
-      if (c == '\\') out += "\\\\";
-      else if (c == '"') out += "\\\"";
-      else if (c == '\n') out += "\\n";
-      else out += c;
+      if (c == '\\')
+        out += "\\\\";
+      else if (c == '"')
+        out += "\\\"";
+      else if (c == '\n')
+        out += "\\n";
+      else
+        out += c;
     }
     return out;
   }

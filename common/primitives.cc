@@ -5,8 +5,8 @@
 
 namespace treeray {
 
-std::optional<double> IntersectSphere(const Vec3& o, const Vec3& d, const Vec3& c, double r, double tmin,
-                                      double tmax, bool far_only) {
+std::optional<double> IntersectSphere(const Vec3& o, const Vec3& d, const Vec3& c, double r,
+                                      double tmin, double tmax, bool far_only) {
   const double a = glm::dot(d, d);
   const Vec3 f = o - c;
   const double b = -glm::dot(f, d);  // = -b'/2 of the usual quadratic
@@ -30,8 +30,8 @@ std::optional<double> IntersectSphere(const Vec3& o, const Vec3& d, const Vec3& 
   return std::nullopt;
 }
 
-std::optional<BoxHit> IntersectBox(const Vec3& o, const Vec3& d, const Vec3& lo, const Vec3& hi, double tmin,
-                                   double tmax, bool exit_only) {
+std::optional<BoxHit> IntersectBox(const Vec3& o, const Vec3& d, const Vec3& lo, const Vec3& hi,
+                                   double tmin, double tmax, bool exit_only) {
   double t_enter = -kInfinity, t_exit = kInfinity;
   int enter_axis = -1, exit_axis = -1;
   for (int a = 0; a < 3; ++a) {
@@ -59,8 +59,9 @@ std::optional<BoxHit> IntersectBox(const Vec3& o, const Vec3& d, const Vec3& lo,
   return std::nullopt;
 }
 
-std::optional<TriangleHit> IntersectTriangle(const Vec3& o, const Vec3& d, const Vec3& v0, const Vec3& v1,
-                                             const Vec3& v2, double tmin, double tmax) {
+std::optional<TriangleHit> IntersectTriangle(const Vec3& o, const Vec3& d, const Vec3& v0,
+                                             const Vec3& v1, const Vec3& v2, double tmin,
+                                             double tmax) {
   // Translate to the ray origin and permute so that z is d's largest axis.
   const Vec3 ad = glm::abs(d);
   const int kz = ad.x > ad.y ? (ad.x > ad.z ? 0 : 2) : (ad.y > ad.z ? 1 : 2);

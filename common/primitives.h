@@ -15,8 +15,8 @@ namespace treeray {
 // goes inside can meet only its far side). Uses the cancellation-free form
 // (Ray Tracing Gems, ch. 7), so grazing rays and small spheres far from the
 // origin keep their precision.
-std::optional<double> IntersectSphere(const Vec3& o, const Vec3& d, const Vec3& c, double r, double tmin,
-                                      double tmax, bool far_only = false);
+std::optional<double> IntersectSphere(const Vec3& o, const Vec3& d, const Vec3& c, double r,
+                                      double tmin, double tmax, bool far_only = false);
 
 struct BoxHit {
   double t;
@@ -26,8 +26,8 @@ struct BoxHit {
 // Nearest t in (tmin, tmax] where the ray crosses the box surface (the entry
 // when outside, the exit when inside); with `exit_only`, only the exit. The
 // face is the axis whose slab gives t, the lowest axis on a tie.
-std::optional<BoxHit> IntersectBox(const Vec3& o, const Vec3& d, const Vec3& lo, const Vec3& hi, double tmin,
-                                   double tmax, bool exit_only = false);
+std::optional<BoxHit> IntersectBox(const Vec3& o, const Vec3& d, const Vec3& lo, const Vec3& hi,
+                                   double tmin, double tmax, bool exit_only = false);
 
 struct TriangleHit {
   double t;
@@ -37,7 +37,8 @@ struct TriangleHit {
 // double as in pbrt-v4's Triangle::Intersect): edge functions are computed
 // from each vertex's sheared coordinates alone, so a ray through an edge
 // that two triangles share hits at least one of them. tmin < t <= tmax.
-std::optional<TriangleHit> IntersectTriangle(const Vec3& o, const Vec3& d, const Vec3& v0, const Vec3& v1,
-                                             const Vec3& v2, double tmin, double tmax);
+std::optional<TriangleHit> IntersectTriangle(const Vec3& o, const Vec3& d, const Vec3& v0,
+                                             const Vec3& v1, const Vec3& v2, double tmin,
+                                             double tmax);
 
 }  // namespace treeray

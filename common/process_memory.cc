@@ -15,8 +15,10 @@ ProcessMemory ReadProcessMemory() {
   std::string key;
   uint64_t kb = 0;
   while (in >> key) {
-    if (key == "VmRSS:" && in >> kb) m.resident_bytes = kb * 1024;
-    else if (key == "VmHWM:" && in >> kb) m.peak_resident_bytes = kb * 1024;
+    if (key == "VmRSS:" && in >> kb)
+      m.resident_bytes = kb * 1024;
+    else if (key == "VmHWM:" && in >> kb)
+      m.peak_resident_bytes = kb * 1024;
   }
 #if defined(__GLIBC__) && (__GLIBC__ > 2 || __GLIBC_MINOR__ >= 33)
   const struct mallinfo2 mi = mallinfo2();

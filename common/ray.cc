@@ -11,15 +11,20 @@ namespace treeray {
 
 const char* RayTypeName(RayType t) {
   switch (t) {
-    case RayType::kPrimary: return "primary";
-    case RayType::kShadow: return "shadow";
-    case RayType::kReflected: return "reflected";
-    case RayType::kRefracted: return "refracted";
+    case RayType::kPrimary:
+      return "primary";
+    case RayType::kShadow:
+      return "shadow";
+    case RayType::kReflected:
+      return "reflected";
+    case RayType::kRefracted:
+      return "refracted";
   }
   return "?";
 }
 
-RayWork MakePrimaryRay(const Camera& camera, int width, uint32_t seed, int spp, uint32_t pixel, uint32_t sample) {
+RayWork MakePrimaryRay(const Camera& camera, int width, uint32_t seed, int spp, uint32_t pixel,
+                       uint32_t sample) {
   const glm::dvec2 off = PixelSampleOffset(seed, pixel, sample, static_cast<uint32_t>(spp));
   RayWork r;
   r.type = RayType::kPrimary;
@@ -29,18 +34,6 @@ RayWork MakePrimaryRay(const Camera& camera, int width, uint32_t seed, int spp, 
   r.dir = camera.Direction(static_cast<double>(pixel % static_cast<uint32_t>(width)) + off.x,
                            static_cast<double>(pixel / static_cast<uint32_t>(width)) + off.y);
   return r;
-}
-
-Vec3 RoundToFloats(const Vec3& v) {
-  Vec3 out = v;
-  for (int i = 0; i < 3; ++i) {
-    const double a = std::abs(v[i]);
-    if (a == 0 || !(a >= std::numeric_limits<float>::min() && a <= std::numeric_limits<float>::max())) continue;
-    // Through memory: the conversion must not be folded away.
-    volatile float f = static_cast<float>(v[i]);
-    out[i] = f;
-  }
-  return out;
 }
 
 std::string RayWork::ToString() const {

@@ -18,9 +18,9 @@ const char* RayTypeName(RayType t);
 struct RayWork {
   RayType type = RayType::kPrimary;
   uint8_t depth = 0;
-  uint32_t pixel = 0;   // row * width + column
-  uint32_t sample = 0;  // sample index within the pixel
-  uint64_t path = 1;    // bounce path code (1, then 3p+1 reflect / 3p+2 refract)
+  uint32_t pixel = 0;           // row * width + column
+  uint32_t sample = 0;          // sample index within the pixel
+  uint64_t path = 1;            // bounce path code (1, then 3p+1 reflect / 3p+2 refract)
   ElementId skip = kNoElement;  // element whose surface the ray leaves
   bool inward = false;          // ... going into it (common/surface_hit.h)
   // Shadow rays: the light and its sample they aim at; direction and tmax
@@ -28,7 +28,7 @@ struct RayWork {
   uint32_t light = 0;
   uint16_t light_sample = 0;  // below the light's samples (at most 4096)
   Vec3 origin{0};
-  Vec3 dir{0};          // unit
+  Vec3 dir{0};  // unit
   double tmin = 0;
   double tmax = kInfinity;
   // Radiance rays: the path weight (product of reflect'/transmit' factors
@@ -45,16 +45,12 @@ class Camera;
 // Sample `sample` of pixel `pixel` (row * width + column) as a primary ray:
 // a function of the camera, the image width, the seed and spp alone, so
 // any node rebuilds it exactly from (pixel, sample).
-RayWork MakePrimaryRay(const Camera& camera, int width, uint32_t seed, int spp, uint32_t pixel, uint32_t sample);
-
-// Each component rounded to the nearest float where that is a normal float
-// (or zero); others stay as they are. Weights, factors and returned totals
-// are rounded so where they are made, the same on every layout, and then
-// travel in 4 bytes each (node/wire.cc); a float's 2^-24 is far below the
-// 1e-5 the two recursion modes may differ by.
-Vec3 RoundToFloats(const Vec3& v);
+RayWork MakePrimaryRay(const Camera& camera, int width, uint32_t seed, int spp, uint32_t pixel,
+                       uint32_t sample);
 
 // The segment the element tests search (common/surface_hit.h).
-inline RaySegment SegmentOf(const RayWork& r) { return {r.origin, r.dir, r.tmin, r.tmax, r.skip, r.inward}; }
+inline RaySegment SegmentOf(const RayWork& r) {
+  return {r.origin, r.dir, r.tmin, r.tmax, r.skip, r.inward};
+}
 
 }  // namespace treeray

@@ -39,8 +39,7 @@ glm::dvec2 StratifiedSample(uint32_t index, uint32_t count, uint64_t key) {
   return {(index + jx) / count, y};
 }
 
-glm::dvec2 PixelSampleOffset(uint32_t seed, uint32_t pixel, uint32_t index,
-                             uint32_t spp) {
+glm::dvec2 PixelSampleOffset(uint32_t seed, uint32_t pixel, uint32_t index, uint32_t spp) {
   if (spp == 1) return {0.5, 0.5};
   return StratifiedSample(index, spp, HashKey(seed, pixel, 0x5049584cULL));
 }

@@ -4,19 +4,15 @@
 #pragma once
 
 #include <cstdint>
-
 #include <glm/glm.hpp>
 
 namespace treeray {
 
 // A 64-bit mix of its inputs (splitmix64 finaliser chained).
-uint64_t HashKey(uint64_t a, uint64_t b = 0, uint64_t c = 0, uint64_t d = 0,
-                 uint64_t e = 0);
+uint64_t HashKey(uint64_t a, uint64_t b = 0, uint64_t c = 0, uint64_t d = 0, uint64_t e = 0);
 
 // Uniform double in [0, 1) from a hash.
-inline double UnitFromHash(uint64_t h) {
-  return static_cast<double>(h >> 11) * 0x1.0p-53;
-}
+inline double UnitFromHash(uint64_t h) { return static_cast<double>(h >> 11) * 0x1.0p-53; }
 
 // Sample `index` of `count` stratified points in [0,1)^2: a jittered k x k
 // grid when count = k^2; otherwise a jittered rank-1 lattice (one point per
@@ -25,7 +21,6 @@ glm::dvec2 StratifiedSample(uint32_t index, uint32_t count, uint64_t key);
 
 // The sub-pixel position of sample `index` of `spp` for pixel (i, j):
 // (0.5, 0.5) when spp = 1.
-glm::dvec2 PixelSampleOffset(uint32_t seed, uint32_t pixel, uint32_t index,
-                             uint32_t spp);
+glm::dvec2 PixelSampleOffset(uint32_t seed, uint32_t pixel, uint32_t index, uint32_t spp);
 
 }  // namespace treeray

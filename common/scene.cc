@@ -29,11 +29,9 @@ std::string Element::ToString() const {
                              treeray::ToString(v[1]), treeray::ToString(v[2]),
                              smooth ? " smooth" : "");
     case ElementKind::kSphere:
-      return absl::StrFormat("Sphere{%s r=%.9g}", treeray::ToString(v[0]),
-                             radius);
+      return absl::StrFormat("Sphere{%s r=%.9g}", treeray::ToString(v[0]), radius);
     case ElementKind::kBox:
-      return absl::StrFormat("Box{%s %s}", treeray::ToString(v[0]),
-                             treeray::ToString(v[1]));
+      return absl::StrFormat("Box{%s %s}", treeray::ToString(v[0]), treeray::ToString(v[1]));
   }
   return "Element{?}";
 }
@@ -58,7 +56,8 @@ Box Scene::Bounds() const {
 
 double RayReach(const Box& world_bounds, Vec3 origin) {
   if (world_bounds.Empty()) return 0;
-  return 3 * std::max(MaxAbsComponent(world_bounds.lo - origin), MaxAbsComponent(world_bounds.hi - origin));
+  return 3 * std::max(MaxAbsComponent(world_bounds.lo - origin),
+                      MaxAbsComponent(world_bounds.hi - origin));
 }
 
 void Recenter(Scene& scene, Vec3 origin) {

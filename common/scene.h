@@ -45,9 +45,7 @@ struct Material {
   bool fresnel = false;
   Vec3 emission{0};
 
-  bool HasDirectLighting() const {
-    return diffuse != Vec3(0) || specular != Vec3(0);
-  }
+  bool HasDirectLighting() const { return diffuse != Vec3(0) || specular != Vec3(0); }
 };
 
 enum class Falloff : uint8_t { kNone, kInverseSquare };
@@ -57,8 +55,8 @@ struct Light {
   Type type = Type::kPoint;
   Vec3 color{1};
   Falloff falloff = Falloff::kNone;
-  Vec3 position{0};   // point
-  Vec3 direction{0};  // directional: the way the light travels (unit)
+  Vec3 position{0};                    // point
+  Vec3 direction{0};                   // directional: the way the light travels (unit)
   Vec3 corner{0}, edge1{0}, edge2{0};  // quad
   int samples = 16;                    // quad
 };

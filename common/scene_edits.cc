@@ -4,12 +4,12 @@
 #include <array>
 #include <cmath>
 #include <map>
-
 #include <nlohmann/json.hpp>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "common/status_macros.h"
+#include "common/transform.h"
 
 namespace treeray {
 namespace {
@@ -17,7 +17,6 @@ namespace {
 // Ordered, so that the edited file keeps its keys and its objects where
 // they were (element ids follow the objects' order).
 using Json = nlohmann::ordered_json;
-using Mat = std::array<double, 16>;  // row-major 4x4, applied to column vectors
 
 absl::Status Error(const std::string& path, const std::string& what) {
   return absl::InvalidArgumentError(absl::StrCat(path, ": ", what));
@@ -35,35 +34,26 @@ absl::StatusOr<std::array<double, 3>> Numbers3(const Json& v, const std::string&
 }
 
 absl::StatusOr<Mat> Matrix(const Json& v, const std::string& path) {
-  if (!v.is_array() || v.size() != 16) return Error(path, "expected 16 numbers (a row-major 4x4 matrix)");
+  if (!v.is_array() || v.size() != 16)
+    return Error(path, "expected 16 numbers (a row-major 4x4 matrix)");
   Mat m{};
   for (int i = 0; i < 16; ++i) {
     if (!v[i].is_number() || !std::isfinite(v[i].get<double>()))
       return Error(absl::StrCat(path, "[", i, "]"), "expected a finite number");
     m[i] = v[i].get<double>();
   }
-  if (m[12] != 0 || m[13] != 0 || m[14] != 0 || m[15] != 1) return Error(path, "the last row must be [0, 0, 0, 1]");
+  if (m[12] != 0 || m[13] != 0 || m[14] != 0 || m[15] != 1)
+    return Error(path, "the last row must be [0, 0, 0, 1]");
   const double det = m[0] * (m[5] * m[10] - m[6] * m[9]) - m[1] * (m[4] * m[10] - m[6] * m[8]) +
                      m[2] * (m[4] * m[9] - m[5] * m[8]);
-  if (!(std::abs(det) > 0) || !std::isfinite(det)) return Error(path, "the matrix is singular (determinant 0)");
+  if (!(std::abs(det) > 0) || !std::isfinite(det))
+    return Error(path, "the matrix is singular (determinant 0)");
   return m;
 }
 
-Mat Translation(const std::array<double, 3>& t) { return {1, 0, 0, t[0], 0, 1, 0, t[1], 0, 0, 1, t[2], 0, 0, 0, 1}; }
-
-Mat Multiply(const Mat& a, const Mat& b) {
-  Mat c{};
-  for (int r = 0; r < 4; ++r)
-    for (int k = 0; k < 4; ++k) {
-      double s = 0;
-      for (int i = 0; i < 4; ++i) s += a[4 * r + i] * b[4 * i + k];
-      c[4 * r + k] = s;
-    }
-  return c;
-}
-
 std::array<double, 3> Point(const Mat& m, const std::array<double, 3>& p) {
-  return {m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3], m[4] * p[0] + m[5] * p[1] + m[6] * p[2] + m[7],
+  return {m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3],
+          m[4] * p[0] + m[5] * p[1] + m[6] * p[2] + m[7],
           m[8] * p[0] + m[9] * p[1] + m[10] * p[2] + m[11]};
 }
 
@@ -71,10 +61,13 @@ std::array<double, 3> Point(const Mat& m, const std::array<double, 3>& p) {
 // cofactor matrix, which differs from it by the determinant: the loader
 // normalises normals after any transform).
 std::array<double, 3> Normal(const Mat& m, const std::array<double, 3>& n) {
-  const double a = m[0], b = m[1], c = m[2], d = m[4], e = m[5], f = m[6], g = m[8], h = m[9], i = m[10];
-  const double cof[9] = {e * i - f * h, -(d * i - f * g), d * h - e * g, -(b * i - c * h), a * i - c * g,
-                         -(a * h - b * g), b * f - c * e, -(a * f - c * d), a * e - b * d};
-  return {cof[0] * n[0] + cof[1] * n[1] + cof[2] * n[2], cof[3] * n[0] + cof[4] * n[1] + cof[5] * n[2],
+  const double a = m[0], b = m[1], c = m[2], d = m[4], e = m[5], f = m[6], g = m[8], h = m[9],
+               i = m[10];
+  const double cof[9] = {e * i - f * h,    -(d * i - f * g), d * h - e * g,
+                         -(b * i - c * h), a * i - c * g,    -(a * h - b * g),
+                         b * f - c * e,    -(a * f - c * d), a * e - b * d};
+  return {cof[0] * n[0] + cof[1] * n[1] + cof[2] * n[2],
+          cof[3] * n[0] + cof[4] * n[1] + cof[5] * n[2],
           cof[6] * n[0] + cof[7] * n[1] + cof[8] * n[2]};
 }
 
@@ -86,11 +79,13 @@ double SimilarityScale(const Mat& m) {
   double col[3][3];
   for (int c = 0; c < 3; ++c)
     for (int r = 0; r < 3; ++r) col[c][r] = m[4 * r + c];
-  auto dot = [&](int x, int y) { return col[x][0] * col[y][0] + col[x][1] * col[y][1] + col[x][2] * col[y][2]; };
+  auto dot = [&](int x, int y) {
+    return col[x][0] * col[y][0] + col[x][1] * col[y][1] + col[x][2] * col[y][2];
+  };
   const double s2 = dot(0, 0);
   const double tol = 1e-9 * s2;
-  if (std::abs(dot(1, 1) - s2) > tol || std::abs(dot(2, 2) - s2) > tol || std::abs(dot(0, 1)) > tol ||
-      std::abs(dot(0, 2)) > tol || std::abs(dot(1, 2)) > tol)
+  if (std::abs(dot(1, 1) - s2) > tol || std::abs(dot(2, 2) - s2) > tol ||
+      std::abs(dot(0, 1)) > tol || std::abs(dot(0, 2)) > tol || std::abs(dot(1, 2)) > tol)
     return 0;
   return std::sqrt(s2);
 }
@@ -101,37 +96,45 @@ absl::StatusOr<Json> Moved(const Json& object, const Mat& m, const std::string& 
   const std::string type = object.value("type", "");
   if (type == "sphere") {
     const double s = SimilarityScale(m);
-    if (s == 0) return Error(path, "a sphere moves only by translation, rotation and uniform scale");
-    TR_ASSIGN_OR_RETURN(auto c, Numbers3(object.value("center", Json()), path + " (the object's center)"));
+    if (s == 0)
+      return Error(path, "a sphere moves only by translation, rotation and uniform scale");
+    TR_ASSIGN_OR_RETURN(auto c,
+                        Numbers3(object.value("center", Json()), path + " (the object's center)"));
     if (!object.contains("radius") || !object["radius"].is_number())
       return Error(path, "the object has no numeric radius");
     out["center"] = ToJson(Point(m, c));
     out["radius"] = object["radius"].get<double>() * s;
   } else if (type == "box") {
-    if (m[1] != 0 || m[2] != 0 || m[4] != 0 || m[6] != 0 || m[8] != 0 || m[9] != 0 || !(m[0] > 0) || !(m[5] > 0) ||
-        !(m[10] > 0))
-      return Error(path, "an axis-aligned box moves only by translation and positive scale per axis");
-    TR_ASSIGN_OR_RETURN(auto lo, Numbers3(object.value("min", Json()), path + " (the object's min)"));
-    TR_ASSIGN_OR_RETURN(auto hi, Numbers3(object.value("max", Json()), path + " (the object's max)"));
+    if (m[1] != 0 || m[2] != 0 || m[4] != 0 || m[6] != 0 || m[8] != 0 || m[9] != 0 || !(m[0] > 0) ||
+        !(m[5] > 0) || !(m[10] > 0))
+      return Error(path,
+                   "an axis-aligned box moves only by translation and positive scale per axis");
+    TR_ASSIGN_OR_RETURN(auto lo,
+                        Numbers3(object.value("min", Json()), path + " (the object's min)"));
+    TR_ASSIGN_OR_RETURN(auto hi,
+                        Numbers3(object.value("max", Json()), path + " (the object's max)"));
     out["min"] = ToJson(Point(m, lo));
     out["max"] = ToJson(Point(m, hi));
   } else if (type == "triangle") {
     const Json& v = object.value("vertices", Json());
     if (!v.is_array() || v.size() != 3) return Error(path, "the object has no three vertices");
     for (int i = 0; i < 3; ++i) {
-      TR_ASSIGN_OR_RETURN(auto p, Numbers3(v[i], absl::StrCat(path, " (the object's vertices[", i, "])")));
+      TR_ASSIGN_OR_RETURN(auto p,
+                          Numbers3(v[i], absl::StrCat(path, " (the object's vertices[", i, "])")));
       out["vertices"][i] = ToJson(Point(m, p));
     }
     if (object.contains("normals")) {
       const Json& n = object["normals"];
-      if (!n.is_array() || n.size() != 3) return Error(path, "the object's normals are not three vectors");
+      if (!n.is_array() || n.size() != 3)
+        return Error(path, "the object's normals are not three vectors");
       for (int i = 0; i < 3; ++i) {
-        TR_ASSIGN_OR_RETURN(auto q, Numbers3(n[i], absl::StrCat(path, " (the object's normals[", i, "])")));
+        TR_ASSIGN_OR_RETURN(auto q,
+                            Numbers3(n[i], absl::StrCat(path, " (the object's normals[", i, "])")));
         out["normals"][i] = ToJson(Normal(m, q));
       }
     }
   } else if (type == "mesh") {
-    Mat old = Translation({0, 0, 0});
+    Mat old = IdentityMat();
     if (object.contains("transform")) {
       TR_ASSIGN_OR_RETURN(old, Matrix(object["transform"], path + " (the object's transform)"));
     }
@@ -145,7 +148,8 @@ absl::StatusOr<Json> Moved(const Json& object, const Mat& m, const std::string& 
   return out;
 }
 
-absl::Status OnlyKeys(const Json& op, std::initializer_list<const char*> keys, const std::string& path) {
+absl::Status OnlyKeys(const Json& op, std::initializer_list<const char*> keys,
+                      const std::string& path) {
   for (auto it = op.begin(); it != op.end(); ++it) {
     bool known = false;
     for (const char* k : keys) known = known || it.key() == k;
@@ -164,13 +168,15 @@ class Editor {
 
   absl::Status Apply(const Json& op, const std::string& path) {
     if (!op.is_object()) return Error(path, "expected an object");
-    if (!op.contains("op") || !op["op"].is_string()) return Error(path + ".op", "expected a string");
+    if (!op.contains("op") || !op["op"].is_string())
+      return Error(path + ".op", "expected a string");
     const std::string kind = op["op"].get<std::string>();
     if (kind == "insert") return Insert(op, path);
     if (kind == "remove") return Remove(op, path);
     if (kind == "move") return Move(op, path);
     if (kind == "camera" || kind == "lights") return Replace(op, kind, path);
-    return Error(path + ".op", absl::StrCat("unknown operation \"", kind, "\" (insert, remove, move, camera or lights)"));
+    return Error(path + ".op", absl::StrCat("unknown operation \"", kind,
+                                            "\" (insert, remove, move, camera or lights)"));
   }
 
   Json& scene() { return scene_; }
@@ -189,7 +195,8 @@ class Editor {
       names_.clear();
       for (size_t i = 0; i < objects().size(); ++i) {
         const Json& o = objects()[i];
-        if (o.is_object() && o.contains("name") && o["name"].is_string()) names_[o["name"].get<std::string>()] = i;
+        if (o.is_object() && o.contains("name") && o["name"].is_string())
+          names_[o["name"].get<std::string>()] = i;
       }
       names_stale_ = false;
     }
@@ -197,11 +204,13 @@ class Editor {
   }
 
   absl::StatusOr<size_t> Find(const Json& op, const std::string& path) {
-    if (!op.contains("name") || !op["name"].is_string()) return Error(path + ".name", "expected a string");
+    if (!op.contains("name") || !op["name"].is_string())
+      return Error(path + ".name", "expected a string");
     const std::string name = op["name"].get<std::string>();
     const auto& names = Names();
     auto it = names.find(name);
-    if (it == names.end()) return Error(path + ".name", absl::StrCat("no object is named \"", name, "\""));
+    if (it == names.end())
+      return Error(path + ".name", absl::StrCat("no object is named \"", name, "\""));
     return it->second;
   }
 
@@ -238,8 +247,9 @@ class Editor {
       if (add[i].contains("name") && add[i]["name"].is_string()) {
         const std::string name = add[i]["name"].get<std::string>();
         if (names.count(name))
-          return Error(absl::StrCat(path, ".objects[", i, "].name"),
-                       absl::StrCat("\"", name, "\" is already the name of an object of the scene"));
+          return Error(
+              absl::StrCat(path, ".objects[", i, "].name"),
+              absl::StrCat("\"", name, "\" is already the name of an object of the scene"));
       }
     for (const Json& o : add) {
       objects().push_back(o);
@@ -270,14 +280,15 @@ class Editor {
     Mat m{};
     if (by_t) {
       TR_ASSIGN_OR_RETURN(auto t, Numbers3(op["translate"], path + ".translate"));
-      m = Translation(t);
+      m = TranslationMat(t[0], t[1], t[2]);
     } else {
       TR_ASSIGN_OR_RETURN(m, Matrix(op["transform"], path + ".transform"));
     }
     const std::string field = path + (by_t ? ".translate" : ".transform");
     TR_ASSIGN_OR_RETURN(Json moved, Moved(objects()[at], m, field));
-    TR_RETURN_IF_ERROR(Probe(Json::array({moved}), path,
-                             absl::StrCat(field, ": the moved object \"", op["name"].get<std::string>(), "\"")));
+    TR_RETURN_IF_ERROR(
+        Probe(Json::array({moved}), path,
+              absl::StrCat(field, ": the moved object \"", op["name"].get<std::string>(), "\"")));
     objects()[at] = std::move(moved);
     reshaped_[at] = true;
     ++changed_;
@@ -315,14 +326,18 @@ class Editor {
 
 absl::StatusOr<std::vector<std::string>> EditMeshFiles(const std::string& edits_json) {
   const Json edits = Json::parse(edits_json, nullptr, /*allow_exceptions=*/false);
-  if (edits.is_discarded() || !edits.is_object()) return Error("edits", "malformed JSON (expected {\"edits\": [...]})");
+  if (edits.is_discarded() || !edits.is_object())
+    return Error("edits", "malformed JSON (expected {\"edits\": [...]})");
   std::vector<std::string> out;
-  if (!edits.contains("edits") || !edits["edits"].is_array()) return out;  // ApplyEdits names what is wrong
+  if (!edits.contains("edits") || !edits["edits"].is_array())
+    return out;  // ApplyEdits names what is wrong
   for (const Json& op : edits["edits"]) {
-    if (!op.is_object() || op.value("op", "") != "insert" || !op.contains("objects") || !op["objects"].is_array())
+    if (!op.is_object() || op.value("op", "") != "insert" || !op.contains("objects") ||
+        !op["objects"].is_array())
       continue;
     for (const Json& o : op["objects"])
-      if (o.is_object() && o.value("type", "") == "mesh" && o.contains("file") && o["file"].is_string()) {
+      if (o.is_object() && o.value("type", "") == "mesh" && o.contains("file") &&
+          o["file"].is_string()) {
         const std::string f = o["file"].get<std::string>();
         if (std::find(out.begin(), out.end(), f) == out.end()) out.push_back(f);
       }
@@ -335,13 +350,16 @@ absl::StatusOr<EditedScene> ApplyEdits(const std::string& scene_json, const std:
   Json scene = Json::parse(scene_json, nullptr, /*allow_exceptions=*/false);
   if (scene.is_discarded() || !scene.is_object()) return Error("scene", "malformed JSON");
   Json edits = Json::parse(edits_json, nullptr, /*allow_exceptions=*/false);
-  if (edits.is_discarded() || !edits.is_object()) return Error("edits", "malformed JSON (expected {\"edits\": [...]})");
+  if (edits.is_discarded() || !edits.is_object())
+    return Error("edits", "malformed JSON (expected {\"edits\": [...]})");
   TR_RETURN_IF_ERROR(OnlyKeys(edits, {"edits"}, "edits file"));
-  if (!edits.contains("edits") || !edits["edits"].is_array()) return Error("edits", "expected an array of operations");
+  if (!edits.contains("edits") || !edits["edits"].is_array())
+    return Error("edits", "expected an array of operations");
   // Every operation works on the editor's copy: the first error drops it.
   Editor editor(std::move(scene), resolve);
   const Json& ops = edits["edits"];
-  for (size_t k = 0; k < ops.size(); ++k) TR_RETURN_IF_ERROR(editor.Apply(ops[k], absl::StrCat("edits[", k, "]")));
+  for (size_t k = 0; k < ops.size(); ++k)
+    TR_RETURN_IF_ERROR(editor.Apply(ops[k], absl::StrCat("edits[", k, "]")));
   EditedScene out;
   out.json = editor.scene().dump(1);
   out.operations = static_cast<int>(ops.size());

@@ -14,8 +14,8 @@
 namespace treeray {
 
 struct EditedScene {
-  std::string json;       // the scene file after every operation
-  int operations = 0;     // how many were applied
+  std::string json;         // the scene file after every operation
+  int operations = 0;       // how many were applied
   int objects_changed = 0;  // inserted, removed or moved
   // Per object of the edited scene: its index in the scene before
   // (-1 = inserted), and whether its geometry is new (inserted or moved).

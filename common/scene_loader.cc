@@ -1,18 +1,17 @@
 #include "common/scene_loader.h"
 
+#include <malloc.h>
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <malloc.h>
-
 #include <fstream>
 #include <functional>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <set>
 #include <sstream>
-
-#include <nlohmann/json.hpp>
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/container/flat_hash_set.h"
@@ -98,8 +97,8 @@ class GuardedDomParser {
   }
   bool start_array(std::size_t n) {
     const bool element = AtStreamedElement();
-    const bool objects = !element && sub_depth_ == 0 && frames_.size() == 1 && !frames_[0].is_array &&
-                         frames_[0].key == "objects" && on_object_;
+    const bool objects = !element && sub_depth_ == 0 && frames_.size() == 1 &&
+                         !frames_[0].is_array && frames_[0].key == "objects" && on_object_;
     frames_.push_back({true, 0, "", {}});
     if (sub_depth_ > 0 || element) {
       if (element) sub_.emplace(elem_, /*allow_exceptions=*/false);
@@ -226,16 +225,14 @@ class ObjectReader {
   }
 
   // Integral count within [lo, hi].
-  absl::StatusOr<int64_t> Integer(const char* key, int64_t def, int64_t lo,
-                                  int64_t hi) const {
+  absl::StatusOr<int64_t> Integer(const char* key, int64_t def, int64_t lo, int64_t hi) const {
     if (!Has(key)) return def;
     const Json& v = Get(key);
     std::string p = PathOf(key);
     TR_ASSIGN_OR_RETURN(double d, NumberAt(v, p));
     if (d != std::floor(d)) return PathError(p, "must be an integer");
     if (d < static_cast<double>(lo) || d > static_cast<double>(hi))
-      return PathError(p, absl::StrCat("out of range: ", d, " (allowed ", lo,
-                                       "..", hi, ")"));
+      return PathError(p, absl::StrCat("out of range: ", d, " (allowed ", lo, "..", hi, ")"));
     return static_cast<int64_t>(d);
   }
 
@@ -248,8 +245,7 @@ class ObjectReader {
     TR_ASSIGN_OR_RETURN(Vec3 c, Vector(key, def));
     for (int i = 0; i < 3; ++i)
       if (c[i] < 0)
-        return PathError(absl::StrCat(PathOf(key), "[", i, "]"),
-                         "colour components must be >= 0");
+        return PathError(absl::StrCat(PathOf(key), "[", i, "]"), "colour components must be >= 0");
     return c;
   }
 
@@ -275,8 +271,7 @@ class ObjectReader {
   }
 
   static absl::StatusOr<Vec3> VectorAt(const Json& v, const std::string& p) {
-    if (!v.is_array() || v.size() != 3)
-      return PathError(p, "expected an array of 3 numbers");
+    if (!v.is_array() || v.size() != 3) return PathError(p, "expected an array of 3 numbers");
     Vec3 r;
     for (int i = 0; i < 3; ++i) {
       TR_ASSIGN_OR_RETURN(r[i], NumberAt(v[i], absl::StrCat(p, "[", i, "]")));
@@ -299,7 +294,8 @@ absl::StatusOr<Falloff> ReadFalloff(const ObjectReader& r) {
 }
 
 absl::Status ReadImage(const Json& root, Scene& s) {
-  TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(root["image"], "image", {"width", "height"}));
+  TR_ASSIGN_OR_RETURN(ObjectReader r,
+                      ObjectReader::Make(root["image"], "image", {"width", "height"}));
   TR_RETURN_IF_ERROR(r.Require("width"));
   TR_RETURN_IF_ERROR(r.Require("height"));
   TR_ASSIGN_OR_RETURN(s.image.width, r.Integer("width", 0, 1, 16384));
@@ -308,29 +304,32 @@ absl::Status ReadImage(const Json& root, Scene& s) {
 }
 
 absl::Status ReadCamera(const Json& root, Scene& s) {
-  TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(root["camera"], "camera",
-                                                         {"position", "look_at", "up", "vfov_deg"}));
+  TR_ASSIGN_OR_RETURN(
+      ObjectReader r,
+      ObjectReader::Make(root["camera"], "camera", {"position", "look_at", "up", "vfov_deg"}));
   for (const char* k : {"position", "look_at", "vfov_deg"}) TR_RETURN_IF_ERROR(r.Require(k));
   CameraSpec& c = s.camera;
   TR_ASSIGN_OR_RETURN(c.position, r.Vector("position", {}));
   TR_ASSIGN_OR_RETURN(c.look_at, r.Vector("look_at", {}));
   TR_ASSIGN_OR_RETURN(c.up, r.Vector("up", Vec3(0, 1, 0)));
   TR_ASSIGN_OR_RETURN(c.vfov_deg, r.Number("vfov_deg", 0));
-  if (c.look_at == c.position) return PathError("camera.look_at", "must differ from camera.position");
+  if (c.look_at == c.position)
+    return PathError("camera.look_at", "must differ from camera.position");
   Vec3 f = glm::normalize(c.look_at - c.position);
   if (!IsFinite(f)) return PathError("camera.look_at", "viewing direction is not finite");
   if (glm::length(c.up) == 0 || glm::length(glm::cross(f, glm::normalize(c.up))) == 0)
     return PathError("camera.up", "must not be parallel to the viewing direction");
   if (!(c.vfov_deg > 0 && c.vfov_deg < 180))
-    return PathError("camera.vfov_deg", absl::StrCat("out of range: ", c.vfov_deg, " (allowed (0, 180))"));
+    return PathError("camera.vfov_deg",
+                     absl::StrCat("out of range: ", c.vfov_deg, " (allowed (0, 180))"));
   return absl::OkStatus();
 }
 
 absl::Status ReadRender(const Json& root, Scene& s) {
   if (!root.contains("render")) return absl::OkStatus();
-  TR_ASSIGN_OR_RETURN(ObjectReader r,
-                      ObjectReader::Make(root["render"], "render",
-                                         {"max_depth", "spp", "seed", "background", "ambient", "min_weight"}));
+  TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(root["render"], "render",
+                                                         {"max_depth", "spp", "seed", "background",
+                                                          "ambient", "min_weight"}));
   RenderSettings& st = s.render;
   TR_ASSIGN_OR_RETURN(st.max_depth, r.Integer("max_depth", 5, 0, 64));
   TR_ASSIGN_OR_RETURN(st.spp, r.Integer("spp", 1, 1, 65536));
@@ -353,8 +352,8 @@ absl::Status ReadMaterials(const Json& root, Scene& s,
     std::string path = absl::StrCat("materials.", it.key());
     TR_ASSIGN_OR_RETURN(ObjectReader r,
                         ObjectReader::Make(it.value(), path,
-                                           {"diffuse", "specular", "shininess", "reflect", "transmit",
-                                            "ior", "fresnel", "emission"}));
+                                           {"diffuse", "specular", "shininess", "reflect",
+                                            "transmit", "ior", "fresnel", "emission"}));
     Material m;
     m.name = it.key();
     TR_ASSIGN_OR_RETURN(m.diffuse, r.Color("diffuse", Vec3(0.8)));
@@ -386,14 +385,16 @@ absl::Status ReadLights(const Json& root, Scene& s) {
     std::string type = j["type"].get<std::string>();
     Light l;
     if (type == "point") {
-      TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(j, path, {"type", "position", "color", "falloff"}));
+      TR_ASSIGN_OR_RETURN(ObjectReader r,
+                          ObjectReader::Make(j, path, {"type", "position", "color", "falloff"}));
       TR_RETURN_IF_ERROR(r.Require("position"));
       l.type = Light::Type::kPoint;
       TR_ASSIGN_OR_RETURN(l.position, r.Vector("position", {}));
       TR_ASSIGN_OR_RETURN(l.color, r.Color("color", Vec3(1)));
       TR_ASSIGN_OR_RETURN(l.falloff, ReadFalloff(r));
     } else if (type == "directional") {
-      TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(j, path, {"type", "direction", "color"}));
+      TR_ASSIGN_OR_RETURN(ObjectReader r,
+                          ObjectReader::Make(j, path, {"type", "direction", "color"}));
       TR_RETURN_IF_ERROR(r.Require("direction"));
       l.type = Light::Type::kDirectional;
       TR_ASSIGN_OR_RETURN(Vec3 d, r.Vector("direction", {}));
@@ -401,8 +402,9 @@ absl::Status ReadLights(const Json& root, Scene& s) {
       l.direction = glm::normalize(d);
       TR_ASSIGN_OR_RETURN(l.color, r.Color("color", Vec3(1)));
     } else if (type == "quad") {
-      TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(j, path, {"type", "corner", "edge1", "edge2", "color",
-                                                                       "samples", "falloff"}));
+      TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(j, path,
+                                                             {"type", "corner", "edge1", "edge2",
+                                                              "color", "samples", "falloff"}));
       for (const char* k : {"corner", "edge1", "edge2"}) TR_RETURN_IF_ERROR(r.Require(k));
       l.type = Light::Type::kQuad;
       TR_ASSIGN_OR_RETURN(l.corner, r.Vector("corner", {}));
@@ -442,8 +444,8 @@ absl::StatusOr<glm::dmat4> ReadTransform(const ObjectReader& r) {
 }
 
 bool IsDegenerate(const Vec3& v0, const Vec3& v1, const Vec3& v2) {
-  double e = std::max({glm::dot(v1 - v0, v1 - v0), glm::dot(v2 - v1, v2 - v1),
-                       glm::dot(v0 - v2, v0 - v2)});
+  double e = std::max(
+      {glm::dot(v1 - v0, v1 - v0), glm::dot(v2 - v1, v2 - v1), glm::dot(v0 - v2, v0 - v2)});
   return glm::length(glm::cross(v1 - v0, v2 - v0)) <= 1e-12 * e;
 }
 
@@ -453,7 +455,8 @@ Vec3 SafeNormalize(const Vec3& n) {
 }
 
 // The element a triangle of the file is, unless it is degenerate.
-std::optional<Element> TriangleElement(MaterialId mat, uint32_t object_index, const std::array<Vec3, 3>& v,
+std::optional<Element> TriangleElement(MaterialId mat, uint32_t object_index,
+                                       const std::array<Vec3, 3>& v,
                                        const std::array<Vec3, 3>* normals, bool flip) {
   if (IsDegenerate(v[0], v[1], v[2])) return std::nullopt;
   Element e;
@@ -484,7 +487,8 @@ class StoreSink final : public ElementSink {
   }
   absl::Status AddMeshTriangle(const Element& e, const std::array<uint32_t, 3>& v,
                                const std::array<int32_t, 3>& n) override {
-    std::array<uint32_t, 3> vi, ni{ElementStore::kNoNormal, ElementStore::kNoNormal, ElementStore::kNoNormal};
+    std::array<uint32_t, 3> vi,
+        ni{ElementStore::kNoNormal, ElementStore::kNoNormal, ElementStore::kNoNormal};
     for (int k = 0; k < 3; ++k) {
       uint32_t& to = vertex_[v[k]];
       if (to == ElementStore::kNoNormal) to = store_.AddVertex(e.v[k]);
@@ -495,7 +499,8 @@ class StoreSink final : public ElementSink {
         ni[k] = nt;
       }
     }
-    store_.AddTriangle(static_cast<ElementId>(store_.size()), e.material, e.object, e.flip_normal, vi, ni);
+    store_.AddTriangle(static_cast<ElementId>(store_.size()), e.material, e.object, e.flip_normal,
+                       vi, ni);
     return absl::OkStatus();
   }
 
@@ -511,10 +516,19 @@ class ObjectsReader {
  public:
   // `keep_objects`: the scene's object list is kept (a whole parse); a
   // streamed one only counts them.
-  ObjectsReader(const MeshResolver& resolve, Scene& s, const absl::flat_hash_map<std::string, MaterialId>& materials,
-                ElementSink& sink, bool keep_objects)
+  ObjectsReader(const MeshResolver& resolve, Scene& s,
+                const absl::flat_hash_map<std::string, MaterialId>& materials, ElementSink& sink,
+                bool keep_objects)
       : resolve_(resolve), s_(s), materials_(materials), sink_(sink), keep_objects_(keep_objects) {}
   absl::Status Add(const Json& j, size_t i);
+  absl::Status AddSphere(const ObjectReader& r, MaterialId mat, uint32_t object_index,
+                         ObjectInfo& obj);
+  absl::Status AddBox(const ObjectReader& r, MaterialId mat, uint32_t object_index,
+                      ObjectInfo& obj);
+  absl::Status AddTriangle(const ObjectReader& r, MaterialId mat, uint32_t object_index,
+                           ObjectInfo& obj);
+  absl::Status AddMesh(const ObjectReader& r, MaterialId mat, uint32_t object_index,
+                       ObjectInfo& obj);
   uint64_t elements() const { return elements_; }
   uint64_t degenerate_dropped() const { return degenerate_dropped_; }
 
@@ -538,118 +552,103 @@ class ObjectsReader {
   uint64_t elements_ = 0, objects_ = 0, degenerate_dropped_ = 0;
 };
 
-absl::Status ObjectsReader::Add(const Json& j, size_t i) {
+// An object's one sphere.
+absl::Status ObjectsReader::AddSphere(const ObjectReader& r, MaterialId mat, uint32_t object_index,
+                                      ObjectInfo& obj) {
+  for (const char* k : {"center", "radius"}) TR_RETURN_IF_ERROR(r.Require(k));
+  Element e;
+  e.kind = ElementKind::kSphere;
+  e.material = mat;
+  e.object = object_index;
+  TR_ASSIGN_OR_RETURN(e.v[0], r.Vector("center", {}));
+  TR_ASSIGN_OR_RETURN(e.radius, r.Number("radius", 0));
+  if (!(e.radius > 0)) return PathError(r.PathOf("radius"), "must be > 0");
+  TR_RETURN_IF_ERROR(Emit(e));
+  obj.count = 1;
+  return absl::OkStatus();
+}
+
+// An object's one box.
+absl::Status ObjectsReader::AddBox(const ObjectReader& r, MaterialId mat, uint32_t object_index,
+                                   ObjectInfo& obj) {
+  for (const char* k : {"min", "max"}) TR_RETURN_IF_ERROR(r.Require(k));
+  Element e;
+  e.kind = ElementKind::kBox;
+  e.material = mat;
+  e.object = object_index;
+  TR_ASSIGN_OR_RETURN(e.v[0], r.Vector("min", {}));
+  TR_ASSIGN_OR_RETURN(e.v[1], r.Vector("max", {}));
+  for (int a = 0; a < 3; ++a)
+    if (!(e.v[0][a] < e.v[1][a]))
+      return PathError(absl::StrCat(r.PathOf("min"), "[", a, "]"),
+                       "min must be < max in every axis");
+  TR_RETURN_IF_ERROR(Emit(e));
+  obj.count = 1;
+  return absl::OkStatus();
+}
+
+// An object's one triangle (none when degenerate).
+absl::Status ObjectsReader::AddTriangle(const ObjectReader& r, MaterialId mat,
+                                        uint32_t object_index, ObjectInfo& obj) {
+  TR_RETURN_IF_ERROR(r.Require("vertices"));
+  const Json& vs = r.Get("vertices");
+  std::string vp = r.PathOf("vertices");
+  if (!vs.is_array() || vs.size() != 3) return PathError(vp, "expected an array of 3 points");
+  std::array<Vec3, 3> v, n;
+  for (int k = 0; k < 3; ++k) {
+    TR_ASSIGN_OR_RETURN(v[k], ObjectReader::VectorAt(vs[k], absl::StrCat(vp, "[", k, "]")));
+  }
+  bool smooth = r.Has("normals");
+  if (smooth) {
+    const Json& ns = r.Get("normals");
+    std::string np = r.PathOf("normals");
+    if (!ns.is_array() || ns.size() != 3) return PathError(np, "expected an array of 3 vectors");
+    for (int k = 0; k < 3; ++k) {
+      TR_ASSIGN_OR_RETURN(n[k], ObjectReader::VectorAt(ns[k], absl::StrCat(np, "[", k, "]")));
+    }
+  }
+  if (auto e = TriangleElement(mat, object_index, v, smooth ? &n : nullptr, false)) {
+    TR_RETURN_IF_ERROR(Emit(*e));
+    ++obj.count;
+  } else {
+    ++obj.degenerate_dropped;
+  }
+  return absl::OkStatus();
+}
+
+// A mesh file's triangles, transformed, as they are read.
+absl::Status ObjectsReader::AddMesh(const ObjectReader& r, MaterialId mat, uint32_t object_index,
+                                    ObjectInfo& obj) {
   const MeshResolver& resolve = resolve_;
-  Scene& s = s_;
-  const absl::flat_hash_map<std::string, MaterialId>& materials = materials_;
-  absl::flat_hash_map<std::string, size_t>& names = names_;
-  {
-    std::string path = absl::StrCat("objects[", i, "]");
-    if (!j.is_object()) return PathError(path, "expected an object");
-    if (!j.contains("type")) return PathError(path + ".type", "required field missing");
-    if (!j["type"].is_string()) return PathError(path + ".type", "expected a string");
-    std::string type = j["type"].get<std::string>();
-    std::vector<const char*> keys;
-    if (type == "sphere") keys = {"type", "name", "material", "center", "radius"};
-    else if (type == "triangle") keys = {"type", "name", "material", "vertices", "normals"};
-    else if (type == "box") keys = {"type", "name", "material", "min", "max"};
-    else if (type == "mesh") keys = {"type", "name", "material", "file", "transform"};
-    else
-      return PathError(path + ".type",
-                       absl::StrCat("unknown object type '", type, "' (sphere, triangle, box or mesh)"));
-    TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(j, path, keys));
-
-    ObjectInfo obj;
-
-    obj.first = static_cast<ElementId>(elements_);
-    TR_ASSIGN_OR_RETURN(obj.name, r.String("name", ""));
-    if (!obj.name.empty()) {
-      auto [it, fresh] = names.emplace(obj.name, i);
-      if (!fresh)
-        return PathError(r.PathOf("name"), absl::StrCat("name '", obj.name,
-                                                        "' already used by objects[", it->second, "]"));
-    }
-    MaterialId mat = 0;
-    if (r.Has("material")) {
-      TR_ASSIGN_OR_RETURN(std::string mname, r.String("material", ""));
-      auto it = materials.find(mname);
-      if (it == materials.end())
-        return PathError(r.PathOf("material"), absl::StrCat("no material named '", mname, "'"));
-      mat = it->second;
-    }
-    const uint32_t object_index = static_cast<uint32_t>(objects_);
-
-    if (type == "sphere") {
-      for (const char* k : {"center", "radius"}) TR_RETURN_IF_ERROR(r.Require(k));
-      Element e;
-      e.kind = ElementKind::kSphere;
-      e.material = mat;
-      e.object = object_index;
-      TR_ASSIGN_OR_RETURN(e.v[0], r.Vector("center", {}));
-      TR_ASSIGN_OR_RETURN(e.radius, r.Number("radius", 0));
-      if (!(e.radius > 0)) return PathError(r.PathOf("radius"), "must be > 0");
-      TR_RETURN_IF_ERROR(Emit(e));
-      obj.count = 1;
-    } else if (type == "box") {
-      for (const char* k : {"min", "max"}) TR_RETURN_IF_ERROR(r.Require(k));
-      Element e;
-      e.kind = ElementKind::kBox;
-      e.material = mat;
-      e.object = object_index;
-      TR_ASSIGN_OR_RETURN(e.v[0], r.Vector("min", {}));
-      TR_ASSIGN_OR_RETURN(e.v[1], r.Vector("max", {}));
-      for (int a = 0; a < 3; ++a)
-        if (!(e.v[0][a] < e.v[1][a]))
-          return PathError(absl::StrCat(r.PathOf("min"), "[", a, "]"), "min must be < max in every axis");
-      TR_RETURN_IF_ERROR(Emit(e));
-      obj.count = 1;
-    } else if (type == "triangle") {
-      TR_RETURN_IF_ERROR(r.Require("vertices"));
-      const Json& vs = r.Get("vertices");
-      std::string vp = r.PathOf("vertices");
-      if (!vs.is_array() || vs.size() != 3) return PathError(vp, "expected an array of 3 points");
-      std::array<Vec3, 3> v, n;
-      for (int k = 0; k < 3; ++k) {
-        TR_ASSIGN_OR_RETURN(v[k], ObjectReader::VectorAt(vs[k], absl::StrCat(vp, "[", k, "]")));
-      }
-      bool smooth = r.Has("normals");
-      if (smooth) {
-        const Json& ns = r.Get("normals");
-        std::string np = r.PathOf("normals");
-        if (!ns.is_array() || ns.size() != 3) return PathError(np, "expected an array of 3 vectors");
-        for (int k = 0; k < 3; ++k) {
-          TR_ASSIGN_OR_RETURN(n[k], ObjectReader::VectorAt(ns[k], absl::StrCat(np, "[", k, "]")));
-        }
-      }
-      if (auto e = TriangleElement(mat, object_index, v, smooth ? &n : nullptr, false)) {
-        TR_RETURN_IF_ERROR(Emit(*e));
-        ++obj.count;
-      } else {
-        ++obj.degenerate_dropped;
-      }
-    } else {  // mesh
-      TR_RETURN_IF_ERROR(r.Require("file"));
-      TR_ASSIGN_OR_RETURN(std::string file, r.String("file", ""));
-      TR_ASSIGN_OR_RETURN(glm::dmat4 xf, ReadTransform(r));
-      std::filesystem::path full = resolve(file);
-      if (!std::filesystem::exists(full))
-        return absl::NotFoundError(absl::StrCat(r.PathOf("file"), ": mesh file not found: ", full.string()));
-      const glm::dmat3 lin(xf);
-      const glm::dmat3 normal_xf = glm::transpose(glm::inverse(lin));
-      const bool flip = glm::determinant(lin) < 0;
-      // Each corner transformed in double, as the store shares it; the
-      // mesh's triangles go on as they are read.
-      bool first = true;
-      absl::Status own;  // the sink's or the element count's, not the file's
-      const absl::Status read = ReadMesh(full.string(), [&](const MeshVertices& verts,
-                                                            absl::Span<const MeshTriangle> tris) -> absl::Status {
+  TR_RETURN_IF_ERROR(r.Require("file"));
+  TR_ASSIGN_OR_RETURN(std::string file, r.String("file", ""));
+  TR_ASSIGN_OR_RETURN(glm::dmat4 xf, ReadTransform(r));
+  absl::StatusOr<std::string> resolved = resolve(file);
+  if (!resolved.ok())
+    return absl::Status(resolved.status().code(),
+                        absl::StrCat(r.PathOf("file"), ": ", resolved.status().message()));
+  const std::filesystem::path full = *std::move(resolved);
+  if (!std::filesystem::exists(full))
+    return absl::NotFoundError(
+        absl::StrCat(r.PathOf("file"), ": mesh file not found: ", full.string()));
+  const glm::dmat3 lin(xf);
+  const glm::dmat3 normal_xf = glm::transpose(glm::inverse(lin));
+  const bool flip = glm::determinant(lin) < 0;
+  // Each corner transformed in double, as the store shares it; the
+  // mesh's triangles go on as they are read.
+  bool first = true;
+  absl::Status own;  // the sink's or the element count's, not the file's
+  const absl::Status read = ReadMesh(
+      full.string(),
+      [&](const MeshVertices& verts, absl::Span<const MeshTriangle> tris) -> absl::Status {
         if (first) sink_.BeginMesh(verts.positions(), verts.normals());
         first = false;
         for (const MeshTriangle& t : tris) {
           std::array<Vec3, 3> p, nv;
           for (int k = 0; k < 3; ++k) p[k] = Vec3(xf * glm::dvec4(verts.position(t.v[k]), 1.0));
           if (t.has_normals())
-            for (int k = 0; k < 3; ++k) nv[k] = normal_xf * verts.normal(static_cast<size_t>(t.n[k]));
+            for (int k = 0; k < 3; ++k)
+              nv[k] = normal_xf * verts.normal(static_cast<size_t>(t.n[k]));
           auto e = TriangleElement(mat, object_index, p, t.has_normals() ? &nv : nullptr, flip);
           if (!e) {
             ++obj.degenerate_dropped;
@@ -662,8 +661,65 @@ absl::Status ObjectsReader::Add(const Json& j, size_t i) {
         }
         return absl::OkStatus();
       });
-      if (!own.ok()) return own;
-      if (!read.ok()) return absl::Status(read.code(), absl::StrCat(r.PathOf("file"), ": ", read.message()));
+  if (!own.ok()) return own;
+  if (!read.ok())
+    return absl::Status(read.code(), absl::StrCat(r.PathOf("file"), ": ", read.message()));
+  return absl::OkStatus();
+}
+
+absl::Status ObjectsReader::Add(const Json& j, size_t i) {
+  Scene& s = s_;
+  const absl::flat_hash_map<std::string, MaterialId>& materials = materials_;
+  absl::flat_hash_map<std::string, size_t>& names = names_;
+  {
+    std::string path = absl::StrCat("objects[", i, "]");
+    if (!j.is_object()) return PathError(path, "expected an object");
+    if (!j.contains("type")) return PathError(path + ".type", "required field missing");
+    if (!j["type"].is_string()) return PathError(path + ".type", "expected a string");
+    std::string type = j["type"].get<std::string>();
+    std::vector<const char*> keys;
+    if (type == "sphere")
+      keys = {"type", "name", "material", "center", "radius"};
+    else if (type == "triangle")
+      keys = {"type", "name", "material", "vertices", "normals"};
+    else if (type == "box")
+      keys = {"type", "name", "material", "min", "max"};
+    else if (type == "mesh")
+      keys = {"type", "name", "material", "file", "transform"};
+    else
+      return PathError(path + ".type", absl::StrCat("unknown object type '", type,
+                                                    "' (sphere, triangle, box or mesh)"));
+    TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(j, path, keys));
+
+    ObjectInfo obj;
+
+    obj.first = static_cast<ElementId>(elements_);
+    TR_ASSIGN_OR_RETURN(obj.name, r.String("name", ""));
+    if (!obj.name.empty()) {
+      auto [it, fresh] = names.emplace(obj.name, i);
+      if (!fresh)
+        return PathError(
+            r.PathOf("name"),
+            absl::StrCat("name '", obj.name, "' already used by objects[", it->second, "]"));
+    }
+    MaterialId mat = 0;
+    if (r.Has("material")) {
+      TR_ASSIGN_OR_RETURN(std::string mname, r.String("material", ""));
+      auto it = materials.find(mname);
+      if (it == materials.end())
+        return PathError(r.PathOf("material"), absl::StrCat("no material named '", mname, "'"));
+      mat = it->second;
+    }
+    const uint32_t object_index = static_cast<uint32_t>(objects_);
+
+    if (type == "sphere") {
+      TR_RETURN_IF_ERROR(AddSphere(r, mat, object_index, obj));
+    } else if (type == "box") {
+      TR_RETURN_IF_ERROR(AddBox(r, mat, object_index, obj));
+    } else if (type == "triangle") {
+      TR_RETURN_IF_ERROR(AddTriangle(r, mat, object_index, obj));
+    } else {
+      TR_RETURN_IF_ERROR(AddMesh(r, mat, object_index, obj));
     }
     ++objects_;
     degenerate_dropped_ += obj.degenerate_dropped;
@@ -683,8 +739,9 @@ absl::Status ReadObjects(const Json& root, ObjectsReader& reader) {
 }  // namespace
 
 absl::StatusOr<Scene> ParseScene(const std::string& json_text, const std::string& base_dir) {
-  return ParseScene(json_text,
-                    [&base_dir](const std::string& file) { return (std::filesystem::path(base_dir) / file).string(); });
+  return ParseScene(json_text, [&base_dir](const std::string& file) {
+    return (std::filesystem::path(base_dir) / file).string();
+  });
 }
 
 namespace {
@@ -694,7 +751,7 @@ namespace {
 // with the scene (a client uploading 1e6 spheres holds a few kilobytes).
 class MeshFileLister : public nlohmann::json_sax<Json> {
  public:
-  std::vector<std::string> files;
+  std::vector<MeshReference> references;
   bool null() override { return Value(); }
   bool boolean(bool) override { return Value(); }
   bool number_integer(number_integer_t) override { return Value(); }
@@ -703,14 +760,14 @@ class MeshFileLister : public nlohmann::json_sax<Json> {
   bool string(string_t& v) override {
     if (depth_ == 3 && in_objects_) {
       if (key_ == "type") is_mesh_ = v == "mesh";
-      if (key_ == "file") file_ = v;
+      if (key_ == "file") file_ = v, has_file_ = true;
     }
     return Value();
   }
   bool binary(binary_t&) override { return Value(); }
   bool start_object(std::size_t) override {
     ++depth_;
-    if (depth_ == 3 && in_objects_) is_mesh_ = false, file_.clear();
+    if (depth_ == 3 && in_objects_) is_mesh_ = false, has_file_ = false, file_.clear();
     key_.clear();
     return true;
   }
@@ -720,15 +777,18 @@ class MeshFileLister : public nlohmann::json_sax<Json> {
     return true;
   }
   bool end_object() override {
-    if (depth_ == 3 && in_objects_ && is_mesh_ && !file_.empty() &&
-        std::find(files.begin(), files.end(), file_) == files.end())
-      files.push_back(file_);
+    if (depth_ == 3 && in_objects_) {
+      if (is_mesh_ && has_file_)
+        references.push_back({file_, absl::StrCat("objects[", object_, "].file")});
+      ++object_;
+    }
     --depth_;
     return true;
   }
   bool start_array(std::size_t) override {
     ++depth_;
-    if (depth_ == 2 && top_key_ == "objects") in_objects_ = true;
+    if (depth_ == 3 && in_objects_) ++object_;  // an array where an object should be
+    if (depth_ == 2 && top_key_ == "objects") in_objects_ = true, object_ = 0;
     return true;
   }
   bool end_array() override {
@@ -736,21 +796,36 @@ class MeshFileLister : public nlohmann::json_sax<Json> {
     --depth_;
     return true;
   }
-  bool parse_error(std::size_t, const std::string&, const nlohmann::detail::exception&) override { return false; }
+  bool parse_error(std::size_t, const std::string&, const nlohmann::detail::exception&) override {
+    return false;
+  }
 
  private:
-  bool Value() { return true; }
+  bool Value() {
+    if (depth_ == 2 && in_objects_) ++object_;  // a scalar where an object should be
+    return true;
+  }
   int depth_ = 0;  // 1 = the top object, 2 = the objects array, 3 = one object
-  bool in_objects_ = false, is_mesh_ = false;
+  bool in_objects_ = false, is_mesh_ = false, has_file_ = false;
+  size_t object_ = 0;  // the index of the object being read in "objects"
   std::string key_, top_key_, file_;
 };
 
 }  // namespace
 
-absl::StatusOr<std::vector<std::string>> SceneMeshFiles(std::istream& json) {
+absl::StatusOr<std::vector<MeshReference>> SceneMeshReferences(std::istream& json) {
   MeshFileLister lister;
   if (!Json::sax_parse(json, &lister)) return absl::InvalidArgumentError("scene: malformed JSON");
-  return lister.files;
+  return std::move(lister.references);
+}
+
+absl::StatusOr<std::vector<std::string>> SceneMeshFiles(std::istream& json) {
+  TR_ASSIGN_OR_RETURN(std::vector<MeshReference> refs, SceneMeshReferences(json));
+  std::vector<std::string> files;
+  for (MeshReference& r : refs)
+    if (!r.file.empty() && std::find(files.begin(), files.end(), r.file) == files.end())
+      files.push_back(std::move(r.file));
+  return files;
 }
 
 absl::StatusOr<std::vector<std::string>> SceneMeshFiles(const std::string& json_text) {
@@ -763,8 +838,8 @@ namespace {
 // `json` is a string or an input stream: nlohmann reads either.
 // The scene's elements go to `sink`; the rest into `s`.
 template <typename Input>
-absl::StatusOr<StreamedScene> ParseSceneInto(Input&& json, const MeshResolver& resolve, Scene s, ElementSink& sink,
-                                             bool keep_objects) {
+absl::StatusOr<StreamedScene> ParseSceneInto(Input&& json, const MeshResolver& resolve, Scene s,
+                                             ElementSink& sink, bool keep_objects) {
   absl::flat_hash_map<std::string, MaterialId> materials;
   bool materials_read = false;
   ObjectsReader objects(resolve, s, materials, sink, keep_objects);
@@ -786,15 +861,16 @@ absl::StatusOr<StreamedScene> ParseSceneInto(Input&& json, const MeshResolver& r
   if (!guard.stream_status().ok()) return guard.stream_status();
   if (!guard.error().empty()) return absl::InvalidArgumentError(guard.error());
   if (!parsed) {
-    const std::string what = guard.parse_error_message().empty() ? "malformed JSON" : guard.parse_error_message();
+    const std::string what =
+        guard.parse_error_message().empty() ? "malformed JSON" : guard.parse_error_message();
     const std::string where = guard.Where();
     if (what.find("number overflow") != std::string::npos)
       return absl::InvalidArgumentError(absl::StrCat(where, ": number is not finite (", what, ")"));
     return absl::InvalidArgumentError(absl::StrCat(where, ": malformed JSON: ", what));
   }
   TR_ASSIGN_OR_RETURN(ObjectReader top, ObjectReader::Make(root, "",
-                                                           {"image", "camera", "render", "materials",
-                                                            "lights", "objects"}));
+                                                           {"image", "camera", "render",
+                                                            "materials", "lights", "objects"}));
   TR_RETURN_IF_ERROR(top.Require("image"));
   TR_RETURN_IF_ERROR(top.Require("camera"));
   TR_RETURN_IF_ERROR(ReadImage(root, s));
@@ -810,7 +886,8 @@ template <typename Input>
 absl::StatusOr<Scene> ParseSceneFrom(Input&& json, const MeshResolver& resolve) {
   ElementStore store;
   StoreSink sink(store);
-  TR_ASSIGN_OR_RETURN(StreamedScene parsed, ParseSceneInto(std::forward<Input>(json), resolve, Scene(), sink, true));
+  TR_ASSIGN_OR_RETURN(StreamedScene parsed,
+                      ParseSceneInto(std::forward<Input>(json), resolve, Scene(), sink, true));
   parsed.scene.elements = std::move(store);
   parsed.scene.elements.ShrinkToFit();
   return std::move(parsed.scene);
@@ -822,7 +899,8 @@ absl::StatusOr<Scene> ParseScene(const std::string& json_text, const MeshResolve
   return ParseSceneFrom(json_text, resolve);
 }
 
-absl::StatusOr<StreamedScene> StreamScene(std::istream& json, const MeshResolver& resolve, ElementSink& sink) {
+absl::StatusOr<StreamedScene> StreamScene(std::istream& json, const MeshResolver& resolve,
+                                          ElementSink& sink) {
   return ParseSceneInto(json, resolve, Scene(), sink, false);
 }
 

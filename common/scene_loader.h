@@ -13,8 +13,10 @@
 
 namespace treeray {
 
-// Where the mesh named by an object's "file" string is to be read from.
-using MeshResolver = std::function<std::string(const std::string& file)>;
+// Where the mesh named by an object's "file" string is to be read from,
+// or why that name is refused (an upload's scene may name only what the
+// upload carried); the loader puts the JSON path before the message.
+using MeshResolver = std::function<absl::StatusOr<std::string>(const std::string& file)>;
 
 // Where a parse puts the elements it reads, in id (file) order.
 class ElementSink {
@@ -26,7 +28,8 @@ class ElementSink {
   // vertex and normal indices of its corners, so that a store can share
   // them as the file does.
   virtual void BeginMesh(size_t /*vertices*/, size_t /*normals*/) {}
-  virtual absl::Status AddMeshTriangle(const Element& e, const std::array<uint32_t, 3>& /*vertices*/,
+  virtual absl::Status AddMeshTriangle(const Element& e,
+                                       const std::array<uint32_t, 3>& /*vertices*/,
                                        const std::array<int32_t, 3>& /*normals*/) {
     return Add(e);
   }
@@ -44,13 +47,22 @@ struct StreamedScene {
 // parse holds is its materials, lights and the objects' names (for the
 // rule that names are unique), not its elements. Elements before an
 // error have gone to the sink.
-absl::StatusOr<StreamedScene> StreamScene(std::istream& json, const MeshResolver& resolve, ElementSink& sink);
+absl::StatusOr<StreamedScene> StreamScene(std::istream& json, const MeshResolver& resolve,
+                                          ElementSink& sink);
 
 // Parses `json_text`; mesh paths are resolved against `base_dir`.
-absl::StatusOr<Scene> ParseScene(const std::string& json_text,
-                                 const std::string& base_dir);
+absl::StatusOr<Scene> ParseScene(const std::string& json_text, const std::string& base_dir);
 // The same, with mesh files where `resolve` says (an uploaded scene's).
 absl::StatusOr<Scene> ParseScene(const std::string& json_text, const MeshResolver& resolve);
+
+// A mesh object's "file" string and where it stands ("objects[3].file").
+struct MeshReference {
+  std::string file;
+  std::string json_path;
+};
+// Every mesh object's reference, in file order (a file named twice is
+// listed twice). Validates nothing else.
+absl::StatusOr<std::vector<MeshReference>> SceneMeshReferences(std::istream& json);
 
 // The "file" strings of the scene's mesh objects, in order and without
 // repeats; what a remote render must upload. Validates nothing else.

@@ -8,7 +8,8 @@
 namespace treeray {
 
 SceneTree::SceneTree(const Scene& scene, Slot slots, uint64_t capacity)
-    : tree_(slots, capacity > 0 ? capacity : IntervalTree::DefaultCapacity(scene.elements.size(), slots)) {
+    : tree_(slots,
+            capacity > 0 ? capacity : IntervalTree::DefaultCapacity(scene.elements.size(), slots)) {
   std::vector<TreeElement> elements;
   elements.reserve(scene.elements.size());
   boxes_.resize(scene.elements.size());
@@ -30,7 +31,8 @@ const Box* SceneTree::BoxOf(ElementId id) const {
 }
 
 absl::Status SceneTree::RemoveElement(ElementId id) {
-  if (BoxOf(id) == nullptr) return absl::NotFoundError(absl::StrCat("element ", id, ": not in the scene"));
+  if (BoxOf(id) == nullptr)
+    return absl::NotFoundError(absl::StrCat("element ", id, ": not in the scene"));
   TR_RETURN_IF_ERROR(tree_.Remove(id, boxes_[id]));
   live_[id] = 0;
   --live_count_;
@@ -38,7 +40,8 @@ absl::Status SceneTree::RemoveElement(ElementId id) {
 }
 
 absl::Status SceneTree::InsertElement(ElementId id, const Box& box) {
-  if (BoxOf(id) != nullptr) return absl::AlreadyExistsError(absl::StrCat("element ", id, ": already in the scene"));
+  if (BoxOf(id) != nullptr)
+    return absl::AlreadyExistsError(absl::StrCat("element ", id, ": already in the scene"));
   const Box b = PaddedBox(box);
   TR_RETURN_IF_ERROR(tree_.Insert({id, b}));
   if (id >= boxes_.size()) {
@@ -52,7 +55,8 @@ absl::Status SceneTree::InsertElement(ElementId id, const Box& box) {
 }
 
 absl::Status SceneTree::MoveElement(ElementId id, const Box& new_box) {
-  if (BoxOf(id) == nullptr) return absl::NotFoundError(absl::StrCat("element ", id, ": not in the scene"));
+  if (BoxOf(id) == nullptr)
+    return absl::NotFoundError(absl::StrCat("element ", id, ": not in the scene"));
   const Box b = PaddedBox(new_box);
   TR_RETURN_IF_ERROR(tree_.Move(id, boxes_[id], b));
   boxes_[id] = b;
@@ -61,7 +65,8 @@ absl::Status SceneTree::MoveElement(ElementId id, const Box& new_box) {
 
 absl::StatusOr<std::vector<ElementId>> SceneTree::ObjectElements(const std::string& name) const {
   auto it = objects_.find(name);
-  if (it == objects_.end()) return absl::NotFoundError(absl::StrCat("object '", name, "': no such name"));
+  if (it == objects_.end())
+    return absl::NotFoundError(absl::StrCat("object '", name, "': no such name"));
   std::vector<ElementId> ids;
   for (uint32_t i = 0; i < it->second.second; ++i) ids.push_back(it->second.first + i);
   return ids;
@@ -112,7 +117,8 @@ absl::StatusOr<uint64_t> SceneTree::RandomEdits(int count, uint32_t seed) {
         TR_RETURN_IF_ERROR(InsertElement(id, boxes_[id]));
       }
     } else if (!names.empty()) {  // move a whole object
-      const std::string& name = names[std::uniform_int_distribution<size_t>(0, names.size() - 1)(rng)];
+      const std::string& name =
+          names[std::uniform_int_distribution<size_t>(0, names.size() - 1)(rng)];
       TR_RETURN_IF_ERROR(TranslateObject(name, Vec3(u(rng), u(rng), u(rng)) * extent * 0.02));
     }
   }

@@ -40,10 +40,11 @@ class SceneTree {
   IntervalTree tree_;
   Box scene_bounds_;
   // Element ids are dense (file order), so boxes are kept by index.
-  std::vector<Box> boxes_;   // padded; valid where live_[id]
-  std::vector<char> live_;   // 1 = in the tree; 0 = removed (box kept for re-insertion)
+  std::vector<Box> boxes_;  // padded; valid where live_[id]
+  std::vector<char> live_;  // 1 = in the tree; 0 = removed (box kept for re-insertion)
   size_t live_count_ = 0;
-  absl::flat_hash_map<std::string, std::pair<ElementId, uint32_t>> objects_;  // name -> first, count
+  absl::flat_hash_map<std::string, std::pair<ElementId, uint32_t>>
+      objects_;  // name -> first, count
 };
 
 }  // namespace treeray

@@ -14,15 +14,16 @@ bool AnyAbove(const Vec3& w, double threshold) {
 
 }  // namespace
 
-std::optional<Vec3> LightSampleTarget(const Light& light, size_t li, int s, uint32_t seed, uint32_t pixel,
-                                      uint32_t sample, uint64_t path) {
+std::optional<Vec3> LightSampleTarget(const Light& light, size_t li, int s, uint32_t seed,
+                                      uint32_t pixel, uint32_t sample, uint64_t path) {
   switch (light.type) {
     case Light::Type::kPoint:
       return light.position;
     case Light::Type::kDirectional:
       return std::nullopt;
     case Light::Type::kQuad: {
-      const glm::dvec2 ab = StratifiedSample(s, light.samples, HashKey(seed, pixel, sample, path, li));
+      const glm::dvec2 ab =
+          StratifiedSample(s, light.samples, HashKey(seed, pixel, sample, path, li));
       return light.corner + ab.x * light.edge1 + ab.y * light.edge2;
     }
   }
@@ -31,7 +32,8 @@ std::optional<Vec3> LightSampleTarget(const Light& light, size_t li, int s, uint
 
 void AimShadowRay(RayWork& r, const std::vector<Light>& lights, uint32_t seed) {
   const Light& light = lights[r.light];
-  const auto target = LightSampleTarget(light, r.light, r.light_sample, seed, r.pixel, r.sample, r.path);
+  const auto target =
+      LightSampleTarget(light, r.light, r.light_sample, seed, r.pixel, r.sample, r.path);
   r.tmin = 0;
   if (!target) {
     r.dir = -light.direction;
@@ -45,20 +47,18 @@ void AimShadowRay(RayWork& r, const std::vector<Light>& lights, uint32_t seed) {
   r.tmax = dist;
 }
 
-Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, ElementId id, double t,
-           std::vector<RayWork>& spawned) {
-  const Material& m = (*ctx.materials)[e.material];
-  const RenderSettings& rs = ctx.settings;
-  // The search found this hit with the same test, so it is found again;
-  // the details (barycentrics, face) are recomputed rather than carried.
-  RaySegment seg = SegmentOf(ray);
-  seg.tmax = t;
-  const ElementHit hit = IntersectElement(e, id, seg).value_or(ElementHit{t, 1.0 / 3, 1.0 / 3});
-  const SurfacePoint sp = MakeSurfacePoint(e, ray.origin, ray.dir, hit);
-  const Vec3 v = -ray.dir;
-  const Vec3 local = m.emission + rs.ambient * m.diffuse;
+namespace {
 
-  auto spawn_shadow = [&](const Vec3& to_light, size_t li, int sample, const Vec3& term) {
+// One hit being shaded: the local term, a shadow ray per light sample
+// that lights the surface, and the reflected and refracted rays whose
+// weights pass min_weight, all in the spec's double arithmetic.
+struct HitShader {
+  HitShader(const ShadingContext& ctx, const RayWork& ray, const Material& m, ElementId id,
+            const SurfacePoint& sp, std::vector<RayWork>& spawned)
+      : ctx(ctx), ray(ray), m(m), rs(ctx.settings), id(id), sp(sp), v(-ray.dir), spawned(spawned) {}
+
+  // A shadow ray towards light `li`'s sample `sample`, carrying `term`.
+  void SpawnShadow(const Vec3& to_light, size_t li, int sample, const Vec3& term) {
     RayWork s;
     s.type = RayType::kShadow;
     s.depth = ray.depth;
@@ -71,16 +71,18 @@ Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, Elem
     s.light = static_cast<uint32_t>(li);
     s.light_sample = static_cast<uint16_t>(sample);
     AimShadowRay(s, *ctx.lights, rs.seed);
-    s.factor = RoundToFloats(term);
-    s.weight = RoundToFloats(ray.weight * term);
+    s.factor = term;
+    s.weight = ray.weight * term;
     spawned.push_back(s);
-  };
+  }
   // Light from one point (or direction) sample; contributes only when in
   // front of the surface and non-zero.
-  auto light_sample = [&](const Vec3& l, double dist, const Vec3& color, Falloff falloff, size_t li, int s) {
+  void LightSample(const Vec3& l, double dist, const Vec3& color, Falloff falloff, size_t li,
+                   int s) {
     const double ndotl = glm::dot(sp.n, l);
     if (ndotl <= 0) return;
-    const double att = (falloff == Falloff::kInverseSquare && std::isfinite(dist)) ? 1 / (dist * dist) : 1.0;
+    const double att =
+        (falloff == Falloff::kInverseSquare && std::isfinite(dist)) ? 1 / (dist * dist) : 1.0;
     Vec3 brdf = m.diffuse * ndotl;
     if (m.specular != Vec3(0)) {
       const double rv = glm::dot(2 * ndotl * sp.n - l, v);
@@ -88,58 +90,91 @@ Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, Elem
     }
     const Vec3 term = color * att * brdf;
     if (term == Vec3(0) || ray.weight * term == Vec3(0)) return;
-    spawn_shadow(l, li, s, term);
-  };
-
-  if (m.HasDirectLighting()) {
+    SpawnShadow(l, li, s, term);
+  }
+  // Every light's samples.
+  void DirectLight() {
     for (size_t li = 0; li < ctx.lights->size(); ++li) {
       const Light& light = (*ctx.lights)[li];
       switch (light.type) {
         case Light::Type::kPoint: {
           const Vec3 to = light.position - sp.p;
           const double dist = glm::length(to);
-          if (dist > 0) light_sample(to / dist, dist, light.color, light.falloff, li, 0);
+          if (dist > 0) LightSample(to / dist, dist, light.color, light.falloff, li, 0);
           break;
         }
         case Light::Type::kDirectional:
-          light_sample(-light.direction, kInfinity, light.color, Falloff::kNone, li, 0);
+          LightSample(-light.direction, kInfinity, light.color, Falloff::kNone, li, 0);
           break;
         case Light::Type::kQuad: {
           const Vec3 color = light.color / static_cast<double>(light.samples);
           for (int s = 0; s < light.samples; ++s) {
-            const Vec3 to = *LightSampleTarget(light, li, s, rs.seed, ray.pixel, ray.sample, ray.path) - sp.p;
+            const Vec3 to =
+                *LightSampleTarget(light, li, s, rs.seed, ray.pixel, ray.sample, ray.path) - sp.p;
             const double dist = glm::length(to);
-            if (dist > 0) light_sample(to / dist, dist, color, light.falloff, li, s);
+            if (dist > 0) LightSample(to / dist, dist, color, light.falloff, li, s);
           }
           break;
         }
       }
     }
   }
-
-  if (ray.depth < rs.max_depth && (m.reflect != Vec3(0) || m.transmit != Vec3(0))) {
+  // A reflected or refracted ray, when its weight passes min_weight.
+  void Spawn(RayType type, const Vec3& dir, const Vec3& factor, uint64_t branch) {
+    // The spec's arithmetic, in double: the product of the effective
+    // factors decides; the wire then carries it exactly (cluster/ray_wire.cc).
+    const Vec3 weight = ray.weight * factor;
+    if (!AnyAbove(weight, rs.min_weight)) return;
+    RayWork r;
+    r.type = type;
+    r.depth = static_cast<uint8_t>(ray.depth + 1);
+    r.pixel = ray.pixel;
+    r.sample = ray.sample;
+    r.path = ray.path * 3 + branch;
+    r.skip = id;
+    r.inward = GoesInward(sp, dir);
+    r.origin = OffsetOrigin(sp, dir);
+    r.dir = dir;
+    r.factor = factor;
+    r.weight = weight;
+    spawned.push_back(r);
+  }
+  void Secondary() {
     const SplitWeights w =
         SplitReflectTransmit(m.reflect, m.transmit, m.fresnel, m.ior, sp.entering, ray.dir, sp.n);
-    auto spawn = [&](RayType type, const Vec3& dir, const Vec3& factor, uint64_t branch) {
-      const Vec3 weight = RoundToFloats(ray.weight * RoundToFloats(factor));
-      if (!AnyAbove(weight, rs.min_weight)) return;
-      RayWork r;
-      r.type = type;
-      r.depth = static_cast<uint8_t>(ray.depth + 1);
-      r.pixel = ray.pixel;
-      r.sample = ray.sample;
-      r.path = ray.path * 3 + branch;
-      r.skip = id;
-      r.inward = GoesInward(sp, dir);
-      r.origin = OffsetOrigin(sp, dir);
-      r.dir = dir;
-      r.factor = RoundToFloats(factor);
-      r.weight = weight;
-      spawned.push_back(r);
-    };
-    if (w.reflect != Vec3(0)) spawn(RayType::kReflected, glm::normalize(Reflect(ray.dir, sp.n)), w.reflect, 1);
-    if (w.transmit != Vec3(0) && w.refracted_dir) spawn(RayType::kRefracted, *w.refracted_dir, w.transmit, 2);
+    if (w.reflect != Vec3(0))
+      Spawn(RayType::kReflected, glm::normalize(Reflect(ray.dir, sp.n)), w.reflect, 1);
+    if (w.transmit != Vec3(0) && w.refracted_dir)
+      Spawn(RayType::kRefracted, *w.refracted_dir, w.transmit, 2);
   }
+
+  const ShadingContext& ctx;
+  const RayWork& ray;
+  const Material& m;
+  const RenderSettings& rs;
+  const ElementId id;
+  const SurfacePoint& sp;
+  const Vec3 v;
+  std::vector<RayWork>& spawned;
+};
+
+}  // namespace
+
+Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, ElementId id, double t,
+           std::vector<RayWork>& spawned) {
+  const Material& m = (*ctx.materials)[e.material];
+  const RenderSettings& rs = ctx.settings;
+  // The search found this hit with the same test, so it is found again;
+  // the details (barycentrics, face) are recomputed rather than carried.
+  RaySegment seg = SegmentOf(ray);
+  seg.tmax = t;
+  const ElementHit hit = IntersectElement(e, id, seg).value_or(ElementHit{t, 1.0 / 3, 1.0 / 3});
+  const SurfacePoint sp = MakeSurfacePoint(e, ray.origin, ray.dir, hit);
+  const Vec3 local = m.emission + rs.ambient * m.diffuse;
+  HitShader shader(ctx, ray, m, id, sp, spawned);
+  if (m.HasDirectLighting()) shader.DirectLight();
+  if (ray.depth < rs.max_depth && (m.reflect != Vec3(0) || m.transmit != Vec3(0)))
+    shader.Secondary();
   return local;
 }
 

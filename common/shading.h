@@ -22,8 +22,8 @@ struct ShadingContext {
 // Where sample `s` of light `li` lies for the ray of (pixel, sample, path):
 // the same on every node, since lights are broadcast and quad samples are
 // keyed by these; nullopt for a directional light, which has no position.
-std::optional<Vec3> LightSampleTarget(const Light& light, size_t li, int s, uint32_t seed, uint32_t pixel,
-                                      uint32_t sample, uint64_t path);
+std::optional<Vec3> LightSampleTarget(const Light& light, size_t li, int s, uint32_t seed,
+                                      uint32_t pixel, uint32_t sample, uint64_t path);
 
 // Points shadow ray `r` (origin, light and light_sample set) at its light
 // sample: its direction and tmax (the sample's distance; infinity for a

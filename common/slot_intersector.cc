@@ -6,8 +6,8 @@
 
 namespace treeray {
 
-absl::StatusOr<std::unique_ptr<SlotIntersector>> SlotIntersector::Build(std::shared_ptr<EmbreeDevice> device,
-                                                                        const ElementStore& store, double ray_reach) {
+absl::StatusOr<std::unique_ptr<SlotIntersector>> SlotIntersector::Build(
+    std::shared_ptr<EmbreeDevice> device, const ElementStore& store, double ray_reach) {
   std::vector<uint32_t> entries(store.size());
   std::iota(entries.begin(), entries.end(), 0u);
   auto base = ElementIntersector::Build(device, store, std::move(entries), ray_reach);
@@ -23,27 +23,29 @@ absl::StatusOr<std::unique_ptr<SlotIntersector>> SlotIntersector::Build(std::sha
   return x;
 }
 
-absl::StatusOr<std::unique_ptr<SlotIntersector>> SlotIntersector::Edited(const SlotIntersector& before,
-                                                                         const std::vector<char>& gone,
-                                                                         const ElementStore& store) {
+absl::StatusOr<std::unique_ptr<SlotIntersector>> SlotIntersector::Edited(
+    const SlotIntersector& before, const std::vector<char>& gone, const ElementStore& store) {
   const size_t n_before = before.store_->size();
   if (!gone.empty() && gone.size() != n_before)
-    return absl::InvalidArgumentError(
-        absl::StrCat("slot intersector: ", gone.size(), " removal flags for ", n_before, " entries"));
+    return absl::InvalidArgumentError(absl::StrCat("slot intersector: ", gone.size(),
+                                                   " removal flags for ", n_before, " entries"));
   // Where each entry of before's store is now: kept ones keep their order.
   std::vector<uint32_t> step(n_before);
   uint32_t kept = 0;
-  for (size_t i = 0; i < n_before; ++i) step[i] = !gone.empty() && gone[i] ? EntryView::kGone : kept++;
+  for (size_t i = 0; i < n_before; ++i)
+    step[i] = !gone.empty() && gone[i] ? EntryView::kGone : kept++;
   if (store.size() < kept)
-    return absl::InvalidArgumentError(
-        absl::StrCat("slot intersector: the edited store has ", store.size(), " entries, fewer than the ", kept, " kept"));
+    return absl::InvalidArgumentError(absl::StrCat("slot intersector: the edited store has ",
+                                                   store.size(), " entries, fewer than the ", kept,
+                                                   " kept"));
   const size_t base_size = before.base_->size();
   auto current = std::make_shared<std::vector<uint32_t>>(base_size);
   std::vector<char> in_base(store.size(), 0);
   size_t live = 0;
   bool identity = true;
   for (size_t j = 0; j < base_size; ++j) {
-    const uint32_t was = before.current_ == nullptr ? static_cast<uint32_t>(j) : (*before.current_)[j];
+    const uint32_t was =
+        before.current_ == nullptr ? static_cast<uint32_t>(j) : (*before.current_)[j];
     const uint32_t now = was == EntryView::kGone ? EntryView::kGone : step[was];
     (*current)[j] = now;
     identity = identity && now == j;
@@ -58,8 +60,10 @@ absl::StatusOr<std::unique_ptr<SlotIntersector>> SlotIntersector::Edited(const S
   if (reach == 0) {
     Box all;
     for (uint32_t i : added) all.Extend(store.Bounds(i));
-    const double derived = all.Empty() ? 0 : 3 * std::max(MaxAbsComponent(all.lo), MaxAbsComponent(all.hi));
-    if (before.base_->size() == 0 || derived > before.ray_reach_) return Build(before.device_, store, 0);
+    const double derived =
+        all.Empty() ? 0 : 3 * std::max(MaxAbsComponent(all.lo), MaxAbsComponent(all.hi));
+    if (before.base_->size() == 0 || derived > before.ray_reach_)
+      return Build(before.device_, store, 0);
     reach = before.ray_reach_;
   }
   const double share = kRebuildShare;
@@ -99,11 +103,12 @@ Hit SlotIntersector::Nearest(const RaySegment& ray, double best_t, ElementId bes
 }
 
 bool SlotIntersector::Occluded(const RaySegment& ray) const {
-  return base_->Occluded(ray, BaseView()) || (delta_ != nullptr && delta_->Occluded(ray, {store_, nullptr}));
+  return base_->Occluded(ray, BaseView()) ||
+         (delta_ != nullptr && delta_->Occluded(ray, {store_, nullptr}));
 }
 
-void SlotIntersector::NearestPacket(const RaySegment* rays, size_t n, const double* best_t, const ElementId* best,
-                                    Hit* out, bool coherent) const {
+void SlotIntersector::NearestPacket(const RaySegment* rays, size_t n, const double* best_t,
+                                    const ElementId* best, Hit* out, bool coherent) const {
   base_->NearestPacket(rays, n, best_t, best, out, coherent, BaseView());
   if (delta_ == nullptr) return;
   double t[kPacket];

@@ -29,8 +29,8 @@ class SlotIntersector {
 
   // Over every entry of `store`, which must outlive the result (see
   // ElementIntersector::Build for `ray_reach`).
-  static absl::StatusOr<std::unique_ptr<SlotIntersector>> Build(std::shared_ptr<EmbreeDevice> device,
-                                                                const ElementStore& store, double ray_reach);
+  static absl::StatusOr<std::unique_ptr<SlotIntersector>> Build(
+      std::shared_ptr<EmbreeDevice> device, const ElementStore& store, double ray_reach);
   // After an edit: `store` holds `before`'s entries that `gone` does not
   // mark (one flag per entry of before's store; empty: none), in order and
   // with their geometry as it was, then the new ones. Shares `before`'s
@@ -42,8 +42,8 @@ class SlotIntersector {
 
   Hit Nearest(const RaySegment& ray, double best_t = kInfinity, ElementId best = kNoElement) const;
   bool Occluded(const RaySegment& ray) const;
-  void NearestPacket(const RaySegment* rays, size_t n, const double* best_t, const ElementId* best, Hit* out,
-                     bool coherent) const;
+  void NearestPacket(const RaySegment* rays, size_t n, const double* best_t, const ElementId* best,
+                     Hit* out, bool coherent) const;
   void OccludedPacket(const RaySegment* rays, size_t n, bool* blocked) const;
 
   // Entries of the store queried.

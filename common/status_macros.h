@@ -8,10 +8,10 @@
 #define TR_CONCAT_INNER(a, b) a##b
 #define TR_CONCAT(a, b) TR_CONCAT_INNER(a, b)
 
-#define TR_RETURN_IF_ERROR(expr)               \
-  do {                                         \
-    ::absl::Status tr_status_ = (expr);        \
-    if (!tr_status_.ok()) return tr_status_;   \
+#define TR_RETURN_IF_ERROR(expr)             \
+  do {                                       \
+    ::absl::Status tr_status_ = (expr);      \
+    if (!tr_status_.ok()) return tr_status_; \
   } while (0)
 
 #define TR_ASSIGN_OR_RETURN_IMPL(var, lhs, expr) \

@@ -41,13 +41,15 @@ std::optional<ElementHit> IntersectElement(const Element& e, ElementId id, const
   return std::nullopt;
 }
 
-SurfacePoint MakeSurfacePoint(const Element& e, const Vec3& origin, const Vec3& dir, const ElementHit& hit) {
+SurfacePoint MakeSurfacePoint(const Element& e, const Vec3& origin, const Vec3& dir,
+                              const ElementHit& hit) {
   SurfacePoint sp;
   switch (e.kind) {
     case ElementKind::kTriangle: {
       const double b1 = hit.b1, b2 = hit.b2, b0 = 1 - b1 - b2;
       sp.p = b0 * e.v[0] + b1 * e.v[1] + b2 * e.v[2];
-      sp.p_error = Gamma(7) * (glm::abs(b0 * e.v[0]) + glm::abs(b1 * e.v[1]) + glm::abs(b2 * e.v[2]));
+      sp.p_error =
+          Gamma(7) * (glm::abs(b0 * e.v[0]) + glm::abs(b1 * e.v[1]) + glm::abs(b2 * e.v[2]));
       sp.ng = glm::normalize(glm::cross(e.v[1] - e.v[0], e.v[2] - e.v[0]));
       if (e.flip_normal) sp.ng = -sp.ng;
       break;
@@ -98,7 +100,8 @@ Vec3 OffsetOrigin(const SurfacePoint& sp, const Vec3& dir) {
   // At least the smallest normal double: where the bound is zero (a point
   // exactly on an axis-aligned plane) the rounding step below still moves
   // the origin off the surface.
-  const double d = std::max(glm::dot(glm::abs(sp.ng), sp.p_error), std::numeric_limits<double>::min());
+  const double d =
+      std::max(glm::dot(glm::abs(sp.ng), sp.p_error), std::numeric_limits<double>::min());
   Vec3 offset = d * sp.ng;
   if (glm::dot(dir, sp.ng) < 0) offset = -offset;
   Vec3 po = sp.p + offset;

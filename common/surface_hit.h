@@ -48,7 +48,8 @@ struct SurfacePoint {
 };
 
 // SCENE_FORMAT.md's normals at `hit`, the hit of direction `dir` from `origin`.
-SurfacePoint MakeSurfacePoint(const Element& e, const Vec3& origin, const Vec3& dir, const ElementHit& hit);
+SurfacePoint MakeSurfacePoint(const Element& e, const Vec3& origin, const Vec3& dir,
+                              const ElementHit& hit);
 
 // The origin of a ray leaving `sp` in direction `dir`: moved along n_g to
 // the side `dir` travels into by the error bound of the hit point (as

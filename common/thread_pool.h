@@ -1,5 +1,5 @@
 // A parallel-for over indices, for work that is done when the loop is; the
-// node daemon's long-lived tracing workers are NodeHost's own.
+// node daemon's long-lived tracing workers are NodeServiceImpl's own.
 #pragma once
 
 #include <functional>

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <fstream>
-
 #include <nlohmann/json.hpp>
 
 #include "absl/container/flat_hash_set.h"
@@ -44,7 +43,8 @@ class Scanner {
       const int c = Get(keep);
       if (c == std::char_traits<char>::eof()) return Error("the file ends in a string");
       if (c == '"') return absl::OkStatus();
-      if (c == '\\' && Get(keep) == std::char_traits<char>::eof()) return Error("the file ends in a string");
+      if (c == '\\' && Get(keep) == std::char_traits<char>::eof())
+        return Error("the file ends in a string");
     }
   }
   // Any value, its bytes added to `keep` when given.
@@ -62,13 +62,15 @@ class Scanner {
           continue;
         }
         Get(keep);
-        if (c == '{' || c == '[') ++depth;
-        else if ((c == '}' || c == ']') && --depth == 0) return absl::OkStatus();
+        if (c == '{' || c == '[')
+          ++depth;
+        else if ((c == '}' || c == ']') && --depth == 0)
+          return absl::OkStatus();
       }
     }
     bool any = false;
-    for (c = Peek(); c != kEof && c != ',' && c != '}' && c != ']' && c != ' ' && c != '\n' && c != '\r' &&
-                     c != '\t';
+    for (c = Peek(); c != kEof && c != ',' && c != '}' && c != ']' && c != ' ' && c != '\n' &&
+                     c != '\r' && c != '\t';
          c = Peek()) {
       Get(keep);
       any = true;
@@ -92,7 +94,8 @@ std::string Decode(const std::string& token) {
 // A key token's text: as it is when it has no escape (every key the scan
 // looks for), else decoded.
 std::string Key(const std::string& token) {
-  if (token.find('\\') == std::string::npos && token.size() >= 2) return token.substr(1, token.size() - 2);
+  if (token.find('\\') == std::string::npos && token.size() >= 2)
+    return token.substr(1, token.size() - 2);
   return Decode(token);
 }
 
@@ -164,8 +167,10 @@ absl::StatusOr<std::shared_ptr<const SceneDocument>> SceneDocument::Index(const 
       doc->settings_ += key + ":" + value;
     }
     s.Space();
-    if (s.Peek() == ',') s.Get();
-    else if (s.Peek() != '}') return s.Error("expected ',' or '}'");
+    if (s.Peek() == ',')
+      s.Get();
+    else if (s.Peek() != '}')
+      return s.Error("expected ',' or '}'");
   }
   auto order = std::make_shared<std::vector<Entry>>(base->begin.size());
   for (size_t i = 0; i < order->size(); ++i) (*order)[i] = static_cast<Entry>(i);
@@ -189,7 +194,8 @@ std::optional<size_t> SceneDocument::Find(const std::string& name) const {
   // Base entries come first, ascending; brought ones after, in arrival
   // order (-1, -2, ...).
   const std::vector<Entry>& order = *order_;
-  const auto split = std::partition_point(order.begin(), order.end(), [](Entry x) { return x >= 0; });
+  const auto split =
+      std::partition_point(order.begin(), order.end(), [](Entry x) { return x >= 0; });
   auto it = e >= 0 ? std::lower_bound(order.begin(), split, e)
                    : std::lower_bound(split, order.end(), e, std::greater<Entry>());
   if (it == order.end() || *it != e) return std::nullopt;
@@ -245,14 +251,16 @@ absl::Status SceneDocument::Write(std::ostream& out) const {
     for (uint64_t left = n; left > 0;) {
       buf.resize(std::min<uint64_t>(left, 1 << 20));
       in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
-      if (!in) return absl::InternalError(absl::StrCat("scene document: cannot read ", base_->path));
+      if (!in)
+        return absl::InternalError(absl::StrCat("scene document: cannot read ", base_->path));
       out.write(buf.data(), static_cast<std::streamsize>(buf.size()));
       left -= buf.size();
     }
     i = j;
   }
   out << "]}\n";
-  return out ? absl::OkStatus() : absl::InternalError("scene document: cannot write the edited scene");
+  return out ? absl::OkStatus()
+             : absl::InternalError("scene document: cannot write the edited scene");
 }
 
 std::shared_ptr<const SceneDocument> SceneDocument::Edited(const std::vector<size_t>& indexes,

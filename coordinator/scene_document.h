@@ -46,10 +46,11 @@ class SceneDocument {
     std::string settings;
     std::vector<int> origin;
     std::vector<std::string> text;
-    std::vector<std::string> names;  // per entry: its name ("" = none)
+    std::vector<std::string> names;          // per entry: its name ("" = none)
     std::vector<std::string> excerpt_names;  // per object of the excerpt before
   };
-  std::shared_ptr<const SceneDocument> Edited(const std::vector<size_t>& indexes, const ExcerptEdit& edit) const;
+  std::shared_ptr<const SceneDocument> Edited(const std::vector<size_t>& indexes,
+                                              const ExcerptEdit& edit) const;
 
  private:
   struct Base {
@@ -60,7 +61,7 @@ class SceneDocument {
   absl::StatusOr<std::string> Text(Entry e) const;
 
   std::shared_ptr<const Base> base_;
-  std::string settings_;          // "key": value, ... (no braces)
+  std::string settings_;  // "key": value, ... (no braces)
   // The objects now, in file order (shared by versions an edit did not
   // reorder: a move changes a text, not the order).
   std::shared_ptr<const std::vector<Entry>> order_;

@@ -18,10 +18,10 @@
 
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
+#include "cluster/id_range.h"
 #include "common/scene.h"
 #include "common/scene_loader.h"
 #include "coordinator/scene_document.h"
-#include "node/tree_edit.h"
 
 namespace treeray {
 
@@ -55,17 +55,18 @@ class SceneSource : public std::enable_shared_from_this<SceneSource> {
   // Positions are made relative to `origin`, by default the camera's
   // (an edited scene keeps the frame it was loaded in: a test renders a
   // fresh one in that frame to compare bit for bit).
-  static std::shared_ptr<const SceneSource> FromScene(Scene scene, std::optional<Vec3> origin = std::nullopt);
+  static std::shared_ptr<const SceneSource> FromScene(Scene scene,
+                                                      std::optional<Vec3> origin = std::nullopt);
   // The same with the file it was parsed from (which must stay as it is),
   // its meshes where `resolve` says: it can be edited.
-  static std::shared_ptr<const SceneSource> FromSceneFile(Scene scene, std::string json_path, MeshResolver resolve);
+  static std::shared_ptr<const SceneSource> FromSceneFile(Scene scene, std::string json_path,
+                                                          MeshResolver resolve);
   // Validates the uploaded scene at `json_path`, its meshes where `files`
   // says (by their "file" strings), keeping none of its elements; every
   // error names the JSON path or the file and face. Owns `dir` and
   // removes it at the end (with every scene edited from this one).
-  static absl::StatusOr<std::shared_ptr<const SceneSource>> FromUpload(std::filesystem::path dir,
-                                                                       std::string json_path,
-                                                                       std::map<std::string, std::string> files);
+  static absl::StatusOr<std::shared_ptr<const SceneSource>> FromUpload(
+      std::filesystem::path dir, std::string json_path, std::map<std::string, std::string> files);
   ~SceneSource();
   SceneSource(const SceneSource&) = delete;
   SceneSource& operator=(const SceneSource&) = delete;
@@ -99,15 +100,21 @@ class SceneSource : public std::enable_shared_from_this<SceneSource> {
   // The scene file as it now is: the loaded one, or an edited one
   // written when first needed.
   absl::StatusOr<std::string> JsonPath() const;
-  std::string Resolve(const std::string& file) const;
+  absl::StatusOr<std::string> Resolve(const std::string& file) const;
+  // Edit's work; Edit puts its errors in the sender's names.
+  // What an edited scene takes over from this one: editable, its mesh
+  // resolver, its frame and its folder.
+  void InheritInto(SceneSource& next) const;
+  absl::StatusOr<SceneEdit> EditIn(const std::string& edits_json,
+                                   const std::map<std::string, std::string>& new_files) const;
 
   Scene scene_;
   bool held_ = false;
   bool editable_ = false;
-  std::string json_path_;  // empty for an edited scene until written
-  MeshResolver resolve_;   // meshes not among files_
+  std::string json_path_;                     // empty for an edited scene until written
+  MeshResolver resolve_;                      // meshes not among files_
   std::map<std::string, std::string> files_;  // "file" string -> path here
-  Vec3 origin_{0};  // what Recenter subtracted
+  Vec3 origin_{0};                            // what Recenter subtracted
   uint64_t elements_ = 0, degenerate_dropped_ = 0;
   double ray_reach_ = 0;
   Box bounds_;  // world; for an edited scene, a hull over its history

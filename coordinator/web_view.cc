@@ -120,8 +120,13 @@ std::string TreeJson(const wire::ClusterStatus& status, const Activity& activity
   j["passes"] = activity.passes;
   nlohmann::json slots = nlohmann::json::array();
   for (const wire::SlotHealth& s : status.slots())
-    slots.push_back({{"slot", s.slot()}, {"code", Code(s)}, {"address", s.address()}, {"elements", s.elements()},
-                     {"fill", s.fill()}, {"health", s.health()}, {"rays_handled", s.rays_handled()},
+    slots.push_back({{"slot", s.slot()},
+                     {"code", Code(s)},
+                     {"address", s.address()},
+                     {"elements", s.elements()},
+                     {"fill", s.fill()},
+                     {"health", s.health()},
+                     {"rays_handled", s.rays_handled()},
                      {"resident_mb", static_cast<double>(s.resident_bytes()) / 1048576.0}});
   j["slots"] = std::move(slots);
   nlohmann::json links = nlohmann::json::array();
@@ -133,8 +138,12 @@ std::string TreeJson(const wire::ClusterStatus& status, const Activity& activity
       const LinkTraffic& l = f.links[i];
       if (l.Empty()) continue;
       const uint64_t rays = l.ray_packets, bytes = l.ray_bytes + l.return_bytes;
-      links.push_back({{"from", i / (n + 1)}, {"to", i % (n + 1)}, {"rays", rays}, {"bytes", bytes},
-                       {"rays_per_s", static_cast<double>(rays) / t}, {"bytes_per_s", static_cast<double>(bytes) / t}});
+      links.push_back({{"from", i / (n + 1)},
+                       {"to", i % (n + 1)},
+                       {"rays", rays},
+                       {"bytes", bytes},
+                       {"rays_per_s", static_cast<double>(rays) / t},
+                       {"bytes_per_s", static_cast<double>(bytes) / t}});
     }
   }
   j["links"] = std::move(links);
@@ -144,11 +153,14 @@ std::string TreeJson(const wire::ClusterStatus& status, const Activity& activity
 std::string CoordinatorMetrics(const wire::ClusterStatus& status, const Activity& a) {
   MetricsText m;
   m.Add("treeray_cluster_slots", "gauge", "Slots in the tree.", status.slot_count());
-  m.Add("treeray_cluster_slots_registered", "gauge", "Slots with a registered node.", status.registered());
+  m.Add("treeray_cluster_slots_registered", "gauge", "Slots with a registered node.",
+        status.registered());
   m.Add("treeray_cluster_spares", "gauge", "Registered spare nodes.", status.spares_size());
-  m.Add("treeray_scene_elements", "gauge", "Elements of the loaded scene.", static_cast<double>(status.elements()));
+  m.Add("treeray_scene_elements", "gauge", "Elements of the loaded scene.",
+        static_cast<double>(status.elements()));
   for (const wire::SlotHealth& s : status.slots())
-    m.Add("treeray_slot_elements", "gauge", "Elements each slot holds.", static_cast<double>(s.elements()),
+    m.Add("treeray_slot_elements", "gauge", "Elements each slot holds.",
+          static_cast<double>(s.elements()),
           {{"slot", std::to_string(s.slot())}, {"code", s.code()}});
   for (const wire::SlotHealth& s : status.slots())
     m.Add("treeray_slot_fill_ratio", "gauge", "Elements over capacity, per slot.", s.fill(),
@@ -157,31 +169,37 @@ std::string CoordinatorMetrics(const wire::ClusterStatus& status, const Activity
     m.Add("treeray_slot_resident_bytes", "gauge", "Resident set of each slot's daemon.",
           static_cast<double>(s.resident_bytes()), {{"slot", std::to_string(s.slot())}});
   for (const wire::SlotHealth& s : status.slots())
-    m.Add("treeray_slot_up", "gauge", "1 when the slot's node answers and is healthy.", s.health() == "ok" ? 1 : 0,
-          {{"slot", std::to_string(s.slot())}});
+    m.Add("treeray_slot_up", "gauge", "1 when the slot's node answers and is healthy.",
+          s.health() == "ok" ? 1 : 0, {{"slot", std::to_string(s.slot())}});
   m.Add("treeray_frames_total", "counter", "Frames rendered (each progressive frame once).",
         static_cast<double>(a.frames.count));
   m.Add("treeray_frame_seconds_total", "counter", "Seconds of frames, summed.", a.frames.seconds);
-  m.Add("treeray_frame_trace_seconds_total", "counter", "Seconds of frames' tracing, summed.", a.trace_seconds);
+  m.Add("treeray_frame_trace_seconds_total", "counter", "Seconds of frames' tracing, summed.",
+        a.trace_seconds);
   m.Add("treeray_placements_total", "counter", "Placements of the scene over the nodes.",
         static_cast<double>(a.placements.count));
-  m.Add("treeray_placement_seconds_total", "counter", "Seconds of placements, summed.", a.placements.seconds);
-  m.Add("treeray_edits_total", "counter", "Edit files applied or refused.", static_cast<double>(a.edits.count));
+  m.Add("treeray_placement_seconds_total", "counter", "Seconds of placements, summed.",
+        a.placements.seconds);
+  m.Add("treeray_edits_total", "counter", "Edit files applied or refused.",
+        static_cast<double>(a.edits.count));
   m.Add("treeray_edit_seconds_total", "counter", "Seconds of edits, summed.", a.edits.seconds);
   for (const auto& [key, n] : a.errors)
-    m.Add("treeray_errors_total", "counter", "Failed frames, placements and edits, by step and code.",
-          static_cast<double>(n), {{"step", key.first}, {"code", key.second}});
+    m.Add("treeray_errors_total", "counter",
+          "Failed frames, placements and edits, by step and code.", static_cast<double>(n),
+          {{"step", key.first}, {"code", key.second}});
   if (a.last) {
     const FrameStats& f = *a.last;
-    m.Add("treeray_last_frame_seconds", "gauge", "The last frame's setup and trace seconds.", f.setup_seconds,
-          {{"phase", "setup"}});
-    m.Add("treeray_last_frame_seconds", "gauge", "The last frame's setup and trace seconds.", f.trace_seconds,
-          {{"phase", "trace"}});
+    m.Add("treeray_last_frame_seconds", "gauge", "The last frame's setup and trace seconds.",
+          f.setup_seconds, {{"phase", "setup"}});
+    m.Add("treeray_last_frame_seconds", "gauge", "The last frame's setup and trace seconds.",
+          f.trace_seconds, {{"phase", "trace"}});
     for (int t = 0; t < kRayTypeCount; ++t)
       m.Add("treeray_last_frame_rays", "gauge", "Rays the last frame traced, by type.",
-            static_cast<double>(f.counters.rays[t]), {{"type", RayTypeName(static_cast<RayType>(t))}});
+            static_cast<double>(f.counters.rays[t]),
+            {{"type", RayTypeName(static_cast<RayType>(t))}});
     for (size_t k = 0; k < f.per_slot.size(); ++k)
-      m.Add("treeray_last_frame_inbox_peak_packets", "gauge", "Most packets in a slot's inbox at once, last frame.",
+      m.Add("treeray_last_frame_inbox_peak_packets", "gauge",
+            "Most packets in a slot's inbox at once, last frame.",
             static_cast<double>(f.per_slot[k].peak_inbox), {{"slot", std::to_string(k + 1)}});
   }
   return m.text();
@@ -214,7 +232,8 @@ std::string EncodeBmp(const Image& image) {
   return out;
 }
 
-absl::StatusOr<std::unique_ptr<HttpServer>> StartWebView(const std::string& address, Coordinator* c) {
+absl::StatusOr<std::unique_ptr<HttpServer>> StartWebView(const std::string& address, Coordinator* c,
+                                                         std::string token) {
   // The cluster's status asks every node: at most once a second, however
   // many pages and scrapers poll.
   struct StatusCache {
@@ -232,7 +251,9 @@ absl::StatusOr<std::unique_ptr<HttpServer>> StartWebView(const std::string& addr
     return cache->status;
   };
   std::map<std::string, HttpServer::Handler> routes;
-  routes["/"] = [](const std::string&) { return HttpResponse{200, "text/html; charset=utf-8", kPage}; };
+  routes["/"] = [](const std::string&) {
+    return HttpResponse{200, "text/html; charset=utf-8", kPage};
+  };
   routes["/api/tree"] = [c, status](const std::string&) {
     return HttpResponse{200, "application/json", TreeJson(status(), c->activity())};
   };
@@ -242,9 +263,10 @@ absl::StatusOr<std::unique_ptr<HttpServer>> StartWebView(const std::string& addr
     return HttpResponse{200, "image/bmp", EncodeBmp(*a.image)};
   };
   routes["/metrics"] = [c, status](const std::string&) {
-    return HttpResponse{200, MetricsText::kContentType, CoordinatorMetrics(status(), c->activity())};
+    return HttpResponse{200, MetricsText::kContentType,
+                        CoordinatorMetrics(status(), c->activity())};
   };
-  return HttpServer::Start(address, std::move(routes));
+  return HttpServer::Start(address, std::move(routes), std::move(token));
 }
 
 }  // namespace treeray

@@ -20,7 +20,9 @@ namespace treeray {
 // Routes: "/" (the page), "/api/tree" (JSON), "/frame.bmp", "/metrics".
 // The frame shown is the coordinator's latest image, kept only with
 // CoordinatorOptions::keep_latest_image.
-absl::StatusOr<std::unique_ptr<HttpServer>> StartWebView(const std::string& address, Coordinator* coordinator);
+absl::StatusOr<std::unique_ptr<HttpServer>> StartWebView(const std::string& address,
+                                                         Coordinator* coordinator,
+                                                         std::string token = "");
 
 // The parts, for tests.
 std::string TreeJson(const wire::ClusterStatus& status, const Activity& activity);

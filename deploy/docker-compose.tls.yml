@@ -3,7 +3,7 @@
 # certificates between the daemons (mTLS), and the coordinator asks clients
 # for the token. The certificates come from compose secrets (files mounted
 # at /run/secrets/); make a test CA with deploy/make-certs.sh:
-#   deploy/make-certs.sh deploy/certs
+#   deploy/make-certs.sh deploy/certs --owner 10001   # the image runs as uid 10001
 #   docker-compose -f deploy/docker-compose.yml -f deploy/docker-compose.tls.yml up -d
 #   build/bin/treeray render scenes/bunny.json -o bunny.png --coordinator 127.0.0.1:7100 \
 #     --tls-ca deploy/certs/ca.pem --token-file deploy/certs/token

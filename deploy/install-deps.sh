@@ -25,6 +25,8 @@ packages=(
   libopenimageio-dev openimageio-tools
   # tests; fuzzing (tests/fuzz: clang with libFuzzer and the sanitizers)
   libgtest-dev libgmock-dev clang-14 libclang-rt-14-dev
+  # the format check (.ci/format.sh)
+  clang-format-14
   # benchmarks and reports
   povray gnuplot-nox python3
   # deployment checks (compose validation, manifest parsing, namespaces)

@@ -7,10 +7,18 @@
 # The certificate names localhost, 127.0.0.1 and each NAME given (host
 # names the daemons are reached by); by default the compose and Kubernetes
 # names. For a real cluster use your own CA and a certificate per host.
-#   deploy/make-certs.sh DIR [NAME...]
+# Keys and the token are mode 0600: readable by their owner alone. With
+# --owner UID[:GID] (as root) they are given to the user the daemons run
+# as: 10001 in deploy/Dockerfile's image, for compose's file secrets.
+#   deploy/make-certs.sh DIR [--owner UID[:GID]] [NAME...]
 set -euo pipefail
-dir="${1:?usage: deploy/make-certs.sh DIR [NAME...]}"
+dir="${1:?usage: deploy/make-certs.sh DIR [--owner UID[:GID]] [NAME...]}"
 shift
+owner=""
+if [ "${1:-}" = "--owner" ]; then
+  owner="${2:?make-certs: --owner needs UID[:GID]}"
+  shift 2
+fi
 names=("$@")
 if [ ${#names[@]} -eq 0 ]; then
   names=(coordinator treeray-coordinator)
@@ -33,6 +41,5 @@ openssl x509 -req -in daemon.csr -CA ca.pem -CAkey ca.key -CAcreateserial -days 
 rm -f daemon.csr daemon.ext ca.srl
 [ -f token ] || openssl rand -hex 24 > token
 chmod 600 ca.key daemon.key token
-# Readable by the daemons' user inside the image (not root there).
-chmod 644 daemon.key token 2> /dev/null || true
+if [ -n "$owner" ]; then chown "$owner" daemon.key token; fi
 echo "make-certs: $dir: ca.pem, daemon.pem/daemon.key (${#names[@]} names + localhost, 127.0.0.1), token"

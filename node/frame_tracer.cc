@@ -1,10 +1,10 @@
 #include "node/frame_tracer.h"
 
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <deque>
 #include <variant>
-
-#include <sys/resource.h>
 
 #include "absl/strings/str_cat.h"
 
@@ -12,10 +12,6 @@ namespace treeray {
 namespace {
 
 constexpr int kPixelsPerIssue = 64;
-// Primaries are issued only while fewer packets than this are in flight in
-// the whole cluster (as last counted), so queues stay bounded whatever the
-// image size: every other packet descends from a primary.
-constexpr int64_t kMaxInFlight = 1 << 16;
 constexpr size_t kPopBatch = 64;
 // The camera's node issues no primaries while this much is queued on its
 // outgoing streams.
@@ -50,7 +46,8 @@ using Message = std::variant<RayPacket, ReturnPacket>;
 class Inbox final : public PacketSink {
  public:
   static constexpr size_t kInboxPackets = 1 << 15;
-  explicit Inbox(std::function<void(size_t, const absl::Status&)> reject) : reject_(std::move(reject)) {}
+  explicit Inbox(std::function<void(size_t, const absl::Status&)> reject)
+      : reject_(std::move(reject)) {}
 
   void Deliver(DecodedBatch b) override {
     absl::MutexLock lock(&mu_);
@@ -110,7 +107,9 @@ class Inbox final : public PacketSink {
   }
 
  private:
-  bool Ready() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !items_.empty() || woken_ || closed_; }
+  bool Ready() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    return !items_.empty() || woken_ || closed_;
+  }
   std::function<void(size_t, const absl::Status&)> reject_;
   absl::Mutex mu_;
   std::deque<Message> items_ ABSL_GUARDED_BY(mu_);
@@ -126,9 +125,13 @@ namespace {
 // own streams, batched per destination; pixel sums into the frame's film.
 class WorkerOutbox : public Outbox {
  public:
-  WorkerOutbox(LinkBuffers& links, Film& film, std::atomic<uint64_t>& sent, std::function<void()> first_pixel,
-               std::function<void(absl::Status)> fail)
-      : links_(links), film_(film), sent_(sent), first_pixel_(std::move(first_pixel)), fail_(std::move(fail)) {
+  WorkerOutbox(LinkBuffers& links, Film& film, std::atomic<uint64_t>& sent,
+               std::function<void()> first_pixel, std::function<void(absl::Status)> fail)
+      : links_(links),
+        film_(film),
+        sent_(sent),
+        first_pixel_(std::move(first_pixel)),
+        fail_(std::move(fail)) {
     pending_.reserve(kBatch);
   }
   ~WorkerOutbox() override { FlushPixels(); }
@@ -170,7 +173,8 @@ class WorkerOutbox : public Outbox {
 
 FrameTracer::FrameTracer(Setup setup)
     : setup_(std::move(setup)),
-      pixels_total_(static_cast<uint64_t>(setup_.settings.image.width) * setup_.settings.image.height),
+      pixels_total_(static_cast<uint64_t>(setup_.settings.image.width) *
+                    setup_.settings.image.height),
       pixel_end_(setup_.settings.end_pixel()),
       cpu_start_(ProcessCpuSeconds()),
       routing_(setup_.c_boxes),
@@ -178,7 +182,8 @@ FrameTracer::FrameTracer(Setup setup)
       links_(setup_.slot, setup_.slot_count, setup_.peers),
       rays_by_worker_(setup_.workers) {
   const ShadingContext shading{setup_.materials, setup_.lights, setup_.settings.render};
-  node_ = std::make_unique<SlotNode>(setup_.slot, setup_.processor, &routing_, shading, setup_.settings.mode);
+  node_ = std::make_unique<RayProtocol>(setup_.slot, setup_.geometry, &routing_, shading,
+                                        setup_.settings.mode);
   film_ = std::make_unique<Film>(static_cast<uint32_t>(pixels_total_));
   WireLimits limits{setup_.slot_count, static_cast<uint32_t>(pixels_total_), setup_.element_count,
                     setup_.settings.render.max_depth};
@@ -214,17 +219,18 @@ absl::Status FrameTracer::error() {
 }
 
 grpc::ServerReadReactor<wire::RayBatch>* FrameTracer::NewReader(wire::ExchangeSummary* summary,
-                                                                 std::shared_ptr<const void> self) {
+                                                                std::shared_ptr<const void> self) {
   return receiver_->NewReader(summary, std::move(self));
 }
 
 bool FrameTracer::IssuePrimaries(Outbox& out, SlotCounters& c) {
   // The camera's node issues the next primaries while the cluster has
   // room and its own streams are not backed up (a slow peer slows it).
-  const int64_t in_flight = setup_.slot_count == 1 ? static_cast<int64_t>(sent_.load() - handled_.load())
-                                                   : cluster_in_flight_.load() + issued_since_poll_.load();
-  if (!IsCamera() || in_flight >= kMaxInFlight || links_.queued_bytes() >= kMaxQueuedBytes ||
-      next_pixel_.load() >= pixel_end_)
+  const int64_t in_flight = setup_.slot_count == 1
+                                ? static_cast<int64_t>(sent_.load() - handled_.load())
+                                : cluster_in_flight_.load() + issued_since_poll_.load();
+  if (!IsCamera() || in_flight >= FrameTracer::kMaxInFlight ||
+      links_.queued_bytes() >= kMaxQueuedBytes || next_pixel_.load() >= pixel_end_)
     return false;
   issuing_.fetch_add(1);
   const RenderSettings& rs = setup_.settings.render;
@@ -238,14 +244,15 @@ bool FrameTracer::IssuePrimaries(Outbox& out, SlotCounters& c) {
     run.clear();
     for (uint64_t pixel = first; pixel < last; ++pixel)
       for (int s = setup_.settings.first_sample(); s < setup_.settings.end_sample(); ++s)
-        run.push_back(
-            MakePrimaryRay(camera_, w, rs.seed, rs.spp, static_cast<uint32_t>(pixel), static_cast<uint32_t>(s)));
+        run.push_back(MakePrimaryRay(camera_, w, rs.seed, rs.spp, static_cast<uint32_t>(pixel),
+                                     static_cast<uint32_t>(s)));
     node_->TraceRun(run, out, c);
   } else {
     for (uint64_t pixel = first; pixel < last; ++pixel) {
       for (int s = setup_.settings.first_sample(); s < setup_.settings.end_sample(); ++s) {
         RayPacket p;
-        p.ray = MakePrimaryRay(camera_, w, rs.seed, rs.spp, static_cast<uint32_t>(pixel), static_cast<uint32_t>(s));
+        p.ray = MakePrimaryRay(camera_, w, rs.seed, rs.spp, static_cast<uint32_t>(pixel),
+                               static_cast<uint32_t>(s));
         node_->StartRay(std::move(p), out, c);
       }
     }
@@ -261,9 +268,12 @@ void FrameTracer::Work(int worker, std::atomic<uint64_t>& handled_total) {
   SlotCounters c;
   {
     LinkBuffers links(setup_.slot, setup_.slot_count, setup_.settings.mode, links_, &traffic);
-    WorkerOutbox out(links, *film_, sent_, [this] {
-      if (!first_pixel_seen_.exchange(true)) first_pixel_seconds_.store(Seconds(start_));
-    }, [this](absl::Status st) { Fail(st); });
+    WorkerOutbox out(
+        links, *film_, sent_,
+        [this] {
+          if (!first_pixel_seen_.exchange(true)) first_pixel_seconds_.store(Seconds(start_));
+        },
+        [this](absl::Status st) { Fail(st); });
     std::vector<Message> batch;
     batch.reserve(kPopBatch);
     int issues_since_flush = 0;

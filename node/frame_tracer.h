@@ -1,9 +1,9 @@
 // One frame at one node: its inbox of packets from peers, the loop each
-// worker runs (take packets, trace them with SlotNode, send what leaves in
+// worker runs (take packets, trace them with RayProtocol, send what leaves in
 // batches on the node's PeerLinks, and at the camera's node issue the
 // primary rays while the cluster has room), and the frame's film and
 // counters. It knows the ray streams only as PeerLinks and ExchangeReceiver;
-// the node's gRPC service (node/node_host.h) validates what the
+// the node's gRPC service (node/node_service.h) validates what the
 // coordinator asks and converts statuses at its edge.
 #pragma once
 
@@ -16,13 +16,13 @@
 
 #include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
+#include "cluster/film.h"
+#include "cluster/scene_wire.h"
 #include "common/camera.h"
-#include "node/film.h"
 #include "node/peer_links.h"
-#include "node/processor.h"
+#include "node/ray_protocol.h"
 #include "node/routing.h"
-#include "node/scene_wire.h"
-#include "node/slot_node.h"
+#include "node/slot_geometry.h"
 
 namespace treeray {
 
@@ -37,7 +37,7 @@ class FrameTracer {
     Slot camera_slot = 0;
     FrameSettings settings;
     std::vector<Box> c_boxes;  // index = slot: the routing table
-    std::shared_ptr<const Processor> processor;
+    std::shared_ptr<const SlotGeometry> geometry;
     // The scene's shading data, kept alive by `owner` for the frame's life.
     const std::vector<Material>* materials = nullptr;
     const std::vector<Light>* lights = nullptr;
@@ -53,6 +53,11 @@ class FrameTracer {
 
   uint64_t id() const { return setup_.id; }
   Slot slot() const { return setup_.slot; }
+  // Primaries are issued only while fewer packets than this are in flight
+  // in the whole cluster (as last counted, with what the camera issued
+  // since), so queues stay bounded whatever the image size: every other
+  // packet descends from a primary.
+  static constexpr int64_t kMaxInFlight = 1 << 16;
 
   // One worker's part of the frame, until Close(); each of the `workers`
   // calls it once. `handled` counts the node's packets across frames.
@@ -86,7 +91,7 @@ class FrameTracer {
   // The reactor for one peer's incoming stream; it holds `self` (this
   // frame's owner) until the stream ends.
   grpc::ServerReadReactor<wire::RayBatch>* NewReader(wire::ExchangeSummary* summary,
-                                                      std::shared_ptr<const void> self);
+                                                     std::shared_ptr<const void> self);
 
  private:
   using Clock = std::chrono::steady_clock;
@@ -103,7 +108,7 @@ class FrameTracer {
   const double cpu_start_;
   RoutingTable routing_;
   Camera camera_;
-  std::unique_ptr<SlotNode> node_;
+  std::unique_ptr<RayProtocol> node_;
   std::unique_ptr<Film> film_;
   std::unique_ptr<Inbox> inbox_;
   std::unique_ptr<ExchangeReceiver> receiver_;

@@ -22,8 +22,8 @@ absl::StatusOr<std::unique_ptr<InProcessNodes>> InProcessNodes::Start(Slot n, in
   out->channels_ = [servers](const std::string& address) -> std::shared_ptr<grpc::Channel> {
     uint32_t k = 0;
     absl::string_view rest = address;
-    if (!absl::ConsumePrefix(&rest, "inproc:") || !absl::SimpleAtoi(rest, &k) || k == 0 || k >= servers->size() ||
-        !(*servers)[k])
+    if (!absl::ConsumePrefix(&rest, "inproc:") || !absl::SimpleAtoi(rest, &k) || k == 0 ||
+        k >= servers->size() || !(*servers)[k])
       return nullptr;
     return (*servers)[k]->InProcessChannel(ClusterChannelArgs());
   };
@@ -35,12 +35,13 @@ absl::StatusOr<std::unique_ptr<InProcessNodes>> InProcessNodes::Start(Slot n, in
     options.threads = threads;
     options.channels = out->channels_;
     options.device = *device;
-    out->hosts_[k] = std::make_unique<NodeHost>(options);
+    out->hosts_[k] = std::make_unique<NodeServiceImpl>(options);
     grpc::ServerBuilder builder;
     builder.SetMaxReceiveMessageSize(kMaxMessageBytes);
     builder.RegisterService(out->hosts_[k].get());
     out->servers_[k] = builder.BuildAndStart();
-    if (!out->servers_[k]) return absl::InternalError(absl::StrCat("slot ", k, ": cannot start its in-process server"));
+    if (!out->servers_[k])
+      return absl::InternalError(absl::StrCat("slot ", k, ": cannot start its in-process server"));
   }
   return out;
 }

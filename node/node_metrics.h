@@ -6,18 +6,18 @@
 // are read at scrape time. Thread-safe.
 #pragma once
 
+#include <grpcpp/grpcpp.h>
+
 #include <cstdint>
 #include <map>
 #include <string>
 #include <utility>
 #include <vector>
 
-#include <grpcpp/grpcpp.h>
-
 #include "absl/synchronization/mutex.h"
 #include "common/process_memory.h"
 #include "node/peer_links.h"
-#include "node/slot_node.h"
+#include "node/ray_protocol.h"
 
 namespace treeray {
 
@@ -54,7 +54,8 @@ class NodeMetrics {
   uint64_t last_peak_inbox_ ABSL_GUARDED_BY(mu_) = 0;
   std::map<Slot, LinkTraffic> links_ ABSL_GUARDED_BY(mu_);  // by destination slot
   std::map<std::string, StepTotals> steps_ ABSL_GUARDED_BY(mu_);
-  std::map<std::pair<std::string, std::string>, uint64_t> errors_ ABSL_GUARDED_BY(mu_);  // (step, code)
+  std::map<std::pair<std::string, std::string>, uint64_t> errors_
+      ABSL_GUARDED_BY(mu_);  // (step, code)
 };
 
 }  // namespace treeray

@@ -5,7 +5,7 @@
 #include <deque>
 
 #include "absl/strings/str_cat.h"
-#include "node/grpc_status.h"
+#include "cluster/grpc_status.h"
 #include "common/tsan_handoff.h"
 
 namespace treeray {
@@ -14,7 +14,8 @@ namespace treeray {
 // when the sink has room (else when it says so).
 class ExchangeReceiver::Reader final : public grpc::ServerReadReactor<wire::RayBatch> {
  public:
-  Reader(const ExchangeReceiver* receiver, wire::ExchangeSummary* summary, std::shared_ptr<const void> keep_alive)
+  Reader(const ExchangeReceiver* receiver, wire::ExchangeSummary* summary,
+         std::shared_ptr<const void> keep_alive)
       : receiver_(receiver), summary_(summary), keep_alive_(std::move(keep_alive)) {
     Read();
   }
@@ -50,8 +51,8 @@ class ExchangeReceiver::Reader final : public grpc::ServerReadReactor<wire::RayB
 ExchangeReceiver::ExchangeReceiver(Slot self, WireLimits limits, PacketSink* sink)
     : self_(self), limits_(limits), sink_(sink) {}
 
-grpc::ServerReadReactor<wire::RayBatch>* ExchangeReceiver::NewReader(wire::ExchangeSummary* summary,
-                                                                   std::shared_ptr<const void> keep_alive) {
+grpc::ServerReadReactor<wire::RayBatch>* ExchangeReceiver::NewReader(
+    wire::ExchangeSummary* summary, std::shared_ptr<const void> keep_alive) {
   return new Reader(this, summary, std::move(keep_alive));
 }
 
@@ -64,7 +65,8 @@ void ExchangeReceiver::Accept(const wire::RayBatch& batch, wire::ExchangeSummary
     std::fprintf(stderr, "treeray: slot %u: rejected %zu packets: %s\n", self_, packets,
                  std::string(decoded.status().message()).c_str());
     summary.set_rejected(summary.rejected() + packets);
-    sink_->Reject(packets, absl::InvalidArgumentError(absl::StrCat("slot ", self_, ": ", decoded.status().message())));
+    sink_->Reject(packets, absl::InvalidArgumentError(
+                               absl::StrCat("slot ", self_, ": ", decoded.status().message())));
     return;
   }
   sink_->Deliver(*std::move(decoded));
@@ -130,8 +132,9 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
       mu_.Await(absl::Condition(&done_));
     }
     if (!status_.ok())
-      return absl::Status(ToAbsl(status_).code(), absl::StrCat("stream from slot ", links_->self_, " to slot ", to_,
-                                                               ": ", status_.error_message()));
+      return absl::Status(ToAbsl(status_).code(),
+                          absl::StrCat("stream from slot ", links_->self_, " to slot ", to_, ": ",
+                                       status_.error_message()));
     if (failed_) return Broken();
     return absl::OkStatus();
   }
@@ -173,7 +176,8 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
 
  private:
   absl::Status Broken() const {
-    return absl::UnavailableError(absl::StrCat("stream from slot ", links_->self_, " to slot ", to_, " broke"));
+    return absl::UnavailableError(
+        absl::StrCat("stream from slot ", links_->self_, " to slot ", to_, " broke"));
   }
   PeerLinks* links_;
   const Slot to_;
@@ -198,22 +202,27 @@ PeerLinks::~PeerLinks() { (void)Close(); }
 void PeerLinks::Queued(uint64_t bytes) {
   const uint64_t now = queued_bytes_.fetch_add(bytes, std::memory_order_relaxed) + bytes;
   uint64_t peak = peak_queued_bytes_.load(std::memory_order_relaxed);
-  while (now > peak && !peak_queued_bytes_.compare_exchange_weak(peak, now, std::memory_order_relaxed)) {
+  while (now > peak &&
+         !peak_queued_bytes_.compare_exchange_weak(peak, now, std::memory_order_relaxed)) {
   }
 }
 
-void PeerLinks::Dequeued(uint64_t bytes) { queued_bytes_.fetch_sub(bytes, std::memory_order_relaxed); }
+void PeerLinks::Dequeued(uint64_t bytes) {
+  queued_bytes_.fetch_sub(bytes, std::memory_order_relaxed);
+}
 
 absl::Status PeerLinks::Send(wire::RayBatch batch) {
   const Slot to = batch.to_slot();
-  if (to < 1 || to > n_ || to == self_) return absl::InternalError(absl::StrCat("slot ", self_, ": no peer slot ", to));
+  if (to < 1 || to > n_ || to == self_)
+    return absl::InternalError(absl::StrCat("slot ", self_, ": no peer slot ", to));
   Stream* s = nullptr;
   {
     absl::MutexLock lock(&mu_);
     if (closed_) return absl::CancelledError(absl::StrCat("slot ", self_, ": links closed"));
     if (!streams_[to]) {
       wire::NodeService::Stub* stub = stub_(to);
-      if (stub == nullptr) return absl::UnavailableError(absl::StrCat("slot ", self_, ": no channel to slot ", to));
+      if (stub == nullptr)
+        return absl::UnavailableError(absl::StrCat("slot ", self_, ": no channel to slot ", to));
       streams_[to] = std::make_unique<Stream>(this, to, stub);
     }
     s = streams_[to].get();
@@ -234,7 +243,8 @@ absl::Status PeerLinks::Close() {
   return st;
 }
 
-LinkBuffers::LinkBuffers(Slot self, Slot n, RecursionMode mode, PeerLinks& links, std::vector<LinkTraffic>* traffic)
+LinkBuffers::LinkBuffers(Slot self, Slot n, RecursionMode mode, PeerLinks& links,
+                         std::vector<LinkTraffic>* traffic)
     : self_(self), mode_(mode), links_(links), traffic_(traffic), writers_(n + 1) {}
 
 BatchWriter& LinkBuffers::WriterFor(Slot to) {

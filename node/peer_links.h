@@ -6,17 +6,18 @@
 // full receiver pushes back through HTTP/2 flow control on its senders.
 #pragma once
 
+#include <grpcpp/grpcpp.h>
+
 #include <atomic>
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <vector>
 
-#include <grpcpp/grpcpp.h>
-
 #include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
-#include "node/wire.h"
+#include "cluster/frame_counters.h"
+#include "cluster/ray_wire.h"
 #include "proto/cluster.grpc.pb.h"
 
 namespace treeray {
@@ -48,18 +49,6 @@ class ExchangeReceiver {
   const Slot self_;
   const WireLimits limits_;
   PacketSink* sink_;
-};
-
-struct LinkTraffic {
-  uint64_t ray_packets = 0, ray_bytes = 0;
-  uint64_t return_packets = 0, return_bytes = 0;
-  void Add(const LinkTraffic& o) {
-    ray_packets += o.ray_packets;
-    ray_bytes += o.ray_bytes;
-    return_packets += o.return_packets;
-    return_bytes += o.return_bytes;
-  }
-  bool Empty() const { return ray_packets + return_packets == 0; }
 };
 
 // One node's streams to its peers for one frame; thread-safe.
@@ -101,7 +90,8 @@ class PeerLinks {
 class LinkBuffers {
  public:
   static constexpr int kBatchPackets = 1024;
-  LinkBuffers(Slot self, Slot n, RecursionMode mode, PeerLinks& links, std::vector<LinkTraffic>* traffic);
+  LinkBuffers(Slot self, Slot n, RecursionMode mode, PeerLinks& links,
+              std::vector<LinkTraffic>* traffic);
 
   void Add(Slot to, const RayPacket& p);
   void Add(Slot to, const ReturnPacket& p);

@@ -4,9 +4,9 @@
 #include <numeric>
 
 #include "absl/strings/str_cat.h"
+#include "cluster/record_codec.h"
+#include "cluster/scene_wire.h"
 #include "common/interval_rules.h"
-#include "node/record_codec.h"
-#include "node/scene_wire.h"
 
 namespace treeray {
 namespace {
@@ -34,21 +34,27 @@ absl::Status SlotPlacement::Add(wire::ElementBatch&& batch) {
   const uint64_t index = batches_.size();
   const char* base = batch.records().data();
   absl::Status st = DecodeElements(
-      batch, limits_.element_count, limits_.materials, [&](ElementId id, const Element& e, absl::string_view record) {
-        if (seen_[id]) return absl::InvalidArgumentError(absl::StrCat("element ", id, " given twice"));
+      batch, limits_.element_count, limits_.materials,
+      [&](ElementId id, const Element& e, absl::string_view record) {
+        if (seen_[id])
+          return absl::InvalidArgumentError(absl::StrCat("element ", id, " given twice"));
         seen_[id] = true;
         boxes_.push_back({id, PaddedBox(e.Bounds())});
-        if (may_pass_on_) records_.push_back(index << 32 | static_cast<uint64_t>(record.data() - base));
-        else builder_->Add(id, e);
+        if (may_pass_on_)
+          records_.push_back(index << 32 | static_cast<uint64_t>(record.data() - base));
+        else
+          builder_->Add(id, e);
         return absl::OkStatus();
       });
   if (st.ok() && may_pass_on_) batches_.push_back(std::move(*batch.mutable_records()));
   if (st.ok())
-    st = CheckFits(boxes_.size(), may_pass_on_ ? kPassingBytesPerElement : kKeptBytesPerElement, "received");
+    st = CheckFits(boxes_.size(), may_pass_on_ ? kPassingBytesPerElement : kKeptBytesPerElement,
+                   "received");
   return st;
 }
 
-absl::Status SlotPlacement::CheckFits(uint64_t count, uint64_t per_element, const char* what) const {
+absl::Status SlotPlacement::CheckFits(uint64_t count, uint64_t per_element,
+                                      const char* what) const {
   const uint64_t memory = limits_.memory_bytes;
   if (memory == 0 || count <= memory / per_element) return absl::OkStatus();
   const uint64_t need = count * per_element;
@@ -61,7 +67,8 @@ absl::string_view SlotPlacement::Record(uint32_t entry) const {
   const std::string& b = batches_[records_[entry] >> 32];
   const size_t at = records_[entry] & 0xFFFFFFFFu;
   // A record ends where the next of its batch begins, or with the batch.
-  const bool next_same = entry + 1 < records_.size() && (records_[entry + 1] >> 32) == (records_[entry] >> 32);
+  const bool next_same =
+      entry + 1 < records_.size() && (records_[entry + 1] >> 32) == (records_[entry] >> 32);
   const size_t end = next_same ? (records_[entry + 1] & 0xFFFFFFFFu) : b.size();
   return absl::string_view(b.data() + at, end - at);
 }
@@ -71,16 +78,16 @@ absl::Status SlotPlacement::Balance() {
   std::vector<bool>().swap(seen_);
   given_->ShrinkToFit();
   // boxes_[i] is entry i: the split's indexes name entries.
-  BatchSplit split = BalanceBatchStep(*state_, std::move(boxes_), limits_.capacity, limits_.slot_count,
-                                      /*indexes_only=*/true);
+  BatchSplit split =
+      BalanceBatchStep(*state_, std::move(boxes_), limits_.capacity, limits_.slot_count,
+                       /*indexes_only=*/true);
   std::vector<TreeElement>().swap(boxes_);
   for (int side = 0; side < 2; ++side) to_child_[side] = std::move(split.to_child_index[side]);
   return CheckFits(state_->size(), kKeptBytesPerElement, "kept");
 }
 
-absl::StatusOr<std::shared_ptr<const Processor>> SlotPlacement::Build(const std::shared_ptr<EmbreeDevice>& device,
-                                                                      const ShadingContext& shading,
-                                                                      double ray_reach) {
+absl::StatusOr<std::shared_ptr<const SlotGeometry>> SlotPlacement::Build(
+    const std::shared_ptr<EmbreeDevice>& device, const ShadingContext& shading, double ray_reach) {
   std::shared_ptr<ElementStore> mine;
   if (!may_pass_on_) {
     // A slot with no children keeps all it was given: the store is its own.
@@ -110,34 +117,36 @@ absl::StatusOr<std::shared_ptr<const Processor>> SlotPlacement::Build(const std:
     };
     for (const auto& [id, entry] : own) {
       batch.AddRecord(Record(entry));
-      if (batch.count() >= 4096)
+      if (batch.count() >= kElementsPerBatch)
         if (absl::Status st = flush(); !st.ok()) return st;
     }
     if (absl::Status st = flush(); !st.ok()) return st;
     mine->ShrinkToFit();
   }
-  auto proc = Processor::Create(device, std::move(mine), shading, ray_reach);
+  auto proc = SlotGeometry::Create(device, std::move(mine), shading, ray_reach);
   if (!proc.ok()) return proc.status();
-  return std::shared_ptr<const Processor>(*std::move(proc));
+  return std::shared_ptr<const SlotGeometry>(*std::move(proc));
 }
 
-absl::StatusOr<std::shared_ptr<const Processor>> SlotPlacement::KeepWhole(
-    std::shared_ptr<const ElementStore> elements, size_t materials, const std::shared_ptr<EmbreeDevice>& device,
-    const ShadingContext& shading, double ray_reach, wire::SlotSummary& out) {
+absl::StatusOr<std::shared_ptr<const SlotGeometry>> SlotPlacement::KeepWhole(
+    std::shared_ptr<const ElementStore> elements, size_t materials,
+    const std::shared_ptr<EmbreeDevice>& device, const ShadingContext& shading, double ray_reach,
+    wire::SlotSummary& out) {
   Box c;
   for (size_t i = 0; i < elements->size(); ++i) {
     if (elements->material(i) >= materials)
       return absl::InvalidArgumentError(absl::StrCat("element ", elements->id(i), ": material ",
-                                                     elements->material(i), " out of range (", materials, ")"));
+                                                     elements->material(i), " out of range (",
+                                                     materials, ")"));
     c.Extend(PaddedBox(elements->Bounds(i)));  // the C box SlotState would hold
   }
   out.set_slot(kRootSlot);
   ToWire(c, *out.mutable_c_box());
   ToWire(c, *out.mutable_subtree_box());
   out.set_elements(elements->size());
-  auto proc = Processor::Create(device, std::move(elements), shading, ray_reach);
+  auto proc = SlotGeometry::Create(device, std::move(elements), shading, ray_reach);
   if (!proc.ok()) return proc.status();
-  return std::shared_ptr<const Processor>(*std::move(proc));
+  return std::shared_ptr<const SlotGeometry>(*std::move(proc));
 }
 
 void SlotPlacement::Summarize(wire::SlotSummary& own) const {

@@ -2,7 +2,7 @@
 // common/interval_tree.h): the elements that reach this slot are checked
 // and gathered, the slot keeps its share and says which go to each child,
 // and builds its intersector from what it keeps. No gRPC here: the node's
-// service (node/node_host.h) streams the batches in and the children's
+// placer (node/slot_placer.h) streams the batches in and the children's
 // shares out.
 #pragma once
 
@@ -13,21 +13,15 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "cluster/scene_wire.h"
+#include "cluster/share_bytes.h"
 #include "common/element_store.h"
 #include "common/embree_device.h"
 #include "common/interval_tree.h"
-#include "node/processor.h"
-#include "node/scene_wire.h"
+#include "node/slot_geometry.h"
 #include "proto/cluster.pb.h"
 
 namespace treeray {
-
-// What a slot holds per element, measured on the 16.8M-triangle
-// displaced mesh over 15 daemons (tests/bench/run_scale_daemons.sh): while
-// elements pass through it (their records, boxes and sort orders), and
-// once it keeps them (its store, interval state and Embree BVH).
-inline constexpr uint64_t kPassingBytesPerElement = 200;
-inline constexpr uint64_t kKeptBytesPerElement = 320;
 
 class SlotPlacement {
  public:
@@ -63,8 +57,8 @@ class SlotPlacement {
   // This slot's intersector over the elements it keeps. A slot with no
   // children (every slot of N = 1, and the leaves) lets go of what it was
   // given first, so that it is not held while Embree builds.
-  absl::StatusOr<std::shared_ptr<const Processor>> Build(const std::shared_ptr<EmbreeDevice>& device,
-                                                         const ShadingContext& shading, double ray_reach);
+  absl::StatusOr<std::shared_ptr<const SlotGeometry>> Build(
+      const std::shared_ptr<EmbreeDevice>& device, const ShadingContext& shading, double ray_reach);
   // This slot's line of the placement reply.
   void Summarize(wire::SlotSummary& out) const;
   // A tree of one slot keeps every element (the rules' childless node):
@@ -72,9 +66,10 @@ class SlotPlacement {
   // whoever holds them (the embedded default's scene), with no copy, no
   // wire and no balancing; `out` gets the slot's summary. Checks every
   // element's material against `materials`.
-  static absl::StatusOr<std::shared_ptr<const Processor>> KeepWhole(
-      std::shared_ptr<const ElementStore> elements, size_t materials, const std::shared_ptr<EmbreeDevice>& device,
-      const ShadingContext& shading, double ray_reach, wire::SlotSummary& out);
+  static absl::StatusOr<std::shared_ptr<const SlotGeometry>> KeepWhole(
+      std::shared_ptr<const ElementStore> elements, size_t materials,
+      const std::shared_ptr<EmbreeDevice>& device, const ShadingContext& shading, double ray_reach,
+      wire::SlotSummary& out);
   std::unique_ptr<SlotState> TakeState() { return std::move(state_); }
 
  private:
@@ -95,7 +90,7 @@ class SlotPlacement {
   std::vector<uint64_t> records_;     // per entry: batch << 32 | offset
   std::unique_ptr<ElementStore> given_ = std::make_unique<ElementStore>();
   std::unique_ptr<VertexSharingBuilder> builder_ = std::make_unique<VertexSharingBuilder>(*given_);
-  std::vector<bool> seen_;  // by id, while elements arrive: none twice
+  std::vector<bool> seen_;          // by id, while elements arrive: none twice
   std::vector<TreeElement> boxes_;  // one per entry, in arrival order
   std::unique_ptr<SlotState> state_;
   // Each child's share as entries (boxes are made again where they

@@ -26,7 +26,8 @@ RoutingTable::RoutingTable(std::vector<Box> c_boxes) : c_boxes_(std::move(c_boxe
   }
   // Children have larger slot numbers: fold them in from the bottom up.
   subtree_boxes_ = c_boxes_;
-  for (Slot k = slot_count(); k > kRootSlot; --k) subtree_boxes_[ParentSlot(k)].Extend(subtree_boxes_[k]);
+  for (Slot k = slot_count(); k > kRootSlot; --k)
+    subtree_boxes_[ParentSlot(k)].Extend(subtree_boxes_[k]);
   ComputePrivateBoxes();
 }
 
@@ -105,7 +106,8 @@ struct RoutingTable::Query {
   bool exact = false;     // a direction component is subnormal: take IntersectSlabs' path
 };
 
-RoutingTable::Query RoutingTable::MakeQuery(const Vec3& o, const Vec3& d, double tmin, double t_limit) {
+RoutingTable::Query RoutingTable::MakeQuery(const Vec3& o, const Vec3& d, double tmin,
+                                            double t_limit) {
   Query q;
   q.o = o;
   q.d = d;
@@ -149,8 +151,9 @@ std::optional<double> RoutingTable::Entry(Slot k, const Vec3& o, const Vec3& d, 
   return BoxEntry(c_boxes_[k], MakeQuery(o, d, tmin, t_limit));
 }
 
-std::optional<RouteStop> RoutingTable::NextByScan(const Vec3& o, const Vec3& d, double tmin, double t_limit,
-                                                  double after_t, Slot after_slot) const {
+std::optional<RouteStop> RoutingTable::NextByScan(const Vec3& o, const Vec3& d, double tmin,
+                                                  double t_limit, double after_t,
+                                                  Slot after_slot) const {
   std::optional<RouteStop> best;
   const Query q = MakeQuery(o, d, tmin, t_limit);
   for (Slot k = 1; k < c_boxes_.size(); ++k) {
@@ -158,7 +161,8 @@ std::optional<RouteStop> RoutingTable::NextByScan(const Vec3& o, const Vec3& d, 
     if (!t) continue;
     const bool after = *t > after_t || (*t == after_t && k > after_slot);
     if (!after) continue;
-    if (!best || *t < best->t_entry || (*t == best->t_entry && k < best->slot)) best = RouteStop{k, *t};
+    if (!best || *t < best->t_entry || (*t == best->t_entry && k < best->slot))
+      best = RouteStop{k, *t};
   }
   return best;
 }
@@ -190,31 +194,35 @@ uint64_t RoutingTable::Descend(Slot from, const Query& q, Skip skip, Visit visit
     // Nearer child first (the left subtree lies lower on k's dividing
     // axis), so that a far one is more often skipped.
     const bool left_first = q.d[DividingAxis(k)] >= 0;
-    for (Slot c : {left_first ? RightSlot(k) : LeftSlot(k), left_first ? LeftSlot(k) : RightSlot(k)})
+    for (Slot c :
+         {left_first ? RightSlot(k) : LeftSlot(k), left_first ? LeftSlot(k) : RightSlot(k)})
       if (c <= n) stack[top++] = c;  // depth <= 31: at most 32 pending
   }
   return tests;
 }
 
-std::optional<RouteStop> RoutingTable::Next(const Vec3& o, const Vec3& d, double tmin, double t_limit,
-                                            double after_t, Slot after_slot, uint64_t* box_tests) const {
+std::optional<RouteStop> RoutingTable::Next(const Vec3& o, const Vec3& d, double tmin,
+                                            double t_limit, double after_t, Slot after_slot,
+                                            uint64_t* box_tests) const {
   // A subtree box holds every C box below it, and the slab test is
   // monotone in the box, so a subtree entered beyond the best stop so far
   // (or missed) holds no better stop. The segment's end is the same for
   // both tests, so what they prune and find is exactly what the scan finds.
   std::optional<RouteStop> best;
   const uint64_t tests = Descend(
-      kRootSlot, MakeQuery(o, d, tmin, t_limit), [&best](double sub) { return best && sub > best->t_entry; },
+      kRootSlot, MakeQuery(o, d, tmin, t_limit),
+      [&best](double sub) { return best && sub > best->t_entry; },
       [&](Slot k, double t) {
         const bool after = t > after_t || (t == after_t && k > after_slot);
-        if (after && (!best || t < best->t_entry || (t == best->t_entry && k < best->slot))) best = RouteStop{k, t};
+        if (after && (!best || t < best->t_entry || (t == best->t_entry && k < best->slot)))
+          best = RouteStop{k, t};
       });
   if (box_tests != nullptr) *box_tests += tests;
   return best;
 }
 
-Slot RoutingTable::Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route, Slot start,
-                        uint64_t* box_tests) const {
+Slot RoutingTable::Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route,
+                        Slot start, uint64_t* box_tests) const {
   // Every C box the segment meets, collected in one descent that skips
   // only the subtrees it misses, then sorted by (entry, slot) as Next
   // orders them. A segment inside a private area meets nothing outside
@@ -238,7 +246,8 @@ Slot RoutingTable::Plan(const Vec3& o, const Vec3& d, double tmin, double t_limi
       from, q, [](double) { return false; }, [](Slot k, double t) { met.emplace_back(t, k); });
   std::sort(met.begin(), met.end());
   route.clear();
-  for (auto it = met.rbegin(); it != met.rend(); ++it) route.push_back(static_cast<uint16_t>(it->second));
+  for (auto it = met.rbegin(); it != met.rend(); ++it)
+    route.push_back(static_cast<uint16_t>(it->second));
   if (box_tests != nullptr) *box_tests += tests;
   return from;
 }

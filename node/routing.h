@@ -12,7 +12,7 @@
 #include <optional>
 #include <vector>
 
-
+#include "cluster/packets.h"
 #include "common/geometry.h"
 #include "common/tree_slots.h"
 
@@ -21,56 +21,6 @@ namespace treeray {
 struct RouteStop {
   Slot slot = 0;
   double t_entry = 0;
-};
-
-// A ray's stops still to come, the next one last. It is computed once,
-// where the ray starts, and travels with it (1 byte a stop), so no later
-// stop searches the tree again: each only checks that its next stop's box
-// still meets the ray's interval, which its best hit may have shortened.
-// Held inline up to kInline stops (no allocation per ray), beyond on the heap.
-class Route {
- public:
-  static constexpr size_t kInline = 14;
-  Route() = default;
-  Route(std::initializer_list<uint16_t> stops) {
-    for (uint16_t k : stops) push_back(k);
-  }
-  bool empty() const { return size_ == 0; }
-  size_t size() const { return size_; }
-  void clear() {
-    size_ = 0;
-    spill_.clear();
-  }
-  void push_back(uint16_t k) {
-    if (size_ < kInline && spill_.empty()) {
-      inline_[size_++] = k;
-      return;
-    }
-    if (spill_.empty()) spill_.assign(inline_.begin(), inline_.begin() + size_);
-    spill_.push_back(k);
-    ++size_;
-  }
-  uint16_t back() const { return spill_.empty() ? inline_[size_ - 1] : spill_.back(); }
-  void pop_back() {
-    --size_;
-    if (!spill_.empty()) spill_.pop_back();
-  }
-  void assign(size_t n, uint16_t k) {
-    clear();
-    for (size_t i = 0; i < n; ++i) push_back(k);
-  }
-  uint16_t operator[](size_t i) const { return spill_.empty() ? inline_[i] : spill_[i]; }
-  bool operator==(const Route& o) const {
-    if (size_ != o.size_) return false;
-    for (size_t i = 0; i < size_; ++i)
-      if ((*this)[i] != o[i]) return false;
-    return true;
-  }
-
- private:
-  uint32_t size_ = 0;
-  std::array<uint16_t, kInline> inline_{};
-  std::vector<uint16_t> spill_;  // all the stops, once more than kInline
 };
 
 class RoutingTable {
@@ -98,26 +48,28 @@ class RoutingTable {
   // misses or enters beyond the best stop found so far, so its cost follows
   // the slots near the ray, not the tree's size. `box_tests`, when given,
   // counts the boxes it tested.
-  std::optional<RouteStop> Next(const Vec3& o, const Vec3& d, double tmin, double t_limit, double after_t,
-                                Slot after_slot, uint64_t* box_tests = nullptr) const;
+  std::optional<RouteStop> Next(const Vec3& o, const Vec3& d, double tmin, double t_limit,
+                                double after_t, Slot after_slot,
+                                uint64_t* box_tests = nullptr) const;
   // Every stop Next would give in turn for the segment [tmin, t_limit]
   // (in (t_entry, slot) order), into `route` with the first stop last.
   // Searches the tree from the deepest slot on the path from `start` (the
   // slot where the ray begins) to the root whose private area holds the
   // segment, else from the root, skipping subtrees the segment misses.
   // Returns the slot the search began at.
-  Slot Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route, Slot start = kRootSlot,
-            uint64_t* box_tests = nullptr) const;
+  Slot Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route,
+            Slot start = kRootSlot, uint64_t* box_tests = nullptr) const;
   // Whether slot k's C box meets the segment: the one test a stop makes.
   bool Meets(Slot k, const Vec3& o, const Vec3& d, double tmin, double t_limit) const {
     return Entry(k, o, d, tmin, t_limit).has_value();
   }
   // The same by testing every slot's C box: the reference Next must equal.
-  std::optional<RouteStop> NextByScan(const Vec3& o, const Vec3& d, double tmin, double t_limit, double after_t,
-                                      Slot after_slot) const;
+  std::optional<RouteStop> NextByScan(const Vec3& o, const Vec3& d, double tmin, double t_limit,
+                                      double after_t, Slot after_slot) const;
   // Where slot k's C box begins along the ray (clamped to tmin); nullopt
   // when the segment misses it.
-  std::optional<double> Entry(Slot k, const Vec3& o, const Vec3& d, double tmin, double t_limit) const;
+  std::optional<double> Entry(Slot k, const Vec3& o, const Vec3& d, double tmin,
+                              double t_limit) const;
 
  private:
   // One ray's segment, set up once for the many box tests of a search.

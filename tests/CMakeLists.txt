@@ -5,7 +5,7 @@ add_library(treeray_testing testing/edit_sequences.cc testing/local_cluster.cc t
 target_include_directories(treeray_testing PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(treeray_testing PUBLIC TREERAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   TREERAY_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
-target_link_libraries(treeray_testing PUBLIC treeray_coordinator GTest::gtest PRIVATE treeray_warnings)
+target_link_libraries(treeray_testing PUBLIC treeray_cli treeray_coordinator GTest::gtest PRIVATE treeray_warnings)
 
 function(treeray_test name)
   add_executable(${name} ${ARGN})
@@ -17,6 +17,7 @@ treeray_test(common_test
   common/animation_test.cc
   common/camera_test.cc
   common/geometry_test.cc
+  common/image_test.cc
   common/intersector_test.cc
   common/slot_intersector_test.cc
   common/interval_rules_test.cc
@@ -32,7 +33,7 @@ treeray_test(common_test
   common/surface_hit_test.cc
   common/tree_slots_test.cc
 )
-treeray_test(node_test node/node_host_test.cc node/peer_links_test.cc node/routing_test.cc node/slot_node_test.cc
+treeray_test(node_test node/node_service_test.cc node/peer_links_test.cc node/routing_test.cc node/ray_protocol_test.cc
              node/wire_test.cc)
 treeray_test(render_test coordinator/cli_test.cc coordinator/coordinator_test.cc coordinator/edit_test.cc coordinator/golden_test.cc coordinator/scene_document_test.cc
   coordinator/memory_test.cc coordinator/progressive_test.cc coordinator/stiff_scene_test.cc)

@@ -2,9 +2,8 @@
 // that its ratios compare like with like. Not a test; never run by CTest.
 //   treeray_bench error-time SCENE OUT.csv [--spps 1,2,...] [--ref 256]
 //   treeray_bench embree-raw SCENE OUT.csv [--repeat R]
-//   treeray_bench frame-raw SCENE OUT.csv [--threads T] [--repeat R] [--image RAW.pfm] [--width W --height H]
-//   treeray_bench export-pov SCENE OUT.pov
-//   treeray_bench compare A.png B.png
+//   treeray_bench frame-raw SCENE OUT.csv [--threads T] [--repeat R] [--image RAW.pfm] [--width W
+//   --height H] treeray_bench export-pov SCENE OUT.pov treeray_bench compare A.png B.png
 //   treeray_bench tree CSV_PREFIX [--elements N] [SCENE...]
 //   treeray_bench routing SCENE OUT.csv [--nodes 7,63,255,1023]
 #include <embree3/rtcore.h>
@@ -17,6 +16,7 @@
 #include <fstream>
 #include <functional>
 #include <numeric>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -28,21 +28,22 @@
 #include "absl/strings/str_split.h"
 #include "common/camera.h"
 #include "common/image.h"
+#include "common/interval_tree.h"
 #include "common/mesh_loader.h"
 #include "common/scene_loader.h"
-#include "coordinator/frame_renderer.h"
-#include "node/processor.h"
-#include "common/interval_tree.h"
 #include "common/scene_tree.h"
+#include "coordinator/embedded_cluster.h"
 #include "node/routing.h"
+#include "node/slot_geometry.h"
 #include "tests/bench/raw_frame.h"
-#include <random>
 
 namespace treeray {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+double Since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
 
 int Die(const absl::Status& st) {
   std::fprintf(stderr, "treeray_bench: %s\n", std::string(st.message()).c_str());
@@ -50,7 +51,8 @@ int Die(const absl::Status& st) {
 }
 
 // Error against run time: spp 1..64 against an spp-`ref` render.
-int ErrorTime(const std::string& scene_path, const std::string& csv, std::vector<int> spps, int ref) {
+int ErrorTime(const std::string& scene_path, const std::string& csv, std::vector<int> spps,
+              int ref) {
   auto scene = LoadSceneFile(scene_path);
   if (!scene.ok()) return Die(scene.status());
   auto render = [&](int spp) {
@@ -70,9 +72,10 @@ int ErrorTime(const std::string& scene_path, const std::string& csv, std::vector
     if (!r.ok()) return Die(r.status());
     auto d = CompareImagesClamped(r->image, reference->image);
     auto lin = CompareImages(r->image, reference->image);
-    out << absl::StrFormat("%s,%d,%.4f,%.6g,%.3f,%.6g,%d,%d,%.3f\n", scene_path, spp, s, d->rmse, d->psnr,
-                           lin->rmse, r->stats.counters.TotalRays(), ref, ref_s);
-    std::printf("%s spp %d: %.3f s, RMSE %.5f, PSNR %.2f dB\n", scene_path.c_str(), spp, s, d->rmse, d->psnr);
+    out << absl::StrFormat("%s,%d,%.4f,%.6g,%.3f,%.6g,%d,%d,%.3f\n", scene_path, spp, s, d->rmse,
+                           d->psnr, lin->rmse, r->stats.counters.TotalRays(), ref, ref_s);
+    std::printf("%s spp %d: %.3f s, RMSE %.5f, PSNR %.2f dB\n", scene_path.c_str(), spp, s, d->rmse,
+                d->psnr);
   }
   return 0;
 }
@@ -91,7 +94,8 @@ int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat)
   auto device = EmbreeDevice::Create();
   if (!device.ok()) return Die(device.status());
   ShadingContext shading{&scene.materials, &scene.lights, scene.render};
-  auto proc = Processor::Create(*device, std::make_shared<const ElementStore>(scene.elements), shading);
+  auto proc =
+      SlotGeometry::Create(*device, std::make_shared<const ElementStore>(scene.elements), shading);
   if (!proc.ok()) return Die(proc.status());
   const SlotIntersector& ours = (*proc)->intersector();
 
@@ -120,20 +124,20 @@ int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat)
   rtcSetSceneBuildQuality(raw, RTC_BUILD_QUALITY_HIGH);
   RTCGeometry g = rtcNewGeometry((*device)->get(), RTC_GEOMETRY_TYPE_TRIANGLE);
   const size_t n = scene.elements.size();
-  auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                                                        3 * sizeof(float), 3 * n));
-  auto* ix = static_cast<unsigned*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
-                                                            3 * sizeof(unsigned), n));
+  auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(
+      g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), 3 * n));
+  auto* ix = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
+      g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), n));
   for (size_t i = 0; i < n; ++i)
     for (int k = 0; k < 3; ++k) {
-      for (int a = 0; a < 3; ++a) v[9 * i + 3 * k + a] = static_cast<float>(scene.elements[i].v[k][a]);
+      for (int a = 0; a < 3; ++a)
+        v[9 * i + 3 * k + a] = static_cast<float>(scene.elements[i].v[k][a]);
       ix[3 * i + k] = static_cast<unsigned>(3 * i + k);
     }
   rtcCommitGeometry(g);
   rtcAttachGeometry(raw, g);
   rtcReleaseGeometry(g);
   rtcCommitScene(raw);
-
 
   uint64_t sink = 0;
   double ours_p = 0, raw_p = 0, ours_s = 0, raw_s = 0;
@@ -170,15 +174,16 @@ int EmbreeRaw(const std::string& scene_path, const std::string& csv, int repeat)
     raw_s += Since(t);
   }
   rtcReleaseScene(raw);
-  const double np = static_cast<double>(primary.size()) * repeat, ns = static_cast<double>(shadow.size()) * repeat;
+  const double np = static_cast<double>(primary.size()) * repeat,
+               ns = static_cast<double>(shadow.size()) * repeat;
   std::ofstream out(csv);
   out << "scene,kind,rays,treeray_mrays_s,raw_embree_mrays_s,ratio\n";
-  out << absl::StrFormat("%s,primary,%d,%.3f,%.3f,%.3f\n", scene_path, primary.size(), np / ours_p / 1e6,
-                         np / raw_p / 1e6, raw_p / ours_p);
-  out << absl::StrFormat("%s,shadow,%d,%.3f,%.3f,%.3f\n", scene_path, shadow.size(), ns / ours_s / 1e6,
-                         ns / raw_s / 1e6, raw_s / ours_s);
-  std::printf("%s primary: treeray %.2f Mrays/s, raw %.2f Mrays/s, ratio %.3f\n", scene_path.c_str(),
-              np / ours_p / 1e6, np / raw_p / 1e6, raw_p / ours_p);
+  out << absl::StrFormat("%s,primary,%d,%.3f,%.3f,%.3f\n", scene_path, primary.size(),
+                         np / ours_p / 1e6, np / raw_p / 1e6, raw_p / ours_p);
+  out << absl::StrFormat("%s,shadow,%d,%.3f,%.3f,%.3f\n", scene_path, shadow.size(),
+                         ns / ours_s / 1e6, ns / raw_s / 1e6, raw_s / ours_s);
+  std::printf("%s primary: treeray %.2f Mrays/s, raw %.2f Mrays/s, ratio %.3f\n",
+              scene_path.c_str(), np / ours_p / 1e6, np / raw_p / 1e6, raw_p / ours_p);
   std::printf("%s shadow:  treeray %.2f Mrays/s, raw %.2f Mrays/s, ratio %.3f (checksum %llu)\n",
               scene_path.c_str(), ns / ours_s / 1e6, ns / raw_s / 1e6, raw_s / ours_s,
               static_cast<unsigned long long>(sink % 1000));
@@ -197,8 +202,8 @@ int ExportPov(const std::string& scene_path, const std::string& pov) {
   const double aspect = static_cast<double>(s->image.width) / s->image.height;
   // Explicit camera vectors: POV-Ray then needs no handedness change.
   auto p = [&](const Vec3& v) { return vec(v); };
-  o << "#version 3.7;\nglobal_settings { assumed_gamma 1.0 max_trace_level " << s->render.max_depth + 1
-    << " ambient_light rgb " << vec(Vec3(1)) << " }\n";
+  o << "#version 3.7;\nglobal_settings { assumed_gamma 1.0 max_trace_level "
+    << s->render.max_depth + 1 << " ambient_light rgb " << vec(Vec3(1)) << " }\n";
   o << "background { color rgb " << vec(s->render.background) << " }\n";
   const Vec3 f = glm::normalize(c.look_at - c.position);
   const Vec3 r = glm::normalize(glm::cross(f, c.up));
@@ -207,7 +212,8 @@ int ExportPov(const std::string& scene_path, const std::string& pov) {
   o << "camera { perspective location " << p(c.position) << " direction " << p(f) << " right "
     << p(r * (2 * h * aspect)) << " up " << p(u * (2 * h)) << " }\n";
   for (const Light& l : s->lights) {
-    const std::string fade = l.falloff == Falloff::kInverseSquare ? " fade_distance 1e-9 fade_power 2" : "";
+    const std::string fade =
+        l.falloff == Falloff::kInverseSquare ? " fade_distance 1e-9 fade_power 2" : "";
     if (l.type == Light::Type::kPoint) {
       // POV-Ray's fade is 2/(1+(d/fd)^2); scaled to 1/d^2 with fd -> 0.
       if (l.falloff == Falloff::kInverseSquare)
@@ -216,14 +222,15 @@ int ExportPov(const std::string& scene_path, const std::string& pov) {
       else
         o << "light_source { " << p(l.position) << " color rgb " << vec(l.color) << " }\n";
     } else if (l.type == Light::Type::kDirectional) {
-      o << "light_source { " << p(-l.direction * 1e6) << " color rgb " << vec(l.color) << " parallel point_at "
-        << p(Vec3(0)) << " }\n";
+      o << "light_source { " << p(-l.direction * 1e6) << " color rgb " << vec(l.color)
+        << " parallel point_at " << p(Vec3(0)) << " }\n";
     } else {
       const int k = std::max(2, static_cast<int>(std::lround(std::sqrt(l.samples))));
       const Vec3 centre = l.corner + 0.5 * (l.edge1 + l.edge2);
       o << "light_source { " << p(centre) << " color rgb "
         << vec(l.falloff == Falloff::kInverseSquare ? l.color * 0.5e18 : l.color) << " area_light "
-        << p(l.edge1) << ", " << p(l.edge2) << ", " << k << ", " << k << " jitter" << fade << " }\n";
+        << p(l.edge1) << ", " << p(l.edge2) << ", " << k << ", " << k << " jitter" << fade
+        << " }\n";
     }
   }
   auto finish = [&](const Material& m) {
@@ -233,13 +240,16 @@ int ExportPov(const std::string& scene_path, const std::string& pov) {
     std::string fin = absl::StrFormat(
         "texture { pigment { color rgb %s %s } finish { ambient %s diffuse %d emission %s",
         vec(emitter ? m.emission : m.diffuse),
-        m.transmit != Vec3(0) ? absl::StrFormat("transmit %.6g", (m.transmit.x + m.transmit.y + m.transmit.z) / 3)
-                              : "",
+        m.transmit != Vec3(0)
+            ? absl::StrFormat("transmit %.6g", (m.transmit.x + m.transmit.y + m.transmit.z) / 3)
+            : "",
         vec(s->render.ambient), emitter ? 0 : 1, emitter ? vec(Vec3(1)) : vec(m.emission));
     if (m.specular != Vec3(0))
-      fin += absl::StrFormat(" phong %.6g phong_size %.6g", m.specular.x, std::max(1.0, m.shininess));
+      fin +=
+          absl::StrFormat(" phong %.6g phong_size %.6g", m.specular.x, std::max(1.0, m.shininess));
     if (m.reflect != Vec3(0) || m.fresnel)
-      fin += m.fresnel ? absl::StrFormat(" reflection { %s, 1 fresnel on } conserve_energy", vec(m.reflect))
+      fin += m.fresnel ? absl::StrFormat(" reflection { %s, 1 fresnel on } conserve_energy",
+                                         vec(m.reflect))
                        : absl::StrFormat(" reflection { %s }", vec(m.reflect));
     fin += " }}";
     if (m.transmit != Vec3(0)) fin += absl::StrFormat(" interior { ior %.6g }", m.ior);
@@ -267,7 +277,8 @@ int ExportPov(const std::string& scene_path, const std::string& pov) {
           return it->second;
         }
       } verts, normals;
-      const bool smooth = std::any_of(tris.begin(), tris.end(), [](const Element& e) { return e.smooth; });
+      const bool smooth =
+          std::any_of(tris.begin(), tris.end(), [](const Element& e) { return e.smooth; });
       std::vector<std::array<size_t, 3>> vi(tris.size()), ni(smooth ? tris.size() : 0);
       for (size_t t = 0; t < tris.size(); ++t) {
         const Element& e = tris[t];
@@ -299,9 +310,11 @@ int ExportPov(const std::string& scene_path, const std::string& pov) {
     for (const Element& e : s->elements) {
       if (e.material != mid) continue;
       if (e.kind == ElementKind::kSphere)
-        o << "sphere { " << p(e.v[0]) << ", " << e.radius << " " << finish(s->materials[mid]) << " }\n";
+        o << "sphere { " << p(e.v[0]) << ", " << e.radius << " " << finish(s->materials[mid])
+          << " }\n";
       if (e.kind == ElementKind::kBox)
-        o << "box { " << p(e.v[0]) << ", " << p(e.v[1]) << " " << finish(s->materials[mid]) << " }\n";
+        o << "box { " << p(e.v[0]) << ", " << p(e.v[1]) << " " << finish(s->materials[mid])
+          << " }\n";
     }
   }
   return o ? 0 : Die(absl::InternalError(absl::StrCat(pov, ": cannot write")));
@@ -315,7 +328,8 @@ int CompareFiles(const std::string& a, const std::string& b) {
   if (!y.ok()) return Die(y.status());
   auto d = CompareImagesClamped(*x, *y, 2.0 / 255);
   if (!d.ok()) return Die(d.status());
-  std::printf("rmse=%.6f psnr_db=%.3f differing_fraction=%.4f\n", d->rmse, d->psnr, d->differing_fraction);
+  std::printf("rmse=%.6f psnr_db=%.3f differing_fraction=%.4f\n", d->rmse, d->psnr,
+              d->differing_fraction);
   return 0;
 }
 
@@ -351,8 +365,9 @@ struct KdResult {
 KdResult MedianSplit(std::vector<TreeElement> els, uint64_t parts) {
   KdResult r;
   std::vector<uint64_t> sizes;
-  std::function<void(std::vector<TreeElement>::iterator, std::vector<TreeElement>::iterator, uint64_t, int)> split =
-      [&](auto b, auto e, uint64_t p, int axis) {
+  std::function<void(std::vector<TreeElement>::iterator, std::vector<TreeElement>::iterator,
+                     uint64_t, int)>
+      split = [&](auto b, auto e, uint64_t p, int axis) {
         const size_t n = e - b;
         if (p <= 1 || n == 0) {
           sizes.push_back(n);
@@ -365,7 +380,8 @@ KdResult MedianSplit(std::vector<TreeElement> els, uint64_t parts) {
           return x.box.Center()[axis] < y.box.Center()[axis];
         });
         const double plane = mid == e ? 0 : mid->box.Center()[axis];
-        for (auto it = b; it != e; ++it) r.straddling += it->box.lo[axis] < plane && it->box.hi[axis] > plane;
+        for (auto it = b; it != e; ++it)
+          r.straddling += it->box.lo[axis] < plane && it->box.hi[axis] > plane;
         split(b, mid, pl, (axis + 1) % 3);
         split(mid, e, p - pl, (axis + 1) % 3);
       };
@@ -388,11 +404,14 @@ int TreeBench(const std::string& csv_prefix, const std::vector<std::string>& sce
         tree.InsertAll(els);
         const double s = Since(t);
         const bool ok = tree.CheckInvariants().ok();
-        out << absl::StrFormat("%d,%s,%d,%.3f,%d,%.4f,%d\n", big, clustered ? "clustered" : "uniform", n, s,
-                               tree.transfers(), tree.Balance().max_over_mean, ok);
-        std::printf("build %zu %s into %u slots: %.3f s, %llu transfers, max/mean %.3f, invariants %s\n", big,
-                    clustered ? "clustered" : "uniform", n, s, static_cast<unsigned long long>(tree.transfers()),
-                    tree.Balance().max_over_mean, ok ? "ok" : "VIOLATED");
+        out << absl::StrFormat("%d,%s,%d,%.3f,%d,%.4f,%d\n", big,
+                               clustered ? "clustered" : "uniform", n, s, tree.transfers(),
+                               tree.Balance().max_over_mean, ok);
+        std::printf(
+            "build %zu %s into %u slots: %.3f s, %llu transfers, max/mean %.3f, invariants %s\n",
+            big, clustered ? "clustered" : "uniform", n, s,
+            static_cast<unsigned long long>(tree.transfers()), tree.Balance().max_over_mean,
+            ok ? "ok" : "VIOLATED");
       }
   }
   // 2. Balance against a median-split k-d partition of the same elements.
@@ -400,7 +419,8 @@ int TreeBench(const std::string& csv_prefix, const std::vector<std::string>& sce
     std::ofstream out(csv_prefix + "_balance.csv");
     // root_share: the root's elements over the mean; elements crossing the
     // root's cut can go to neither child, so no valid tree beats it.
-    out << "input,elements,slots,tree_max_over_mean,root_over_mean,tree_empty_slots,tree_over_capacity,"
+    out << "input,elements,slots,tree_max_over_mean,root_over_mean,tree_empty_slots,tree_over_"
+           "capacity,"
            "kd_max_over_mean,kd_split_or_duplicated,tree_split_or_duplicated\n";
     auto row = [&](const std::string& name, const std::vector<TreeElement>& els) {
       for (Slot n : {7u, 63u, 255u}) {
@@ -409,12 +429,14 @@ int TreeBench(const std::string& csv_prefix, const std::vector<std::string>& sce
         const TreeBalance b = tree.Balance();
         const KdResult kd = MedianSplit(els, n);
         const double root = b.per_slot[0] / b.mean_per_slot;
-        out << absl::StrFormat("%s,%d,%d,%.4f,%.4f,%d,%d,%.4f,%d,0\n", name, els.size(), n, b.max_over_mean, root,
-                               b.empty_slots, b.over_capacity, kd.max_over_mean, kd.straddling);
-        std::printf("balance %-24s N=%3u: tree max/mean %.3f (root %.3f, empty %llu), k-d %.3f with %llu "
-                    "split/duplicated\n", name.c_str(), n, b.max_over_mean, root,
-                    static_cast<unsigned long long>(b.empty_slots), kd.max_over_mean,
-                    static_cast<unsigned long long>(kd.straddling));
+        out << absl::StrFormat("%s,%d,%d,%.4f,%.4f,%d,%d,%.4f,%d,0\n", name, els.size(), n,
+                               b.max_over_mean, root, b.empty_slots, b.over_capacity,
+                               kd.max_over_mean, kd.straddling);
+        std::printf(
+            "balance %-24s N=%3u: tree max/mean %.3f (root %.3f, empty %llu), k-d %.3f with %llu "
+            "split/duplicated\n",
+            name.c_str(), n, b.max_over_mean, root, static_cast<unsigned long long>(b.empty_slots),
+            kd.max_over_mean, static_cast<unsigned long long>(kd.straddling));
       }
     };
     row("generated-uniform-1M", GeneratedElements(1000000, false, 3));
@@ -423,7 +445,8 @@ int TreeBench(const std::string& csv_prefix, const std::vector<std::string>& sce
       auto s = LoadSceneFile(path);
       if (!s.ok()) return Die(s.status());
       std::vector<TreeElement> els;
-      for (ElementId i = 0; i < s->elements.size(); ++i) els.push_back({i, PaddedBox(s->elements[i].Bounds())});
+      for (ElementId i = 0; i < s->elements.size(); ++i)
+        els.push_back({i, PaddedBox(s->elements[i].Bounds())});
       const std::string name = path.substr(path.find_last_of('/') + 1);
       row(name, els);
     }
@@ -451,8 +474,11 @@ int TreeBench(const std::string& csv_prefix, const std::vector<std::string>& sce
     const double per = static_cast<double>(tree.transfers() - before) / moves;
     const bool ok = tree.CheckInvariants().ok();
     out << absl::StrFormat("%d,1023,%d,%.3f,%.0f,%.3f,%d\n", big, moves, s, moves / s, per, ok);
-    std::printf("edits: %d random moves on %zu elements / 1023 slots: %.0f moves/s, %.3f transfers per move, "
-                "invariants %s\n", moves, big, moves / s, per, ok ? "ok" : "VIOLATED");
+    std::printf(
+        "edits: %d random moves on %zu elements / 1023 slots: %.0f moves/s, %.3f transfers per "
+        "move, "
+        "invariants %s\n",
+        moves, big, moves / s, per, ok ? "ok" : "VIOLATED");
   }
   return 0;
 }
@@ -464,10 +490,11 @@ namespace treeray {
 // Routing cost per stop: every route of the camera's primary rays and of
 // rays from element centres in random directions, walked to its end (no
 // hit shortens it), three ways, alternating: planned once where the ray
-// starts and walked (what the nodes do, node/slot_node.cc), by the tree
+// starts and walked (what the nodes do, node/ray_protocol.cc), by the tree
 // search from the root at every stop, and by the scan of every slot; on the
 // scene placed over N slots by the tree's rules.
-int RoutingBench(const std::string& scene_path, const std::string& csv, const std::vector<int>& slot_counts) {
+int RoutingBench(const std::string& scene_path, const std::string& csv,
+                 const std::vector<int>& slot_counts) {
   auto loaded = LoadSceneFile(scene_path);
   if (!loaded.ok()) return Die(loaded.status());
   Scene scene = *loaded;
@@ -482,8 +509,10 @@ int RoutingBench(const std::string& scene_path, const std::string& csv, const st
     rays.push_back({scene.elements[rng() % scene.elements.size()].Bounds().Center(),
                     glm::normalize(Vec3(u(rng), u(rng), u(rng)))});
   std::ofstream out(csv);
-  out << "scene,slots,rays,stops,plan_ns_per_stop,tree_ns_per_stop,scan_ns_per_stop,plan_boxes_per_stop,"
-         "tree_boxes_per_stop,short_rays,short_private_share,short_plan_ns_private,short_plan_ns_root\n";
+  out << "scene,slots,rays,stops,plan_ns_per_stop,tree_ns_per_stop,scan_ns_per_stop,plan_boxes_per_"
+         "stop,"
+         "tree_boxes_per_stop,short_rays,short_private_share,short_plan_ns_private,short_plan_ns_"
+         "root\n";
   // Short segments from element centres (2 % of the scene's size, as a
   // shadow ray to a near light), planned from the element's slot with its
   // private areas and from the root without.
@@ -494,7 +523,8 @@ int RoutingBench(const std::string& scene_path, const std::string& csv, const st
   std::vector<uint32_t> short_ids;
   for (int i = 0; i < 19200 && !scene.elements.empty(); ++i) {
     const uint32_t id = static_cast<uint32_t>(rng() % scene.elements.size());
-    shorts.push_back({scene.elements[id].Bounds().Center(), glm::normalize(Vec3(u(rng), u(rng), u(rng)))});
+    shorts.push_back(
+        {scene.elements[id].Bounds().Center(), glm::normalize(Vec3(u(rng), u(rng), u(rng)))});
     short_ids.push_back(id);
   }
   for (int n : slot_counts) {
@@ -517,7 +547,8 @@ int RoutingBench(const std::string& scene_path, const std::string& csv, const st
       for (const auto& [o, d] : rays) {
         double at = -kInfinity;
         Slot after = 0;
-        while (auto s = table.Next(o, d, 0, kInfinity, at, after, &tests)) at = s->t_entry, after = s->slot, ++stops;
+        while (auto s = table.Next(o, d, 0, kInfinity, at, after, &tests))
+          at = s->t_entry, after = s->slot, ++stops;
         ++stops;  // the last call, which finds the route done
       }
       tree_s += Since(t);
@@ -525,7 +556,8 @@ int RoutingBench(const std::string& scene_path, const std::string& csv, const st
       for (const auto& [o, d] : rays) {
         double at = -kInfinity;
         Slot after = 0;
-        while (auto s = table.NextByScan(o, d, 0, kInfinity, at, after)) at = s->t_entry, after = s->slot, check -= after;
+        while (auto s = table.NextByScan(o, d, 0, kInfinity, at, after))
+          at = s->t_entry, after = s->slot, check -= after;
       }
       scan_s += Since(t);
     }
@@ -538,7 +570,8 @@ int RoutingBench(const std::string& scene_path, const std::string& csv, const st
       auto t = Clock::now();
       for (size_t i = 0; i < shorts.size(); ++i) {
         const auto& [o, d] = shorts[i];
-        if (table.Plan(o, d, 0, short_len, route, slot_of[short_ids[i]]) != kRootSlot) ++short_private;
+        if (table.Plan(o, d, 0, short_len, route, slot_of[short_ids[i]]) != kRootSlot)
+          ++short_private;
         short_stops += route.size();
         while (!route.empty()) check += route.back(), route.pop_back();
       }
@@ -550,20 +583,28 @@ int RoutingBench(const std::string& scene_path, const std::string& csv, const st
       }
       short_root_s += Since(t);
     }
-    if (check != 0) return Die(absl::InternalError("routing: the planned routes and the scan gave different slots"));
+    if (check != 0)
+      return Die(
+          absl::InternalError("routing: the planned routes and the scan gave different slots"));
     const double short_per = static_cast<double>(std::max<uint64_t>(short_stops, 1));
     const double per = static_cast<double>(stops);
-    out << absl::StrFormat("%s,%d,%d,%llu,%.1f,%.1f,%.1f,%.1f,%.1f,%d,%.3f,%.1f,%.1f\n", scene_path, n, rays.size(),
-                           static_cast<unsigned long long>(stops / 3), 1e9 * plan_s / per, 1e9 * tree_s / per,
-                           1e9 * scan_s / per, static_cast<double>(plan_tests) / per, static_cast<double>(tests) / per,
-                           shorts.size(), static_cast<double>(short_private) / (3.0 * shorts.size()),
-                           1e9 * short_private_s / short_per, 1e9 * short_root_s / short_per);
-    std::printf("%s N=%d short rays: %.1f%% searched from a private area, planned %.1f ns/stop (from the root %.1f)\n",
-                scene_path.c_str(), n, 100.0 * short_private / (3.0 * shorts.size()), 1e9 * short_private_s / short_per,
-                1e9 * short_root_s / short_per);
-    std::printf("%s N=%d: %.2f stops/ray, planned %.1f ns/stop (%.1f boxes), tree %.1f ns/stop (%.1f boxes), scan %.1f ns/stop\n",
-                scene_path.c_str(), n, per / 3 / rays.size(), 1e9 * plan_s / per, static_cast<double>(plan_tests) / per,
-                1e9 * tree_s / per, static_cast<double>(tests) / per, 1e9 * scan_s / per);
+    out << absl::StrFormat(
+        "%s,%d,%d,%llu,%.1f,%.1f,%.1f,%.1f,%.1f,%d,%.3f,%.1f,%.1f\n", scene_path, n, rays.size(),
+        static_cast<unsigned long long>(stops / 3), 1e9 * plan_s / per, 1e9 * tree_s / per,
+        1e9 * scan_s / per, static_cast<double>(plan_tests) / per, static_cast<double>(tests) / per,
+        shorts.size(), static_cast<double>(short_private) / (3.0 * shorts.size()),
+        1e9 * short_private_s / short_per, 1e9 * short_root_s / short_per);
+    std::printf(
+        "%s N=%d short rays: %.1f%% searched from a private area, planned %.1f ns/stop (from the "
+        "root %.1f)\n",
+        scene_path.c_str(), n, 100.0 * short_private / (3.0 * shorts.size()),
+        1e9 * short_private_s / short_per, 1e9 * short_root_s / short_per);
+    std::printf(
+        "%s N=%d: %.2f stops/ray, planned %.1f ns/stop (%.1f boxes), tree %.1f ns/stop (%.1f "
+        "boxes), scan %.1f ns/stop\n",
+        scene_path.c_str(), n, per / 3 / rays.size(), 1e9 * plan_s / per,
+        static_cast<double>(plan_tests) / per, 1e9 * tree_s / per, static_cast<double>(tests) / per,
+        1e9 * scan_s / per);
   }
   return 0;
 }
@@ -596,7 +637,8 @@ int ReadBench(const std::string& path, int repeat) {
     if (json) {
       std::ifstream in(path, std::ios::binary);
       const std::string base = std::filesystem::path(path).parent_path().string();
-      auto parsed = StreamScene(in, [&base](const std::string& f) { return base + "/" + f; }, counter);
+      auto parsed = StreamScene(
+          in, [&base](const std::string& f) { return base + "/" + f; }, counter);
       st = parsed.status();
     } else {
       st = ReadMesh(path, [&counter](const MeshVertices&, absl::Span<const MeshTriangle> tris) {
@@ -612,8 +654,8 @@ int ReadBench(const std::string& path, int repeat) {
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (r > 0) best = std::min(best, s);
   }
-  std::printf("file,megabytes,elements,best_s,megabytes_per_s\n%s,%.1f,%llu,%.3f,%.0f\n", path.c_str(), mb,
-              static_cast<unsigned long long>(elements), best, mb / best);
+  std::printf("file,megabytes,elements,best_s,megabytes_per_s\n%s,%.1f,%llu,%.3f,%.0f\n",
+              path.c_str(), mb, static_cast<unsigned long long>(elements), best, mb / best);
   return 0;
 }
 
@@ -647,7 +689,8 @@ int FrameRaw(const std::string& scene_path, const std::string& csv, int threads,
   };
   const double ot = median(ours_s), rt = median(raw_s);
   const TraceCounters& c = ours.stats.counters;
-  const double ours_rays = static_cast<double>(c.TotalRays()), raw_rays = static_cast<double>(raw.total_rays());
+  const double ours_rays = static_cast<double>(c.TotalRays()),
+               raw_rays = static_cast<double>(raw.total_rays());
   auto diff = CompareImagesClamped(ours.image, raw.image);
   if (!diff.ok()) return Die(diff.status());
   if (!raw_image.empty())
@@ -658,14 +701,15 @@ int FrameRaw(const std::string& scene_path, const std::string& csv, int threads,
            "treeray_reflected,treeray_refracted,raw_primary,raw_shadow,raw_reflected,raw_refracted,"
            "treeray_trace_s,raw_trace_s,treeray_mrays_s,raw_mrays_s,ratio,rmse_vs_raw\n";
   const double om = ours_rays / ot / 1e6, rm = raw_rays / rt / 1e6;
-  out << absl::StrFormat("%s,%d,%d,%d,%d,%.0f,%.0f,%d,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f,%.3f,%.3f,%.3f,%.5f\n",
-                         std::filesystem::path(scene_path).stem().string(), scene->image.width,
-                         scene->image.height, scene->render.spp, threads, ours_rays,
-                         raw_rays, c.rays[0], c.rays[1], c.rays[2], c.rays[3], raw.rays[0], raw.rays[1],
-                         raw.rays[2], raw.rays[3], ot, rt, om, rm, om / rm, diff->rmse);
-  std::printf("%s: treeray %.2f Mrays/s (%.0f rays, %.3f s), raw Embree %.2f Mrays/s (%.0f rays, %.3f s): "
-              "%.3fx; RMSE between the images %.5f\n",
-              scene_path.c_str(), om, ours_rays, ot, rm, raw_rays, rt, om / rm, diff->rmse);
+  out << absl::StrFormat(
+      "%s,%d,%d,%d,%d,%.0f,%.0f,%d,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f,%.3f,%.3f,%.3f,%.5f\n",
+      std::filesystem::path(scene_path).stem().string(), scene->image.width, scene->image.height,
+      scene->render.spp, threads, ours_rays, raw_rays, c.rays[0], c.rays[1], c.rays[2], c.rays[3],
+      raw.rays[0], raw.rays[1], raw.rays[2], raw.rays[3], ot, rt, om, rm, om / rm, diff->rmse);
+  std::printf(
+      "%s: treeray %.2f Mrays/s (%.0f rays, %.3f s), raw Embree %.2f Mrays/s (%.0f rays, %.3f s): "
+      "%.3fx; RMSE between the images %.5f\n",
+      scene_path.c_str(), om, ours_rays, ot, rm, raw_rays, rt, om / rm, diff->rmse);
   return 0;
 }
 
@@ -735,6 +779,8 @@ int main(int argc, char** argv) {
     return treeray::ReadBench(a[1], repeat);
   }
   if (a.size() == 3 && a[0] == "export-pov") return treeray::ExportPov(a[1], a[2]);
-  std::fprintf(stderr, "usage: treeray_bench error-time|embree-raw|frame-raw|export-pov SCENE OUT [...] | read FILE\n");
+  std::fprintf(stderr,
+               "usage: treeray_bench error-time|embree-raw|frame-raw|export-pov SCENE OUT [...] | "
+               "read FILE\n");
   return 2;
 }

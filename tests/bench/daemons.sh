@@ -1,6 +1,8 @@
 # Sourced by the benchmarks that start daemons on 127.0.0.1: a scratch
 # folder ($work), the daemons started ($pids, killed at exit), and
-# `await FILE PATTERN` (the first line matching, within 60 s).
+# `await FILE PATTERN` (the first line matching, within 60 s), and a
+# process's resident set now (`rss PID`), its peak (`hwm PID`, kB) and its
+# CPU time (`cpu PID`, user + system, s).
 work="$(mktemp -d)"
 pids=()
 cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; rm -rf "$work"; }
@@ -9,3 +11,6 @@ await() {
   for _ in $(seq 600); do grep -m1 "$2" "$1" 2>/dev/null && return 0; sleep 0.1; done
   echo "no '$2' in $1" >&2; cat "$1" >&2; return 1
 }
+rss() { awk '/VmRSS/ {print $2}' "/proc/$1/status"; }
+hwm() { awk '/VmHWM/ {print $2}' "/proc/$1/status"; }
+cpu() { awk -v t="$(getconf CLK_TCK)" '{printf "%.1f", ($14 + $15) / t}' "/proc/$1/stat"; }

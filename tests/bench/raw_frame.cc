@@ -22,7 +22,9 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using F3 = glm::vec3;
 
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+double Since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
 
 constexpr int kTile = 8;  // pixels on a side: 64 pixels, 64·spp primaries per task
 
@@ -91,8 +93,10 @@ class Tracer {
           for (int y = by; y < std::min(h, by + 2); ++y)
             for (int x = bx; x < std::min(w, bx + 4); ++x) {
               const uint32_t pixel = static_cast<uint32_t>(y * w + x);
-              const RayWork r = MakePrimaryRay(cam_, w, s_.render.seed, spp, pixel, static_cast<uint32_t>(sample));
-              cur_.push_back({F3(r.origin), F3(r.dir), F3(1), pixel, static_cast<uint32_t>(sample), 1, 0, 0});
+              const RayWork r = MakePrimaryRay(cam_, w, s_.render.seed, spp, pixel,
+                                               static_cast<uint32_t>(sample));
+              cur_.push_back(
+                  {F3(r.origin), F3(r.dir), F3(1), pixel, static_cast<uint32_t>(sample), 1, 0, 0});
             }
     bool coherent = true;
     while (!cur_.empty()) {
@@ -150,7 +154,8 @@ class Tracer {
     if (tri && g_.smooth) {
       const float* vn = &g_.tri_normals[9 * static_cast<size_t>(prim)];
       const float u = rh.hit.u[k], v = rh.hit.v[k];
-      const F3 sn = (1 - u - v) * F3(vn[0], vn[1], vn[2]) + u * F3(vn[3], vn[4], vn[5]) + v * F3(vn[6], vn[7], vn[8]);
+      const F3 sn = (1 - u - v) * F3(vn[0], vn[1], vn[2]) + u * F3(vn[3], vn[4], vn[5]) +
+                    v * F3(vn[6], vn[7], vn[8]);
       if (sn != F3(0)) n = glm::normalize(glm::dot(sn, ng) < 0 ? -sn : sn);
     }
     const Vec3 weight(r.weight);
@@ -160,7 +165,9 @@ class Tracer {
       for (size_t li = 0; li < s_.lights.size(); ++li) {
         const Light& light = s_.lights[li];
         const int samples = light.type == Light::Type::kQuad ? light.samples : 1;
-        const Vec3 color = light.type == Light::Type::kQuad ? light.color / static_cast<double>(samples) : light.color;
+        const Vec3 color = light.type == Light::Type::kQuad
+                               ? light.color / static_cast<double>(samples)
+                               : light.color;
         for (int smp = 0; smp < samples; ++smp) {
           F3 l;
           float dist = INFINITY;
@@ -175,7 +182,9 @@ class Tracer {
           }
           const float ndotl = glm::dot(n, l);
           if (ndotl <= 0) continue;
-          const double att = light.falloff == Falloff::kInverseSquare && std::isfinite(dist) ? 1.0 / (dist * dist) : 1.0;
+          const double att = light.falloff == Falloff::kInverseSquare && std::isfinite(dist)
+                                 ? 1.0 / (dist * dist)
+                                 : 1.0;
           Vec3 brdf = m.diffuse * static_cast<double>(ndotl);
           if (m.specular != Vec3(0)) {
             const float rv = glm::dot(2 * ndotl * n - l, -r.d);
@@ -189,14 +198,16 @@ class Tracer {
       }
     }
     if (r.depth >= rs.max_depth || (m.reflect == Vec3(0) && m.transmit == Vec3(0))) return;
-    const SplitWeights sw = SplitReflectTransmit(m.reflect, m.transmit, m.fresnel, m.ior, entering, Vec3(r.d), Vec3(n));
+    const SplitWeights sw =
+        SplitReflectTransmit(m.reflect, m.transmit, m.fresnel, m.ior, entering, Vec3(r.d), Vec3(n));
     auto spawn = [&](RayType type, const F3& o, const F3& d, const Vec3& factor, uint64_t branch) {
       const Vec3 w = weight * factor;
       if (!(w.x > rs.min_weight || w.y > rs.min_weight || w.z > rs.min_weight)) return;
-      next_.push_back({o, d, F3(w), r.pixel, r.sample, r.path * 3 + branch, static_cast<uint8_t>(r.depth + 1),
-                       static_cast<uint8_t>(type)});
+      next_.push_back({o, d, F3(w), r.pixel, r.sample, r.path * 3 + branch,
+                       static_cast<uint8_t>(r.depth + 1), static_cast<uint8_t>(type)});
     };
-    if (sw.reflect != Vec3(0)) spawn(RayType::kReflected, above, glm::normalize(glm::reflect(r.d, n)), sw.reflect, 1);
+    if (sw.reflect != Vec3(0))
+      spawn(RayType::kReflected, above, glm::normalize(glm::reflect(r.d, n)), sw.reflect, 1);
     if (sw.transmit != Vec3(0) && sw.refracted_dir)
       spawn(RayType::kRefracted, OffsetRay(p, -ng), F3(*sw.refracted_dir), sw.transmit, 2);
   }
@@ -217,7 +228,8 @@ class Tracer {
       ray.dir_y[k] = sh.d.y;
       ray.dir_z[k] = sh.d.z;
       ray.tnear[k] = 0;
-      ray.tfar[k] = std::isinf(sh.tfar) ? INFINITY : sh.tfar * (1 - 1e-5f);  // stop short of the light
+      ray.tfar[k] =
+          std::isinf(sh.tfar) ? INFINITY : sh.tfar * (1 - 1e-5f);  // stop short of the light
       ray.time[k] = 0;
       ray.mask[k] = ~0u;
       ray.flags[k] = 0;
@@ -258,12 +270,15 @@ absl::StatusOr<Geometry> BuildGeometry(RTCDevice device, const Scene& s) {
         break;
       case ElementKind::kBox: {
         const Vec3 lo = e.v[0], hi = e.v[1];
-        auto corner = [&](int c) { return Vec3(c & 1 ? hi.x : lo.x, c & 2 ? hi.y : lo.y, c & 4 ? hi.z : lo.z); };
+        auto corner = [&](int c) {
+          return Vec3(c & 1 ? hi.x : lo.x, c & 2 ? hi.y : lo.y, c & 4 ? hi.z : lo.z);
+        };
         // Two triangles per face, wound outward.
         static constexpr int kFaces[6][4] = {{0, 2, 6, 4}, {1, 5, 7, 3}, {0, 4, 5, 1},
                                              {2, 3, 7, 6}, {0, 1, 3, 2}, {4, 6, 7, 5}};
         for (const auto& f : kFaces) {
-          for (const auto& t : {std::array<int, 3>{f[0], f[1], f[2]}, std::array<int, 3>{f[0], f[2], f[3]}}) {
+          for (const auto& t :
+               {std::array<int, 3>{f[0], f[1], f[2]}, std::array<int, 3>{f[0], f[2], f[3]}}) {
             tris.push_back({corner(t[0]), corner(t[1]), corner(t[2])});
             normals.push_back({});
             g.tri_material.push_back(e.material);
@@ -277,10 +292,10 @@ absl::StatusOr<Geometry> BuildGeometry(RTCDevice device, const Scene& s) {
   rtcSetSceneFlags(g.scene, RTC_SCENE_FLAG_ROBUST);
   rtcSetSceneBuildQuality(g.scene, RTC_BUILD_QUALITY_HIGH);
   RTCGeometry tg = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
-  auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(tg, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                                                         3 * sizeof(float), 3 * tris.size()));
-  auto* ix = static_cast<unsigned*>(
-      rtcSetNewGeometryBuffer(tg, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), tris.size()));
+  auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(
+      tg, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), 3 * tris.size()));
+  auto* ix = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
+      tg, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), tris.size()));
   if (g.smooth) g.tri_normals.resize(9 * tris.size());
   for (size_t i = 0; i < tris.size(); ++i)
     for (int k = 0; k < 3; ++k) {
@@ -295,15 +310,16 @@ absl::StatusOr<Geometry> BuildGeometry(RTCDevice device, const Scene& s) {
   rtcReleaseGeometry(tg);
   if (!spheres.empty()) {
     RTCGeometry sg = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_SPHERE_POINT);
-    auto* sv = static_cast<glm::vec4*>(rtcSetNewGeometryBuffer(sg, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT4,
-                                                                sizeof(glm::vec4), spheres.size()));
+    auto* sv = static_cast<glm::vec4*>(rtcSetNewGeometryBuffer(
+        sg, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT4, sizeof(glm::vec4), spheres.size()));
     std::copy(spheres.begin(), spheres.end(), sv);
     rtcCommitGeometry(sg);
     rtcAttachGeometryByID(g.scene, sg, 1);
     rtcReleaseGeometry(sg);
   }
   rtcCommitScene(g.scene);
-  if (rtcGetDeviceError(device) != RTC_ERROR_NONE) return absl::InternalError("raw frame: Embree build failed");
+  if (rtcGetDeviceError(device) != RTC_ERROR_NONE)
+    return absl::InternalError("raw frame: Embree build failed");
   return g;
 }
 
@@ -339,7 +355,8 @@ absl::StatusOr<RawFrame> RenderRawFrame(Scene scene, int threads) {
   for (const auto& r : rays)
     for (int k = 0; k < 4; ++k) out.rays[k] += r[k];
   out.image = Image(w, h);
-  for (size_t i = 0; i < film.size(); ++i) out.image.pixels[i] = film[i] / static_cast<double>(scene.render.spp);
+  for (size_t i = 0; i < film.size(); ++i)
+    out.image.pixels[i] = film[i] / static_cast<double>(scene.render.spp);
   return out;
 }
 

@@ -24,17 +24,8 @@ nodes="${2:-15}"
 spheres="${3:-1000000}"
 random_edits="${4:-1000}"
 out="$here/results"
-work="$(mktemp -d)"
-pids=()
-cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; rm -rf "$work"; }
-trap cleanup EXIT
+source "$here/daemons.sh"  # $work, $pids (killed at exit), await
 mkdir -p "$out"
-await() {  # FILE PATTERN: the line, within 60 s
-  for _ in $(seq 600); do grep -m1 "$2" "$1" 2>/dev/null && return 0; sleep 0.1; done
-  echo "no '$2' in $1" >&2; cat "$1" >&2; return 1
-}
-rss() { awk '/VmRSS/ {print $2}' "/proc/$1/status"; }  # resident set now, kB
-hwm() { awk '/VmHWM/ {print $2}' "/proc/$1/status"; }  # peak resident set, kB
 cli="$build/bin/treeray"
 
 # The scene: spheres (every 1000th named q0, q1, ... for the random

@@ -17,17 +17,8 @@ nodes="${2:-15}"
 nu="${3:-4096}"
 nv="${4:-2048}"
 out="$here/results"
-work="$(mktemp -d)"
-pids=()
-cleanup() { for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null || true; rm -rf "$work"; }
-trap cleanup EXIT
+source "$here/daemons.sh"  # $work, $pids (killed at exit), await
 mkdir -p "$out"
-await() {  # FILE PATTERN: the line, within 60 s
-  for _ in $(seq 600); do grep -m1 "$2" "$1" 2>/dev/null && return 0; sleep 0.1; done
-  echo "no '$2' in $1" >&2; cat "$1" >&2; return 1
-}
-hwm() { awk '/VmHWM/ {print $2}' "/proc/$1/status"; }  # peak resident set, kB
-cpu() { awk -v t="$(getconf CLK_TCK)" '{printf "%.1f", ($14 + $15) / t}' "/proc/$1/stat"; }  # user + system, s
 
 python3 "$root/scenes/gen_displaced.py" "$work/mesh.ply" --nu "$nu" --nv "$nv" --width 512 --height 512 > /dev/null
 "$build/bin/treeray-coordinator" --listen 127.0.0.1:0 --nodes "$nodes" 2> "$work/coordinator.log" & pids+=($!)

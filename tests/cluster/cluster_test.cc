@@ -8,9 +8,8 @@
 #include <fstream>
 #include <functional>
 #include <future>
-#include <thread>
-
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
@@ -36,7 +35,8 @@ class SevenNodeCluster : public ::testing::Test {
     ASSERT_TRUE(st.ok()) << st;
   }
   static void TearDownTestSuite() {
-    EXPECT_TRUE(cluster_->Stop()) << "a daemon did not stop cleanly on SIGTERM\n" << cluster_->Log(0);
+    EXPECT_TRUE(cluster_->Stop()) << "a daemon did not stop cleanly on SIGTERM\n"
+                                  << cluster_->Log(0);
     delete cluster_;
   }
   static LocalCluster* cluster_;
@@ -50,15 +50,18 @@ struct Case {
 
 TEST_F(SevenNodeCluster, RemoteRenderIsBitIdenticalToEmbeddedOneSlot) {
   ScratchDir dir;
-  for (const Case& c : {Case{"cornell-obj.json", RecursionMode::kAccumulate}, Case{"bunny.json", RecursionMode::kReturn},
-                        Case{"spheres.json", RecursionMode::kAccumulate}, Case{"cornell.json", RecursionMode::kReturn},
-                        Case{"stiff-glass.json", RecursionMode::kReturn}, Case{"stiff-far.json", RecursionMode::kAccumulate},
+  for (const Case& c : {Case{"cornell-obj.json", RecursionMode::kAccumulate},
+                        Case{"bunny.json", RecursionMode::kReturn},
+                        Case{"spheres.json", RecursionMode::kAccumulate},
+                        Case{"cornell.json", RecursionMode::kReturn},
+                        Case{"stiff-glass.json", RecursionMode::kReturn},
+                        Case{"stiff-far.json", RecursionMode::kAccumulate},
                         Case{"stiff-grazing.json", RecursionMode::kReturn}}) {
     SCOPED_TRACE(c.scene);
-    const std::string out = dir.path() + "/remote.pfm", stats = dir.path() + "/stats.json";
-    const RunResult r = RunCli(absl::StrCat("render ", ScenePath(c.scene), " -o ", out, " --width 96 --height 72",
-                                            " --mode ", RecursionModeName(c.mode), " --coordinator ",
-                                            cluster_->coordinator(), " --stats ", stats));
+    const std::string out = dir.path() + "/remote.f64", stats = dir.path() + "/stats.json";
+    const RunResult r = RunCli(absl::StrCat(
+        "render ", ScenePath(c.scene), " -o ", out, " --width 96 --height 72", " --mode ",
+        RecursionModeName(c.mode), " --coordinator ", cluster_->coordinator(), " --stats ", stats));
     ASSERT_EQ(r.exit_code, 0) << r.output;
     auto remote = ReadImage(out);
     ASSERT_TRUE(remote.ok()) << remote.status();
@@ -66,8 +69,8 @@ TEST_F(SevenNodeCluster, RemoteRenderIsBitIdenticalToEmbeddedOneSlot) {
     ASSERT_TRUE(local.ok()) << local.status();
     // Bit for bit: the remote image went through a float PFM, so the
     // embedded one goes through one too.
-    ASSERT_TRUE(WriteImage(local->image, dir.path() + "/local.pfm").ok());
-    auto embedded = ReadImage(dir.path() + "/local.pfm");
+    ASSERT_TRUE(WriteImage(local->image, dir.path() + "/local.f64").ok());
+    auto embedded = ReadImage(dir.path() + "/local.f64");
     ASSERT_TRUE(embedded.ok()) << embedded.status();
     auto diff = CompareImages(*remote, *embedded, 0);
     ASSERT_TRUE(diff.ok()) << diff.status();
@@ -84,14 +87,17 @@ TEST_F(SevenNodeCluster, RemoteRenderIsBitIdenticalToEmbeddedOneSlot) {
 // error), and the last equals a one-pass render's bit for bit.
 TEST_F(SevenNodeCluster, ProgressivePassesEndInTheOnePassImage) {
   ScratchDir dir;
-  const std::string one = dir.path() + "/one.pfm", three = dir.path() + "/three.pfm";
-  const std::string args = absl::StrCat(" --width 64 --height 48 --spp 4 --coordinator ", cluster_->coordinator());
+  const std::string one = dir.path() + "/one.f64", three = dir.path() + "/three.f64";
+  const std::string args =
+      absl::StrCat(" --width 64 --height 48 --spp 4 --coordinator ", cluster_->coordinator());
   RunResult r = RunCli(absl::StrCat("render ", ScenePath("cornell.json"), " -o ", one, args));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  r = RunCli(absl::StrCat("render ", ScenePath("cornell.json"), " -o ", three, args, " --passes 3 --tiles 2"));
+  r = RunCli(absl::StrCat("render ", ScenePath("cornell.json"), " -o ", three, args,
+                          " --passes 3 --tiles 2"));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("tile 1/2 of pass 1/3: pixels 0..1535"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("tile 2/2 of pass 3/3: pixels 1536..3071"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("tile 2/2 of pass 3/3: pixels 1536..3071"), std::string::npos)
+      << r.output;
   EXPECT_NE(r.output.find("pass 1/3: 1 of 4 spp"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("pass 2/3: 2 of 4 spp"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("pass 3/3: 4 of 4 spp"), std::string::npos) << r.output;
@@ -100,9 +106,11 @@ TEST_F(SevenNodeCluster, ProgressivePassesEndInTheOnePassImage) {
   ASSERT_TRUE(a.ok() && b.ok());
   EXPECT_EQ(a->pixels, b->pixels);
   // More passes than samples: bad input, exit 2.
-  r = RunCli(absl::StrCat("render ", ScenePath("cornell.json"), " -o ", three, args, " --passes 5"));
+  r = RunCli(
+      absl::StrCat("render ", ScenePath("cornell.json"), " -o ", three, args, " --passes 5"));
   EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("passes: 5 is not between 1 and the frame's 4 samples per pixel"), std::string::npos)
+  EXPECT_NE(r.output.find("passes: 5 is not between 1 and the frame's 4 samples per pixel"),
+            std::string::npos)
       << r.output;
 }
 
@@ -114,7 +122,8 @@ TEST_F(SevenNodeCluster, StatusListsEverySlotHealthy) {
     const std::string& addr = cluster_->node_address(k);
     const size_t at = r.output.find(addr);
     ASSERT_NE(at, std::string::npos) << addr << "\n" << r.output;
-    const std::string line = r.output.substr(r.output.rfind('\n', at) + 1, r.output.find('\n', at) - r.output.rfind('\n', at) - 1);
+    const std::string line = r.output.substr(
+        r.output.rfind('\n', at) + 1, r.output.find('\n', at) - r.output.rfind('\n', at) - 1);
     EXPECT_EQ(line.substr(0, line.find(' ')), std::to_string(k)) << line;
     EXPECT_NE(line.find(" ok"), std::string::npos) << line;
   }
@@ -125,8 +134,8 @@ TEST_F(SevenNodeCluster, BadInputIsReportedAsBadInput) {
   const std::string scene = dir.Write("bad.json", R"({"image": {"width": 8, "height": 8},
     "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "vfov_deg": 40},
     "objects": [{"type": "sphere", "center": [0, 0, -3], "radius": -1}]})");
-  const RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/x.png --coordinator ",
-                                          cluster_->coordinator()));
+  const RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(),
+                                          "/x.png --coordinator ", cluster_->coordinator()));
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("objects[0].radius"), std::string::npos) << r.output;
 }
@@ -142,20 +151,23 @@ TEST_F(SevenNodeCluster, BadElementDeepInABigUploadFailsNamingItAndPlacesNothing
     "lights": [{"type": "point", "position": [0, 4, 0]}], "objects": [)";
   std::string good = head, bad = head;
   for (int i = 0; i < 100000; ++i) {
-    const std::string sphere = absl::StrCat(i ? "," : "", R"({"type": "sphere", "center": [)", i % 100 - 50, ", ",
-                                            (i / 100) % 100 - 50, ", ", -100 - i / 10000, R"(], "radius": )");
+    const std::string sphere =
+        absl::StrCat(i ? "," : "", R"({"type": "sphere", "center": [)", i % 100 - 50, ", ",
+                     (i / 100) % 100 - 50, ", ", -100 - i / 10000, R"(], "radius": )");
     good += sphere + "0.4}";
     bad += sphere + (i == 87654 ? "0}" : "0.4}");
   }
   good += "]}";
   bad += "]}";
-  const std::string cli = absl::StrCat(" -o ", dir.path(), "/x.pfm --coordinator ", cluster_->coordinator());
+  const std::string cli =
+      absl::StrCat(" -o ", dir.path(), "/x.f64 --coordinator ", cluster_->coordinator());
   RunResult r = RunCli("render " + dir.Write("good.json", good) + cli);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   auto placed_lines = [&] {
     size_t n = 0;
     for (int k = 1; k <= 7; ++k)
-      for (size_t at = 0; (at = cluster_->Log(k).find("placed:", at)) != std::string::npos; ++at) ++n;
+      for (size_t at = 0; (at = cluster_->Log(k).find("placed:", at)) != std::string::npos; ++at)
+        ++n;
     return n;
   };
   const size_t placed_before = placed_lines();
@@ -165,8 +177,9 @@ TEST_F(SevenNodeCluster, BadElementDeepInABigUploadFailsNamingItAndPlacesNothing
   EXPECT_NE(r.output.find("objects[87654].radius"), std::string::npos) << r.output;
 
   // A binary PLY of 60000 faces whose face 50000 names a vertex it lacks.
-  std::string ply = "ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
-                    "property float z\nelement face 60000\nproperty list uchar int vertex_indices\nend_header\n";
+  std::string ply =
+      "ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+      "property float z\nelement face 60000\nproperty list uchar int vertex_indices\nend_header\n";
   for (float v : {0.f, 0.f, -5.f, 1.f, 0.f, -5.f, 0.f, 1.f, -5.f, 1.f, 1.f, -5.f})
     ply.append(reinterpret_cast<const char*>(&v), sizeof v);
   for (int f = 1; f <= 60000; ++f) {
@@ -175,8 +188,8 @@ TEST_F(SevenNodeCluster, BadElementDeepInABigUploadFailsNamingItAndPlacesNothing
     ply.append(reinterpret_cast<const char*>(idx), sizeof idx);
   }
   dir.Write("big.ply", ply);
-  r = RunCli("render " +
-             dir.Write("mesh.json", head + R"({"type": "mesh", "file": "big.ply"}]})") + cli);
+  r = RunCli("render " + dir.Write("mesh.json", head + R"({"type": "mesh", "file": "big.ply"}]})") +
+             cli);
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("objects[0].file"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("face 50000"), std::string::npos) << r.output;
@@ -187,7 +200,8 @@ TEST_F(SevenNodeCluster, BadElementDeepInABigUploadFailsNamingItAndPlacesNothing
 }
 
 TEST_F(SevenNodeCluster, NodeAskingForASlotOutsideTheTreeIsRefused) {
-  const std::string cmd = absl::StrCat("timeout 10 ", TREERAY_BIN_DIR, "/treeray-node --listen 127.0.0.1:0 --coordinator ",
+  const std::string cmd = absl::StrCat("timeout 10 ", TREERAY_BIN_DIR,
+                                       "/treeray-node --listen 127.0.0.1:0 --coordinator ",
                                        cluster_->coordinator(), " --slot 9 2>&1");
   FILE* p = popen(cmd.c_str(), "r");
   std::string out;
@@ -207,39 +221,45 @@ TEST_F(SevenNodeCluster, NodeAskingForASlotOutsideTheTreeIsRefused) {
 // limit itself is tested on the streams (peer_links_test.cc).
 TEST_F(SevenNodeCluster, StalledNodeDelaysTheFrameButChangesNothing) {
   ScratchDir dir;
-  const std::string args = absl::StrCat("render ", ScenePath("spheres.json"), " --width 400 --height 300 --mode return",
-                                        " --coordinator ", cluster_->coordinator());
-  RunResult r = RunCli(args + " -o " + dir.path() + "/a.pfm");
+  const std::string args =
+      absl::StrCat("render ", ScenePath("spheres.json"), " --width 400 --height 300 --mode return",
+                   " --coordinator ", cluster_->coordinator());
+  RunResult r = RunCli(args + " -o " + dir.path() + "/a.f64");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const size_t log_before = cluster_->Log(7).size();
   auto render = std::async(std::launch::async, [&] {
-    return RunCli(args + " -o " + dir.path() + "/b.pfm --stats " + dir.path() + "/b.json");
+    return RunCli(args + " -o " + dir.path() + "/b.f64 --stats " + dir.path() + "/b.json");
   });
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
-  while (cluster_->Log(7).find("frame", log_before) == std::string::npos && std::chrono::steady_clock::now() < until)
+  while (cluster_->Log(7).find("frame", log_before) == std::string::npos &&
+         std::chrono::steady_clock::now() < until)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  ASSERT_NE(cluster_->Log(7).find("frame", log_before), std::string::npos) << "the frame never started";
+  ASSERT_NE(cluster_->Log(7).find("frame", log_before), std::string::npos)
+      << "the frame never started";
   cluster_->Pause(7);
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
   cluster_->Resume(7);
   ASSERT_EQ(render.wait_for(std::chrono::seconds(60)), std::future_status::ready) << "render hangs";
   r = render.get();
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  auto a = ReadImage(dir.path() + "/a.pfm");
-  auto b = ReadImage(dir.path() + "/b.pfm");
+  auto a = ReadImage(dir.path() + "/a.f64");
+  auto b = ReadImage(dir.path() + "/b.f64");
   ASSERT_TRUE(a.ok() && b.ok());
   EXPECT_EQ(a->pixels, b->pixels);
   std::ifstream sf(dir.path() + "/b.json");
   const nlohmann::json j = nlohmann::json::parse(sf);
-  const uint64_t rays = j["rays"]["total"], queued = j["peak_queued_bytes"], inbox = j["peak_inbox_packets"];
+  const uint64_t rays = j["rays"]["total"], queued = j["peak_queued_bytes"],
+                 inbox = j["peak_inbox_packets"];
   EXPECT_GT(rays, 900000u / 4);
   // 2^16 packets in flight at <= 64 bytes each is 4 MiB; twice that for
   // the batches' framing and the returns.
   EXPECT_LE(queued, 8u << 20) << "of " << rays << " rays";
   EXPECT_LE(inbox, (1u << 15) + 7 * 1024);
-  std::printf("stalled 1.5 s: peak queued %llu bytes on a node's streams, peak inbox %llu packets, %llu rays\n",
-              static_cast<unsigned long long>(queued), static_cast<unsigned long long>(inbox),
-              static_cast<unsigned long long>(rays));
+  std::printf(
+      "stalled 1.5 s: peak queued %llu bytes on a node's streams, peak inbox %llu packets, %llu "
+      "rays\n",
+      static_cast<unsigned long long>(queued), static_cast<unsigned long long>(inbox),
+      static_cast<unsigned long long>(rays));
 }
 
 TEST(ClusterFailure, KilledNodeFailsTheRenderNamingItWithinTenSeconds) {
@@ -249,23 +269,27 @@ TEST(ClusterFailure, KilledNodeFailsTheRenderNamingItWithinTenSeconds) {
   // Long enough to be killed mid-frame: bunny at spp 64.
   auto render = std::async(std::launch::async, [&] {
     return RunCli(absl::StrCat("render ", ScenePath("bunny.json"), " -o ", dir.path(),
-                               "/x.png --spp 64 --wait-for-node 2s --coordinator ", cluster.coordinator()));
+                               "/x.png --spp 64 --wait-for-node 2s --coordinator ",
+                               cluster.coordinator()));
   });
   // Wait (bounded) until the frame runs at the camera's slot's neighbours.
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
-  while (cluster.Log(4).find("frame") == std::string::npos && std::chrono::steady_clock::now() < until)
+  while (cluster.Log(4).find("frame") == std::string::npos &&
+         std::chrono::steady_clock::now() < until)
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   ASSERT_NE(cluster.Log(4).find("frame"), std::string::npos) << "the frame never started";
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   const auto killed = std::chrono::steady_clock::now();
   cluster.Kill(4);
   ASSERT_EQ(render.wait_for(std::chrono::seconds(20)), std::future_status::ready) << "render hangs";
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - killed).count();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - killed).count();
   const RunResult r = render.get();
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("slot 4"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find(cluster.node_address(4)), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("no spare or returning node came within 2s"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("no spare or returning node came within 2s"), std::string::npos)
+      << r.output;
   EXPECT_LT(seconds, 10.0);
   std::printf("render failed %.2f s after the kill: %s", seconds, r.output.c_str());
   EXPECT_TRUE(cluster.Stop()) << "a surviving daemon did not stop cleanly";
@@ -279,26 +303,29 @@ class LostNode : public ::testing::Test {
  protected:
   // A smaller frame under ThreadSanitizer, so that the kill still lands mid-frame
   // and the frame ends within the waits.
-  static constexpr const char* kArgs =
-      kSlowdown > 1 ? " --width 160 --height 120 --spp 8 --mode return" : " --width 320 --height 240 --spp 24 --mode return";
+  static constexpr const char* kArgs = kSlowdown > 1
+                                           ? " --width 160 --height 120 --spp 8 --mode return"
+                                           : " --width 320 --height 240 --spp 24 --mode return";
   // Renders bunny to `out` through the cluster, nothing disturbed.
   static RunResult RenderUndisturbed(LocalCluster& cluster, const std::string& out) {
-    return RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", out, " --coordinator ",
-                               cluster.coordinator()));
+    return RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", out,
+                               " --coordinator ", cluster.coordinator()));
   }
   // Renders bunny, and once node `victim`'s frame runs, calls `disturb`.
   RunResult RenderDisturbed(LocalCluster& cluster, int victim, const std::string& out,
                             const std::function<void()>& disturb) {
     const size_t log_before = cluster.Log(victim).size();
     auto render = std::async(std::launch::async, [&] {
-      return RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", out, " --stats ", out,
-                                 ".json --wait-for-node 20s --coordinator ", cluster.coordinator()));
+      return RunCli(absl::StrCat("render ", ScenePath("bunny.json"), kArgs, " -o ", out,
+                                 " --stats ", out, ".json --wait-for-node 20s --coordinator ",
+                                 cluster.coordinator()));
     });
     const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
     while (cluster.Log(victim).find("frame", log_before) == std::string::npos &&
            std::chrono::steady_clock::now() < until)
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    EXPECT_NE(cluster.Log(victim).find("frame", log_before), std::string::npos) << "the frame never started";
+    EXPECT_NE(cluster.Log(victim).find("frame", log_before), std::string::npos)
+        << "the frame never started";
     std::this_thread::sleep_for(std::chrono::milliseconds(150));
     disturb();
     if (render.wait_for(std::chrono::seconds(90 * kSlowdown)) != std::future_status::ready)
@@ -321,18 +348,22 @@ TEST_F(LostNode, SpareTakesTheSlotAndTheImageIsExact) {
   ASSERT_TRUE(spare.ok()) << spare.status();
   EXPECT_EQ(cluster.SlotOf(*spare), 0);
   RunResult r = RunCli(absl::StrCat("status --coordinator ", cluster.coordinator()));
-  EXPECT_NE(r.output.find("spares: " + cluster.node_address(*spare)), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("spares: " + cluster.node_address(*spare)), std::string::npos)
+      << r.output;
   ScratchDir dir;
-  r = RenderUndisturbed(cluster, dir.path() + "/a.pfm");
+  r = RenderUndisturbed(cluster, dir.path() + "/a.f64");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto t0 = std::chrono::steady_clock::now();
-  r = RenderDisturbed(cluster, 4, dir.path() + "/b.pfm", [&] { cluster.Kill(4); });
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  r = RenderDisturbed(cluster, 4, dir.path() + "/b.f64", [&] { cluster.Kill(4); });
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   ASSERT_EQ(r.exit_code, 0) << r.output << cluster.Log(0);
   EXPECT_NE(r.output.find("slot 4 lost at "), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("refilled from spare " + cluster.node_address(*spare) + " in "), std::string::npos) << r.output;
-  ExpectSameImage(dir.path() + "/a.pfm", dir.path() + "/b.pfm");
-  std::ifstream sf(dir.path() + "/b.pfm.json");
+  EXPECT_NE(r.output.find("refilled from spare " + cluster.node_address(*spare) + " in "),
+            std::string::npos)
+      << r.output;
+  ExpectSameImage(dir.path() + "/a.f64", dir.path() + "/b.f64");
+  std::ifstream sf(dir.path() + "/b.f64.json");
   const nlohmann::json j = nlohmann::json::parse(sf);
   ASSERT_EQ(j["events"].size(), 1u) << j["events"];
   // The spare says it holds slot 4 at its next heartbeat (5 s).
@@ -343,7 +374,8 @@ TEST_F(LostNode, SpareTakesTheSlotAndTheImageIsExact) {
   r = RunCli(absl::StrCat("status --coordinator ", cluster.coordinator()));
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("7 of 7 slots registered"), std::string::npos) << r.output;
-  std::printf("killed mid-frame, replaced by the spare; the render took %.2f s: %s", seconds, r.output.c_str());
+  std::printf("killed mid-frame, replaced by the spare; the render took %.2f s: %s", seconds,
+              r.output.c_str());
   EXPECT_TRUE(cluster.Stop());
 }
 
@@ -351,17 +383,18 @@ TEST_F(LostNode, TheSlotsOwnNodeReturningCompletesTheFrame) {
   LocalCluster cluster;
   ASSERT_TRUE(cluster.Start(3, 1).ok());
   ScratchDir dir;
-  RunResult r = RenderUndisturbed(cluster, dir.path() + "/a.pfm");
+  RunResult r = RenderUndisturbed(cluster, dir.path() + "/a.f64");
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  r = RenderDisturbed(cluster, 2, dir.path() + "/b.pfm", [&] {
+  r = RenderDisturbed(cluster, 2, dir.path() + "/b.f64", [&] {
     cluster.Kill(2);
     std::this_thread::sleep_for(std::chrono::milliseconds(800));
     EXPECT_TRUE(cluster.Restart(2).ok());
   });
   ASSERT_EQ(r.exit_code, 0) << r.output << cluster.Log(0);
   EXPECT_NE(r.output.find("slot 2 lost at "), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("its node returned at " + cluster.node_address(2)), std::string::npos) << r.output;
-  ExpectSameImage(dir.path() + "/a.pfm", dir.path() + "/b.pfm");
+  EXPECT_NE(r.output.find("its node returned at " + cluster.node_address(2)), std::string::npos)
+      << r.output;
+  ExpectSameImage(dir.path() + "/a.f64", dir.path() + "/b.f64");
   EXPECT_TRUE(cluster.Stop());
 }
 
@@ -372,14 +405,17 @@ TEST_F(LostNode, ARestartedCoordinatorFailsTheRenderInFlightAndRelearnsItsNodes)
   LocalCluster cluster;
   ASSERT_TRUE(cluster.Start(3, 1).ok());
   ScratchDir dir;
-  RunResult r = RenderUndisturbed(cluster, dir.path() + "/a.pfm");
+  RunResult r = RenderUndisturbed(cluster, dir.path() + "/a.f64");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto t0 = std::chrono::steady_clock::now();
-  r = RenderDisturbed(cluster, 1, dir.path() + "/b.pfm", [&] { EXPECT_TRUE(cluster.RestartCoordinator().ok()); });
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  r = RenderDisturbed(cluster, 1, dir.path() + "/b.f64",
+                      [&] { EXPECT_TRUE(cluster.RestartCoordinator().ok()); });
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("coordinator " + cluster.coordinator()), std::string::npos) << r.output;
-  EXPECT_EQ(r.output.find("TLS"), std::string::npos) << "no transport hint once the upload got through: " << r.output;
+  EXPECT_EQ(r.output.find("TLS"), std::string::npos)
+      << "no transport hint once the upload got through: " << r.output;
   EXPECT_LT(seconds, 20.0 * kSlowdown);
   const std::string failed = r.output;
   // Nodes heartbeat every 5 s and register again with the new coordinator.
@@ -389,10 +425,11 @@ TEST_F(LostNode, ARestartedCoordinatorFailsTheRenderInFlightAndRelearnsItsNodes)
     if (r.output.find("3 of 3 slots registered") != std::string::npos) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
   } while (std::chrono::steady_clock::now() < until);
-  ASSERT_NE(r.output.find("3 of 3 slots registered"), std::string::npos) << r.output << cluster.Log(0);
-  r = RenderUndisturbed(cluster, dir.path() + "/c.pfm");
+  ASSERT_NE(r.output.find("3 of 3 slots registered"), std::string::npos)
+      << r.output << cluster.Log(0);
+  r = RenderUndisturbed(cluster, dir.path() + "/c.f64");
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  ExpectSameImage(dir.path() + "/a.pfm", dir.path() + "/c.pfm");
+  ExpectSameImage(dir.path() + "/a.f64", dir.path() + "/c.f64");
   std::printf("the render in flight ended %.2f s after it began: %s", seconds, failed.c_str());
   EXPECT_TRUE(cluster.Stop());
 }
@@ -401,20 +438,21 @@ TEST(ClusterFailure, RestartedNodeIsRefilledFromTheKeptScene) {
   LocalCluster cluster;
   ASSERT_TRUE(cluster.Start(3, 1).ok());
   ScratchDir dir;
-  const std::string args = absl::StrCat("render ", ScenePath("cornell-obj.json"), " --width 64 --height 48 --coordinator ",
-                                        cluster.coordinator());
-  RunResult r = RunCli(args + " -o " + dir.path() + "/a.pfm");
+  const std::string args =
+      absl::StrCat("render ", ScenePath("cornell-obj.json"),
+                   " --width 64 --height 48 --coordinator ", cluster.coordinator());
+  RunResult r = RunCli(args + " -o " + dir.path() + "/a.f64");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   cluster.Kill(2);
-  r = RunCli(args + " -o " + dir.path() + "/b.pfm --wait-for-node 1s");
+  r = RunCli(args + " -o " + dir.path() + "/b.f64 --wait-for-node 1s");
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("slot 2"), std::string::npos) << r.output;
   // The same slot comes back empty (another port); the coordinator still
   // holds the scene and places it again before the frame.
   ASSERT_TRUE(cluster.Restart(2).ok());
-  r = RunCli(args + " -o " + dir.path() + "/c.pfm");
+  r = RunCli(args + " -o " + dir.path() + "/c.f64");
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  auto a = ReadImage(dir.path() + "/a.pfm"), c = ReadImage(dir.path() + "/c.pfm");
+  auto a = ReadImage(dir.path() + "/a.f64"), c = ReadImage(dir.path() + "/c.f64");
   ASSERT_TRUE(a.ok() && c.ok());
   auto diff = CompareImages(*a, *c, 1e-5);
   ASSERT_TRUE(diff.ok());
@@ -432,9 +470,10 @@ TEST(ClusterCapacity, ShareBeyondANodesMemoryFailsPlacementNamingTheSlot) {
   cluster.SetNodeArgs(2, {"--memory", "1M"});
   ASSERT_TRUE(cluster.Start(3, 1).ok());
   ScratchDir dir;
-  const std::string args = absl::StrCat("render ", ScenePath("bunny.json"), " --width 48 --height 36 --coordinator ",
-                                        cluster.coordinator());
-  RunResult r = RunCli(args + " -o " + dir.path() + "/a.pfm");
+  const std::string args =
+      absl::StrCat("render ", ScenePath("bunny.json"), " --width 48 --height 36 --coordinator ",
+                   cluster.coordinator());
+  RunResult r = RunCli(args + " -o " + dir.path() + "/a.f64");
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("slot 2"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("does not fit"), std::string::npos) << r.output;
@@ -442,8 +481,27 @@ TEST(ClusterCapacity, ShareBeyondANodesMemoryFailsPlacementNamingTheSlot) {
   EXPECT_EQ(cluster.Log(0).find("frame"), std::string::npos) << cluster.Log(0);
   cluster.SetNodeArgs(2, {});
   ASSERT_TRUE(cluster.Restart(2).ok());
-  r = RunCli(args + " -o " + dir.path() + "/b.pfm");
+  r = RunCli(args + " -o " + dir.path() + "/b.f64");
   EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(cluster.Stop());
+}
+
+// The root too: it refuses while the scene streams in, and the message is
+// its own (the slot, the bytes it needs, the bytes --memory gives it), not
+// that the stream stopped.
+TEST(ClusterCapacity, ARootThatCannotHoldWhatPassesThroughItSaysSo) {
+  LocalCluster cluster;
+  cluster.SetNodeArgs(1, {"--memory", "3M"});
+  ASSERT_TRUE(cluster.Start(3, 1).ok());
+  ScratchDir dir;
+  const RunResult r =
+      RunCli(absl::StrCat("render ", ScenePath("bunny.json"), " --width 48 --height 36 -o ",
+                          dir.path(), "/a.f64 --coordinator ", cluster.coordinator()));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("slot 1"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("does not fit"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("the node has 3145728 (--memory)"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("stopped taking"), std::string::npos) << r.output;
   EXPECT_TRUE(cluster.Stop());
 }
 
@@ -452,12 +510,13 @@ TEST(ClusterCapacity, SceneBeyondTheClustersMemoryFailsBeforePlacement) {
   for (int k = 1; k <= 3; ++k) cluster.SetNodeArgs(k, {"--memory", "2M"});
   ASSERT_TRUE(cluster.Start(3, 1).ok());
   ScratchDir dir;
-  RunResult r = RunCli(absl::StrCat("render ", ScenePath("bunny.json"), " -o ", dir.path(), "/a.pfm --coordinator ",
-                                    cluster.coordinator()));
+  RunResult r = RunCli(absl::StrCat("render ", ScenePath("bunny.json"), " -o ", dir.path(),
+                                    "/a.f64 --coordinator ", cluster.coordinator()));
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("does not fit the cluster"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("6291456 together"), std::string::npos) << r.output;
-  for (int k = 1; k <= 3; ++k) EXPECT_EQ(cluster.Log(k).find("placed:"), std::string::npos) << cluster.Log(k);
+  for (int k = 1; k <= 3; ++k)
+    EXPECT_EQ(cluster.Log(k).find("placed:"), std::string::npos) << cluster.Log(k);
   EXPECT_TRUE(cluster.Stop());
 }
 

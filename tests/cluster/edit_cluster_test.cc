@@ -4,10 +4,10 @@
 // edited scene file, the tree checked by `treeray status --check`.
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <fstream>
-#include <sstream>
-
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -29,14 +29,21 @@ using ::treeray::testing::RunCli;
 using ::treeray::testing::RunResult;
 using ::treeray::testing::ScratchDir;
 
-MeshResolver AsIs() {
-  return [](const std::string& f) { return f; };
+// The scenes name their mesh beside them, as a scene sent to a
+// coordinator must (coordinator/upload_rules.h): the scratch folder links
+// the project's meshes.
+constexpr char kMeshBesideTheScene[] = "meshes/CornellBox-Original.obj";
+void LinkMeshes(const ScratchDir& dir) {
+  std::filesystem::create_directory_symlink(::treeray::testing::ScenePath("meshes"),
+                                            dir.path() + "/meshes");
 }
 
-// A fresh embedded render of `json` through a float file, as the remote
-// image came (positions relative to `origin` when given).
-Image Fresh(const ScratchDir& dir, const std::string& json, std::optional<Vec3> origin = std::nullopt) {
-  auto scene = ParseScene(json, AsIs());
+// A fresh embedded render of `json`, its meshes beside it in `dir`
+// (positions relative to `origin` when given): compared in doubles with
+// the remote image, which comes as a .f64 file (every bit kept).
+Image Fresh(const ScratchDir& dir, const std::string& json,
+            std::optional<Vec3> origin = std::nullopt) {
+  auto scene = ParseScene(json, dir.path());
   EXPECT_TRUE(scene.ok()) << scene.status();
   RenderOptions o;
   o.nodes = 3;
@@ -44,11 +51,7 @@ Image Fresh(const ScratchDir& dir, const std::string& json, std::optional<Vec3> 
   o.origin = origin;
   auto r = RenderFrame(*std::move(scene), o);
   EXPECT_TRUE(r.ok()) << r.status();
-  if (!r.ok()) return Image();
-  const std::string path = dir.path() + "/fresh.pfm";
-  EXPECT_TRUE(WriteImage(r->image, path).ok());
-  auto back = ReadImage(path);
-  return back.ok() ? *back : Image();
+  return r.ok() ? r->image : Image();
 }
 
 double MaxDifference(const std::string& path, const Image& want) {
@@ -65,17 +68,19 @@ TEST(LiveEditsOnDaemons, SeededEditsMatchFreshRendersTheTreeHoldsAndASpareGetsTh
   ASSERT_TRUE(cluster.Start(7, 1).ok());
   ASSERT_TRUE(cluster.AddSpare().ok());
   ScratchDir dir;
-  EditSequence seq(21, 40, /*camera_ops=*/false);
+  EditSequence seq(21, 40, /*camera_ops=*/false, kMeshBesideTheScene);
+  LinkMeshes(dir);
   const std::string c = " --coordinator " + cluster.coordinator();
   const std::string scene = dir.Write("scene.json", seq.scene_json());
-  RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/first.pfm", c));
+  RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/first.f64", c));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   // Edit files go ten to a `treeray edit` call (each its own edit at the
   // coordinator); the tree is checked every 50 and the image every 100.
   const int edits = kSlowdown > 1 ? 40 : 300;
   for (int i = 10; i <= edits; i += 10) {
     std::string files;
-    for (int j = i - 9; j <= i; ++j) absl::StrAppend(&files, " ", dir.Write(absl::StrCat("e", j, ".json"), seq.Next(6)));
+    for (int j = i - 9; j <= i; ++j)
+      absl::StrAppend(&files, " ", dir.Write(absl::StrCat("e", j, ".json"), seq.Next(6)));
     r = RunCli("edit" + files + c);
     ASSERT_EQ(r.exit_code, 0) << r.output;
     ASSERT_EQ(r.output.find("placed again"), std::string::npos) << r.output;
@@ -85,7 +90,7 @@ TEST(LiveEditsOnDaemons, SeededEditsMatchFreshRendersTheTreeHoldsAndASpareGetsTh
       EXPECT_NE(r.output.find("tree invariants: ok"), std::string::npos) << r.output;
     }
     if (i % 100 == 0 || i == edits) {
-      const std::string out = dir.path() + "/live.pfm";
+      const std::string out = dir.path() + "/live.f64";
       r = RunCli(absl::StrCat("render -o ", out, c));
       ASSERT_EQ(r.exit_code, 0) << r.output;
       ASSERT_EQ(MaxDifference(out, Fresh(dir, seq.scene_json())), 0) << "after edit " << i;
@@ -96,7 +101,7 @@ TEST(LiveEditsOnDaemons, SeededEditsMatchFreshRendersTheTreeHoldsAndASpareGetsTh
   // A node lost now is refilled from the edited scene: the spare's image
   // equals the fresh one too.
   cluster.Kill(3);
-  const std::string out = dir.path() + "/refilled.pfm";
+  const std::string out = dir.path() + "/refilled.f64";
   r = RunCli(absl::StrCat("render -o ", out, c, " --wait-for-node ", 20 * kSlowdown, "s"));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("refilled from spare"), std::string::npos) << r.output;
@@ -104,9 +109,11 @@ TEST(LiveEditsOnDaemons, SeededEditsMatchFreshRendersTheTreeHoldsAndASpareGetsTh
   r = RunCli("status --check" + c);
   EXPECT_EQ(r.exit_code, 0) << r.output;
   // A bad edit: exit 2 naming the operation; the image stays.
-  r = RunCli(absl::StrCat("edit ", dir.Write("bad.json", R"({"edits": [{"op": "remove", "name": "nope"}]})"), c));
+  r = RunCli(absl::StrCat(
+      "edit ", dir.Write("bad.json", R"({"edits": [{"op": "remove", "name": "nope"}]})"), c));
   EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("edits[0].name: no object is named \"nope\""), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("edits[0].name: no object is named \"nope\""), std::string::npos)
+      << r.output;
   r = RunCli(absl::StrCat("render -o ", out, c));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_EQ(MaxDifference(out, Fresh(dir, seq.scene_json())), 0);
@@ -129,14 +136,16 @@ TEST(LiveEditsOnDaemons, AnimateTenFramesEqualsTenFreshRenders) {
   LocalCluster cluster;
   ASSERT_TRUE(cluster.Start(7, 1).ok());
   ScratchDir dir;
-  EditSequence seq(5, 20, false);
+  EditSequence seq(5, 20, false, kMeshBesideTheScene);
+  LinkMeshes(dir);
   const std::string scene = dir.Write("scene.json", seq.scene_json());
   const std::string anim = dir.Write("anim.json", kAnimation);
-  for (const std::string& where : {" --coordinator " + cluster.coordinator(), std::string(" --nodes 7")}) {
+  for (const std::string& where :
+       {" --coordinator " + cluster.coordinator(), std::string(" --nodes 7")}) {
     SCOPED_TRACE(where);
     const std::string stats = dir.path() + "/stats.json";
-    const RunResult r =
-        RunCli(absl::StrCat("animate ", scene, " ", anim, " -o ", dir.path(), "/f%02d.pfm --stats ", stats, where));
+    const RunResult r = RunCli(absl::StrCat("animate ", scene, " ", anim, " -o ", dir.path(),
+                                            "/f%02d.f64 --stats ", stats, where));
     ASSERT_EQ(r.exit_code, 0) << r.output;
     std::ifstream sf(stats);
     const nlohmann::json frames = nlohmann::json::parse(sf);
@@ -144,14 +153,18 @@ TEST(LiveEditsOnDaemons, AnimateTenFramesEqualsTenFreshRenders) {
     auto animation = ParseAnimation(kAnimation);
     ASSERT_TRUE(animation.ok());
     const nlohmann::json first = nlohmann::json::parse(seq.scene_json());
-    const Vec3 origin(first["camera"]["position"][0].get<double>(), first["camera"]["position"][1].get<double>(),
+    const Vec3 origin(first["camera"]["position"][0].get<double>(),
+                      first["camera"]["position"][1].get<double>(),
                       first["camera"]["position"][2].get<double>());
     std::string json = seq.scene_json();
     for (int k = 0; k < 10; ++k) {
-      auto edited = ApplyEdits(json, FrameEdits(*animation, k, first["camera"].dump()), AsIs());
+      auto edited = ApplyEdits(json, FrameEdits(*animation, k, first["camera"].dump()),
+                               [&dir](const std::string& f) { return dir.path() + "/" + f; });
       ASSERT_TRUE(edited.ok()) << edited.status();
       json = edited->json;
-      EXPECT_EQ(MaxDifference(absl::StrFormat("%s/f%02d.pfm", dir.path(), k), Fresh(dir, json, origin)), 0)
+      EXPECT_EQ(
+          MaxDifference(absl::StrFormat("%s/f%02d.f64", dir.path(), k), Fresh(dir, json, origin)),
+          0)
           << "frame " << k;
       EXPECT_FALSE(frames[k]["replaced"].get<bool>()) << "frame " << k;
     }

@@ -3,9 +3,10 @@
 // gRPC calls to every method with bytes that are no message, and ray
 // batches and uploads of random content) leaves every daemon healthy and
 // the next render bit-identical to the one before. Seeded and bounded.
-#include <gtest/gtest.h>
-
 #include <arpa/inet.h>
+#include <grpcpp/generic/generic_stub.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -13,14 +14,11 @@
 #include <chrono>
 #include <random>
 
-#include <grpcpp/generic/generic_stub.h>
-#include <grpcpp/grpcpp.h>
-
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
 #include "common/image.h"
-#include "node/node_host.h"
+#include "node/node_service.h"
 #include "proto/cluster.grpc.pb.h"
 #include "tests/testing/local_cluster.h"
 #include "tests/testing/test_support.h"
@@ -64,7 +62,8 @@ void SendRaw(const std::string& address, const std::string& bytes) {
 }
 
 // Calls `method` with `bytes` as the request, whatever it expects.
-grpc::Status CallGeneric(grpc::GenericStub& stub, const std::string& method, const std::string& bytes) {
+grpc::Status CallGeneric(grpc::GenericStub& stub, const std::string& method,
+                         const std::string& bytes) {
   grpc::Slice slice(bytes);
   grpc::ByteBuffer request(&slice, 1), response;
   grpc::ClientContext ctx;
@@ -83,20 +82,21 @@ TEST(Garbage, OnEveryPortLeavesTheClusterHealthyAndItsImagesUnchanged) {
   LocalCluster cluster;
   ASSERT_TRUE(cluster.Start(3, 1).ok());
   ScratchDir dir;
-  const std::string render = absl::StrCat("render ", ScenePath("cornell-obj.json"),
-                                          " --width 64 --height 48 --mode return --coordinator ", cluster.coordinator());
-  RunResult r = RunCli(render + " -o " + dir.path() + "/before.pfm");
+  const std::string render =
+      absl::StrCat("render ", ScenePath("cornell-obj.json"),
+                   " --width 64 --height 48 --mode return --coordinator ", cluster.coordinator());
+  RunResult r = RunCli(render + " -o " + dir.path() + "/before.f64");
   ASSERT_EQ(r.exit_code, 0) << r.output;
 
   std::mt19937_64 rng(20261217);
   std::vector<std::string> ports = {cluster.coordinator()};
   for (int k = 1; k <= 3; ++k) ports.push_back(cluster.node_address(k));
   const std::string preface = "PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n";
-  const std::vector<std::string> node_methods = {"Configure", "Place", "StartFrame", "Poll",   "CollectFrame",
-                                                 "AbortFrame", "GetStatus", "Exchange", "Edit", "Extreme",
-                                                 "Inspect"};
-  const std::vector<std::string> coordinator_methods = {"Register", "UploadScene", "Render", "Status", "EditScene",
-                                                        "InspectTree"};
+  const std::vector<std::string> node_methods = {
+      "Configure", "Place",    "StartFrame", "Poll",    "CollectFrame", "AbortFrame",
+      "GetStatus", "Exchange", "Edit",       "Extreme", "Inspect"};
+  const std::vector<std::string> coordinator_methods = {"Register", "UploadScene", "Render",
+                                                        "Status",   "EditScene",   "InspectTree"};
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
   size_t raw = 0, calls = 0, batches = 0, uploads = 0;
   for (int round = 0; round < 30 && std::chrono::steady_clock::now() < until; ++round) {
@@ -112,9 +112,12 @@ TEST(Garbage, OnEveryPortLeavesTheClusterHealthyAndItsImagesUnchanged) {
         // when they parse: garbage for them is bytes that cannot (a
         // length-delimited field running past the end).
         const bool changes = m == "Configure" || m == "Place" || m == "Register";
-        const std::string bytes = changes ? std::string("\x22\x7f", 2) + RandomBytes(rng, 100) : RandomBytes(rng, 512);
-        (void)CallGeneric(generic, absl::StrCat("/treeray.wire.", coordinator ? "CoordinatorService/" : "NodeService/", m),
-                          bytes);
+        const std::string bytes =
+            changes ? std::string("\x22\x7f", 2) + RandomBytes(rng, 100) : RandomBytes(rng, 512);
+        (void)CallGeneric(
+            generic,
+            absl::StrCat("/treeray.wire.", coordinator ? "CoordinatorService/" : "NodeService/", m),
+            bytes);
         ++calls;
       }
       if (coordinator) {
@@ -127,7 +130,8 @@ TEST(Garbage, OnEveryPortLeavesTheClusterHealthyAndItsImagesUnchanged) {
         for (int i = 0; i < 3; ++i) {
           wire::FileChunk chunk;
           chunk.set_is_scene(i == 0 || rng() % 2 == 0);
-          chunk.set_path(absl::StrCat("f", rng() % 1000, rng() % 2 ? ".ply" : ".obj"));  // a string field: UTF-8
+          chunk.set_path(absl::StrCat("f", rng() % 1000,
+                                      rng() % 2 ? ".ply" : ".obj"));  // a string field: UTF-8
           chunk.set_data(RandomBytes(rng, 2048));
           writer->Write(chunk);
         }
@@ -157,8 +161,10 @@ TEST(Garbage, OnEveryPortLeavesTheClusterHealthyAndItsImagesUnchanged) {
       }
     }
   }
-  std::printf("sent %zu raw garbage connections, %zu garbage calls, %zu random ray batches, %zu random uploads\n", raw,
-              calls, batches, uploads);
+  std::printf(
+      "sent %zu raw garbage connections, %zu garbage calls, %zu random ray batches, %zu random "
+      "uploads\n",
+      raw, calls, batches, uploads);
   // A well-formed edit that would remove real elements, without the
   // placement's key: refused, nothing removed.
   for (int k = 1; k <= 3; ++k) {
@@ -184,13 +190,14 @@ TEST(Garbage, OnEveryPortLeavesTheClusterHealthyAndItsImagesUnchanged) {
   }
   r = RunCli("status --coordinator " + cluster.coordinator());
   EXPECT_EQ(r.exit_code, 0) << r.output;
-  r = RunCli(render + " -o " + dir.path() + "/after.pfm");
+  r = RunCli(render + " -o " + dir.path() + "/after.f64");
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  auto a = ReadImage(dir.path() + "/before.pfm"), b = ReadImage(dir.path() + "/after.pfm");
+  auto a = ReadImage(dir.path() + "/before.f64"), b = ReadImage(dir.path() + "/after.f64");
   ASSERT_TRUE(a.ok() && b.ok());
   auto diff = CompareImages(*a, *b, 0);
   ASSERT_TRUE(diff.ok()) << diff.status();
-  EXPECT_EQ(diff->max_abs, 0.0) << r.output << cluster.Log(0) << cluster.Log(1) << cluster.Log(2) << cluster.Log(3);
+  EXPECT_EQ(diff->max_abs, 0.0) << r.output << cluster.Log(0) << cluster.Log(1) << cluster.Log(2)
+                                << cluster.Log(3);
   EXPECT_TRUE(cluster.Stop()) << "a daemon did not survive the garbage";
 }
 

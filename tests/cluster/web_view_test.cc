@@ -5,12 +5,12 @@
 // kept (skipped, saying so, where Chromium is not installed).
 #include <gtest/gtest.h>
 
-#include <cmath>
-#include <map>
 #include <cctype>
-#include <set>
-
+#include <cmath>
+#include <cstdlib>
+#include <map>
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
@@ -70,7 +70,8 @@ bool ParseSample(const std::string& line, std::string* name, std::string* number
 // line the text format does not allow: a sample before its family's TYPE,
 // a family whose samples are apart, a value that is not a number.
 std::map<std::string, double> ParseMetrics(const std::string& text) {
-  static const std::set<std::string> kTypes = {"counter", "gauge", "histogram", "summary", "untyped"};
+  static const std::set<std::string> kTypes = {"counter", "gauge", "histogram", "summary",
+                                               "untyped"};
   std::map<std::string, double> out;
   std::set<std::string> typed;
   std::string current;
@@ -79,7 +80,8 @@ std::map<std::string, double> ParseMetrics(const std::string& text) {
     if (absl::StartsWith(line, "# HELP ")) continue;
     if (absl::StartsWith(line, "# TYPE ")) {
       const std::vector<std::string> f = absl::StrSplit(line.substr(7), ' ');
-      EXPECT_TRUE(f.size() == 2 && NameEnd(f[0], 0, true) == f[0].size() && kTypes.count(f[1])) << line;
+      EXPECT_TRUE(f.size() == 2 && NameEnd(f[0], 0, true) == f[0].size() && kTypes.count(f[1]))
+          << line;
       if (f.empty()) continue;
       EXPECT_FALSE(typed.count(f[0])) << "TYPE twice: " << line;
       typed.insert(f[0]);
@@ -140,9 +142,9 @@ class WebView : public ::testing::Test {
     http_ = new std::string(AddressAfter(cluster_->Log(0), "web view at http://"));
     ASSERT_FALSE(http_->empty()) << cluster_->Log(0);
     // One progressive frame: 64 x 48 at 4 spp in 2 passes.
-    const RunResult r = RunCli(absl::StrCat("render ", ScenePath("cornell.json"), " -o ", dir_->path(), "/a.png",
-                                            " --width 64 --height 48 --spp 4 --passes 2 --coordinator ",
-                                            cluster_->coordinator()));
+    const RunResult r = RunCli(absl::StrCat(
+        "render ", ScenePath("cornell.json"), " -o ", dir_->path(), "/a.png",
+        " --width 64 --height 48 --spp 4 --passes 2 --coordinator ", cluster_->coordinator()));
     ASSERT_EQ(r.exit_code, 0) << r.output;
   }
   static void TearDownTestSuite() {
@@ -161,7 +163,8 @@ TEST_F(WebView, MetricsParseAndAgreeWithTheFrame) {
   auto coord = HttpGet(*http_, "/metrics");
   ASSERT_TRUE(coord.ok()) << coord.status();
   EXPECT_EQ(coord->status, 200);
-  EXPECT_NE(coord->content_type.find("text/plain; version=0.0.4"), std::string::npos) << coord->content_type;
+  EXPECT_NE(coord->content_type.find("text/plain; version=0.0.4"), std::string::npos)
+      << coord->content_type;
   const auto c = ParseMetrics(coord->body);
   EXPECT_EQ(At(c, "treeray_cluster_slots"), kNodes);
   EXPECT_EQ(At(c, "treeray_cluster_slots_registered"), kNodes);
@@ -224,26 +227,39 @@ TEST_F(WebView, JsonLogsAreOneObjectPerLine) {
     for (const absl::string_view line : absl::StrSplit(log, '\n', absl::SkipEmpty())) {
       const nlohmann::json j = nlohmann::json::parse(line, nullptr, /*allow_exceptions=*/false);
       ASSERT_TRUE(j.is_object()) << "not a JSON line: " << line;
-      for (const char* key : {"time", "program", "level", "message"}) EXPECT_TRUE(j.contains(key)) << line;
+      for (const char* key : {"time", "program", "level", "message"})
+        EXPECT_TRUE(j.contains(key)) << line;
       EXPECT_EQ(j["program"], d == 0 ? "treeray-coordinator" : "treeray-node") << line;
       ++lines;
     }
     EXPECT_GE(lines, 2) << log;
   }
-  EXPECT_NE(cluster_->Log(2).find("treeray-node: slot 2 of 7 ready at"), std::string::npos) << "text stays the default";
+  EXPECT_NE(cluster_->Log(2).find("treeray-node: slot 2 of 7 ready at"), std::string::npos)
+      << "text stays the default";
 }
 
 TEST_F(WebView, PageDrawsEverySlotInChromium) {
   const RunResult which = RunShell("command -v chromium || command -v chromium-browser");
-  if (which.exit_code != 0) GTEST_SKIP() << "chromium is not installed (Debian: apt-get install chromium); page not tested";
+  if (which.exit_code != 0) {
+    // In CI a skip would pass a check that never ran.
+    const char* ci = std::getenv("CI");
+    if (ci != nullptr && std::string(ci) == "true")
+      FAIL() << "CI=true and chromium is not installed: page not tested";
+    GTEST_SKIP() << "chromium is not installed (Debian: apt-get install chromium); page not tested";
+  }
   const std::string browser = std::string(absl::StripAsciiWhitespace(which.output));
-  const std::string flags = "--headless --no-sandbox --disable-gpu --disable-dev-shm-usage --no-first-run "
-                            "--user-data-dir=" + dir_->path() + "/profile --virtual-time-budget=4000";
-  const RunResult dom = RunShell(absl::StrCat("timeout 60 ", browser, " ", flags, " --dump-dom http://", *http_, "/ 2>/dev/null"));
+  const std::string flags =
+      "--headless --no-sandbox --disable-gpu --disable-dev-shm-usage --no-first-run "
+      "--user-data-dir=" +
+      dir_->path() + "/profile --virtual-time-budget=4000";
+  const RunResult dom = RunShell(absl::StrCat("timeout 60 ", browser, " ", flags,
+                                              " --dump-dom http://", *http_, "/ 2>/dev/null"));
   ASSERT_EQ(dom.exit_code, 0) << dom.output.substr(0, 2000);
   for (int k = 1; k <= kNodes; ++k) {
-    EXPECT_NE(dom.output.find(absl::StrCat("id=\"slot-", k, "\"")), std::string::npos) << "slot " << k << " not drawn";
-    EXPECT_NE(dom.output.find(cluster_->node_address(k)), std::string::npos) << "slot " << k << "'s address";
+    EXPECT_NE(dom.output.find(absl::StrCat("id=\"slot-", k, "\"")), std::string::npos)
+        << "slot " << k << " not drawn";
+    EXPECT_NE(dom.output.find(cluster_->node_address(k)), std::string::npos)
+        << "slot " << k << "'s address";
   }
   EXPECT_NE(dom.output.find("7 of 7 slots registered"), std::string::npos);
   EXPECT_NE(dom.output.find("class=\"link\""), std::string::npos) << "no link rows";
@@ -251,8 +267,9 @@ TEST_F(WebView, PageDrawsEverySlotInChromium) {
   // The screenshot is kept beside the binaries (tests/bench/run_web_view.sh
   // copies one to tests/bench/results/).
   const std::string shot = std::string(TREERAY_BIN_DIR) + "/web_view.png";
-  const RunResult png = RunShell(absl::StrCat("timeout 60 ", browser, " ", flags, " --window-size=1280,900 --screenshot=",
-                                              shot, " http://", *http_, "/ 2>&1"));
+  const RunResult png = RunShell(absl::StrCat("timeout 60 ", browser, " ", flags,
+                                              " --window-size=1280,900 --screenshot=", shot,
+                                              " http://", *http_, "/ 2>&1"));
   ASSERT_EQ(png.exit_code, 0) << png.output.substr(0, 2000);
   auto img = ReadImage(shot);
   ASSERT_TRUE(img.ok()) << img.status();

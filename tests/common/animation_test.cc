@@ -8,7 +8,8 @@ namespace treeray {
 namespace {
 
 TEST(Animation, FramesMoveByTheDifferenceOfTheirPoses) {
-  auto a = ParseAnimation(R"({"frames": 5, "objects": {"ball": {"keys": [{"frame": 1}, {"frame": 3, "translate": [2, 0, -4]}]}}})");
+  auto a = ParseAnimation(
+      R"({"frames": 5, "objects": {"ball": {"keys": [{"frame": 1}, {"frame": 3, "translate": [2, 0, -4]}]}}})");
   ASSERT_TRUE(a.ok()) << a.status();
   // Frame 0 and 1 hold the first key (the identity): no edit.
   EXPECT_EQ(nlohmann::json::parse(FrameEdits(*a, 0, "{}"))["edits"].size(), 0u);
@@ -34,8 +35,8 @@ TEST(Animation, ARotationAboutItsPivotComposesToThePose) {
     ASSERT_EQ(m.size(), 16u);
     double q[3];
     for (int r = 0; r < 3; ++r)
-      q[r] = m[4 * r].get<double>() * p[0] + m[4 * r + 1].get<double>() * p[1] + m[4 * r + 2].get<double>() * p[2] +
-             m[4 * r + 3].get<double>();
+      q[r] = m[4 * r].get<double>() * p[0] + m[4 * r + 1].get<double>() * p[1] +
+             m[4 * r + 2].get<double>() * p[2] + m[4 * r + 3].get<double>();
     for (int r = 0; r < 3; ++r) p[r] = q[r];
   }
   EXPECT_NEAR(p[0], 1, 1e-12);
@@ -44,7 +45,8 @@ TEST(Animation, ARotationAboutItsPivotComposesToThePose) {
 }
 
 TEST(Animation, TheCameraPathKeepsTheScenesOtherFields) {
-  auto a = ParseAnimation(R"({"frames": 3, "camera": {"keys": [{"frame": 0, "position": [0, 0, 4]}, {"frame": 2, "position": [0, 0, 8]}]}})");
+  auto a = ParseAnimation(
+      R"({"frames": 3, "camera": {"keys": [{"frame": 0, "position": [0, 0, 4]}, {"frame": 2, "position": [0, 0, 8]}]}})");
   ASSERT_TRUE(a.ok()) << a.status();
   const std::string camera = R"({"position": [0, 0, 1], "look_at": [0, 0, 0], "vfov_deg": 30})";
   const auto f1 = nlohmann::json::parse(FrameEdits(*a, 1, camera));
@@ -61,10 +63,12 @@ TEST(Animation, ErrorsNameTheJsonPath) {
       {R"({"frames": 4, "spin": 1})", "spin: unknown key"},
       {R"({"frames": 4, "objects": {"b": {"keys": [{"frame": 2}, {"frame": 1}]}}})",
        "objects.b.keys[1].frame: keys must come in ascending frames"},
-      {R"({"frames": 4, "objects": {"b": {"keys": [{"frame": 9}]}}})", "objects.b.keys[0].frame: 9 is not a frame"},
+      {R"({"frames": 4, "objects": {"b": {"keys": [{"frame": 9}]}}})",
+       "objects.b.keys[0].frame: 9 is not a frame"},
       {R"({"frames": 4, "objects": {"b": {"keys": [{"frame": 0, "translate": [1, 2]}]}}})",
        "objects.b.keys[0].translate: expected 3 numbers"},
-      {R"({"frames": 4, "camera": {"keys": [{"frame": 0, "fov": 3}]}})", "camera.keys[0].fov: unknown key"},
+      {R"({"frames": 4, "camera": {"keys": [{"frame": 0, "fov": 3}]}})",
+       "camera.keys[0].fov: unknown key"},
       {"[", "animation: malformed JSON"},
   };
   for (const auto& [text, want] : bad) {

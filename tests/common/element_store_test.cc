@@ -9,8 +9,9 @@ namespace treeray {
 namespace {
 
 bool SameElement(const Element& a, const Element& b) {
-  return a.kind == b.kind && a.smooth == b.smooth && a.flip_normal == b.flip_normal && a.material == b.material &&
-         a.object == b.object && std::memcmp(&a.v, &b.v, sizeof a.v) == 0 && a.radius == b.radius &&
+  return a.kind == b.kind && a.smooth == b.smooth && a.flip_normal == b.flip_normal &&
+         a.material == b.material && a.object == b.object &&
+         std::memcmp(&a.v, &b.v, sizeof a.v) == 0 && a.radius == b.radius &&
          (!a.smooth || std::memcmp(&a.n, &b.n, sizeof a.n) == 0);
 }
 

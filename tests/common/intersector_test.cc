@@ -117,6 +117,41 @@ TEST_F(IntersectorTest, SkipsTheTriangleARayLeaves) {
   EXPECT_FALSE(x->Occluded({Vec3(0, 0, 0), Vec3(0, -1, 0), 0, kInfinity, 0}));
 }
 
+// A triangle large for its distance from the origin is covered in
+// pieces, at most 64 of them (two covers each for a sliver): a thin
+// triangle 2e5 long through the camera costs a bounded number of covers,
+// and its hits along its whole length are still found exactly, as are a
+// huge tilted quad's near the origin and far out.
+TEST_F(IntersectorTest, HugeTrianglesNearTheOriginAreCoveredInBoundedPieces) {
+  std::vector<Element> thin = {Tri(Vec3(-1e5, 0, 0), Vec3(1e5, 0, 0), Vec3(0, 1e-3, 0))};
+  auto x = Build(thin);
+  EXPECT_LE(x->cover_count(), 2u * 64);
+  EXPECT_GT(x->cover_count(), 1u);
+  for (const double at : {-9e4, -50.0, -0.5, 0.0, 0.25, 3.0, 7e4}) {
+    const double y = 0.5e-3 * (1 - std::abs(at) / 1e5);  // inside: half its height there
+    const Hit h = x->Nearest({Vec3(at, y, 2), Vec3(0, 0, -1)});
+    ASSERT_TRUE(h.valid()) << at;
+    EXPECT_EQ(h.t, 2) << at;
+  }
+  const Vec3 n = glm::normalize(Vec3(0.35, 0.45, 0.82)),
+             a = glm::normalize(glm::cross(n, Vec3(0, 1, 0))), b = glm::cross(n, a), q(0, 0, -2.5);
+  const Vec3 c0 = q - 1e5 * a - 1e5 * b, c1 = q + 1e5 * a - 1e5 * b, c2 = q + 1e5 * a + 1e5 * b,
+             c3 = q - 1e5 * a + 1e5 * b;
+  auto quad = Build({Tri(c0, c1, c2), Tri(c0, c2, c3)});
+  EXPECT_LE(quad->cover_count(), 2u * 2 * 64);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int i = 0; i < 200; ++i) {
+    const Vec3 o(u(rng), u(rng), 6 + u(rng));
+    const Vec3 d = glm::normalize(q + 3.0 * (u(rng) * a + u(rng) * b) * (i % 2 ? 1.0 : 1e3) - o);
+    const Hit h = quad->Nearest({o, d});
+    ASSERT_TRUE(h.valid()) << i;
+    // The plane's t, in double (its corners at 1e5 hold it to ~1e-11).
+    const double t = glm::dot(q - o, n) / glm::dot(d, n);
+    EXPECT_NEAR(h.t, t, 1e-10 * (t + 10)) << i;
+  }
+}
+
 TEST_F(IntersectorTest, GrazingRayOnNeedleTriangles) {
   // A 20 x 5005 floor of two needle triangles, seen 0.25 above it from far.
   std::vector<Element> els = {Tri(Vec3(-10, 0, 0), Vec3(10, 0, 0), Vec3(10, 0, -5005)),
@@ -238,7 +273,8 @@ TEST_F(IntersectorTest, NearestIsTheExactMinimumOnEveryPartition) {
       double bt = kInfinity;
       ElementId best = kNoElement;
       for (ElementId id : all)
-        if (auto h = IntersectElement(els[id], id, ray); h && (h->t < bt || (h->t == bt && id < best)))
+        if (auto h = IntersectElement(els[id], id, ray);
+            h && (h->t < bt || (h->t == bt && id < best)))
           bt = h->t, best = id;
       const Hit one = whole->Nearest(ray);
       Hit chained;
@@ -273,7 +309,8 @@ TEST(Slabs, SubnormalDirectionComponentGivesNoNaN) {
   EXPECT_TRUE(s.hit);
   EXPECT_EQ(s.t_enter, 1);
   EXPECT_EQ(s.t_exit, 2);
-  const SlabResult edge = IntersectSlabs(b, Vec3(0, -1, 0), d, 0, kInfinity);  // on the lo face of y
+  const SlabResult edge =
+      IntersectSlabs(b, Vec3(0, -1, 0), d, 0, kInfinity);  // on the lo face of y
   EXPECT_TRUE(edge.hit);
   EXPECT_FALSE(std::isnan(edge.t_enter) || std::isnan(edge.t_exit));
 }

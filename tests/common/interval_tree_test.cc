@@ -15,13 +15,20 @@ TreeElement El(ElementId id, Vec3 lo, Vec3 hi) { return {id, PaddedBox(Box{lo, h
 enum class Shape { kUniform, kClustered, kSameBox, kHugePlusUniform, kFlat, kFar, kTiny };
 const char* ShapeName(Shape s) {
   switch (s) {
-    case Shape::kUniform: return "uniform";
-    case Shape::kClustered: return "clustered";
-    case Shape::kSameBox: return "samebox";
-    case Shape::kHugePlusUniform: return "huge";
-    case Shape::kFlat: return "flat";
-    case Shape::kFar: return "far1e5";
-    case Shape::kTiny: return "tiny1e-4";
+    case Shape::kUniform:
+      return "uniform";
+    case Shape::kClustered:
+      return "clustered";
+    case Shape::kSameBox:
+      return "samebox";
+    case Shape::kHugePlusUniform:
+      return "huge";
+    case Shape::kFlat:
+      return "flat";
+    case Shape::kFar:
+      return "far1e5";
+    case Shape::kTiny:
+      return "tiny1e-4";
   }
   return "?";
 }
@@ -117,7 +124,8 @@ TEST(IntervalTree, RulesApplyInTheDividingAxisOnly) {
   // other and the root's C box in y and z as much as they like.
   IntervalTree t(3, 2);
   std::vector<TreeElement> els;
-  for (ElementId i = 0; i < 6; ++i) els.push_back(El(i, Vec3(i * 2.0, -5, -5), Vec3(i * 2.0 + 1, 5, 5)));
+  for (ElementId i = 0; i < 6; ++i)
+    els.push_back(El(i, Vec3(i * 2.0, -5, -5), Vec3(i * 2.0 + 1, 5, 5)));
   t.InsertAll(els);
   ASSERT_TRUE(t.CheckInvariants().ok()) << t.CheckInvariants();
   EXPECT_GT(t.slot(2).size(), 0u);
@@ -130,7 +138,8 @@ TEST(IntervalTree, RulesApplyInTheDividingAxisOnly) {
   // their x extents are identical, so C.hi > L.hi can never hold.
   IntervalTree u(3, 2);
   std::vector<TreeElement> stacked;
-  for (ElementId i = 0; i < 6; ++i) stacked.push_back(El(i, Vec3(-5, i * 2.0, -5), Vec3(5, i * 2.0 + 1, 5)));
+  for (ElementId i = 0; i < 6; ++i)
+    stacked.push_back(El(i, Vec3(-5, i * 2.0, -5), Vec3(5, i * 2.0 + 1, 5)));
   u.InsertAll(stacked);
   ASSERT_TRUE(u.CheckInvariants().ok());
   EXPECT_GE(u.slot(1).size(), 5u);
@@ -168,7 +177,8 @@ TEST(IntervalTree, LocateWalksTheRules) {
 TEST(IntervalTree, EditsKeepRulesAndRejectBadIds) {
   IntervalTree t(7, 3);
   std::vector<TreeElement> els;
-  for (ElementId i = 0; i < 30; ++i) els.push_back(El(i, Vec3(i, i % 5, 0), Vec3(i + 0.5, i % 5 + 1, 1)));
+  for (ElementId i = 0; i < 30; ++i)
+    els.push_back(El(i, Vec3(i, i % 5, 0), Vec3(i + 0.5, i % 5 + 1, 1)));
   t.InsertAll(els);
   EXPECT_EQ(t.Insert(els[3]).code(), absl::StatusCode::kAlreadyExists);
   EXPECT_EQ(t.Remove(77, els[0].box).code(), absl::StatusCode::kNotFound);
@@ -215,7 +225,9 @@ struct PropertyCase {
   Slot slots;
 };
 
-void PrintTo(const PropertyCase& c, std::ostream* os) { *os << ShapeName(c.shape) << " N=" << c.slots; }
+void PrintTo(const PropertyCase& c, std::ostream* os) {
+  *os << ShapeName(c.shape) << " N=" << c.slots;
+}
 
 class TreeProperty : public ::testing::TestWithParam<PropertyCase> {};
 
@@ -260,25 +272,30 @@ TEST_P(TreeProperty, RandomEditSequencesKeepEveryInvariant) {
       order.push_back(e.id);
     }
     absl::Status st = t.CheckInvariants();
-    ASSERT_TRUE(st.ok()) << ShapeName(pc.shape) << " N=" << pc.slots << " op " << op << " kind " << kind << ": " << st;
+    ASSERT_TRUE(st.ok()) << ShapeName(pc.shape) << " N=" << pc.slots << " op " << op << " kind "
+                         << kind << ": " << st;
     ASSERT_EQ(t.Balance().elements, live.size()) << "op " << op;
   }
-  for (const auto& [id, box] : live) ASSERT_TRUE(t.Locate(id, box).has_value()) << "lost element " << id;
+  for (const auto& [id, box] : live)
+    ASSERT_TRUE(t.Locate(id, box).has_value()) << "lost element " << id;
 }
 
 std::vector<PropertyCase> PropertyCases() {
   std::vector<PropertyCase> cases;
-  for (Shape s : {Shape::kUniform, Shape::kClustered, Shape::kSameBox, Shape::kHugePlusUniform, Shape::kFlat,
-                  Shape::kFar, Shape::kTiny})
+  for (Shape s : {Shape::kUniform, Shape::kClustered, Shape::kSameBox, Shape::kHugePlusUniform,
+                  Shape::kFlat, Shape::kFar, Shape::kTiny})
     for (Slot n : {1u, 2u, 3u, 6u, 7u, 15u, 40u, 63u, 128u, 255u}) cases.push_back({s, n});
   return cases;
 }
 
 INSTANTIATE_TEST_SUITE_P(Shapes, TreeProperty, ::testing::ValuesIn(PropertyCases()),
                          [](const ::testing::TestParamInfo<PropertyCase>& i) {
-                           return std::string(ShapeName(i.param.shape)) == "far1e5"     ? "far_N" + std::to_string(i.param.slots)
-                                  : std::string(ShapeName(i.param.shape)) == "tiny1e-4" ? "tiny_N" + std::to_string(i.param.slots)
-                                  : std::string(ShapeName(i.param.shape)) + "_N" + std::to_string(i.param.slots);
+                           return std::string(ShapeName(i.param.shape)) == "far1e5"
+                                      ? "far_N" + std::to_string(i.param.slots)
+                                  : std::string(ShapeName(i.param.shape)) == "tiny1e-4"
+                                      ? "tiny_N" + std::to_string(i.param.slots)
+                                      : std::string(ShapeName(i.param.shape)) + "_N" +
+                                            std::to_string(i.param.slots);
                          });
 
 // The batch build of an empty tree makes the same choices as balancing
@@ -297,7 +314,8 @@ TEST(IntervalTree, BatchBuildEqualsIncrementalBalancing) {
       ASSERT_TRUE(batch.CheckInvariants().ok());
       ASSERT_TRUE(incremental.CheckInvariants().ok());
       for (Slot k = 1; k <= n; ++k) {
-        ASSERT_EQ(batch.slot(k).size(), incremental.slot(k).size()) << ShapeName(shape) << " N=" << n << " slot " << k;
+        ASSERT_EQ(batch.slot(k).size(), incremental.slot(k).size())
+            << ShapeName(shape) << " N=" << n << " slot " << k;
         for (const auto& [id, b] : batch.slot(k).elements())
           ASSERT_NE(incremental.slot(k).BoxOf(id), nullptr) << "element " << id << " slot " << k;
       }

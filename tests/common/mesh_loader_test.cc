@@ -22,7 +22,8 @@ Vec3 N(const MeshData& m, int tri, int corner) { return m.normals[m.triangles[tr
 std::string PlyHeader(const std::string& format, const std::string& coord_type, int nv, int nf,
                       const std::string& list = "vertex_indices", bool normals = false,
                       const std::string& index_type = "int") {
-  std::string h = absl::StrCat("ply\nformat ", format, " 1.0\ncomment test\nelement vertex ", nv, "\n");
+  std::string h =
+      absl::StrCat("ply\nformat ", format, " 1.0\ncomment test\nelement vertex ", nv, "\n");
   for (const char* c : {"x", "y", "z"}) absl::StrAppend(&h, "property ", coord_type, " ", c, "\n");
   if (normals)
     for (const char* c : {"nx", "ny", "nz"}) absl::StrAppend(&h, "property float ", c, "\n");
@@ -47,8 +48,10 @@ std::string BinaryPly(bool big_endian, bool doubles) {
   const double v[4][3] = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}};
   for (auto& p : v) {
     for (double c : p) {
-      if (doubles) Put<double>(s, c, big_endian);
-      else Put<float>(s, static_cast<float>(c), big_endian);
+      if (doubles)
+        Put<double>(s, c, big_endian);
+      else
+        Put<float>(s, static_cast<float>(c), big_endian);
     }
     Put<uint8_t>(s, 255, big_endian);
   }
@@ -167,7 +170,8 @@ TEST(MeshLoader, ObjNonFiniteCoordinateIsAnError) {
 
 TEST(MeshLoader, ObjNormalIndexBeyondTheFilesNormalsIsAnError) {
   ScratchDir dir;
-  auto m = LoadMesh(dir.Write("vn.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\nf 1//1 2//2 3//1\n"));
+  auto m = LoadMesh(dir.Write(
+      "vn.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\nf 1//1 2//2 3//1\n"));
   ASSERT_FALSE(m.ok());
   EXPECT_NE(m.status().message().find("vn.obj"), std::string::npos) << m.status();
   EXPECT_NE(m.status().message().find("face 2"), std::string::npos) << m.status();
@@ -176,7 +180,8 @@ TEST(MeshLoader, ObjNormalIndexBeyondTheFilesNormalsIsAnError) {
 
 TEST(MeshLoader, ObjNegativeNormalIndexBeforeTheFirstNormalIsAnError) {
   ScratchDir dir;
-  auto m = LoadMesh(dir.Write("neg.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//-1 2//-2 3//-1\n"));
+  auto m =
+      LoadMesh(dir.Write("neg.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//-1 2//-2 3//-1\n"));
   ASSERT_FALSE(m.ok());
   EXPECT_NE(m.status().message().find("face 1"), std::string::npos) << m.status();
   EXPECT_NE(m.status().message().find("normal index -2"), std::string::npos) << m.status();
@@ -187,7 +192,8 @@ TEST(MeshLoader, ObjTextureIndexBeyondTheFilesTexcoordsIsAnError) {
   auto m = LoadMesh(dir.Write("vt.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/3\n"));
   ASSERT_FALSE(m.ok());
   EXPECT_NE(m.status().message().find("face 1"), std::string::npos) << m.status();
-  EXPECT_NE(m.status().message().find("texture coordinate index 3"), std::string::npos) << m.status();
+  EXPECT_NE(m.status().message().find("texture coordinate index 3"), std::string::npos)
+      << m.status();
 }
 
 TEST(MeshLoader, ObjZeroOrMalformedIndexIsAnError) {
@@ -241,7 +247,8 @@ TEST(MeshLoader, BinaryPlyFacesOfFewerThanThreeAreErrors) {
 // properties, is an error, not an allocation.
 TEST(MeshLoader, BinaryPlyCountsBeyondTheFileAreErrors) {
   ScratchDir dir;
-  for (const std::string& count : {std::string("1000000000000000000"), std::string("18446744073709551615")}) {
+  for (const std::string& count :
+       {std::string("1000000000000000000"), std::string("18446744073709551615")}) {
     std::string s = "ply\nformat binary_little_endian 1.0\nelement vertex " + count +
                     "\nproperty float x\nproperty float y\nproperty float z\nelement face 1\n"
                     "property list uchar int vertex_indices\nend_header\n";
@@ -250,9 +257,10 @@ TEST(MeshLoader, BinaryPlyCountsBeyondTheFileAreErrors) {
     ASSERT_FALSE(m.ok());
     EXPECT_NE(m.status().message().find("huge.ply"), std::string::npos) << m.status();
   }
-  std::string s = "ply\nformat binary_little_endian 1.0\nelement junk 1000000000\nelement vertex 3\n"
-                  "property float x\nproperty float y\nproperty float z\nelement face 1\n"
-                  "property list uchar int vertex_indices\nend_header\n";
+  std::string s =
+      "ply\nformat binary_little_endian 1.0\nelement junk 1000000000\nelement vertex 3\n"
+      "property float x\nproperty float y\nproperty float z\nelement face 1\n"
+      "property list uchar int vertex_indices\nend_header\n";
   s.append(64, '\0');
   auto m = LoadMesh(dir.Write("junk.ply", s));
   ASSERT_FALSE(m.ok());
@@ -287,8 +295,9 @@ bool PlyHeaderSays(const std::string& path, const std::string& line) {
 
 TEST(MeshLoader, BinaryPlyReadDirectlyEqualsAssimp) {
   int binary = 0;
-  for (const char* name : {"meshes/bun_zipper_res4.ply", "meshes/bun_zipper_res2_be.ply", "meshes/bun_zipper.ply",
-                           "meshes/stanford_dragon_100k.ply", "meshes/xyzrgb_dragon_100k.ply"}) {
+  for (const char* name :
+       {"meshes/bun_zipper_res4.ply", "meshes/bun_zipper_res2_be.ply", "meshes/bun_zipper.ply",
+        "meshes/stanford_dragon_100k.ply", "meshes/xyzrgb_dragon_100k.ply"}) {
     const std::string path = ::treeray::testing::ScenePath(name);
     if (!PlyHeaderSays(path, "format binary")) continue;
     ++binary;
@@ -298,7 +307,8 @@ TEST(MeshLoader, BinaryPlyReadDirectlyEqualsAssimp) {
     ASSERT_TRUE(assimp.ok()) << assimp.status();
     ASSERT_EQ(direct->positions.size(), assimp->positions.size()) << name;
     ASSERT_EQ(direct->triangles.size(), assimp->triangles.size()) << name;
-    for (size_t i = 0; i < direct->positions.size(); ++i) ASSERT_EQ(direct->positions[i], assimp->positions[i]) << name;
+    for (size_t i = 0; i < direct->positions.size(); ++i)
+      ASSERT_EQ(direct->positions[i], assimp->positions[i]) << name;
     for (size_t i = 0; i < direct->triangles.size(); ++i) {
       ASSERT_EQ(direct->triangles[i].v, assimp->triangles[i].v) << name << " triangle " << i;
       ASSERT_EQ(direct->triangles[i].n, assimp->triangles[i].n) << name << " triangle " << i;
@@ -315,8 +325,8 @@ TEST(MeshLoader, BinaryPlyReadDirectlyEqualsAssimp) {
 // reader rounds each decimal once, correctly: std::strtof's value).
 TEST(MeshLoader, AsciiPlyReadDirectlyEqualsAssimp) {
   int ascii = 0;
-  for (const char* name : {"meshes/bun_zipper_res4.ply", "meshes/bun_zipper_res3.ply", "meshes/bun_zipper_res2.ply",
-                           "meshes/bun_zipper.ply"}) {
+  for (const char* name : {"meshes/bun_zipper_res4.ply", "meshes/bun_zipper_res3.ply",
+                           "meshes/bun_zipper_res2.ply", "meshes/bun_zipper.ply"}) {
     const std::string path = ::treeray::testing::ScenePath(name);
     if (!PlyHeaderSays(path, "format ascii")) continue;
     ++ascii;
@@ -329,12 +339,15 @@ TEST(MeshLoader, AsciiPlyReadDirectlyEqualsAssimp) {
     size_t off_by_a_step = 0;
     for (size_t i = 0; i < direct->positions.size(); ++i)
       for (int c = 0; c < 3; ++c) {
-        const float d = static_cast<float>(direct->positions[i][c]), a = static_cast<float>(assimp->positions[i][c]);
+        const float d = static_cast<float>(direct->positions[i][c]),
+                    a = static_cast<float>(assimp->positions[i][c]);
         if (d == a) continue;
-        ASSERT_TRUE(std::nextafter(a, d) == d) << name << " vertex " << i << ": " << d << " vs " << a;
+        ASSERT_TRUE(std::nextafter(a, d) == d)
+            << name << " vertex " << i << ": " << d << " vs " << a;
         ++off_by_a_step;
       }
-    for (size_t i = 0; i < direct->triangles.size(); ++i) ASSERT_EQ(direct->triangles[i].v, assimp->triangles[i].v) << name;
+    for (size_t i = 0; i < direct->triangles.size(); ++i)
+      ASSERT_EQ(direct->triangles[i].v, assimp->triangles[i].v) << name;
     std::printf("%s: %zu of %zu coordinates one float step from assimp's\n", name, off_by_a_step,
                 3 * direct->positions.size());
   }
@@ -347,16 +360,20 @@ TEST(MeshLoader, AsciiPlyReadDirectlyEqualsAssimp) {
 // number names its record.
 TEST(MeshLoader, PlyLayoutsBeyondTheCommonOnes) {
   ScratchDir dir;
-  const std::string head = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-                           "property float z\n";
+  const std::string head =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+      "property float z\n";
   const std::string faces = "element face 1\nproperty list uchar int vertex_indices\nend_header\n";
   auto m = LoadMesh(dir.Write("two.ply", head + "element vertex 1\nproperty float x\n" + faces +
                                              "0 0 0\n1 0 0\n0 1 0\n7\n3 0 1 2\n"));
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->positions.size(), 3u);
   EXPECT_EQ(m->triangles.size(), 1u);
-  m = LoadMesh(dir.Write("type.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-                                     "property float128 z\n" + faces));
+  m = LoadMesh(
+      dir.Write("type.ply",
+                "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                "property float128 z\n" +
+                    faces));
   ASSERT_FALSE(m.ok());
   EXPECT_NE(m.status().message().find("'z'"), std::string::npos) << m.status();
   m = LoadMesh(dir.Write("twice.ply", head + "property float x\n" + faces));
@@ -364,10 +381,14 @@ TEST(MeshLoader, PlyLayoutsBeyondTheCommonOnes) {
   EXPECT_NE(m.status().message().find("declared twice"), std::string::npos) << m.status();
   m = LoadMesh(dir.Write("nan.ply", head + faces + "0 0 0\n1 zero 0\n0 1 0\n3 0 1 2\n"));
   ASSERT_FALSE(m.ok());
-  EXPECT_NE(m.status().message().find("vertex 2: 'zero' is not a number"), std::string::npos) << m.status();
-  m = LoadMesh(dir.Write("order.ply", "ply\nformat binary_little_endian 1.0\nelement face 1\n"
-                                      "property list uchar int vertex_indices\nelement vertex 3\nproperty float x\n"
-                                      "property float y\nproperty float z\nend_header\n" + std::string(64, '\0')));
+  EXPECT_NE(m.status().message().find("vertex 2: 'zero' is not a number"), std::string::npos)
+      << m.status();
+  m = LoadMesh(
+      dir.Write("order.ply",
+                "ply\nformat binary_little_endian 1.0\nelement face 1\n"
+                "property list uchar int vertex_indices\nelement vertex 3\nproperty float x\n"
+                "property float y\nproperty float z\nend_header\n" +
+                    std::string(64, '\0')));
   ASSERT_FALSE(m.ok());
   EXPECT_NE(m.status().message().find("faces come before"), std::string::npos) << m.status();
 }

@@ -75,10 +75,10 @@ TEST(Optics, SplitTirWithoutFresnelMovesColouredTransmitToReflect) {
 TEST(Optics, SrgbEncoding) {
   EXPECT_EQ(EncodeSrgb8(0.0), 0);
   EXPECT_EQ(EncodeSrgb8(1.0), 255);
-  EXPECT_EQ(EncodeSrgb8(7.5), 255);   // clamped
-  EXPECT_EQ(EncodeSrgb8(-1.0), 0);    // clamped
-  EXPECT_EQ(EncodeSrgb8(0.5), 188);   // 255 * (1.055 * 0.5^(1/2.4) - 0.055) = 187.5
-  EXPECT_EQ(EncodeSrgb8(0.002), 7);   // linear segment: 255 * 12.92 * 0.002 = 6.59
+  EXPECT_EQ(EncodeSrgb8(7.5), 255);  // clamped
+  EXPECT_EQ(EncodeSrgb8(-1.0), 0);   // clamped
+  EXPECT_EQ(EncodeSrgb8(0.5), 188);  // 255 * (1.055 * 0.5^(1/2.4) - 0.055) = 187.5
+  EXPECT_EQ(EncodeSrgb8(0.002), 7);  // linear segment: 255 * 12.92 * 0.002 = 6.59
   EXPECT_NEAR(LinearToSrgb(0.0031308), 0.04045, 1e-5);  // the two pieces meet
 }
 

@@ -3,11 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-
 #include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
-
 #include "tests/testing/test_support.h"
 
 namespace treeray {
@@ -86,7 +84,8 @@ TEST(SceneEdits, AMoveKeepsEachKindOfObject) {
   EXPECT_EQ(ball["center"], Json::parse("[1.0, 0.0, 0.0]"));
   EXPECT_DOUBLE_EQ(ball["radius"].get<double>(), 2.0);
   const Json tri = ObjectNamed(s, "tri");
-  EXPECT_EQ(tri["vertices"][1], Json::parse("[1.0, 4.0, 0.0]"));  // (2, 0, 0) turned, scaled, shifted
+  EXPECT_EQ(tri["vertices"][1],
+            Json::parse("[1.0, 4.0, 0.0]"));  // (2, 0, 0) turned, scaled, shifted
   // Normals by the inverse transpose (up to length): still +z.
   const Json n = tri["normals"][0];
   EXPECT_EQ(n[0].get<double>(), 0.0);
@@ -94,7 +93,8 @@ TEST(SceneEdits, AMoveKeepsEachKindOfObject) {
   EXPECT_GT(n[2].get<double>(), 0.0);
   // A shear along x by y keeps the plane y = 0, so its normal (0, 1, 0)
   // stays; the inverse (not its transpose) would tip it.
-  auto sheared = Edit(R"({"edits": [{"op": "insert", "objects": [{"type": "triangle", "name": "floor",
+  auto sheared =
+      Edit(R"({"edits": [{"op": "insert", "objects": [{"type": "triangle", "name": "floor",
       "vertices": [[0, 0, 0], [0, 0, 1], [1, 0, 0]], "normals": [[0, 1, 0], [0, 1, 0], [0, 1, 0]]}]},
     {"op": "move", "name": "floor", "transform": [1,1,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]}]})");
   ASSERT_TRUE(sheared.ok()) << sheared.status();
@@ -114,13 +114,15 @@ TEST(SceneEdits, AMeshMoveComposesItsTransform) {
   ScratchDir dir;
   dir.Write("tri.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
   const MeshResolver in_dir = [&](const std::string& f) { return dir.path() + "/" + f; };
-  auto e = ApplyEdits(scene, R"({"edits": [{"op": "move", "name": "m", "translate": [2, 0, 0]}]})", in_dir);
+  auto e = ApplyEdits(scene, R"({"edits": [{"op": "move", "name": "m", "translate": [2, 0, 0]}]})",
+                      in_dir);
   ASSERT_TRUE(e.ok()) << e.status();
   EXPECT_EQ(Json::parse(e->json)["objects"][0]["transform"],
             Json::parse("[1.0,0.0,0.0,2.0, 0.0,1.0,0.0,5.0, 0.0,0.0,1.0,0.0, 0.0,0.0,0.0,1.0]"));
   // A mesh file that is not there fails the move, naming the operation.
-  auto missing = ApplyEdits(scene, R"({"edits": [{"op": "insert", "objects": [{"type": "mesh", "file": "nope.obj"}]}]})",
-                            in_dir);
+  auto missing = ApplyEdits(
+      scene, R"({"edits": [{"op": "insert", "objects": [{"type": "mesh", "file": "nope.obj"}]}]})",
+      in_dir);
   ASSERT_FALSE(missing.ok());
   EXPECT_EQ(missing.status().message().substr(0, 9), "edits[0].") << missing.status();
 }
@@ -146,14 +148,17 @@ TEST(SceneEdits, BadEditsFailWholeNamingTheOperationAndField) {
        "edits[0].transform: an axis-aligned box"},
       {R"({"edits": [{"op": "move", "name": "tri", "transform": [1,0,0,0, 0,1,0,0, 0,0,0,0, 0,0,0,1]}]})",
        "edits[0].transform: the matrix is singular"},
-      {R"({"edits": [{"op": "move", "name": "tri", "translate": [1, 2]}]})", "edits[0].translate: expected 3 numbers"},
+      {R"({"edits": [{"op": "move", "name": "tri", "translate": [1, 2]}]})",
+       "edits[0].translate: expected 3 numbers"},
       {R"({"edits": [{"op": "move", "name": "tri"}]})", "edits[0]: give exactly one of"},
       {R"({"edits": [{"op": "camera", "camera": {"position": [0, 0, 0], "look_at": [0, 0, 0], "vfov_deg": 40}}]})",
        "edits[0].camera.look_at: "},
       {R"({"edits": [{"op": "lights", "lights": [{"type": "laser"}]}]})", "edits[0].lights[0]"},
       {R"({"edits": [{"op": "explode"}]})", "edits[0].op: unknown operation \"explode\""},
-      {R"({"edits": [{"op": "remove", "name": "ball", "radius": 2}]})", "edits[0].radius: unknown key"},
-      {R"({"edits": [{"op": "insert", "objects": []}]})", "edits[0].objects: expected a non-empty array"},
+      {R"({"edits": [{"op": "remove", "name": "ball", "radius": 2}]})",
+       "edits[0].radius: unknown key"},
+      {R"({"edits": [{"op": "insert", "objects": []}]})",
+       "edits[0].objects: expected a non-empty array"},
       {R"({"edits": {}})", "edits: expected an array"},
       {R"({"edit": []})", "edits file.edit: unknown key"},
       {R"([1, 2)", "edits: malformed JSON"},
@@ -173,7 +178,9 @@ TEST(SceneEdits, RandomSequencesKeepEveryObjectOnce) {
   Json scene = Json::parse(kScene);
   scene["objects"] = Json::array();
   for (int i = 0; i < 40; ++i)
-    scene["objects"].push_back({{"type", "sphere"}, {"name", absl::StrCat("s", i)}, {"center", {i, 0, 0}},
+    scene["objects"].push_back({{"type", "sphere"},
+                                {"name", absl::StrCat("s", i)},
+                                {"center", {i, 0, 0}},
                                 {"radius", 0.25}});
   std::string current = scene.dump();
   uint32_t rng = 12345;
@@ -185,14 +192,17 @@ TEST(SceneEdits, RandomSequencesKeepEveryObjectOnce) {
       const int i = static_cast<int>(next() % 40);
       const std::string name = absl::StrCat("s", i);
       if (!present[i]) {
-        ops.push_back({{"op", "insert"},
-                       {"objects", {{{"type", "sphere"}, {"name", name}, {"center", {i, 1, 0}}, {"radius", 0.25}}}}});
+        ops.push_back(
+            {{"op", "insert"},
+             {"objects",
+              {{{"type", "sphere"}, {"name", name}, {"center", {i, 1, 0}}, {"radius", 0.25}}}}});
         present[i] = true;
       } else if (next() % 3 == 0) {
         ops.push_back({{"op", "remove"}, {"name", name}});
         present[i] = false;
       } else {
-        ops.push_back({{"op", "move"}, {"name", name}, {"translate", {0.5, -0.25, (next() % 7) * 0.125}}});
+        ops.push_back(
+            {{"op", "move"}, {"name", name}, {"translate", {0.5, -0.25, (next() % 7) * 0.125}}});
       }
     }
     auto e = Edit(Json{{"edits", ops}}.dump(), current);
@@ -201,7 +211,8 @@ TEST(SceneEdits, RandomSequencesKeepEveryObjectOnce) {
     const Json s = Json::parse(current);
     std::vector<int> seen(40, 0);
     for (const Json& o : s["objects"]) ++seen[std::stoi(o["name"].get<std::string>().substr(1))];
-    for (int i = 0; i < 40; ++i) ASSERT_EQ(seen[i], present[i] ? 1 : 0) << "step " << step << ", s" << i;
+    for (int i = 0; i < 40; ++i)
+      ASSERT_EQ(seen[i], present[i] ? 1 : 0) << "step " << step << ", s" << i;
     ASSERT_TRUE(ParseScene(current, NoMeshes()).ok());
   }
 }

@@ -2,9 +2,8 @@
 
 #include <gtest/gtest.h>
 
-#include <sstream>
-
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "tests/testing/test_support.h"
 
@@ -134,7 +133,8 @@ TEST(SceneLoader, NonFiniteNumbersAreErrors) {
   text.replace(text.find("\"radius\":1"), 10, "\"radius\":1e999");
   auto s = ParseScene(text, ".");
   ASSERT_FALSE(s.ok());
-  EXPECT_EQ(std::string(s.status().message()).rfind("objects[0].radius: number is not finite", 0), 0u)
+  EXPECT_EQ(std::string(s.status().message()).rfind("objects[0].radius: number is not finite", 0),
+            0u)
       << s.status();
 }
 
@@ -274,7 +274,8 @@ TEST(SceneLoader, LightRules) {
   j["lights"][0]["falloff"] = "linear";
   ExpectError(j, "lights[0].falloff: unknown falloff");
   j = Base();
-  j["lights"][0] = Json::parse(R"({"type": "quad", "corner": [0,3,0], "edge1": [1,0,0], "edge2": [2,0,0]})");
+  j["lights"][0] =
+      Json::parse(R"({"type": "quad", "corner": [0,3,0], "edge1": [1,0,0], "edge2": [2,0,0]})");
   ExpectError(j, "lights[0].edge2: edge1 x edge2 must be non-zero");
   j["lights"][0]["edge2"] = {0, 0, 1};
   auto s = Parse(j);
@@ -303,11 +304,14 @@ TEST(SceneLoader, ObjectRules) {
 
 TEST(SceneLoader, DegenerateTrianglesAreDroppedAndCounted) {
   Json j = Base();
-  j["objects"].push_back(Json::parse(R"({"type": "triangle", "vertices": [[0,0,0],[1,1,1],[2,2,2]]})"));
-  j["objects"].push_back(Json::parse(R"({"type": "triangle", "vertices": [[0,0,0],[0,0,0],[0,1,0]]})"));
+  j["objects"].push_back(
+      Json::parse(R"({"type": "triangle", "vertices": [[0,0,0],[1,1,1],[2,2,2]]})"));
+  j["objects"].push_back(
+      Json::parse(R"({"type": "triangle", "vertices": [[0,0,0],[0,0,0],[0,1,0]]})"));
   j["objects"].push_back(Json::parse(R"({"type": "sphere", "center": [0,0,0], "radius": 0.5})"));
   // A thin but valid sliver stays.
-  j["objects"].push_back(Json::parse(R"({"type": "triangle", "vertices": [[0,0,0],[1,0,0],[0.5,1e-5,0]]})"));
+  j["objects"].push_back(
+      Json::parse(R"({"type": "triangle", "vertices": [[0,0,0],[1,0,0],[0.5,1e-5,0]]})"));
   auto s = Parse(j);
   ASSERT_TRUE(s.ok()) << s.status();
   EXPECT_EQ(s->DegenerateDropped(), 2u);
@@ -382,9 +386,9 @@ TEST_F(MeshSceneTest, SmoothNormalsUseInverseTranspose) {
 
 TEST(SceneLoader, ProjectScenesLoadWithDocumentedElementCounts) {
   const std::vector<std::pair<std::string, size_t>> scenes = {
-      {"cornell.json", 14},       {"cornell-obj.json", 36},     {"bunny.json", 69453},
-      {"spheres.json", 258},      {"spot.json", 5859},          {"suzanne.json", 1947},
-      {"stiff-base.json", 3857},  {"stiff-far.json", 3857},     {"stiff-tiny.json", 3857},
+      {"cornell.json", 14},         {"cornell-obj.json", 36},    {"bunny.json", 69453},
+      {"spheres.json", 258},        {"spot.json", 5859},         {"suzanne.json", 1947},
+      {"stiff-base.json", 3857},    {"stiff-far.json", 3857},    {"stiff-tiny.json", 3857},
       {"stiff-grazing.json", 1243}, {"stiff-samebox.json", 203}, {"stiff-degenerate.json", 10}};
   for (const auto& [name, count] : scenes) {
     auto s = LoadSceneFile(::treeray::testing::ScenePath(name));
@@ -420,6 +424,27 @@ TEST(SceneMeshFiles, ListsEachMeshFileOnceInOrder) {
   EXPECT_EQ(*files, (std::vector<std::string>{"b.ply", "a.obj"}));
   std::istringstream bad("{\"objects\": [");
   EXPECT_FALSE(SceneMeshFiles(bad).ok());
+}
+
+// What an upload checks before it parses anything: every mesh object's
+// name with the JSON path an error names, stray values counted as objects.
+TEST(SceneMeshReferences, NamesEachMeshObjectsJsonPath) {
+  const std::string json = R"({"objects": [
+      {"type": "mesh", "file": "b.ply"},
+      7,
+      [1, 2],
+      {"type": "sphere", "file": "ignored.ply", "center": [0, 0, 0], "radius": 1},
+      {"file": "/etc/x.ply", "type": "mesh", "transform": [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]},
+      {"type": "mesh", "file": "b.ply"}]})";
+  std::istringstream in(json);
+  auto refs = SceneMeshReferences(in);
+  ASSERT_TRUE(refs.ok()) << refs.status();
+  ASSERT_EQ(refs->size(), 3u);
+  EXPECT_EQ((*refs)[0].file, "b.ply");
+  EXPECT_EQ((*refs)[0].json_path, "objects[0].file");
+  EXPECT_EQ((*refs)[1].file, "/etc/x.ply");
+  EXPECT_EQ((*refs)[1].json_path, "objects[4].file");
+  EXPECT_EQ((*refs)[2].json_path, "objects[5].file");
 }
 
 }  // namespace

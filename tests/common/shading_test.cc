@@ -4,7 +4,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "coordinator/frame_renderer.h"
+#include "coordinator/embedded_cluster.h"
 #include "tests/testing/test_support.h"
 
 namespace treeray {
@@ -35,7 +35,9 @@ FrameResult Render(const Json& j, RecursionMode mode = RecursionMode::kAccumulat
   return *std::move(r);
 }
 
-uint64_t Rays(const FrameResult& r, RayType t) { return r.stats.counters.rays[static_cast<int>(t)]; }
+uint64_t Rays(const FrameResult& r, RayType t) {
+  return r.stats.counters.rays[static_cast<int>(t)];
+}
 
 TEST(Shading, PointLightSpawnsOneShadowRayPerHit) {
   Json j = FloorScene();
@@ -60,7 +62,8 @@ TEST(Shading, LightBehindTheSurfaceSpawnsNoShadowRay) {
 TEST(Shading, MirrorWithoutDiffuseRunsNoLightLoop) {
   Json j = FloorScene();
   j["materials"]["m"] = {{"diffuse", {0, 0, 0}}, {"reflect", {0.5, 0.5, 0.5}}};
-  j["lights"] = {{{"type", "quad"}, {"corner", {-1, 5, -1}}, {"edge1", {2, 0, 0}}, {"edge2", {0, 0, 2}}}};
+  j["lights"] = {
+      {{"type", "quad"}, {"corner", {-1, 5, -1}}, {"edge1", {2, 0, 0}}, {"edge2", {0, 0, 2}}}};
   FrameResult r = Render(j);
   EXPECT_EQ(Rays(r, RayType::kShadow), 0u);
   EXPECT_EQ(Rays(r, RayType::kReflected), r.stats.counters.hits);
@@ -69,7 +72,10 @@ TEST(Shading, MirrorWithoutDiffuseRunsNoLightLoop) {
 
 TEST(Shading, QuadLightTakesItsSamples) {
   Json j = FloorScene();
-  j["lights"] = {{{"type", "quad"}, {"corner", {-1, 5, -1}}, {"edge1", {2, 0, 0}}, {"edge2", {0, 0, 2}},
+  j["lights"] = {{{"type", "quad"},
+                  {"corner", {-1, 5, -1}},
+                  {"edge1", {2, 0, 0}},
+                  {"edge2", {0, 0, 2}},
                   {"samples", 9}}};
   FrameResult r = Render(j);
   EXPECT_EQ(Rays(r, RayType::kShadow), 9 * r.stats.counters.hits);
@@ -100,7 +106,8 @@ TEST(Shading, LambertAndAmbientAndEmissionValues) {
   // falloff none: the centre pixel is diffuse * (n.l) + ambient * diffuse.
   Json j = FloorScene();
   j["image"] = {{"width", 1}, {"height", 1}};
-  j["camera"] = {{"position", {0, 2, 0}}, {"look_at", {0, 0, 0}}, {"up", {0, 0, -1}}, {"vfov_deg", 10}};
+  j["camera"] = {
+      {"position", {0, 2, 0}}, {"look_at", {0, 0, 0}}, {"up", {0, 0, -1}}, {"vfov_deg", 10}};
   j["lights"] = {{{"type", "point"}, {"position", {0, 2, 0}}, {"color", {2, 1, 0.5}}}};
   j["render"] = {{"ambient", {0.1, 0.2, 0.3}}};
   j["materials"]["m"]["emission"] = {0.01, 0, 0};
@@ -118,7 +125,8 @@ TEST(Shading, LambertAndAmbientAndEmissionValues) {
 TEST(Shading, SpecularTermIsZeroBehindTheReflection) {
   Json j = FloorScene();
   j["image"] = {{"width", 1}, {"height", 1}};
-  j["camera"] = {{"position", {0, 2, 0}}, {"look_at", {0, 0, 0}}, {"up", {0, 0, -1}}, {"vfov_deg", 10}};
+  j["camera"] = {
+      {"position", {0, 2, 0}}, {"look_at", {0, 0, 0}}, {"up", {0, 0, -1}}, {"vfov_deg", 10}};
   j["materials"]["m"] = {{"diffuse", {0, 0, 0}}, {"specular", {1, 1, 1}}, {"shininess", 0}};
   // Oblique view; the light's mirror direction points away from the eye
   // (r.v < 0), so even shininess 0 gives no highlight (no 0^0).
@@ -133,9 +141,11 @@ TEST(Shading, SpecularTermIsZeroBehindTheReflection) {
 TEST(Shading, EmissionIsCountedAtMaxDepth) {
   Json j = FloorScene();
   j["image"] = {{"width", 1}, {"height", 1}};
-  j["camera"] = {{"position", {0, 2, 0}}, {"look_at", {0, 0, 0}}, {"up", {0, 0, -1}}, {"vfov_deg", 10}};
+  j["camera"] = {
+      {"position", {0, 2, 0}}, {"look_at", {0, 0, 0}}, {"up", {0, 0, -1}}, {"vfov_deg", 10}};
   j["render"] = {{"max_depth", 0}};
-  j["materials"]["m"] = {{"diffuse", {0, 0, 0}}, {"emission", {0.25, 0.5, 1}}, {"reflect", {1, 1, 1}}};
+  j["materials"]["m"] = {
+      {"diffuse", {0, 0, 0}}, {"emission", {0.25, 0.5, 1}}, {"reflect", {1, 1, 1}}};
   EXPECT_EQ(Render(j).image.pixels[0], Vec3(0.25, 0.5, 1));
 }
 
@@ -145,7 +155,8 @@ TEST(Shading, SmoothNormalFallsBackWhenItFacesAway) {
   e.v = {Vec3(-1, 0, -1), Vec3(1, 0, -1), Vec3(0, 0, 1)};  // n_g = (0,-1,0)... ccw from below
   e.smooth = true;
   // Bent normals nearly in-plane, leaning away from the viewer.
-  e.n = {glm::normalize(Vec3(1, 0.05, 0)), glm::normalize(Vec3(1, 0.05, 0)), glm::normalize(Vec3(1, 0.05, 0))};
+  e.n = {glm::normalize(Vec3(1, 0.05, 0)), glm::normalize(Vec3(1, 0.05, 0)),
+         glm::normalize(Vec3(1, 0.05, 0))};
   ElementHit h;
   h.t = 1;
   h.b1 = h.b2 = 0.3;
@@ -186,7 +197,8 @@ TEST(Shading, MissReturnsBackgroundAndQuadLightIsInvisible) {
   j["objects"] = Json::array();
   j["render"] = {{"background", {0.1, 0.2, 0.3}}};
   // The camera looks straight at a quad light: it is not geometry.
-  j["lights"] = {{{"type", "quad"}, {"corner", {-1, -1, -1}}, {"edge1", {2, 0, 0}}, {"edge2", {0, 2, 0}}}};
+  j["lights"] = {
+      {{"type", "quad"}, {"corner", {-1, -1, -1}}, {"edge1", {2, 0, 0}}, {"edge2", {0, 2, 0}}}};
   j["camera"] = {{"position", {0, 0, 5}}, {"look_at", {0, 0, 0}}, {"vfov_deg", 30}};
   FrameResult r = Render(j);
   for (const Vec3& p : r.image.pixels) EXPECT_EQ(p, Vec3(0.1, 0.2, 0.3));
@@ -197,8 +209,10 @@ TEST(Shading, SurfacesAreTwoSided) {
   // The floor seen from below, lit from below: lit exactly like from above.
   Json above = FloorScene(), below = FloorScene();
   above["image"] = below["image"] = {{"width", 1}, {"height", 1}};
-  above["camera"] = {{"position", {0, 2, 0}}, {"look_at", {0, 0, 0}}, {"up", {0, 0, -1}}, {"vfov_deg", 10}};
-  below["camera"] = {{"position", {0, -2, 0}}, {"look_at", {0, 0, 0}}, {"up", {0, 0, -1}}, {"vfov_deg", 10}};
+  above["camera"] = {
+      {"position", {0, 2, 0}}, {"look_at", {0, 0, 0}}, {"up", {0, 0, -1}}, {"vfov_deg", 10}};
+  below["camera"] = {
+      {"position", {0, -2, 0}}, {"look_at", {0, 0, 0}}, {"up", {0, 0, -1}}, {"vfov_deg", 10}};
   above["lights"] = {{{"type", "point"}, {"position", {0, 2, 0}}}};
   below["lights"] = {{{"type", "point"}, {"position", {0, -2, 0}}}};
   const Vec3 a = Render(above).image.pixels[0], b = Render(below).image.pixels[0];
@@ -212,7 +226,8 @@ TEST(Shading, TransmissiveElementsBlockLight) {
   j["image"] = {{"width", 1}, {"height", 1}};
   j["camera"] = {{"position", {0, 0.5, 3}}, {"look_at", {0, 0, 0}}, {"vfov_deg", 1}};
   j["materials"]["glass"] = {{"diffuse", {0, 0, 0}}, {"transmit", {1, 1, 1}}, {"ior", 1.0}};
-  j["objects"].push_back({{"type", "sphere"}, {"center", {0, 2, 0}}, {"radius", 0.5}, {"material", "glass"}});
+  j["objects"].push_back(
+      {{"type", "sphere"}, {"center", {0, 2, 0}}, {"radius", 0.5}, {"material", "glass"}});
   j["lights"] = {{{"type", "directional"}, {"direction", {0, -1, 0}}}};
   FrameResult r = Render(j);
   EXPECT_EQ(r.image.pixels[0], Vec3(0));

@@ -62,15 +62,16 @@ ElementStore RandomStore(std::mt19937_64& rng, ElementId n) {
   return store;
 }
 
-void ExpectSameAnswers(const SlotIntersector& edited, const SlotIntersector& whole, const std::vector<RaySegment>& rays,
-                       int step) {
+void ExpectSameAnswers(const SlotIntersector& edited, const SlotIntersector& whole,
+                       const std::vector<RaySegment>& rays, int step) {
   for (size_t i = 0; i < rays.size(); ++i) {
     const Hit a = edited.Nearest(rays[i]), b = whole.Nearest(rays[i]);
     ASSERT_EQ(a.element, b.element) << "edit " << step << " ray " << i;
     ASSERT_EQ(a.t, b.t) << "edit " << step << " ray " << i;
     ASSERT_EQ(edited.Occluded(rays[i]), whole.Occluded(rays[i])) << "edit " << step << " ray " << i;
     if (b.valid()) {  // a best given: only what beats it comes back
-      const Hit c = edited.Nearest(rays[i], b.t, b.element + 1), d = whole.Nearest(rays[i], b.t, b.element + 1);
+      const Hit c = edited.Nearest(rays[i], b.t, b.element + 1),
+                d = whole.Nearest(rays[i], b.t, b.element + 1);
       ASSERT_EQ(c.element, d.element) << "edit " << step << " ray " << i;
     }
   }
@@ -140,7 +141,8 @@ TEST(SlotIntersectorTest, EditedAnswersAsAWholeBuild) {
       if (now->whole()) {
         EXPECT_EQ(now->built(), store->size()) << "seed " << seed << " edit " << step;
       } else {
-        EXPECT_LE(now->built(), SlotIntersector::kRebuildShare * store->size()) << "seed " << seed << " edit " << step;
+        EXPECT_LE(now->built(), SlotIntersector::kRebuildShare * store->size())
+            << "seed " << seed << " edit " << step;
       }
       auto fresh = SlotIntersector::Build(*device, *store, 8);
       ASSERT_TRUE(fresh.ok()) << fresh.status();
@@ -227,7 +229,8 @@ TEST(SlotIntersectorTest, RemovalFlagsMustMatchTheStoreBefore) {
   ASSERT_TRUE(x.ok()) << x.status();
   auto e = SlotIntersector::Edited(**x, std::vector<char>(9, 0), store);
   EXPECT_EQ(e.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(e.status().message().find("9 removal flags for 10 entries"), std::string::npos) << e.status();
+  EXPECT_NE(e.status().message().find("9 removal flags for 10 entries"), std::string::npos)
+      << e.status();
   // Fewer entries than kept: not an edit of this store.
   ElementStore fewer;
   for (ElementId id = 0; id < 5; ++id) fewer.Add(id, store.Get(id));

@@ -35,8 +35,9 @@ TEST(OffsetOrigin, StrictlyOnTheTravelSideAtEveryScale) {
     for (double far : {0.0, 1e5}) {
       for (int i = 0; i < 300; ++i) {
         const Vec3 c = Vec3(far) + scale * Vec3(u(rng), u(rng), u(rng));
-        const Element e = Tri(c + scale * Vec3(u(rng), u(rng), u(rng)), c + scale * Vec3(u(rng), u(rng), u(rng)),
-                              c + scale * Vec3(u(rng), u(rng), u(rng)));
+        const Element e =
+            Tri(c + scale * Vec3(u(rng), u(rng), u(rng)), c + scale * Vec3(u(rng), u(rng), u(rng)),
+                c + scale * Vec3(u(rng), u(rng), u(rng)));
         const Vec3 target = (e.v[0] + e.v[1] + e.v[2]) / 3.0;
         const Vec3 o = target + 3 * scale * glm::normalize(Vec3(u(rng), u(rng), u(rng)));
         const Vec3 d = glm::normalize(target - o);
@@ -46,7 +47,8 @@ TEST(OffsetOrigin, StrictlyOnTheTravelSideAtEveryScale) {
         for (const Vec3& dir : {sp.ng, -sp.ng, glm::normalize(sp.ng + Vec3(0.3, -0.2, 0.1))}) {
           const Vec3 po = OffsetOrigin(sp, dir);
           const long double side = PlaneSide(e, po);
-          EXPECT_TRUE(glm::dot(dir, sp.ng) * (e.flip_normal ? -1 : 1) * static_cast<double>(side) > 0)
+          EXPECT_TRUE(glm::dot(dir, sp.ng) * (e.flip_normal ? -1 : 1) * static_cast<double>(side) >
+                      0)
               << "scale " << scale << " far " << far;
           EXPECT_LT(glm::length(po - sp.p), 1e-12 * (MaxAbsComponent(sp.p) + scale)) << scale;
         }
@@ -66,7 +68,8 @@ TEST(OffsetOrigin, SphereAndBoxOriginsLeaveTheSurface) {
   ASSERT_TRUE(h);
   const SurfacePoint sp = MakeSurfacePoint(s, o, d, *h);
   auto dist = [&](const Vec3& p) {
-    const long double x = p.x - (long double)s.v[0].x, y = p.y - (long double)s.v[0].y, z = p.z - (long double)s.v[0].z;
+    const long double x = p.x - (long double)s.v[0].x, y = p.y - (long double)s.v[0].y,
+                      z = p.z - (long double)s.v[0].z;
     return std::sqrt(x * x + y * y + z * z);
   };
   EXPECT_GT(dist(OffsetOrigin(sp, sp.ng)), s.radius);

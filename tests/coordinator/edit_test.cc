@@ -6,13 +6,13 @@
 #include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
+#include "cli/tree_report.h"
 #include "common/animation.h"
 #include "common/image.h"
 #include "common/scene_edits.h"
 #include "common/scene_loader.h"
-#include "coordinator/frame_renderer.h"
+#include "coordinator/embedded_cluster.h"
 #include "coordinator/scene_source.h"
-#include "coordinator/tree_report.h"
 #include "tests/testing/edit_sequences.h"
 #include "tests/testing/test_support.h"
 
@@ -27,7 +27,8 @@ MeshResolver AsIs() {
 }
 
 // The embedded cluster with `json` loaded from a file (editable) and placed.
-std::unique_ptr<EmbeddedCluster> Loaded(const ScratchDir& dir, const std::string& json, int nodes, uint64_t capacity) {
+std::unique_ptr<EmbeddedCluster> Loaded(const ScratchDir& dir, const std::string& json, int nodes,
+                                        uint64_t capacity) {
   RenderOptions o;
   o.nodes = nodes;
   o.threads = 2;
@@ -39,7 +40,8 @@ std::unique_ptr<EmbeddedCluster> Loaded(const ScratchDir& dir, const std::string
   EXPECT_TRUE(scene.ok()) << scene.status();
   wire::SceneInfo info;
   info.set_elements(scene->elements.size());
-  (*cluster)->coordinator().LoadScene(SceneSource::FromSceneFile(*std::move(scene), path, AsIs()), 0, info);
+  (*cluster)->coordinator().LoadScene(SceneSource::FromSceneFile(*std::move(scene), path, AsIs()),
+                                      0, info);
   EXPECT_TRUE((*cluster)->coordinator().Place().ok());
   return *std::move(cluster);
 }
@@ -69,8 +71,9 @@ absl::Status TreeHolds(Coordinator& c) {
 }
 
 // Thousands of seeded operations over three trees: after every edit file
-// the tree keeps every rule and holds each element once; every 25th, the
-// cluster's image equals a fresh render of the edited scene file.
+// the tree keeps every rule and holds each element once, and the
+// cluster's image equals a fresh render of the edited scene file, bit for
+// bit (fewer edits under a sanitizer, whose runs are 5-10 times slower).
 TEST(LiveEdits, SeededSequencesMatchFreshRendersAndKeepEveryInvariant) {
   int operations = 0;
   for (const auto& [seed, nodes, capacity] :
@@ -81,7 +84,7 @@ TEST(LiveEdits, SeededSequencesMatchFreshRendersAndKeepEveryInvariant) {
     auto cluster = Loaded(dir, seq.scene_json(), nodes, capacity);
     Coordinator& c = cluster->coordinator();
     uint64_t transfers = 0;
-    for (int i = 1; i <= 200; ++i) {
+    for (int i = 1; i <= (::treeray::testing::kSlowdown > 1 ? 40 : 200); ++i) {
       const std::string edits = seq.Next(8);
       auto summary = c.Edit(edits, {});
       ASSERT_TRUE(summary.ok()) << summary.status() << "\n" << edits;
@@ -91,16 +94,21 @@ TEST(LiveEdits, SeededSequencesMatchFreshRendersAndKeepEveryInvariant) {
       auto fresh = ParseScene(seq.scene_json(), AsIs());
       ASSERT_TRUE(fresh.ok());
       ASSERT_EQ(c.element_count(), fresh->elements.size()) << "after edit " << i;
-      if (i % 25 != 0) continue;
       auto live = cluster->Render();
       ASSERT_TRUE(live.ok()) << live.status();
-      EXPECT_EQ(live->stats.setup_seconds < 1e9, true);
-      ASSERT_TRUE(SameBits(live->image, Fresh(seq.scene_json(), nodes))) << "after edit " << i;
+      // One slot is the cheapest fresh render, and layouts agree bit for
+      // bit; every 25th edit, the edited tree's own layout too.
+      ASSERT_TRUE(SameBits(live->image, Fresh(seq.scene_json(), 1))) << "after edit " << i;
+      if (i % 25 == 0) {
+        ASSERT_TRUE(SameBits(live->image, Fresh(seq.scene_json(), nodes))) << "after edit " << i;
+      }
     }
     operations += seq.operations();
     EXPECT_GT(transfers, 0u) << "balancing moved nothing: the test does not exercise it";
   }
-  EXPECT_GT(operations, 2000);
+  if (::treeray::testing::kSlowdown == 1) {
+    EXPECT_GT(operations, 2000);
+  }
 }
 
 // The camera moves too: the tree keeps the frame it was loaded in, so the
@@ -110,7 +118,8 @@ TEST(LiveEdits, CameraEditsKeepTheLoadedFrame) {
   ScratchDir dir;
   EditSequence seq(7, 30, /*camera_ops=*/true);
   const nlohmann::json first = nlohmann::json::parse(seq.scene_json());
-  const Vec3 origin(first["camera"]["position"][0].get<double>(), first["camera"]["position"][1].get<double>(),
+  const Vec3 origin(first["camera"]["position"][0].get<double>(),
+                    first["camera"]["position"][1].get<double>(),
                     first["camera"]["position"][2].get<double>());
   auto cluster = Loaded(dir, seq.scene_json(), 7, 6);
   for (int i = 1; i <= 60; ++i) {
@@ -179,7 +188,8 @@ TEST(LiveEdits, AMoveRebuildsOnlyTheSlotsItTouches) {
   ScratchDir dir;
   EditSequence seq(5, 200, false);
   auto cluster = Loaded(dir, seq.scene_json(), 15, 0);
-  auto r = cluster->coordinator().Edit(R"({"edits": [{"op": "move", "name": "s17", "translate": [0.01, 0, 0]}]})", {});
+  auto r = cluster->coordinator().Edit(
+      R"({"edits": [{"op": "move", "name": "s17", "translate": [0.01, 0, 0]}]})", {});
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_EQ(r->elements_removed(), 1u);
   EXPECT_EQ(r->elements_inserted(), 1u);
@@ -188,7 +198,8 @@ TEST(LiveEdits, AMoveRebuildsOnlyTheSlotsItTouches) {
   EXPECT_EQ(r->transfers(), 0u);
   EXPECT_TRUE(TreeHolds(cluster->coordinator()).ok());
   // Again: the slot's small BVH holds the element where it is now only.
-  r = cluster->coordinator().Edit(R"({"edits": [{"op": "move", "name": "s17", "translate": [0.01, 0, 0]}]})", {});
+  r = cluster->coordinator().Edit(
+      R"({"edits": [{"op": "move", "name": "s17", "translate": [0.01, 0, 0]}]})", {});
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_EQ(r->elements_built(), 1u);
   EXPECT_TRUE(TreeHolds(cluster->coordinator()).ok());

@@ -23,7 +23,9 @@ struct GoldenCase {
   int width, height;
 };
 
-void PrintTo(const GoldenCase& c, std::ostream* os) { *os << c.scene << " " << c.width << "x" << c.height; }
+void PrintTo(const GoldenCase& c, std::ostream* os) {
+  *os << c.scene << " " << c.width << "x" << c.height;
+}
 
 class GoldenTest : public ::testing::TestWithParam<GoldenCase> {};
 
@@ -108,16 +110,17 @@ TEST_P(LayoutTest, BitIdenticalOnEveryLayoutInBothModes) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    Scenes, LayoutTest,
-    ::testing::Values("bunny", "bunny-lod", "cornell", "cornell-obj", "spheres", "spot", "stanford-dragon",
-                      "suzanne", "xyzrgb-dragon", "stiff-base", "stiff-degenerate", "stiff-far", "stiff-glass", "stiff-grazing",
-                      "stiff-samebox", "stiff-tiny"),
-    [](const ::testing::TestParamInfo<std::string>& i) {
-      std::string n = i.param;
-      std::replace(n.begin(), n.end(), '-', '_');
-      return n;
-    });
+INSTANTIATE_TEST_SUITE_P(Scenes, LayoutTest,
+                         ::testing::Values("bunny", "bunny-lod", "cornell", "cornell-obj",
+                                           "spheres", "spot", "stanford-dragon", "suzanne",
+                                           "xyzrgb-dragon", "stiff-base", "stiff-degenerate",
+                                           "stiff-far", "stiff-glass", "stiff-grazing",
+                                           "stiff-samebox", "stiff-tiny"),
+                         [](const ::testing::TestParamInfo<std::string>& i) {
+                           std::string n = i.param;
+                           std::replace(n.begin(), n.end(), '-', '_');
+                           return n;
+                         });
 
 TEST(Invariance, RaysTravelBetweenSlotsOnlyWhenTheyMust) {
   auto one = RenderProjectScene("bunny.json", 64, 48, RecursionMode::kAccumulate, 2, 1);
@@ -127,7 +130,8 @@ TEST(Invariance, RaysTravelBetweenSlotsOnlyWhenTheyMust) {
   EXPECT_GT(seven->stats.totals.forwards, 0u);
   // Every ray visits at least one slot unless its route is empty, and on
   // average far fewer than all seven.
-  const double visits = static_cast<double>(seven->stats.totals.visits) / seven->stats.counters.TotalRays();
+  const double visits =
+      static_cast<double>(seven->stats.totals.visits) / seven->stats.counters.TotalRays();
   EXPECT_LT(visits, 3.5);
 }
 

@@ -5,7 +5,6 @@
 // that a regression to per-element records (about 1 KB a triangle before)
 // fails while allocator noise does not.
 #include <gtest/gtest.h>
-
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -52,7 +51,8 @@ std::string Scene(const std::string& object) {
   return absl::StrCat(R"({"image": {"width": 64, "height": 64},
     "camera": {"position": [0, 0, 2], "look_at": [0, 0, 0], "vfov_deg": 40},
     "lights": [{"type": "point", "position": [1, 1, 3], "color": [1, 1, 1]}],
-    "objects": [)", object, "]}");
+    "objects": [)",
+                      object, "]}");
 }
 
 // The peak resident set of `treeray render SCENE`, in bytes; -1 on failure.
@@ -66,7 +66,9 @@ int64_t PeakRss(const std::string& scene, const std::string& out) {
   }
   int status = 0;
   rusage ru{};
-  if (pid < 0 || wait4(pid, &status, 0, &ru) != pid || !WIFEXITED(status) || WEXITSTATUS(status) != 0) return -1;
+  if (pid < 0 || wait4(pid, &status, 0, &ru) != pid || !WIFEXITED(status) ||
+      WEXITSTATUS(status) != 0)
+    return -1;
   return static_cast<int64_t>(ru.ru_maxrss) * 1024;
 }
 
@@ -74,14 +76,16 @@ TEST(Memory, AMeshTriangleCostsUnder300BytesAtItsPeak) {
   ScratchDir dir;
   const int n = 400;  // 320,000 triangles
   WriteGridPly(dir.path() + "/grid.ply", n);
-  const std::string empty = dir.Write("empty.json", Scene(R"({"type": "sphere", "center": [0, 0, 0], "radius": 0.1})"));
+  const std::string empty =
+      dir.Write("empty.json", Scene(R"({"type": "sphere", "center": [0, 0, 0], "radius": 0.1})"));
   const std::string mesh = dir.Write("mesh.json", Scene(R"({"type": "mesh", "file": "grid.ply"})"));
   const int64_t base = PeakRss(empty, dir.path() + "/e.png");
   const int64_t peak = PeakRss(mesh, dir.path() + "/m.png");
   ASSERT_GT(base, 0);
   ASSERT_GT(peak, 0);
   const double per = static_cast<double>(peak - base) / (2.0 * n * n);
-  std::printf("%.0f bytes per triangle over an empty render (peak %.0f MB)\n", per, peak / 1048576.0);
+  std::printf("%.0f bytes per triangle over an empty render (peak %.0f MB)\n", per,
+              peak / 1048576.0);
   EXPECT_LT(per, 300.0);
 }
 

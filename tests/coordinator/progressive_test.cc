@@ -6,7 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/scene_loader.h"
-#include "coordinator/frame_renderer.h"
+#include "coordinator/embedded_cluster.h"
 #include "tests/testing/test_support.h"
 
 namespace treeray {
@@ -62,7 +62,8 @@ TEST_P(ProgressiveTest, LastPassIsTheOnePassFrameBitForBit) {
     }
     EXPECT_EQ(progressive->image.pixels, one->image.pixels) << passes << " passes";
     EXPECT_EQ(images.back().pixels, one->image.pixels) << passes << " passes";
-    EXPECT_EQ(progressive->stats.counters.TotalRays(), one->stats.counters.TotalRays()) << passes << " passes";
+    EXPECT_EQ(progressive->stats.counters.TotalRays(), one->stats.counters.TotalRays())
+        << passes << " passes";
     EXPECT_EQ(progressive->stats.passes, passes);
     // The passes before differ: fewer samples.
     EXPECT_NE(images.front().pixels, one->image.pixels) << passes << " passes";
@@ -91,7 +92,8 @@ TEST_P(ProgressiveTest, TilesFillTheFrameInAndEndInTheOnePassFrame) {
       if (p.pass != passes) return;
       // The last pass: the tile's pixels are final.
       for (uint32_t i = p.first_pixel; i < p.first_pixel + p.pixel_count; ++i)
-        ASSERT_EQ(p.image->pixels[i], one->image.pixels[i]) << "pixel " << i << " after tile " << p.tile;
+        ASSERT_EQ(p.image->pixels[i], one->image.pixels[i])
+            << "pixel " << i << " after tile " << p.tile;
     };
     auto tiled = RenderFrame(Small(l.scene), o);
     ASSERT_TRUE(tiled.ok()) << tiled.status();
@@ -119,7 +121,9 @@ INSTANTIATE_TEST_SUITE_P(Layouts, ProgressiveTest,
                                            Layout{"stiff-glass.json", 7, RecursionMode::kReturn}),
                          [](const auto& info) {
                            return absl::StrCat(info.index, "_nodes", info.param.nodes,
-                                               info.param.mode == RecursionMode::kReturn ? "_return" : "_accumulate");
+                                               info.param.mode == RecursionMode::kReturn
+                                                   ? "_return"
+                                                   : "_accumulate");
                          });
 
 TEST(Progressive, MoreTilesThanPixelsIsBadInput) {
@@ -128,7 +132,8 @@ TEST(Progressive, MoreTilesThanPixelsIsBadInput) {
   auto r = RenderFrame(Small("cornell.json"), o);
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(r.status().message().find("tiles: 1201 is not between 1 and the frame's 1200 pixels"), std::string::npos)
+  EXPECT_NE(r.status().message().find("tiles: 1201 is not between 1 and the frame's 1200 pixels"),
+            std::string::npos)
       << r.status();
 }
 
@@ -138,8 +143,9 @@ TEST(Progressive, MorePassesThanSamplesIsBadInput) {
   auto r = RenderFrame(Small("cornell.json"), o);
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(r.status().message().find("passes: 6 is not between 1 and the frame's 5 samples per pixel"),
-            std::string::npos)
+  EXPECT_NE(
+      r.status().message().find("passes: 6 is not between 1 and the frame's 5 samples per pixel"),
+      std::string::npos)
       << r.status();
 }
 

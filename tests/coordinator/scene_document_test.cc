@@ -2,9 +2,8 @@
 
 #include <gtest/gtest.h>
 
-#include <sstream>
-
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "tests/testing/test_support.h"
 
@@ -74,7 +73,8 @@ TEST(SceneDocument, EditsAreKeptOverTheFile) {
 
 TEST(SceneDocument, ABrokenFileFailsNamingTheByte) {
   ScratchDir dir;
-  auto doc = SceneDocument::Index(dir.Write("s.json", R"({"objects": [{"type": "sphere", "name": "a)"));
+  auto doc =
+      SceneDocument::Index(dir.Write("s.json", R"({"objects": [{"type": "sphere", "name": "a)"));
   ASSERT_FALSE(doc.ok());
   EXPECT_NE(doc.status().message().find("at byte"), std::string::npos) << doc.status();
 }

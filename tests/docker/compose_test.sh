@@ -15,7 +15,12 @@ bin="$(cd "$1" && pwd)"
 src="$(cd "$2" && pwd)"
 started=$(date +%s)
 say() { echo "[compose_test +$(($(date +%s) - started))s] $*"; }
-skip() { echo "skipped: $*"; exit 77; }
+skip() {
+  echo "skipped: $*"
+  # In CI a skip is a failure: the run must show the cluster ran.
+  if [ "${CI:-}" = true ]; then echo "compose test: CI=true, so a skip fails the run" >&2; exit 1; fi
+  exit 77
+}
 
 # --- docker itself -------------------------------------------------------
 [ "$(id -u)" -eq 0 ] || skip "needs root (to install and start dockerd)"
@@ -125,7 +130,9 @@ cat "$work/status"
 
 # --- the same cluster with TLS and a token (deploy/docker-compose.tls.yml) ---
 say "TLS: a test CA (deploy/make-certs.sh) and the cluster again with its secrets"
-bash "$src/deploy/make-certs.sh" "$work/certs" > /dev/null
+# Keys readable by the image's user alone (uid 10001), as compose's file
+# secrets keep the host's owner and mode.
+bash "$src/deploy/make-certs.sh" "$work/certs" --owner 10001 > /dev/null
 compose down > /dev/null 2>&1
 compose_files+=(-f "$src/deploy/docker-compose.tls.yml")
 compose up -d --no-build > "$work/up.log" 2>&1 || { cat "$work/up.log"; echo "FAIL: compose up with TLS"; exit 1; }

@@ -7,6 +7,7 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string path = treeray::fuzz::WriteInput(data, size, ".obj");
-  if (auto m = treeray::LoadMesh(path); m.ok()) treeray::fuzz::CheckIndexes(m->triangles, m->positions.size(), m->normals.size());
+  if (auto m = treeray::LoadMesh(path); m.ok())
+    treeray::fuzz::CheckIndexes(m->triangles, m->positions.size(), m->normals.size());
   return 0;
 }

@@ -8,10 +8,12 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string path = treeray::fuzz::WriteInput(data, size, ".ply");
-  if (auto m = treeray::LoadMesh(path); m.ok()) treeray::fuzz::CheckIndexes(m->triangles, m->positions.size(), m->normals.size());
-  (void)treeray::ReadMesh(path, [](const treeray::MeshVertices& v, absl::Span<const treeray::MeshTriangle> tris) {
-    treeray::fuzz::CheckIndexes(tris, v.positions(), v.normals());
-    return absl::OkStatus();
-  });
+  if (auto m = treeray::LoadMesh(path); m.ok())
+    treeray::fuzz::CheckIndexes(m->triangles, m->positions.size(), m->normals.size());
+  (void)treeray::ReadMesh(
+      path, [](const treeray::MeshVertices& v, absl::Span<const treeray::MeshTriangle> tris) {
+        treeray::fuzz::CheckIndexes(tris, v.positions(), v.normals());
+        return absl::OkStatus();
+      });
   return 0;
 }

@@ -10,10 +10,10 @@
 #include <cstdlib>
 #include <string>
 
+#include "cluster/ray_wire.h"
 #include "common/camera.h"
-#include "node/wire.h"
-#include "tests/fuzz/fuzz_support.h"
 #include "proto/treeray.pb.h"
+#include "tests/fuzz/fuzz_support.h"
 
 namespace {
 
@@ -78,7 +78,8 @@ void WriteSeeds(const char* dir) {
       w.Add(p);
     }
     if (mode == RecursionMode::kReturn) w.Add(ReturnPacket{{1, 5}, Vec3(0.125f), 12});
-    fuzz::WriteSeed(dir, n++, static_cast<char>(mode == RecursionMode::kReturn), w.Take().SerializeAsString());
+    fuzz::WriteSeed(dir, n++, static_cast<char>(mode == RecursionMode::kReturn),
+                    w.Take().SerializeAsString());
   }
 }
 
@@ -94,7 +95,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   auto decoded = DecodeBatch(batch, 1, Limits(mode));
   if (!decoded.ok()) return 0;
   for (const RayPacket& p : decoded->rays) {
-    const bool finite = std::isfinite(p.ray.origin.x) && std::isfinite(p.ray.dir.x) && std::isfinite(p.ray.weight.x);
+    const bool finite = std::isfinite(p.ray.origin.x) && std::isfinite(p.ray.dir.x) &&
+                        std::isfinite(p.ray.weight.x);
     if (p.ray.pixel >= kPixels || !finite || (p.best != kNoElement && p.best >= kElements) ||
         p.best_slot > kSlots)
       __builtin_trap();

@@ -19,7 +19,9 @@ class DiscardingSink : public treeray::ElementSink {
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);
-  const treeray::MeshResolver nowhere = [](const std::string& file) { return "/nonexistent/treeray/" + file; };
+  const treeray::MeshResolver nowhere = [](const std::string& file) {
+    return "/nonexistent/treeray/" + file;
+  };
   (void)treeray::ParseScene(text, nowhere);
   (void)treeray::SceneMeshFiles(text);
   std::istringstream in(text);

@@ -1,6 +1,6 @@
 // The scene's wire on arbitrary bytes, as a node receives it: element
 // batches (DecodeElements, what placement runs on every batch), a node's
-// configuration (NodeHost::Configure: slots, peers, materials, lights) and
+// configuration (NodeServiceImpl::ConfigureSlot: slots, peers, materials, lights) and
 // a frame's render settings. The first byte picks the message.
 // TREERAY_FUZZ_SEEDS=DIR writes a seed corpus and exits.
 #include <cmath>
@@ -9,10 +9,10 @@
 #include <cstdlib>
 #include <string>
 
-#include "node/node_host.h"
-#include "node/scene_wire.h"
-#include "tests/fuzz/fuzz_support.h"
+#include "cluster/scene_wire.h"
+#include "node/node_service.h"
 #include "proto/cluster.pb.h"
+#include "tests/fuzz/fuzz_support.h"
 
 namespace {
 
@@ -71,11 +71,11 @@ void WriteSeeds(const char* dir) {
   Write(dir, 2, 2, rs);
 }
 
-NodeHost& Host() {
-  static NodeHost* host = [] {
+NodeServiceImpl& Host() {
+  static NodeServiceImpl* host = [] {
     NodeOptions o;
     o.threads = 1;
-    return new NodeHost(o);
+    return new NodeServiceImpl(o);
   }();
   return *host;
 }
@@ -92,19 +92,19 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     case 0: {
       wire::ElementBatch batch;
       if (!batch.ParseFromArray(body, n)) return 0;
-      (void)DecodeElements(batch, kElements, kMaterials, [](ElementId id, const Element& e, absl::string_view) {
-        // What a batch gives must keep the limits it was checked against.
-        if (id >= kElements || e.material >= kMaterials) __builtin_trap();
-        return absl::OkStatus();
-      });
+      (void)DecodeElements(batch, kElements, kMaterials,
+                           [](ElementId id, const Element& e, absl::string_view) {
+                             // What a batch gives must keep the limits it was checked against.
+                             if (id >= kElements || e.material >= kMaterials) __builtin_trap();
+                             return absl::OkStatus();
+                           });
       break;
     }
     case 1: {
       wire::NodeConfig config;
       if (!config.ParseFromArray(body, n)) return 0;
       if (config.slot_count() > 4096 || config.peers_size() > 4096) return 0;  // memory, not logic
-      wire::Empty empty;
-      (void)Host().Configure(nullptr, &config, &empty);
+      (void)Host().ConfigureSlot(config);
       break;
     }
     case 2: {

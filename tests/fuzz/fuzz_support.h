@@ -48,7 +48,8 @@ template <typename Triangles>
 void CheckIndexes(const Triangles& tris, size_t positions, size_t normals) {
   for (const auto& t : tris)
     for (int k = 0; k < 3; ++k)
-      if (t.v[k] >= positions || (t.has_normals() && (t.n[k] < 0 || static_cast<size_t>(t.n[k]) >= normals)))
+      if (t.v[k] >= positions ||
+          (t.has_normals() && (t.n[k] < 0 || static_cast<size_t>(t.n[k]) >= normals)))
         __builtin_trap();
 }
 

@@ -56,7 +56,8 @@ class CountingSink final : public PacketSink {
   std::vector<std::function<void()>> paused;
 };
 
-class ReceivingService final : public wire::NodeService::WithCallbackMethod_Exchange<wire::NodeService::Service> {
+class ReceivingService final
+    : public wire::NodeService::WithCallbackMethod_Exchange<wire::NodeService::Service> {
  public:
   explicit ReceivingService(ExchangeReceiver* receiver) : receiver_(receiver) {}
   grpc::ServerReadReactor<wire::RayBatch>* Exchange(grpc::CallbackServerContext*,
@@ -157,7 +158,8 @@ TEST_F(PeerLinksTest, AFullReceiverPushesBackOnItsSender) {
   }
   // Bounded wait for the stream to settle: the receiver holds at most one
   // batch (plus what the transport buffers), the sender the rest.
-  for (int i = 0; i < 100 && links.queued_bytes() > (kBatches - 4) * batch_bytes; ++i) absl::SleepFor(absl::Milliseconds(10));
+  for (int i = 0; i < 100 && links.queued_bytes() > (kBatches - 4) * batch_bytes; ++i)
+    absl::SleepFor(absl::Milliseconds(10));
   absl::SleepFor(absl::Milliseconds(50));
   {
     absl::MutexLock lock(&sink_.mu);

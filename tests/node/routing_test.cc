@@ -1,10 +1,10 @@
 #include "node/routing.h"
 
-#include "common/interval_tree.h"
-
 #include <gtest/gtest.h>
 
 #include <random>
+
+#include "common/interval_tree.h"
 
 namespace treeray {
 namespace {
@@ -54,7 +54,8 @@ TEST(RoutingTable, TreeSearchEqualsTheScanOfEverySlot) {
         after_t = b->t_entry;
         after = b->slot;
       }
-      ASSERT_FALSE(table.NextByScan(o, d, 0, limit, after_t, after).has_value()) << "n " << n << " ray " << r;
+      ASSERT_FALSE(table.NextByScan(o, d, 0, limit, after_t, after).has_value())
+          << "n " << n << " ray " << r;
     }
   }
 }
@@ -121,7 +122,8 @@ TEST(RoutingTable, PrivateAreaStartsGiveTheScansRoute) {
     }
     // Leaves hold most elements and most of their space is theirs alone.
     EXPECT_GT(private_starts, rays / 4) << "n " << n << ": " << private_starts << " of " << rays;
-    std::printf("N = %u: %d of %d short rays searched from a private area\n", n, private_starts, rays);
+    std::printf("N = %u: %d of %d short rays searched from a private area\n", n, private_starts,
+                rays);
   }
 }
 
@@ -138,10 +140,13 @@ TEST(RoutingTable, TreeSearchTestsFarFewerBoxesThanSlots) {
   }
   const RoutingTable table(boxes);
   uint64_t tests = 0;
-  const auto first = table.Next(Vec3(0.5, 0.5, -1), Vec3(0, 0, 1), 0, kInfinity, -kInfinity, 0, &tests);
+  const auto first =
+      table.Next(Vec3(0.5, 0.5, -1), Vec3(0, 0, 1), 0, kInfinity, -kInfinity, 0, &tests);
   ASSERT_TRUE(first.has_value());
   EXPECT_EQ(first->slot, 1u);  // the root's slab holds x = 0.5; all boxes are entered at z = 0
-  EXPECT_EQ(first->t_entry, table.NextByScan(Vec3(0.5, 0.5, -1), Vec3(0, 0, 1), 0, kInfinity, -kInfinity, 0)->t_entry);
+  EXPECT_EQ(
+      first->t_entry,
+      table.NextByScan(Vec3(0.5, 0.5, -1), Vec3(0, 0, 1), 0, kInfinity, -kInfinity, 0)->t_entry);
   EXPECT_LT(tests, 100u) << "of " << n << " slots";
 }
 

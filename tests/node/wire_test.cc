@@ -1,9 +1,9 @@
-#include "node/wire.h"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstring>
+
+#include "cluster/ray_wire.h"
 
 namespace treeray {
 namespace {
@@ -33,13 +33,15 @@ RayPacket Sample() {
 const WireLimits kLimits{7, 100, 50, 5};
 
 // One packet through a batch and back.
-wire::RayBatch Encode(const RayPacket& p, RecursionMode mode = RecursionMode::kReturn, size_t* bytes = nullptr) {
+wire::RayBatch Encode(const RayPacket& p, RecursionMode mode = RecursionMode::kReturn,
+                      size_t* bytes = nullptr) {
   BatchWriter w(2, 3, mode);
   const size_t n = w.Add(p);
   if (bytes != nullptr) *bytes = n;
   return w.Take();
 }
-absl::StatusOr<RayPacket> RoundTrip(const RayPacket& p, WireLimits lim, RecursionMode mode = RecursionMode::kReturn,
+absl::StatusOr<RayPacket> RoundTrip(const RayPacket& p, WireLimits lim,
+                                    RecursionMode mode = RecursionMode::kReturn,
                                     size_t* bytes = nullptr) {
   lim.mode = mode;
   auto b = DecodeBatch(Encode(p, mode, bytes), 3, lim);
@@ -65,13 +67,13 @@ TEST(Wire, RayRoundTripIsExact) {
   EXPECT_EQ(p->ray.factor, s.ray.factor);  // not floats: sent as doubles, exactly
 }
 
-// Weights the shading rounded to floats take 4 bytes each; others travel
-// as doubles, so the codec never changes a value.
+// Weights that are floats take 4 bytes each; others travel as doubles, so
+// the codec never changes a value the shading decided with.
 TEST(Wire, FloatWeightsTravelInFourBytesOthersExactly) {
   RayPacket p = Sample();
   p.ray.tmax = kInfinity;
-  p.ray.weight = RoundToFloats(Vec3(0.3, 0.2, 0.1));
-  p.ray.factor = RoundToFloats(Vec3(0.9, 0.8, 0.7));
+  p.ray.weight = Vec3(0.3f, 0.2f, 0.1f);
+  p.ray.factor = Vec3(0.9f, 0.8f, 0.7f);
   size_t narrow = 0, wide = 0;
   auto a = RoundTrip(p, kLimits, RecursionMode::kReturn, &narrow);
   ASSERT_TRUE(a.ok()) << a.status();
@@ -81,9 +83,11 @@ TEST(Wire, FloatWeightsTravelInFourBytesOthersExactly) {
   auto b = RoundTrip(p, kLimits, RecursionMode::kReturn, &wide);
   ASSERT_TRUE(b.ok()) << b.status();
   EXPECT_EQ(b->ray.weight, Vec3(0.3, 0.2, 0.1));
-  EXPECT_EQ(wide, narrow + 12 + 1);  // doubles, and the ext byte that says so
-  EXPECT_EQ(RoundToFloats(Vec3(1e-300, 1e300, 0)), Vec3(1e-300, 1e300, 0));  // no float: kept
-  EXPECT_NE(RoundToFloats(Vec3(0.1)).x, 0.1);                               // rounded for real
+  EXPECT_EQ(wide, narrow + 12 + 1);                  // doubles, and the ext byte that says so
+  p.ray.weight = Vec3(1e-300, 1e300, 0.5000000007);  // no float: kept
+  auto c = RoundTrip(p, kLimits, RecursionMode::kReturn, &wide);
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->ray.weight, p.ray.weight);
 }
 
 TEST(Wire, FieldsTheModeNeverReadsStayOffTheWire) {
@@ -143,7 +147,8 @@ TEST(Wire, BadPacketsAreRejected) {
   rejects([](RayPacket& p) { p.ray.skip = 50; }, "skip is no element");
   rejects([](RayPacket& p) { p.route = {3, 8}; }, "route stop is no slot");
   rejects([](RayPacket& p) { p.route.assign(8, 1); }, "longer route than slots");
-  rejects([](RayPacket& p) { p.phase = RayPacket::Phase::kShade, p.route = {2}; }, "shaded with stops to go");
+  rejects([](RayPacket& p) { p.phase = RayPacket::Phase::kShade, p.route = {2}; },
+          "shaded with stops to go");
 }
 
 TEST(Wire, RouteTravelsInOrder) {
@@ -294,7 +299,8 @@ TEST(Wire, ShadowRayIsAimedAgainFromItsLightSample) {
   p.ray.light_sample = 0;
   bad = RoundTrip(p, lim);
   ASSERT_FALSE(bad.ok());
-  EXPECT_NE(bad.status().message().find("ray.light 2 is no light"), std::string::npos) << bad.status();
+  EXPECT_NE(bad.status().message().find("ray.light 2 is no light"), std::string::npos)
+      << bad.status();
 }
 
 }  // namespace

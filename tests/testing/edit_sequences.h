@@ -14,8 +14,10 @@ namespace treeray::testing {
 
 class EditSequence {
  public:
-  // `spheres` named s0..; mesh files are named by absolute paths.
-  EditSequence(uint32_t seed, int spheres, bool camera_ops);
+  // `spheres` named s0..; mesh objects name `mesh_file`, by default the
+  // project's Cornell box by its absolute path (a scene sent to a
+  // coordinator names it relative to its own folder instead).
+  EditSequence(uint32_t seed, int spheres, bool camera_ops, std::string mesh_file = "");
   // The whole scene file after every edit file so far.
   const std::string& scene_json() const { return scene_; }
   // The next edit file (up to `max_ops` operations), applied to scene_json().
@@ -26,6 +28,7 @@ class EditSequence {
   std::string RandomObject(const std::string& name, std::string* type);
   std::mt19937 rng_;
   bool camera_ops_;
+  std::string mesh_file_;
   std::string scene_;
   std::map<std::string, std::string> live_;  // name -> type
   int next_name_ = 0;

@@ -1,13 +1,12 @@
 #include "tests/testing/local_cluster.h"
 
-#include <cstdio>
-
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <fstream>
 #include <sstream>
 #include <thread>
@@ -61,7 +60,8 @@ absl::StatusOr<LocalCluster::Daemon> LocalCluster::Spawn(const std::vector<std::
   return d;
 }
 
-absl::StatusOr<std::string> LocalCluster::AwaitLine(const Daemon& d, const std::string& marker, double seconds) {
+absl::StatusOr<std::string> LocalCluster::AwaitLine(const Daemon& d, const std::string& marker,
+                                                    double seconds) {
   const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
   while (std::chrono::steady_clock::now() < until) {
     const std::string text = ReadAll(d.log);
@@ -70,7 +70,8 @@ absl::StatusOr<std::string> LocalCluster::AwaitLine(const Daemon& d, const std::
       return text.substr(at, text.find('\n', at) - at);
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  return absl::DeadlineExceededError(absl::StrCat(d.log, ": no '", marker, "' within ", seconds, " s:\n", ReadAll(d.log)));
+  return absl::DeadlineExceededError(
+      absl::StrCat(d.log, ": no '", marker, "' within ", seconds, " s:\n", ReadAll(d.log)));
 }
 
 absl::Status LocalCluster::StartCoordinator(const std::string& listen) {
@@ -132,9 +133,11 @@ absl::StatusOr<int> LocalCluster::AddSpare() {
 int LocalCluster::SlotOf(int node) const {
   const std::string text = ReadAll(nodes_[node - 1].log);
   // The last "slot K of N ready at" or "spare ready at" line.
-  const size_t slot_at = text.rfind("treeray-node: slot "), spare_at = text.rfind("treeray-node: spare ready at");
+  const size_t slot_at = text.rfind("treeray-node: slot "),
+               spare_at = text.rfind("treeray-node: spare ready at");
   if (slot_at == std::string::npos && spare_at == std::string::npos) return -1;
-  if (slot_at == std::string::npos || (spare_at != std::string::npos && spare_at > slot_at)) return 0;
+  if (slot_at == std::string::npos || (spare_at != std::string::npos && spare_at > slot_at))
+    return 0;
   int k = -1;
   std::sscanf(text.c_str() + slot_at, "treeray-node: slot %d", &k);
   return k;
@@ -142,10 +145,12 @@ int LocalCluster::SlotOf(int node) const {
 
 absl::StatusOr<LocalCluster::Daemon> LocalCluster::StartNode(int slot) {
   const std::string bin = TREERAY_BIN_DIR;
-  std::vector<std::string> argv = {bin + "/treeray-node", "--listen", "127.0.0.1:0", "--coordinator", coordinator_,
-                                   "--threads", std::to_string(threads_)};
+  std::vector<std::string> argv = {bin + "/treeray-node",   "--listen",   "127.0.0.1:0",
+                                   "--coordinator",         coordinator_, "--threads",
+                                   std::to_string(threads_)};
   if (slot > 0) argv.insert(argv.end(), {"--slot", std::to_string(slot)});
-  if (auto it = node_args_.find(slot); it != node_args_.end()) argv.insert(argv.end(), it->second.begin(), it->second.end());
+  if (auto it = node_args_.find(slot); it != node_args_.end())
+    argv.insert(argv.end(), it->second.begin(), it->second.end());
   auto d = Spawn(argv, absl::StrCat(dir_.path(), "/node", slot, "-", ++starts_, ".log"));
   if (d.ok()) d->slot = slot;
   return d;
@@ -195,7 +200,8 @@ bool LocalCluster::Stop(double seconds) {
       clean = false;
     } else if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
       std::fprintf(stderr, "%s exited with %s %d; its log:\n%s\n", who.c_str(),
-                   WIFEXITED(status) ? "status" : "signal", WIFEXITED(status) ? WEXITSTATUS(status) : WTERMSIG(status),
+                   WIFEXITED(status) ? "status" : "signal",
+                   WIFEXITED(status) ? WEXITSTATUS(status) : WTERMSIG(status),
                    ReadAll(d->log).c_str());
       clean = false;
     }

@@ -55,6 +55,7 @@ class LocalCluster {
   bool Running(int node) const { return nodes_[node - 1].pid > 0; }
   // The node's process id (for its memory), -1 when not running.
   int Pid(int node) const { return nodes_[node - 1].pid; }
+  int CoordinatorPid() const { return coord_.pid; }
   // SIGTERM to everything; true when each daemon still running exited 0
   // within `seconds`.
   bool Stop(double seconds = 10);
@@ -70,7 +71,8 @@ class LocalCluster {
   absl::StatusOr<Daemon> StartNode(int slot);
   absl::Status AwaitReady(Daemon& d);
   static absl::StatusOr<Daemon> Spawn(const std::vector<std::string>& argv, const std::string& log);
-  static absl::StatusOr<std::string> AwaitLine(const Daemon& d, const std::string& marker, double seconds);
+  static absl::StatusOr<std::string> AwaitLine(const Daemon& d, const std::string& marker,
+                                               double seconds);
   absl::Status StartCoordinator(const std::string& listen);
 
   ScratchDir dir_;

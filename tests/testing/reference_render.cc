@@ -57,7 +57,8 @@ std::optional<std::pair<Real, Real>> SphereRoots(V o, V d, const Element& e) {
   return std::make_pair(t0, t1);
 }
 
-std::optional<std::pair<Real, Real>> BoxSpan(V o, V d, const Element& e, int* enter_axis, int* exit_axis) {
+std::optional<std::pair<Real, Real>> BoxSpan(V o, V d, const Element& e, int* enter_axis,
+                                             int* exit_axis) {
   Real lo = -INFINITY, hi = INFINITY;
   for (int a = 0; a < 3; ++a) {
     const Real mn = e.v[0][a], mx = e.v[1][a];
@@ -155,7 +156,8 @@ class Tracer {
       const Real smax = std::isinf(dist) ? dist : Dot(V(light.position) - so, l);
       const bool in = Dot(l, ng) < 0;
       if (Nearest(so, l, hit->element, in, smax, true)) continue;
-      const Real att = light.falloff == Falloff::kInverseSquare && std::isfinite(dist) ? 1 / (dist * dist) : 1;
+      const Real att =
+          light.falloff == Falloff::kInverseSquare && std::isfinite(dist) ? 1 / (dist * dist) : 1;
       V brdf = ndotl * V(m.diffuse);
       const Real rv = Dot(2 * ndotl * n - l, v);
       if (rv > 0 && (m.specular.x > 0 || m.specular.y > 0 || m.specular.z > 0))
@@ -193,7 +195,8 @@ class Tracer {
     if (refr_dir && (trans.x > 0 || trans.y > 0 || trans.z > 0)) {
       const V w = Mul(weight, trans);
       if (Any(w, s_.render.min_weight))
-        L = L + Mul(trans, Radiance(start(*refr_dir), *refr_dir, hit->element, Dot(*refr_dir, ng) < 0, depth + 1, w));
+        L = L + Mul(trans, Radiance(start(*refr_dir), *refr_dir, hit->element,
+                                    Dot(*refr_dir, ng) < 0, depth + 1, w));
     }
     return L;
   }
@@ -207,7 +210,8 @@ class Tracer {
 absl::StatusOr<Image> ReferenceRender(const Scene& scene) {
   if (scene.render.spp != 1) return absl::InvalidArgumentError("reference: spp 1 only");
   for (const Light& l : scene.lights)
-    if (l.type == Light::Type::kQuad) return absl::InvalidArgumentError("reference: no quad lights");
+    if (l.type == Light::Type::kQuad)
+      return absl::InvalidArgumentError("reference: no quad lights");
   for (const Element& e : scene.elements)
     if (e.smooth) return absl::InvalidArgumentError("reference: flat triangles only");
   const CameraSpec& cam = scene.camera;

@@ -1,14 +1,12 @@
 #include "tests/testing/test_support.h"
 
 #include <sys/wait.h>
-
-#include <cstdio>
+#include <unistd.h>
 
 #include <atomic>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
-
-#include <unistd.h>
 
 #include "absl/strings/str_cat.h"
 #include "common/scene_loader.h"
@@ -54,7 +52,9 @@ absl::StatusOr<FrameResult> RenderProjectScene(const std::string& name, int widt
   return RenderFrame(*std::move(scene), options);
 }
 
-RunResult RunCli(const std::string& args) { return RunShell(absl::StrCat(TREERAY_BIN_DIR, "/treeray ", args)); }
+RunResult RunCli(const std::string& args) {
+  return RunShell(absl::StrCat(TREERAY_BIN_DIR, "/treeray ", args));
+}
 
 RunResult RunShell(const std::string& command) {
   const std::string cmd = command + " 2>&1";

@@ -7,7 +7,7 @@
 #include "absl/status/statusor.h"
 #include "common/image.h"
 #include "common/scene.h"
-#include "coordinator/frame_renderer.h"
+#include "coordinator/embedded_cluster.h"
 
 namespace treeray::testing {
 
@@ -52,6 +52,13 @@ RunResult RunShell(const std::string& command);
 inline constexpr int kSlowdown = 10;
 #else
 inline constexpr int kSlowdown = 1;
+#endif
+// Built with AddressSanitizer or ThreadSanitizer: a pace that need not
+// fill a cluster's queues (a lower bound on load does not hold).
+#if defined(__SANITIZE_THREAD__) || defined(__SANITIZE_ADDRESS__)
+inline constexpr bool kSanitized = true;
+#else
+inline constexpr bool kSanitized = false;
 #endif
 
 }  // namespace treeray::testing

@@ -1,0 +1,105 @@
+// `treeray render`: a scene rendered in this process (the embedded
+// cluster of --nodes), or uploaded to a running cluster (--coordinator).
+#include <chrono>
+#include <cstdio>
+
+#include "absl/flags/flag.h"
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "cli/cli_flags.h"
+#include "cli/commands.h"
+#include "cli/frame_report.h"
+#include "cli/progress_bar.h"
+#include "cli/remote_client.h"
+#include "common/image.h"
+#include "common/scene_loader.h"
+#include "coordinator/embedded_cluster.h"
+
+namespace treeray {
+namespace {
+
+// The scene and its meshes go to a running cluster; the image comes back.
+int RunRemoteRender(const std::string& scene_path, const std::string& out, FrameRequest request,
+                    std::chrono::steady_clock::time_point t0) {
+  if (request.passes > 1) request.on_pass = PassWriter(out);
+  if (request.tiles > 1) request.on_tile = TileWriter(out);
+  request.wait_for_node = absl::GetFlag(FLAGS_wait_for_node);
+  if (request.wait_for_node < absl::ZeroDuration() || request.wait_for_node > absl::Hours(24))
+    return Fail(absl::InvalidArgumentError("--wait-for-node: must be 0..24h"));
+  ProgressBar bar("rendering");
+  request.event = [&bar](const std::string& e) { bar.Say("treeray: " + e); };
+  auto cluster = RemoteFromFlags();
+  if (!cluster.ok()) return Fail(cluster.status());
+  auto remote = RenderRemote(
+      *cluster, scene_path, request,
+      [&bar](uint64_t issued, uint64_t total, uint64_t rays) { bar.Update(issued, total, rays); });
+  bar.Finish();
+  if (!remote.ok()) return Fail(remote.status());
+  if (auto st = WriteImage(remote->result.image, out); !st.ok()) return Fail(st);
+  const double wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return Report(out, remote->result, remote->degenerate_dropped, request.mode,
+                remote->upload_seconds, wall_s);
+}
+
+}  // namespace
+
+int RunRender(const std::vector<char*>& args) {
+  const bool loaded = args.size() == 2 && !absl::GetFlag(FLAGS_coordinator).empty();
+  if (args.size() != 3 && !loaded) {
+    std::fprintf(stderr,
+                 "usage: treeray render SCENE.json -o OUT.png [flags]\n"
+                 "       treeray render -o OUT.png --coordinator HOST:PORT   (what the cluster has "
+                 "loaded)\n");
+    return kExitBadInput;
+  }
+  const std::string out = OutputFlag();
+  if (out.empty()) return Fail(absl::InvalidArgumentError("-o OUT is required"));
+  if (auto st = CheckOutputPath(out); !st.ok()) return Fail(st);
+  // The image-file module loads while the scene does (PNG and PFM are
+  // written without it).
+  if (const std::string lower = absl::AsciiStrToLower(out);
+      !absl::EndsWith(lower, ".pfm") && !absl::EndsWith(lower, ".png"))
+    PreloadImageIo();
+  auto frame = FrameFlags();
+  if (!frame.ok()) return Fail(frame.status());
+
+  const auto t0 = std::chrono::steady_clock::now();
+  if (!absl::GetFlag(FLAGS_coordinator).empty())
+    return RunRemoteRender(loaded ? "" : args[2], out, *frame, t0);
+  auto scene = LoadSceneFile(args[2]);
+  if (!scene.ok()) return Fail(scene.status());
+  if (frame->width) scene->image.width = frame->width;
+  if (frame->height) scene->image.height = frame->height;
+  if (frame->spp) scene->render.spp = frame->spp;
+  const double load_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  ProgressBar bar("rendering");
+  RenderOptions options;
+  auto threads = ThreadsFlag();
+  if (!threads.ok()) return Fail(threads.status());
+  options.threads = *threads;
+  options.mode = frame->mode;
+  auto nodes = EmbeddedNodesFlag(1);
+  if (!nodes.ok()) return Fail(nodes.status());
+  options.nodes = *nodes;
+  auto capacity = ParseCapacity(absl::GetFlag(FLAGS_capacity));
+  if (!capacity.ok()) return Fail(capacity.status());
+  options.capacity = *capacity;
+  options.progress = [&bar](uint64_t done, uint64_t total) { bar.Update(done, total); };
+  options.passes = frame->passes;
+  if (options.passes > 1) options.on_pass = PassWriter(out);
+  options.tiles = frame->tiles;
+  if (options.tiles > 1) options.on_tile = TileWriter(out);
+  auto result = RenderFrame(*scene, options);
+  bar.Finish();
+  if (!result.ok()) return Fail(result.status());
+  if (auto st = WriteImage(result->image, out); !st.ok()) return Fail(st);
+  const double wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return Report(out, *result, scene->DegenerateDropped(), frame->mode, load_s, wall_s);
+}
+
+}  // namespace treeray

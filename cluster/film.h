@@ -1,0 +1,79 @@
+// A frame's pixel sums: order-independent exact sums (common/exact_sum.h)
+// in tiles allocated when first touched, so a node pays only for the
+// pixels its hits reach. Nodes keep one each; the coordinator adds them
+// tile by tile into its own, which therefore does not depend on the
+// layout or the order contributions arrived in.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
+#include "cluster/packets.h"
+#include "common/exact_sum.h"
+
+namespace treeray {
+
+class Film {
+ public:
+  static constexpr uint32_t kTilePixels = 4096;
+
+  explicit Film(uint32_t pixels)
+      : pixels_(pixels), tiles_((pixels + kTilePixels - 1) / kTilePixels) {}
+
+  uint32_t pixels() const { return pixels_; }
+  // Adds every contribution that can be summed exactly; an error names the
+  // first that cannot (not finite, or beyond 2^66), which is left out.
+  absl::Status AddAll(const std::vector<PixelContribution>& batch) {
+    absl::Status st;
+    absl::MutexLock lock(&mu_);
+    for (const PixelContribution& c : batch) {
+      if (!ExactSum::Summable(c.value)) {
+        if (st.ok())
+          st = absl::OutOfRangeError(absl::StrCat(
+              "pixel ", c.pixel, ": a contribution of (", c.value.x, ", ", c.value.y, ", ",
+              c.value.z, ") is not finite or beyond 2^66, which pixel sums cannot hold"));
+        continue;
+      }
+      Tile(c.pixel / kTilePixels)[c.pixel % kTilePixels].Add(c.value);
+    }
+    return st;
+  }
+  // Adds raw sums for pixels [first, first + count), as sent by a node.
+  void AddRaw(uint32_t first, const std::vector<ExactSum>& sums) {
+    absl::MutexLock lock(&mu_);
+    for (size_t i = 0; i < sums.size(); ++i) {
+      const uint32_t p = first + static_cast<uint32_t>(i);
+      Tile(p / kTilePixels)[p % kTilePixels].Add(sums[i]);
+    }
+  }
+  // Calls f(first_pixel, sums, count) for every allocated tile; not while
+  // contributions are still being added.
+  template <typename F>
+  void ForEachTile(F f) const {
+    for (size_t t = 0; t < tiles_.size(); ++t) {
+      if (!tiles_[t]) continue;
+      const uint32_t first = static_cast<uint32_t>(t) * kTilePixels;
+      f(first, tiles_[t].get(), std::min<uint32_t>(kTilePixels, pixels_ - first));
+    }
+  }
+  Vec3 Value(uint32_t pixel) const {
+    const auto& tile = tiles_[pixel / kTilePixels];
+    return tile ? tile[pixel % kTilePixels].Value() : Vec3(0);
+  }
+
+ private:
+  ExactSum* Tile(size_t t) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (!tiles_[t]) tiles_[t] = std::make_unique<ExactSum[]>(kTilePixels);
+    return tiles_[t].get();
+  }
+
+  const uint32_t pixels_;
+  absl::Mutex mu_;
+  std::vector<std::unique_ptr<ExactSum[]>> tiles_;
+};
+
+}  // namespace treeray

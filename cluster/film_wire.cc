@@ -1,0 +1,29 @@
+#include "cluster/film_wire.h"
+
+#include "absl/numeric/int128.h"
+
+namespace treeray {
+
+void ToWire(uint32_t first_pixel, const ExactSum* sums, uint32_t count, wire::FilmTile& out) {
+  out.set_first_pixel(first_pixel);
+  for (uint32_t i = 0; i < count; ++i)
+    for (int ch = 0; ch < 3; ++ch) {
+      const absl::int128 v = sums[i].raw(ch);
+      out.add_hi(absl::Int128High64(v));
+      out.add_lo(absl::Int128Low64(v));
+    }
+}
+
+absl::Status AddFromWire(const wire::FilmTile& t, uint64_t pixels, Film& film) {
+  const size_t count = static_cast<size_t>(t.hi_size()) / 3;
+  if (t.hi_size() != t.lo_size() || t.hi_size() % 3 != 0 || t.first_pixel() + count > pixels)
+    return absl::InternalError("a film tile outside the image");
+  std::vector<ExactSum> sums(count);
+  for (size_t i = 0; i < count; ++i)
+    for (int c = 0; c < 3; ++c)
+      sums[i].AddRaw(c, absl::MakeInt128(t.hi(3 * i + c), t.lo(3 * i + c)));
+  film.AddRaw(t.first_pixel(), sums);
+  return absl::OkStatus();
+}
+
+}  // namespace treeray

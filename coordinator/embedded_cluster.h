@@ -1,0 +1,56 @@
+// The embedded default: the whole cluster in this process. N NodeServiceImpls
+// serve their NodeService on in-process gRPC channels, a Coordinator places
+// the scene through them and runs the frame: the same code, streams,
+// batches and validation as the daemons over TCP.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <optional>
+
+#include "absl/status/statusor.h"
+#include "common/scene.h"
+#include "coordinator/coordinator.h"
+
+namespace treeray {
+
+class InProcessNodes;
+
+struct RenderOptions {
+  int threads = 0;  // workers per node; 0 = all cores
+  RecursionMode mode = RecursionMode::kAccumulate;
+  int nodes = 1;          // slots of the tree
+  uint64_t capacity = 0;  // elements per slot before balancing; 0 = ceil(E/N)
+  // Called now and then with (pixels issued, pixels in all).
+  std::function<void(uint64_t, uint64_t)> progress;
+  // What positions are made relative to (default: the camera's).
+  std::optional<Vec3> origin;
+  // Progressive frames (FrameRequest::passes), unless the request says.
+  int passes = 1;
+  std::function<void(const PassImage&)> on_pass;
+  int tiles = 1;
+  std::function<void(const PassImage&)> on_tile;
+};
+
+// The nodes and the coordinator, kept for frames and edits one after
+// another (`treeray edit`, `treeray animate` without --coordinator).
+class EmbeddedCluster {
+ public:
+  static absl::StatusOr<std::unique_ptr<EmbeddedCluster>> Start(const RenderOptions& options);
+  ~EmbeddedCluster();
+  Coordinator& coordinator() { return *coordinator_; }
+  // A frame of what is loaded, with the options' mode and progress.
+  absl::StatusOr<FrameResult> Render(const FrameRequest& request = {});
+  int threads() const { return threads_; }
+
+ private:
+  EmbeddedCluster() = default;
+  RenderOptions options_;
+  int threads_ = 0;
+  std::unique_ptr<InProcessNodes> nodes_;
+  std::unique_ptr<Coordinator> coordinator_;
+};
+
+absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& options);
+
+}  // namespace treeray

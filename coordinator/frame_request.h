@@ -1,0 +1,69 @@
+// What a caller asks of a frame (size, samples, passes and tiles, and the
+// callbacks that follow it) and what comes back.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "absl/time/time.h"
+#include "cluster/film.h"
+#include "cluster/frame_stats.h"
+#include "cluster/packets.h"
+#include "common/image.h"
+
+namespace treeray {
+
+// A progressive frame's image after one of its passes.
+struct PassImage {
+  int pass = 0, passes = 1;  // pass counts from 1
+  int samples = 0;           // per pixel so far, of spp
+  int spp = 0;
+  double seconds = 0;            // since the frame's start
+  const Image* image = nullptr;  // the samples so far, averaged
+  // After a tile (FrameRequest::tiles): which, and its pixels; tile 0 = a
+  // pass's end.
+  int tile = 0, tiles = 1;
+  uint32_t first_pixel = 0, pixel_count = 0;
+};
+
+// The part of a frame one run traces: samples [sample_first, +sample_count)
+// of pixels [pixel_first, +pixel_count) (row-major); counts 0 = all.
+struct FrameSlice {
+  int sample_first = 0, sample_count = 0;
+  uint32_t pixel_first = 0, pixel_count = 0;
+  // When set: the scene version the slice must find loaded (the slices of
+  // one frame all trace one scene).
+  uint64_t scene_version = 0;
+};
+
+struct FrameRequest {
+  int width = 0, height = 0, spp = 0;  // 0 = the scene's
+  RecursionMode mode = RecursionMode::kAccumulate;
+  // Progressive: spp in `passes` passes over the samples, `on_pass`
+  // called after each (from the frame's thread); the last pass's image is
+  // the one-pass frame's bit for bit (exact pixel sums). 1 = one pass.
+  int passes = 1;
+  std::function<void(const PassImage&)> on_pass;
+  // Each pass in `tiles` strips of rows, run one after another: each
+  // tile's pixels reach `on_tile` (with the image so far) as it ends.
+  int tiles = 1;
+  std::function<void(const PassImage&)> on_tile;
+  // Called from the frame's thread at each poll.
+  std::function<void(uint64_t pixels_issued, uint64_t pixels_total, uint64_t rays_traced)> progress;
+  // Asked at each poll: true ends the frame (the client went away).
+  std::function<bool()> cancelled;
+  // What the frame survived, as it happens (a lost node, its refill).
+  std::function<void(const std::string&)> event;
+  absl::Duration wait_for_node = absl::ZeroDuration();  // 0 = the coordinator's
+};
+
+struct FrameResult {
+  Image image;
+  FrameStats stats;
+  // The frame's exact pixel sums (passes add them up).
+  std::shared_ptr<const Film> sums;
+};
+
+}  // namespace treeray

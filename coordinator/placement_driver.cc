@@ -1,0 +1,173 @@
+#include "coordinator/placement_driver.h"
+
+#include <algorithm>
+
+#include "absl/strings/str_cat.h"
+#include "cluster/scene_wire.h"
+#include "cluster/share_bytes.h"
+#include "cluster/transport.h"
+#include "common/interval_tree.h"
+#include "common/log_line.h"
+#include "common/status_macros.h"
+#include "coordinator/node_calls.h"
+
+namespace treeray {
+
+absl::Status PlacementDriver::CheckReady() const {
+  TR_RETURN_IF_ERROR(members_.CheckRegistered());
+  if (!scene_.Get().source) return absl::FailedPreconditionError("no scene is loaded");
+  return absl::OkStatus();
+}
+
+absl::Status PlacementDriver::EnsurePlaced(const std::vector<wire::NodeService::Stub*>& stubs,
+                                           bool need_place, TreeLayout& layout) {
+  const Slot n = options_.nodes;
+  // A node that restarted under the same address holds nothing: ask.
+  for (Slot k = 1; k <= n && !need_place; ++k) {
+    wire::NodeStatus st;
+    auto ctx = CallContext(options_.rpc_deadline);
+    const grpc::Status rpc = stubs[k - 1]->GetStatus(ctx.get(), wire::Empty(), &st);
+    if (!rpc.ok()) return members_.NodeError(k, "status", rpc);
+    need_place |= st.scene_version() != scene_.version();
+  }
+  if (need_place) {
+    const auto t0 = Clock::now();
+    const absl::Status placed = Place(layout);
+    activity_.Record("placement", placed, SecondsSince(t0));
+    TR_RETURN_IF_ERROR(placed);
+  }
+  return absl::OkStatus();
+}
+
+absl::Status PlacementDriver::CheckFits(uint64_t elements,
+                                        const std::vector<Member>& members) const {
+  uint64_t memory = 0;  // the nodes' together
+  bool all_said = true;
+  for (const Member& m : members) {
+    memory += std::min<uint64_t>(m.memory_bytes, uint64_t{1} << 56);  // no sum overflows
+    all_said &= m.memory_bytes > 0;
+  }
+  // A scene the whole cluster cannot keep fails before anything moves;
+  // one that fits in sum but not where balancing puts it fails at the slot
+  // that cannot hold its share, naming it.
+  if (all_said && elements > memory / kKeptBytesPerElement) {
+    const uint64_t need = elements * kKeptBytesPerElement;
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "place: the scene does not fit the cluster: ", elements, " elements need about ", need,
+        " bytes (", kKeptBytesPerElement, " per element); its ", members.size(), " nodes have ",
+        memory, " together: ", need - memory, " bytes short"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status PlacementDriver::ConfigureSlots(const SceneSource& source, uint64_t version,
+                                             const std::vector<Member>& members,
+                                             TreeLayout& layout) {
+  const Slot n = options_.nodes;
+  const Scene& scene = source.scene();
+  const uint64_t elements = source.element_count();
+  layout.capacity =
+      options_.capacity > 0 ? options_.capacity : IntervalTree::DefaultCapacity(elements, n);
+  wire::NodeConfig config;
+  config.set_slot_count(n);
+  config.set_capacity(layout.capacity);
+  for (const Member& m : members) config.add_peers(m.address);
+  for (const Material& m : scene.materials) ToWire(m, *config.add_materials());
+  for (const Light& l : scene.lights) ToWire(l, *config.add_lights());
+  config.set_element_count(static_cast<uint32_t>(elements));
+  config.set_scene_version(version);
+  // Twice the scene's reach: edits that move geometry a little further
+  // out (or the camera) keep the nodes' float margins valid without a
+  // placement (Edit places again past it).
+  layout.configured_reach = 2 * source.ray_reach();
+  config.set_ray_reach(layout.configured_reach);
+  layout.edit_key = RandomKey();
+  config.set_edit_key(layout.edit_key);
+  for (Slot k = 1; k <= n; ++k) {
+    config.set_slot(k);
+    wire::Empty empty;
+    auto ctx = CallContext(options_.rpc_deadline);
+    AddClusterKey(*ctx, cluster_key_);
+    const grpc::Status st = members[k - 1].stub->Configure(ctx.get(), config, &empty);
+    if (!st.ok()) return members_.NodeError(k, "configure", st);
+  }
+  return absl::OkStatus();
+}
+
+absl::Status PlacementDriver::StreamToRoot(const SceneSource& source, wire::NodeService::Stub& root,
+                                           wire::PlaceReply& reply) {
+  auto ctx = CallContext(absl::Minutes(30));
+  AddClusterKey(*ctx, cluster_key_);
+  auto writer = root.Place(ctx.get(), &reply);
+  ElementBatchWriter batch;
+  bool write_failed = false;
+  const absl::Status read = source.ForEachElement([&](ElementId id, const Element& e) {
+    batch.Add(id, e);
+    if (batch.count() >= kElementsPerBatch && !writer->Write(batch.Take())) {
+      write_failed = true;
+      return absl::UnavailableError("place: the root stopped taking elements");
+    }
+    return absl::OkStatus();
+  });
+  if (write_failed) {
+    // The root ended the stream: its own words say why (a share that
+    // does not fit names the slot, what it needs and what it has).
+    const grpc::Status st = writer->Finish();
+    if (!st.ok()) return members_.NodeError(1, "place", st);
+    return read;
+  }
+  if (!read.ok()) {
+    // The root must not keep a part of the scene: the stream is cut.
+    ctx->TryCancel();
+    (void)writer->Finish();
+    return read;
+  }
+  if (batch.count() > 0) writer->Write(batch.Take());
+  writer->WritesDone();
+  const grpc::Status st = writer->Finish();
+  if (!st.ok()) return members_.NodeError(1, "place", st);
+  return absl::OkStatus();
+}
+
+absl::Status PlacementDriver::TakeSummaries(const wire::PlaceReply& reply,
+                                            TreeLayout& layout) const {
+  const Slot n = options_.nodes;
+  layout.Reset(n);
+  std::vector<char> seen(n + 1, 0);
+  for (const wire::SlotSummary& s : reply.slots()) {
+    if (s.slot() < 1 || s.slot() > n || seen[s.slot()])
+      return absl::InternalError(absl::StrCat("place: bad summary for slot ", s.slot()));
+    seen[s.slot()] = 1;
+    TR_RETURN_IF_ERROR(layout.Update(s, n));
+  }
+  for (Slot k = 1; k <= n; ++k)
+    if (!seen[k])
+      return absl::InternalError(absl::StrCat("place: ", members_.Where(k), " did not report"));
+  return absl::OkStatus();
+}
+
+absl::Status PlacementDriver::Place(TreeLayout& layout) {
+  const HeldScene::Snapshot held = scene_.Get();
+  const std::vector<Member> members = members_.Members();
+  const SceneSource& source = *held.source;
+  const uint64_t elements = source.element_count();
+  TR_RETURN_IF_ERROR(CheckFits(elements, members));
+  TR_RETURN_IF_ERROR(ConfigureSlots(source, held.version, members, layout));
+  wire::PlaceReply reply;
+  if (options_.nodes == 1 && options_.place_whole && source.store() != nullptr) {
+    TR_ASSIGN_OR_RETURN(reply, options_.place_whole(source.store()));
+  } else {
+    TR_RETURN_IF_ERROR(StreamToRoot(source, *members[0].stub, reply));
+  }
+  TR_RETURN_IF_ERROR(TakeSummaries(reply, layout));
+  std::vector<std::shared_ptr<wire::NodeService::Stub>> stubs;
+  for (const Member& m : members) stubs.push_back(m.stub);
+  members_.MarkPlaced(stubs, held.version);
+  if (options_.log)
+    LogF("treeray-coordinator", "placed %zu elements over %u slots (capacity %llu)\n",
+         static_cast<size_t>(elements), options_.nodes,
+         static_cast<unsigned long long>(layout.capacity));
+  return absl::OkStatus();
+}
+
+}  // namespace treeray

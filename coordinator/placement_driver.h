@@ -1,0 +1,61 @@
+// Placement of the held scene over the nodes: each slot configured (its
+// peers, materials, lights, capacity), then every element streamed into
+// the root, whose per-slot balancing keeps a share and streams the rest to
+// its children (node/placement.h); the slots' summaries become the tree
+// layout. Not thread-safe: the coordinator runs one frame, placement or
+// edit at a time.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "coordinator/activity.h"
+#include "coordinator/coordinator_options.h"
+#include "coordinator/held_scene.h"
+#include "coordinator/membership.h"
+#include "coordinator/tree_layout.h"
+#include "proto/cluster.grpc.pb.h"
+
+namespace treeray {
+
+class PlacementDriver {
+ public:
+  PlacementDriver(const CoordinatorOptions& options, uint64_t cluster_key, Membership& members,
+                  HeldScene& scene, ActivityLog& activity)
+      : options_(options),
+        cluster_key_(cluster_key),
+        members_(members),
+        scene_(scene),
+        activity_(activity) {}
+
+  // Whether placement (and a frame) can run: every slot has a node and a
+  // scene is held.
+  absl::Status CheckReady() const;
+  // Places the held scene when a node lacks it: `need_place`, or a node
+  // that restarted empty under the same address (each is asked).
+  absl::Status EnsurePlaced(const std::vector<wire::NodeService::Stub*>& stubs, bool need_place,
+                            TreeLayout& layout);
+  // Places it now, whatever the nodes hold.
+  absl::Status Place(TreeLayout& layout);
+
+ private:
+  // Fails before anything moves when the nodes together cannot keep the
+  // scene (each said its --memory).
+  absl::Status CheckFits(uint64_t elements, const std::vector<Member>& members) const;
+  absl::Status ConfigureSlots(const SceneSource& source, uint64_t version,
+                              const std::vector<Member>& members, TreeLayout& layout);
+  // Every element into the root as it is read (for an upload, parsed
+  // again from its files): the coordinator holds a batch, not the scene.
+  absl::Status StreamToRoot(const SceneSource& source, wire::NodeService::Stub& root,
+                            wire::PlaceReply& reply);
+  absl::Status TakeSummaries(const wire::PlaceReply& reply, TreeLayout& layout) const;
+
+  const CoordinatorOptions& options_;
+  const uint64_t cluster_key_;
+  Membership& members_;
+  HeldScene& scene_;
+  ActivityLog& activity_;
+};
+
+}  // namespace treeray

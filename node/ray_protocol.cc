@@ -1,0 +1,321 @@
+#include "node/ray_protocol.h"
+
+#include <algorithm>
+#include <atomic>
+#include <deque>
+
+#include "absl/strings/str_cat.h"
+
+namespace treeray {
+
+// A ray being shaded in return mode on this thread, with the totals of
+// its children that came back on the same stack.
+struct RayProtocol::OpenFrame {
+  RayProtocol* node = nullptr;
+  uint64_t id = 0;
+  Waiting w;
+  bool parked = false;
+};
+
+thread_local std::vector<RayProtocol::OpenFrame*> RayProtocol::open_frames_;
+
+RayProtocol::RayProtocol(Slot slot, std::shared_ptr<const SlotGeometry> geometry,
+                         const RoutingTable* routing, ShadingContext shading, RecursionMode mode)
+    : slot_(slot),
+      geometry_(std::move(geometry)),
+      routing_(routing),
+      shading_(shading),
+      mode_(mode) {}
+
+size_t RayProtocol::waiting() const {
+  size_t n = 0;
+  for (int i = 0; i < kShards; ++i) {
+    absl::MutexLock lock(&shards_[i].mu);
+    n += shards_[i].waiting.size();
+  }
+  return n;
+}
+
+void RayProtocol::SendOn(RayPacket p, Outbox& out, SlotCounters& c) {
+  const RayWork& r = p.ray;
+  // The route was planned for [tmin, tmax]; only a hit shortens it.
+  const bool shortened = r.type != RayType::kShadow && p.best != kNoElement && p.t_best < r.tmax;
+  while (!p.route.empty()) {
+    const Slot next = p.route.back();
+    p.route.pop_back();
+    if (shortened && !routing_->Meets(next, r.origin, r.dir, r.tmin, p.t_best)) continue;
+    if (next == slot_) {  // the next stop is here: no packet needed
+      HandleRay(std::move(p), out, c);
+      return;
+    }
+    Forward(next, std::move(p), out, c);
+    return;
+  }
+  // The route is done: the hit (if any) is final.
+  if (r.type == RayType::kShadow) {
+    Finish(p, r.factor, out, c);  // nothing blocked it
+    return;
+  }
+  if (p.best == kNoElement) {
+    ++c.trace.misses;
+    Finish(p, shading_.settings.background, out, c);
+    return;
+  }
+  p.phase = RayPacket::Phase::kShade;
+  if (p.best_slot == slot_) {
+    Shade(std::move(p), out, c);
+    return;
+  }
+  const Slot to = p.best_slot;
+  Forward(to, std::move(p), out, c);
+}
+
+void RayProtocol::StartRay(RayPacket p, Outbox& out, SlotCounters& c) {
+  ++c.trace.rays[static_cast<int>(p.ray.type)];
+  p.phase = RayPacket::Phase::kSearch;
+  p.t_best = kInfinity;
+  p.best = kNoElement;
+  p.best_slot = 0;
+  if (routing_->slot_count() == 1) {
+    // One slot: its C box is the scene's hull, which Embree's root test
+    // culls as fast as a route would.
+    p.route.assign(1, slot_);
+  } else if (routing_->Plan(p.ray.origin, p.ray.dir, p.ray.tmin, p.ray.tmax, p.route, slot_) !=
+             kRootSlot) {
+    ++c.private_starts;
+  }
+  SendOn(std::move(p), out, c);
+}
+
+void RayProtocol::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
+  if (p.phase == RayPacket::Phase::kShade) {
+    Shade(std::move(p), out, c);
+    return;
+  }
+  ++c.visits;
+  const RayWork& r = p.ray;
+  const SlotIntersector& x = geometry_->intersector();
+  if (r.type == RayType::kShadow) {
+    if (x.Occluded(SegmentOf(r))) {
+      ++c.trace.shadow_blocked;
+      Finish(p, Vec3(0), out, c, /*blocked=*/true);
+      return;
+    }
+  } else {
+    // Only a hit that beats the packet's best in (t, id) order comes back.
+    const Hit h = x.Nearest(SegmentOf(r), p.t_best, p.best);
+    if (h.valid()) {
+      p.t_best = h.t;
+      p.best = h.element;
+      p.best_slot = slot_;
+    }
+  }
+  SendOn(std::move(p), out, c);
+}
+
+bool RayProtocol::TracesRuns() const {
+  return mode_ == RecursionMode::kAccumulate && routing_->slot_count() == 1;
+}
+
+void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters& c) {
+  constexpr size_t kPacket = SlotIntersector::kPacket;
+  const SlotIntersector& x = geometry_->intersector();
+  thread_local std::vector<RayWork> next, spawned;
+  thread_local std::vector<uint32_t> radiance, shadow;  // indexes into the wave
+  bool coherent = true;  // the first wave: camera rays through neighbouring pixels
+  while (!wave.empty()) {
+    next.clear();
+    radiance.clear();
+    shadow.clear();
+    for (uint32_t i = 0; i < wave.size(); ++i) {
+      ++c.trace.rays[static_cast<int>(wave[i].type)];
+      (wave[i].type == RayType::kShadow ? shadow : radiance).push_back(i);
+    }
+    c.visits += wave.size();
+    RaySegment seg[kPacket];
+    for (size_t b = 0; b < radiance.size(); b += kPacket) {
+      const size_t n = std::min(kPacket, radiance.size() - b);
+      double best_t[kPacket];
+      ElementId best[kPacket];
+      Hit hit[kPacket];
+      for (size_t k = 0; k < n; ++k) {
+        seg[k] = SegmentOf(wave[radiance[b + k]]);
+        best_t[k] = kInfinity;
+        best[k] = kNoElement;
+      }
+      x.NearestPacket(seg, n, best_t, best, hit, coherent);
+      for (size_t k = 0; k < n; ++k) {
+        const RayWork& r = wave[radiance[b + k]];
+        if (!hit[k].valid()) {
+          ++c.trace.misses;
+          out.AddToPixel({r.pixel, r.weight * shading_.settings.background});
+          continue;
+        }
+        ++c.trace.hits;
+        const absl::StatusOr<Element> e = geometry_->element(hit[k].element);
+        if (!e.ok()) {
+          out.Fail(absl::Status(e.status().code(), absl::StrCat("slot ", slot_, ": shading a ray: ",
+                                                                e.status().message())));
+          return;
+        }
+        spawned.clear();
+        const Vec3 local = treeray::Shade(shading_, r, *e, hit[k].element, hit[k].t, spawned);
+        out.AddToPixel({r.pixel, r.weight * local});
+        next.insert(next.end(), spawned.begin(), spawned.end());
+      }
+    }
+    for (size_t b = 0; b < shadow.size(); b += kPacket) {
+      const size_t n = std::min(kPacket, shadow.size() - b);
+      bool blocked[kPacket];
+      for (size_t k = 0; k < n; ++k) seg[k] = SegmentOf(wave[shadow[b + k]]);
+      x.OccludedPacket(seg, n, blocked);
+      for (size_t k = 0; k < n; ++k) {
+        const RayWork& r = wave[shadow[b + k]];
+        if (blocked[k]) {
+          ++c.trace.shadow_blocked;
+        } else {
+          out.AddToPixel({r.pixel, r.weight});
+        }
+      }
+    }
+    wave.swap(next);
+    coherent = false;
+  }
+}
+
+void RayProtocol::Shade(RayPacket p, Outbox& out, SlotCounters& c) {
+  ++c.trace.hits;
+  // Children are started before this frame returns, so each depth of the
+  // (local, depth-first) recursion needs its own list; a deque keeps the
+  // outer frames' lists in place while inner frames add theirs.
+  thread_local std::deque<std::vector<RayWork>> scratch;
+  thread_local size_t depth = 0;
+  if (scratch.size() <= depth) scratch.resize(depth + 1);
+  std::vector<RayWork>& spawned = scratch[depth];
+  spawned.clear();
+  struct DepthGuard {
+    size_t& d;
+    explicit DepthGuard(size_t& x) : d(++x) {}
+    ~DepthGuard() { --d; }
+  } guard(depth);
+  const absl::StatusOr<Element> hit = geometry_->element(p.best);
+  if (!hit.ok()) {
+    out.Fail(absl::Status(hit.status().code(), absl::StrCat("slot ", slot_, ": shading a ray: ",
+                                                            hit.status().message())));
+    return;
+  }
+  const Vec3 local = treeray::Shade(shading_, p.ray, *hit, p.best, p.t_best, spawned);
+  if (mode_ == RecursionMode::kAccumulate) {
+    out.AddToPixel({p.ray.pixel, p.ray.weight * local});
+    for (RayWork& child : spawned) {
+      RayPacket cp;
+      cp.ray = child;
+      StartRay(std::move(cp), out, c);
+    }
+    return;
+  }
+  if (spawned.empty()) {
+    Finish(p, local, out, c);
+    return;
+  }
+  // Return mode. The ray waits for its children's totals; while they are
+  // traced on this thread's stack their totals are summed here, and the
+  // ray is parked in the shared table only once one of them (or of their
+  // descendants) leaves for a peer, whose answer may come on any thread.
+  OpenFrame f;
+  f.node = this;
+  f.id = next_id_.fetch_add(1, std::memory_order_relaxed);
+  f.w.total.Add(local);
+  f.w.factor = p.ray.type == RayType::kPrimary ? Vec3(1) : p.ray.factor;
+  f.w.remaining = static_cast<uint32_t>(spawned.size());
+  f.w.pixel = p.ray.pixel;
+  f.w.ret = p.ret;
+  open_frames_.push_back(&f);
+  for (RayWork& child : spawned) {
+    RayPacket cp;
+    cp.ray = child;
+    cp.ret = {slot_, f.id};
+    StartRay(std::move(cp), out, c);
+  }
+  open_frames_.pop_back();
+  if (!f.parked) SendBack(ReturnPacket{f.w.ret, f.w.factor * f.w.total.Value(), f.w.pixel}, out, c);
+}
+
+void RayProtocol::Park(OpenFrame& f, SlotCounters& c) {
+  Shard& shard = shards_[f.id % kShards];
+  absl::MutexLock lock(&shard.mu);
+  shard.waiting[f.id] = f.w;
+  f.parked = true;
+  c.peak_waiting = std::max<uint64_t>(c.peak_waiting, waiting_count_.fetch_add(1) + 1);
+}
+
+void RayProtocol::Forward(Slot to, RayPacket p, Outbox& out, SlotCounters& c) {
+  for (OpenFrame* f : open_frames_)
+    if (!f->parked) f->node->Park(*f, c);
+  ++c.forwards;
+  out.SendRay(slot_, to, std::move(p));
+}
+
+void RayProtocol::Finish(const RayPacket& p, const Vec3& value, Outbox& out, SlotCounters& c,
+                         bool blocked) {
+  const RayWork& r = p.ray;
+  if (mode_ == RecursionMode::kAccumulate) {
+    if (r.type == RayType::kShadow) {
+      // Only the weight: accumulate-mode packets carry no factor.
+      if (!blocked) out.AddToPixel({r.pixel, r.weight});
+    } else {
+      out.AddToPixel({r.pixel, r.weight * value});
+    }
+    return;
+  }
+  // Return mode: the ray's total, weighted by its own factor, goes back to
+  // the ray that spawned it (or to the pixel, for a primary).
+  const Vec3 returned =
+      r.type == RayType::kShadow || r.type == RayType::kPrimary ? value : r.factor * value;
+  SendBack(ReturnPacket{p.ret, returned, r.pixel}, out, c);
+}
+
+void RayProtocol::SendBack(ReturnPacket rp, Outbox& out, SlotCounters& c) {
+  if (rp.to.slot == 0) {  // a primary's total is its pixel sample
+    out.AddToPixel({rp.pixel, rp.value});
+    return;
+  }
+  ++c.returns;
+  if (rp.to.slot == slot_) {
+    for (auto it = open_frames_.rbegin(); it != open_frames_.rend(); ++it) {
+      OpenFrame& f = **it;
+      if (f.node != this || f.id != rp.to.wait_id || f.parked) continue;
+      f.w.total.Add(rp.value);  // finished by Shade once its children are all out
+      --f.w.remaining;
+      return;
+    }
+    HandleReturn(rp, out, c);
+    return;
+  }
+  out.SendReturn(slot_, rp.to.slot, rp);
+}
+
+void RayProtocol::HandleReturn(const ReturnPacket& rp, Outbox& out, SlotCounters& c) {
+  Waiting done;
+  {
+    Shard& shard = shards_[rp.to.wait_id % kShards];
+    absl::MutexLock lock(&shard.mu);
+    auto it = shard.waiting.find(rp.to.wait_id);
+    if (it == shard.waiting.end()) {
+      // Nothing here waits for it: dropping it would leave a pixel
+      // silently short, so the frame fails instead.
+      out.Fail(absl::InternalError(absl::StrCat("slot ", slot_, ": a return packet for pixel ",
+                                                rp.pixel, " names wait id ", rp.to.wait_id,
+                                                ", which no ray here awaits")));
+      return;
+    }
+    it->second.total.Add(rp.value);
+    if (--it->second.remaining > 0) return;
+    done = it->second;
+    shard.waiting.erase(it);
+    waiting_count_.fetch_sub(1);
+  }
+  SendBack(ReturnPacket{done.ret, done.factor * done.total.Value(), done.pixel}, out, c);
+}
+
+}  // namespace treeray

@@ -1,0 +1,251 @@
+// A node host behind its gRPC service: placement through the nodes makes
+// the in-memory tree's choices, and what a node is sent is validated.
+#include "node/node_service.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <optional>
+#include <thread>
+
+#include "cluster/scene_wire.h"
+#include "cluster/transport.h"
+#include "common/scene_loader.h"
+#include "common/scene_tree.h"
+#include "node/in_process_nodes.h"
+#include "tests/testing/test_support.h"
+
+namespace treeray {
+namespace {
+
+// The coordinator's key the tests' nodes trust; Configure and Place carry it.
+constexpr uint64_t kKey = 0x7ee5a7;
+
+absl::StatusOr<std::unique_ptr<InProcessNodes>> StartNodes(Slot n) {
+  auto nodes = InProcessNodes::Start(n, 1);
+  if (nodes.ok()) (*nodes)->TrustCoordinator(kKey);
+  return nodes;
+}
+
+wire::NodeConfig Config(const Scene& scene, Slot slot, Slot n, uint64_t capacity) {
+  wire::NodeConfig c;
+  c.set_slot(slot);
+  c.set_slot_count(n);
+  c.set_capacity(capacity);
+  for (Slot k = 1; k <= n; ++k) c.add_peers(InProcessNodes::Address(k));
+  for (const Material& m : scene.materials) ToWire(m, *c.add_materials());
+  for (const Light& l : scene.lights) ToWire(l, *c.add_lights());
+  c.set_element_count(static_cast<uint32_t>(scene.elements.size()));
+  c.set_scene_version(1);
+  return c;
+}
+
+// A stub for each of the `n` in-process nodes, each configured for its slot.
+std::vector<std::unique_ptr<wire::NodeService::Stub>> ConfiguredTree(InProcessNodes& nodes,
+                                                                     const Scene& scene, Slot n,
+                                                                     uint64_t capacity) {
+  std::vector<std::unique_ptr<wire::NodeService::Stub>> stubs;
+  for (Slot k = 1; k <= n; ++k) {
+    stubs.push_back(wire::NodeService::NewStub(nodes.channels()(InProcessNodes::Address(k))));
+    grpc::ClientContext ctx;
+    AddClusterKey(ctx, kKey);
+    wire::Empty empty;
+    EXPECT_TRUE(stubs.back()->Configure(&ctx, Config(scene, k, n, capacity), &empty).ok())
+        << "slot " << k;
+  }
+  return stubs;
+}
+
+grpc::Status Place(wire::NodeService::Stub& root, const wire::ElementBatch& batch,
+                   wire::PlaceReply* reply) {
+  grpc::ClientContext ctx;
+  AddClusterKey(ctx, kKey);
+  auto writer = root.Place(&ctx, reply);
+  writer->Write(batch);
+  writer->WritesDone();
+  return writer->Finish();
+}
+
+TEST(NodeHost, PlacementThroughTheNodesEqualsTheInMemoryTree) {
+  auto loaded = LoadSceneFile(::treeray::testing::ScenePath("bunny.json"));
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  Scene scene = *loaded;
+  Recenter(scene, scene.camera.position);
+  ElementBatchWriter writer;
+  for (ElementId id = 0; id < scene.elements.size(); ++id) writer.Add(id, scene.elements[id]);
+  const wire::ElementBatch elements = writer.Take();
+  for (Slot n : {1u, 3u, 7u, 15u}) {
+    SCOPED_TRACE(n);
+    const uint64_t capacity = IntervalTree::DefaultCapacity(scene.elements.size(), n);
+    auto nodes = StartNodes(n);
+    ASSERT_TRUE(nodes.ok()) << nodes.status();
+    const auto stubs = ConfiguredTree(**nodes, scene, n, capacity);
+    wire::PlaceReply reply;
+    const grpc::Status st = Place(*stubs[0], elements, &reply);
+    ASSERT_TRUE(st.ok()) << st.error_message();
+    ASSERT_EQ(reply.slots_size(), static_cast<int>(n));
+    const SceneTree model(scene, n, capacity);
+    for (const wire::SlotSummary& s : reply.slots()) {
+      const SlotState& m = model.tree().slot(s.slot());
+      EXPECT_EQ(s.elements(), m.size()) << "slot " << s.slot();
+      auto c = FromWire(s.c_box(), "c_box");
+      ASSERT_TRUE(c.ok());
+      if (m.size() > 0) {
+        EXPECT_EQ(c->lo, m.CBox().lo) << "slot " << s.slot();
+        EXPECT_EQ(c->hi, m.CBox().hi) << "slot " << s.slot();
+      }
+      grpc::ClientContext ctx;
+      wire::NodeStatus status;
+      ASSERT_TRUE(stubs[s.slot() - 1]->GetStatus(&ctx, wire::Empty(), &status).ok());
+      EXPECT_EQ(status.elements(), m.size());
+      // The process's memory, as `treeray status` shows it: the heap in
+      // use holds at least this slot's elements.
+      EXPECT_GT(status.resident_bytes(), status.heap_in_use_bytes() / 2);
+#if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+      // (A sanitizer's allocator answers mallinfo2 with zeros.)
+      EXPECT_GT(status.heap_in_use_bytes(), m.size() * sizeof(double) * 4);
+#endif
+    }
+  }
+}
+
+TEST(NodeHost, BadElementsAreRejectedNamingSlotAndElement) {
+  auto scene = ::treeray::testing::SceneFromJson(R"({"image": {"width": 8, "height": 8},
+    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "vfov_deg": 40},
+    "objects": [{"type": "sphere", "center": [0, 0, -3], "radius": 1}]})");
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  auto nodes = StartNodes(1);
+  ASSERT_TRUE(nodes.ok());
+  auto stub = wire::NodeService::NewStub((*nodes)->channels()(InProcessNodes::Address(1)));
+  {
+    grpc::ClientContext ctx;
+    AddClusterKey(ctx, kKey);
+    wire::Empty empty;
+    const grpc::Status st = stub->Configure(&ctx, Config(*scene, 2, 1, 1), &empty);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(st.error_message().find("slot 2 of 1"), std::string::npos) << st.error_message();
+  }
+  grpc::ClientContext ctx;
+  AddClusterKey(ctx, kKey);
+  wire::Empty empty;
+  ASSERT_TRUE(stub->Configure(&ctx, Config(*scene, 1, 1, 1), &empty).ok());
+  auto batch_of = [](ElementId id, Element e) {
+    ElementBatchWriter w;
+    w.Add(id, e);
+    return w.Take();
+  };
+  Element nan = scene->elements[0];
+  nan.v[0].y = NAN;
+  wire::PlaceReply reply;
+  grpc::Status st = Place(*stub, batch_of(0, nan), &reply);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("slot 1"), std::string::npos) << st.error_message();
+  EXPECT_NE(st.error_message().find("element 0"), std::string::npos) << st.error_message();
+  st = Place(*stub, batch_of(5, scene->elements[0]), &reply);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("out of range"), std::string::npos) << st.error_message();
+  // A record cut short anywhere is refused, naming the record.
+  const wire::ElementBatch whole = batch_of(0, scene->elements[0]);
+  for (size_t cut = 1; cut < whole.records().size(); ++cut) {
+    wire::ElementBatch short_batch = whole;
+    short_batch.mutable_records()->resize(cut);
+    st = Place(*stub, short_batch, &reply);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << cut;
+    EXPECT_NE(st.error_message().find("truncated"), std::string::npos) << st.error_message();
+  }
+  // A frame cannot start on a node that holds no scene.
+  grpc::ClientContext fctx;
+  wire::FrameSetup setup;
+  st = stub->StartFrame(&fctx, setup, &empty);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << st.error_message();
+}
+
+// A placement stream that ends short of the configured count, or that its
+// sender cancels part-way (the coordinator's parse failed), places
+// nothing: no slot of the tree holds a part of a scene.
+TEST(NodeHost, ShortOrCancelledPlacementPlacesNothing) {
+  auto loaded = LoadSceneFile(::treeray::testing::ScenePath("bunny.json"));
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  Scene scene = *loaded;
+  const Slot n = 3;
+  auto nodes = StartNodes(n);
+  ASSERT_TRUE(nodes.ok()) << nodes.status();
+  const auto stubs =
+      ConfiguredTree(**nodes, scene, n, IntervalTree::DefaultCapacity(scene.elements.size(), n));
+  auto holds_nothing = [&] {
+    for (Slot k = 1; k <= n; ++k) {
+      grpc::ClientContext ctx;
+      wire::NodeStatus status;
+      EXPECT_TRUE(stubs[k - 1]->GetStatus(&ctx, wire::Empty(), &status).ok());
+      EXPECT_EQ(status.elements(), 0u) << "slot " << k;
+    }
+  };
+  ElementBatchWriter half;
+  for (ElementId id = 0; id < scene.elements.size() / 2; ++id) half.Add(id, scene.elements[id]);
+  const wire::ElementBatch first_half = half.Take();
+  wire::PlaceReply reply;
+  grpc::Status st = Place(*stubs[0], first_half, &reply);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+  EXPECT_NE(st.error_message().find("nothing placed"), std::string::npos) << st.error_message();
+  holds_nothing();
+  {
+    grpc::ClientContext ctx;
+    AddClusterKey(ctx, kKey);
+    auto writer = stubs[0]->Place(&ctx, &reply);
+    ASSERT_TRUE(writer->Write(first_half));
+    ctx.TryCancel();
+    st = writer->Finish();
+    EXPECT_FALSE(st.ok());
+  }
+  // The handler may still be finishing its read: give it a moment, bounded.
+  for (int i = 0; i < 50; ++i) {
+    grpc::ClientContext ctx;
+    wire::NodeStatus status;
+    ASSERT_TRUE(stubs[0]->GetStatus(&ctx, wire::Empty(), &status).ok());
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  holds_nothing();
+}
+
+// Configure and Place change a slot's share: without the key of the
+// coordinator the node serves (a stray or hostile call) they are refused,
+// and before the node knows any key, every one is.
+TEST(NodeHost, ConfigureAndPlaceNeedTheCoordinatorsKey) {
+  auto scene = ::treeray::testing::SceneFromJson(R"({"image": {"width": 8, "height": 8},
+    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "vfov_deg": 40},
+    "objects": [{"type": "sphere", "center": [0, 0, -3], "radius": 1}]})");
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  auto nodes = InProcessNodes::Start(1, 1);
+  ASSERT_TRUE(nodes.ok());
+  auto stub = wire::NodeService::NewStub((*nodes)->channels()(InProcessNodes::Address(1)));
+  auto configure = [&](std::optional<uint64_t> key) {
+    grpc::ClientContext ctx;
+    if (key) AddClusterKey(ctx, *key);
+    wire::Empty empty;
+    return stub->Configure(&ctx, Config(*scene, 1, 1, 1), &empty);
+  };
+  EXPECT_EQ(configure(kKey).error_code(),
+            grpc::StatusCode::FAILED_PRECONDITION);  // not registered yet
+  (*nodes)->TrustCoordinator(kKey);
+  EXPECT_EQ(configure(std::nullopt).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_EQ(configure(kKey + 1).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  ASSERT_TRUE(configure(kKey).ok());
+  ElementBatchWriter w;
+  w.Add(0, scene->elements[0]);
+  const wire::ElementBatch batch = w.Take();
+  wire::PlaceReply reply;
+  {
+    grpc::ClientContext ctx;  // no key
+    auto writer = stub->Place(&ctx, &reply);
+    writer->Write(batch);
+    writer->WritesDone();
+    const grpc::Status st = writer->Finish();
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::PERMISSION_DENIED) << st.error_message();
+  }
+  // The refused call took no claim: the coordinator's own placement goes on.
+  EXPECT_TRUE(Place(*stub, batch, &reply).ok());
+}
+
+}  // namespace
+}  // namespace treeray
