@@ -8,6 +8,7 @@ add_library(treeray_common
   image.cc
   interval_rules.cc
   interval_tree.cc
+  placement_plan.cc
   log_line.cc
   intersector.cc
   slot_intersector.cc

@@ -56,6 +56,13 @@ ElementStore ElementStore::Without(const std::vector<char>& drop,
   return out;
 }
 
+void ElementStore::DropEntries(const std::vector<char>& drop) {
+  size_t kept = 0;
+  for (size_t i = 0; i < entries_.size(); ++i)
+    if (i >= drop.size() || !drop[i]) entries_[kept++] = entries_[i];
+  entries_.resize(kept);
+}
+
 Element ElementStore::Get(size_t i) const {
   const Entry& en = entries_[i];
   Element e;

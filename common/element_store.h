@@ -59,6 +59,9 @@ class ElementStore {
   // dropped ones used stays unused (an edit's cost follows the change,
   // not the slot's size). `ids`, when not empty, gives every entry's id.
   ElementStore Without(const std::vector<char>& drop, const std::vector<ElementId>& ids = {}) const;
+  // The same in place, with no copy of the geometry (placement's last few
+  // elements handed on to a child).
+  void DropEntries(const std::vector<char>& drop);
   // What the store holds on the heap, in bytes.
   size_t HeapBytes() const;
 

@@ -1,7 +1,6 @@
 #include "common/interval_tree.h"
 
 #include <algorithm>
-#include <thread>
 
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
@@ -216,165 +215,48 @@ void IntervalTree::BalanceFrom(Slot k) {
 
 void IntervalTree::InsertAll(std::vector<TreeElement> elements) {
   if (slots_[kRootSlot].SubtreeCount() == 0) {
-    BalanceBatch(kRootSlot, std::move(elements));
+    // An empty tree places as a cluster does: boundaries from a sample,
+    // then every element straight to its slot.
+    BoxSample sample;
+    for (const TreeElement& e : elements) sample.Add(e.id, e.box);
+    PlaceBatch(kRootSlot, std::move(elements), PlacementPlan::FromSample(sample, n_, capacity_));
     return;
   }
   for (const TreeElement& e : elements) slots_[kRootSlot].Accept(e);
   BalanceFrom(kRootSlot);
 }
 
-namespace {
-
-// A batch's elements in the order of their lo and of their hi on the
-// dividing axis, walked from both ends as elements move to a child:
-// (key, id, index) with ties in the key falling to the element id, as in
-// SlotState's sets, and no look into the batch while sorting.
-struct BatchOrders {
-  struct Key {
-    double key;
-    ElementId id;
-    uint32_t second;  // index into the batch
-    bool operator<(const Key& o) const { return key < o.key || (key == o.key && id < o.id); }
-  };
-
-  BatchOrders(const std::vector<TreeElement>& batch, int a)
-      : by_lo(batch.size()), by_hi(batch.size()), moved(batch.size(), 0) {
-    const size_t n = batch.size();
-    for (uint32_t i = 0; i < n; ++i) {
-      by_lo[i] = {batch[i].box.lo[a], batch[i].id, i};
-      by_hi[i] = {batch[i].box.hi[a], batch[i].id, i};
-    }
-    // The two orders are independent: a large batch sorts them at once.
-    std::thread other;
-    if (n > (1u << 16)) other = std::thread([this] { std::sort(by_hi.begin(), by_hi.end()); });
-    std::sort(by_lo.begin(), by_lo.end());
-    if (other.joinable())
-      other.join();
-    else
-      std::sort(by_hi.begin(), by_hi.end());
-    lo_back = hi_back = n - 1;
+void IntervalTree::PlaceBatch(Slot k, std::vector<TreeElement> batch, const PlacementPlan& plan) {
+  SlotState& s = slots_[k];
+  std::vector<TreeElement> keep, to[2];
+  for (const TreeElement& e : batch) {
+    const int side =
+        s.HasChild(kLeftSide) ? SplitSide(plan.split(k), AxisInterval(e.box, s.axis())) : -1;
+    (side < 0 ? keep : to[side]).push_back(e);
   }
-  // The live ends: past every moved element.
-  void Settle() {
-    while (moved[by_lo[lo_front].second]) ++lo_front;
-    while (moved[by_lo[lo_back].second]) --lo_back;
-    while (moved[by_hi[hi_front].second]) ++hi_front;
-    while (moved[by_hi[hi_back].second]) --hi_back;
-  }
-  // C without element i: the next live entry at each end.
-  Interval CWithout(uint32_t i, size_t live) const {
-    if (live <= 1) return {};
-    size_t f = lo_front, b = hi_back;
-    if (by_lo[f].second == i) do
-        ++f;
-      while (moved[by_lo[f].second]);
-    if (by_hi[b].second == i) do
-        --b;
-      while (moved[by_hi[b].second]);
-    return {by_lo[f].key, by_hi[b].key};
-  }
-  // The orders are freed (the step's peak is the batch and its two
-  // orders, not a second copy of the batch besides); `moved` stays.
-  void Free() {
-    std::vector<Key>().swap(by_lo);
-    std::vector<Key>().swap(by_hi);
-  }
-
-  std::vector<Key> by_lo, by_hi;
-  std::vector<char> moved;  // per element: 0 kept, 1 + side moved
-  size_t lo_front = 0, lo_back = 0, hi_front = 0, hi_back = 0;
-};
-
-// The elements `moved` marks, copied out to their sides (unless
-// `indexes_only`), the rest kept by `s`.
-void SplitOut(SlotState& s, std::vector<TreeElement>& batch, const std::vector<char>& moved,
-              size_t live, const uint64_t (&out_count)[2], bool indexes_only, BatchSplit& split) {
-  std::vector<TreeElement>* out = split.to_child;
-  std::vector<TreeElement> keep;
-  keep.reserve(live);
-  for (int side = 0; side < 2; ++side) {
-    if (!indexes_only) out[side].reserve(out_count[side]);
-    split.to_child_index[side].reserve(out_count[side]);
-  }
-  for (uint32_t i = 0; i < batch.size(); ++i) {
-    if (!moved[i]) {
-      keep.push_back(batch[i]);
-    } else {
-      if (!indexes_only) out[moved[i] - 1].push_back(batch[i]);
-      split.to_child_index[moved[i] - 1].push_back(i);
-    }
-  }
-  batch.clear();
-  batch.shrink_to_fit();
+  std::vector<TreeElement>().swap(batch);
   s.AcceptBatch(keep);
-}
-
-}  // namespace
-
-// The same balancing as BalanceFrom (SlotState::ChooseMove), for a node
-// that receives its whole batch at once: the least-hi and greatest-lo
-// candidates come from two sorted arrays instead of ordered sets, and what
-// moves is handed to the children as their batches.
-BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64_t capacity,
-                            Slot slot_count, bool indexes_only) {
-  BatchSplit split;
-  const Slot k = s.slot();
-  const bool has[2] = {s.HasChild(kLeftSide), s.HasChild(kRightSide)};
-  if (batch.size() <= capacity || (!has[0] && !has[1])) {
-    s.AcceptBatch(batch);
-    return split;
+  Box sent_box[2];
+  for (int side = 0; side < 2; ++side) {
+    for (const TreeElement& e : to[side]) sent_box[side].Extend(e.box);
+    if (!to[side].empty()) s.SetChildSummary(side, sent_box[side], to[side].size());
   }
-  const int a = s.axis();
-  BatchOrders o(batch, a);
-  Box out_box[2];
-  Interval child[2];
-  size_t live = batch.size();
-  const uint64_t slots_below[2] = {has[0] ? SubtreeSlotCount(LeftSlot(k), slot_count) : 0,
-                                   has[1] ? SubtreeSlotCount(RightSlot(k), slot_count) : 0};
-  // Moved elements are marked with their side (1 left, 2 right) and
-  // copied out once the sort orders are freed.
-  uint64_t out_count[2] = {0, 0};
-  auto fill = [&](int side) {
-    return has[side] ? static_cast<double>(out_count[side]) /
-                           (static_cast<double>(capacity) * slots_below[side])
-                     : kInfinity;
-  };
-  while (live > capacity) {
-    o.Settle();
-    const int first = fill(kLeftSide) <= fill(kRightSide) ? kLeftSide : kRightSide;
-    bool done = false;
-    for (int side : {first, 1 - first}) {
-      if (!has[side]) continue;
-      const uint32_t cand =
-          side == kLeftSide ? o.by_hi[o.hi_front].second : o.by_lo[o.lo_back].second;
-      const Interval e = AxisInterval(batch[cand].box, a);
-      Interval l = child[0], r = child[1];
-      (side == kLeftSide ? l : r).Extend(e);
-      if (!RulesHold(o.CWithout(cand, live), l, r)) continue;
-      o.moved[cand] = static_cast<char>(1 + side);
-      --live;
-      child[side].Extend(e);
-      ++out_count[side];
-      out_box[side].Extend(batch[cand].box);
-      ++split.moved;
-      done = true;
-      break;
-    }
-    if (!done) break;
+  // The paper's balancing settles what the split left above capacity, as
+  // a node does at the end of its stream (node/placement.h).
+  while (const std::optional<SlotState::Move> m = s.ChooseMove(capacity_)) {
+    const TreeElement e{m->id, *s.BoxOf(m->id)};
+    s.Remove(m->id);
+    to[m->side].push_back(e);
+    sent_box[m->side].Extend(e.box);
+    s.SetChildSummary(m->side, sent_box[m->side], to[m->side].size());
   }
-  o.Free();
-  SplitOut(s, batch, o.moved, live, out_count, indexes_only, split);
-  for (int side = 0; side < 2; ++side)
-    if (out_count[side] > 0) s.SetChildSummary(side, out_box[side], out_count[side]);
-  return split;
-}
-
-void IntervalTree::BalanceBatch(Slot k, std::vector<TreeElement> batch) {
-  BatchSplit split = BalanceBatchStep(slots_[k], std::move(batch), capacity_, n_);
-  transfers_ += split.moved;
-  for (int side = 0; side < 2; ++side)
-    if (!split.to_child[side].empty())
-      BalanceBatch(side == kLeftSide ? LeftSlot(k) : RightSlot(k), std::move(split.to_child[side]));
+  for (int side = 0; side < 2; ++side) {
+    if (to[side].empty()) continue;
+    const Slot child = side == kLeftSide ? LeftSlot(k) : RightSlot(k);
+    transfers_ += to[side].size();
+    PlaceBatch(child, std::move(to[side]), plan);
+    Report(child);
+  }
 }
 
 absl::Status IntervalTree::Insert(const TreeElement& e) {

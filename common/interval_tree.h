@@ -16,6 +16,7 @@
 #include "absl/status/status.h"
 #include "common/geometry.h"
 #include "common/interval_rules.h"
+#include "common/placement_plan.h"
 #include "common/scene.h"
 #include "common/tree_slots.h"
 
@@ -105,21 +106,6 @@ class SlotState {
   uint64_t child_count_[2] = {0, 0};
 };
 
-// One node's part in balancing a batch into its empty subtree (the same
-// choices as SlotState::ChooseMove one by one): it keeps what it must, sets
-// its children's summaries, and returns what each child is to be given.
-// IntervalTree runs it for every slot in memory; a node daemon runs it for
-// its own slot and streams the children's shares to them.
-struct BatchSplit {
-  std::vector<TreeElement> to_child[2];     // unless only indexes are asked for
-  std::vector<uint32_t> to_child_index[2];  // where each was in the batch given
-  uint64_t moved = 0;
-};
-// `indexes_only`: the shares as indexes alone (a daemon holds the
-// elements themselves elsewhere and does not need them copied).
-BatchSplit BalanceBatchStep(SlotState& s, std::vector<TreeElement> batch, uint64_t capacity,
-                            Slot slot_count, bool indexes_only = false);
-
 struct TreeBalance {
   uint64_t elements = 0;
   uint64_t max_per_slot = 0;
@@ -143,8 +129,9 @@ class IntervalTree {
   const SlotState& slot(Slot k) const { return slots_[k]; }
 
   // Every element enters the root's C area; then the root balances and its
-  // children in turn. Into an empty tree this runs as a batch (each node
-  // sorts what it was given once), making the same choices as one-by-one.
+  // children in turn. Into an empty tree this places as the cluster does
+  // (common/placement_plan.h): boundaries from a sample of the boxes, then
+  // every element straight to the slot they name.
   void InsertAll(std::vector<TreeElement> elements);
   absl::Status Insert(const TreeElement& e);
   absl::Status Remove(ElementId id, const Box& box);
@@ -171,7 +158,7 @@ class IntervalTree {
 
  private:
   void BalanceFrom(Slot k);
-  void BalanceBatch(Slot k, std::vector<TreeElement> batch);
+  void PlaceBatch(Slot k, std::vector<TreeElement> batch, const PlacementPlan& plan);
   void Report(Slot k);  // k's summary into its parent
   void ReportUp(Slot k);
   void Repair(Slot k);

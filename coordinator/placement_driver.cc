@@ -1,6 +1,7 @@
 #include "coordinator/placement_driver.h"
 
 #include <algorithm>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "cluster/scene_wire.h"
@@ -8,6 +9,7 @@
 #include "cluster/transport.h"
 #include "common/interval_tree.h"
 #include "common/log_line.h"
+#include "common/placement_plan.h"
 #include "common/status_macros.h"
 #include "coordinator/node_calls.h"
 
@@ -60,14 +62,31 @@ absl::Status PlacementDriver::CheckFits(uint64_t elements,
   return absl::OkStatus();
 }
 
+absl::Status PlacementDriver::CheckShares(const PlacementPlan& plan,
+                                          const std::vector<Member>& members) const {
+  for (Slot k = 1; k <= plan.slot_count(); ++k) {
+    const uint64_t memory = members[k - 1].memory_bytes;
+    if (memory == 0) continue;  // the node did not say
+    const uint64_t window = PlacementWindowBytes(memory);
+    const uint64_t has = memory - window;
+    const uint64_t share = plan.expected_share(k);
+    if (share <= has / kKeptBytesPerElement) continue;
+    const uint64_t need = share * kKeptBytesPerElement;
+    return absl::ResourceExhaustedError(
+        absl::StrCat("place: ", members_.Where(k), " does not fit its share: about ", share,
+                     " elements need about ", need, " bytes (", kKeptBytesPerElement,
+                     " per element); it has ", has, " for them (--memory ", memory,
+                     " less the placement window ", window, "): ", need - has, " bytes short"));
+  }
+  return absl::OkStatus();
+}
+
 absl::Status PlacementDriver::ConfigureSlots(const SceneSource& source, uint64_t version,
                                              const std::vector<Member>& members,
-                                             TreeLayout& layout) {
+                                             const PlacementPlan* plan, TreeLayout& layout) {
   const Slot n = options_.nodes;
   const Scene& scene = source.scene();
   const uint64_t elements = source.element_count();
-  layout.capacity =
-      options_.capacity > 0 ? options_.capacity : IntervalTree::DefaultCapacity(elements, n);
   wire::NodeConfig config;
   config.set_slot_count(n);
   config.set_capacity(layout.capacity);
@@ -85,6 +104,12 @@ absl::Status PlacementDriver::ConfigureSlots(const SceneSource& source, uint64_t
   config.set_edit_key(layout.edit_key);
   for (Slot k = 1; k <= n; ++k) {
     config.set_slot(k);
+    if (plan != nullptr && LeftSlot(k) <= n) {
+      config.mutable_split()->set_left_below(plan->split(k).left_below);
+      config.mutable_split()->set_right_above(plan->split(k).right_above);
+    } else {
+      config.clear_split();
+    }
     wire::Empty empty;
     auto ctx = CallContext(options_.rpc_deadline);
     AddClusterKey(*ctx, cluster_key_);
@@ -152,7 +177,17 @@ absl::Status PlacementDriver::Place(TreeLayout& layout) {
   const SceneSource& source = *held.source;
   const uint64_t elements = source.element_count();
   TR_RETURN_IF_ERROR(CheckFits(elements, members));
-  TR_RETURN_IF_ERROR(ConfigureSlots(source, held.version, members, layout));
+  layout.capacity = options_.capacity > 0 ? options_.capacity
+                                          : IntervalTree::DefaultCapacity(elements, options_.nodes);
+  // A tree of one slot keeps everything: it needs no boundaries.
+  std::optional<PlacementPlan> plan;
+  if (options_.nodes > 1) {
+    TR_ASSIGN_OR_RETURN(const std::shared_ptr<const BoxSample> sample, source.Sample());
+    plan = PlacementPlan::FromSample(*sample, options_.nodes, layout.capacity);
+    TR_RETURN_IF_ERROR(CheckShares(*plan, members));
+  }
+  TR_RETURN_IF_ERROR(
+      ConfigureSlots(source, held.version, members, plan ? &*plan : nullptr, layout));
   wire::PlaceReply reply;
   if (options_.nodes == 1 && options_.place_whole && source.store() != nullptr) {
     TR_ASSIGN_OR_RETURN(reply, options_.place_whole(source.store()));

@@ -1,15 +1,17 @@
-// Placement of the held scene over the nodes: each slot configured (its
-// peers, materials, lights, capacity), then every element streamed into
-// the root, whose per-slot balancing keeps a share and streams the rest to
-// its children (node/placement.h); the slots' summaries become the tree
-// layout. Not thread-safe: the coordinator runs one frame, placement or
-// edit at a time.
+// Placement of the held scene over the nodes: boundaries for every slot
+// chosen from a sample of the elements' boxes (common/placement_plan.h),
+// each slot configured (its peers, materials, lights, capacity, split),
+// then every element streamed into the root, which keeps its share and
+// passes the rest on as it reads them, as every slot below does
+// (node/placement.h); the slots' summaries become the tree layout. Not thread-safe: the coordinator
+// runs one frame, placement or edit at a time.
 #pragma once
 
 #include <memory>
 #include <vector>
 
 #include "absl/status/status.h"
+#include "common/placement_plan.h"
 #include "coordinator/activity.h"
 #include "coordinator/coordinator_options.h"
 #include "coordinator/held_scene.h"
@@ -43,8 +45,13 @@ class PlacementDriver {
   // Fails before anything moves when the nodes together cannot keep the
   // scene (each said its --memory).
   absl::Status CheckFits(uint64_t elements, const std::vector<Member>& members) const;
+  // Fails before anything moves when a slot's expected share does not fit
+  // its node's --memory, naming the slot and the bytes.
+  absl::Status CheckShares(const PlacementPlan& plan, const std::vector<Member>& members) const;
+  // `plan`: null for a tree of one slot.
   absl::Status ConfigureSlots(const SceneSource& source, uint64_t version,
-                              const std::vector<Member>& members, TreeLayout& layout);
+                              const std::vector<Member>& members, const PlacementPlan* plan,
+                              TreeLayout& layout);
   // Every element into the root as it is read (for an upload, parsed
   // again from its files): the coordinator holds a batch, not the scene.
   absl::Status StreamToRoot(const SceneSource& source, wire::NodeService::Stub& root,

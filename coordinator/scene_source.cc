@@ -26,17 +26,24 @@ struct SceneSource::Folder {
 
 namespace {
 
-// Counts a streamed scene's elements per object and bounds them in world space.
+// Counts a streamed scene's elements per object, bounds them in world
+// space and samples their boxes for placement's boundaries.
 class BoundsSink final : public ElementSink {
  public:
   absl::Status Add(const Element& e) override {
-    bounds.Extend(e.Bounds());
+    const Box b = e.Bounds();
+    bounds.Extend(b);
+    sample->Add(next_id_++, b);
     if (counts.size() <= e.object) counts.resize(e.object + 1, 0);
     ++counts[e.object];
     return absl::OkStatus();
   }
   Box bounds;
   std::vector<uint32_t> counts;
+  std::shared_ptr<BoxSample> sample = std::make_shared<BoxSample>();
+
+ private:
+  ElementId next_id_ = 0;
 };
 
 // Translates each element of the stream and hands it on, numbered.
@@ -161,6 +168,15 @@ absl::StatusOr<std::shared_ptr<const SceneSource>> SceneSource::FromUpload(
   s->ray_reach_ = RayReach(sink.bounds, s->origin_);
   s->elements_ = parsed->elements;
   s->degenerate_dropped_ = parsed->degenerate_dropped;
+  // The sample's boxes as the nodes will see them: camera-relative and
+  // padded (close enough for boundaries, which need not be exact).
+  sink.sample->MapBoxes([o = s->origin_](const Box& b) {
+    return PaddedBox(Box{b.lo - o, b.hi - o});
+  });
+  {
+    absl::MutexLock lock(&s->mu_);
+    s->sample_ = std::move(sink.sample);
+  }
   s->counts_ = std::make_shared<const std::vector<uint32_t>>(std::move(sink.counts));
   s->first_ = FirstIds(*s->counts_);
   Recenter(parsed->scene, s->origin_);
@@ -229,6 +245,21 @@ absl::StatusOr<std::string> SceneSource::JsonPath() const {
   if (!out) return absl::InternalError(absl::StrCat("scene: cannot write ", path));
   written_ = path;
   return written_;
+}
+
+absl::StatusOr<std::shared_ptr<const BoxSample>> SceneSource::Sample() const {
+  {
+    absl::MutexLock lock(&mu_);
+    if (sample_) return sample_;
+  }
+  auto sample = std::make_shared<BoxSample>();
+  TR_RETURN_IF_ERROR(ForEachElement([&sample](ElementId id, const Element& e) {
+    sample->Add(id, PaddedBox(e.Bounds()));
+    return absl::OkStatus();
+  }));
+  absl::MutexLock lock(&mu_);
+  sample_ = std::move(sample);
+  return sample_;
 }
 
 absl::Status SceneSource::ForEachElement(const ElementFn& add) const {

@@ -19,6 +19,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "cluster/id_range.h"
+#include "common/placement_plan.h"
 #include "common/scene.h"
 #include "common/scene_loader.h"
 #include "coordinator/scene_document.h"
@@ -82,6 +83,11 @@ class SceneSource : public std::enable_shared_from_this<SceneSource> {
   // Gives every element in id order, camera-relative, until `add` fails.
   using ElementFn = std::function<absl::Status(ElementId, const Element&)>;
   absl::Status ForEachElement(const ElementFn& add) const;
+  // A sample of the elements' padded boxes, camera-relative, that
+  // placement chooses its boundaries from: taken as an upload is
+  // validated, else (a held or an edited scene) by reading the elements
+  // once, when first asked.
+  absl::StatusOr<std::shared_ptr<const BoxSample>> Sample() const;
 
   // Applies the edit file (common/scene_edits.h): all or nothing, errors
   // naming the operation and field. Mesh files that inserted objects name
@@ -124,7 +130,9 @@ class SceneSource : public std::enable_shared_from_this<SceneSource> {
   mutable absl::Mutex mu_;
   mutable std::shared_ptr<Folder> folder_ ABSL_GUARDED_BY(mu_);
   mutable std::shared_ptr<const SceneDocument> document_ ABSL_GUARDED_BY(mu_);
-  mutable std::string written_ ABSL_GUARDED_BY(mu_);  // an edited scene's file, once written
+  mutable std::string written_ ABSL_GUARDED_BY(mu_);
+  mutable std::shared_ptr<const BoxSample> sample_
+      ABSL_GUARDED_BY(mu_);  // an edited scene's file, once written
 };
 
 }  // namespace treeray

@@ -1,23 +1,23 @@
-// One slot's part in placing a scene (the per-slot balancing step of
-// common/interval_tree.h): the elements that reach this slot are checked
-// and gathered, the slot keeps its share and says which go to each child,
-// and builds its intersector from what it keeps. No gRPC here: the node's
-// placer (node/slot_placer.h) streams the batches in and the children's
-// shares out.
+// One slot's part in placing a scene as it streams through the tree
+// (common/placement_plan.h): each element that reaches the slot is checked
+// and either kept (into the slot's store and interval state) or handed on,
+// record for record, to the child its split names, the moment it is read.
+// The slot holds its share and the batches in flight, never a subtree's
+// elements. No gRPC here: the node's placer (node/slot_placer.h) carries
+// the batches in and out.
 #pragma once
 
+#include <functional>
 #include <memory>
-#include <string>
-#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "cluster/scene_wire.h"
-#include "cluster/share_bytes.h"
 #include "common/element_store.h"
 #include "common/embree_device.h"
 #include "common/interval_tree.h"
+#include "common/placement_plan.h"
 #include "node/slot_geometry.h"
 #include "proto/cluster.pb.h"
 
@@ -28,35 +28,33 @@ class SlotPlacement {
   struct Limits {
     Slot slot = 0;
     Slot slot_count = 0;
-    uint64_t capacity = 0;
+    uint64_t capacity = 0;       // elements the slot holds before it balances
     uint32_t element_count = 0;  // ids are below it
     size_t materials = 0;
-    uint64_t memory_bytes = 0;  // what the slot may hold; 0 = no limit
+    SlotSplit split;          // keeps all at a slot with no children
+    uint64_t keep_bytes = 0;  // what the slot's share may take; 0 = no limit
   };
-  explicit SlotPlacement(Limits limits);
+  // A full batch for child `side` (kLeftSide, kRightSide); false when the
+  // child stopped taking them.
+  using SendFn = std::function<bool(int side, wire::ElementBatch&& batch)>;
 
-  // Checks and takes one batch; errors name the element. A slot given
-  // more than its memory holds fails (RESOURCE_EXHAUSTED) saying how much
-  // is missing, as soon as it is, before it is all held.
-  absl::Status Add(wire::ElementBatch&& batch);
-  // After the last batch (an id given twice was refused as it came); fails
-  // when the share the slot keeps needs more than its memory.
-  absl::Status Balance();
-  // The children's shares (after Balance): whether `side` has one, and its
-  // elements as wire batches of at most `per_batch`.
-  bool HasChild(int side) const { return state_->HasChild(side); }
-  template <typename F>
-  bool ForEachChildBatch(int side, int per_batch, F write) const {
-    ElementBatchWriter out;
-    for (const uint32_t entry : to_child_[side]) {
-      out.AddRecord(Record(entry));
-      if (out.count() >= static_cast<uint32_t>(per_batch) && !write(out.Take())) return false;
-    }
-    return out.count() == 0 || write(out.Take());
-  }
-  // This slot's intersector over the elements it keeps. A slot with no
-  // children (every slot of N = 1, and the leaves) lets go of what it was
-  // given first, so that it is not held while Embree builds.
+  SlotPlacement(Limits limits, SendFn send);
+
+  // Checks one batch and sorts its elements; errors name the element. A
+  // share that outgrows keep_bytes fails (RESOURCE_EXHAUSTED) as soon as
+  // it does, saying what it needs and has. UNAVAILABLE when a child
+  // stopped taking elements (its own status says why).
+  absl::Status Add(const wire::ElementBatch& batch);
+  // After the last batch: the slot's interval state takes its share and
+  // the children's summaries, the paper's balancing settles a share the
+  // split left above capacity (its moves go on to the children like the
+  // rest), and the children's partial batches go out.
+  absl::Status Finish();
+  uint64_t received() const { return received_; }
+  uint64_t sent(int side) const { return sent_[side]; }
+
+  // This slot's intersector over the elements it keeps; the store is let
+  // go of as Embree takes it.
   absl::StatusOr<std::shared_ptr<const SlotGeometry>> Build(
       const std::shared_ptr<EmbreeDevice>& device, const ShadingContext& shading, double ray_reach);
   // This slot's line of the placement reply.
@@ -73,29 +71,22 @@ class SlotPlacement {
   std::unique_ptr<SlotState> TakeState() { return std::move(state_); }
 
  private:
-  // Entry `entry`'s record as it arrived.
-  absl::string_view Record(uint32_t entry) const;
-  // RESOURCE_EXHAUSTED when `count` elements at `per_element` bytes do
-  // not fit; `what` says which they are.
-  absl::Status CheckFits(uint64_t count, uint64_t per_element, const char* what) const;
+  absl::Status CheckKeeps() const;
+  absl::Status Settle();
+  bool Send(int side);
 
   const Limits limits_;
-  // A slot with children in the tree passes most of what it is given on:
-  // it holds the records as they came (passed on byte for byte, with no
-  // vertex lookups) and makes a store only of what it keeps. A slot with
-  // none keeps all: it builds its store as the records arrive, vertices
-  // shared as in their mesh.
-  const bool may_pass_on_;
-  std::vector<std::string> batches_;  // the records as received
-  std::vector<uint64_t> records_;     // per entry: batch << 32 | offset
-  std::unique_ptr<ElementStore> given_ = std::make_unique<ElementStore>();
-  std::unique_ptr<VertexSharingBuilder> builder_ = std::make_unique<VertexSharingBuilder>(*given_);
-  std::vector<bool> seen_;          // by id, while elements arrive: none twice
-  std::vector<TreeElement> boxes_;  // one per entry, in arrival order
+  const SendFn send_;
+  const int axis_;
+  uint64_t received_ = 0;
+  std::vector<bool> seen_;  // by id: none twice
+  std::unique_ptr<ElementStore> kept_ = std::make_unique<ElementStore>();
+  std::unique_ptr<VertexSharingBuilder> builder_ = std::make_unique<VertexSharingBuilder>(*kept_);
+  std::vector<TreeElement> kept_boxes_;
+  ElementBatchWriter out_[2];
+  uint64_t sent_[2] = {0, 0};
+  Box sent_box_[2];
   std::unique_ptr<SlotState> state_;
-  // Each child's share as entries (boxes are made again where they
-  // arrive).
-  std::vector<uint32_t> to_child_[2];
 };
 
 }  // namespace treeray

@@ -95,6 +95,15 @@ absl::Status SlotHost::Configure(const wire::NodeConfig& config) {
         absl::StrCat("configure: ray_reach ", in->ray_reach(), " is not finite and >= 0"));
   cfg->ray_reach = in->ray_reach();
   cfg->edit_key = in->edit_key();
+  if (LeftSlot(cfg->slot) <= cfg->slot_count) {
+    if (!in->has_split())
+      return absl::InvalidArgumentError(
+          absl::StrCat("configure: slot ", cfg->slot, " has children and no split to place by"));
+    cfg->split = {in->split().left_below(), in->split().right_above()};
+    if (absl::Status st = CheckSplit(cfg->split); !st.ok())
+      return absl::InvalidArgumentError(
+          absl::StrCat("configure: slot ", cfg->slot, ": ", st.message()));
+  }
   std::shared_ptr<FrameTracer> old;
   {
     absl::MutexLock lock(&mu_);

@@ -19,6 +19,7 @@
 #include "cluster/channels.h"
 #include "common/embree_device.h"
 #include "common/interval_tree.h"
+#include "common/placement_plan.h"
 #include "common/process_memory.h"
 #include "node/frame_tracer.h"
 #include "node/node_metrics.h"
@@ -60,6 +61,7 @@ class SlotHost {
     uint64_t scene_version = 0;
     double ray_reach = 0;
     uint64_t edit_key = 0;
+    SlotSplit split;  // keeps all at a slot with no children
   };
 
   explicit SlotHost(NodeOptions options);

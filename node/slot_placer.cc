@@ -1,12 +1,13 @@
 #include "node/slot_placer.h"
 
 #include <chrono>
-#include <thread>
+#include <string>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "cluster/grpc_status.h"
 #include "cluster/scene_wire.h"
+#include "cluster/share_bytes.h"
 #include "cluster/transport.h"
 #include "common/log_line.h"
 #include "common/status_macros.h"
@@ -27,39 +28,27 @@ struct ClaimGuard {
 template <typename Release>
 ClaimGuard(Release) -> ClaimGuard<Release>;
 
-// What a child's placement came back with.
-struct ChildCall {
-  Slot slot = 0;
-  grpc::Status status;
+// A placement stream to one child, opened before the first element
+// arrives so that elements flow on while this slot still receives.
+struct ChildStream {
+  Slot slot = 0;  // 0: no such child
+  std::string address;
+  grpc::ClientContext ctx;
   wire::PlaceReply reply;
-};
+  std::unique_ptr<grpc::ClientWriter<wire::ElementBatch>> writer;
+  bool finished = false;
 
-// Streams each child's share to it, one thread a child (joined by the caller).
-std::vector<std::thread> SendShares(SlotHost& slot, SlotPlacement& placement, Slot self,
-                                    uint64_t cluster_key, ChildCall (&calls)[2]) {
-  std::vector<std::thread> senders;
-  for (int side = 0; side < 2; ++side) {
-    if (!placement.HasChild(side)) continue;
-    const Slot child = side == kLeftSide ? LeftSlot(self) : RightSlot(self);
-    calls[side].slot = child;
-    senders.emplace_back([&slot, &calls, &placement, side, child, cluster_key] {
-      wire::NodeService::Stub* stub = slot.Peer(child);
-      if (stub == nullptr) {
-        calls[side].status = grpc::Status(grpc::StatusCode::FAILED_PRECONDITION, "no channel");
-        return;
-      }
-      grpc::ClientContext ctx;
-      AddClusterKey(ctx, cluster_key);
-      auto writer = stub->Place(&ctx, &calls[side].reply);
-      placement.ForEachChildBatch(side, kElementsPerBatch, [&writer](const wire::ElementBatch& b) {
-        return writer->Write(b);
-      });
-      writer->WritesDone();
-      calls[side].status = writer->Finish();
-    });
+  grpc::Status Finish() {
+    finished = true;
+    return writer->Finish();
   }
-  return senders;
-}
+  // The child places nothing of a stream cut short.
+  void Cancel() {
+    if (writer == nullptr || finished) return;
+    ctx.TryCancel();
+    (void)Finish();
+  }
+};
 
 // `st`'s code, its message after `where`.
 absl::Status At(const std::string& where, const absl::Status& st) {
@@ -73,32 +62,78 @@ absl::Status SlotPlacer::Place(const std::function<bool(wire::ElementBatch*)>& n
   TR_ASSIGN_OR_RETURN(const std::shared_ptr<const SlotHost::Config> cfg, slot_.ClaimPlacement());
   ClaimGuard guard{[this, cfg] { slot_.ReleasePlacement(cfg); }};
   const std::string where = absl::StrCat("slot ", cfg->slot, ": place: ");
-  SlotPlacement placement({cfg->slot, cfg->slot_count, cfg->capacity, cfg->element_count,
-                           cfg->materials.size(), slot_.memory_bytes()});
+  ChildStream children[2];
+  auto cancel_all = [&children] {
+    for (ChildStream& c : children) c.Cancel();
+  };
+  for (int side = 0; side < 2; ++side) {
+    const Slot child = side == kLeftSide ? LeftSlot(cfg->slot) : RightSlot(cfg->slot);
+    if (child > cfg->slot_count) continue;
+    ChildStream& c = children[side];
+    c.slot = child;
+    c.address = cfg->peers[child - 1];
+    wire::NodeService::Stub* stub = slot_.Peer(child);
+    if (stub == nullptr) {
+      cancel_all();
+      return absl::FailedPreconditionError(
+          absl::StrCat(where, "no channel to slot ", child, " at ", c.address));
+    }
+    AddClusterKey(c.ctx, cluster_key_());
+    c.writer = stub->Place(&c.ctx, &c.reply);
+  }
+  // A child that stopped taking elements says why in its own status.
+  int stopped = -1;
+  auto child_error = [&](int side) {
+    ChildStream& c = children[side];
+    const grpc::Status st = c.Finish();
+    cancel_all();
+    return absl::Status(st.ok() ? absl::StatusCode::kInternal : ToAbsl(st).code(),
+                        absl::StrCat(where, "slot ", c.slot, " at ", c.address, ": ",
+                                     st.ok() ? "ended the stream early" : st.error_message()));
+  };
+  const uint64_t memory = slot_.memory_bytes();
+  const uint64_t window = PlacementWindowBytes(memory);
+  SlotPlacement placement(
+      {cfg->slot, cfg->slot_count, cfg->capacity, cfg->element_count, cfg->materials.size(),
+       cfg->split, memory > window ? memory - window : 1},
+      [&children, &stopped](int side, wire::ElementBatch&& batch) {
+        if (children[side].writer->Write(batch)) return true;
+        stopped = side;
+        return false;
+      });
   const auto t0 = std::chrono::steady_clock::now();
   auto since = [](std::chrono::steady_clock::time_point t) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
   };
   wire::ElementBatch msg;
-  uint64_t received = 0;
   while (next(&msg)) {
-    received += msg.count();
-    if (absl::Status st = placement.Add(std::move(msg)); !st.ok()) return At(where, st);
+    if (absl::Status st = placement.Add(msg); !st.ok()) {
+      if (stopped >= 0) return child_error(stopped);
+      cancel_all();
+      return At(where, st);
+    }
   }
   const double receive_s = since(t0);
   // A sender that gave up (the coordinator's parse failed, a parent
   // died) leaves a part of a scene: nothing of it is placed or passed on.
-  if (cancelled()) return absl::CancelledError(where + "the sender cancelled; nothing placed");
-  if (cfg->slot == kRootSlot && received != cfg->element_count)
-    return absl::InvalidArgumentError(absl::StrCat(where, received,
+  if (cancelled()) {
+    cancel_all();
+    return absl::CancelledError(where + "the sender cancelled; nothing placed");
+  }
+  if (cfg->slot == kRootSlot && placement.received() != cfg->element_count) {
+    cancel_all();
+    return absl::InvalidArgumentError(absl::StrCat(where, placement.received(),
                                                    " elements received, configured for ",
                                                    cfg->element_count, "; nothing placed"));
-  if (absl::Status st = placement.Balance(); !st.ok()) return At(where, st);
-  const double balance_s = since(t0) - receive_s;
-
-  // The children's shares go down while this slot builds its geometry.
-  ChildCall calls[2];
-  std::vector<std::thread> senders = SendShares(slot_, placement, cfg->slot, cluster_key_(), calls);
+  }
+  if (absl::Status st = placement.Finish(); !st.ok()) {
+    if (stopped >= 0) return child_error(stopped);
+    cancel_all();
+    return At(where, st);
+  }
+  for (ChildStream& c : children)
+    if (c.writer != nullptr) (void)c.writer->WritesDone();  // Finish below says how it went
+  // The children build their geometry while this slot builds its own.
   std::shared_ptr<const SlotGeometry> geometry;
   absl::StatusOr<std::shared_ptr<EmbreeDevice>> device = slot_.Device();
   absl::Status built = device.status();
@@ -108,23 +143,30 @@ absl::Status SlotPlacer::Place(const std::function<bool(wire::ElementBatch*)>& n
     if (made.ok()) geometry = *std::move(made);
     built = made.status();
   }
-  const double build_s = since(t0) - receive_s - balance_s;
-  for (std::thread& t : senders) t.join();
+  const double build_s = since(t0) - receive_s;
+  absl::Status children_status;
+  for (int side = 0; side < 2; ++side) {
+    ChildStream& c = children[side];
+    if (c.writer == nullptr) continue;
+    const grpc::Status st = c.Finish();
+    if (!st.ok() && children_status.ok())
+      children_status = absl::Status(
+          ToAbsl(st).code(),
+          absl::StrCat(where, "slot ", c.slot, " at ", c.address, ": ", st.error_message()));
+    if (st.ok())
+      for (const wire::SlotSummary& s : c.reply.slots()) *reply.add_slots() = s;
+  }
   if (slot_.options().log)
     LogF("treeray-node",
-         "slot %u: placed: %llu elements received in %.2f s, balanced in %.2f s, built in "
-         "%.2f s, children done at %.2f s\n",
-         cfg->slot, static_cast<unsigned long long>(received), receive_s, balance_s, build_s,
+         "slot %u: placed: %llu elements streamed in %.2f s (%llu left, %llu right), kept %zu, "
+         "built in %.2f s, children done at %.2f s\n",
+         cfg->slot, static_cast<unsigned long long>(placement.received()), receive_s,
+         static_cast<unsigned long long>(placement.sent(kLeftSide)),
+         static_cast<unsigned long long>(placement.sent(kRightSide)),
+         static_cast<size_t>(placement.received() - placement.sent(0) - placement.sent(1)), build_s,
          since(t0));
   if (!built.ok()) return absl::InternalError(where + std::string(built.message()));
-  for (const ChildCall& call : calls) {
-    if (call.slot == 0) continue;
-    if (!call.status.ok())
-      return absl::Status(ToAbsl(call.status).code(),
-                          absl::StrCat(where, "slot ", call.slot, " at ", cfg->peers[call.slot - 1],
-                                       ": ", call.status.error_message()));
-    for (const wire::SlotSummary& s : call.reply.slots()) *reply.add_slots() = s;
-  }
+  TR_RETURN_IF_ERROR(children_status);
   placement.Summarize(*reply.add_slots());
   TR_RETURN_IF_ERROR(slot_.CommitPlacement(cfg, placement.TakeState(), std::move(geometry), where));
   guard.placed = true;

@@ -1,7 +1,9 @@
-// One slot's part of a placement over the wire: the element batches that
-// reach it streamed in and balanced (node/placement.h), the children's
-// shares streamed out to them while the slot builds its geometry from
-// what it keeps, and the subtree's summaries sent back up.
+// One slot's part of a placement over the wire: a stream opened to each
+// child before the first element arrives, every batch that reaches the
+// slot sorted by its split as it is read (node/placement.h) and the
+// children's records written on at once, so that every level of the tree
+// places at the same time; then the slot builds its geometry while its
+// children build theirs, and the subtree's summaries go back up.
 #pragma once
 
 #include <functional>

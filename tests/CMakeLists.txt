@@ -23,6 +23,7 @@ treeray_test(common_test
   common/interval_rules_test.cc
   common/element_store_test.cc
   common/interval_tree_test.cc
+  common/placement_plan_test.cc
   common/mesh_loader_test.cc
   common/optics_test.cc
   common/primitives_test.cc

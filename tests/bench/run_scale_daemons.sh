@@ -9,6 +9,7 @@
 # over the nodes (over the idle daemons' own), and the largest difference
 # from the embedded image.
 # Usage: tests/bench/run_scale_daemons.sh [BUILD_DIR] [NODES] [NU NV]
+# NODE_MEMORY=512M caps every node (--memory).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
@@ -25,8 +26,10 @@ python3 "$root/scenes/gen_displaced.py" "$work/mesh.ply" --nu "$nu" --nv "$nv" -
 coord_pid=$!
 coord=$(await "$work/coordinator.log" "ready on" | sed -E 's/.*ready on ([0-9.:]+),.*/\1/')
 node_pids=()
+node_args=()
+[ -n "${NODE_MEMORY:-}" ] && node_args=(--memory "$NODE_MEMORY")
 for k in $(seq "$nodes"); do
-  "$build/bin/treeray-node" --listen 127.0.0.1:0 --coordinator "$coord" --slot "$k" 2> "$work/node$k.log" & pids+=($!)
+  "$build/bin/treeray-node" --listen 127.0.0.1:0 --coordinator "$coord" --slot "$k" "${node_args[@]}" 2> "$work/node$k.log" & pids+=($!)
   node_pids+=($!)
 done
 for k in $(seq "$nodes"); do await "$work/node$k.log" "ready at" > /dev/null; done

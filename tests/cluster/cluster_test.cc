@@ -486,10 +486,9 @@ TEST(ClusterCapacity, ShareBeyondANodesMemoryFailsPlacementNamingTheSlot) {
   EXPECT_TRUE(cluster.Stop());
 }
 
-// The root too: it refuses while the scene streams in, and the message is
-// its own (the slot, the bytes it needs, the bytes --memory gives it), not
-// that the stream stopped.
-TEST(ClusterCapacity, ARootThatCannotHoldWhatPassesThroughItSaysSo) {
+// The root too: its share is weighed before anything moves, and the
+// message names it, the bytes it needs and the bytes --memory gives it.
+TEST(ClusterCapacity, ARootThatCannotHoldItsShareIsRefusedBeforeAnythingMoves) {
   LocalCluster cluster;
   cluster.SetNodeArgs(1, {"--memory", "3M"});
   ASSERT_TRUE(cluster.Start(3, 1).ok());
@@ -500,8 +499,10 @@ TEST(ClusterCapacity, ARootThatCannotHoldWhatPassesThroughItSaysSo) {
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("slot 1"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("does not fit"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("the node has 3145728 (--memory)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("--memory 3145728"), std::string::npos) << r.output;
   EXPECT_EQ(r.output.find("stopped taking"), std::string::npos) << r.output;
+  for (int k = 1; k <= 3; ++k)
+    EXPECT_EQ(cluster.Log(k).find("placed:"), std::string::npos) << cluster.Log(k);
   EXPECT_TRUE(cluster.Stop());
 }
 

@@ -298,26 +298,28 @@ INSTANTIATE_TEST_SUITE_P(Shapes, TreeProperty, ::testing::ValuesIn(PropertyCases
                                             std::to_string(i.param.slots);
                          });
 
-// The batch build of an empty tree makes the same choices as balancing
-// one node at a time with ordered sets.
-TEST(IntervalTree, BatchBuildEqualsIncrementalBalancing) {
-  for (Shape shape : {Shape::kUniform, Shape::kClustered, Shape::kFlat, Shape::kSameBox}) {
-    for (Slot n : {3u, 10u, 63u}) {
+// An empty tree places as the cluster streams: by boundaries chosen from
+// a sample. Whatever the sample missed, every rule holds and every element
+// is stored once; on spread-out scenes the shares are even, on stacked
+// ones the straddlers stay where they must.
+TEST(IntervalTree, PlacementByBoundariesKeepsTheRulesAndBalances) {
+  for (Shape shape : {Shape::kUniform, Shape::kClustered, Shape::kFlat, Shape::kSameBox,
+                      Shape::kFar, Shape::kTiny}) {
+    for (Slot n : {3u, 10u, 15u, 63u}) {
       Generator gen(shape, 77 + n);
       std::vector<TreeElement> els;
-      for (ElementId i = 0; i < 2000; ++i) els.push_back({i, PaddedBox(gen.Next(i))});
-      const uint64_t cap = IntervalTree::DefaultCapacity(els.size(), n);
-      IntervalTree batch(n, cap), incremental(n, cap);
-      batch.InsertAll(els);
-      ASSERT_TRUE(incremental.Insert(els[0]).ok());  // non-empty: one-by-one path
-      incremental.InsertAll(std::vector<TreeElement>(els.begin() + 1, els.end()));
-      ASSERT_TRUE(batch.CheckInvariants().ok());
-      ASSERT_TRUE(incremental.CheckInvariants().ok());
-      for (Slot k = 1; k <= n; ++k) {
-        ASSERT_EQ(batch.slot(k).size(), incremental.slot(k).size())
-            << ShapeName(shape) << " N=" << n << " slot " << k;
-        for (const auto& [id, b] : batch.slot(k).elements())
-          ASSERT_NE(incremental.slot(k).BoxOf(id), nullptr) << "element " << id << " slot " << k;
+      for (ElementId i = 0; i < 4000; ++i) els.push_back({i, PaddedBox(gen.Next(i))});
+      IntervalTree t(n, IntervalTree::DefaultCapacity(els.size(), n));
+      t.InsertAll(els);
+      ASSERT_TRUE(t.CheckInvariants().ok())
+          << ShapeName(shape) << " N=" << n << ": " << t.CheckInvariants();
+      const TreeBalance b = t.Balance();
+      ASSERT_EQ(b.elements, els.size());
+      if (n <= 15 && (shape == Shape::kUniform || shape == Shape::kFar || shape == Shape::kTiny)) {
+        EXPECT_LE(b.max_over_mean, 1.25) << ShapeName(shape) << " N=" << n;
+      }
+      if (shape == Shape::kSameBox) {
+        EXPECT_EQ(t.slot(1).size(), els.size());
       }
     }
   }

@@ -11,6 +11,7 @@
 
 #include "cluster/scene_wire.h"
 #include "cluster/transport.h"
+#include "common/placement_plan.h"
 #include "common/scene_loader.h"
 #include "common/scene_tree.h"
 #include "node/in_process_nodes.h"
@@ -38,6 +39,15 @@ wire::NodeConfig Config(const Scene& scene, Slot slot, Slot n, uint64_t capacity
   for (const Light& l : scene.lights) ToWire(l, *c.add_lights());
   c.set_element_count(static_cast<uint32_t>(scene.elements.size()));
   c.set_scene_version(1);
+  if (LeftSlot(slot) <= n) {
+    // The coordinator's boundaries: from a sample of the padded boxes.
+    BoxSample sample;
+    for (ElementId id = 0; id < scene.elements.size(); ++id)
+      sample.Add(id, PaddedBox(scene.elements[id].Bounds()));
+    const SlotSplit split = PlacementPlan::FromSample(sample, n, capacity).split(slot);
+    c.mutable_split()->set_left_below(split.left_below);
+    c.mutable_split()->set_right_above(split.right_above);
+  }
   return c;
 }
 
