@@ -39,6 +39,7 @@ absl::StatusOr<ListeningServer> StartServer(const std::string& listen, grpc::Ser
   ListeningServer out;
   grpc::ServerBuilder builder;
   builder.SetMaxReceiveMessageSize(kMaxMessageBytes);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);  // as ClusterChannelArgs says
   builder.AddListeningPort(listen, std::move(credentials), &out.port);
   builder.RegisterService(service);
   out.server = builder.BuildAndStart();

@@ -1,5 +1,6 @@
 #include "node/placement.h"
 
+#include <algorithm>
 #include <optional>
 #include <utility>
 
@@ -30,7 +31,6 @@ absl::Status SlotPlacement::Add(const wire::ElementBatch& batch) {
         const int side = SplitSide(limits_.split, AxisInterval(box, axis_));
         if (side < 0) {
           builder_->Add(id, e);
-          kept_boxes_.push_back({id, box});
           return CheckKeeps();
         }
         out_[side].AddRecord(record);
@@ -49,7 +49,7 @@ bool SlotPlacement::Send(int side) { return send_(side, out_[side].Take()); }
 
 absl::Status SlotPlacement::CheckKeeps() const {
   const uint64_t limit = limits_.keep_bytes;
-  const uint64_t count = kept_boxes_.size();
+  const uint64_t count = kept_->size();
   if (limit == 0 || count <= limit / kKeptBytesPerElement) return absl::OkStatus();
   const uint64_t need = count * kKeptBytesPerElement;
   return absl::ResourceExhaustedError(absl::StrCat(
@@ -61,11 +61,20 @@ absl::Status SlotPlacement::CheckKeeps() const {
 absl::Status SlotPlacement::Finish() {
   builder_.reset();  // the vertex map is needed only while elements arrive
   std::vector<bool>().swap(seen_);
-  state_->AcceptBatch(kept_boxes_);
+  // The share's boxes come from the store a chunk at a time: a list of
+  // them all would cost a third as much again as the share while it lived.
+  constexpr size_t kChunk = size_t{1} << 16;
+  std::vector<TreeElement> chunk;
+  for (size_t first = 0; first < kept_->size(); first += kChunk) {
+    chunk.clear();
+    for (size_t i = first; i < std::min(kept_->size(), first + kChunk); ++i)
+      chunk.push_back({kept_->id(i), PaddedBox(kept_->Bounds(i))});
+    state_->AcceptBatch(chunk);
+  }
+  std::vector<TreeElement>().swap(chunk);
   for (int side = 0; side < 2; ++side)
     if (sent_[side] > 0) state_->SetChildSummary(side, sent_box_[side], sent_[side]);
   TR_RETURN_IF_ERROR(Settle());
-  std::vector<TreeElement>().swap(kept_boxes_);
   kept_->ShrinkToFit();
   for (int side = 0; side < 2; ++side)
     if (out_[side].count() > 0 && !Send(side))
@@ -80,17 +89,16 @@ absl::Status SlotPlacement::Finish() {
 
 absl::Status SlotPlacement::Settle() {
   if (!state_->HasChild(kLeftSide) || state_->size() <= limits_.capacity) return absl::OkStatus();
-  // kept_boxes_ and the store list the share in the same (arrival) order.
-  absl::flat_hash_map<ElementId, uint32_t> entry;
+  absl::flat_hash_map<ElementId, uint32_t> entry;  // id -> the store's entry
   std::vector<char> moved;
   while (const std::optional<SlotState::Move> m = state_->ChooseMove(limits_.capacity)) {
     if (entry.empty()) {
-      entry.reserve(kept_boxes_.size());
-      for (uint32_t i = 0; i < kept_boxes_.size(); ++i) entry[kept_boxes_[i].id] = i;
-      moved.assign(kept_boxes_.size(), 0);
+      entry.reserve(kept_->size());
+      for (uint32_t i = 0; i < kept_->size(); ++i) entry[kept_->id(i)] = i;
+      moved.assign(kept_->size(), 0);
     }
     const uint32_t i = entry.at(m->id);
-    const Box box = kept_boxes_[i].box;
+    const Box box = *state_->BoxOf(m->id);
     state_->Remove(m->id);
     moved[i] = 1;
     out_[m->side].Add(m->id, kept_->Get(i));

@@ -82,7 +82,6 @@ class SlotPlacement {
   std::vector<bool> seen_;  // by id: none twice
   std::unique_ptr<ElementStore> kept_ = std::make_unique<ElementStore>();
   std::unique_ptr<VertexSharingBuilder> builder_ = std::make_unique<VertexSharingBuilder>(*kept_);
-  std::vector<TreeElement> kept_boxes_;
   ElementBatchWriter out_[2];
   uint64_t sent_[2] = {0, 0};
   Box sent_box_[2];

@@ -46,9 +46,10 @@ ABSL_FLAG(std::string, metrics, "",
           "127.0.0.1 only); with --token-file a scraper must send the token (Authorization: "
           "Bearer); off when empty");
 ABSL_FLAG(std::string, memory, "",
-          "BYTES this node may hold (suffix K, M, G or T for powers of 1024); a share that needs "
-          "more fails "
-          "placement naming the slot; default: the machine's physical memory");
+          "BYTES this node may spend on its slot over the daemon's start-up footprint: share, "
+          "placement window and frame buffers (suffix K, M, G or T for powers of 1024); a share "
+          "that needs more fails placement naming the slot; default: the machine's physical "
+          "memory");
 
 namespace treeray {
 namespace {

@@ -4,6 +4,8 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -64,6 +66,29 @@ RunResult RunShell(const std::string& command) {
   while (size_t n = fread(buf, 1, sizeof buf, p)) out.append(buf, n);
   const int status = pclose(p);
   return {WEXITSTATUS(status), out};
+}
+
+void WriteGridPly(const std::string& path, int n) {
+  std::ofstream out(path, std::ios::binary);
+  out << "ply\nformat binary_little_endian 1.0\nelement vertex " << (n + 1) * (n + 1)
+      << "\nproperty float x\nproperty float y\nproperty float z\nelement face " << 2 * n * n
+      << "\nproperty list uchar int vertex_indices\nend_header\n";
+  for (int y = 0; y <= n; ++y)
+    for (int x = 0; x <= n; ++x) {
+      const float p[3] = {static_cast<float>(x) / n - 0.5f, static_cast<float>(y) / n - 0.5f,
+                          0.02f * std::sin(0.37f * x) * std::cos(0.23f * y)};
+      out.write(reinterpret_cast<const char*>(p), sizeof p);
+    }
+  for (int y = 0; y < n; ++y)
+    for (int x = 0; x < n; ++x) {
+      const int32_t a = y * (n + 1) + x, b = a + 1, c = a + n + 1, d = c + 1;
+      const int32_t t[2][3] = {{a, b, d}, {a, d, c}};
+      for (const auto& tri : t) {
+        const uint8_t three = 3;
+        out.write(reinterpret_cast<const char*>(&three), 1);
+        out.write(reinterpret_cast<const char*>(tri), sizeof tri);
+      }
+    }
 }
 
 }  // namespace treeray::testing

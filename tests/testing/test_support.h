@@ -61,4 +61,8 @@ inline constexpr bool kSanitized = true;
 inline constexpr bool kSanitized = false;
 #endif
 
+// A bumpy n x n grid as binary PLY at `path`: 2 n^2 triangles sharing
+// (n+1)^2 vertices, in the unit square about the origin (z within 0.02).
+void WriteGridPly(const std::string& path, int n);
+
 }  // namespace treeray::testing

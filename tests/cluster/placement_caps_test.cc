@@ -1,0 +1,85 @@
+// Placement under memory caps, against real daemons: a mesh that no one of
+// the nodes could hold places over seven of them, each capped at a quarter
+// of what one node would need, renders bit for bit as the embedded
+// renderer at N = 1 does, and no daemon's resident set grows past its cap
+// (what --memory gives a slot over the daemon's start-up footprint).
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "cluster/share_bytes.h"
+#include "common/image.h"
+#include "tests/testing/local_cluster.h"
+#include "tests/testing/test_support.h"
+
+namespace treeray {
+namespace {
+
+using ::treeray::testing::LocalCluster;
+using ::treeray::testing::RunCli;
+using ::treeray::testing::RunResult;
+using ::treeray::testing::ScratchDir;
+
+// A process's peak resident set (VmHWM) in bytes; 0 when unreadable.
+uint64_t PeakResident(int pid) {
+  std::ifstream in(absl::StrCat("/proc/", pid, "/status"));
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("VmHWM:", 0) == 0) return std::stoull(line.substr(6)) * 1024;
+  return 0;
+}
+
+TEST(PlacementCaps, AMeshNoNodeCouldHoldPlacesUnderCapsAndRendersBitIdentical) {
+  ScratchDir dir;
+  constexpr int kGrid = 388;  // 301,088 triangles
+  ::treeray::testing::WriteGridPly(dir.path() + "/grid.ply", kGrid);
+  const std::string scene = dir.Write("grid.json", R"({"image": {"width": 64, "height": 48},
+    "camera": {"position": [0.1, -0.6, 0.9], "look_at": [0, 0, 0], "vfov_deg": 50},
+    "lights": [{"type": "point", "position": [1, -1, 3], "color": [1, 1, 1]}],
+    "materials": {"grey": {"diffuse": [0.6, 0.6, 0.6], "reflect": [0.3, 0.3, 0.3]}},
+    "objects": [{"type": "mesh", "file": "grid.ply", "material": "grey"}]})");
+  const uint64_t triangles = 2ull * kGrid * kGrid;
+  // What one node would need for the whole mesh, by the model every
+  // slot and the coordinator plan with; each node gets a quarter.
+  const uint64_t one_node = triangles * kKeptBytesPerElement;
+  const uint64_t cap = one_node / 4;
+  LocalCluster cluster;
+  for (int k = 1; k <= 7; ++k) cluster.SetNodeArgs(k, {"--memory", std::to_string(cap)});
+  ASSERT_TRUE(cluster.Start(7, 1).ok());
+  std::vector<uint64_t> idle;
+  for (int k = 1; k <= 7; ++k) idle.push_back(PeakResident(cluster.Pid(k)));
+
+  const RunResult remote = RunCli(absl::StrCat(
+      "render ", scene, " -o ", dir.path(), "/remote.pfm --coordinator ", cluster.coordinator()));
+  ASSERT_EQ(remote.exit_code, 0) << remote.output << cluster.Log(0);
+  const RunResult local = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/local.pfm"));
+  ASSERT_EQ(local.exit_code, 0) << local.output;
+  auto a = ReadImage(dir.path() + "/remote.pfm");
+  auto b = ReadImage(dir.path() + "/local.pfm");
+  ASSERT_TRUE(a.ok() && b.ok());
+  auto diff = CompareImages(*a, *b, 0);
+  ASSERT_TRUE(diff.ok()) << diff.status();
+  EXPECT_EQ(diff->max_abs, 0) << "the capped cluster's image differs from embedded N = 1";
+
+  // The cluster's shares add up to the mesh, and no node kept all of it.
+  const RunResult status =
+      RunCli(absl::StrCat("status --check --coordinator ", cluster.coordinator()));
+  EXPECT_EQ(status.exit_code, 0) << status.output;
+  for (int k = 1; k <= 7; ++k) {
+    const uint64_t peak = PeakResident(cluster.Pid(k));
+    ASSERT_GT(peak, 0u);
+    std::printf("slot %d: peak %.1f MB, %.1f MB over its idle %.1f MB; cap %.1f MB\n", k,
+                peak / 1048576.0, (peak - idle[k - 1]) / 1048576.0, idle[k - 1] / 1048576.0,
+                cap / 1048576.0);
+    // (A sanitizer's shadow memory and redzones are not the slot's.)
+    if (!::treeray::testing::kSanitized) {
+      EXPECT_LE(peak - idle[k - 1], cap) << "slot " << k << " grew past its --memory";
+    }
+  }
+  EXPECT_TRUE(cluster.Stop());
+}
+
+}  // namespace
+}  // namespace treeray
