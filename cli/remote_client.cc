@@ -133,11 +133,41 @@ absl::StatusOr<RemoteRender> RenderRemote(
   wire::RenderUpdate u;
   Image& img = out.result.image;
   bool have_summary = false;
+  // With on_rows, whole rows go on as the tiles complete them: the client
+  // holds at most a tile and a row, not the frame.
+  const bool rows_only = request.on_rows && request.passes <= 1 && request.tiles <= 1;
+  std::vector<Vec3> pending;  // pixels from row `next_row` on
+  int next_row = 0;
+  absl::Status rows_status;
   while (reader->Read(&u)) {
     if (u.has_progress()) {
       if (progress)
         progress(u.progress().pixels_issued(), u.progress().pixels_total(),
                  u.progress().rays_traced());
+    } else if (u.has_tile() && rows_only) {
+      const wire::ImageTile& t = u.tile();
+      const size_t count = static_cast<size_t>(t.rgb_size()) / 3;
+      const uint64_t expected = static_cast<uint64_t>(next_row) * t.width() + pending.size();
+      if (t.width() < 1 || t.width() > 65536 || t.height() < 1 || t.height() > 65536 ||
+          t.rgb_size() % 3 != 0 || t.first_pixel() != expected ||
+          (img.width != 0 && (img.width != static_cast<int>(t.width()) ||
+                              img.height != static_cast<int>(t.height()))) ||
+          expected + count > static_cast<uint64_t>(t.width()) * t.height())
+        return absl::InternalError(
+            absl::StrCat("coordinator ", coordinator.address,
+                         ": an image tile out of order or outside the image"));
+      img.width = static_cast<int>(t.width());
+      img.height = static_cast<int>(t.height());
+      for (size_t i = 0; i < count; ++i)
+        pending.emplace_back(t.rgb(3 * i), t.rgb(3 * i + 1), t.rgb(3 * i + 2));
+      const int rows = static_cast<int>(pending.size() / t.width());
+      if (rows > 0 && rows_status.ok()) {
+        rows_status =
+            request.on_rows(ImageRows{img.width, img.height, next_row, rows, pending.data()});
+        if (!rows_status.ok()) ctx.TryCancel();
+        pending.erase(pending.begin(), pending.begin() + static_cast<ptrdiff_t>(rows) * img.width);
+        next_row += rows;
+      }
     } else if (u.has_tile()) {
       const wire::ImageTile& t = u.tile();
       if (img.pixels.empty())
@@ -173,8 +203,16 @@ absl::StatusOr<RemoteRender> RenderRemote(
     }
   }
   const grpc::Status st = reader->Finish();
+  if (!rows_status.ok()) return rows_status;
   if (!st.ok())
     return Remote(coordinator, "render", st, /*reached=*/true);  // the upload got through
+  if (rows_only) {
+    if (img.height == 0 || next_row != img.height || !have_summary)
+      return absl::InternalError(absl::StrCat("coordinator ", coordinator.address,
+                                              ": render ended after ", next_row, " of ", img.height,
+                                              " rows"));
+    return out;
+  }
   if (img.pixels.empty() || !have_summary)
     return absl::InternalError(
         absl::StrCat("coordinator ", coordinator.address, ": render ended without an image"));

@@ -2,6 +2,9 @@
 // cluster of --nodes), or uploaded to a running cluster (--coordinator).
 #include <chrono>
 #include <cstdio>
+#include <memory>
+#include <string>
+#include <utility>
 
 #include "absl/flags/flag.h"
 #include "absl/strings/ascii.h"
@@ -13,17 +16,40 @@
 #include "cli/progress_bar.h"
 #include "cli/remote_client.h"
 #include "common/image.h"
+#include "common/image_rows.h"
 #include "common/scene_loader.h"
+#include "common/status_macros.h"
 #include "coordinator/embedded_cluster.h"
 
 namespace treeray {
 namespace {
+
+// A one-pass frame's rows into `out` as they come (common/image_rows.h):
+// the file is opened with the first rows, when the frame's size is known.
+struct RowsToFile {
+  explicit RowsToFile(std::string path) : path(std::move(path)) {}
+  absl::Status operator()(const ImageRows& r) {
+    if (!writer) {
+      TR_ASSIGN_OR_RETURN(writer, ImageRowWriter::Open(path, r.width, r.height));
+    }
+    return writer->Write(r.first_row, r.rows, r.pixels);
+  }
+  absl::Status Close() {
+    if (!writer) return absl::InternalError(absl::StrCat(path, ": the frame sent no rows"));
+    return writer->Close();
+  }
+  std::string path;
+  std::unique_ptr<ImageRowWriter> writer;
+};
 
 // The scene and its meshes go to a running cluster; the image comes back.
 int RunRemoteRender(const std::string& scene_path, const std::string& out, FrameRequest request,
                     std::chrono::steady_clock::time_point t0) {
   if (request.passes > 1) request.on_pass = PassWriter(out);
   if (request.tiles > 1) request.on_tile = TileWriter(out);
+  RowsToFile rows(out);
+  const bool streamed = request.passes == 1 && request.tiles == 1;
+  if (streamed) request.on_rows = [&rows](const ImageRows& r) { return rows(r); };
   request.wait_for_node = absl::GetFlag(FLAGS_wait_for_node);
   if (request.wait_for_node < absl::ZeroDuration() || request.wait_for_node > absl::Hours(24))
     return Fail(absl::InvalidArgumentError("--wait-for-node: must be 0..24h"));
@@ -36,7 +62,8 @@ int RunRemoteRender(const std::string& scene_path, const std::string& out, Frame
       [&bar](uint64_t issued, uint64_t total, uint64_t rays) { bar.Update(issued, total, rays); });
   bar.Finish();
   if (!remote.ok()) return Fail(remote.status());
-  if (auto st = WriteImage(remote->result.image, out); !st.ok()) return Fail(st);
+  if (auto st = streamed ? rows.Close() : WriteImage(remote->result.image, out); !st.ok())
+    return Fail(st);
   const double wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return Report(out, remote->result, remote->degenerate_dropped, request.mode,
@@ -93,10 +120,13 @@ int RunRender(const std::vector<char*>& args) {
   if (options.passes > 1) options.on_pass = PassWriter(out);
   options.tiles = frame->tiles;
   if (options.tiles > 1) options.on_tile = TileWriter(out);
+  RowsToFile rows(out);
+  const bool streamed = options.passes == 1 && options.tiles == 1;
+  if (streamed) options.on_rows = [&rows](const ImageRows& r) { return rows(r); };
   auto result = RenderFrame(*scene, options);
   bar.Finish();
   if (!result.ok()) return Fail(result.status());
-  if (auto st = WriteImage(result->image, out); !st.ok()) return Fail(st);
+  if (auto st = streamed ? rows.Close() : WriteImage(result->image, out); !st.ok()) return Fail(st);
   const double wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return Report(out, *result, scene->DegenerateDropped(), frame->mode, load_s, wall_s);

@@ -13,9 +13,12 @@
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "cluster/packets.h"
+#include "cluster/share_bytes.h"
 #include "common/exact_sum.h"
 
 namespace treeray {
+
+static_assert(sizeof(ExactSum) <= kFilmBytesPerPixel, "a pixel's sums outgrew the memory model");
 
 class Film {
  public:

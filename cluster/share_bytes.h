@@ -13,6 +13,10 @@ namespace treeray {
 // slot cost it only the window below.
 inline constexpr uint64_t kKeptBytesPerElement = 320;
 
+// What a frame's exact sums take per pixel where they are held
+// (common/exact_sum.h: three 128-bit sums).
+inline constexpr uint64_t kFilmBytesPerPixel = 64;
+
 // What a slot may hold in flight while a placement streams through it
 // (the batches coming in and going on to its children): 64 MiB, or an
 // eighth of its memory if that is less. Its share gets the rest.

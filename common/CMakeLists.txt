@@ -6,6 +6,7 @@ add_library(treeray_common
   geometry.cc
   http_server.cc
   image.cc
+  image_rows.cc
   interval_rules.cc
   interval_tree.cc
   placement_plan.cc

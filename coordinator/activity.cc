@@ -1,5 +1,7 @@
 #include "coordinator/activity.h"
 
+#include <algorithm>
+
 namespace treeray {
 
 Activity ActivityLog::Get() const {
@@ -29,6 +31,28 @@ void ActivityLog::RecordImage(const Image& image, int pass, int passes) {
   activity_.image = std::move(copy);
   activity_.pass = pass;
   activity_.passes = passes;
+  ++activity_.image_version;
+}
+
+void ActivityLog::RecordRows(const ImageRows& r) {
+  if (!keep_latest_image_) return;
+  if (r.first_row == 0) {
+    preview_step_ = std::max(1, (std::max(r.width, r.height) + kPreviewSide - 1) / kPreviewSide);
+    preview_ = std::make_shared<Image>((r.width + preview_step_ - 1) / preview_step_,
+                                       (r.height + preview_step_ - 1) / preview_step_);
+  }
+  if (!preview_) return;
+  for (int y = r.first_row; y < r.first_row + r.rows; ++y) {
+    if (y % preview_step_ != 0) continue;
+    const Vec3* row = r.pixels + static_cast<size_t>(y - r.first_row) * r.width;
+    for (int x = 0; x < r.width; x += preview_step_)
+      preview_->at(x / preview_step_, y / preview_step_) = row[x];
+  }
+  if (r.first_row + r.rows < r.height) return;
+  std::shared_ptr<const Image> done = std::move(preview_);
+  absl::MutexLock lock(&mu_);
+  activity_.image = std::move(done);
+  activity_.pass = activity_.passes = 1;
   ++activity_.image_version;
 }
 

@@ -44,10 +44,18 @@ class ActivityLog {
   void Record(const char* step, const absl::Status& status, double seconds,
               const FrameResult* frame = nullptr);
   void RecordImage(const Image& image, int pass, int passes);
+  // A streamed frame's rows (FrameRequest::on_rows), in order, into a copy
+  // at most kPreviewSide pixels on its longer side (every k-th pixel of
+  // every k-th row); the copy becomes the latest image with its last row.
+  // Only the frame's thread calls it.
+  void RecordRows(const ImageRows& rows);
+  static constexpr int kPreviewSide = 1024;
   Activity Get() const;
 
  private:
   const bool keep_latest_image_;
+  std::shared_ptr<Image> preview_;  // the streamed frame's copy being filled
+  int preview_step_ = 1;
   mutable absl::Mutex mu_;
   Activity activity_ ABSL_GUARDED_BY(mu_);
 };

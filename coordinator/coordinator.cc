@@ -31,9 +31,14 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
     activity_.RecordImage(*p.image, p.pass, p.passes);
     if (request.on_tile) request.on_tile(p);
   };
+  if (request.on_rows)
+    recorded.on_rows = [this, &request](const ImageRows& rows) {
+      activity_.RecordRows(rows);
+      return request.on_rows(rows);
+    };
   auto result = frames_.Render(recorded, layout_);
   activity_.Record("frame", result.status(), SecondsSince(t0), result.ok() ? &*result : nullptr);
-  if (result.ok() && request.passes == 1 && request.tiles == 1)
+  if (result.ok() && request.passes == 1 && request.tiles == 1 && !request.on_rows)
     activity_.RecordImage(result->image, 1, 1);
   return result;
 }

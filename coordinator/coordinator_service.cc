@@ -129,6 +129,15 @@ class RenderStream {
         gone_ = gone_ || !SendPixels(*p.image, p.first_pixel, p.first_pixel + p.pixel_count) ||
                 !SendDone(p);
       };
+    // A one-pass frame's rows go out as each strip ends: the coordinator
+    // holds a strip, not the frame.
+    if (fr.passes == 1 && tiles == 1)
+      fr.on_rows = [this](const ImageRows& r) {
+        const uint32_t first = static_cast<uint32_t>(r.first_row) * static_cast<uint32_t>(r.width);
+        const uint32_t count = static_cast<uint32_t>(r.rows) * static_cast<uint32_t>(r.width);
+        gone_ = gone_ || !SendPixels(r.width, r.height, r.pixels, first, first + count);
+        return gone_ ? absl::CancelledError("render: the client went away") : absl::OkStatus();
+      };
     if (fr.passes > 1 || tiles > 1)
       fr.on_pass = [this, tiles](const PassImage& p) {
         // In tiles, every pixel of the pass went already.
@@ -153,16 +162,20 @@ class RenderStream {
     u.mutable_progress()->set_seconds(SecondsSince(start_));
     writer_->Write(u);
   }
-  // Pixels [first, end) of an image as ImageTile messages, in order.
   bool SendPixels(const Image& img, uint32_t from, uint32_t end) {
+    return SendPixels(img.width, img.height, img.pixels.data() + from, from, end);
+  }
+  // Pixels [from, end) of a width x height frame as ImageTile messages, in
+  // order; `pixels` holds them from pixel `from` on.
+  bool SendPixels(int width, int height, const Vec3* pixels, uint32_t from, uint32_t end) {
     for (uint32_t first = from; first < end; first += kPixelsPerImageTile) {
       wire::RenderUpdate u;
       wire::ImageTile& t = *u.mutable_tile();
-      t.set_width(static_cast<uint32_t>(img.width));
-      t.set_height(static_cast<uint32_t>(img.height));
+      t.set_width(static_cast<uint32_t>(width));
+      t.set_height(static_cast<uint32_t>(height));
       t.set_first_pixel(first);
       for (uint32_t i = first; i < std::min(end, first + kPixelsPerImageTile); ++i)
-        for (int c = 0; c < 3; ++c) t.add_rgb(img.pixels[i][c]);
+        for (int c = 0; c < 3; ++c) t.add_rgb(pixels[i - from][c]);
       if (!writer_->Write(u)) return false;
     }
     return true;
@@ -280,12 +293,10 @@ grpc::Status CoordinatorServiceImpl::Render(grpc::ServerContext* ctx,
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "render: unknown mode");
   RenderStream stream(writer);
   FrameRequest fr = stream.Request(*request, ctx);
-  const bool whole = fr.passes == 1 && fr.tiles == 1;
   auto result = coordinator_->RenderFrame(fr);
+  if (stream.gone()) return grpc::Status(grpc::StatusCode::CANCELLED, "render: client went away");
   if (!result.ok()) return ToGrpc(result.status());
-  // A progressive or tiled frame sent the final image already.
-  if (stream.gone() || (whole && !stream.SendImage(result->image)))
-    return grpc::Status(grpc::StatusCode::CANCELLED, "render: client went away");
+  // Every pixel went already: in rows, tiles or passes.
   wire::RenderUpdate u;
   ToWire(result->stats, *u.mutable_summary());
   writer->Write(u);

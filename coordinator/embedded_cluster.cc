@@ -50,6 +50,8 @@ absl::StatusOr<FrameResult> EmbeddedCluster::Render(const FrameRequest& base) {
     request.tiles = options_.tiles;
     request.on_tile = options_.on_tile;
   }
+  if (!request.on_rows && request.passes == 1 && request.tiles == 1)
+    request.on_rows = options_.on_rows;
   if (options_.progress && !request.progress)
     request.progress = [this](uint64_t issued, uint64_t total, uint64_t) {
       options_.progress(issued, total);

@@ -30,6 +30,8 @@ struct RenderOptions {
   std::function<void(const PassImage&)> on_pass;
   int tiles = 1;
   std::function<void(const PassImage&)> on_tile;
+  // A one-pass frame's rows as they finish (FrameRequest::on_rows).
+  std::function<absl::Status(const ImageRows&)> on_rows;
 };
 
 // The nodes and the coordinator, kept for frames and edits one after

@@ -7,6 +7,7 @@
 #include "absl/strings/str_format.h"
 #include "cluster/film_wire.h"
 #include "cluster/scene_wire.h"
+#include "cluster/share_bytes.h"
 #include "common/log_line.h"
 #include "common/status_macros.h"
 #include "coordinator/node_calls.h"
@@ -52,9 +53,15 @@ void Finish(const FrameSettings& settings, std::shared_ptr<Film> sums, FrameResu
   for (const SlotCounters& s : stats.per_slot) stats.totals.Add(s);
   stats.counters = stats.totals.trace;
   stats.cpu_seconds = stats.totals.cpu_seconds;
-  result.image = Image(settings.image.width, settings.image.height);
-  const double samples = settings.end_sample() - settings.first_sample();
-  for (uint32_t i = 0; i < sums->pixels(); ++i) result.image.pixels[i] = sums->Value(i) / samples;
+  if (settings.pixel_count == 0) {
+    result.image = Image(settings.image.width, settings.image.height);
+    const double samples = settings.end_sample() - settings.first_sample();
+    for (uint32_t i = 0; i < sums->pixels(); ++i) result.image.pixels[i] = sums->Value(i) / samples;
+  } else {
+    // A slice's caller reads its pixels from the sums; no whole frame here.
+    result.image.width = settings.image.width;
+    result.image.height = settings.image.height;
+  }
   result.sums = std::move(sums);
 }
 
@@ -63,7 +70,6 @@ void Finish(const FrameSettings& settings, std::shared_ptr<Film> sums, FrameResu
 absl::StatusOr<FrameResult> FrameDriver::TrySlice(const FrameRequest& request,
                                                   const FrameSlice& slice, TreeLayout& layout) {
   const auto t0 = Clock::now();
-  TR_RETURN_IF_ERROR(placement_.CheckReady());
   const Slot n = options_.nodes;
   const HeldScene::Snapshot held = scene_.Get();
   if (slice.scene_version != 0 && held.version != slice.scene_version)
@@ -71,12 +77,8 @@ absl::StatusOr<FrameResult> FrameDriver::TrySlice(const FrameRequest& request,
         "render: the scene was replaced during this progressive or tiled frame; render again");
   const std::vector<Member> members = members_.Members();  // holds the stubs
   std::vector<wire::NodeService::Stub*> stubs;
-  bool need_place = false;
-  for (const Member& m : members) {
-    stubs.push_back(m.stub.get());
-    need_place |= m.placed_version != held.version;
-  }
-  TR_RETURN_IF_ERROR(placement_.EnsurePlaced(stubs, need_place, layout));
+  for (const Member& m : members) stubs.push_back(m.stub.get());
+  TR_RETURN_IF_ERROR(PlaceIfNeeded(held, members, layout));
 
   const SceneSource& source = *held.source;
   const FrameSettings settings = SettingsFor(source.scene(), request, slice);
@@ -151,6 +153,11 @@ absl::StatusOr<FrameRequest> FrameDriver::Resolve(const FrameRequest& request,
 
 absl::StatusOr<FrameResult> FrameDriver::Render(const FrameRequest& request, TreeLayout& layout) {
   int recoveries = 0;
+  if (request.on_rows) {
+    if (request.passes != 1 || request.tiles != 1)
+      return absl::InvalidArgumentError("render: rows stream only from a one-pass, untiled frame");
+    return RenderInStrips(request, layout);
+  }
   if (request.passes == 1 && request.tiles == 1)
     return RenderSlice(request, FrameSlice{}, &recoveries, layout);
   // Every slice traces the scene loaded now, at the size and spp resolved now.
@@ -207,6 +214,79 @@ absl::StatusOr<FrameResult> FrameDriver::Render(const FrameRequest& request, Tre
   out.stats.spp = spp;
   out.stats.passes = request.passes;
   out.sums = std::move(total);
+  return out;
+}
+
+absl::Status FrameDriver::PlaceIfNeeded(const HeldScene::Snapshot& held,
+                                        const std::vector<Member>& members, TreeLayout& layout) {
+  TR_RETURN_IF_ERROR(placement_.CheckReady());
+  std::vector<wire::NodeService::Stub*> stubs;
+  bool need_place = false;
+  for (const Member& m : members) {
+    stubs.push_back(m.stub.get());
+    need_place |= m.placed_version != held.version;
+  }
+  return placement_.EnsurePlaced(stubs, need_place, layout);
+}
+
+uint64_t FrameDriver::StripPixels() const {
+  // A strip's sums on a node take kFilmBytesPerPixel for each pixel it
+  // touches (any node may touch any); they get half of what the node's
+  // --memory leaves over what it holds now (its resident set over its
+  // start-up one) and the placement window, the rest being the frame's
+  // packets and buffers.
+  uint64_t room = uint64_t{kStripPixels} * kFilmBytesPerPixel;
+  for (const Member& m : members_.Members()) {
+    if (m.memory_bytes == 0 || !m.stub) continue;
+    wire::NodeStatus st;
+    auto ctx = CallContext(options_.rpc_deadline);
+    if (!m.stub->GetStatus(ctx.get(), wire::Empty(), &st).ok()) continue;  // the frame will say
+    const uint64_t used =
+        st.resident_bytes() - std::min(st.resident_bytes(), st.start_resident_bytes());
+    const uint64_t held = used + PlacementWindowBytes(m.memory_bytes);
+    room = std::min(room, m.memory_bytes > held ? (m.memory_bytes - held) / 2 : 0);
+  }
+  return std::max<uint64_t>(4096, room / kFilmBytesPerPixel);
+}
+
+absl::StatusOr<FrameResult> FrameDriver::RenderInStrips(const FrameRequest& request,
+                                                        TreeLayout& layout) {
+  uint64_t version = 0;
+  TR_ASSIGN_OR_RETURN(const FrameRequest fixed, Resolve(request, &version));
+  const int width = fixed.width, height = fixed.height, spp = fixed.spp;
+  // Placed first, so that each node's room for a strip is what its share
+  // leaves; a failure here is the first strip's to report (and recover).
+  (void)PlaceIfNeeded(scene_.Get(), members_.Members(), layout);
+  const int rows_per_strip =
+      std::max<int>(1, static_cast<int>(std::min<uint64_t>(StripPixels(), kStripPixels) / width));
+  int recoveries = 0;
+  FrameResult out;
+  std::vector<Vec3> strip;
+  for (int row = 0; row < height; row += rows_per_strip) {
+    const int rows = std::min(rows_per_strip, height - row);
+    const uint32_t p0 = static_cast<uint32_t>(row) * static_cast<uint32_t>(width);
+    const uint32_t count = static_cast<uint32_t>(rows) * static_cast<uint32_t>(width);
+    auto part = RenderSlice(fixed, FrameSlice{0, spp, p0, count, version}, &recoveries, layout);
+    if (!part.ok())
+      return absl::Status(part.status().code(),
+                          absl::StrCat("rows ", row, "..", row + rows - 1, " of ", height, ": ",
+                                       part.status().message()));
+    if (row == 0)
+      out.stats = part->stats;
+    else
+      AddSliceStats(part->stats, out.stats);
+    // The one-pass frame's arithmetic (Finish): the sum over its samples.
+    strip.resize(count);
+    for (uint32_t i = 0; i < count; ++i)
+      strip[i] = part->sums->Value(p0 + i) / static_cast<double>(spp);
+    part->sums.reset();
+    TR_RETURN_IF_ERROR(request.on_rows(ImageRows{width, height, row, rows, strip.data()}));
+  }
+  out.stats.counters = out.stats.totals.trace;
+  out.stats.spp = spp;
+  out.stats.passes = 1;
+  out.image.width = width;
+  out.image.height = height;
   return out;
 }
 

@@ -29,13 +29,22 @@ class FrameDriver {
               PlacementDriver& placement)
       : options_(options), members_(members), scene_(scene), placement_(placement) {}
 
-  // One pass, or `passes` of them in `tiles` each.
+  // One pass, or `passes` of them in `tiles` each; or one pass in strips
+  // whose rows go to request.on_rows as each ends.
   absl::StatusOr<FrameResult> Render(const FrameRequest& request, TreeLayout& layout);
 
  private:
   // The request with the held scene's size and spp where it left them,
   // checked; and the scene version every slice must find.
   absl::StatusOr<FrameRequest> Resolve(const FrameRequest& request, uint64_t* version) const;
+  // Places the held scene where a node lacks it.
+  absl::Status PlaceIfNeeded(const HeldScene::Snapshot& held, const std::vector<Member>& members,
+                             TreeLayout& layout);
+  // Pixels per strip: kStripPixels, or fewer where a node's --memory
+  // leaves less room for a strip's sums than that (each node is asked).
+  uint64_t StripPixels() const;
+  // A one-pass frame strip by strip, each strip's pixels to on_rows.
+  absl::StatusOr<FrameResult> RenderInStrips(const FrameRequest& request, TreeLayout& layout);
   // One slice of a frame, re-run whole on the repaired tree when a node is lost.
   // `recoveries`: the frame's lost nodes so far (its slices share the
   // frame's --max-recoveries).

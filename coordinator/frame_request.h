@@ -7,6 +7,7 @@
 #include <memory>
 #include <string>
 
+#include "absl/status/status.h"
 #include "absl/time/time.h"
 #include "cluster/film.h"
 #include "cluster/frame_stats.h"
@@ -26,6 +27,13 @@ struct PassImage {
   // pass's end.
   int tile = 0, tiles = 1;
   uint32_t first_pixel = 0, pixel_count = 0;
+};
+
+// Rows of a frame as they are finished (FrameRequest::on_rows).
+struct ImageRows {
+  int width = 0, height = 0;  // the frame's
+  int first_row = 0, rows = 0;
+  const Vec3* pixels = nullptr;  // rows x width, row-major, top row first
 };
 
 // The part of a frame one run traces: samples [sample_first, +sample_count)
@@ -50,6 +58,12 @@ struct FrameRequest {
   // tile's pixels reach `on_tile` (with the image so far) as it ends.
   int tiles = 1;
   std::function<void(const PassImage&)> on_tile;
+  // A one-pass frame's pixels as they are finished, a strip of rows at a
+  // time from the top: the frame is traced in strips of about
+  // kStripPixels, and neither the coordinator nor a node holds a whole
+  // frame's sums or pixels; the result's image then keeps only its size.
+  // An error ends the frame. Not with passes or tiles.
+  std::function<absl::Status(const ImageRows&)> on_rows;
   // Called from the frame's thread at each poll.
   std::function<void(uint64_t pixels_issued, uint64_t pixels_total, uint64_t rays_traced)> progress;
   // Asked at each poll: true ends the frame (the client went away).
@@ -59,8 +73,12 @@ struct FrameRequest {
   absl::Duration wait_for_node = absl::ZeroDuration();  // 0 = the coordinator's
 };
 
+// Pixels per strip of a frame whose rows stream (FrameRequest::on_rows):
+// a strip's exact sums take 64 bytes a pixel where they are held.
+inline constexpr uint32_t kStripPixels = uint32_t{1} << 18;
+
 struct FrameResult {
-  Image image;
+  Image image;  // empty (its size kept) when the rows went to on_rows
   FrameStats stats;
   // The frame's exact pixel sums (passes add them up).
   std::shared_ptr<const Film> sums;

@@ -64,6 +64,8 @@ void SlotHost::WorkerLoop(int worker) {
 
 absl::Status SlotHost::Configure(const wire::NodeConfig& config) {
   const wire::NodeConfig* in = &config;
+  if (start_resident_bytes_.load() == 0)
+    start_resident_bytes_.store(ReadProcessMemory().resident_bytes);
   auto cfg = std::make_shared<Config>();
   if (in->slot_count() < 1 || in->slot() < 1 || in->slot() > in->slot_count())
     return absl::InvalidArgumentError(absl::StrCat("configure: slot ", in->slot(), " of ",
@@ -249,6 +251,7 @@ void SlotHost::FillStatus(const ProcessMemory& memory, wire::NodeStatus& status)
   status.set_resident_bytes(memory.resident_bytes);
   status.set_heap_in_use_bytes(memory.heap_in_use_bytes);
   status.set_heap_free_bytes(memory.heap_free_bytes);
+  status.set_start_resident_bytes(start_resident_bytes_.load());
   absl::MutexLock lock(&mu_);
   if (config_) {
     status.set_slot(config_->slot);

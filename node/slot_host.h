@@ -140,6 +140,8 @@ class SlotHost {
   const NodeOptions options_;
   const int threads_;
   std::atomic<uint32_t> config_slot_{0};  // for messages, read without the lock
+  // The resident set at the first configuration, before any scene.
+  std::atomic<uint64_t> start_resident_bytes_{0};
   std::shared_ptr<EmbreeDevice> device_ ABSL_GUARDED_BY(mu_);
 
   // One edit (or extreme query) at a time.

@@ -22,6 +22,7 @@ treeray_test(common_test
   common/slot_intersector_test.cc
   common/interval_rules_test.cc
   common/element_store_test.cc
+  common/image_rows_test.cc
   common/interval_tree_test.cc
   common/placement_plan_test.cc
   common/mesh_loader_test.cc

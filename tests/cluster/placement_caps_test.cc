@@ -1,15 +1,15 @@
 // Placement under memory caps, against real daemons: a mesh that no one of
 // the nodes could hold places over seven of them, each capped at a quarter
-// of what one node would need, renders bit for bit as the embedded
-// renderer at N = 1 does, and no daemon's resident set grows past its cap
-// (what --memory gives a slot over the daemon's start-up footprint).
+// of what one node needs for it (measured on one daemon), renders bit for
+// bit as the embedded renderer at N = 1 does, and no daemon's resident set
+// grows past its cap (what --memory gives a slot over the daemon's
+// start-up footprint).
 #include <gtest/gtest.h>
 
 #include <fstream>
 #include <string>
 
 #include "absl/strings/str_cat.h"
-#include "cluster/share_bytes.h"
 #include "common/image.h"
 #include "tests/testing/local_cluster.h"
 #include "tests/testing/test_support.h"
@@ -35,15 +35,26 @@ TEST(PlacementCaps, AMeshNoNodeCouldHoldPlacesUnderCapsAndRendersBitIdentical) {
   ScratchDir dir;
   constexpr int kGrid = 388;  // 301,088 triangles
   ::treeray::testing::WriteGridPly(dir.path() + "/grid.ply", kGrid);
-  const std::string scene = dir.Write("grid.json", R"({"image": {"width": 64, "height": 48},
+  // 640 x 440: more pixels than a strip, so the rows stream in two.
+  const std::string scene = dir.Write("grid.json", R"({"image": {"width": 640, "height": 440},
     "camera": {"position": [0.1, -0.6, 0.9], "look_at": [0, 0, 0], "vfov_deg": 50},
     "lights": [{"type": "point", "position": [1, -1, 3], "color": [1, 1, 1]}],
     "materials": {"grey": {"diffuse": [0.6, 0.6, 0.6], "reflect": [0.3, 0.3, 0.3]}},
     "objects": [{"type": "mesh", "file": "grid.ply", "material": "grey"}]})");
-  const uint64_t triangles = 2ull * kGrid * kGrid;
-  // What one node would need for the whole mesh, by the model every
-  // slot and the coordinator plan with; each node gets a quarter.
-  const uint64_t one_node = triangles * kKeptBytesPerElement;
+  // What one node needs for the whole mesh and a frame of it, measured:
+  // its peak resident set over its idle one, with no cap.
+  uint64_t one_node = 0;
+  {
+    LocalCluster single;
+    ASSERT_TRUE(single.Start(1, 1).ok());
+    const uint64_t idle = PeakResident(single.Pid(1));
+    const RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(),
+                                            "/single.pfm --coordinator ", single.coordinator()));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    one_node = PeakResident(single.Pid(1)) - idle;
+    EXPECT_TRUE(single.Stop());
+  }
+  // Each of seven nodes gets a quarter of it.
   const uint64_t cap = one_node / 4;
   LocalCluster cluster;
   for (int k = 1; k <= 7; ++k) cluster.SetNodeArgs(k, {"--memory", std::to_string(cap)});
@@ -70,9 +81,10 @@ TEST(PlacementCaps, AMeshNoNodeCouldHoldPlacesUnderCapsAndRendersBitIdentical) {
   for (int k = 1; k <= 7; ++k) {
     const uint64_t peak = PeakResident(cluster.Pid(k));
     ASSERT_GT(peak, 0u);
-    std::printf("slot %d: peak %.1f MB, %.1f MB over its idle %.1f MB; cap %.1f MB\n", k,
-                peak / 1048576.0, (peak - idle[k - 1]) / 1048576.0, idle[k - 1] / 1048576.0,
-                cap / 1048576.0);
+    std::printf(
+        "slot %d: peak %.1f MB, %.1f MB over its idle %.1f MB; cap %.1f MB (one node: %.1f MB)\n",
+        k, peak / 1048576.0, (peak - idle[k - 1]) / 1048576.0, idle[k - 1] / 1048576.0,
+        cap / 1048576.0, one_node / 1048576.0);
     // (A sanitizer's shadow memory and redzones are not the slot's.)
     if (!::treeray::testing::kSanitized) {
       EXPECT_LE(peak - idle[k - 1], cap) << "slot " << k << " grew past its --memory";

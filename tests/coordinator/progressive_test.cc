@@ -126,6 +126,45 @@ INSTANTIATE_TEST_SUITE_P(Layouts, ProgressiveTest,
                                                    : "_accumulate");
                          });
 
+// Rows that stream (FrameRequest::on_rows): a frame larger than a strip is
+// traced strip by strip, its rows reach the callback in order, and they
+// are the whole frame's bit for bit, with its counts; no whole image is
+// kept in the result.
+TEST_P(ProgressiveTest, StreamedRowsAreTheWholeFrameBitForBit) {
+  const Layout l = GetParam();
+  auto scene = [&] {
+    Scene s = Small(l.scene);
+    s.image = {700, 400};  // 280,000 pixels: two strips of 374 and 26 rows
+    s.render.spp = 1;
+    return s;
+  };
+  RenderOptions o = OptionsFor(l);
+  auto whole = RenderFrame(scene(), o);
+  ASSERT_TRUE(whole.ok()) << whole.status();
+  std::vector<Vec3> rows;
+  std::vector<int> firsts;
+  o.on_rows = [&](const ImageRows& r) {
+    EXPECT_EQ(r.width, 700);
+    EXPECT_EQ(r.height, 400);
+    EXPECT_EQ(r.first_row * 700, static_cast<int>(rows.size()));
+    firsts.push_back(r.first_row);
+    rows.insert(rows.end(), r.pixels, r.pixels + static_cast<size_t>(r.rows) * r.width);
+    return absl::OkStatus();
+  };
+  auto streamed = RenderFrame(scene(), o);
+  ASSERT_TRUE(streamed.ok()) << streamed.status();
+  EXPECT_EQ(firsts, (std::vector<int>{0, static_cast<int>(kStripPixels / 700)}));
+  EXPECT_EQ(rows, whole->image.pixels);
+  EXPECT_TRUE(streamed->image.pixels.empty());
+  EXPECT_EQ(streamed->image.width, 700);
+  EXPECT_EQ(streamed->stats.counters.TotalRays(), whole->stats.counters.TotalRays());
+  // A callback's error ends the frame with it.
+  o.on_rows = [](const ImageRows&) { return absl::DataLossError("disk full"); };
+  auto failed = RenderFrame(scene(), o);
+  ASSERT_FALSE(failed.ok());
+  EXPECT_EQ(failed.status().code(), absl::StatusCode::kDataLoss) << failed.status();
+}
+
 TEST(Progressive, MoreTilesThanPixelsIsBadInput) {
   RenderOptions o;
   o.tiles = 40 * 30 + 1;
