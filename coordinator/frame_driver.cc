@@ -256,21 +256,34 @@ absl::StatusOr<FrameResult> FrameDriver::RenderInStrips(const FrameRequest& requ
   const int width = fixed.width, height = fixed.height, spp = fixed.spp;
   // Placed first, so that each node's room for a strip is what its share
   // leaves; a failure here is the first strip's to report (and recover).
+  const auto t0 = Clock::now();
   (void)PlaceIfNeeded(scene_.Get(), members_.Members(), layout);
+  const double place_s = SecondsSince(t0);
   const int rows_per_strip =
       std::max<int>(1, static_cast<int>(std::min<uint64_t>(StripPixels(), kStripPixels) / width));
   int recoveries = 0;
   FrameResult out;
   std::vector<Vec3> strip;
+  // Progress over the whole frame: the strips before, then this one's.
+  FrameRequest tracked = fixed;
+  uint64_t pixels_before = 0, rays_before = 0;
+  if (fixed.progress)
+    tracked.progress = [&](uint64_t issued, uint64_t, uint64_t rays) {
+      fixed.progress(pixels_before + issued,
+                     static_cast<uint64_t>(width) * static_cast<uint64_t>(height),
+                     rays_before + rays);
+    };
   for (int row = 0; row < height; row += rows_per_strip) {
     const int rows = std::min(rows_per_strip, height - row);
     const uint32_t p0 = static_cast<uint32_t>(row) * static_cast<uint32_t>(width);
     const uint32_t count = static_cast<uint32_t>(rows) * static_cast<uint32_t>(width);
-    auto part = RenderSlice(fixed, FrameSlice{0, spp, p0, count, version}, &recoveries, layout);
+    pixels_before = p0;
+    auto part = RenderSlice(tracked, FrameSlice{0, spp, p0, count, version}, &recoveries, layout);
     if (!part.ok())
       return absl::Status(part.status().code(),
                           absl::StrCat("rows ", row, "..", row + rows - 1, " of ", height, ": ",
                                        part.status().message()));
+    rays_before += part->stats.counters.TotalRays();
     if (row == 0)
       out.stats = part->stats;
     else
@@ -282,6 +295,7 @@ absl::StatusOr<FrameResult> FrameDriver::RenderInStrips(const FrameRequest& requ
     part->sums.reset();
     TR_RETURN_IF_ERROR(request.on_rows(ImageRows{width, height, row, rows, strip.data()}));
   }
+  out.stats.setup_seconds += place_s;  // the frame's setup includes its placement
   out.stats.counters = out.stats.totals.trace;
   out.stats.spp = spp;
   out.stats.passes = 1;
