@@ -63,18 +63,18 @@ TEST(PlacementCaps, AMeshNoNodeCouldHoldPlacesUnderCapsAndRendersBitIdentical) {
   for (int k = 1; k <= 7; ++k) idle.push_back(PeakResident(cluster.Pid(k)));
 
   const RunResult remote = RunCli(absl::StrCat(
-      "render ", scene, " -o ", dir.path(), "/remote.pfm --coordinator ", cluster.coordinator()));
+      "render ", scene, " -o ", dir.path(), "/remote.f64 --coordinator ", cluster.coordinator()));
   ASSERT_EQ(remote.exit_code, 0) << remote.output << cluster.Log(0);
-  const RunResult local = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/local.pfm"));
+  const RunResult local = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/local.f64"));
   ASSERT_EQ(local.exit_code, 0) << local.output;
-  auto a = ReadImage(dir.path() + "/remote.pfm");
-  auto b = ReadImage(dir.path() + "/local.pfm");
+  auto a = ReadImage(dir.path() + "/remote.f64");
+  auto b = ReadImage(dir.path() + "/local.f64");
   ASSERT_TRUE(a.ok() && b.ok());
   auto diff = CompareImages(*a, *b, 0);
   ASSERT_TRUE(diff.ok()) << diff.status();
   EXPECT_EQ(diff->max_abs, 0) << "the capped cluster's image differs from embedded N = 1";
 
-  // The cluster's shares add up to the mesh, and no node kept all of it.
+  // Every rule holds on what the nodes hold, each element held once.
   const RunResult status =
       RunCli(absl::StrCat("status --check --coordinator ", cluster.coordinator()));
   EXPECT_EQ(status.exit_code, 0) << status.output;
