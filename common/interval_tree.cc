@@ -128,6 +128,17 @@ std::optional<SlotState::Move> SlotState::ChooseMove(uint64_t capacity) const {
   return std::nullopt;
 }
 
+std::optional<SlotState::Settled> SlotState::SettleOne(uint64_t capacity) {
+  const std::optional<Move> m = ChooseMove(capacity);
+  if (!m) return std::nullopt;
+  const TreeElement e{m->id, *BoxOf(m->id)};
+  Remove(m->id);
+  Box grown = child_box_[m->side];
+  grown.Extend(e.box);
+  SetChildSummary(m->side, grown, child_count_[m->side] + 1);
+  return Settled{m->side, e};
+}
+
 std::optional<int> SlotState::RepairSide() const {
   const Interval c = C(), l = ChildInterval(kLeftSide), r = ChildInterval(kRightSide);
   const bool has_l = ChildCount(kLeftSide) > 0, has_r = ChildCount(kRightSide) > 0;
@@ -243,13 +254,8 @@ void IntervalTree::PlaceBatch(Slot k, std::vector<TreeElement> batch, const Plac
   }
   // The paper's balancing settles what the split left above capacity, as
   // a node does at the end of its stream (node/placement.h).
-  while (const std::optional<SlotState::Move> m = s.ChooseMove(capacity_)) {
-    const TreeElement e{m->id, *s.BoxOf(m->id)};
-    s.Remove(m->id);
-    to[m->side].push_back(e);
-    sent_box[m->side].Extend(e.box);
-    s.SetChildSummary(m->side, sent_box[m->side], to[m->side].size());
-  }
+  while (const std::optional<SlotState::Settled> m = s.SettleOne(capacity_))
+    to[m->side].push_back(m->element);
   for (int side = 0; side < 2; ++side) {
     if (to[side].empty()) continue;
     const Slot child = side == kLeftSide ? LeftSlot(k) : RightSlot(k);

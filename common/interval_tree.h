@@ -72,6 +72,15 @@ class SlotState {
   // nothing is to move or nothing may.
   std::optional<Move> ChooseMove(uint64_t capacity) const;
   bool MoveKeepsRules(ElementId id, int side) const;
+  // Settling what a streamed placement left above capacity: the move
+  // ChooseMove allows, made here (the element leaves C and its side's
+  // summary grows by it) and returned for the caller to hand on; nullopt
+  // when none is allowed.
+  struct Settled {
+    int side;
+    TreeElement element;
+  };
+  std::optional<Settled> SettleOne(uint64_t capacity);
   // After C shrank: the child whose subtree's extreme must come up into
   // C (IntervalTree::Repair), or nullopt when every rule holds. Only a
   // shrinking C breaks a rule (C.lo at or past R.lo, C.hi at or below

@@ -36,10 +36,7 @@ absl::Status SlotPlacement::Add(const wire::ElementBatch& batch) {
         out_[side].AddRecord(record);
         sent_box_[side].Extend(box);
         ++sent_[side];
-        if (out_[side].count() >= kElementsPerBatch && !Send(side)) {
-          return absl::UnavailableError(absl::StrCat("the ", side == kLeftSide ? "left" : "right",
-                                                     " child stopped taking elements"));
-        }
+        if (out_[side].count() >= kElementsPerBatch && !Send(side)) return ChildStopped(side);
         return absl::OkStatus();
       });
   return st;
@@ -77,9 +74,7 @@ absl::Status SlotPlacement::Finish() {
   TR_RETURN_IF_ERROR(Settle());
   kept_->ShrinkToFit();
   for (int side = 0; side < 2; ++side)
-    if (out_[side].count() > 0 && !Send(side))
-      return absl::UnavailableError(absl::StrCat("the ", side == kLeftSide ? "left" : "right",
-                                                 " child stopped taking elements"));
+    if (out_[side].count() > 0 && !Send(side)) return ChildStopped(side);
   // The split and the moves keep the rules by construction; a broken one
   // is a bug here.
   if (std::string v = state_->Violation(); !v.empty())
@@ -91,25 +86,25 @@ absl::Status SlotPlacement::Settle() {
   if (!state_->HasChild(kLeftSide) || state_->size() <= limits_.capacity) return absl::OkStatus();
   absl::flat_hash_map<ElementId, uint32_t> entry;  // id -> the store's entry
   std::vector<char> moved;
-  while (const std::optional<SlotState::Move> m = state_->ChooseMove(limits_.capacity)) {
+  while (const std::optional<SlotState::Settled> m = state_->SettleOne(limits_.capacity)) {
     if (entry.empty()) {
       entry.reserve(kept_->size());
       for (uint32_t i = 0; i < kept_->size(); ++i) entry[kept_->id(i)] = i;
       moved.assign(kept_->size(), 0);
     }
-    const uint32_t i = entry.at(m->id);
-    const Box box = *state_->BoxOf(m->id);
-    state_->Remove(m->id);
+    const uint32_t i = entry.at(m->element.id);
     moved[i] = 1;
-    out_[m->side].Add(m->id, kept_->Get(i));
-    sent_box_[m->side].Extend(box);
-    state_->SetChildSummary(m->side, sent_box_[m->side], ++sent_[m->side]);
-    if (out_[m->side].count() >= kElementsPerBatch && !Send(m->side))
-      return absl::UnavailableError(absl::StrCat("the ", m->side == kLeftSide ? "left" : "right",
-                                                 " child stopped taking elements"));
+    out_[m->side].Add(m->element.id, kept_->Get(i));
+    ++sent_[m->side];
+    if (out_[m->side].count() >= kElementsPerBatch && !Send(m->side)) return ChildStopped(m->side);
   }
   if (!moved.empty()) kept_->DropEntries(moved);
   return absl::OkStatus();
+}
+
+absl::Status SlotPlacement::ChildStopped(int side) {
+  return absl::UnavailableError(
+      absl::StrCat("the ", side == kLeftSide ? "left" : "right", " child stopped taking elements"));
 }
 
 absl::StatusOr<std::shared_ptr<const SlotGeometry>> SlotPlacement::Build(

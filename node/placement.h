@@ -73,6 +73,7 @@ class SlotPlacement {
  private:
   absl::Status CheckKeeps() const;
   absl::Status Settle();
+  static absl::Status ChildStopped(int side);  // UNAVAILABLE naming the side
   bool Send(int side);
 
   const Limits limits_;

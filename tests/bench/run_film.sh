@@ -15,18 +15,10 @@ nodes="${2:-7}"
 width="${3:-7680}"
 height="${4:-4320}"
 out="$here/results"
-source "$here/daemons.sh"  # $work, $pids (killed at exit), await, hwm
+source "$here/daemons.sh"  # $work, $pids (killed at exit), await, hwm, start_cluster
 mkdir -p "$out"
 
-"$build/bin/treeray-coordinator" --listen 127.0.0.1:0 --nodes "$nodes" 2> "$work/coordinator.log" & pids+=($!)
-coord_pid=$!
-coord=$(await "$work/coordinator.log" "ready on" | sed -E 's/.*ready on ([0-9.:]+),.*/\1/')
-node_pids=()
-for k in $(seq "$nodes"); do
-  "$build/bin/treeray-node" --listen 127.0.0.1:0 --coordinator "$coord" --slot "$k" 2> "$work/node$k.log" & pids+=($!)
-  node_pids+=($!)
-done
-for k in $(seq "$nodes"); do await "$work/node$k.log" "ready at" > /dev/null; done
+start_cluster "$build" "$nodes"
 idle=()
 for p in "${node_pids[@]}"; do idle+=("$(hwm "$p")"); done
 coord_idle=$(hwm "$coord_pid")

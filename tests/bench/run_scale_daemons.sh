@@ -18,21 +18,13 @@ nodes="${2:-15}"
 nu="${3:-4096}"
 nv="${4:-2048}"
 out="$here/results"
-source "$here/daemons.sh"  # $work, $pids (killed at exit), await
+source "$here/daemons.sh"  # $work, $pids (killed at exit), await, hwm, start_cluster
 mkdir -p "$out"
 
 python3 "$root/scenes/gen_displaced.py" "$work/mesh.ply" --nu "$nu" --nv "$nv" --width 512 --height 512 > /dev/null
-"$build/bin/treeray-coordinator" --listen 127.0.0.1:0 --nodes "$nodes" 2> "$work/coordinator.log" & pids+=($!)
-coord_pid=$!
-coord=$(await "$work/coordinator.log" "ready on" | sed -E 's/.*ready on ([0-9.:]+),.*/\1/')
-node_pids=()
 node_args=()
 [ -n "${NODE_MEMORY:-}" ] && node_args=(--memory "$NODE_MEMORY")
-for k in $(seq "$nodes"); do
-  "$build/bin/treeray-node" --listen 127.0.0.1:0 --coordinator "$coord" --slot "$k" "${node_args[@]}" 2> "$work/node$k.log" & pids+=($!)
-  node_pids+=($!)
-done
-for k in $(seq "$nodes"); do await "$work/node$k.log" "ready at" > /dev/null; done
+start_cluster "$build" "$nodes" "${node_args[@]}"
 base_kb=0
 for p in "${node_pids[@]}"; do base_kb=$((base_kb + $(hwm "$p"))); done  # the daemons before any scene
 
