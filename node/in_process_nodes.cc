@@ -11,7 +11,8 @@ namespace treeray {
 
 std::string InProcessNodes::Address(Slot k) { return absl::StrCat("inproc:", k); }
 
-absl::StatusOr<std::unique_ptr<InProcessNodes>> InProcessNodes::Start(Slot n, int threads) {
+absl::StatusOr<std::unique_ptr<InProcessNodes>> InProcessNodes::Start(Slot n, int threads,
+                                                                      uint64_t memory_bytes) {
   // One Embree device for all slots: one process, one thread arena.
   auto device = EmbreeDevice::Create();
   if (!device.ok()) return device.status();
@@ -33,6 +34,7 @@ absl::StatusOr<std::unique_ptr<InProcessNodes>> InProcessNodes::Start(Slot n, in
   for (Slot k = 1; k <= n; ++k) {
     NodeOptions options;
     options.threads = threads;
+    options.memory_bytes = memory_bytes;
     options.channels = out->channels_;
     options.device = *device;
     out->hosts_[k] = std::make_unique<NodeServiceImpl>(options);

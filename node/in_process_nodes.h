@@ -16,8 +16,10 @@ namespace treeray {
 
 class InProcessNodes {
  public:
-  // n slots with `threads` workers each.
-  static absl::StatusOr<std::unique_ptr<InProcessNodes>> Start(Slot n, int threads);
+  // n slots with `threads` workers each; `memory_bytes` each slot's
+  // --memory (0: the machine's).
+  static absl::StatusOr<std::unique_ptr<InProcessNodes>> Start(Slot n, int threads,
+                                                               uint64_t memory_bytes = 0);
   ~InProcessNodes();  // shuts the servers down, then stops the hosts
 
   static std::string Address(Slot k);  // "inproc:K"

@@ -120,6 +120,38 @@ TEST(NodeHost, PlacementThroughTheNodesEqualsTheInMemoryTree) {
   }
 }
 
+// A node keeps its --memory as the share arrives, whatever the sender
+// planned: the slot refuses once its share outgrows what its memory
+// leaves over the placement window, the refusal comes up to the sender
+// naming the slot and the bytes, and no slot keeps anything.
+TEST(NodeHost, AShareThatOutgrowsItsMemoryIsRefusedAsItArrives) {
+  auto loaded = LoadSceneFile(::treeray::testing::ScenePath("bunny.json"));
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  Scene scene = *loaded;
+  Recenter(scene, scene.camera.position);
+  ElementBatchWriter writer;
+  for (ElementId id = 0; id < scene.elements.size(); ++id) writer.Add(id, scene.elements[id]);
+  const wire::ElementBatch elements = writer.Take();
+  constexpr Slot n = 3;
+  auto nodes = InProcessNodes::Start(n, 1, /*memory_bytes=*/4 << 20);
+  ASSERT_TRUE(nodes.ok()) << nodes.status();
+  (*nodes)->TrustCoordinator(kKey);
+  auto stubs =
+      ConfiguredTree(**nodes, scene, n, IntervalTree::DefaultCapacity(scene.elements.size(), n));
+  wire::PlaceReply reply;
+  const grpc::Status st = Place(*stubs[0], elements, &reply);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << st.error_message();
+  EXPECT_NE(st.error_message().find(": place: does not fit"), std::string::npos)
+      << st.error_message();
+  EXPECT_NE(st.error_message().find("bytes short"), std::string::npos) << st.error_message();
+  for (Slot k = 1; k <= n; ++k) {
+    grpc::ClientContext ctx;
+    wire::NodeStatus status;
+    ASSERT_TRUE(stubs[k - 1]->GetStatus(&ctx, wire::Empty(), &status).ok());
+    EXPECT_EQ(status.elements(), 0u) << "slot " << k;
+  }
+}
+
 TEST(NodeHost, BadElementsAreRejectedNamingSlotAndElement) {
   auto scene = ::treeray::testing::SceneFromJson(R"({"image": {"width": 8, "height": 8},
     "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "vfov_deg": 40},
