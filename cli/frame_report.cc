@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "cli/cli_flags.h"
+#include "cluster/frame_stats.h"
 #include "common/image.h"
 
 namespace treeray {
@@ -53,6 +54,13 @@ nlohmann::json StatsJson(const FrameResult& r, uint64_t degenerate_dropped, Recu
   // one process's (every slot measured it), see coordinator/embedded_cluster.cc.
   j["cpu_seconds"] = r.stats.cpu_seconds;
   j["cpu_us_per_ray"] = 1e6 * r.stats.cpu_seconds / total_rays;
+  // The slots' own thread CPU (their workers and streams): what one slot
+  // per machine would spend, and the speedup that would give.
+  const double slot_cpu = SlotCpuSum(r.stats);
+  j["slot_cpu_seconds"] = slot_cpu;
+  j["slot_cpu_max_seconds"] = SlotCpuMax(r.stats);
+  j["slot_cpu_us_per_ray"] = 1e6 * slot_cpu / total_rays;
+  j["modelled_speedup"] = ModelledSpeedup(r.stats);
   nlohmann::json slots = nlohmann::json::array();
   for (size_t k = 0; k < r.stats.per_slot.size(); ++k) {
     const SlotCounters& s = r.stats.per_slot[k];
@@ -62,7 +70,9 @@ nlohmann::json StatsJson(const FrameResult& r, uint64_t degenerate_dropped, Recu
                      {"returns", s.returns},
                      {"rays_started", s.trace.TotalRays()},
                      {"hits_shaded", s.trace.hits},
-                     {"busy_seconds", s.busy_seconds}});
+                     {"busy_seconds", s.busy_seconds},
+                     {"cpu_seconds", s.slot_cpu_seconds},
+                     {"cpu_share", slot_cpu > 0 ? s.slot_cpu_seconds / slot_cpu : 0.0}});
   }
   j["slots"] = slots;
   uint64_t ray_packets = 0, ray_bytes = 0, return_packets = 0, return_bytes = 0;

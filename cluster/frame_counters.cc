@@ -26,6 +26,7 @@ void SlotCounters::Add(const SlotCounters& o) {
   peak_inbox = std::max(peak_inbox, o.peak_inbox);
   peak_queued_bytes = std::max(peak_queued_bytes, o.peak_queued_bytes);
   cpu_seconds += o.cpu_seconds;
+  slot_cpu_seconds += o.slot_cpu_seconds;
 }
 
 }  // namespace treeray

@@ -36,6 +36,12 @@ struct SlotCounters {
   uint64_t peak_inbox = 0;
   uint64_t peak_queued_bytes = 0;
   double cpu_seconds = 0;
+  // Thread CPU of this slot's own work: its workers and its streams'
+  // callbacks. Unlike cpu_seconds it is the slot's alone when slots share
+  // a process, and it leaves out what no slot does itself (gRPC's
+  // transport threads, the coordinator's polls): what one slot per
+  // machine would need.
+  double slot_cpu_seconds = 0;
   void Add(const SlotCounters& o);
 };
 

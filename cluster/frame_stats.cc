@@ -1,8 +1,27 @@
 #include "cluster/frame_stats.h"
 
+#include <algorithm>
+
 #include "cluster/scene_wire.h"
 
 namespace treeray {
+
+double SlotCpuSum(const FrameStats& s) {
+  double sum = 0;
+  for (const SlotCounters& c : s.per_slot) sum += c.slot_cpu_seconds;
+  return sum;
+}
+
+double SlotCpuMax(const FrameStats& s) {
+  double most = 0;
+  for (const SlotCounters& c : s.per_slot) most = std::max(most, c.slot_cpu_seconds);
+  return most;
+}
+
+double ModelledSpeedup(const FrameStats& s) {
+  const double most = SlotCpuMax(s);
+  return most > 0 ? SlotCpuSum(s) / most : 1.0;
+}
 
 void ToWire(const FrameStats& s, wire::FrameSummary& out) {
   out.set_setup_seconds(s.setup_seconds);

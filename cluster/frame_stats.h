@@ -36,6 +36,14 @@ struct FrameStats {
   uint64_t peak_in_flight = 0;
 };
 
+// The slots' own CPU in the frame (SlotCounters::slot_cpu_seconds), summed
+// and at the busiest slot; their ratio is the speedup the frame would see
+// with one slot per machine and a free network: a frame takes as long as
+// its busiest slot. 1 when nothing was measured.
+double SlotCpuSum(const FrameStats& s);
+double SlotCpuMax(const FrameStats& s);
+double ModelledSpeedup(const FrameStats& s);
+
 void ToWire(const FrameStats& s, wire::FrameSummary& out);
 FrameStats FromWire(const wire::FrameSummary& in);
 

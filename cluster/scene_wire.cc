@@ -281,6 +281,7 @@ void ToWire(const SlotCounters& c, wire::Counters& out) {
   out.set_peak_inbox(c.peak_inbox);
   out.set_peak_queued_bytes(c.peak_queued_bytes);
   out.set_cpu_seconds(c.cpu_seconds);
+  out.set_slot_cpu_seconds(c.slot_cpu_seconds);
 }
 
 SlotCounters FromWire(const wire::Counters& in) {
@@ -298,6 +299,7 @@ SlotCounters FromWire(const wire::Counters& in) {
   c.peak_inbox = in.peak_inbox();
   c.peak_queued_bytes = in.peak_queued_bytes();
   c.cpu_seconds = in.cpu_seconds();
+  c.slot_cpu_seconds = in.slot_cpu_seconds();
   return c;
 }
 

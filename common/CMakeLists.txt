@@ -1,6 +1,7 @@
 add_library(treeray_common
   animation.cc
   camera.cc
+  cpu_time.cc
   element_store.cc
   embree_device.cc
   geometry.cc

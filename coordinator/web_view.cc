@@ -20,6 +20,7 @@ h1 { font-size: 18px; margin: 0 0 8px; } h2 { font-size: 14px; margin: 16px 0 6p
 #summary { color: #555; margin-bottom: 8px; }
 .slot rect { stroke: #333; stroke-width: 1; rx: 4; }
 .slot text { font-size: 11px; fill: #111; }
+.slot rect.cpu { fill: #c0392b; stroke: none; }
 .edge { stroke: #999; }
 table { border-collapse: collapse; } td, th { padding: 2px 8px; border-bottom: 1px solid #ddd; text-align: right; }
 #frame { image-rendering: pixelated; border: 1px solid #ccc; width: 400px; }
@@ -65,15 +66,20 @@ function draw(t) {
     const [x, y] = pos(s.slot);
     const g = el("g", {class: "slot", id: "slot-" + s.slot, "data-health": s.health});
     g.appendChild(el("rect", {x: x - bw / 2, y: y, width: bw, height: bh, fill: color(s)}));
+    const cpu = s.cpu_share >= 0 ? `, cpu ${(100 * s.cpu_share).toFixed(0)} %` : "";
     const lines = [`slot ${s.slot}  ${s.code || "root"}`, s.address || "(missing)",
-                   `${s.elements.toLocaleString()} elements`, `fill ${s.fill.toFixed(2)}`, s.health];
+                   `${s.elements.toLocaleString()} elements`, `fill ${s.fill.toFixed(2)}${cpu}`, s.health];
+    // The slot's share of the last frame's CPU, as a bar along its foot.
+    if (s.cpu_share >= 0)
+      g.appendChild(el("rect", {class: "cpu", x: x - bw / 2, y: y + bh - 4, width: bw * s.cpu_share, height: 4}));
     lines.forEach((l, i) => g.appendChild(el("text", {x: x - bw / 2 + 6, y: y + 14 + 13 * i}, l)));
     g.appendChild(el("title", {}, `${s.resident_mb.toFixed(0)} MB resident, ${s.rays_handled} packets handled`));
     svg.appendChild(g);
   }
   document.getElementById("summary").textContent =
     `${t.registered} of ${t.slot_count} slots registered; scene ${t.scene_loaded ? "loaded" : "not loaded"} ` +
-    `(${t.elements.toLocaleString()} elements); ${t.frames} frames, ${t.edits} edits`;
+    `(${t.elements.toLocaleString()} elements); ${t.frames} frames, ${t.edits} edits` +
+    (t.modelled_speedup ? `; last frame's modelled speedup ${t.modelled_speedup.toFixed(2)}` : "");
   const body = document.querySelector("#links tbody");
   while (body.firstChild) body.removeChild(body.firstChild);
   for (const l of t.links) {
@@ -118,16 +124,27 @@ std::string TreeJson(const wire::ClusterStatus& status, const Activity& activity
   j["image_version"] = activity.image_version;
   j["pass"] = activity.pass;
   j["passes"] = activity.passes;
+  // Each slot's share of the slots' CPU in the last frame (-1: none).
+  std::vector<double> cpu_share(status.slots_size(), -1.0);
+  if (activity.last) {
+    const double sum = SlotCpuSum(*activity.last);
+    for (size_t k = 0; k < cpu_share.size() && k < activity.last->per_slot.size() && sum > 0; ++k)
+      cpu_share[k] = activity.last->per_slot[k].slot_cpu_seconds / sum;
+    j["modelled_speedup"] = ModelledSpeedup(*activity.last);
+  }
   nlohmann::json slots = nlohmann::json::array();
   for (const wire::SlotHealth& s : status.slots())
-    slots.push_back({{"slot", s.slot()},
-                     {"code", Code(s)},
-                     {"address", s.address()},
-                     {"elements", s.elements()},
-                     {"fill", s.fill()},
-                     {"health", s.health()},
-                     {"rays_handled", s.rays_handled()},
-                     {"resident_mb", static_cast<double>(s.resident_bytes()) / 1048576.0}});
+    slots.push_back(
+        {{"slot", s.slot()},
+         {"cpu_share",
+          s.slot() >= 1 && s.slot() <= cpu_share.size() ? cpu_share[s.slot() - 1] : -1.0},
+         {"code", Code(s)},
+         {"address", s.address()},
+         {"elements", s.elements()},
+         {"fill", s.fill()},
+         {"health", s.health()},
+         {"rays_handled", s.rays_handled()},
+         {"resident_mb", static_cast<double>(s.resident_bytes()) / 1048576.0}});
   j["slots"] = std::move(slots);
   nlohmann::json links = nlohmann::json::array();
   if (activity.last) {
@@ -201,6 +218,14 @@ std::string CoordinatorMetrics(const wire::ClusterStatus& status, const Activity
       m.Add("treeray_last_frame_inbox_peak_packets", "gauge",
             "Most packets in a slot's inbox at once, last frame.",
             static_cast<double>(f.per_slot[k].peak_inbox), {{"slot", std::to_string(k + 1)}});
+    for (size_t k = 0; k < f.per_slot.size(); ++k)
+      m.Add("treeray_last_frame_slot_cpu_seconds", "gauge",
+            "Thread CPU seconds of each slot's workers and ray streams, last frame.",
+            f.per_slot[k].slot_cpu_seconds, {{"slot", std::to_string(k + 1)}});
+    m.Add("treeray_last_frame_modelled_speedup", "gauge",
+          "The slots' CPU summed over the busiest slot's, last frame: the speedup one slot per "
+          "machine would give.",
+          ModelledSpeedup(f));
   }
   return m.text();
 }

@@ -1,12 +1,11 @@
 #include "node/frame_tracer.h"
 
-#include <sys/resource.h>
-
 #include <algorithm>
 #include <deque>
 #include <variant>
 
 #include "absl/strings/str_cat.h"
+#include "common/cpu_time.h"
 
 namespace treeray {
 namespace {
@@ -24,13 +23,6 @@ constexpr int kIssuesPerFlush = 16;
 
 double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
-
-double ProcessCpuSeconds() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
-         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
 }
 
 using Message = std::variant<RayPacket, ReturnPacket>;
@@ -172,7 +164,8 @@ class WorkerOutbox : public Outbox {
 }  // namespace
 
 FrameTracer::FrameTracer(Setup setup)
-    : setup_(std::move(setup)),
+    : setup_cpu_start_(ThreadCpuSeconds()),
+      setup_(std::move(setup)),
       pixels_total_(static_cast<uint64_t>(setup_.settings.image.width) *
                     setup_.settings.image.height),
       pixel_end_(setup_.settings.end_pixel()),
@@ -200,6 +193,7 @@ FrameTracer::FrameTracer(Setup setup)
   receiver_ = std::make_unique<ExchangeReceiver>(setup_.slot, limits, inbox_.get());
   absl::MutexLock lock(&mu_);
   workers_left_ = setup_.workers;
+  counters_.slot_cpu_seconds = ThreadCpuSeconds() - setup_cpu_start_;  // the film, the streams
 }
 
 FrameTracer::~FrameTracer() { Close(); }
@@ -264,6 +258,7 @@ bool FrameTracer::IssuePrimaries(Outbox& out, SlotCounters& c) {
 }
 
 void FrameTracer::Work(int worker, std::atomic<uint64_t>& handled_total) {
+  const double cpu_from = ThreadCpuSeconds();
   std::vector<LinkTraffic> traffic(setup_.slot_count + 1);
   SlotCounters c;
   {
@@ -316,6 +311,7 @@ void FrameTracer::Work(int worker, std::atomic<uint64_t>& handled_total) {
     out.FlushPixels();
     if (absl::Status st = links.FlushAll(); !st.ok() && !closing_.load()) Fail(st);
   }
+  c.slot_cpu_seconds = ThreadCpuSeconds() - cpu_from;
   absl::MutexLock lock(&mu_);
   counters_.Add(c);
   if (traffic_.size() < traffic.size()) traffic_.resize(traffic.size());
@@ -340,6 +336,9 @@ void FrameTracer::Close() {
   (void)links_.Close();
   absl::MutexLock lock(&mu_);
   counters_.peak_queued_bytes = links_.peak_queued_bytes();
+  // The workers' CPU is in already; the streams' callbacks ran on gRPC's
+  // threads, on this slot's behalf.
+  counters_.slot_cpu_seconds += receiver_->cpu_seconds() + links_.cpu_seconds();
 }
 
 FrameTracer::State FrameTracer::Poll(int64_t cluster_in_flight) {

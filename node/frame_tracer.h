@@ -101,6 +101,7 @@ class FrameTracer {
   // Issues the next run of primary rays; false when there was no room.
   bool IssuePrimaries(Outbox& out, SlotCounters& c);
 
+  const double setup_cpu_start_;  // this thread's CPU as the frame began
   const Setup setup_;
   const uint64_t pixels_total_;
   const uint64_t pixel_end_;  // the camera issues [first_pixel, pixel_end_)

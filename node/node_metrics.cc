@@ -66,6 +66,11 @@ std::string NodeMetrics::Text(const Gauges& now) const {
         static_cast<double>(totals_.returns));
   m.Add("treeray_node_busy_seconds_total", "counter", "Seconds spent handling packets.",
         totals_.busy_seconds);
+  m.Add("treeray_node_slot_cpu_seconds_total", "counter",
+        "Thread CPU seconds of the slot's frame workers and ray streams.",
+        totals_.slot_cpu_seconds);
+  m.Add("treeray_node_frame_cpu_seconds_total", "counter",
+        "The daemon's process CPU seconds in frames.", totals_.cpu_seconds);
   m.Add("treeray_node_frames_total", "counter", "Frames this node took part in.",
         static_cast<double>(frames_));
   m.Add("treeray_node_frame_seconds_total", "counter",

@@ -8,6 +8,7 @@
 #include "cluster/grpc_status.h"
 #include "cluster/scene_wire.h"
 #include "cluster/transport.h"
+#include "common/cpu_time.h"
 #include "common/process_memory.h"
 
 namespace treeray {
@@ -97,6 +98,9 @@ grpc::Status NodeServiceImpl::CollectFrame(grpc::ServerContext* ctx, const wire:
   SlotHost::CloseFrame(f);
   metrics_.Frame(f->counters(), f->traffic(), f->seconds(), f->error());
   if (absl::Status st = f->error(); !st.ok()) return ToGrpc(st);
+  // Sending the film is the slot's work too.
+  SlotCounters counters = f->counters();
+  const double cpu_from = ThreadCpuSeconds();
   bool ok = true;
   f->film().ForEachTile([&](uint32_t first, const ExactSum* sums, uint32_t count) {
     if (!ok) return;
@@ -108,7 +112,8 @@ grpc::Status NodeServiceImpl::CollectFrame(grpc::ServerContext* ctx, const wire:
   wire::NodeFrameStats& stats = *out.mutable_stats();
   stats.set_slot(f->slot());
   stats.set_first_pixel_seconds(f->first_pixel_seconds());
-  ToWire(f->counters(), *stats.mutable_counters());
+  counters.slot_cpu_seconds += ThreadCpuSeconds() - cpu_from;
+  ToWire(counters, *stats.mutable_counters());
   const std::vector<LinkTraffic> traffic = f->traffic();
   for (size_t to = 0; to < traffic.size(); ++to)
     if (!traffic[to].Empty())

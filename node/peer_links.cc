@@ -27,8 +27,11 @@ class ExchangeReceiver::Reader final : public grpc::ServerReadReactor<wire::RayB
       Finish(grpc::Status::OK);
       return;
     }
-    receiver_->Accept(batch_, *summary_);
-    batch_.Clear();
+    {
+      CpuMeter::CallbackScope cpu(receiver_->cpu_);
+      receiver_->Accept(batch_, *summary_);
+      batch_.Clear();
+    }
     if (receiver_->sink_->RoomOrWait([this] { Read(); })) Read();
   }
   void OnDone() override {
@@ -141,6 +144,7 @@ class PeerLinks::Stream final : public grpc::ClientWriteReactor<wire::RayBatch> 
 
   void OnWriteDone(bool ok) override {
     HandoffAcquire(this);
+    CpuMeter::CallbackScope cpu(links_->cpu_);  // the next write is serialized here
     links_->Dequeued(current_.records().size());
     bool write_next = false, start_done = false;
     {

@@ -18,6 +18,7 @@
 #include "absl/synchronization/mutex.h"
 #include "cluster/frame_counters.h"
 #include "cluster/ray_wire.h"
+#include "common/cpu_time.h"
 #include "proto/cluster.grpc.pb.h"
 
 namespace treeray {
@@ -43,12 +44,15 @@ class ExchangeReceiver {
                                                      std::shared_ptr<const void> keep_alive);
   // Validates one batch and hands it to the sink (or rejects it).
   void Accept(const wire::RayBatch& batch, wire::ExchangeSummary& summary) const;
+  // Thread CPU its readers spent validating and handing on.
+  double cpu_seconds() const { return cpu_.seconds(); }
 
  private:
   class Reader;
   const Slot self_;
   const WireLimits limits_;
   PacketSink* sink_;
+  mutable CpuMeter cpu_;
 };
 
 // One node's streams to its peers for one frame; thread-safe.
@@ -70,6 +74,8 @@ class PeerLinks {
   // Bytes queued for writing on all streams now, and at most so far.
   uint64_t queued_bytes() const { return queued_bytes_.load(std::memory_order_relaxed); }
   uint64_t peak_queued_bytes() const { return peak_queued_bytes_.load(std::memory_order_relaxed); }
+  // Thread CPU of the streams' write callbacks (each starts the next write).
+  double cpu_seconds() const { return cpu_.seconds(); }
 
  private:
   class Stream;
@@ -79,6 +85,7 @@ class PeerLinks {
   const Slot n_;
   std::function<wire::NodeService::Stub*(Slot)> stub_;
   std::atomic<uint64_t> queued_bytes_{0}, peak_queued_bytes_{0};
+  CpuMeter cpu_;
   absl::Mutex mu_;
   std::vector<std::unique_ptr<Stream>> streams_ ABSL_GUARDED_BY(mu_);  // index = slot
   bool closed_ ABSL_GUARDED_BY(mu_) = false;

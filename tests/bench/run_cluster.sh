@@ -7,7 +7,10 @@
 # run) and results/cluster.csv (medians): Mrays/s, node visits and hops per
 # ray, bytes per forwarded ray, packets per ray, CPU per ray and per hop,
 # peak inbox depth, peak bytes queued on a node's streams, peak waiting
-# rays, and throughput against embedded N = 1 of the same round.
+# rays, throughput against embedded N = 1 of the same round, and what one
+# slot per machine would do: the slots' own thread CPU per ray, the root's
+# share of it, modelled_speedup (the slots' CPU over the busiest slot's)
+# and cpu_overhead (slot CPU per ray over embedded N = 1's, same round).
 # Usage: tests/bench/run_cluster.sh [BUILD_DIR] [SPHERES_COUNT] [ROUNDS]
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -15,6 +18,7 @@ root="$(cd "$here/../.." && pwd)"
 build="${1:-$root/build}"
 count="${2:-200000}"
 rounds="${3:-3}"
+layouts="${LAYOUTS:-1 3 7 15 63 255}"  # embedded N
 out="$here/results"
 mkdir -p "$out"
 big="$out/spheres_$count.json"
@@ -39,7 +43,7 @@ for size in 7 15; do  # a coordinator and its daemons, each with its log in $log
 done
 
 runs="$out/cluster_runs.csv"
-echo "round,scene,layout,nodes,mode,wall_s,trace_s,mrays_s,visits_per_ray,hops_per_ray,bytes_per_forwarded_ray,packets_per_ray,cpu_us_per_ray,peak_inbox,peak_queued_kb,peak_waiting" > "$runs"
+echo "round,scene,layout,nodes,mode,wall_s,trace_s,mrays_s,visits_per_ray,hops_per_ray,bytes_per_forwarded_ray,packets_per_ray,cpu_us_per_ray,peak_inbox,peak_queued_kb,peak_waiting,slot_cpu_us_per_ray,root_cpu_share,modelled_speedup" > "$runs"
 row() {  # ROUND SCENE LAYOUT N MODE STATS
   python3 - "$@" >> "$runs" <<'PY'
 import json, os, sys
@@ -50,14 +54,15 @@ packets = (j["forwarded_rays"] + j["return_packets_sent"]) / rays
 print(f"{rnd},{os.path.basename(scene)},{layout},{n},{mode},{j['seconds']['wall']:.3f},{j['seconds']['trace']:.3f},"
       f"{j['mrays_per_second']:.3f},{j['node_visits_per_ray']:.3f},{j['hops_per_ray']:.3f},"
       f"{j['bytes_per_forwarded_ray']:.1f},{packets:.3f},{j['cpu_us_per_ray']:.3f},{j['peak_inbox_packets']},"
-      f"{j['peak_queued_bytes'] / 1024:.0f},{j['peak_waiting']}")
+      f"{j['peak_queued_bytes'] / 1024:.0f},{j['peak_waiting']},{j['slot_cpu_us_per_ray']:.3f},"
+      f"{j['slots'][0]['cpu_share']:.3f},{j['modelled_speedup']:.3f}")
 PY
 }
 stats="$logs/stats.json"
 for rnd in $(seq "$rounds"); do
   for scene in "$root/scenes/bunny.json" "$root/scenes/spheres.json" "$big"; do
     for mode in accumulate return; do
-      for n in 1 3 7 15 63 255; do
+      for n in $layouts; do
         "$build/bin/treeray" render "$scene" -o "$logs/image.pfm" --spp 4 --nodes $n --mode $mode --stats "$stats" > /dev/null
         row "$rnd" "$scene" embedded $n $mode "$stats"
       done
@@ -81,9 +86,11 @@ for r in rows:
     r["throughput_vs_n1"] = float(r["mrays_s"]) / float(b["mrays_s"])
     hops = float(r["hops_per_ray"])
     r["cpu_us_per_hop"] = (float(r["cpu_us_per_ray"]) - float(b["cpu_us_per_ray"])) / hops if hops > 0 else 0.0
+    r["cpu_overhead"] = float(r["slot_cpu_us_per_ray"]) / float(b["slot_cpu_us_per_ray"])
     groups.setdefault((r["scene"], r["layout"], int(r["nodes"]), r["mode"]), []).append(r)
 cols = ["wall_s", "trace_s", "mrays_s", "visits_per_ray", "hops_per_ray", "bytes_per_forwarded_ray", "packets_per_ray",
-        "cpu_us_per_ray", "cpu_us_per_hop", "peak_inbox", "peak_queued_kb", "peak_waiting", "throughput_vs_n1"]
+        "cpu_us_per_ray", "cpu_us_per_hop", "peak_inbox", "peak_queued_kb", "peak_waiting", "throughput_vs_n1",
+        "slot_cpu_us_per_ray", "root_cpu_share", "modelled_speedup", "cpu_overhead"]
 with open(sys.argv[2], "w") as f:
     w = csv.writer(f)
     w.writerow(["scene", "layout", "nodes", "mode"] + cols + ["rounds"])

@@ -5,6 +5,8 @@
 #include <cstdio>
 
 #include "absl/strings/str_cat.h"
+#include "cluster/frame_stats.h"
+#include "common/scene_loader.h"
 #include "coordinator/embedded_cluster.h"
 #include "node/frame_tracer.h"
 #include "tests/testing/test_support.h"
@@ -68,6 +70,39 @@ TEST(Admission, TheCameraHoldsItsInFlightLimit) {
         << "the frame never came near the limit: the test shows nothing";
   }
   EXPECT_LE(r->stats.peak_in_flight, limit + limit / 8) << "the camera issued past its limit";
+}
+
+// Each slot's CPU is its own threads' (workers, stream callbacks, frame
+// start and film): in an embedded frame, where the slots share one
+// process, they add up to the process's CPU within 10 %, and the busiest
+// slot bounds the modelled speedup. What is left over is the in-process
+// transport's and the coordinator's polls, which no slot does.
+TEST(SlotCpu, AddsUpToTheProcessInAnEmbeddedFrame) {
+  auto scene = LoadSceneFile(::treeray::testing::ScenePath("cornell.json"));
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  scene->image.width = 240;
+  scene->image.height = 180;
+  scene->render.spp = 4;
+  for (int nodes : {1, 7}) {
+    RenderOptions o;
+    o.nodes = nodes;
+    o.threads = 2;
+    auto r = RenderFrame(*scene, o);
+    ASSERT_TRUE(r.ok()) << r.status();
+    const double sum = SlotCpuSum(r->stats), process = r->stats.cpu_seconds;
+    std::printf(
+        "N = %d: slots' CPU %.3f s, process %.3f s (%.3f), busiest slot %.3f s, "
+        "modelled speedup %.2f\n",
+        nodes, sum, process, sum / process, SlotCpuMax(r->stats), ModelledSpeedup(r->stats));
+    ASSERT_EQ(r->stats.per_slot.size(), static_cast<size_t>(nodes));
+    for (const SlotCounters& s : r->stats.per_slot) EXPECT_GT(s.slot_cpu_seconds, 0);
+    EXPECT_GE(ModelledSpeedup(r->stats), 1.0);
+    EXPECT_LE(ModelledSpeedup(r->stats), nodes + 1e-9);
+    if (!::treeray::testing::kSanitized) {  // instrumentation weighs on gRPC's threads unevenly
+      EXPECT_GT(sum, 0.9 * process) << "nodes " << nodes;
+      EXPECT_LT(sum, 1.1 * process) << "nodes " << nodes;
+    }
+  }
 }
 
 }  // namespace
