@@ -26,6 +26,12 @@ ABSL_FLAG(int, passes, 1,
           "(RMSE against the pass after it); the last image equals a one-pass render bit for bit");
 ABSL_FLAG(std::string, stats, "", "write run statistics as JSON to this file");
 ABSL_FLAG(std::string, mode, "accumulate", "recursion mode: accumulate or return");
+ABSL_FLAG(bool, spread_primaries, true,
+          "embedded N > 1: every slot issues camera rays, pixel runs dealt in turn, instead of "
+          "the camera's slot alone (false: only to measure what it saves)");
+ABSL_FLAG(bool, copies, true,
+          "embedded N > 1: send small upper slots' elements down the tree as read-only copies, "
+          "so rays test them where they are (false: only to measure what they save)");
 ABSL_FLAG(int, nodes, 0,
           "slots (nodes) of the tree to spread the scene over; 0 = the default: 1 for render (one "
           "machine's "

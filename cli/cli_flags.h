@@ -25,6 +25,8 @@ ABSL_DECLARE_FLAG(std::string, stats);
 ABSL_DECLARE_FLAG(std::string, mode);
 ABSL_DECLARE_FLAG(int, nodes);
 ABSL_DECLARE_FLAG(std::string, capacity);
+ABSL_DECLARE_FLAG(bool, copies);
+ABSL_DECLARE_FLAG(bool, spread_primaries);
 ABSL_DECLARE_FLAG(std::string, coordinator);
 ABSL_DECLARE_FLAG(absl::Duration, wait_for_node);
 ABSL_DECLARE_FLAG(int, edits);

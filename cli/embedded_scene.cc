@@ -46,6 +46,8 @@ absl::StatusOr<std::unique_ptr<EmbeddedCluster>> EmbeddedWithScene(const std::st
   auto capacity = ParseCapacity(absl::GetFlag(FLAGS_capacity));
   if (!capacity.ok()) return capacity.status();
   options.capacity = *capacity;
+  options.copies = absl::GetFlag(FLAGS_copies);
+  options.spread_primaries = absl::GetFlag(FLAGS_spread_primaries);
   auto cluster = EmbeddedCluster::Start(options);
   if (!cluster.ok()) return cluster.status();
   const std::string dir = Folder(scene_path);

@@ -47,6 +47,8 @@ nlohmann::json StatsJson(const FrameResult& r, uint64_t degenerate_dropped, Recu
   j["return_packets"] = t.returns;
   // Rays whose route search began in a private area below the root.
   j["private_area_starts"] = t.private_starts;
+  // Rays tested against ancestors' sets copied to their slot.
+  j["copy_tests"] = t.copy_tests;
   j["peak_waiting"] = t.peak_waiting;
   j["peak_inbox_packets"] = t.peak_inbox;
   j["peak_queued_bytes"] = t.peak_queued_bytes;

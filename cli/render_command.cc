@@ -115,6 +115,8 @@ int RunRender(const std::vector<char*>& args) {
   auto capacity = ParseCapacity(absl::GetFlag(FLAGS_capacity));
   if (!capacity.ok()) return Fail(capacity.status());
   options.capacity = *capacity;
+  options.copies = absl::GetFlag(FLAGS_copies);
+  options.spread_primaries = absl::GetFlag(FLAGS_spread_primaries);
   options.progress = [&bar](uint64_t done, uint64_t total) { bar.Update(done, total); };
   options.passes = frame->passes;
   if (options.passes > 1) options.on_pass = PassWriter(out);

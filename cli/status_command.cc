@@ -28,13 +28,18 @@ int RunStatus(const std::vector<char*>& args) {
     auto tree = RemoteInspect(*cluster);
     if (!tree.ok()) return Fail(tree.status());
     const std::vector<wire::NodeStatus> slots(tree->slots().begin(), tree->slots().end());
-    const absl::Status st = CheckTreeInvariants(slots, tree->elements());
+    const absl::Status st = CheckTreeInvariants(slots, tree->elements(), tree->copies_revision());
+    uint64_t copies = 0;
+    for (const wire::NodeStatus& s : slots)
+      if (s.copies_revision() == tree->copies_revision()) copies += s.copies_size();
     uint64_t edits = 0;
     for (const wire::NodeStatus& s : slots) edits += s.edits();
-    std::printf("tree invariants: %s (%llu elements; %llu slot edits since placement)\n",
-                st.ok() ? "ok" : std::string(st.message()).c_str(),
-                static_cast<unsigned long long>(tree->elements()),
-                static_cast<unsigned long long>(edits));
+    std::printf(
+        "tree invariants: %s (%llu elements; %llu slot edits since placement; %llu ancestors' "
+        "copies checked)\n",
+        st.ok() ? "ok" : std::string(st.message()).c_str(),
+        static_cast<unsigned long long>(tree->elements()), static_cast<unsigned long long>(edits),
+        static_cast<unsigned long long>(tree->copies_revision() ? copies : 0));
     if (!st.ok()) return kExitFailure;
   }
   return 0;

@@ -96,7 +96,8 @@ std::string TreeReportText(const nlohmann::json& j) {
 
 namespace treeray {
 
-absl::Status CheckTreeInvariants(const std::vector<wire::NodeStatus>& slots, uint64_t elements) {
+absl::Status CheckTreeInvariants(const std::vector<wire::NodeStatus>& slots, uint64_t elements,
+                                 uint64_t copies_revision) {
   const Slot n = static_cast<Slot>(slots.size());
   std::vector<Box> hull(n + 2);
   std::vector<uint64_t> count(n + 2, 0);
@@ -144,6 +145,21 @@ absl::Status CheckTreeInvariants(const std::vector<wire::NodeStatus>& slots, uin
     held += s.elements();
     sum += s.id_sum();
     squares += s.id_square_sum();
+  }
+  // Copies of the revision frames test must equal their sources.
+  for (Slot k = 1; k <= n && copies_revision != 0; ++k) {
+    const wire::NodeStatus& s = slots[k - 1];
+    if (s.copies_revision() != copies_revision) continue;  // tests none
+    for (const wire::HeldCopy& c : s.copies()) {
+      const std::string at =
+          absl::StrCat("slot ", k, " (", PathCode(k), "): copy of slot ", c.of_slot());
+      if (c.of_slot() < 1 || c.of_slot() >= k || !IsAncestorOrSelf(c.of_slot(), k))
+        return absl::InternalError(at + ", which is not an ancestor");
+      const wire::NodeStatus& src = slots[c.of_slot() - 1];
+      if (c.elements() != src.elements() || c.fingerprint() != src.own_fingerprint())
+        return absl::InternalError(absl::StrCat(at, ": ", c.elements(),
+                                                " elements that differ from its ", src.elements()));
+    }
   }
   uint64_t want_sum = 0, want_squares = 0;
   for (uint64_t id = 1; id <= elements; ++id) {

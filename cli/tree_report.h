@@ -23,8 +23,11 @@ namespace treeray {
 // (index = slot - 1): at each slot the rules on its C and its children's
 // true subtree hulls, each stored child summary equal to that child's
 // true hull and count, each store equal to its slot's state, and every
-// id of the scene's `elements` held exactly once. The first failure,
+// id of the scene's `elements` held exactly once, and every ancestor's
+// copy a slot holds of `copies_revision` (the one frames test; 0: none)
+// equal to its source: same count and fingerprint. The first failure,
 // naming the slot.
-absl::Status CheckTreeInvariants(const std::vector<wire::NodeStatus>& slots, uint64_t elements);
+absl::Status CheckTreeInvariants(const std::vector<wire::NodeStatus>& slots, uint64_t elements,
+                                 uint64_t copies_revision = 0);
 
 }  // namespace treeray

@@ -22,6 +22,7 @@ void SlotCounters::Add(const SlotCounters& o) {
   forwards += o.forwards;
   returns += o.returns;
   private_starts += o.private_starts;
+  copy_tests += o.copy_tests;
   peak_waiting = std::max(peak_waiting, o.peak_waiting);
   peak_inbox = std::max(peak_inbox, o.peak_inbox);
   peak_queued_bytes = std::max(peak_queued_bytes, o.peak_queued_bytes);

@@ -282,6 +282,7 @@ void ToWire(const SlotCounters& c, wire::Counters& out) {
   out.set_peak_queued_bytes(c.peak_queued_bytes);
   out.set_cpu_seconds(c.cpu_seconds);
   out.set_slot_cpu_seconds(c.slot_cpu_seconds);
+  out.set_copy_tests(c.copy_tests);
 }
 
 SlotCounters FromWire(const wire::Counters& in) {
@@ -300,6 +301,7 @@ SlotCounters FromWire(const wire::Counters& in) {
   c.peak_queued_bytes = in.peak_queued_bytes();
   c.cpu_seconds = in.cpu_seconds();
   c.slot_cpu_seconds = in.slot_cpu_seconds();
+  c.copy_tests = in.copy_tests();
   return c;
 }
 

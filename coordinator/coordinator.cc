@@ -83,6 +83,11 @@ absl::StatusOr<std::vector<wire::NodeStatus>> Coordinator::InspectSlots() {
   return out;
 }
 
+uint64_t Coordinator::CopiesRevision() {
+  absl::MutexLock frame_lock(&frame_mu_);
+  return layout_.copies_revision == layout_.revision ? layout_.copies_revision : 0;
+}
+
 uint64_t Coordinator::element_count() const {
   const HeldScene::Snapshot held = scene_.Get();
   return held.source ? held.source->element_count() : 0;

@@ -33,6 +33,12 @@ struct CoordinatorOptions {
   // register every 5 s; in-process nodes register once.
   absl::Duration heartbeat_timeout = absl::InfiniteDuration();
   bool log = false;
+  // Send small upper sets down the tree as read-only copies before a frame
+  // (node/slot_copier.h); off only to measure what they save.
+  bool copies = true;
+  // Every slot issues primaries, pixel runs dealt in turn, instead of the
+  // camera's slot alone (FrameSetup.spread_primaries); off only to measure.
+  bool spread_primaries = true;
   // Keep a copy of the latest image (a pass's, a tile's) in activity():
   // for the web view only, which is what asks for it.
   bool keep_latest_image = false;

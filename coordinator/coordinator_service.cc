@@ -317,6 +317,7 @@ grpc::Status CoordinatorServiceImpl::InspectTree(grpc::ServerContext* ctx, const
   if (!slots.ok()) return ToGrpc(slots.status());
   for (wire::NodeStatus& s : *slots) *out->add_slots() = std::move(s);
   out->set_elements(coordinator_->element_count());
+  out->set_copies_revision(coordinator_->CopiesRevision());
   return grpc::Status::OK;
 }
 

@@ -21,6 +21,8 @@ absl::StatusOr<std::unique_ptr<EmbeddedCluster>> EmbeddedCluster::Start(
   CoordinatorOptions co;
   co.nodes = n;
   co.capacity = options.capacity;
+  co.copies = options.copies;
+  co.spread_primaries = options.spread_primaries;
   co.channels = c->nodes_->channels();
   co.poll_interval = absl::Milliseconds(2);
   InProcessNodes* in_process = c->nodes_.get();

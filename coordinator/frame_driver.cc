@@ -90,6 +90,8 @@ absl::StatusOr<FrameResult> FrameDriver::TrySlice(const FrameRequest& request,
   setup.set_camera_slot(camera_slot);
   for (Slot k = 1; k <= n; ++k) ToWire(layout.c_boxes[k], *setup.add_c_boxes());
   setup.set_element_count(static_cast<uint32_t>(source.element_count()));
+  if (layout.copies_revision == layout.revision) setup.set_copies_revision(layout.copies_revision);
+  setup.set_spread_primaries(options_.spread_primaries && n > 1);
   auto abort = [&](absl::Status why) {
     wire::FrameQuery q;
     q.set_frame(frame);
@@ -106,7 +108,7 @@ absl::StatusOr<FrameResult> FrameDriver::TrySlice(const FrameRequest& request,
   const auto t1 = Clock::now();
 
   const uint64_t pixels_total = static_cast<uint64_t>(settings.image.width) * settings.image.height;
-  if (absl::Status st = AwaitFrameEnd(stubs, frame, camera_slot, pixels_total, request,
+  if (absl::Status st = AwaitFrameEnd(stubs, frame, settings.first_pixel(), pixels_total, request,
                                       &result.stats.peak_in_flight);
       !st.ok())
     return abort(st);
@@ -226,7 +228,10 @@ absl::Status FrameDriver::PlaceIfNeeded(const HeldScene::Snapshot& held,
     stubs.push_back(m.stub.get());
     need_place |= m.placed_version != held.version;
   }
-  return placement_.EnsurePlaced(stubs, need_place, layout);
+  TR_RETURN_IF_ERROR(placement_.EnsurePlaced(stubs, need_place, layout));
+  // Before a frame's strips are sized: the copies take memory too.
+  placement_.EnsureCopies(stubs, layout);
+  return absl::OkStatus();
 }
 
 uint64_t FrameDriver::StripPixels() const {
@@ -402,10 +407,10 @@ absl::Status FrameDriver::StartEverywhere(const std::vector<wire::NodeService::S
 }
 
 absl::Status FrameDriver::AwaitFrameEnd(const std::vector<wire::NodeService::Stub*>& stubs,
-                                        uint64_t frame, Slot camera_slot, uint64_t pixels_total,
+                                        uint64_t frame, uint64_t first_pixel, uint64_t pixels_total,
                                         const FrameRequest& request, uint64_t* peak_in_flight) {
   const Slot n = options_.nodes;
-  // Poll until the camera's node has issued everything and, in two polls
+  // Poll until every issuing node has issued everything and, in two polls
   // running, every packet sent has been handled (counts are monotone, so an
   // unchanged equal total means none was in flight in between).
   int64_t in_flight = 0;
@@ -424,8 +429,8 @@ absl::Status FrameDriver::AwaitFrameEnd(const std::vector<wire::NodeService::Stu
     wire::FrameQuery q;
     q.set_frame(frame);
     q.set_cluster_in_flight(in_flight);
-    uint64_t sent = 0, handled = 0, rays = 0, issued = 0;
-    bool issuing_done = false;
+    uint64_t sent = 0, handled = 0, rays = 0, issued = first_pixel;
+    bool issuing_done = true;
     absl::Status unreachable, reported;
     std::vector<wire::FrameState> states;
     const std::vector<grpc::Status> rpcs =
@@ -445,10 +450,8 @@ absl::Status FrameDriver::AwaitFrameEnd(const std::vector<wire::NodeService::Stu
       sent += st.sent();
       handled += st.handled();
       rays += st.rays_traced();
-      if (k == camera_slot) {
-        issuing_done = st.issuing_done();
-        issued = st.pixels_issued();
-      }
+      issuing_done &= st.issuing_done();  // a slot that issues nothing says it is done
+      issued += st.pixels_issued();
     }
     if (!unreachable.ok()) return unreachable;
     if (!reported.ok()) return ReportedError(stubs, reported);

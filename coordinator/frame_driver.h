@@ -61,10 +61,12 @@ class FrameDriver {
   absl::Status StartEverywhere(const std::vector<wire::NodeService::Stub*>& stubs,
                                const wire::FrameSetup& setup, Slot camera_slot);
   // Polls every node at once until the frame is over (the double count),
-  // reporting progress; fails on a dead node, a node's error or a cancel.
+  // reporting progress (pixels from `first_pixel` on, as the slots issued
+  // them); fails on a dead node, a node's error or a cancel. The first
+  // poll lets the slots issue when the frame spreads its primaries.
   absl::Status AwaitFrameEnd(const std::vector<wire::NodeService::Stub*>& stubs, uint64_t frame,
-                             Slot camera_slot, uint64_t pixels_total, const FrameRequest& request,
-                             uint64_t* peak_in_flight);
+                             uint64_t first_pixel, uint64_t pixels_total,
+                             const FrameRequest& request, uint64_t* peak_in_flight);
   // A node's error reported in a poll; if a node is gone, says that instead.
   absl::Status ReportedError(const std::vector<wire::NodeService::Stub*>& stubs,
                              const absl::Status& reported) const;

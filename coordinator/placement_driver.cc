@@ -205,4 +205,38 @@ absl::Status PlacementDriver::Place(TreeLayout& layout) {
   return absl::OkStatus();
 }
 
+void PlacementDriver::EnsureCopies(const std::vector<wire::NodeService::Stub*>& stubs,
+                                   TreeLayout& layout) {
+  if (!options_.copies || options_.nodes < 2 || stubs.empty()) return;
+  if (layout.copies_revision == layout.revision && layout.revision != 0) return;
+  layout.copies_revision = 0;
+  const auto t0 = Clock::now();
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  AddClusterKey(ctx, cluster_key_);
+  wire::CopyReply reply;
+  auto writer = stubs[0]->TakeCopies(&ctx, &reply);
+  wire::CopyBatch head;
+  head.set_revision(layout.revision);
+  (void)writer->Write(head);
+  (void)writer->WritesDone();
+  const grpc::Status st = writer->Finish();
+  if (!st.ok()) {
+    LogF("treeray-coordinator", "copies: not sent, frames test no copies: %s\n",
+         st.error_message().c_str());
+    return;
+  }
+  layout.copies_revision = layout.revision;
+  if (options_.log) {
+    uint64_t bytes = 0, holders = 0;
+    for (const wire::CopyHolder& h : reply.holders()) {
+      bytes += h.bytes();
+      holders += h.copies_of_size() > 0;
+    }
+    LogF("treeray-coordinator", "copies: %llu slots hold %llu bytes of ancestors' sets (%.3f s)\n",
+         static_cast<unsigned long long>(holders), static_cast<unsigned long long>(bytes),
+         SecondsSince(t0));
+  }
+}
+
 }  // namespace treeray

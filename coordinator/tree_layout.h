@@ -22,6 +22,12 @@ struct TreeLayout {
   uint64_t capacity = 0;
   double configured_reach = 0;
   uint64_t edit_key = 0;  // the placement's (NodeConfig.edit_key)
+  // Changes (to a fresh random value) with every placement and every
+  // slot's summary an edit sends: ancestors' copies (node/slot_copies.h)
+  // are of one revision, and `copies_revision` is the one the nodes hold
+  // (0: none).
+  uint64_t revision = 0;
+  uint64_t copies_revision = 0;
 
   // Empty boxes and counts for `n` slots.
   void Reset(Slot n);

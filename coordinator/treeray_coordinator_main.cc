@@ -22,6 +22,12 @@ ABSL_FLAG(int, nodes, 0, "slots of the tree: node daemons to wait for (required)
 ABSL_FLAG(std::string, log_format, "text",
           "stderr lines: text (\"program: message\") or json (one object per line)");
 ABSL_FLAG(uint64_t, capacity, 0, "elements a slot holds before it balances (0 = ceil(E/N))");
+ABSL_FLAG(bool, spread_primaries, true,
+          "every slot issues camera rays, pixel runs dealt in turn, instead of the camera's slot "
+          "alone (false: only to measure what it saves)");
+ABSL_FLAG(bool, copies, true,
+          "send small upper slots' elements down the tree as read-only copies, so rays test "
+          "them where they are (false: only to measure what they save)");
 ABSL_FLAG(std::string, max_upload, "8G",
           "BYTES a scene upload may hold, files together (suffix K, M, G or T for powers of 1024)");
 ABSL_FLAG(int, max_renders, 4,
@@ -47,6 +53,8 @@ absl::StatusOr<CoordinatorOptions> OptionsFromFlags() {
   CoordinatorOptions options;
   options.nodes = static_cast<Slot>(nodes);
   options.capacity = absl::GetFlag(FLAGS_capacity);
+  options.copies = absl::GetFlag(FLAGS_copies);
+  options.spread_primaries = absl::GetFlag(FLAGS_spread_primaries);
   options.poll_interval = absl::Milliseconds(5);
   options.wait_for_node = absl::GetFlag(FLAGS_wait_for_node);
   if (options.wait_for_node < absl::ZeroDuration() || options.wait_for_node > absl::Hours(24))

@@ -176,7 +176,7 @@ FrameTracer::FrameTracer(Setup setup)
       rays_by_worker_(setup_.workers) {
   const ShadingContext shading{setup_.materials, setup_.lights, setup_.settings.render};
   node_ = std::make_unique<RayProtocol>(setup_.slot, setup_.geometry, &routing_, shading,
-                                        setup_.settings.mode);
+                                        setup_.settings.mode, setup_.copies);
   film_ = std::make_unique<Film>(static_cast<uint32_t>(pixels_total_));
   WireLimits limits{setup_.slot_count, static_cast<uint32_t>(pixels_total_), setup_.element_count,
                     setup_.settings.render.max_depth};
@@ -198,8 +198,16 @@ FrameTracer::FrameTracer(Setup setup)
 
 FrameTracer::~FrameTracer() { Close(); }
 
+uint64_t FrameTracer::RunStart(uint64_t run) const {
+  // Spread: run j of slot k is the frame's run j * N + k - 1, so that every
+  // slot's pixels are spread over the whole image.
+  const uint64_t global =
+      setup_.spread_primaries ? run * setup_.slot_count + (setup_.slot - 1) : run;
+  return setup_.settings.first_pixel() + global * kPixelsPerIssue;
+}
+
 bool FrameTracer::IssuingDone() const {
-  return !IsCamera() || (next_pixel_.load() >= pixel_end_ && issuing_.load() == 0);
+  return !Issues() || (RunStart(next_run_.load()) >= pixel_end_ && issuing_.load() == 0);
 }
 
 void FrameTracer::Fail(const absl::Status& st) {
@@ -220,18 +228,28 @@ grpc::ServerReadReactor<wire::RayBatch>* FrameTracer::NewReader(wire::ExchangeSu
 bool FrameTracer::IssuePrimaries(Outbox& out, SlotCounters& c) {
   // The camera's node issues the next primaries while the cluster has
   // room and its own streams are not backed up (a slow peer slows it).
-  const int64_t in_flight = setup_.slot_count == 1
-                                ? static_cast<int64_t>(sent_.load() - handled_.load())
-                                : cluster_in_flight_.load() + issued_since_poll_.load();
-  if (!IsCamera() || in_flight >= FrameTracer::kMaxInFlight ||
-      links_.queued_bytes() >= kMaxQueuedBytes || next_pixel_.load() >= pixel_end_)
+  // With every slot issuing, each counts the others as issuing as much as
+  // it did since the last poll: the cluster's count stays under the limit.
+  const int64_t issuers = setup_.spread_primaries ? setup_.slot_count : 1;
+  const int64_t in_flight =
+      setup_.slot_count == 1
+          ? static_cast<int64_t>(sent_.load() - handled_.load())
+          : cluster_in_flight_.load() + issuers * (issued_.load() - issued_counted_.load());
+  if (!Issues() || (setup_.spread_primaries && !may_issue_.load()) ||
+      in_flight >= FrameTracer::kMaxInFlight || links_.queued_bytes() >= kMaxQueuedBytes ||
+      RunStart(next_run_.load()) >= pixel_end_)
     return false;
   issuing_.fetch_add(1);
   const RenderSettings& rs = setup_.settings.render;
   const int w = setup_.settings.image.width;
   const auto busy_from = Clock::now();
-  const uint64_t first = next_pixel_.fetch_add(kPixelsPerIssue);
+  const uint64_t first = RunStart(next_run_.fetch_add(1));
+  if (first >= pixel_end_) {
+    issuing_.fetch_sub(1);
+    return false;
+  }
   const uint64_t last = std::min<uint64_t>(pixel_end_, first + kPixelsPerIssue);
+  pixels_issued_.fetch_add(last - first);
   const uint64_t sent_before = sent_.load();
   if (node_->TracesRuns()) {
     thread_local std::vector<RayWork> run;
@@ -251,7 +269,7 @@ bool FrameTracer::IssuePrimaries(Outbox& out, SlotCounters& c) {
       }
     }
   }
-  issued_since_poll_.fetch_add(static_cast<int64_t>(sent_.load() - sent_before));
+  issued_.fetch_add(static_cast<int64_t>(sent_.load() - sent_before));
   c.busy_seconds += Seconds(busy_from);
   issuing_.fetch_sub(1);
   return true;
@@ -342,16 +360,23 @@ void FrameTracer::Close() {
 }
 
 FrameTracer::State FrameTracer::Poll(int64_t cluster_in_flight) {
+  // The count the coordinator sends was summed from the previous poll's
+  // answers, which held what this slot had issued by then (issued_mark_,
+  // read before those answers' counts): only what it issued since is
+  // missing from it. (Resetting at each poll would lose what was issued
+  // between that count and this poll, once per issuing slot.)
   cluster_in_flight_.store(cluster_in_flight);
-  issued_since_poll_.store(0);
-  if (IsCamera()) inbox_->Wake();  // the cluster may have room for primaries again
+  issued_counted_.store(issued_mark_.load());
+  issued_mark_.store(issued_.load());
+  may_issue_.store(true);        // every slot has started
+  if (Issues()) inbox_->Wake();  // the cluster may have room for primaries again
   State s;
   // Handled before sent: a packet handled after this read was sent before
   // the next one, so a stable equal count means nothing is in flight.
   s.handled = handled_.load(std::memory_order_acquire);
   s.sent = sent_.load(std::memory_order_acquire);
   s.issuing_done = IssuingDone();
-  s.pixels_issued = std::min<uint64_t>(next_pixel_.load(), pixel_end_);
+  s.pixels_issued = pixels_issued_.load();
   for (const auto& r : rays_by_worker_) s.rays_traced += r.load(std::memory_order_relaxed);
   s.error = error();
   return s;

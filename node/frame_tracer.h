@@ -22,6 +22,7 @@
 #include "node/peer_links.h"
 #include "node/ray_protocol.h"
 #include "node/routing.h"
+#include "node/slot_copies.h"
 #include "node/slot_geometry.h"
 
 namespace treeray {
@@ -38,6 +39,7 @@ class FrameTracer {
     FrameSettings settings;
     std::vector<Box> c_boxes;  // index = slot: the routing table
     std::shared_ptr<const SlotGeometry> geometry;
+    std::shared_ptr<const SlotCopies> copies;  // ancestors' sets held here; may be null
     // The scene's shading data, kept alive by `owner` for the frame's life.
     const std::vector<Material>* materials = nullptr;
     const std::vector<Light>* lights = nullptr;
@@ -45,6 +47,10 @@ class FrameTracer {
     uint32_t element_count = 0;
     std::function<wire::NodeService::Stub*(Slot)> peers;
     int workers = 1;  // how many will call Work
+    // Every slot issues primaries, runs of pixels dealt in turn, from the
+    // first poll on (when every slot has started); else the camera's
+    // slot issues them all, from the start.
+    bool spread_primaries = false;
   };
   explicit FrameTracer(Setup setup);
   ~FrameTracer();
@@ -96,6 +102,10 @@ class FrameTracer {
  private:
   using Clock = std::chrono::steady_clock;
   bool IsCamera() const { return setup_.camera_slot == setup_.slot; }
+  // Whether this slot issues primaries in this frame.
+  bool Issues() const { return setup_.spread_primaries || IsCamera(); }
+  // The first pixel of this slot's run `run` (pixel_end_ or beyond: none).
+  uint64_t RunStart(uint64_t run) const;
   bool IssuingDone() const;
   void Fail(const absl::Status& st);
   // Issues the next run of primary rays; false when there was no room.
@@ -117,10 +127,13 @@ class FrameTracer {
 
   // Termination (the coordinator's double count) and admission.
   std::atomic<uint64_t> sent_{0}, handled_{0};
-  std::atomic<uint64_t> next_pixel_{setup_.settings.first_pixel()};
+  std::atomic<uint64_t> next_run_{0};       // this slot's runs, in turn
+  std::atomic<uint64_t> pixels_issued_{0};  // by this slot
+  std::atomic<bool> may_issue_{false};      // spread: after the first poll
   std::atomic<int> issuing_{0};
   std::atomic<int64_t> cluster_in_flight_{0};
-  std::atomic<int64_t> issued_since_poll_{0};
+  // Packets this slot sent while issuing: all, and as of the last two polls.
+  std::atomic<int64_t> issued_{0}, issued_mark_{0}, issued_counted_{0};
   std::atomic<bool> closing_{false};
   std::atomic<bool> first_pixel_seen_{false};
   std::atomic<double> first_pixel_seconds_{-1};

@@ -30,6 +30,7 @@ double SecondsSince(std::chrono::steady_clock::time_point t) {
 NodeServiceImpl::NodeServiceImpl(NodeOptions options)
     : slot_(std::move(options)),
       placer_(slot_, [this] { return cluster_key_.load(); }),
+      copier_(slot_, [this] { return cluster_key_.load(); }),
       editor_(slot_) {}
 
 grpc::Status NodeServiceImpl::Admit(const grpc::ServerContextBase& ctx, const char* what) const {
@@ -64,6 +65,19 @@ grpc::Status NodeServiceImpl::Place(grpc::ServerContext* context,
       ToGrpc(placer_.Place([reader](wire::ElementBatch* msg) { return reader->Read(msg); },
                            [context] { return context->IsCancelled(); }, *reply));
   metrics_.Step("place", st, SecondsSince(t0));
+  return st;
+}
+
+grpc::Status NodeServiceImpl::TakeCopies(grpc::ServerContext* context,
+                                         grpc::ServerReader<wire::CopyBatch>* reader,
+                                         wire::CopyReply* reply) {
+  if (grpc::Status st = Admit(*context, "copies"); !st.ok()) return st;
+  if (grpc::Status st = CheckClusterKey(*context, cluster_key_.load(), "copies"); !st.ok())
+    return st;
+  const auto t0 = std::chrono::steady_clock::now();
+  const grpc::Status st =
+      ToGrpc(copier_.Take([reader](wire::CopyBatch* msg) { return reader->Read(msg); }, *reply));
+  metrics_.Step("copies", st, SecondsSince(t0));
   return st;
 }
 

@@ -14,6 +14,7 @@
 
 #include "absl/status/statusor.h"
 #include "node/node_metrics.h"
+#include "node/slot_copier.h"
 #include "node/slot_editor.h"
 #include "node/slot_host.h"
 #include "node/slot_placer.h"
@@ -69,6 +70,8 @@ class NodeServiceImpl final
                        wire::ExtremeReply* reply) override;
   grpc::ServerReadReactor<wire::RayBatch>* Exchange(grpc::CallbackServerContext*,
                                                     wire::ExchangeSummary* summary) override;
+  grpc::Status TakeCopies(grpc::ServerContext*, grpc::ServerReader<wire::CopyBatch>* reader,
+                          wire::CopyReply* reply) override;
 
  private:
   // OK when the call may go on (CheckCaller with the node's token).
@@ -77,6 +80,7 @@ class NodeServiceImpl final
   std::atomic<uint64_t> cluster_key_{0};
   SlotHost slot_;
   SlotPlacer placer_;
+  SlotCopier copier_;
   SlotEditor editor_;
   NodeMetrics metrics_;
 };

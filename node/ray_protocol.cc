@@ -20,9 +20,11 @@ struct RayProtocol::OpenFrame {
 thread_local std::vector<RayProtocol::OpenFrame*> RayProtocol::open_frames_;
 
 RayProtocol::RayProtocol(Slot slot, std::shared_ptr<const SlotGeometry> geometry,
-                         const RoutingTable* routing, ShadingContext shading, RecursionMode mode)
+                         const RoutingTable* routing, ShadingContext shading, RecursionMode mode,
+                         std::shared_ptr<const SlotCopies> copies)
     : slot_(slot),
       geometry_(std::move(geometry)),
+      copies_(std::move(copies)),
       routing_(routing),
       shading_(shading),
       mode_(mode) {}
@@ -36,7 +38,42 @@ size_t RayProtocol::waiting() const {
   return n;
 }
 
+bool RayProtocol::TestCopies(RayPacket& p, SlotCounters& c) {
+  bool named = false;
+  for (size_t i = 0; i < p.route.size() && !named; ++i) named = copies_->covers(p.route[i]);
+  if (!named) return false;
+  // The nearest hit is the least in (t, id) order over every element the
+  // route's slots hold, whatever order they are tested in, and a stop is
+  // skipped only when its box lies beyond the best hit: testing the copies
+  // now, out of route order, gives the same hit, so the same image.
+  Route rest;
+  for (size_t i = 0; i < p.route.size(); ++i)
+    if (!copies_->covers(p.route[i])) rest.push_back(p.route[i]);
+  p.route = std::move(rest);
+  ++c.copy_tests;
+  const RayWork& r = p.ray;
+  const SlotIntersector& x = copies_->geometry().intersector();
+  if (r.type == RayType::kShadow) return x.Occluded(SegmentOf(r));
+  const Hit h = x.Nearest(SegmentOf(r), p.t_best, p.best);
+  if (h.valid()) {
+    p.t_best = h.t;
+    p.best = h.element;
+    p.best_slot = slot_;  // shaded here, from the copy
+  }
+  return false;
+}
+
+absl::StatusOr<Element> RayProtocol::ElementAt(ElementId id) const {
+  if (copies_ && !geometry_->EntryOf(id)) return copies_->geometry().element(id);
+  return geometry_->element(id);
+}
+
 void RayProtocol::SendOn(RayPacket p, Outbox& out, SlotCounters& c) {
+  if (copies_ && TestCopies(p, c)) {
+    ++c.trace.shadow_blocked;
+    Finish(p, Vec3(0), out, c, /*blocked=*/true);
+    return;
+  }
   const RayWork& r = p.ray;
   // The route was planned for [tmin, tmax]; only a hit shortens it.
   const bool shortened = r.type != RayType::kShadow && p.best != kNoElement && p.t_best < r.tmax;
@@ -198,7 +235,7 @@ void RayProtocol::Shade(RayPacket p, Outbox& out, SlotCounters& c) {
     explicit DepthGuard(size_t& x) : d(++x) {}
     ~DepthGuard() { --d; }
   } guard(depth);
-  const absl::StatusOr<Element> hit = geometry_->element(p.best);
+  const absl::StatusOr<Element> hit = ElementAt(p.best);
   if (!hit.ok()) {
     out.Fail(absl::Status(hit.status().code(), absl::StrCat("slot ", slot_, ": shading a ray: ",
                                                             hit.status().message())));

@@ -20,6 +20,7 @@
 #include "cluster/packets.h"
 #include "common/exact_sum.h"
 #include "node/routing.h"
+#include "node/slot_copies.h"
 #include "node/slot_geometry.h"
 
 namespace treeray {
@@ -38,8 +39,12 @@ class Outbox {
 
 class RayProtocol {
  public:
+  // `copies`, when given, are ancestors' sets held here: a ray here tests
+  // them at once and drops those stops from its route, and a hit in them
+  // is shaded here.
   RayProtocol(Slot slot, std::shared_ptr<const SlotGeometry> geometry, const RoutingTable* routing,
-              ShadingContext shading, RecursionMode mode);
+              ShadingContext shading, RecursionMode mode,
+              std::shared_ptr<const SlotCopies> copies = nullptr);
 
   Slot slot() const { return slot_; }
   // Starts a new ray here (a primary from the camera's node, or a secondary
@@ -75,6 +80,11 @@ class RayProtocol {
   // To the next stop on the packet's route that its interval still meets;
   // when none is left, the search is over.
   void SendOn(RayPacket packet, Outbox& out, SlotCounters& c);
+  // Tests the copies held here when the route still names a slot they
+  // cover, and drops those stops; true when a shadow ray was blocked.
+  bool TestCopies(RayPacket& packet, SlotCounters& c);
+  // An element this slot holds, or holds a copy of.
+  absl::StatusOr<Element> ElementAt(ElementId id) const;
 
   struct Waiting {
     ExactSum total;  // order-independent: children return in any order
@@ -86,6 +96,7 @@ class RayProtocol {
 
   const Slot slot_;
   std::shared_ptr<const SlotGeometry> geometry_;
+  std::shared_ptr<const SlotCopies> copies_;
   const RoutingTable* routing_;
   ShadingContext shading_;
   const RecursionMode mode_;

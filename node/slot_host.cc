@@ -118,6 +118,7 @@ absl::Status SlotHost::Configure(const wire::NodeConfig& config) {
   placement_taken_ = false;
   state_ = std::make_unique<SlotState>(cfg->slot, cfg->slot_count);
   geometry_.reset();
+  copies_.reset();
   peers_.clear();
   peers_.resize(cfg->slot_count + 1);
   if (options_.log)
@@ -130,13 +131,19 @@ absl::Status SlotHost::StartFrame(const wire::FrameSetup& setup_msg) {
   const wire::FrameSetup* setup = &setup_msg;
   std::shared_ptr<const Config> cfg;
   std::shared_ptr<const SlotGeometry> geometry;
+  std::shared_ptr<const SlotCopies> copies;
   std::shared_ptr<FrameTracer> old;
   {
     absl::MutexLock lock(&mu_);
     cfg = config_;
     geometry = geometry_;
+    copies = copies_;
     old = std::move(frame_);
   }
+  // Copies of another layout revision (an edit since, a placement the
+  // copies did not follow) may differ from their sources: not tested.
+  if (copies && (setup->copies_revision() == 0 || copies->revision() != setup->copies_revision()))
+    copies.reset();
   if (old) CloseFrame(old);
   if (!cfg || !geometry) return absl::FailedPreconditionError("start frame: node holds no scene");
   const std::string where = absl::StrCat("slot ", cfg->slot, ": start frame: ");
@@ -161,12 +168,14 @@ absl::Status SlotHost::StartFrame(const wire::FrameSetup& setup_msg) {
   fs.settings = *settings;
   fs.c_boxes = std::move(boxes);
   fs.geometry = geometry;
+  fs.copies = std::move(copies);
   fs.materials = &cfg->materials;
   fs.lights = &cfg->lights;
   fs.owner = cfg;
   fs.element_count = setup->element_count() > 0 ? setup->element_count() : cfg->element_count;
   fs.peers = [this](Slot k) { return Peer(k); };
   fs.workers = threads_;
+  fs.spread_primaries = setup->spread_primaries() && cfg->slot_count > 1;
   auto f = std::make_shared<FrameTracer>(std::move(fs));
   // The frame before goes after the lock is let go: its last reference
   // closes its links, which waits on their streams (and a worker sending on
@@ -222,6 +231,11 @@ absl::StatusOr<std::shared_ptr<EmbreeDevice>> SlotHost::Device() {
     device_ = *dev;
   }
   return device_;
+}
+
+uint64_t SlotHost::UsedBytes() const {
+  const uint64_t now = ReadProcessMemory().resident_bytes, start = start_resident_bytes_.load();
+  return now > start ? now - start : 0;
 }
 
 uint64_t SlotHost::memory_bytes() const {
@@ -297,6 +311,31 @@ void SlotHost::FillInspection(wire::NodeStatus& out) {
     }
   }
   status->set_store_matches(matches);
+  if (geometry_) status->set_own_fingerprint(StoreFingerprint(geometry_->elements()));
+  if (copies_) {
+    status->set_copies_revision(copies_->revision());
+    for (const SlotCopies::Source& c : copies_->sources()) {
+      wire::HeldCopy& h = *status->add_copies();
+      h.set_of_slot(c.slot);
+      h.set_elements(c.elements);
+      h.set_fingerprint(c.fingerprint);
+    }
+  }
+}
+
+absl::StatusOr<SlotHost::Share> SlotHost::HeldShare() {
+  absl::MutexLock lock(&mu_);
+  if (!config_ || !geometry_) return absl::FailedPreconditionError("node holds no scene");
+  return Share{config_, geometry_};
+}
+
+absl::Status SlotHost::SetCopies(const std::shared_ptr<const Config>& cfg,
+                                 std::shared_ptr<const SlotCopies> copies,
+                                 const std::string& where) {
+  absl::MutexLock lock(&mu_);
+  if (config_ != cfg) return absl::AbortedError(where + "reconfigured while copying");
+  copies_ = std::move(copies);
+  return absl::OkStatus();
 }
 
 absl::StatusOr<std::shared_ptr<const SlotHost::Config>> SlotHost::ClaimPlacement() {

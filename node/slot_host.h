@@ -23,6 +23,7 @@
 #include "common/process_memory.h"
 #include "node/frame_tracer.h"
 #include "node/node_metrics.h"
+#include "node/slot_copies.h"
 #include "node/slot_geometry.h"
 #include "proto/cluster.grpc.pb.h"
 
@@ -76,6 +77,9 @@ class SlotHost {
   Slot slot() const { return config_slot_.load(); }
   // What the slot may hold: --memory, else the machine's memory.
   uint64_t memory_bytes() const;
+  // What the daemon holds now over its start-up footprint (what --memory
+  // is counted over).
+  uint64_t UsedBytes() const;
 
   // A new configuration: any frame ends, the share is dropped, and one
   // placement may follow. INVALID_ARGUMENT names what is wrong.
@@ -133,6 +137,18 @@ class SlotHost {
   absl::Status ReleaseEdit(EditHold& hold, std::shared_ptr<const SlotGeometry> geometry,
                            bool changed) ABSL_EXCLUSIVE_LOCKS_REQUIRED(edit_mu_);
 
+  // The configuration and the geometry it placed, for the copies sent down
+  // (node/slot_copier.h); FAILED_PRECONDITION when no scene is held.
+  struct Share {
+    std::shared_ptr<const Config> config;
+    std::shared_ptr<const SlotGeometry> geometry;
+  };
+  absl::StatusOr<Share> HeldShare();
+  // The ancestors' copies this slot holds from now on (ABORTED when
+  // reconfigured since `cfg`); null drops them.
+  absl::Status SetCopies(const std::shared_ptr<const Config>& cfg,
+                         std::shared_ptr<const SlotCopies> copies, const std::string& where);
+
  private:
   // Joins every frame started, in turn, until Stop().
   void WorkerLoop(int worker);
@@ -155,6 +171,7 @@ class SlotHost {
   // placement that fails places nothing and gives the claim back.
   bool placement_taken_ ABSL_GUARDED_BY(mu_) = false;
   std::shared_ptr<const SlotGeometry> geometry_ ABSL_GUARDED_BY(mu_);
+  std::shared_ptr<const SlotCopies> copies_ ABSL_GUARDED_BY(mu_);  // null: none
   std::vector<std::unique_ptr<wire::NodeService::Stub>> peers_
       ABSL_GUARDED_BY(mu_);                                   // index = slot
   std::shared_ptr<FrameTracer> frame_ ABSL_GUARDED_BY(mu_);   // the frame running, if any

@@ -67,7 +67,7 @@ bool SameBits(const Image& a, const Image& b) {
 absl::Status TreeHolds(Coordinator& c) {
   auto slots = c.InspectSlots();
   if (!slots.ok()) return slots.status();
-  return CheckTreeInvariants(*slots, c.element_count());
+  return CheckTreeInvariants(*slots, c.element_count(), c.CopiesRevision());
 }
 
 // Thousands of seeded operations over three trees: after every edit file

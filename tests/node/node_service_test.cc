@@ -287,6 +287,29 @@ TEST(NodeHost, ConfigureAndPlaceNeedTheCoordinatorsKey) {
   }
   // The refused call took no claim: the coordinator's own placement goes on.
   EXPECT_TRUE(Place(*stub, batch, &reply).ok());
+  // Copies sent down the tree need the key too, and a set that is not an
+  // ancestor's, or a stream with no revision, is refused.
+  auto copies = [&](std::optional<uint64_t> key, std::vector<wire::CopyBatch> batches) {
+    grpc::ClientContext ctx;
+    if (key) AddClusterKey(ctx, *key);
+    wire::CopyReply copy_reply;
+    auto writer = stub->TakeCopies(&ctx, &copy_reply);
+    for (const wire::CopyBatch& b : batches) writer->Write(b);
+    writer->WritesDone();
+    return writer->Finish();
+  };
+  wire::CopyBatch head;
+  head.set_revision(7);
+  EXPECT_EQ(copies(std::nullopt, {head}).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_EQ(copies(kKey, {}).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  wire::CopyBatch own = head;
+  own.set_of_slot(1);  // the root's own set, sent to the root
+  *own.mutable_elements() = batch;
+  const grpc::Status not_ancestor = copies(kKey, {head, own});
+  EXPECT_EQ(not_ancestor.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(not_ancestor.error_message().find("not an ancestor"), std::string::npos)
+      << not_ancestor.error_message();
+  EXPECT_TRUE(copies(kKey, {head}).ok());  // the root of a tree of one: nothing to hold
 }
 
 }  // namespace
