@@ -32,6 +32,7 @@ void ToWire(const FrameStats& s, wire::FrameSummary& out) {
   out.set_elements(s.elements);
   out.set_threads(static_cast<uint32_t>(s.threads));
   out.set_spp(static_cast<uint32_t>(s.spp));
+  out.set_peak_in_flight(s.peak_in_flight);
   for (const std::string& e : s.events) out.add_events(e);
   const size_t n1 = s.per_slot.size() + 1;
   for (size_t k = 0; k < s.per_slot.size(); ++k) {
@@ -55,6 +56,7 @@ FrameStats FromWire(const wire::FrameSummary& in) {
   s.elements = in.elements();
   s.threads = static_cast<int>(in.threads());
   s.spp = static_cast<int>(in.spp());
+  s.peak_in_flight = in.peak_in_flight();
   s.events.assign(in.events().begin(), in.events().end());
   const size_t n = in.slots_size();
   s.per_slot.resize(n);

@@ -19,6 +19,7 @@ build="${1:-$root/build}"
 count="${2:-200000}"
 rounds="${3:-3}"
 layouts="${LAYOUTS:-1 3 7 15 63 255}"  # embedded N
+# MESH=path/to/scene.json adds a fourth scene (the 1M displaced mesh, say).
 out="$here/results"
 mkdir -p "$out"
 big="$out/spheres_$count.json"
@@ -60,11 +61,19 @@ PY
 }
 stats="$logs/stats.json"
 for rnd in $(seq "$rounds"); do
-  for scene in "$root/scenes/bunny.json" "$root/scenes/spheres.json" "$big"; do
+  for scene in "$root/scenes/bunny.json" "$root/scenes/spheres.json" "$big" ${MESH:+"$MESH"}; do
     for mode in accumulate return; do
       for n in $layouts; do
         "$build/bin/treeray" render "$scene" -o "$logs/image.pfm" --spp 4 --nodes $n --mode $mode --stats "$stats" > /dev/null
         row "$rnd" "$scene" embedded $n $mode "$stats"
+        # The same without ancestors' copies and with the camera's slot
+        # issuing every primary: what those two save, in the same round.
+        if [ "$n" -gt 1 ]; then
+          "$build/bin/treeray" render "$scene" -o "$logs/plain.pfm" --spp 4 --nodes $n --mode $mode --stats "$stats" \
+            --copies=false --spread_primaries=false > /dev/null
+          cmp -s "$logs/image.pfm" "$logs/plain.pfm" || { echo "images differ: $scene N=$n $mode" >&2; exit 1; }
+          row "$rnd" "$scene" embedded_plain $n $mode "$stats"
+        fi
       done
       for size in 7 15; do
         "$build/bin/treeray" render "$scene" -o "$logs/image.pfm" --spp 4 --coordinator "${coord[$size]}" --mode $mode --stats "$stats" > /dev/null

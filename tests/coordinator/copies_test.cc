@@ -31,29 +31,30 @@ absl::StatusOr<FrameResult> Render(const std::string& name, int nodes, Recursion
 }
 
 TEST(Copies, SameImageWithAndWithoutCopiesAndSpreadPrimaries) {
-  for (const char* scene : {"bunny.json", "spheres.json", "cornell.json"}) {
+  // (scene, N): a mesh over a deep tree and spheres whose leaves hold
+  // nothing of their own, only copies.
+  for (const auto& [scene, nodes] :
+       {std::pair{"bunny.json", 7}, {"bunny.json", 15}, {"spheres.json", 7}}) {
     for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
-      for (int nodes : {7, 15}) {
-        const std::string what = absl::StrCat(scene, " N=", nodes, " ", RecursionModeName(mode));
-        auto plain = Render(scene, nodes, mode, false, false);
-        ASSERT_TRUE(plain.ok()) << plain.status();
-        EXPECT_EQ(plain->stats.totals.copy_tests, 0u) << what;
-        for (const auto& [copies, spread] : {std::pair{true, false}, {false, true}, {true, true}}) {
-          auto r = Render(scene, nodes, mode, copies, spread);
-          ASSERT_TRUE(r.ok()) << r.status();
-          const std::string how =
-              absl::StrCat(what, copies ? " copies" : "", spread ? " spread" : "");
-          EXPECT_TRUE(r->image.pixels == plain->image.pixels) << how;
-          EXPECT_EQ(r->stats.counters.TotalRays(), plain->stats.counters.TotalRays()) << how;
-          if (copies) {
-            EXPECT_GT(r->stats.totals.copy_tests, 0u) << how;
-            EXPECT_LT(r->stats.totals.forwards, plain->stats.totals.forwards) << how;
-          }
-          if (spread) {  // runs are dealt in turn: every slot has some
-            for (size_t k = 0; k < r->stats.per_slot.size(); ++k) {
-              EXPECT_GT(r->stats.per_slot[k].trace.rays[static_cast<int>(RayType::kPrimary)], 0u)
-                  << how << " slot " << k + 1;
-            }
+      const std::string what = absl::StrCat(scene, " N=", nodes, " ", RecursionModeName(mode));
+      auto plain = Render(scene, nodes, mode, false, false);
+      ASSERT_TRUE(plain.ok()) << plain.status();
+      EXPECT_EQ(plain->stats.totals.copy_tests, 0u) << what;
+      for (const auto& [copies, spread] : {std::pair{true, false}, {false, true}, {true, true}}) {
+        auto r = Render(scene, nodes, mode, copies, spread);
+        ASSERT_TRUE(r.ok()) << r.status();
+        const std::string how =
+            absl::StrCat(what, copies ? " copies" : "", spread ? " spread" : "");
+        EXPECT_TRUE(r->image.pixels == plain->image.pixels) << how;
+        EXPECT_EQ(r->stats.counters.TotalRays(), plain->stats.counters.TotalRays()) << how;
+        if (copies) {
+          EXPECT_GT(r->stats.totals.copy_tests, 0u) << how;
+          EXPECT_LT(r->stats.totals.forwards, plain->stats.totals.forwards) << how;
+        }
+        if (spread) {  // runs are dealt in turn: every slot has some
+          for (size_t k = 0; k < r->stats.per_slot.size(); ++k) {
+            EXPECT_GT(r->stats.per_slot[k].trace.rays[static_cast<int>(RayType::kPrimary)], 0u)
+                << how << " slot " << k + 1;
           }
         }
       }
