@@ -20,7 +20,7 @@ bins=(treeray treeray-node treeray-coordinator)
 # test's log through LocalCluster::Stop): what raced, where, and which
 # threads, printed last so that a CI tail shows it.
 report_heads() {
-  awk '/^(WARNING: ThreadSanitizer|==[0-9]+==ERROR: )/ {n = 80; k++}
+  awk '/^(WARNING: ThreadSanitizer|ThreadSanitizer: CHECK failed|==[0-9]+==ERROR: )/ {n = 80; k++}
        /^SUMMARY: / && k <= 3 {print; next}
        k <= 3 && n > 0 {print; n--}' "$1"
 }
@@ -45,9 +45,14 @@ run_gtest() {  # DIR TEST[:FILTER]...: each test binary, its failures shown
       # repeat is shown in full and counted, not fatal: gRPC's core is
       # Debian's uninstrumented build, and its hand-offs are invisible to
       # TSan (.ci/tsan.supp), so a rare interleaving inside it can be
-      # flagged. A failure with no report, or one that repeats, fails.
+      # flagged. So can TSan's own runtime: Debian's uninstrumented
+      # libabsl_time, called by gRPC as a daemon shuts its server down,
+      # takes a SpinLock of our instrumented Abseil and now and then trips
+      # "ThreadSanitizer: CHECK failed: ... ignore_sync" (both CI failures
+      # of 2026-12-21/22, in LocalCluster::Stop). A failure with no
+      # report, or one that repeats, fails.
       if [ "$dir" = build-tsan ] && [ -n "$failed" ] &&
-         grep -q "WARNING: ThreadSanitizer" "$dir/$t.log" &&
+         grep -qE "WARNING: ThreadSanitizer|ThreadSanitizer: CHECK failed" "$dir/$t.log" &&
          "$dir/bin/$t" --gtest_brief=1 --gtest_filter="$failed" > "$dir/$t.rerun.log" 2>&1; then
         echo "sanitizers: $t: a ThreadSanitizer report in $failed did not repeat on a rerun:"
         report_heads "$dir/$t.log"
