@@ -15,21 +15,10 @@ double ThreadCpuSeconds();   // the calling thread's (CLOCK_THREAD_CPUTIME_ID)
 // Thread CPU summed over scopes on any threads; thread-safe.
 class CpuMeter {
  public:
-  // Counts the calling thread's CPU from here to the end of the scope.
-  class Scope {
-   public:
-    explicit Scope(CpuMeter& meter) : meter_(meter), start_(ThreadCpuSeconds()) {}
-    ~Scope() { meter_.Add(ThreadCpuSeconds() - start_); }
-    Scope(const Scope&) = delete;
-    Scope& operator=(const Scope&) = delete;
-
-   private:
-    CpuMeter& meter_;
-    const double start_;
-  };
-  // For a callback on a thread the transport owns (gRPC's): counts what
-  // Scope does, and also the thread's CPU since the previous CallbackScope
-  // on it ended, if that was less than kCallbackGap ago: the transport's
+  // For a callback on a thread the transport owns (gRPC's): counts the
+  // calling thread's CPU to the end of the scope, and also its CPU since
+  // the previous CallbackScope on it ended, if that was less than
+  // kCallbackGap ago: the transport's
   // work that brought this callback (deserializing, waking, scheduling),
   // which no slot could do without. A longer gap is the thread idling or
   // doing something else, and is left out.

@@ -226,10 +226,11 @@ grpc::ServerReadReactor<wire::RayBatch>* FrameTracer::NewReader(wire::ExchangeSu
 }
 
 bool FrameTracer::IssuePrimaries(Outbox& out, SlotCounters& c) {
-  // The camera's node issues the next primaries while the cluster has
-  // room and its own streams are not backed up (a slow peer slows it).
-  // With every slot issuing, each counts the others as issuing as much as
-  // it did since the last poll: the cluster's count stays under the limit.
+  // The issuing slots (the camera's, or every slot) issue the next
+  // primaries while the cluster has room and their own streams are not
+  // backed up (a slow peer slows them). With every slot issuing, each
+  // counts the others as issuing as much as it did since the last count:
+  // the cluster's count stays under the limit.
   const int64_t issuers = setup_.spread_primaries ? setup_.slot_count : 1;
   const int64_t in_flight =
       setup_.slot_count == 1

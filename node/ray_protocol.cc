@@ -64,8 +64,10 @@ bool RayProtocol::TestCopies(RayPacket& p, SlotCounters& c) {
 }
 
 absl::StatusOr<Element> RayProtocol::ElementAt(ElementId id) const {
-  if (copies_ && !geometry_->EntryOf(id)) return copies_->geometry().element(id);
-  return geometry_->element(id);
+  if (!copies_) return geometry_->element(id);
+  if (const std::optional<size_t> entry = geometry_->EntryOf(id))
+    return geometry_->elements().Get(*entry);
+  return copies_->geometry().element(id);  // its error names the id
 }
 
 void RayProtocol::SendOn(RayPacket p, Outbox& out, SlotCounters& c) {
