@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The unit, node, render and cluster tests built with AddressSanitizer and
 # UndefinedBehaviorSanitizer (leaks checked in the unit tests; daemons
-# included in the cluster tests), and
-# the node and cluster tests with ThreadSanitizer (every daemon they start
-# is a TSan build too; a report makes it exit 66, which fails its test).
+# included in the cluster tests), and the node and cluster tests and
+# render_test's multi-slot parts with ThreadSanitizer (every daemon they
+# start is a TSan build too; a report makes it exit 66, which fails its test).
 # TSan needs Abseil's
 # synchronization built with it (CMakeLists.txt, TREERAY_ABSL_SOURCE): the
 # source of Debian's own package is fetched with a deb-src entry of the
@@ -15,6 +15,11 @@ which=("$@")
 [ ${#which[@]} -gt 0 ] || which=(asan tsan)
 jobs="$(nproc)"
 bins=(treeray treeray-node treeray-coordinator)
+tsan_render_tests="$(printf '%s:' \
+  'Scenes/LayoutTest.*/spheres' 'Scenes/LayoutTest.*/cornell' 'Scenes/LayoutTest.*/stiff_glass' \
+  'Scenes/LayoutTest.*/stiff_grazing' 'Copies.EveryCopy*' 'Admission.*' 'LiveEdits.*' \
+  'Layouts/ProgressiveTest.*/2_nodes7_return' 'Layouts/ProgressiveTest.LastPass*/1_nodes7_*' \
+  'Layouts/ProgressiveTest.Tiles*/1_nodes7_*')-LiveEdits.Seeded*"
 
 # The head of each sanitizer report in LOG (a daemon's report reaches the
 # test's log through LocalCluster::Stop): what raced, where, and which
@@ -102,14 +107,16 @@ for w in "${which[@]}"; do
       fi
       cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTREERAY_WERROR=ON \
         -DTREERAY_SANITIZE=thread -DTREERAY_ABSL_SOURCE="$src" > /dev/null
-      cmake --build build-tsan -j"$jobs" --target node_test cluster_test "${bins[@]}"
+      cmake --build build-tsan -j"$jobs" --target node_test cluster_test render_test "${bins[@]}"
       export TSAN_OPTIONS="halt_on_error=1 ignore_noninstrumented_modules=1 suppressions=$PWD/.ci/tsan.supp"
-      # render_test stays out of CI under TSan: its in-process streams (all
-      # N slots in one process) meet gRPC's callback tags in ways our
-      # anchored suppressions do not cover, flagged in 1 of 3 runs inside
-      # gRPC's own header code. Run it by hand with
-      #   build-tsan/bin/render_test --gtest_filter='*Layout*:StiffScene.*:*Progressive*:LiveEdits.*-*dragon*:*/bunny*'
-      run_gtest build-tsan node_test cluster_test
+      # render_test's multi-slot parts (all N slots in one process, their
+      # streams in memory): layouts at N = 2..63 of four small scenes, the
+      # copies' check, the camera's in-flight limit, live edits, and the
+      # progressive frames at N = 7. The rest of render_test (one slot, or
+      # the same paths on bigger scenes) would take another 4 minutes here;
+      # it runs under ASan + UBSan above and in full in CTest.
+      run_gtest build-tsan node_test cluster_test \
+        "render_test:${tsan_render_tests}"
       unset TSAN_OPTIONS
       ;;
     *) echo "sanitizers: unknown '$w' (asan or tsan)"; exit 2 ;;

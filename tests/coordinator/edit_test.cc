@@ -73,7 +73,8 @@ absl::Status TreeHolds(Coordinator& c) {
 // Thousands of seeded operations over three trees: after every edit file
 // the tree keeps every rule and holds each element once, and the
 // cluster's image equals a fresh render of the edited scene file, bit for
-// bit (fewer edits under a sanitizer, whose runs are 5-10 times slower).
+// bit (fewer edits under a sanitizer, whose runs are 3-10 times slower:
+// the release run covers the depth, a sanitizer run the memory and races).
 TEST(LiveEdits, SeededSequencesMatchFreshRendersAndKeepEveryInvariant) {
   int operations = 0;
   for (const auto& [seed, nodes, capacity] :
@@ -84,7 +85,7 @@ TEST(LiveEdits, SeededSequencesMatchFreshRendersAndKeepEveryInvariant) {
     auto cluster = Loaded(dir, seq.scene_json(), nodes, capacity);
     Coordinator& c = cluster->coordinator();
     uint64_t transfers = 0;
-    for (int i = 1; i <= (::treeray::testing::kSlowdown > 1 ? 40 : 200); ++i) {
+    for (int i = 1; i <= (::treeray::testing::kSanitized ? 40 : 200); ++i) {
       const std::string edits = seq.Next(8);
       auto summary = c.Edit(edits, {});
       ASSERT_TRUE(summary.ok()) << summary.status() << "\n" << edits;
@@ -106,7 +107,7 @@ TEST(LiveEdits, SeededSequencesMatchFreshRendersAndKeepEveryInvariant) {
     operations += seq.operations();
     EXPECT_GT(transfers, 0u) << "balancing moved nothing: the test does not exercise it";
   }
-  if (::treeray::testing::kSlowdown == 1) {
+  if (!::treeray::testing::kSanitized) {
     EXPECT_GT(operations, 2000);
   }
 }
