@@ -261,14 +261,16 @@ bool FrameTracer::IssuePrimaries(Outbox& out, SlotCounters& c) {
                                      static_cast<uint32_t>(s)));
     node_->TraceRun(run, out, c);
   } else {
+    thread_local std::vector<RayPacket> run;
+    run.clear();
     for (uint64_t pixel = first; pixel < last; ++pixel) {
       for (int s = setup_.settings.first_sample(); s < setup_.settings.end_sample(); ++s) {
-        RayPacket p;
+        RayPacket& p = run.emplace_back();
         p.ray = MakePrimaryRay(camera_, w, rs.seed, rs.spp, static_cast<uint32_t>(pixel),
                                static_cast<uint32_t>(s));
-        node_->StartRay(std::move(p), out, c);
       }
     }
+    node_->StartRays(run, /*coherent=*/true, out, c);
   }
   issued_.fetch_add(static_cast<int64_t>(sent_.load() - sent_before));
   c.busy_seconds += Seconds(busy_from);
@@ -290,17 +292,21 @@ void FrameTracer::Work(int worker, std::atomic<uint64_t>& handled_total) {
         [this](absl::Status st) { Fail(st); });
     std::vector<Message> batch;
     batch.reserve(kPopBatch);
+    std::vector<RayPacket> rays;
+    rays.reserve(kPopBatch);
     int issues_since_flush = 0;
     while (!closing_.load(std::memory_order_acquire)) {
       if (!batch.empty() || inbox_->Pop(batch, /*wait=*/false)) {
         const auto busy_from = Clock::now();
+        rays.clear();
         for (Message& m : batch) {
           if (auto* ray = std::get_if<RayPacket>(&m)) {
-            node_->HandleRay(std::move(*ray), out, c);
+            rays.push_back(std::move(*ray));
           } else {
             node_->HandleReturn(std::get<ReturnPacket>(m), out, c);
           }
         }
+        node_->HandleRays(rays, out, c);  // in Embree packets
         c.busy_seconds += Seconds(busy_from);
         // Counted handled only once what it spawned is counted sent.
         handled_.fetch_add(batch.size(), std::memory_order_acq_rel);

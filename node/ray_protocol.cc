@@ -38,10 +38,7 @@ size_t RayProtocol::waiting() const {
   return n;
 }
 
-bool RayProtocol::TestCopies(RayPacket& p, SlotCounters& c) {
-  bool named = false;
-  for (size_t i = 0; i < p.route.size() && !named; ++i) named = copies_->covers(p.route[i]);
-  if (!named) return false;
+void RayProtocol::DropCopiedStops(RayPacket& p, SlotCounters& c) const {
   // The nearest hit is the least in (t, id) order over every element the
   // route's slots hold, whatever order they are tested in, and a stop is
   // skipped only when its box lies beyond the best hit: testing the copies
@@ -51,16 +48,13 @@ bool RayProtocol::TestCopies(RayPacket& p, SlotCounters& c) {
     if (!copies_->covers(p.route[i])) rest.push_back(p.route[i]);
   p.route = std::move(rest);
   ++c.copy_tests;
-  const RayWork& r = p.ray;
-  const SlotIntersector& x = copies_->geometry().intersector();
-  if (r.type == RayType::kShadow) return x.Occluded(SegmentOf(r));
-  const Hit h = x.Nearest(SegmentOf(r), p.t_best, p.best);
-  if (h.valid()) {
-    p.t_best = h.t;
-    p.best = h.element;
-    p.best_slot = slot_;  // shaded here, from the copy
-  }
-  return false;
+}
+
+void RayProtocol::Record(RayPacket& p, const Hit& h) const {
+  if (!h.valid()) return;
+  p.t_best = h.t;
+  p.best = h.element;
+  p.best_slot = slot_;  // shaded here (from a copy, when the copies found it)
 }
 
 absl::StatusOr<Element> RayProtocol::ElementAt(ElementId id) const {
@@ -70,11 +64,10 @@ absl::StatusOr<Element> RayProtocol::ElementAt(ElementId id) const {
   return copies_->geometry().element(id);  // its error names the id
 }
 
-void RayProtocol::SendOn(RayPacket p, Outbox& out, SlotCounters& c) {
-  if (copies_ && TestCopies(p, c)) {
-    ++c.trace.shadow_blocked;
-    Finish(p, Vec3(0), out, c, /*blocked=*/true);
-    return;
+RayProtocol::Step RayProtocol::Advance(RayPacket& p, Outbox& out, SlotCounters& c) {
+  if (copies_) {
+    for (size_t i = 0; i < p.route.size(); ++i)
+      if (copies_->covers(p.route[i])) return Step::kCopies;
   }
   const RayWork& r = p.ray;
   // The route was planned for [tmin, tmax]; only a hit shortens it.
@@ -83,33 +76,157 @@ void RayProtocol::SendOn(RayPacket p, Outbox& out, SlotCounters& c) {
     const Slot next = p.route.back();
     p.route.pop_back();
     if (shortened && !routing_->Meets(next, r.origin, r.dir, r.tmin, p.t_best)) continue;
-    if (next == slot_) {  // the next stop is here: no packet needed
-      HandleRay(std::move(p), out, c);
-      return;
-    }
+    if (next == slot_) return Step::kHere;  // no packet needed
     Forward(next, std::move(p), out, c);
-    return;
+    return Step::kGone;
   }
   // The route is done: the hit (if any) is final.
   if (r.type == RayType::kShadow) {
     Finish(p, r.factor, out, c);  // nothing blocked it
-    return;
+    return Step::kGone;
   }
   if (p.best == kNoElement) {
     ++c.trace.misses;
     Finish(p, shading_.settings.background, out, c);
-    return;
+    return Step::kGone;
   }
   p.phase = RayPacket::Phase::kShade;
   if (p.best_slot == slot_) {
     Shade(std::move(p), out, c);
-    return;
+    return Step::kGone;
   }
   const Slot to = p.best_slot;
   Forward(to, std::move(p), out, c);
+  return Step::kGone;
+}
+
+void RayProtocol::SendOn(RayPacket p, Outbox& out, SlotCounters& c) {
+  for (;;) {
+    switch (Advance(p, out, c)) {
+      case Step::kGone:
+        return;
+      case Step::kCopies: {
+        DropCopiedStops(p, c);
+        const SlotIntersector& x = copies_->geometry().intersector();
+        if (p.ray.type == RayType::kShadow) {
+          if (x.Occluded(SegmentOf(p.ray))) {
+            ++c.trace.shadow_blocked;
+            Finish(p, Vec3(0), out, c, /*blocked=*/true);
+            return;
+          }
+        } else {
+          Record(p, x.Nearest(SegmentOf(p.ray), p.t_best, p.best));
+        }
+        break;
+      }
+      case Step::kHere:
+        HandleRay(std::move(p), out, c);
+        return;
+    }
+  }
+}
+
+void RayProtocol::TestInPackets(const SlotIntersector& x, std::vector<RayPacket>& rays,
+                                std::vector<uint32_t>& at, bool coherent, Outbox& out,
+                                SlotCounters& c) {
+  constexpr size_t kPacket = SlotIntersector::kPacket;
+  thread_local std::vector<uint32_t> radiance, shadow;
+  radiance.clear();
+  shadow.clear();
+  for (uint32_t i : at) (rays[i].ray.type == RayType::kShadow ? shadow : radiance).push_back(i);
+  RaySegment seg[kPacket];
+  for (size_t b = 0; b < radiance.size(); b += kPacket) {
+    const size_t n = std::min(kPacket, radiance.size() - b);
+    double best_t[kPacket];
+    ElementId best[kPacket];
+    Hit hit[kPacket];
+    for (size_t k = 0; k < n; ++k) {
+      const RayPacket& p = rays[radiance[b + k]];
+      seg[k] = SegmentOf(p.ray);
+      best_t[k] = p.t_best;
+      best[k] = p.best;
+    }
+    x.NearestPacket(seg, n, best_t, best, hit, coherent);
+    for (size_t k = 0; k < n; ++k) Record(rays[radiance[b + k]], hit[k]);
+  }
+  at.assign(radiance.begin(), radiance.end());
+  for (size_t b = 0; b < shadow.size(); b += kPacket) {
+    const size_t n = std::min(kPacket, shadow.size() - b);
+    bool blocked[kPacket];
+    for (size_t k = 0; k < n; ++k) seg[k] = SegmentOf(rays[shadow[b + k]].ray);
+    x.OccludedPacket(seg, n, blocked);
+    for (size_t k = 0; k < n; ++k) {
+      RayPacket& p = rays[shadow[b + k]];
+      if (blocked[k]) {
+        ++c.trace.shadow_blocked;
+        Finish(p, Vec3(0), out, c, /*blocked=*/true);
+      } else {
+        at.push_back(shadow[b + k]);
+      }
+    }
+  }
+}
+
+void RayProtocol::RunWave(std::vector<RayPacket>& rays, std::vector<Step>& steps, bool coherent,
+                          Outbox& out, SlotCounters& c) {
+  thread_local std::vector<uint32_t> copies, here, live;
+  live.clear();
+  for (uint32_t i = 0; i < rays.size(); ++i)
+    if (steps[i] != Step::kGone) live.push_back(i);
+  while (!live.empty()) {
+    copies.clear();
+    here.clear();
+    for (uint32_t i : live) (steps[i] == Step::kCopies ? copies : here).push_back(i);
+    if (!copies.empty()) {
+      for (uint32_t i : copies) DropCopiedStops(rays[i], c);
+      TestInPackets(copies_->geometry().intersector(), rays, copies, coherent, out, c);
+    }
+    if (!here.empty()) {
+      c.visits += here.size();
+      TestInPackets(geometry_->intersector(), rays, here, coherent, out, c);
+    }
+    live.clear();
+    for (const std::vector<uint32_t>* tested : {&copies, &here}) {
+      for (uint32_t i : *tested) {
+        steps[i] = Advance(rays[i], out, c);
+        if (steps[i] != Step::kGone) live.push_back(i);
+      }
+    }
+  }
+  rays.clear();
+}
+
+void RayProtocol::StartRays(std::vector<RayPacket>& rays, bool coherent, Outbox& out,
+                            SlotCounters& c) {
+  thread_local std::vector<Step> steps;
+  steps.resize(rays.size());
+  for (size_t i = 0; i < rays.size(); ++i) {
+    Begin(rays[i], c);
+    steps[i] = Advance(rays[i], out, c);
+  }
+  RunWave(rays, steps, coherent, out, c);
+}
+
+void RayProtocol::HandleRays(std::vector<RayPacket>& rays, Outbox& out, SlotCounters& c) {
+  thread_local std::vector<Step> steps;
+  steps.resize(rays.size());
+  for (size_t i = 0; i < rays.size(); ++i) {
+    if (rays[i].phase == RayPacket::Phase::kShade) {
+      Shade(std::move(rays[i]), out, c);
+      steps[i] = Step::kGone;
+    } else {
+      steps[i] = Step::kHere;  // it came to be tested here
+    }
+  }
+  RunWave(rays, steps, /*coherent=*/false, out, c);
 }
 
 void RayProtocol::StartRay(RayPacket p, Outbox& out, SlotCounters& c) {
+  Begin(p, c);
+  SendOn(std::move(p), out, c);
+}
+
+void RayProtocol::Begin(RayPacket& p, SlotCounters& c) const {
   ++c.trace.rays[static_cast<int>(p.ray.type)];
   p.phase = RayPacket::Phase::kSearch;
   p.t_best = kInfinity;
@@ -123,7 +240,6 @@ void RayProtocol::StartRay(RayPacket p, Outbox& out, SlotCounters& c) {
              kRootSlot) {
     ++c.private_starts;
   }
-  SendOn(std::move(p), out, c);
 }
 
 void RayProtocol::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {

@@ -54,6 +54,14 @@ class RayProtocol {
   void HandleReturn(const ReturnPacket& packet, Outbox& out, SlotCounters& c);
   size_t waiting() const;
 
+  // The same for many rays at once: what they test here (their own sets
+  // and the copies) is tested in Embree packets of rays of one kind, and
+  // each goes on as it would alone, so counters, packets sent and pixel
+  // contributions are the one-at-a-time path's. `coherent`: camera rays
+  // through neighbouring pixels. (`rays` is used up.)
+  void StartRays(std::vector<RayPacket>& rays, bool coherent, Outbox& out, SlotCounters& c);
+  void HandleRays(std::vector<RayPacket>& rays, Outbox& out, SlotCounters& c);
+
   // Whether this slot traces runs: at one slot in accumulate mode every ray
   // starts and ends here and adds straight to its pixel, so camera rays
   // can be traced breadth first, a wave at a time, in Embree packets.
@@ -77,12 +85,34 @@ class RayProtocol {
   void Park(OpenFrame& f, SlotCounters& c);
   // The return-mode rays this thread is shading, outermost first.
   static thread_local std::vector<OpenFrame*> open_frames_;
-  // To the next stop on the packet's route that its interval still meets;
-  // when none is left, the search is over.
+  // A new ray's count and its route, planned from here.
+  void Begin(RayPacket& packet, SlotCounters& c) const;
+  // What a searching ray needs next at this slot.
+  enum class Step : uint8_t {
+    kCopies,  // a test against the copies held here
+    kHere,    // a test against this slot's own set
+    kGone,    // nothing: it left for a peer, or its search ended here
+  };
+  // Advances a searching ray to its next test here: when the route still
+  // names a slot the copies cover, kCopies; else on to the next stop that
+  // its interval still meets (kHere when that is this slot; a peer gets the
+  // packet); when none is left the search is over and the hit is shaded or
+  // the ray finished.
+  Step Advance(RayPacket& packet, Outbox& out, SlotCounters& c);
+  // Advances and tests until the ray leaves or ends (one ray at a time).
   void SendOn(RayPacket packet, Outbox& out, SlotCounters& c);
-  // Tests the copies held here when the route still names a slot they
-  // cover, and drops those stops; true when a shadow ray was blocked.
-  bool TestCopies(RayPacket& packet, SlotCounters& c);
+  // Drops the route's stops that the copies cover (the ray is tested
+  // against them now).
+  void DropCopiedStops(RayPacket& packet, SlotCounters& c) const;
+  // A test's answer: a nearer hit is recorded as shaded at this slot.
+  void Record(RayPacket& packet, const Hit& h) const;
+  // Tests the rays at `at` in `rays` against `x` in packets of one kind;
+  // a blocked shadow ray is finished and its index dropped from `at`.
+  void TestInPackets(const SlotIntersector& x, std::vector<RayPacket>& rays,
+                     std::vector<uint32_t>& at, bool coherent, Outbox& out, SlotCounters& c);
+  // Runs rays whose steps are given in `steps` until each has left or ended.
+  void RunWave(std::vector<RayPacket>& rays, std::vector<Step>& steps, bool coherent, Outbox& out,
+               SlotCounters& c);
   // An element this slot holds, or holds a copy of.
   absl::StatusOr<Element> ElementAt(ElementId id) const;
 

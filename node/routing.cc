@@ -189,6 +189,10 @@ uint64_t RoutingTable::Descend(Slot from, const Query& q, Skip skip, Visit visit
     ++tests;
     const auto sub = BoxEntry(subtree_boxes_[k], q);
     if (!sub || skip(*sub)) continue;
+    if (LeftSlot(k) > n) {  // a leaf: its subtree box is its C box
+      visit(k, *sub);
+      continue;
+    }
     ++tests;
     if (auto t = BoxEntry(c_boxes_[k], q)) visit(k, *t);
     // Nearer child first (the left subtree lies lower on k's dividing
@@ -244,7 +248,14 @@ Slot RoutingTable::Plan(const Vec3& o, const Vec3& d, double tmin, double t_limi
   }
   tests += Descend(
       from, q, [](double) { return false; }, [](Slot k, double t) { met.emplace_back(t, k); });
-  std::sort(met.begin(), met.end());
+  // Mostly a handful of stops, for which an insertion sort beats
+  // std::sort's set-up.
+  if (met.size() <= 16) {
+    for (size_t i = 1; i < met.size(); ++i)
+      for (size_t j = i; j > 0 && met[j] < met[j - 1]; --j) std::swap(met[j], met[j - 1]);
+  } else {
+    std::sort(met.begin(), met.end());
+  }
   route.clear();
   for (auto it = met.rbegin(); it != met.rend(); ++it)
     route.push_back(static_cast<uint16_t>(it->second));

@@ -4,9 +4,15 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <random>
+#include <string>
+#include <vector>
 
 #include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "cluster/film.h"
 #include "common/embree_device.h"
 #include "node/routing.h"
@@ -45,6 +51,142 @@ TEST(RayProtocol, AReturnForAWaitNoRayHasFailsTheFrameNamingSlotAndWait) {
   for (const char* part : {"slot 2", "wait id 424242", "pixel 17"})
     EXPECT_TRUE(absl::StrContains(out.failure.message(), part)) << out.failure << " lacks " << part;
   EXPECT_EQ(out.pixels + out.returns + out.rays, 0);  // nothing reached a pixel
+}
+
+// Everything a slot sends, each as a text of its exact bits: what the
+// packet path and the one-at-a-time path send must be the same multiset.
+class LoggingOutbox : public Outbox {
+ public:
+  void SendRay(Slot, Slot to, RayPacket p) override {
+    std::string route;
+    for (size_t i = 0; i < p.route.size(); ++i) absl::StrAppend(&route, p.route[i], ",");
+    log.push_back(absl::StrCat("ray to ", to, " phase ", static_cast<int>(p.phase), " pixel ",
+                               p.ray.pixel, " type ", static_cast<int>(p.ray.type), " path ",
+                               p.ray.path, " light ", p.ray.light, ".", p.ray.light_sample, " t ",
+                               absl::StrFormat("%a", p.t_best), " best ", p.best, "@", p.best_slot,
+                               " route ", route, " ret ", p.ret.slot, " o ", Bits(p.ray.origin),
+                               " d ", Bits(p.ray.dir), " w ", Bits(p.ray.weight), " f ",
+                               Bits(p.ray.factor), " tmax ", absl::StrFormat("%a", p.ray.tmax)));
+  }
+  // Wait ids name where a total is awaited, not what it is: left out.
+  void SendReturn(Slot, Slot to, ReturnPacket p) override {
+    log.push_back(absl::StrCat("return to ", to, " pixel ", p.pixel, " ", Bits(p.value)));
+  }
+  void AddToPixel(PixelContribution c) override {
+    log.push_back(absl::StrCat("pixel ", c.pixel, " ", Bits(c.value)));
+  }
+  void Fail(absl::Status st) override { log.push_back(absl::StrCat("fail ", st.ToString())); }
+  static std::string Bits(const Vec3& v) { return absl::StrFormat("%a %a %a", v.x, v.y, v.z); }
+  std::vector<std::string> Sorted() const {
+    std::vector<std::string> s = log;
+    std::sort(s.begin(), s.end());
+    return s;
+  }
+  std::vector<std::string> log;
+};
+
+std::string CountersText(const SlotCounters& c) {
+  return absl::StrCat("rays ", c.trace.TotalRays(), " hits ", c.trace.hits, " misses ",
+                      c.trace.misses, " blocked ", c.trace.shadow_blocked, " visits ", c.visits,
+                      " forwards ", c.forwards, " returns ", c.returns, " private ",
+                      c.private_starts, " copy tests ", c.copy_tests);
+}
+
+// Rays handled a batch at a time (in Embree packets) and one at a time
+// leave a slot the same: the same packets to the same peers, the same
+// returns and pixel contributions, bit for bit, and the same counters. The
+// slot holds mirrored and plain spheres and triangles between two others'
+// boxes, in both modes; the rays arrive with and without a best hit from
+// another slot, shadow rays among them, and new rays start here.
+TEST(RayProtocol, PacketsOfRaysLeaveTheSlotAsRaysOneAtATimeDo) {
+  auto device = EmbreeDevice::Create();
+  ASSERT_TRUE(device.ok()) << device.status();
+  std::vector<Material> materials(2);
+  materials[1].reflect = Vec3(0.5);
+  std::vector<Light> lights(1);
+  lights[0].position = Vec3(0, 5, 0);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1);
+  auto store = std::make_shared<ElementStore>();
+  for (ElementId id = 0; id < 80; ++id) {
+    Element e;
+    e.material = id % 2;
+    if (id % 3 == 0) {
+      e.kind = ElementKind::kSphere;
+      e.v[0] = Vec3(u(rng), u(rng), u(rng));
+      e.radius = 0.05 + 0.1 * std::abs(u(rng));
+    } else {
+      const Vec3 at(u(rng), u(rng), u(rng));
+      for (Vec3& v : e.v) v = at + 0.3 * Vec3(u(rng), u(rng), u(rng));
+    }
+    store->Add(100 + id, e);  // ids this slot holds; others' are below 100
+  }
+  // Slot 2 of three: the root's box a plate above, slot 3's beside.
+  const std::vector<Box> boxes = {Box(), Box{Vec3(-3, 2, -3), Vec3(3, 2.2, 3)},
+                                  Box{Vec3(-1.5), Vec3(1.5)},
+                                  Box{Vec3(1, -1, -1), Vec3(2.5, 1, 1)}};
+  const RoutingTable routing(boxes);
+  RenderSettings settings;
+  settings.max_depth = 3;
+  const ShadingContext shading{&materials, &lights, settings};
+  auto geometry = SlotGeometry::Create(*device, store, shading);
+  ASSERT_TRUE(geometry.ok()) << geometry.status();
+  std::shared_ptr<const SlotGeometry> shared = std::move(geometry).value();
+
+  // Packets arriving at slot 2 to be tested here, as a peer sends them.
+  std::vector<RayPacket> arriving, starting;
+  for (uint32_t i = 0; arriving.size() < 300; ++i) {
+    RayPacket p;
+    p.ray.type =
+        i % 3 == 0 ? RayType::kShadow : (i % 3 == 1 ? RayType::kPrimary : RayType::kReflected);
+    p.ray.pixel = i;
+    p.ray.origin = Vec3(2 * u(rng), 2 * u(rng), 2 * u(rng));
+    p.ray.dir = glm::normalize(Vec3(u(rng), u(rng), u(rng)));
+    p.ray.tmax = p.ray.type == RayType::kShadow ? 1 + 4 * std::abs(u(rng)) : kInfinity;
+    p.ray.weight = Vec3(0.25, 0.5, 0.75);
+    p.ray.factor = Vec3(0.5);
+    starting.push_back(p);
+    routing.Plan(p.ray.origin, p.ray.dir, p.ray.tmin, p.ray.tmax, p.route);
+    // Up to and including this slot's stop, the route is behind it.
+    while (!p.route.empty() && p.route.back() != 2) p.route.pop_back();
+    if (p.route.empty()) continue;
+    p.route.pop_back();
+    if (p.ray.type != RayType::kShadow && i % 4 == 0) {
+      p.t_best = 2 + std::abs(u(rng));  // a hit found at the root before
+      p.best = i % 100;
+      p.best_slot = 1;
+    }
+    arriving.push_back(p);
+  }
+  for (const RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
+    SCOPED_TRACE(mode == RecursionMode::kAccumulate ? "accumulate" : "return");
+    for (const bool start : {false, true}) {
+      SCOPED_TRACE(start ? "rays starting here" : "rays arriving here");
+      const std::vector<RayPacket>& rays = start ? starting : arriving;
+      RayProtocol one(2, shared, &routing, shading, mode), many(2, shared, &routing, shading, mode);
+      LoggingOutbox one_out, many_out;
+      SlotCounters one_c, many_c;
+      for (const RayPacket& p : rays) {
+        if (start) {
+          one.StartRay(p, one_out, one_c);
+        } else {
+          one.HandleRay(p, one_out, one_c);
+        }
+      }
+      std::vector<RayPacket> batch = rays;
+      if (start) {
+        many.StartRays(batch, /*coherent=*/false, many_out, many_c);
+      } else {
+        many.HandleRays(batch, many_out, many_c);
+      }
+      EXPECT_EQ(CountersText(one_c), CountersText(many_c));
+      ASSERT_EQ(one_out.log.size(), many_out.log.size());
+      EXPECT_EQ(one_out.Sorted(), many_out.Sorted());
+      EXPECT_GT(one_c.trace.hits, 20u) << "too few hits here to compare";
+      EXPECT_GT(one_c.forwards, 20u) << "too few rays went on to compare";
+      EXPECT_EQ(one.waiting(), many.waiting());
+    }
+  }
 }
 
 // Pixel sums hold finite values below 2^66 exactly; anything else fails
