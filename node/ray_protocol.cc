@@ -268,18 +268,43 @@ void RayProtocol::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
   SendOn(std::move(p), out, c);
 }
 
-bool RayProtocol::TracesRuns() const {
-  return mode_ == RecursionMode::kAccumulate && routing_->slot_count() == 1;
-}
+bool RayProtocol::TracesRuns() const { return routing_->slot_count() == 1; }
 
 void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters& c) {
   constexpr size_t kPacket = SlotIntersector::kPacket;
+  constexpr uint32_t kPixel = ~0u;  // a primary's total is its pixel's sample
+  const bool returns = mode_ == RecursionMode::kReturn;
   const SlotIntersector& x = geometry_->intersector();
+  // Return mode: a ray that spawned waits as a record for its children's
+  // totals; parents are made before their children, so a pass over the
+  // records from the last to the first sends each total up once all its
+  // children's are in. The sums are exact, so it is the total the
+  // depth-first recursion gives.
+  struct Open {
+    ExactSum total;
+    Vec3 factor;
+    uint32_t parent;  // a record's index, or kPixel
+    uint32_t pixel;
+  };
+  thread_local std::vector<Open> open;
   thread_local std::vector<RayWork> next, spawned;
-  thread_local std::vector<uint32_t> radiance, shadow;  // indexes into the wave
+  thread_local std::vector<uint32_t> radiance, shadow;     // indexes into the wave
+  thread_local std::vector<uint32_t> parent, next_parent;  // per ray of the wave (return mode)
+  open.clear();
+  parent.assign(returns ? wave.size() : 0, kPixel);
+  // A finished ray's value, as Finish and SendBack pass it on.
+  auto finish = [&](uint32_t up, uint32_t pixel, const Vec3& value) {
+    if (up == kPixel) {
+      out.AddToPixel({pixel, value});
+      return;
+    }
+    ++c.returns;
+    open[up].total.Add(value);
+  };
   bool coherent = true;  // the first wave: camera rays through neighbouring pixels
   while (!wave.empty()) {
     next.clear();
+    next_parent.clear();
     radiance.clear();
     shadow.clear();
     for (uint32_t i = 0; i < wave.size(); ++i) {
@@ -300,10 +325,17 @@ void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters
       }
       x.NearestPacket(seg, n, best_t, best, hit, coherent);
       for (size_t k = 0; k < n; ++k) {
-        const RayWork& r = wave[radiance[b + k]];
+        const uint32_t i = radiance[b + k];
+        const RayWork& r = wave[i];
+        const bool primary = r.type == RayType::kPrimary;
         if (!hit[k].valid()) {
           ++c.trace.misses;
-          out.AddToPixel({r.pixel, r.weight * shading_.settings.background});
+          const Vec3& bg = shading_.settings.background;
+          if (returns) {
+            finish(parent[i], r.pixel, primary ? bg : r.factor * bg);
+          } else {
+            out.AddToPixel({r.pixel, r.weight * bg});
+          }
           continue;
         }
         ++c.trace.hits;
@@ -315,7 +347,19 @@ void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters
         }
         spawned.clear();
         const Vec3 local = treeray::Shade(shading_, r, *e, hit[k].element, hit[k].t, spawned);
-        out.AddToPixel({r.pixel, r.weight * local});
+        if (!returns) {
+          out.AddToPixel({r.pixel, r.weight * local});
+        } else if (spawned.empty()) {
+          finish(parent[i], r.pixel, primary ? local : r.factor * local);
+        } else {
+          Open& o = open.emplace_back();
+          o.total.Add(local);
+          o.factor = primary ? Vec3(1) : r.factor;
+          o.parent = parent[i];
+          o.pixel = r.pixel;
+          next_parent.insert(next_parent.end(), spawned.size(),
+                             static_cast<uint32_t>(open.size() - 1));
+        }
         next.insert(next.end(), spawned.begin(), spawned.end());
       }
     }
@@ -325,16 +369,23 @@ void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters
       for (size_t k = 0; k < n; ++k) seg[k] = SegmentOf(wave[shadow[b + k]]);
       x.OccludedPacket(seg, n, blocked);
       for (size_t k = 0; k < n; ++k) {
-        const RayWork& r = wave[shadow[b + k]];
-        if (blocked[k]) {
-          ++c.trace.shadow_blocked;
-        } else {
+        const uint32_t i = shadow[b + k];
+        const RayWork& r = wave[i];
+        if (blocked[k]) ++c.trace.shadow_blocked;
+        if (returns) {
+          finish(parent[i], r.pixel, blocked[k] ? Vec3(0) : r.factor);
+        } else if (!blocked[k]) {
           out.AddToPixel({r.pixel, r.weight});
         }
       }
     }
     wave.swap(next);
+    parent.swap(next_parent);
     coherent = false;
+  }
+  for (size_t i = open.size(); i-- > 0;) {
+    const Open& o = open[i];
+    finish(o.parent, o.pixel, o.factor * o.total.Value());
   }
 }
 

@@ -62,13 +62,15 @@ class RayProtocol {
   void StartRays(std::vector<RayPacket>& rays, bool coherent, Outbox& out, SlotCounters& c);
   void HandleRays(std::vector<RayPacket>& rays, Outbox& out, SlotCounters& c);
 
-  // Whether this slot traces runs: at one slot in accumulate mode every ray
-  // starts and ends here and adds straight to its pixel, so camera rays
-  // can be traced breadth first, a wave at a time, in Embree packets.
+  // Whether this slot traces runs: at one slot every ray starts and ends
+  // here, so camera rays can be traced breadth first, a wave at a time,
+  // in Embree packets (in return mode each ray waits for its children's
+  // totals in a record of the run, not on the stack).
   bool TracesRuns() const;
   // Traces `rays` and everything they spawn that way (`rays` is used up).
   // The counters and every pixel contribution are the ray-at-a-time
-  // path's, and pixel sums are exact, so the image is the same.
+  // path's, and pixel sums and return totals are exact, so the image is
+  // the same.
   void TraceRun(std::vector<RayWork>& rays, Outbox& out, SlotCounters& c);
 
  private:
