@@ -54,11 +54,13 @@ class RayProtocol {
   void HandleReturn(const ReturnPacket& packet, Outbox& out, SlotCounters& c);
   size_t waiting() const;
 
-  // The same for many rays at once: what they test here (their own sets
-  // and the copies) is tested in Embree packets of rays of one kind, and
-  // each goes on as it would alone, so counters, packets sent and pixel
-  // contributions are the one-at-a-time path's. `coherent`: camera rays
-  // through neighbouring pixels. (`rays` is used up.)
+  // The same for many rays at once, each going on as it would alone, so
+  // counters, packets sent and pixel contributions are the one-at-a-time
+  // path's. `coherent` (camera rays through neighbouring pixels): what
+  // they test here (their own set and the copies) is tested in Embree
+  // packets of rays of one kind; rays that arrive from peers have
+  // scattered, and packets would cost them more than they save.
+  // (`rays` is used up.)
   void StartRays(std::vector<RayPacket>& rays, bool coherent, Outbox& out, SlotCounters& c);
   void HandleRays(std::vector<RayPacket>& rays, Outbox& out, SlotCounters& c);
 
@@ -108,8 +110,9 @@ class RayProtocol {
   void DropCopiedStops(RayPacket& packet, SlotCounters& c) const;
   // A test's answer: a nearer hit is recorded as shaded at this slot.
   void Record(RayPacket& packet, const Hit& h) const;
-  // Tests the rays at `at` in `rays` against `x` in packets of one kind;
-  // a blocked shadow ray is finished and its index dropped from `at`.
+  // Tests the rays at `at` in `rays` against `x` (in packets of one kind
+  // when `coherent`); a blocked shadow ray is finished and its index
+  // dropped from `at`.
   void TestInPackets(const SlotIntersector& x, std::vector<RayPacket>& rays,
                      std::vector<uint32_t>& at, bool coherent, Outbox& out, SlotCounters& c);
   // Runs rays whose steps are given in `steps` until each has left or ended.

@@ -92,7 +92,7 @@ std::string CountersText(const SlotCounters& c) {
                       c.private_starts, " copy tests ", c.copy_tests);
 }
 
-// Rays handled a batch at a time (in Embree packets) and one at a time
+// Rays handled a batch at a time (new ones in Embree packets) and one at a time
 // leave a slot the same: the same packets to the same peers, the same
 // returns and pixel contributions, bit for bit, and the same counters. The
 // slot holds mirrored and plain spheres and triangles between two others'
@@ -175,7 +175,7 @@ TEST(RayProtocol, PacketsOfRaysLeaveTheSlotAsRaysOneAtATimeDo) {
       }
       std::vector<RayPacket> batch = rays;
       if (start) {
-        many.StartRays(batch, /*coherent=*/false, many_out, many_c);
+        many.StartRays(batch, /*coherent=*/true, many_out, many_c);  // in packets
       } else {
         many.HandleRays(batch, many_out, many_c);
       }
