@@ -292,21 +292,17 @@ void FrameTracer::Work(int worker, std::atomic<uint64_t>& handled_total) {
         [this](absl::Status st) { Fail(st); });
     std::vector<Message> batch;
     batch.reserve(kPopBatch);
-    std::vector<RayPacket> rays;
-    rays.reserve(kPopBatch);
     int issues_since_flush = 0;
     while (!closing_.load(std::memory_order_acquire)) {
       if (!batch.empty() || inbox_->Pop(batch, /*wait=*/false)) {
         const auto busy_from = Clock::now();
-        rays.clear();
         for (Message& m : batch) {
           if (auto* ray = std::get_if<RayPacket>(&m)) {
-            rays.push_back(std::move(*ray));
+            node_->HandleRay(std::move(*ray), out, c);
           } else {
             node_->HandleReturn(std::get<ReturnPacket>(m), out, c);
           }
         }
-        node_->HandleRays(rays, out, c);  // in Embree packets
         c.busy_seconds += Seconds(busy_from);
         // Counted handled only once what it spawned is counted sent.
         handled_.fetch_add(batch.size(), std::memory_order_acq_rel);

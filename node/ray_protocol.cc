@@ -177,6 +177,8 @@ void RayProtocol::TestInPackets(const SlotIntersector& x, std::vector<RayPacket>
 
 void RayProtocol::RunWave(std::vector<RayPacket>& rays, std::vector<Step>& steps, bool coherent,
                           Outbox& out, SlotCounters& c) {
+  // Not entered again while it runs: what a ray shaded here spawns starts
+  // one ray at a time (StartRay), so the scratch lists are this call's.
   thread_local std::vector<uint32_t> copies, here, live;
   live.clear();
   for (uint32_t i = 0; i < rays.size(); ++i)
@@ -213,20 +215,6 @@ void RayProtocol::StartRays(std::vector<RayPacket>& rays, bool coherent, Outbox&
     steps[i] = Advance(rays[i], out, c);
   }
   RunWave(rays, steps, coherent, out, c);
-}
-
-void RayProtocol::HandleRays(std::vector<RayPacket>& rays, Outbox& out, SlotCounters& c) {
-  thread_local std::vector<Step> steps;
-  steps.resize(rays.size());
-  for (size_t i = 0; i < rays.size(); ++i) {
-    if (rays[i].phase == RayPacket::Phase::kShade) {
-      Shade(std::move(rays[i]), out, c);
-      steps[i] = Step::kGone;
-    } else {
-      steps[i] = Step::kHere;  // it came to be tested here
-    }
-  }
-  RunWave(rays, steps, /*coherent=*/false, out, c);
 }
 
 void RayProtocol::StartRay(RayPacket p, Outbox& out, SlotCounters& c) {

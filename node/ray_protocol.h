@@ -54,15 +54,14 @@ class RayProtocol {
   void HandleReturn(const ReturnPacket& packet, Outbox& out, SlotCounters& c);
   size_t waiting() const;
 
-  // The same for many rays at once, each going on as it would alone, so
+  // StartRay for many rays at once, each going on as it would alone, so
   // counters, packets sent and pixel contributions are the one-at-a-time
   // path's. `coherent` (camera rays through neighbouring pixels): what
   // they test here (their own set and the copies) is tested in Embree
-  // packets of rays of one kind; rays that arrive from peers have
-  // scattered, and packets would cost them more than they save.
+  // packets of rays of one kind. Rays that arrive from peers have
+  // scattered, and packets cost them more than they save (HandleRay).
   // (`rays` is used up.)
   void StartRays(std::vector<RayPacket>& rays, bool coherent, Outbox& out, SlotCounters& c);
-  void HandleRays(std::vector<RayPacket>& rays, Outbox& out, SlotCounters& c);
 
   // Whether this slot traces runs: at one slot every ray starts and ends
   // here, so camera rays can be traced breadth first, a wave at a time,

@@ -92,13 +92,12 @@ std::string CountersText(const SlotCounters& c) {
                       c.private_starts, " copy tests ", c.copy_tests);
 }
 
-// Rays handled a batch at a time (new ones in Embree packets) and one at a time
+// Rays started a batch at a time (in Embree packets) and one at a time
 // leave a slot the same: the same packets to the same peers, the same
 // returns and pixel contributions, bit for bit, and the same counters. The
 // slot holds mirrored and plain spheres and triangles between two others'
-// boxes, in both modes; the rays arrive with and without a best hit from
-// another slot, shadow rays among them, and new rays start here.
-TEST(RayProtocol, PacketsOfRaysLeaveTheSlotAsRaysOneAtATimeDo) {
+// boxes, in both modes; camera, reflected and shadow rays start here.
+TEST(RayProtocol, RaysStartedInPacketsLeaveTheSlotAsRaysOneAtATimeDo) {
   auto device = EmbreeDevice::Create();
   ASSERT_TRUE(device.ok()) << device.status();
   std::vector<Material> materials(2);
@@ -133,10 +132,9 @@ TEST(RayProtocol, PacketsOfRaysLeaveTheSlotAsRaysOneAtATimeDo) {
   ASSERT_TRUE(geometry.ok()) << geometry.status();
   std::shared_ptr<const SlotGeometry> shared = std::move(geometry).value();
 
-  // Packets arriving at slot 2 to be tested here, as a peer sends them.
-  std::vector<RayPacket> arriving, starting;
-  for (uint32_t i = 0; arriving.size() < 300; ++i) {
-    RayPacket p;
+  std::vector<RayPacket> rays;
+  for (uint32_t i = 0; i < 1000; ++i) {
+    RayPacket& p = rays.emplace_back();
     p.ray.type =
         i % 3 == 0 ? RayType::kShadow : (i % 3 == 1 ? RayType::kPrimary : RayType::kReflected);
     p.ray.pixel = i;
@@ -145,47 +143,21 @@ TEST(RayProtocol, PacketsOfRaysLeaveTheSlotAsRaysOneAtATimeDo) {
     p.ray.tmax = p.ray.type == RayType::kShadow ? 1 + 4 * std::abs(u(rng)) : kInfinity;
     p.ray.weight = Vec3(0.25, 0.5, 0.75);
     p.ray.factor = Vec3(0.5);
-    starting.push_back(p);
-    routing.Plan(p.ray.origin, p.ray.dir, p.ray.tmin, p.ray.tmax, p.route);
-    // Up to and including this slot's stop, the route is behind it.
-    while (!p.route.empty() && p.route.back() != 2) p.route.pop_back();
-    if (p.route.empty()) continue;
-    p.route.pop_back();
-    if (p.ray.type != RayType::kShadow && i % 4 == 0) {
-      p.t_best = 2 + std::abs(u(rng));  // a hit found at the root before
-      p.best = i % 100;
-      p.best_slot = 1;
-    }
-    arriving.push_back(p);
   }
   for (const RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
     SCOPED_TRACE(mode == RecursionMode::kAccumulate ? "accumulate" : "return");
-    for (const bool start : {false, true}) {
-      SCOPED_TRACE(start ? "rays starting here" : "rays arriving here");
-      const std::vector<RayPacket>& rays = start ? starting : arriving;
-      RayProtocol one(2, shared, &routing, shading, mode), many(2, shared, &routing, shading, mode);
-      LoggingOutbox one_out, many_out;
-      SlotCounters one_c, many_c;
-      for (const RayPacket& p : rays) {
-        if (start) {
-          one.StartRay(p, one_out, one_c);
-        } else {
-          one.HandleRay(p, one_out, one_c);
-        }
-      }
-      std::vector<RayPacket> batch = rays;
-      if (start) {
-        many.StartRays(batch, /*coherent=*/true, many_out, many_c);  // in packets
-      } else {
-        many.HandleRays(batch, many_out, many_c);
-      }
-      EXPECT_EQ(CountersText(one_c), CountersText(many_c));
-      ASSERT_EQ(one_out.log.size(), many_out.log.size());
-      EXPECT_EQ(one_out.Sorted(), many_out.Sorted());
-      EXPECT_GT(one_c.trace.hits, 20u) << "too few hits here to compare";
-      EXPECT_GT(one_c.forwards, 20u) << "too few rays went on to compare";
-      EXPECT_EQ(one.waiting(), many.waiting());
-    }
+    RayProtocol one(2, shared, &routing, shading, mode), many(2, shared, &routing, shading, mode);
+    LoggingOutbox one_out, many_out;
+    SlotCounters one_c, many_c;
+    for (const RayPacket& p : rays) one.StartRay(p, one_out, one_c);
+    std::vector<RayPacket> batch = rays;
+    many.StartRays(batch, /*coherent=*/true, many_out, many_c);
+    EXPECT_EQ(CountersText(one_c), CountersText(many_c));
+    ASSERT_EQ(one_out.log.size(), many_out.log.size());
+    EXPECT_EQ(one_out.Sorted(), many_out.Sorted());
+    EXPECT_GT(one_c.trace.hits, 20u) << "too few hits here to compare";
+    EXPECT_GT(one_c.forwards, 20u) << "too few rays went on to compare";
+    EXPECT_EQ(one.waiting(), many.waiting());
   }
 }
 
