@@ -126,6 +126,31 @@ void RayProtocol::SendOn(RayPacket p, Outbox& out, SlotCounters& c) {
   }
 }
 
+namespace {
+
+// The nearest hits of n rays (each beating its best so far) and whether n
+// shadow rays are blocked: in one Embree packet when `packet`, else a ray
+// at a time; the answers are the same.
+void NearestOf(const SlotIntersector& x, const RaySegment* seg, size_t n, const double* best_t,
+               const ElementId* best, Hit* hit, bool packet) {
+  if (packet) {
+    x.NearestPacket(seg, n, best_t, best, hit, /*coherent=*/true);
+    return;
+  }
+  for (size_t k = 0; k < n; ++k) hit[k] = x.Nearest(seg[k], best_t[k], best[k]);
+}
+
+void OccludedOf(const SlotIntersector& x, const RaySegment* seg, size_t n, bool* blocked,
+                bool packet) {
+  if (packet) {
+    x.OccludedPacket(seg, n, blocked);
+    return;
+  }
+  for (size_t k = 0; k < n; ++k) blocked[k] = x.Occluded(seg[k]);
+}
+
+}  // namespace
+
 void RayProtocol::TestInPackets(const SlotIntersector& x, std::vector<RayPacket>& rays,
                                 std::vector<uint32_t>& at, bool coherent, Outbox& out,
                                 SlotCounters& c) {
@@ -146,11 +171,7 @@ void RayProtocol::TestInPackets(const SlotIntersector& x, std::vector<RayPacket>
       best_t[k] = p.t_best;
       best[k] = p.best;
     }
-    if (coherent) {
-      x.NearestPacket(seg, n, best_t, best, hit, /*coherent=*/true);
-    } else {
-      for (size_t k = 0; k < n; ++k) hit[k] = x.Nearest(seg[k], best_t[k], best[k]);
-    }
+    NearestOf(x, seg, n, best_t, best, hit, coherent);
     for (size_t k = 0; k < n; ++k) Record(rays[radiance[b + k]], hit[k]);
   }
   at.assign(radiance.begin(), radiance.end());
@@ -158,11 +179,7 @@ void RayProtocol::TestInPackets(const SlotIntersector& x, std::vector<RayPacket>
     const size_t n = std::min(kPacket, shadow.size() - b);
     bool blocked[kPacket];
     for (size_t k = 0; k < n; ++k) seg[k] = SegmentOf(rays[shadow[b + k]].ray);
-    if (coherent) {
-      x.OccludedPacket(seg, n, blocked);
-    } else {
-      for (size_t k = 0; k < n; ++k) blocked[k] = x.Occluded(seg[k]);
-    }
+    OccludedOf(x, seg, n, blocked, coherent);
     for (size_t k = 0; k < n; ++k) {
       RayPacket& p = rays[shadow[b + k]];
       if (blocked[k]) {
@@ -301,8 +318,8 @@ void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters
   // neighbouring pixels) and the shadow rays of their hits, which leave
   // neighbouring points for the same light samples. Deeper waves scatter,
   // and Embree's single-ray traversal tests fewer boxes and elements for
-  // them (200k spheres: 22 % less CPU per ray than packets; the same
-  // answers either way).
+  // them (200k spheres: 0.66 against 0.72 us of CPU a ray with every wave
+  // in packets; the same answers either way).
   int wave_no = 0;
   while (!wave.empty()) {
     next.clear();
@@ -325,11 +342,7 @@ void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters
         best_t[k] = kInfinity;
         best[k] = kNoElement;
       }
-      if (wave_no == 0) {
-        x.NearestPacket(seg, n, best_t, best, hit, /*coherent=*/true);
-      } else {
-        for (size_t k = 0; k < n; ++k) hit[k] = x.Nearest(seg[k]);
-      }
+      NearestOf(x, seg, n, best_t, best, hit, /*packet=*/wave_no == 0);
       for (size_t k = 0; k < n; ++k) {
         const uint32_t i = radiance[b + k];
         const RayWork& r = wave[i];
@@ -373,11 +386,7 @@ void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters
       const size_t n = std::min(kPacket, shadow.size() - b);
       bool blocked[kPacket];
       for (size_t k = 0; k < n; ++k) seg[k] = SegmentOf(wave[shadow[b + k]]);
-      if (wave_no <= 1) {
-        x.OccludedPacket(seg, n, blocked);
-      } else {
-        for (size_t k = 0; k < n; ++k) blocked[k] = x.Occluded(seg[k]);
-      }
+      OccludedOf(x, seg, n, blocked, /*packet=*/wave_no <= 1);
       for (size_t k = 0; k < n; ++k) {
         const uint32_t i = shadow[b + k];
         const RayWork& r = wave[i];
