@@ -125,13 +125,16 @@ int RunRender(const std::vector<char*>& args) {
   RowsToFile rows(out);
   const bool streamed = options.passes == 1 && options.tiles == 1;
   if (streamed) options.on_rows = [&rows](const ImageRows& r) { return rows(r); };
-  auto result = RenderFrame(*scene, options);
+  // The scene moves into the cluster: a copy would hold every element and
+  // object twice while the slots build their BVHs.
+  const uint64_t degenerate_dropped = scene->DegenerateDropped();
+  auto result = RenderFrame(*std::move(scene), options);
   bar.Finish();
   if (!result.ok()) return Fail(result.status());
   if (auto st = streamed ? rows.Close() : WriteImage(result->image, out); !st.ok()) return Fail(st);
   const double wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  return Report(out, *result, scene->DegenerateDropped(), frame->mode, load_s, wall_s);
+  return Report(out, *result, degenerate_dropped, frame->mode, load_s, wall_s);
 }
 
 }  // namespace treeray

@@ -1,5 +1,7 @@
 #include "common/intersector.h"
 
+#include <sys/mman.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -75,10 +77,67 @@ double FloatBase(const RaySegment& r) {
   return r.tmin - kFloatBase * (MaxAbsComponent(r.origin) + r.tmin);
 }
 
+// Covers as they are made: 9 floats per cover triangle, in blocks of 4
+// MiB mapped on their own. How many covers a triangle gets is known only
+// once it is made, and a vector grown past its reserve would hold twice
+// the covers for a moment (the 1M mesh's peak, 72 bytes a triangle).
+// Heap blocks, once freed, stayed in the process's resident set while the
+// BVH was built (malloc's threshold for mapping rises after big frees):
+// unmapped, their pages go back.
+class CoverFloats {
+ public:
+  CoverFloats() = default;
+  CoverFloats(const CoverFloats&) = delete;
+  CoverFloats& operator=(const CoverFloats&) = delete;
+  ~CoverFloats() { Release(); }
+
+  void push_back(float f) {
+    if (out_of_memory_) return;
+    if (size_ % kBlock == 0) {
+      void* p = mmap(nullptr, kBlock * sizeof(float), PROT_READ | PROT_WRITE,
+                     MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+      if (p == MAP_FAILED) {
+        out_of_memory_ = true;
+        return;
+      }
+      blocks_.push_back(static_cast<float*>(p));
+    }
+    blocks_.back()[size_ % kBlock] = f;
+    ++size_;
+  }
+  // A block could not be mapped: what was pushed since is lost.
+  bool out_of_memory() const { return out_of_memory_; }
+  size_t size() const { return size_; }
+  float operator[](size_t i) const { return blocks_[i / kBlock][i % kBlock]; }
+  // Copies every float to `out` in order, unmapping each block once copied.
+  float* MoveTo(float* out) {
+    for (size_t b = 0; b < blocks_.size(); ++b) {
+      const size_t n = std::min(kBlock, size_ - b * kBlock);
+      out = std::copy(blocks_[b], blocks_[b] + n, out);
+      munmap(blocks_[b], kBlock * sizeof(float));
+      blocks_[b] = nullptr;
+    }
+    blocks_.clear();
+    size_ = 0;
+    return out;
+  }
+
+ private:
+  static constexpr size_t kBlock = size_t{1} << 20;
+  void Release() {
+    for (float* b : blocks_)
+      if (b != nullptr) munmap(b, kBlock * sizeof(float));
+    blocks_.clear();
+  }
+  std::vector<float*> blocks_;
+  size_t size_ = 0;
+  bool out_of_memory_ = false;
+};
+
 // Appends the float cover of triangle `v`, grown in its plane by `m`, to
 // `out` as 9 floats per cover triangle; returns how many (0 for a
 // triangle without area, which no ray can hit).
-int AppendCover(const std::array<Vec3, 3>& v, double m, std::vector<float>& out) {
+int AppendCover(const std::array<Vec3, 3>& v, double m, CoverFloats& out) {
   const Vec3 normal = glm::cross(v[1] - v[0], v[2] - v[0]);
   const double area2 = glm::length(normal);
   if (!(area2 > 0)) return 0;
@@ -163,14 +222,15 @@ struct CoverExtent {
 // Appends the cover of one piece; its magnitude and its slack, what that
 // magnitude exceeds kNear times its distance from the origin by, widen
 // `extent`.
-int AppendPieceCover(const std::array<Vec3, 3>& v, double reach, std::vector<float>& out,
+int AppendPieceCover(const std::array<Vec3, 3>& v, double reach, CoverFloats& out,
                      CoverExtent& extent) {
   const double mag =
       std::max({MaxAbsComponent(v[0]), MaxAbsComponent(v[1]), MaxAbsComponent(v[2])});
   const size_t first = out.size();
   const int n = AppendCover(v, kCoverMargin * (mag + reach), out);
   for (int k = 0; k < n; ++k) {
-    const float* f = out.data() + first + 9 * static_cast<size_t>(k);
+    float f[9];
+    for (int i = 0; i < 9; ++i) f[i] = out[first + 9 * static_cast<size_t>(k) + i];
     const Vec3 p[3] = {Vec3(f[0], f[1], f[2]), Vec3(f[3], f[4], f[5]), Vec3(f[6], f[7], f[8])};
     const double m = CoverMagnitude(f);
     const Vec3 pc = (p[0] + p[1] + p[2]) / 3.0;
@@ -190,7 +250,7 @@ int AppendPieceCover(const std::array<Vec3, 3>& v, double reach, std::vector<flo
 // frame's: the camera), so that a piece's float vertices are as precise as
 // the rays that meet it need. A function of the triangle alone: the same
 // covers on every slot. Returns how many covers.
-int AppendPieces(const std::array<Vec3, 3>& v, double reach, std::vector<float>& out,
+int AppendPieces(const std::array<Vec3, 3>& v, double reach, CoverFloats& out,
                  CoverExtent& extent) {
   Piece whole = MakePiece(v);
   if (whole.excess <= 0) return AppendPieceCover(v, reach, out, extent);  // nearly every triangle
@@ -309,12 +369,11 @@ absl::Status ElementIntersector::AddTriangleCovers(const std::vector<uint32_t>& 
   // in order, they are the one-pass covers exactly.
   const size_t parts = std::clamp<size_t>(std::thread::hardware_concurrency(), 1,
                                           std::max<size_t>(1, entries.size() / 65536));
-  std::vector<std::vector<float>> covers(parts);
+  std::vector<CoverFloats> covers(parts);
   std::vector<CoverExtent> extents(parts);
   std::vector<std::vector<uint32_t>> owners(parts);
   auto make = [&](size_t part) {
     const size_t begin = entries.size() * part / parts, end = entries.size() * (part + 1) / parts;
-    covers[part].reserve(9 * (end - begin));
     owners[part].reserve(end - begin);
     for (size_t k = begin; k < end; ++k) {
       const uint32_t entry = entries[k];
@@ -331,6 +390,10 @@ absl::Status ElementIntersector::AddTriangleCovers(const std::vector<uint32_t>& 
     make(0);
     for (std::thread& t : helpers) t.join();
   }
+  for (const CoverFloats& c : covers)
+    if (c.out_of_memory())
+      return absl::ResourceExhaustedError(
+          absl::StrCat("intersector: no memory for the covers of ", entries.size(), " elements"));
   size_t total = 0;
   for (const std::vector<uint32_t>& o : owners) total += o.size();
   x->cover_owner_.reserve(total);
@@ -354,10 +417,7 @@ absl::Status ElementIntersector::AddTriangleCovers(const std::vector<uint32_t>& 
       return x->device_->TakeError();
     }
     x->cover_verts_ = verts;  // Embree's, kept with the scene
-    for (std::vector<float>& c : covers) {
-      verts = std::copy(c.begin(), c.end(), verts);
-      std::vector<float>().swap(c);
-    }
+    for (CoverFloats& c : covers) verts = c.MoveTo(verts);
     for (size_t i = 0; i < 3 * n; ++i) idx[i] = static_cast<unsigned>(i);
     rtcSetGeometryIntersectFilterFunction(g, &ElementIntersector::TriangleFilter);
     rtcSetGeometryOccludedFilterFunction(g, &ElementIntersector::TriangleOccludedFilter);

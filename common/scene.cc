@@ -36,6 +36,11 @@ std::string Element::ToString() const {
   return "Element{?}";
 }
 
+std::string_view Scene::ObjectName(size_t i) const {
+  auto it = object_names.find(static_cast<uint32_t>(i));
+  return it == object_names.end() ? std::string_view() : std::string_view(it->second);
+}
+
 uint64_t Scene::DegenerateDropped() const {
   uint64_t n = 0;
   for (const ObjectInfo& o : objects) n += o.degenerate_dropped;

@@ -5,8 +5,10 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
+#include "absl/container/flat_hash_map.h"
 #include "common/element.h"
 #include "common/element_store.h"
 #include "common/geometry.h"
@@ -61,9 +63,9 @@ struct Light {
   int samples = 16;                    // quad
 };
 
-// A named or anonymous object of the file; its elements are contiguous.
+// An object of the file; its elements are contiguous. Its name, if the
+// file gave one, is in Scene::object_names.
 struct ObjectInfo {
-  std::string name;  // empty when the file gave none
   ElementId first = 0;
   uint32_t count = 0;
   uint32_t degenerate_dropped = 0;
@@ -76,8 +78,14 @@ struct Scene {
   std::vector<Material> materials;  // index 0 is the default material
   std::vector<Light> lights;
   std::vector<ObjectInfo> objects;
+  // The names the file gave, by object index. A big scene's objects mostly
+  // have none (a million spheres), and a name field in every ObjectInfo
+  // would cost 32 bytes each.
+  absl::flat_hash_map<uint32_t, std::string> object_names;
   ElementStore elements;  // index = element id (file order)
 
+  // The name of objects[i], empty when it has none.
+  std::string_view ObjectName(size_t i) const;
   uint64_t DegenerateDropped() const;
   bool HasTransmission() const;
   Box Bounds() const;

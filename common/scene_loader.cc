@@ -694,13 +694,13 @@ absl::Status ObjectsReader::Add(const Json& j, size_t i) {
     ObjectInfo obj;
 
     obj.first = static_cast<ElementId>(elements_);
-    TR_ASSIGN_OR_RETURN(obj.name, r.String("name", ""));
-    if (!obj.name.empty()) {
-      auto [it, fresh] = names.emplace(obj.name, i);
+    TR_ASSIGN_OR_RETURN(std::string name, r.String("name", ""));
+    if (!name.empty()) {
+      auto [it, fresh] = names.emplace(name, i);
       if (!fresh)
         return PathError(
             r.PathOf("name"),
-            absl::StrCat("name '", obj.name, "' already used by objects[", it->second, "]"));
+            absl::StrCat("name '", name, "' already used by objects[", it->second, "]"));
     }
     MaterialId mat = 0;
     if (r.Has("material")) {
@@ -723,7 +723,10 @@ absl::Status ObjectsReader::Add(const Json& j, size_t i) {
     }
     ++objects_;
     degenerate_dropped_ += obj.degenerate_dropped;
-    if (keep_objects_) s.objects.push_back(std::move(obj));
+    if (keep_objects_) {
+      if (!name.empty()) s.object_names[static_cast<uint32_t>(s.objects.size())] = std::move(name);
+      s.objects.push_back(obj);
+    }
   }
   return absl::OkStatus();
 }

@@ -21,8 +21,8 @@ SceneTree::SceneTree(const Scene& scene, Slot slots, uint64_t capacity)
     boxes_[id] = b;
     scene_bounds_.Extend(b);
   }
-  for (const ObjectInfo& o : scene.objects)
-    if (!o.name.empty()) objects_[o.name] = {o.first, o.count};
+  for (const auto& [index, name] : scene.object_names)
+    objects_[name] = {scene.objects[index].first, scene.objects[index].count};
   tree_.InsertAll(elements);
 }
 

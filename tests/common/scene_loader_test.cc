@@ -478,7 +478,7 @@ TEST(SceneLoader, StreamedObjectsEqualTheParsedTreesObjects) {
     EXPECT_EQ(a.radius, b.radius);
   }
   EXPECT_EQ(streamed->elements[0].material, 1u);
-  EXPECT_EQ(streamed->objects[0].name, "a");
+  EXPECT_EQ(streamed->ObjectName(0), "a");
   for (const std::string& order : {materials + ", " + objects, objects + ", " + materials}) {
     std::string bad = head + order + "}";
     bad.replace(bad.find("\"radius\": 1"), 11, "\"radius\": -1");
