@@ -57,7 +57,34 @@ const Box* SlotState::BoxOf(ElementId id) const {
   return it == boxes_.end() ? nullptr : &it->second;
 }
 
+void SlotState::KeepSummaryOnly() {
+  if (summary_only_) return;
+  SetSummary(CBox(), boxes_.size());
+}
+
+void SlotState::SetSummary(const Box& c_box, uint64_t count) {
+  absl::flat_hash_map<ElementId, Box>().swap(boxes_);
+  by_lo_.clear();
+  by_hi_.clear();
+  c_box_ = c_box;
+  c_box_stale_ = false;
+  summary_only_ = true;
+  summary_count_ = count;
+}
+
+void SlotState::Refill(const std::vector<TreeElement>& elements) {
+  summary_only_ = false;
+  summary_count_ = 0;
+  absl::flat_hash_map<ElementId, Box>().swap(boxes_);
+  by_lo_.clear();
+  by_hi_.clear();
+  c_box_ = Box();
+  c_box_stale_ = false;
+  AcceptBatch(elements);
+}
+
 Interval SlotState::C() const {
+  if (summary_only_) return summary_count_ > 0 ? AxisInterval(c_box_, axis_) : Interval{};
   if (boxes_.empty()) return {};
   return {by_lo_.begin()->first, by_hi_.rbegin()->first};
 }
@@ -154,7 +181,7 @@ std::optional<int> SlotState::RepairSide() const {
 SlotState::Where SlotState::MayHold(const Box& b) const {
   const Interval e = AxisInterval(b, axis_);
   Where w;
-  w.centre = !boxes_.empty() && C().Contains(e);
+  w.centre = size() > 0 && C().Contains(e);
   w.left = child_count_[0] > 0 && ChildInterval(kLeftSide).Contains(e);
   w.right = child_count_[1] > 0 && ChildInterval(kRightSide).Contains(e);
   return w;

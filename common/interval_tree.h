@@ -38,13 +38,27 @@ class SlotState {
   int axis() const { return axis_; }
   bool HasChild(int side) const { return child_slots_[side] > 0; }
 
-  // Own elements (the C area).
+  // Own elements (the C area). Accept, AcceptBatch, Remove, BoxOf,
+  // elements, ChooseMove, SettleOne and Extreme need them held
+  // (!summary_only()).
   void Accept(const TreeElement& e);
   void AcceptBatch(const std::vector<TreeElement>& batch);
   bool Remove(ElementId id);
   const Box* BoxOf(ElementId id) const;
-  size_t size() const { return boxes_.size(); }
+  size_t size() const { return summary_only_ ? summary_count_ : boxes_.size(); }
   const absl::flat_hash_map<ElementId, Box>& elements() const { return boxes_; }
+
+  // The own elements as their hull and count only, without the
+  // per-element map and orders (about 100 bytes an element): what a placed
+  // slot keeps until an edit needs its elements again. C, CBox, MayHold,
+  // Violation and the children's summaries stay as they were.
+  void KeepSummaryOnly();
+  // The same, given: a share placed with no balancing to do, whose hull of
+  // padded boxes is `c_box`.
+  void SetSummary(const Box& c_box, uint64_t count);
+  // Holds `elements` again: they must be the ones the summary stood for.
+  void Refill(const std::vector<TreeElement>& elements);
+  bool summary_only() const { return summary_only_; }
 
   // C, L, R on the dividing axis. C is exact at all times; L and R are the
   // children's last reported subtree hulls.
@@ -111,6 +125,8 @@ class SlotState {
   absl::btree_set<std::pair<double, ElementId>> by_lo_, by_hi_;
   mutable Box c_box_;
   mutable bool c_box_stale_ = false;
+  bool summary_only_ = false;
+  uint64_t summary_count_ = 0;
   Box child_box_[2];
   uint64_t child_count_[2] = {0, 0};
 };

@@ -58,17 +58,24 @@ absl::Status SlotPlacement::CheckKeeps() const {
 absl::Status SlotPlacement::Finish() {
   builder_.reset();  // the vertex map is needed only while elements arrive
   std::vector<bool>().swap(seen_);
-  // The share's boxes come from the store a chunk at a time: a list of
-  // them all would cost a third as much again as the share while it lived.
-  constexpr size_t kChunk = size_t{1} << 16;
-  std::vector<TreeElement> chunk;
-  for (size_t first = 0; first < kept_->size(); first += kChunk) {
-    chunk.clear();
-    for (size_t i = first; i < std::min(kept_->size(), first + kChunk); ++i)
-      chunk.push_back({kept_->id(i), PaddedBox(kept_->Bounds(i))});
-    state_->AcceptBatch(chunk);
+  if (Balances()) {
+    // The share's boxes come from the store a chunk at a time: a list of
+    // them all would cost a third as much again as the share while it
+    // lived.
+    constexpr size_t kChunk = size_t{1} << 16;
+    std::vector<TreeElement> chunk;
+    for (size_t first = 0; first < kept_->size(); first += kChunk) {
+      chunk.clear();
+      for (size_t i = first; i < std::min(kept_->size(), first + kChunk); ++i)
+        chunk.push_back({kept_->id(i), PaddedBox(kept_->Bounds(i))});
+      state_->AcceptBatch(chunk);
+    }
+  } else {
+    // Nothing to move: the rules need only the share's hull.
+    Box c;
+    for (size_t i = 0; i < kept_->size(); ++i) c.Extend(PaddedBox(kept_->Bounds(i)));
+    state_->SetSummary(c, kept_->size());
   }
-  std::vector<TreeElement>().swap(chunk);
   for (int side = 0; side < 2; ++side)
     if (sent_[side] > 0) state_->SetChildSummary(side, sent_box_[side], sent_[side]);
   TR_RETURN_IF_ERROR(Settle());
@@ -79,11 +86,18 @@ absl::Status SlotPlacement::Finish() {
   // is a bug here.
   if (std::string v = state_->Violation(); !v.empty())
     return absl::InternalError(absl::StrCat("placement broke the interval rules: ", v));
+  // Until an edit the slot needs only its hull and count (SlotEdit fills
+  // the state again), and the BVH's build, next, is the slot's peak.
+  state_->KeepSummaryOnly();
   return absl::OkStatus();
 }
 
+bool SlotPlacement::Balances() const {
+  return state_->HasChild(kLeftSide) && kept_->size() > limits_.capacity;
+}
+
 absl::Status SlotPlacement::Settle() {
-  if (!state_->HasChild(kLeftSide) || state_->size() <= limits_.capacity) return absl::OkStatus();
+  if (!Balances()) return absl::OkStatus();
   absl::flat_hash_map<ElementId, uint32_t> entry;  // id -> the store's entry
   std::vector<char> moved;
   while (const std::optional<SlotState::Settled> m = state_->SettleOne(limits_.capacity)) {

@@ -72,6 +72,9 @@ class SlotPlacement {
 
  private:
   absl::Status CheckKeeps() const;
+  // Whether the share is above capacity at a slot with children: only then
+  // does the interval state need every element (to choose moves).
+  bool Balances() const;
   absl::Status Settle();
   static absl::Status ChildStopped(int side);  // UNAVAILABLE naming the side
   bool Send(int side);

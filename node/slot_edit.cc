@@ -20,12 +20,12 @@ std::optional<ElementId> Renumbered(ElementId id, const std::vector<IdRange>& ra
 SlotEdit::SlotEdit(SlotState& state, std::shared_ptr<const SlotGeometry> own)
     : state_(state), own_(std::move(own)) {
   size_ = own_ ? own_->size() : 0;
-  if (state_.size() == 0 && size_ > 0) {
+  if ((state_.summary_only() || state_.size() == 0) && size_ > 0) {
     std::vector<TreeElement> fill;
     fill.reserve(size_);
     const ElementStore& st = own_->elements();
     for (uint32_t i = 0; i < size_; ++i) fill.push_back({st.id(i), PaddedBox(st.Bounds(i))});
-    state_.AcceptBatch(fill);
+    state_.Refill(fill);
   }
 }
 

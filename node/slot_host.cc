@@ -301,7 +301,12 @@ void SlotHost::FillInspection(wire::NodeStatus& out) {
     }
     status->set_id_sum(sum);
     status->set_id_square_sum(squares);
-    if (s.size() > 0 || st.size() == 0) {
+    if (s.summary_only()) {
+      Box hull;
+      for (size_t i = 0; i < st.size(); ++i) hull.Extend(PaddedBox(st.Bounds(i)));
+      matches = st.size() == s.size() &&
+                (st.size() == 0 || (hull.lo == s.CBox().lo && hull.hi == s.CBox().hi));
+    } else if (s.size() > 0 || st.size() == 0) {
       matches = st.size() == s.size();
       for (size_t i = 0; i < st.size() && matches; ++i) {
         const Box* b = s.BoxOf(st.id(i));

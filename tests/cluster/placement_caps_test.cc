@@ -1,5 +1,5 @@
 // Placement under memory caps, against real daemons: a mesh that no one of
-// the nodes could hold places over seven of them, each capped at a quarter
+// the nodes could hold places over seven of them, each capped at two fifths
 // of what one node needs for it (measured on one daemon), renders bit for
 // bit as the embedded renderer at N = 1 does, and no daemon's resident set
 // grows past its cap (what --memory gives a slot over the daemon's
@@ -54,8 +54,12 @@ TEST(PlacementCaps, AMeshNoNodeCouldHoldPlacesUnderCapsAndRendersBitIdentical) {
     one_node = PeakResident(single.Pid(1)) - idle;
     EXPECT_TRUE(single.Stop());
   }
-  // Each of seven nodes gets a quarter of it.
-  const uint64_t cap = one_node / 4;
+  // Each of seven nodes gets two fifths of it: no node could hold the
+  // scene. (It was a quarter until one node's need fell from 101 MB to 61
+  // (its triangle covers are no longer held twice while they are made);
+  // a slot's fixed part, its threads, streams, window and frame buffers
+  // at 6-10 MB, no longer fits in a quarter of that.)
+  const uint64_t cap = one_node * 2 / 5;
   LocalCluster cluster;
   for (int k = 1; k <= 7; ++k) cluster.SetNodeArgs(k, {"--memory", std::to_string(cap)});
   ASSERT_TRUE(cluster.Start(7, 1).ok());

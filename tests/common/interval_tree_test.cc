@@ -106,6 +106,61 @@ TEST(IntervalTree, BalancingSplitsLeftAndRight) {
   EXPECT_LT(t.slot(1).ChildInterval(kLeftSide).hi, t.slot(1).ChildInterval(kRightSide).lo);
 }
 
+TEST(SlotState, ASummaryAnswersTheRulesAsTheElementsDidAndRefillsToThem) {
+  // Slot 1 of 3 on x, with children either side: the summary (hull and
+  // count, what a placed slot keeps) must give the same C, C box, count,
+  // "may hold" answers and rule check as the elements it stands for.
+  SlotState full(1, 3), summary(1, 3);
+  std::vector<TreeElement> els;
+  for (ElementId i = 0; i < 6; ++i)
+    els.push_back(El(i, Vec3(2 + i * 0.5, -i, 0), Vec3(3 + i * 0.5, 1, 2 + i)));
+  full.AcceptBatch(els);
+  summary.AcceptBatch(els);
+  for (SlotState* s : {&full, &summary}) {
+    s->SetChildSummary(kLeftSide, PaddedBox(Box{Vec3(0), Vec3(1)}), 4);
+    s->SetChildSummary(kRightSide, PaddedBox(Box{Vec3(9, 0, 0), Vec3(10, 1, 1)}), 4);
+  }
+  summary.KeepSummaryOnly();
+  ASSERT_TRUE(summary.summary_only());
+  EXPECT_TRUE(summary.elements().empty()) << "the per-element state is let go of";
+  EXPECT_EQ(summary.size(), full.size());
+  EXPECT_EQ(summary.C().lo, full.C().lo);
+  EXPECT_EQ(summary.C().hi, full.C().hi);
+  EXPECT_EQ(summary.CBox().lo, full.CBox().lo);
+  EXPECT_EQ(summary.CBox().hi, full.CBox().hi);
+  EXPECT_EQ(summary.SubtreeCount(), full.SubtreeCount());
+  EXPECT_EQ(summary.Violation(), full.Violation());
+  for (const Box& b :
+       {PaddedBox(Box{Vec3(2.5), Vec3(3)}), PaddedBox(Box{Vec3(0.2), Vec3(0.8)}),
+        PaddedBox(Box{Vec3(9.5, 0, 0), Vec3(9.6, 1, 1)}), PaddedBox(Box{Vec3(-5), Vec3(20)})}) {
+    const SlotState::Where a = summary.MayHold(b), e = full.MayHold(b);
+    EXPECT_EQ(a.centre, e.centre);
+    EXPECT_EQ(a.left, e.left);
+    EXPECT_EQ(a.right, e.right);
+  }
+  // A C area shrunk past a child's interval is a violation the summary
+  // reports as the elements would.
+  SlotState tight(1, 3);
+  tight.Accept(El(0, Vec3(0.5), Vec3(0.6)));
+  tight.SetChildSummary(kLeftSide, PaddedBox(Box{Vec3(0), Vec3(1)}), 1);
+  const std::string broken = tight.Violation();
+  ASSERT_FALSE(broken.empty());
+  tight.KeepSummaryOnly();
+  EXPECT_EQ(tight.Violation(), broken);
+
+  summary.Refill(els);
+  EXPECT_FALSE(summary.summary_only());
+  EXPECT_EQ(summary.elements().size(), els.size());
+  EXPECT_EQ(summary.C().lo, full.C().lo);
+  EXPECT_EQ(summary.CBox().hi, full.CBox().hi);
+  const auto m = summary.ChooseMove(2), f = full.ChooseMove(2);
+  ASSERT_EQ(m.has_value(), f.has_value());
+  if (m) {
+    EXPECT_EQ(m->id, f->id);
+    EXPECT_EQ(m->side, f->side);
+  }
+}
+
 TEST(IntervalTree, AMoveThatBreaksARuleDoesNotHappen) {
   // All elements share one box: no move can keep C.hi > L.hi strictly, so
   // everything stays at the root, however full.
