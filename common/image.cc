@@ -30,6 +30,9 @@ struct ImageIo {
   decltype(&treeray_image_write) write = nullptr;
   decltype(&treeray_image_read) read = nullptr;
   decltype(&treeray_image_free) release = nullptr;
+  decltype(&treeray_image_open_rows) open_rows = nullptr;
+  decltype(&treeray_image_write_rows) write_rows = nullptr;
+  decltype(&treeray_image_close_rows) close_rows = nullptr;
   std::string error;  // why it could not be loaded
 };
 
@@ -61,7 +64,14 @@ const ImageIo& LoadImageIo() {
     io.read = reinterpret_cast<decltype(&treeray_image_read)>(dlsym(handle, "treeray_image_read"));
     io.release =
         reinterpret_cast<decltype(&treeray_image_free)>(dlsym(handle, "treeray_image_free"));
-    if (io.write == nullptr || io.read == nullptr || io.release == nullptr) {
+    io.open_rows = reinterpret_cast<decltype(&treeray_image_open_rows)>(
+        dlsym(handle, "treeray_image_open_rows"));
+    io.write_rows = reinterpret_cast<decltype(&treeray_image_write_rows)>(
+        dlsym(handle, "treeray_image_write_rows"));
+    io.close_rows = reinterpret_cast<decltype(&treeray_image_close_rows)>(
+        dlsym(handle, "treeray_image_close_rows"));
+    if (io.write == nullptr || io.read == nullptr || io.release == nullptr ||
+        io.open_rows == nullptr || io.write_rows == nullptr || io.close_rows == nullptr) {
       io.write = nullptr;
       io.error = "image files: the module lacks its functions (an older libtreeray_image_io.so?)";
     }
@@ -238,6 +248,59 @@ absl::Status WriteImage(const Image& image, const std::string& path) {
         io.write(path.c_str(), image.width, image.height, nullptr, buf.data(), error, sizeof error);
   }
   if (failed != 0) return absl::InternalError(absl::StrCat(path, ": ", error));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<ModuleImageRows>> ModuleImageRows::Open(const std::string& path,
+                                                                       int width, int height) {
+  const Kind kind = KindOf(path);
+  if (kind == Kind::kUnknown) return CheckOutputPath(path);
+  const ImageIo& io = LoadImageIo();
+  if (io.open_rows == nullptr) return absl::InternalError(absl::StrCat(path, ": ", io.error));
+  char error[512] = "";
+  void* file = io.open_rows(path.c_str(), width, height, kind == Kind::kEightBit ? 1 : 0, error,
+                            sizeof error);
+  if (file == nullptr) return absl::InternalError(absl::StrCat(path, ": ", error));
+  return std::unique_ptr<ModuleImageRows>(
+      new ModuleImageRows(path, width, kind == Kind::kEightBit, file));
+}
+
+ModuleImageRows::~ModuleImageRows() {
+  if (file_ != nullptr) {
+    char error[512] = "";
+    LoadImageIo().close_rows(file_, error, sizeof error);
+  }
+}
+
+absl::Status ModuleImageRows::Write(int first_row, int rows, const Vec3* pixels) {
+  if (file_ == nullptr) return absl::InternalError(absl::StrCat(path_, ": already closed"));
+  const size_t n = static_cast<size_t>(rows) * width_;
+  char error[512] = "";
+  int failed = 0;
+  // The same conversions as WriteImage's, one block at a time.
+  if (eight_bit_) {
+    std::vector<unsigned char> buf(3 * n);
+    for (size_t i = 0; i < n; ++i)
+      for (int c = 0; c < 3; ++c) buf[3 * i + c] = EncodeSrgb8(pixels[i][c]);
+    failed =
+        LoadImageIo().write_rows(file_, first_row, rows, buf.data(), nullptr, error, sizeof error);
+  } else {
+    std::vector<float> buf(3 * n);
+    for (size_t i = 0; i < n; ++i)
+      for (int c = 0; c < 3; ++c) buf[3 * i + c] = static_cast<float>(pixels[i][c]);
+    failed =
+        LoadImageIo().write_rows(file_, first_row, rows, nullptr, buf.data(), error, sizeof error);
+  }
+  if (failed != 0) return absl::InternalError(absl::StrCat(path_, ": ", error));
+  return absl::OkStatus();
+}
+
+absl::Status ModuleImageRows::Close() {
+  if (file_ == nullptr) return absl::OkStatus();
+  char error[512] = "";
+  const int failed = LoadImageIo().close_rows(file_, error, sizeof error);
+  file_ = nullptr;
+  if (failed != 0) return absl::InternalError(absl::StrCat(path_, ": ", error));
   return absl::OkStatus();
 }
 

@@ -4,6 +4,7 @@
 // and PFM are written here.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,29 @@ unsigned char EncodeSrgb8ByFormula(double linear);
 // doubles as rendered, raw: what a bit-for-bit comparison reads).
 absl::Status CheckOutputPath(const std::string& path);
 absl::Status WriteImage(const Image& image, const std::string& path);
+// A .exr or .jpg file the image-file module writes a block of rows at a
+// time, top row first (common/image_rows.h streams frames through it): the
+// same pixels WriteImage writes, and no whole image held.
+class ModuleImageRows {
+ public:
+  static absl::StatusOr<std::unique_ptr<ModuleImageRows>> Open(const std::string& path, int width,
+                                                               int height);
+  ~ModuleImageRows();  // a file not closed is closed, its error lost
+  ModuleImageRows(const ModuleImageRows&) = delete;
+  ModuleImageRows& operator=(const ModuleImageRows&) = delete;
+  // Rows [first_row, first_row + rows), row-major.
+  absl::Status Write(int first_row, int rows, const Vec3* pixels);
+  absl::Status Close();
+
+ private:
+  ModuleImageRows(std::string path, int width, bool eight_bit, void* file)
+      : path_(std::move(path)), width_(width), eight_bit_(eight_bit), file_(file) {}
+  const std::string path_;
+  const int width_;
+  const bool eight_bit_;
+  void* file_;  // the module's; null once closed
+};
+
 // Loads the image-file module on a thread of its own, so that a process
 // that will write an image has it by then. A process that called it calls
 // AwaitImageIo before it exits (the loader must not be mid-way through

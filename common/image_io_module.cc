@@ -7,6 +7,7 @@
 
 #include <cstdlib>
 #include <cstring>
+#include <memory>
 #include <string>
 
 namespace {
@@ -17,6 +18,16 @@ int Fail(const std::string& message, char* error, size_t error_size) {
     error[error_size - 1] = '\0';
   }
   return 1;
+}
+
+// What every file of ours says of itself: RGB, eight-bit sRGB or float.
+OIIO::ImageSpec Spec(int width, int height, bool eight_bit) {
+  OIIO::ImageSpec spec(width, height, 3, eight_bit ? OIIO::TypeDesc::UINT8 : OIIO::TypeDesc::FLOAT);
+  if (eight_bit)
+    spec.attribute("oiio:ColorSpace", "sRGB");
+  else
+    spec.channelnames = {"R", "G", "B"};
+  return spec;
 }
 
 }  // namespace
@@ -31,11 +42,7 @@ __attribute__((visibility("default"))) int treeray_image_write(const char* path,
   auto out = OIIO::ImageOutput::create(path);
   if (!out) return Fail(OIIO::geterror(), error, error_size);
   const OIIO::TypeDesc type = srgb8 != nullptr ? OIIO::TypeDesc::UINT8 : OIIO::TypeDesc::FLOAT;
-  OIIO::ImageSpec spec(width, height, 3, type);
-  if (srgb8 != nullptr)
-    spec.attribute("oiio:ColorSpace", "sRGB");
-  else
-    spec.channelnames = {"R", "G", "B"};
+  const OIIO::ImageSpec spec = Spec(width, height, srgb8 != nullptr);
   const void* data =
       srgb8 != nullptr ? static_cast<const void*>(srgb8) : static_cast<const void*>(linear);
   if (!out->open(path, spec) || !out->write_image(type, data))
@@ -67,5 +74,41 @@ __attribute__((visibility("default"))) int treeray_image_read(const char* path, 
 }
 
 __attribute__((visibility("default"))) void treeray_image_free(float* pixels) { std::free(pixels); }
+
+__attribute__((visibility("default"))) void* treeray_image_open_rows(const char* path, int width,
+                                                                     int height, int eight_bit,
+                                                                     char* error,
+                                                                     size_t error_size) {
+  auto out = OIIO::ImageOutput::create(path);
+  if (!out) {
+    Fail(OIIO::geterror(), error, error_size);
+    return nullptr;
+  }
+  OIIO::ImageSpec spec = Spec(width, height, eight_bit != 0);
+  if (!out->open(path, spec)) {
+    Fail(out->geterror(), error, error_size);
+    return nullptr;
+  }
+  return out.release();
+}
+
+__attribute__((visibility("default"))) int treeray_image_write_rows(
+    void* file, int first_row, int rows, const unsigned char* srgb8, const float* linear,
+    char* error, size_t error_size) {
+  auto* out = static_cast<OIIO::ImageOutput*>(file);
+  const OIIO::TypeDesc type = srgb8 != nullptr ? OIIO::TypeDesc::UINT8 : OIIO::TypeDesc::FLOAT;
+  const void* data =
+      srgb8 != nullptr ? static_cast<const void*>(srgb8) : static_cast<const void*>(linear);
+  if (!out->write_scanlines(first_row, first_row + rows, 0, type, data))
+    return Fail(out->geterror(), error, error_size);
+  return 0;
+}
+
+__attribute__((visibility("default"))) int treeray_image_close_rows(void* file, char* error,
+                                                                    size_t error_size) {
+  std::unique_ptr<OIIO::ImageOutput> out(static_cast<OIIO::ImageOutput*>(file));
+  if (!out->close()) return Fail(out->geterror(), error, error_size);
+  return 0;
+}
 
 }  // extern "C"

@@ -22,4 +22,17 @@ int treeray_image_read(const char* path, int* width, int* height, int* channels,
                        float** pixels, char* error, size_t error_size);
 void treeray_image_free(float* pixels);
 
+// A file written a block of rows at a time, top row first, where the
+// format allows it (OpenEXR scanlines, JPEG rows): the writer never holds
+// the whole image. `eight_bit` as treeray_image_write's srgb8. Opening
+// returns null on failure, with a message in `error`.
+void* treeray_image_open_rows(const char* path, int width, int height, int eight_bit, char* error,
+                              size_t error_size);
+// Rows [first_row, first_row + rows) from `srgb8` (an eight-bit file) or
+// `linear`. 0 on success.
+int treeray_image_write_rows(void* file, int first_row, int rows, const unsigned char* srgb8,
+                             const float* linear, char* error, size_t error_size);
+// Closes and releases `file` (also after a failure). 0 on success.
+int treeray_image_close_rows(void* file, char* error, size_t error_size);
+
 }  // extern "C"

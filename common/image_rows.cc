@@ -168,20 +168,18 @@ class PngRows final : public ImageRowWriter {
   std::vector<unsigned char> row_;
 };
 
-// The formats the image-file module writes whole.
-class WholeImageRows final : public ImageRowWriter {
+// .exr and .jpg: the image-file module's rows.
+class ModuleRows final : public ImageRowWriter {
  public:
-  WholeImageRows(std::string path, int width, int height)
-      : ImageRowWriter(std::move(path), width, height), image_(width, height) {}
+  ModuleRows(std::string path, int width, int height, std::unique_ptr<ModuleImageRows> file)
+      : ImageRowWriter(std::move(path), width, height), file_(std::move(file)) {}
 
  private:
   absl::Status WriteRows(int first_row, int rows, const Vec3* pixels) override {
-    std::copy(pixels, pixels + static_cast<size_t>(rows) * width_,
-              image_.pixels.begin() + static_cast<size_t>(first_row) * width_);
-    return absl::OkStatus();
+    return file_->Write(first_row, rows, pixels);
   }
-  absl::Status Finish() override { return WriteImage(image_, path_); }
-  Image image_;
+  absl::Status Finish() override { return file_->Close(); }
+  std::unique_ptr<ModuleImageRows> file_;
 };
 
 }  // namespace
@@ -208,7 +206,9 @@ absl::StatusOr<std::unique_ptr<ImageRowWriter>> ImageRowWriter::Open(const std::
     if (!w->ok()) return absl::InternalError(absl::StrCat(path, ": cannot write PNG: ", w->why()));
     return w;
   }
-  return std::make_unique<WholeImageRows>(path, width, height);
+  auto file = ModuleImageRows::Open(path, width, height);
+  if (!file.ok()) return file.status();
+  return std::make_unique<ModuleRows>(path, width, height, *std::move(file));
 }
 
 absl::Status ImageRowWriter::Write(int first_row, int rows, const Vec3* pixels) {

@@ -1,8 +1,8 @@
 // An image file written row by row as a frame's strips arrive, so that
 // the writer holds no whole frame where the format allows: .f64 and .pfm
 // (each row put where it goes in the file; PFM stores rows bottom up),
-// .png (libpng's rows, top down). .exr and .jpg go through the image-file
-// module, which takes whole images: their rows are kept until the last.
+// .png (libpng's rows, top down), .exr and .jpg (the image-file module's
+// scanlines, top down).
 // The pixels written are those WriteImage (common/image.h) writes.
 #pragma once
 

@@ -57,41 +57,39 @@ const Box* SlotState::BoxOf(ElementId id) const {
   return it == boxes_.end() ? nullptr : &it->second;
 }
 
-void SlotState::KeepSummaryOnly() {
-  if (summary_only_) return;
-  SetSummary(CBox(), boxes_.size());
+void SlotState::AddRest(const Box& hull, uint64_t count) {
+  if (count == 0) return;
+  rest_box_.Extend(hull);
+  rest_count_ += count;
+  if (!c_box_stale_) c_box_.Extend(hull);
 }
+
+void SlotState::KeepSummaryOnly() { SetSummary(CBox(), size()); }
 
 void SlotState::SetSummary(const Box& c_box, uint64_t count) {
   absl::flat_hash_map<ElementId, Box>().swap(boxes_);
   by_lo_.clear();
   by_hi_.clear();
-  c_box_ = c_box;
+  rest_box_ = count > 0 ? c_box : Box();
+  rest_count_ = count;
+  c_box_ = rest_box_;
   c_box_stale_ = false;
-  summary_only_ = true;
-  summary_count_ = count;
 }
 
 void SlotState::Refill(const std::vector<TreeElement>& elements) {
-  summary_only_ = false;
-  summary_count_ = 0;
-  absl::flat_hash_map<ElementId, Box>().swap(boxes_);
-  by_lo_.clear();
-  by_hi_.clear();
-  c_box_ = Box();
-  c_box_stale_ = false;
+  SetSummary(Box(), 0);
   AcceptBatch(elements);
 }
 
 Interval SlotState::C() const {
-  if (summary_only_) return summary_count_ > 0 ? AxisInterval(c_box_, axis_) : Interval{};
-  if (boxes_.empty()) return {};
-  return {by_lo_.begin()->first, by_hi_.rbegin()->first};
+  Interval c = rest_count_ > 0 ? AxisInterval(rest_box_, axis_) : Interval{};
+  if (!boxes_.empty()) c.Extend({by_lo_.begin()->first, by_hi_.rbegin()->first});
+  return c;
 }
 
 const Box& SlotState::CBox() const {
   if (c_box_stale_) {
-    c_box_ = Box();
+    c_box_ = rest_box_;
     for (const auto& [id, b] : boxes_) c_box_.Extend(b);
     c_box_stale_ = false;
   }
@@ -117,17 +115,18 @@ double SlotState::ChildFill(int side, uint64_t capacity) const {
 }
 
 Interval SlotState::CWithout(ElementId id, const Interval& e) const {
-  if (boxes_.size() <= 1) return {};
+  if (size() <= 1) return {};
+  const Interval rest = rest_count_ > 0 ? AxisInterval(rest_box_, axis_) : Interval{};
   Interval c = C();
   if (by_lo_.begin()->second == id || by_lo_.begin()->first == e.lo) {
     auto it = by_lo_.begin();
     if (it->second == id) ++it;
-    c.lo = it->first;
+    c.lo = std::min(it != by_lo_.end() ? it->first : kInfinity, rest.lo);
   }
   if (by_hi_.rbegin()->second == id || by_hi_.rbegin()->first == e.hi) {
     auto it = by_hi_.rbegin();
     if (it->second == id) ++it;
-    c.hi = it->first;
+    c.hi = std::max(it != by_hi_.rend() ? it->first : -kInfinity, rest.hi);
   }
   return c;
 }
@@ -142,7 +141,7 @@ bool SlotState::MoveKeepsRules(ElementId id, int side) const {
 }
 
 std::optional<SlotState::Move> SlotState::ChooseMove(uint64_t capacity) const {
-  if (boxes_.size() <= capacity) return std::nullopt;
+  if (size() <= capacity || boxes_.empty()) return std::nullopt;
   if (!HasChild(kLeftSide) && !HasChild(kRightSide)) return std::nullopt;
   const int first =
       ChildFill(kLeftSide, capacity) <= ChildFill(kRightSide, capacity) ? kLeftSide : kRightSide;

@@ -38,27 +38,31 @@ class SlotState {
   int axis() const { return axis_; }
   bool HasChild(int side) const { return child_slots_[side] > 0; }
 
-  // Own elements (the C area). Accept, AcceptBatch, Remove, BoxOf,
-  // elements, ChooseMove, SettleOne and Extreme need them held
-  // (!summary_only()).
+  // Own elements (the C area): held one by one, and beside them perhaps a
+  // rest counted only by its hull and count (below). BoxOf, elements and
+  // Extreme see only those held; edits hold them all (Refill).
   void Accept(const TreeElement& e);
   void AcceptBatch(const std::vector<TreeElement>& batch);
   bool Remove(ElementId id);
   const Box* BoxOf(ElementId id) const;
-  size_t size() const { return summary_only_ ? summary_count_ : boxes_.size(); }
+  size_t size() const { return boxes_.size() + rest_count_; }
   const absl::flat_hash_map<ElementId, Box>& elements() const { return boxes_; }
 
-  // The own elements as their hull and count only, without the
-  // per-element map and orders (about 100 bytes an element): what a placed
-  // slot keeps until an edit needs its elements again. C, CBox, MayHold,
-  // Violation and the children's summaries stay as they were.
+  // The rest: own elements known only by their hull of padded boxes and
+  // their count, without the per-element map and orders (about 100 bytes
+  // an element). C, CBox, size, MayHold and Violation count them. A placed
+  // slot keeps all its elements so until an edit needs them; a balancing
+  // one holds only those that moves may reach (node/placement.h).
+  void AddRest(const Box& hull, uint64_t count);
+  // Every element into the rest: what a placed slot keeps.
   void KeepSummaryOnly();
-  // The same, given: a share placed with no balancing to do, whose hull of
-  // padded boxes is `c_box`.
+  // Only a rest: a share placed with no balancing to do.
   void SetSummary(const Box& c_box, uint64_t count);
-  // Holds `elements` again: they must be the ones the summary stood for.
+  // Holds `elements` one by one, and no rest: they must be the ones the
+  // state stood for.
   void Refill(const std::vector<TreeElement>& elements);
-  bool summary_only() const { return summary_only_; }
+  uint64_t rest_count() const { return rest_count_; }
+  bool summary_only() const { return rest_count_ > 0 && boxes_.empty(); }
 
   // C, L, R on the dividing axis. C is exact at all times; L and R are the
   // children's last reported subtree hulls.
@@ -125,8 +129,8 @@ class SlotState {
   absl::btree_set<std::pair<double, ElementId>> by_lo_, by_hi_;
   mutable Box c_box_;
   mutable bool c_box_stale_ = false;
-  bool summary_only_ = false;
-  uint64_t summary_count_ = 0;
+  Box rest_box_;
+  uint64_t rest_count_ = 0;
   Box child_box_[2];
   uint64_t child_count_[2] = {0, 0};
 };

@@ -58,18 +58,22 @@ absl::Status SlotPlacement::CheckKeeps() const {
 absl::Status SlotPlacement::Finish() {
   builder_.reset();  // the vertex map is needed only while elements arrive
   std::vector<bool>().swap(seen_);
+  std::vector<uint32_t> held;
   if (Balances()) {
-    // The share's boxes come from the store a chunk at a time: a list of
-    // them all would cost a third as much again as the share while it
-    // lived.
-    constexpr size_t kChunk = size_t{1} << 16;
-    std::vector<TreeElement> chunk;
-    for (size_t first = 0; first < kept_->size(); first += kChunk) {
-      chunk.clear();
-      for (size_t i = first; i < std::min(kept_->size(), first + kChunk); ++i)
-        chunk.push_back({kept_->id(i), PaddedBox(kept_->Bounds(i))});
-      state_->AcceptBatch(chunk);
+    held = MoveCandidates();
+    // The candidates' boxes one by one, the rest as one hull.
+    std::vector<char> is_held(kept_->size(), 0);
+    std::vector<TreeElement> picked;
+    picked.reserve(held.size());
+    for (uint32_t i : held) {
+      is_held[i] = 1;
+      picked.push_back({kept_->id(i), PaddedBox(kept_->Bounds(i))});
     }
+    state_->AcceptBatch(picked);
+    Box rest;
+    for (size_t i = 0; i < kept_->size(); ++i)
+      if (!is_held[i]) rest.Extend(PaddedBox(kept_->Bounds(i)));
+    state_->AddRest(rest, kept_->size() - held.size());
   } else {
     // Nothing to move: the rules need only the share's hull.
     Box c;
@@ -78,7 +82,7 @@ absl::Status SlotPlacement::Finish() {
   }
   for (int side = 0; side < 2; ++side)
     if (sent_[side] > 0) state_->SetChildSummary(side, sent_box_[side], sent_[side]);
-  TR_RETURN_IF_ERROR(Settle());
+  TR_RETURN_IF_ERROR(Settle(held));
   kept_->ShrinkToFit();
   for (int side = 0; side < 2; ++side)
     if (out_[side].count() > 0 && !Send(side)) return ChildStopped(side);
@@ -96,14 +100,53 @@ bool SlotPlacement::Balances() const {
   return state_->HasChild(kLeftSide) && kept_->size() > limits_.capacity;
 }
 
-absl::Status SlotPlacement::Settle() {
+std::vector<uint32_t> SlotPlacement::MoveCandidates() const {
+  // At most `excess` moves, each taking the least (hi, id) or the greatest
+  // (lo, id) on the axis, and each rule check reading the least (lo, id)
+  // and the greatest (hi, id) of what stays: the excess + 1 first of each
+  // of those four orders hold every element the settling reads, so it
+  // makes the moves it would make holding them all.
+  const size_t n = kept_->size();
+  const size_t k = std::min<size_t>(n, n - limits_.capacity + 1);
+  struct Key {
+    double v;
+    ElementId id;
+    uint32_t entry;
+  };
+  std::vector<Key> keys(n);
+  std::vector<char> pick(n, 0);
+  for (const bool use_hi : {false, true}) {
+    for (uint32_t i = 0; i < n; ++i) {
+      const Box b = PaddedBox(kept_->Bounds(i));
+      keys[i] = {use_hi ? b.hi[axis_] : b.lo[axis_], kept_->id(i), i};
+    }
+    auto less = [](const Key& a, const Key& b) { return a.v < b.v || (a.v == b.v && a.id < b.id); };
+    auto greater = [](const Key& a, const Key& b) {
+      return a.v > b.v || (a.v == b.v && a.id > b.id);
+    };
+    if (k < n) {
+      std::nth_element(keys.begin(), keys.begin() + (k - 1), keys.end(), less);
+      for (size_t j = 0; j < k; ++j) pick[keys[j].entry] = 1;
+      std::nth_element(keys.begin(), keys.begin() + (k - 1), keys.end(), greater);
+      for (size_t j = 0; j < k; ++j) pick[keys[j].entry] = 1;
+    } else {
+      std::fill(pick.begin(), pick.end(), 1);
+    }
+  }
+  std::vector<uint32_t> held;
+  for (uint32_t i = 0; i < n; ++i)
+    if (pick[i]) held.push_back(i);
+  return held;
+}
+
+absl::Status SlotPlacement::Settle(const std::vector<uint32_t>& held) {
   if (!Balances()) return absl::OkStatus();
-  absl::flat_hash_map<ElementId, uint32_t> entry;  // id -> the store's entry
+  absl::flat_hash_map<ElementId, uint32_t> entry;  // id -> the store's entry, of those held
   std::vector<char> moved;
   while (const std::optional<SlotState::Settled> m = state_->SettleOne(limits_.capacity)) {
     if (entry.empty()) {
-      entry.reserve(kept_->size());
-      for (uint32_t i = 0; i < kept_->size(); ++i) entry[kept_->id(i)] = i;
+      entry.reserve(held.size());
+      for (uint32_t i : held) entry[kept_->id(i)] = i;
       moved.assign(kept_->size(), 0);
     }
     const uint32_t i = entry.at(m->element.id);

@@ -73,9 +73,12 @@ class SlotPlacement {
  private:
   absl::Status CheckKeeps() const;
   // Whether the share is above capacity at a slot with children: only then
-  // does the interval state need every element (to choose moves).
+  // does the interval state hold elements one by one (to choose moves).
   bool Balances() const;
-  absl::Status Settle();
+  // The store entries the settling may read, in entry order.
+  std::vector<uint32_t> MoveCandidates() const;
+  // `held`: the entries the state holds one by one.
+  absl::Status Settle(const std::vector<uint32_t>& held);
   static absl::Status ChildStopped(int side);  // UNAVAILABLE naming the side
   bool Send(int side);
 

@@ -20,7 +20,7 @@ std::optional<ElementId> Renumbered(ElementId id, const std::vector<IdRange>& ra
 SlotEdit::SlotEdit(SlotState& state, std::shared_ptr<const SlotGeometry> own)
     : state_(state), own_(std::move(own)) {
   size_ = own_ ? own_->size() : 0;
-  if ((state_.summary_only() || state_.size() == 0) && size_ > 0) {
+  if ((state_.rest_count() > 0 || state_.size() == 0) && size_ > 0) {
     std::vector<TreeElement> fill;
     fill.reserve(size_);
     const ElementStore& st = own_->elements();

@@ -26,7 +26,7 @@ class SlotEdit {
   // `state` is the slot's, changed in place; `own` the slot's intersector
   // now (null = none): its elements and its id lookup. A slot whose state
   // was never filled (a tree of one slot keeps its scene whole) or holds
-  // only its summary (placement leaves it so) gets it filled here.
+  // a rest by its hull (placement leaves it so) gets it filled here.
   SlotEdit(SlotState& state, std::shared_ptr<const SlotGeometry> own);
 
   // Takes the element out when this slot holds it.

@@ -301,7 +301,7 @@ void SlotHost::FillInspection(wire::NodeStatus& out) {
     }
     status->set_id_sum(sum);
     status->set_id_square_sum(squares);
-    if (s.summary_only()) {
+    if (s.rest_count() > 0) {
       Box hull;
       for (size_t i = 0; i < st.size(); ++i) hull.Extend(PaddedBox(st.Bounds(i)));
       matches = st.size() == s.size() &&

@@ -25,7 +25,7 @@ Image RandomImage(int w, int h) {
 TEST(ImageRows, RowsWrittenInStripsReadBackAsTheWholeImage) {
   ScratchDir dir;
   const Image img = RandomImage(37, 29);
-  for (const char* ext : {".f64", ".pfm", ".png", ".exr"}) {
+  for (const char* ext : {".f64", ".pfm", ".png", ".exr", ".jpg"}) {
     SCOPED_TRACE(ext);
     const std::string whole = dir.path() + "/whole" + ext, rows = dir.path() + "/rows" + ext;
     ASSERT_TRUE(WriteImage(img, whole).ok());
