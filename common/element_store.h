@@ -34,6 +34,14 @@ class ElementStore {
     const std::array<uint32_t, 3>& f = faces_[entries_[i].index];
     return {verts_[f[0]], verts_[f[1]], verts_[f[2]]};
   }
+  // Cache hints for exact tests to come: the entry, then (once it is in)
+  // what an analytic element's test reads.
+  void PrefetchEntry(size_t i) const { __builtin_prefetch(&entries_[i]); }
+  void PrefetchAnalytic(size_t i) const {
+    const Entry& e = entries_[i];
+    if (e.kind == ElementKind::kSphere) __builtin_prefetch(&spheres_[e.index]);
+    if (e.kind == ElementKind::kBox) __builtin_prefetch(&boxes_[e.index]);
+  }
   const Vec3& sphere_center(size_t i) const { return spheres_[entries_[i].index].center; }
   double sphere_radius(size_t i) const { return spheres_[entries_[i].index].radius; }
 

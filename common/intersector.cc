@@ -340,9 +340,24 @@ struct ElementIntersector::Lane {
   std::optional<ElementHit> Test(uint32_t entry, ElementId id) const {
     RaySegment r = ray;
     r.tmax = std::min(r.tmax, best_t);
+    if (store->kind(entry) == ElementKind::kSphere)  // the most common analytic test, no Element
+      return IntersectSphereElement(store->sphere_center(entry), store->sphere_radius(entry), id,
+                                    r);
     return IntersectElement(store->Get(entry), id, r);
   }
   bool Beats(double t, ElementId id) const { return t < best_t || (t == best_t && id < best); }
+  // A group's members are far apart in the store: their misses overlap.
+  void Prefetch(absl::Span<const uint32_t> group) const {
+    if (group.size() < 2) return;
+    for (uint32_t member : group) {
+      const uint32_t entry = Current(member);
+      if (entry != EntryView::kGone) store->PrefetchEntry(entry);
+    }
+    for (uint32_t member : group) {
+      const uint32_t entry = Current(member);
+      if (entry != EntryView::kGone) store->PrefetchAnalytic(entry);
+    }
+  }
 };
 
 // Extends Embree's context with the lanes of the query. Embree passes it
@@ -436,9 +451,30 @@ void ElementIntersector::AddAnalytic(const std::vector<uint32_t>& entries) {
   for (uint32_t entry : entries)
     if (elements.kind(entry) != ElementKind::kTriangle) x->analytic_.push_back(entry);
   x->analytic_.shrink_to_fit();
+  if (x->analytic_.size() >= kAnalyticGroupFrom) {
+    // Groups of neighbours: in the order of their centres' Morton codes.
+    Box all;
+    for (uint32_t entry : x->analytic_) all.Extend(elements.Bounds(entry));
+    const Vec3 extent = glm::max(all.hi - all.lo, Vec3(1e-300));
+    std::vector<std::pair<uint64_t, uint32_t>> order(x->analytic_.size());
+    for (size_t i = 0; i < order.size(); ++i) {
+      const Vec3 q = (elements.Bounds(x->analytic_[i]).Center() - all.lo) / extent;
+      uint64_t code = 0;
+      for (int a = 0; a < 3; ++a) {
+        const uint64_t v = static_cast<uint64_t>(std::clamp(q[a], 0.0, 1.0) * 2097151.0);
+        for (int bit = 0; bit < 21; ++bit) code |= ((v >> bit) & 1) << (3 * bit + a);
+      }
+      order[i] = {code, x->analytic_[i]};
+    }
+    std::sort(order.begin(), order.end());
+    for (size_t i = 0; i < order.size(); ++i) x->analytic_[i] = order[i].second;
+    x->analytic_group_ = kAnalyticGroup;
+  }
   if (!x->analytic_.empty()) {
     RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_USER);
-    rtcSetGeometryUserPrimitiveCount(g, static_cast<unsigned>(x->analytic_.size()));
+    rtcSetGeometryUserPrimitiveCount(
+        g,
+        static_cast<unsigned>((x->analytic_.size() + x->analytic_group_ - 1) / x->analytic_group_));
     rtcSetGeometryUserData(g, x);
     rtcSetGeometryBoundsFunction(g, &ElementIntersector::AnalyticBounds, x);
     rtcSetGeometryIntersectFunction(g, &ElementIntersector::AnalyticIntersect);
@@ -535,15 +571,19 @@ void ElementIntersector::TriangleOccludedFilter(const RTCFilterFunctionNArgument
 void ElementIntersector::AnalyticBounds(const RTCBoundsFunctionArguments* args) {
   auto* self = static_cast<const ElementIntersector*>(args->geometryUserPtr);
   HandoffAcquire(self);
-  const Box b = self->elements_->Bounds(self->analytic_[args->primID]);
-  const double m = kCoverMargin * (MaxAbs(b) + self->ray_reach_);
   RTCBounds* o = args->bounds_o;
-  o->lower_x = RoundDown(b.lo.x - m);
-  o->lower_y = RoundDown(b.lo.y - m);
-  o->lower_z = RoundDown(b.lo.z - m);
-  o->upper_x = RoundUp(b.hi.x + m);
-  o->upper_y = RoundUp(b.hi.y + m);
-  o->upper_z = RoundUp(b.hi.z + m);
+  o->lower_x = o->lower_y = o->lower_z = INFINITY;
+  o->upper_x = o->upper_y = o->upper_z = -INFINITY;
+  for (uint32_t entry : self->Group(args->primID)) {
+    const Box b = self->elements_->Bounds(entry);
+    const double m = kCoverMargin * (MaxAbs(b) + self->ray_reach_);
+    o->lower_x = std::min(o->lower_x, RoundDown(b.lo.x - m));
+    o->lower_y = std::min(o->lower_y, RoundDown(b.lo.y - m));
+    o->lower_z = std::min(o->lower_z, RoundDown(b.lo.z - m));
+    o->upper_x = std::max(o->upper_x, RoundUp(b.hi.x + m));
+    o->upper_y = std::max(o->upper_y, RoundUp(b.hi.y + m));
+    o->upper_z = std::max(o->upper_z, RoundUp(b.hi.z + m));
+  }
   HandoffRelease(self);
 }
 
@@ -554,18 +594,21 @@ void ElementIntersector::AnalyticIntersect(const RTCIntersectFunctionNArguments*
   for (unsigned i = 0; i < args->N; ++i) {
     if (args->valid[i] == 0) continue;
     Lane& lane = ctx->lane(ray, args->N, i);
-    const uint32_t entry = lane.Current(lane.self->analytic_[args->primID]);
-    if (entry == EntryView::kGone) continue;
-    const ElementId id = lane.store->id(entry);
-    const auto h = lane.Test(entry, id);
-    if (!h || !lane.Beats(h->t, id)) continue;
-    lane.best_t = h->t;
-    lane.best = id;
-    lane.found = true;
-    RTCRayN_tfar(ray, args->N, i) = lane.CullLimit(h->t);
-    RTCHitN_geomID(hit, args->N, i) = args->geomID;
-    RTCHitN_primID(hit, args->N, i) = args->primID;
-    RTCHitN_u(hit, args->N, i) = RTCHitN_v(hit, args->N, i) = 0;
+    lane.Prefetch(lane.self->Group(args->primID));
+    for (uint32_t member : lane.self->Group(args->primID)) {
+      const uint32_t entry = lane.Current(member);
+      if (entry == EntryView::kGone) continue;
+      const ElementId id = lane.store->id(entry);
+      const auto h = lane.Test(entry, id);
+      if (!h || !lane.Beats(h->t, id)) continue;
+      lane.best_t = h->t;
+      lane.best = id;
+      lane.found = true;
+      RTCRayN_tfar(ray, args->N, i) = lane.CullLimit(h->t);
+      RTCHitN_geomID(hit, args->N, i) = args->geomID;
+      RTCHitN_primID(hit, args->N, i) = args->primID;
+      RTCHitN_u(hit, args->N, i) = RTCHitN_v(hit, args->N, i) = 0;
+    }
   }
 }
 
@@ -574,9 +617,15 @@ void ElementIntersector::AnalyticOccluded(const RTCOccludedFunctionNArguments* a
   for (unsigned i = 0; i < args->N; ++i) {
     if (args->valid[i] == 0) continue;
     const Lane& lane = ctx->lane(args->ray, args->N, i);
-    const uint32_t entry = lane.Current(lane.self->analytic_[args->primID]);
-    if (entry == EntryView::kGone) continue;
-    if (lane.Test(entry, lane.store->id(entry))) RTCRayN_tfar(args->ray, args->N, i) = -INFINITY;
+    lane.Prefetch(lane.self->Group(args->primID));
+    for (uint32_t member : lane.self->Group(args->primID)) {
+      const uint32_t entry = lane.Current(member);
+      if (entry == EntryView::kGone) continue;
+      if (lane.Test(entry, lane.store->id(entry))) {
+        RTCRayN_tfar(args->ray, args->N, i) = -INFINITY;
+        break;
+      }
+    }
   }
 }
 

@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "absl/types/span.h"
 #include "common/element_store.h"
 #include "common/embree_device.h"
 #include "common/geometry.h"
@@ -87,6 +88,15 @@ class ElementIntersector {
                      Hit* out, bool coherent, EntryView view = {}) const;
   void OccludedPacket(const RaySegment* rays, size_t n, bool* blocked, EntryView view = {}) const;
 
+  // Spheres and boxes: Embree's BVH costs about 70 bytes a primitive (1e6
+  // spheres: 71 MB), so from kAnalyticGroupFrom of them on, one Embree
+  // primitive is a group of kAnalyticGroup neighbours (in Morton order)
+  // whose exact tests run one after another. The hits are the same, since
+  // the nearest is decided in (t, id) order; the trace is slower (1e6
+  // spheres: 1.7x), which is why small sets are not grouped.
+  static constexpr size_t kAnalyticGroup = 4;
+  static constexpr size_t kAnalyticGroupFrom = size_t{1} << 18;
+
   size_t size() const { return entry_count_; }
   const Box& bounds() const { return bounds_; }
   // The reach the float margins were made for (given, or derived).
@@ -126,7 +136,16 @@ class ElementIntersector {
   const float* cover_verts_ = nullptr;
   double max_cover_mag_ = 0;
   double cover_slack_ = 0;
-  std::vector<uint32_t> analytic_;  // spheres and boxes: Embree primID -> store entry
+  // Spheres and boxes, by store entry; grouped (kAnalyticGroup) in Morton
+  // order when there are enough.
+  std::vector<uint32_t> analytic_;
+  size_t analytic_group_ = 1;
+  // Embree primID -> its entries.
+  absl::Span<const uint32_t> Group(unsigned prim) const {
+    const size_t first = prim * analytic_group_;
+    return absl::Span<const uint32_t>(analytic_.data() + first,
+                                      std::min(analytic_group_, analytic_.size() - first));
+  }
   double ray_reach_ = 0;
   Box bounds_;
   RTCScene scene_ = nullptr;

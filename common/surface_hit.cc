@@ -25,12 +25,8 @@ std::optional<ElementHit> IntersectElement(const Element& e, ElementId id, const
       if (!h) return std::nullopt;
       return ElementHit{h->t, h->b1, h->b2, 0, false};
     }
-    case ElementKind::kSphere: {
-      if (own && !r.inward) return std::nullopt;
-      auto t = IntersectSphere(r.origin, r.dir, e.v[0], e.radius, r.tmin, r.tmax, /*far_only=*/own);
-      if (!t) return std::nullopt;
-      return ElementHit{*t, 0, 0, 0, false};
-    }
+    case ElementKind::kSphere:
+      return IntersectSphereElement(e.v[0], e.radius, id, r);
     case ElementKind::kBox: {
       if (own && !r.inward) return std::nullopt;
       auto h = IntersectBox(r.origin, r.dir, e.v[0], e.v[1], r.tmin, r.tmax, /*exit_only=*/own);
@@ -39,6 +35,15 @@ std::optional<ElementHit> IntersectElement(const Element& e, ElementId id, const
     }
   }
   return std::nullopt;
+}
+
+std::optional<ElementHit> IntersectSphereElement(const Vec3& center, double radius, ElementId id,
+                                                 const RaySegment& r) {
+  const bool own = id == r.leaves;
+  if (own && !r.inward) return std::nullopt;
+  auto t = IntersectSphere(r.origin, r.dir, center, radius, r.tmin, r.tmax, /*far_only=*/own);
+  if (!t) return std::nullopt;
+  return ElementHit{*t, 0, 0, 0, false};
 }
 
 SurfacePoint MakeSurfacePoint(const Element& e, const Vec3& origin, const Vec3& dir,

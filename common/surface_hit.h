@@ -35,6 +35,9 @@ struct ElementHit {
 
 // The exact hit of `ray` on element `e` (scene id `id`) in (tmin, tmax].
 std::optional<ElementHit> IntersectElement(const Element& e, ElementId id, const RaySegment& ray);
+// The same for a sphere given by its centre and radius (no Element made).
+std::optional<ElementHit> IntersectSphereElement(const Vec3& center, double radius, ElementId id,
+                                                 const RaySegment& ray);
 
 // The surface at a hit: position with a componentwise bound on its
 // rounding error, geometric normal n_g (outward for spheres and boxes), the

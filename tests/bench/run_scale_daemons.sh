@@ -6,7 +6,8 @@
 # results/scale_daemons.csv: wall time from command to image, the
 # coordinator's placement and the phase times, peak resident set of the
 # CLI, the coordinator and every node (VmHWM), bytes per triangle summed
-# over the nodes (over the idle daemons' own), and the largest difference
+# over the nodes (over the idle daemons' own) against the embedded
+# render's (over its render of one sphere), and the largest difference
 # from the embedded image.
 # Usage: tests/bench/run_scale_daemons.sh [BUILD_DIR] [NODES] [NU NV]
 # NODE_MEMORY=512M caps every node (--memory).
@@ -49,6 +50,16 @@ wait 2>/dev/null || true
 pids=()
 /usr/bin/time -f "%M" -o "$work/embedded.rss" "$build/bin/treeray" render "$work/mesh.json" -o "$work/embedded.pfm" \
   --stats "$work/embedded.json" > /dev/null
+# The embedded render of one sphere with the same camera and image: what
+# the embedded bytes per triangle are counted over.
+python3 - "$work" <<'PY'
+import json, sys
+w = sys.argv[1]
+j = json.load(open(f"{w}/mesh.json"))
+j["objects"] = [{"type": "sphere", "center": [0, 0, 0], "radius": 1, "material": j["objects"][0]["material"]}]
+json.dump(j, open(f"{w}/empty.json", "w"))
+PY
+/usr/bin/time -f "%M" -o "$work/empty.rss" "$build/bin/treeray" render "$work/empty.json" -o "$work/empty.pfm" > /dev/null
 
 python3 - "$work" "$nodes" "$wall" "$coord_kb" "$placed" "$base_kb" "${node_kb[@]}" > "$out/scale_daemons.csv" <<'PY'
 import json, struct, sys
@@ -66,11 +77,14 @@ r = json.load(open(f"{work}/remote.json")); e = json.load(open(f"{work}/embedded
 tris = r["elements"]
 cli_kb = int(open(f"{work}/cli.rss").read().split()[-1])
 emb_kb = int(open(f"{work}/embedded.rss").read().split()[-1])
+empty_kb = int(open(f"{work}/empty.rss").read().split()[-1])
+node_per_tri = (sum(node_kb) - int(base_kb)) * 1024 / tris
+emb_per_tri = (emb_kb - empty_kb) * 1024 / tris
 print("triangles,nodes,wall_s,setup_s,trace_s,cli_peak_mb,coordinator_peak_mb,node_peak_mb_max,node_peak_mb_sum,"
-      "node_bytes_per_triangle,embedded_peak_mb,embedded_wall_s,max_abs_diff")
+      "node_bytes_per_triangle,embedded_peak_mb,embedded_bytes_per_triangle,nodes_over_embedded,embedded_wall_s,max_abs_diff")
 print(f"{tris},{nodes},{float(wall):.2f},{r['seconds']['setup']:.2f},{r['seconds']['trace']:.2f},{cli_kb/1024:.0f},"
-      f"{int(coord_kb)/1024:.0f},{max(node_kb)/1024:.0f},{sum(node_kb)/1024:.0f},{(sum(node_kb) - int(base_kb))*1024/tris:.0f},"
-      f"{emb_kb/1024:.0f},{e['seconds']['wall']:.2f},{diff:.3g}")
+      f"{int(coord_kb)/1024:.0f},{max(node_kb)/1024:.0f},{sum(node_kb)/1024:.0f},{node_per_tri:.0f},"
+      f"{emb_kb/1024:.0f},{emb_per_tri:.0f},{node_per_tri / emb_per_tri:.2f},{e['seconds']['wall']:.2f},{diff:.3g}")
 print(f"# coordinator: {placed}", file=sys.stderr)
 PY
 column -s, -t "$out/scale_daemons.csv"

@@ -302,6 +302,70 @@ TEST_F(IntersectorTest, NearestIsTheExactMinimumOnEveryPartition) {
   }
 }
 
+// From ElementIntersector::kAnalyticGroupFrom analytic elements on, one
+// Embree primitive is a group of neighbours. The hits must be those of one
+// primitive per element: the exact minimum in (t, id), ties and coincident
+// copies included, and the same any-hit answers, against the brute force
+// and against a partition into slots too small to group.
+TEST_F(IntersectorTest, GroupedAnalyticElementsHitAsOnePrimitiveEachDoes) {
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> u(-1, 1);
+  auto rv = [&] { return Vec3(u(rng), u(rng), u(rng)); };
+  std::vector<Element> els;
+  const size_t n = ElementIntersector::kAnalyticGroupFrom + 1000;
+  while (els.size() < n) {
+    const Vec3 c = rv();
+    if (els.size() % 10 == 9) {
+      const Vec3 h = Vec3(0.004) + 0.01 * glm::abs(rv());
+      els.push_back(BoxEl(c - h, c + h));
+    } else {
+      els.push_back(Sphere(c, 0.004 + 0.01 * std::abs(u(rng))));
+    }
+    if (els.size() % 50 == 0) els.push_back(els[rng() % els.size()]);  // a coincident copy
+  }
+  std::vector<ElementId> all(els.size());
+  std::iota(all.begin(), all.end(), 0);
+  auto whole = Build(els, all);
+  std::vector<std::vector<ElementId>> parts(3);
+  for (ElementId id : all) parts[rng() % 3].push_back(id);
+  std::vector<std::unique_ptr<ElementIntersector>> slots;
+  for (auto& p : parts) slots.push_back(Build(els, p));
+  int hits = 0;
+  for (int r = 0; r < 160; ++r) {
+    const Vec3 o = 1.5 * rv();
+    Vec3 d = glm::normalize(rv());
+    if (r % 2 == 0) {  // at an element, near its edge as often as not
+      const Box b = els[rng() % els.size()].Bounds();
+      d = glm::normalize(b.Center() + 0.6 * (b.hi - b.lo) * rv() - o);
+    }
+    const RaySegment ray{o, d};
+    double bt = kInfinity;
+    ElementId best = kNoElement;
+    for (ElementId id : all)
+      if (auto h = IntersectElement(els[id], id, ray);
+          h && (h->t < bt || (h->t == bt && id < best)))
+        bt = h->t, best = id;
+    const Hit one = whole->Nearest(ray);
+    Hit chained;
+    for (const auto& s : slots)
+      if (Hit h = s->Nearest(ray, chained.t, chained.element); h.valid()) chained = h;
+    ASSERT_EQ(one.element, best) << "ray " << r;
+    ASSERT_EQ(chained.element, best) << "ray " << r;
+    if (best != kNoElement) {
+      ASSERT_EQ(one.t, bt) << "ray " << r;
+      ++hits;
+    }
+    RaySegment shadow = ray;
+    shadow.tmax = best != kNoElement ? bt : 4;
+    RaySegment open = shadow;
+    open.tmax = std::nextafter(shadow.tmax, 0.0);
+    bool brute = false;
+    for (ElementId id : all) brute = brute || IntersectElement(els[id], id, open).has_value();
+    ASSERT_EQ(whole->Occluded(shadow), brute) << "ray " << r;
+  }
+  EXPECT_GT(hits, 100);
+}
+
 TEST(Slabs, SubnormalDirectionComponentGivesNoNaN) {
   const Box b{Vec3(1, -1, -1), Vec3(2, 1, 1)};
   const Vec3 d(1, 4e-320, 0);  // a unit vector: the subnormal is below its rounding
