@@ -12,6 +12,7 @@
 #include "cli/cli_flags.h"
 #include "cluster/frame_stats.h"
 #include "common/image.h"
+#include "common/process_memory.h"
 
 namespace treeray {
 
@@ -55,6 +56,9 @@ nlohmann::json StatsJson(const FrameResult& r, uint64_t degenerate_dropped, Recu
   // Daemons: the sum of their processes' CPU in the frame; embedded: the
   // one process's (every slot measured it), see coordinator/embedded_cluster.cc.
   j["cpu_seconds"] = r.stats.cpu_seconds;
+  // This process's peak resident set, the image written (the CLI's, with
+  // --coordinator: what a film that follows the strip leaves it).
+  j["peak_resident_bytes"] = ReadProcessMemory().peak_resident_bytes;
   j["cpu_us_per_ray"] = 1e6 * r.stats.cpu_seconds / total_rays;
   // The slots' own thread CPU (their workers and streams): what one slot
   // per machine would spend, and the speedup that would give.

@@ -42,7 +42,7 @@ treeray_test(render_test coordinator/cli_test.cc coordinator/coordinator_test.cc
 add_dependencies(render_test treeray)
 # Real daemons on 127.0.0.1 ephemeral ports.
 treeray_test(cluster_test cluster/cluster_test.cc cluster/edit_cluster_test.cc cluster/security_test.cc cluster/garbage_test.cc
-             cluster/web_view_test.cc cluster/placement_caps_test.cc)
+             cluster/web_view_test.cc cluster/placement_caps_test.cc cluster/film_bounds_test.cc)
 add_dependencies(cluster_test treeray treeray-node treeray-coordinator)
 add_subdirectory(bench)
 

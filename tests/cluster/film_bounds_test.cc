@@ -1,0 +1,76 @@
+// A frame far larger than any film the processes may hold, over real
+// daemons: the coordinator passes the strips on, each node keeps sums
+// only for the strip in flight and the CLI writes rows as they come. The
+// peaks come from /proc (and the CLI's own, from its --stats); no timing.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "tests/testing/local_cluster.h"
+#include "tests/testing/test_support.h"
+
+namespace treeray {
+namespace {
+
+using ::treeray::testing::LocalCluster;
+using ::treeray::testing::RunCli;
+using ::treeray::testing::RunResult;
+using ::treeray::testing::ScratchDir;
+
+uint64_t PeakResident(int pid) {
+  std::ifstream in(absl::StrCat("/proc/", pid, "/status"));
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("VmHWM:", 0) == 0) return std::stoull(line.substr(6)) * 1024;
+  return 0;
+}
+
+TEST(FilmBounds, A4096SquareFrameOverDaemonsStaysWithinTheFilmBounds) {
+  // Shadow memory and redzones are not the processes' own.
+  if (::treeray::testing::kSanitized) GTEST_SKIP() << "peaks are not the processes' own here";
+  ScratchDir dir;
+  // Mostly background (each pixel still goes through every stage), with
+  // a lit sphere in the middle.
+  const std::string scene = dir.Write("ball.json", R"({"image": {"width": 4096, "height": 4096},
+    "camera": {"position": [0, 0, 6], "look_at": [0, 0, 0], "vfov_deg": 40},
+    "render": {"spp": 1},
+    "lights": [{"type": "point", "position": [2, 3, 4], "color": [1, 1, 1]}],
+    "materials": {"red": {"diffuse": [0.8, 0.2, 0.2]}},
+    "objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 0.4, "material": "red"}]})");
+  LocalCluster cluster;
+  ASSERT_TRUE(cluster.Start(3, 1).ok());
+  std::vector<uint64_t> idle;
+  for (int k = 1; k <= 3; ++k) idle.push_back(PeakResident(cluster.Pid(k)));
+  const uint64_t coordinator_idle = PeakResident(cluster.CoordinatorPid());
+  const RunResult r =
+      RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/ball.png --stats ", dir.path(),
+                          "/stats.json --coordinator ", cluster.coordinator()));
+  ASSERT_EQ(r.exit_code, 0) << r.output << cluster.Log(0);
+  constexpr uint64_t kMiB = uint64_t{1} << 20, kPixels = uint64_t{4096} * 4096;
+  const uint64_t coordinator = PeakResident(cluster.CoordinatorPid());
+  std::printf("coordinator: peak %.1f MB (idle %.1f MB)\n", coordinator / 1048576.0,
+              coordinator_idle / 1048576.0);
+  EXPECT_LE(coordinator, 200 * kMiB) << "the coordinator held more than strips";
+  for (int k = 1; k <= 3; ++k) {
+    const uint64_t peak = PeakResident(cluster.Pid(k));
+    std::printf("slot %d: peak %.1f MB, %.1f MB over its idle\n", k, peak / 1048576.0,
+                (peak - idle[k - 1]) / 1048576.0);
+    EXPECT_LE(peak - idle[k - 1], 64 * kMiB) << "slot " << k << " held more than a strip's film";
+  }
+  std::ifstream stats(dir.path() + "/stats.json");
+  const nlohmann::json j = nlohmann::json::parse(stats, nullptr, /*allow_exceptions=*/false);
+  ASSERT_TRUE(j.is_object() && j.contains("peak_resident_bytes"));
+  const uint64_t cli = j["peak_resident_bytes"].get<uint64_t>();
+  std::printf("CLI: peak %.1f MB, %.2f B/pixel\n", cli / 1048576.0,
+              static_cast<double>(cli) / kPixels);
+  EXPECT_GT(cli, 0u);
+  EXPECT_LE(cli, 16 * kPixels + 100 * kMiB) << "the CLI held more than rows";
+  EXPECT_TRUE(cluster.Stop());
+}
+
+}  // namespace
+}  // namespace treeray
