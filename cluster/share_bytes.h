@@ -7,11 +7,15 @@
 
 namespace treeray {
 
-// What a slot holds per element it keeps (its store, interval state and
-// Embree BVH), measured on the 16.8M-triangle displaced mesh over 15
-// daemons (tests/bench/run_scale_daemons.sh). Elements passing through a
-// slot cost it only the window below.
-inline constexpr uint64_t kKeptBytesPerElement = 320;
+// What a slot holds per element it keeps (its store, Embree's covers and
+// BVH, the balancing's candidates while it settles): on the 16.8M-triangle
+// displaced mesh over 15 daemons (tests/bench/run_scale_daemons.sh) each
+// slot's peak over its idle came to 147-172 bytes per element kept, the
+// root's window included; 320 while every slot kept an interval state
+// per element. Elements passing through a slot cost it only the window
+// below. Triangles cut into several covers (slivers, huge ones near the
+// camera) cost more than this counts.
+inline constexpr uint64_t kKeptBytesPerElement = 180;
 
 // What a frame's exact sums take per pixel where they are held
 // (common/exact_sum.h: three 128-bit sums).
