@@ -113,24 +113,23 @@ std::vector<uint32_t> SlotPlacement::MoveCandidates() const {
     ElementId id;
     uint32_t entry;
   };
-  std::vector<Key> keys(n);
-  std::vector<char> pick(n, 0);
-  for (const bool use_hi : {false, true}) {
-    for (uint32_t i = 0; i < n; ++i) {
-      const Box b = PaddedBox(kept_->Bounds(i));
-      keys[i] = {use_hi ? b.hi[axis_] : b.lo[axis_], kept_->id(i), i};
-    }
-    auto less = [](const Key& a, const Key& b) { return a.v < b.v || (a.v == b.v && a.id < b.id); };
-    auto greater = [](const Key& a, const Key& b) {
-      return a.v > b.v || (a.v == b.v && a.id > b.id);
-    };
-    if (k < n) {
-      std::nth_element(keys.begin(), keys.begin() + (k - 1), keys.end(), less);
-      for (size_t j = 0; j < k; ++j) pick[keys[j].entry] = 1;
-      std::nth_element(keys.begin(), keys.begin() + (k - 1), keys.end(), greater);
-      for (size_t j = 0; j < k; ++j) pick[keys[j].entry] = 1;
-    } else {
-      std::fill(pick.begin(), pick.end(), 1);
+  std::vector<Key> lo(n), hi(n);
+  for (uint32_t i = 0; i < n; ++i) {
+    const Box b = PaddedBox(kept_->Bounds(i));
+    lo[i] = {b.lo[axis_], kept_->id(i), i};
+    hi[i] = {b.hi[axis_], kept_->id(i), i};
+  }
+  auto less = [](const Key& a, const Key& b) { return a.v < b.v || (a.v == b.v && a.id < b.id); };
+  auto greater = [](const Key& a, const Key& b) {
+    return a.v > b.v || (a.v == b.v && a.id > b.id);
+  };
+  std::vector<char> pick(n, k < n ? 0 : 1);
+  if (k < n) {
+    for (std::vector<Key>* keys : {&lo, &hi}) {
+      std::nth_element(keys->begin(), keys->begin() + (k - 1), keys->end(), less);
+      for (size_t j = 0; j < k; ++j) pick[(*keys)[j].entry] = 1;
+      std::nth_element(keys->begin(), keys->begin() + (k - 1), keys->end(), greater);
+      for (size_t j = 0; j < k; ++j) pick[(*keys)[j].entry] = 1;
     }
   }
   std::vector<uint32_t> held;

@@ -17,17 +17,10 @@ namespace treeray {
 namespace {
 
 using ::treeray::testing::LocalCluster;
+using ::treeray::testing::PeakResidentBytes;
 using ::treeray::testing::RunCli;
 using ::treeray::testing::RunResult;
 using ::treeray::testing::ScratchDir;
-
-uint64_t PeakResident(int pid) {
-  std::ifstream in(absl::StrCat("/proc/", pid, "/status"));
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmHWM:", 0) == 0) return std::stoull(line.substr(6)) * 1024;
-  return 0;
-}
 
 TEST(FilmBounds, A4096SquareFrameOverDaemonsStaysWithinTheFilmBounds) {
   // Shadow memory and redzones are not the processes' own.
@@ -44,19 +37,19 @@ TEST(FilmBounds, A4096SquareFrameOverDaemonsStaysWithinTheFilmBounds) {
   LocalCluster cluster;
   ASSERT_TRUE(cluster.Start(3, 1).ok());
   std::vector<uint64_t> idle;
-  for (int k = 1; k <= 3; ++k) idle.push_back(PeakResident(cluster.Pid(k)));
-  const uint64_t coordinator_idle = PeakResident(cluster.CoordinatorPid());
+  for (int k = 1; k <= 3; ++k) idle.push_back(PeakResidentBytes(cluster.Pid(k)));
+  const uint64_t coordinator_idle = PeakResidentBytes(cluster.CoordinatorPid());
   const RunResult r =
       RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/ball.png --stats ", dir.path(),
                           "/stats.json --coordinator ", cluster.coordinator()));
   ASSERT_EQ(r.exit_code, 0) << r.output << cluster.Log(0);
   constexpr uint64_t kMiB = uint64_t{1} << 20, kPixels = uint64_t{4096} * 4096;
-  const uint64_t coordinator = PeakResident(cluster.CoordinatorPid());
+  const uint64_t coordinator = PeakResidentBytes(cluster.CoordinatorPid());
   std::printf("coordinator: peak %.1f MB (idle %.1f MB)\n", coordinator / 1048576.0,
               coordinator_idle / 1048576.0);
   EXPECT_LE(coordinator, 200 * kMiB) << "the coordinator held more than strips";
   for (int k = 1; k <= 3; ++k) {
-    const uint64_t peak = PeakResident(cluster.Pid(k));
+    const uint64_t peak = PeakResidentBytes(cluster.Pid(k));
     std::printf("slot %d: peak %.1f MB, %.1f MB over its idle\n", k, peak / 1048576.0,
                 (peak - idle[k - 1]) / 1048576.0);
     EXPECT_LE(peak - idle[k - 1], 64 * kMiB) << "slot " << k << " held more than a strip's film";

@@ -18,18 +18,10 @@ namespace treeray {
 namespace {
 
 using ::treeray::testing::LocalCluster;
+using ::treeray::testing::PeakResidentBytes;
 using ::treeray::testing::RunCli;
 using ::treeray::testing::RunResult;
 using ::treeray::testing::ScratchDir;
-
-// A process's peak resident set (VmHWM) in bytes; 0 when unreadable.
-uint64_t PeakResident(int pid) {
-  std::ifstream in(absl::StrCat("/proc/", pid, "/status"));
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmHWM:", 0) == 0) return std::stoull(line.substr(6)) * 1024;
-  return 0;
-}
 
 TEST(PlacementCaps, AMeshNoNodeCouldHoldPlacesUnderCapsAndRendersBitIdentical) {
   ScratchDir dir;
@@ -47,11 +39,11 @@ TEST(PlacementCaps, AMeshNoNodeCouldHoldPlacesUnderCapsAndRendersBitIdentical) {
   {
     LocalCluster single;
     ASSERT_TRUE(single.Start(1, 1).ok());
-    const uint64_t idle = PeakResident(single.Pid(1));
+    const uint64_t idle = PeakResidentBytes(single.Pid(1));
     const RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(),
                                             "/single.pfm --coordinator ", single.coordinator()));
     ASSERT_EQ(r.exit_code, 0) << r.output;
-    one_node = PeakResident(single.Pid(1)) - idle;
+    one_node = PeakResidentBytes(single.Pid(1)) - idle;
     EXPECT_TRUE(single.Stop());
   }
   // Each of seven nodes gets two fifths of it: no node could hold the
@@ -64,7 +56,7 @@ TEST(PlacementCaps, AMeshNoNodeCouldHoldPlacesUnderCapsAndRendersBitIdentical) {
   for (int k = 1; k <= 7; ++k) cluster.SetNodeArgs(k, {"--memory", std::to_string(cap)});
   ASSERT_TRUE(cluster.Start(7, 1).ok());
   std::vector<uint64_t> idle;
-  for (int k = 1; k <= 7; ++k) idle.push_back(PeakResident(cluster.Pid(k)));
+  for (int k = 1; k <= 7; ++k) idle.push_back(PeakResidentBytes(cluster.Pid(k)));
 
   const RunResult remote = RunCli(absl::StrCat(
       "render ", scene, " -o ", dir.path(), "/remote.f64 --coordinator ", cluster.coordinator()));
@@ -83,7 +75,7 @@ TEST(PlacementCaps, AMeshNoNodeCouldHoldPlacesUnderCapsAndRendersBitIdentical) {
       RunCli(absl::StrCat("status --check --coordinator ", cluster.coordinator()));
   EXPECT_EQ(status.exit_code, 0) << status.output;
   for (int k = 1; k <= 7; ++k) {
-    const uint64_t peak = PeakResident(cluster.Pid(k));
+    const uint64_t peak = PeakResidentBytes(cluster.Pid(k));
     ASSERT_GT(peak, 0u);
     std::printf(
         "slot %d: peak %.1f MB, %.1f MB over its idle %.1f MB; cap %.1f MB (one node: %.1f MB)\n",

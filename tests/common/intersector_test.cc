@@ -226,6 +226,27 @@ TEST_F(IntersectorTest, ConvexElementsLeftOutwardAreNotHitAgain) {
 // minimum of the exact element test over all elements, whether the
 // elements sit in one intersector or are split over several and the best
 // is passed along (as a packet carries it from slot to slot).
+// The brute force the intersector must equal: the nearest hit of `ray`
+// over elements `ids` in (t, id) order, and whether any lies on the open
+// interval (tmin, tmax).
+Hit BruteNearest(const std::vector<Element>& els, const std::vector<ElementId>& ids,
+                 const RaySegment& ray) {
+  Hit best;
+  for (ElementId id : ids)
+    if (auto h = IntersectElement(els[id], id, ray);
+        h && (h->t < best.t || (h->t == best.t && id < best.element)))
+      best = Hit{h->t, id};
+  return best;
+}
+bool BruteOccluded(const std::vector<Element>& els, const std::vector<ElementId>& ids,
+                   const RaySegment& shadow) {
+  RaySegment open = shadow;
+  open.tmax = std::nextafter(shadow.tmax, 0.0);
+  for (ElementId id : ids)
+    if (IntersectElement(els[id], id, open)) return true;
+  return false;
+}
+
 TEST_F(IntersectorTest, NearestIsTheExactMinimumOnEveryPartition) {
   std::mt19937 rng(11);
   std::uniform_real_distribution<double> u(-1, 1);
@@ -270,12 +291,9 @@ TEST_F(IntersectorTest, NearestIsTheExactMinimumOnEveryPartition) {
         d = glm::normalize(b.Center() + 0.6 * (b.hi - b.lo) * rv() - o);
       }
       RaySegment ray{o, d};
-      double bt = kInfinity;
-      ElementId best = kNoElement;
-      for (ElementId id : all)
-        if (auto h = IntersectElement(els[id], id, ray);
-            h && (h->t < bt || (h->t == bt && id < best)))
-          bt = h->t, best = id;
+      const Hit brute_hit = BruteNearest(els, all, ray);
+      const double bt = brute_hit.t;
+      const ElementId best = brute_hit.element;
       const Hit one = whole->Nearest(ray);
       Hit chained;
       for (const auto& s : slots)
@@ -291,10 +309,7 @@ TEST_F(IntersectorTest, NearestIsTheExactMinimumOnEveryPartition) {
       shadow.tmax = best != kNoElement ? bt : 10 * scale;
       bool any = false;
       for (const auto& s : slots) any = any || s->Occluded(shadow);
-      bool brute = false;
-      RaySegment open = shadow;
-      open.tmax = std::nextafter(shadow.tmax, 0.0);
-      for (ElementId id : all) brute = brute || IntersectElement(els[id], id, open).has_value();
+      const bool brute = BruteOccluded(els, all, shadow);
       ASSERT_EQ(any, brute) << "scale " << scale << " ray " << r;
       ASSERT_EQ(whole->Occluded(shadow), brute) << "scale " << scale << " ray " << r;
     }
@@ -339,12 +354,9 @@ TEST_F(IntersectorTest, GroupedAnalyticElementsHitAsOnePrimitiveEachDoes) {
       d = glm::normalize(b.Center() + 0.6 * (b.hi - b.lo) * rv() - o);
     }
     const RaySegment ray{o, d};
-    double bt = kInfinity;
-    ElementId best = kNoElement;
-    for (ElementId id : all)
-      if (auto h = IntersectElement(els[id], id, ray);
-          h && (h->t < bt || (h->t == bt && id < best)))
-        bt = h->t, best = id;
+    const Hit brute_hit = BruteNearest(els, all, ray);
+    const double bt = brute_hit.t;
+    const ElementId best = brute_hit.element;
     const Hit one = whole->Nearest(ray);
     Hit chained;
     for (const auto& s : slots)
@@ -357,11 +369,7 @@ TEST_F(IntersectorTest, GroupedAnalyticElementsHitAsOnePrimitiveEachDoes) {
     }
     RaySegment shadow = ray;
     shadow.tmax = best != kNoElement ? bt : 4;
-    RaySegment open = shadow;
-    open.tmax = std::nextafter(shadow.tmax, 0.0);
-    bool brute = false;
-    for (ElementId id : all) brute = brute || IntersectElement(els[id], id, open).has_value();
-    ASSERT_EQ(whole->Occluded(shadow), brute) << "ray " << r;
+    ASSERT_EQ(whole->Occluded(shadow), BruteOccluded(els, all, shadow)) << "ray " << r;
   }
   EXPECT_GT(hits, 100);
 }

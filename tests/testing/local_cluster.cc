@@ -214,4 +214,12 @@ std::string LocalCluster::Log(int slot) const {
   return ReadAll(slot == 0 ? coord_.log : nodes_[slot - 1].log);
 }
 
+uint64_t PeakResidentBytes(int pid) {
+  std::ifstream in(absl::StrCat("/proc/", pid, "/status"));
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("VmHWM:", 0) == 0) return std::stoull(line.substr(6)) * 1024;
+  return 0;
+}
+
 }  // namespace treeray::testing

@@ -86,4 +86,8 @@ class LocalCluster {
   int starts_ = 0;
 };
 
+// A process's peak resident set (VmHWM from /proc) in bytes; 0 when
+// unreadable.
+uint64_t PeakResidentBytes(int pid);
+
 }  // namespace treeray::testing
