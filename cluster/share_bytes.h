@@ -28,4 +28,17 @@ inline constexpr uint64_t PlacementWindowBytes(uint64_t memory) {
   return std::min<uint64_t>(uint64_t{64} << 20, memory / 8);
 }
 
+// What a slot takes whatever its share: its threads' stacks, its streams'
+// buffers, Embree's device. Measured as the peak over the idle of each of
+// seven daemons placing and rendering three spheres at 16 x 16: 2.2-3.2 MB.
+inline constexpr uint64_t kSlotFixedBytes = uint64_t{4} << 20;
+
+// What a node's share may take of its --memory: the rest less the window
+// and the fixed part. A memory that leaves nothing leaves 1 byte, so that
+// any element is refused rather than the limit read as "none".
+inline constexpr uint64_t ShareRoomBytes(uint64_t memory) {
+  const uint64_t other = PlacementWindowBytes(memory) + kSlotFixedBytes;
+  return memory > other ? memory - other : 1;
+}
+
 }  // namespace treeray

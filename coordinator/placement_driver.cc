@@ -43,10 +43,10 @@ absl::Status PlacementDriver::EnsurePlaced(const std::vector<wire::NodeService::
 
 absl::Status PlacementDriver::CheckFits(uint64_t elements,
                                         const std::vector<Member>& members) const {
-  uint64_t memory = 0;  // the nodes' together
+  uint64_t memory = 0;  // what the nodes' shares may take together
   bool all_said = true;
   for (const Member& m : members) {
-    memory += std::min<uint64_t>(m.memory_bytes, uint64_t{1} << 56);  // no sum overflows
+    memory += ShareRoomBytes(std::min<uint64_t>(m.memory_bytes, uint64_t{1} << 56));  // no overflow
     all_said &= m.memory_bytes > 0;
   }
   // A scene the whole cluster cannot keep fails before anything moves;
@@ -57,7 +57,8 @@ absl::Status PlacementDriver::CheckFits(uint64_t elements,
     return absl::ResourceExhaustedError(absl::StrCat(
         "place: the scene does not fit the cluster: ", elements, " elements need about ", need,
         " bytes (", kKeptBytesPerElement, " per element); its ", members.size(), " nodes have ",
-        memory, " together: ", need - memory, " bytes short"));
+        memory, " for them together (their --memory less each one's placement window and ",
+        kSlotFixedBytes, " fixed): ", need - memory, " bytes short"));
   }
   return absl::OkStatus();
 }
@@ -68,7 +69,7 @@ absl::Status PlacementDriver::CheckShares(const PlacementPlan& plan,
     const uint64_t memory = members[k - 1].memory_bytes;
     if (memory == 0) continue;  // the node did not say
     const uint64_t window = PlacementWindowBytes(memory);
-    const uint64_t has = memory - window;
+    const uint64_t has = ShareRoomBytes(memory);
     const uint64_t share = plan.expected_share(k);
     if (share <= has / kKeptBytesPerElement) continue;
     const uint64_t need = share * kKeptBytesPerElement;
@@ -76,7 +77,8 @@ absl::Status PlacementDriver::CheckShares(const PlacementPlan& plan,
         absl::StrCat("place: ", members_.Where(k), " does not fit its share: about ", share,
                      " elements need about ", need, " bytes (", kKeptBytesPerElement,
                      " per element); it has ", has, " for them (--memory ", memory,
-                     " less the placement window ", window, "): ", need - has, " bytes short"));
+                     " less the placement window ", window, " and ", kSlotFixedBytes,
+                     " fixed): ", need - has, " bytes short"));
   }
   return absl::OkStatus();
 }

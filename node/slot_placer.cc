@@ -91,11 +91,9 @@ absl::Status SlotPlacer::Place(const std::function<bool(wire::ElementBatch*)>& n
                         absl::StrCat(where, "slot ", c.slot, " at ", c.address, ": ",
                                      st.ok() ? "ended the stream early" : st.error_message()));
   };
-  const uint64_t memory = slot_.memory_bytes();
-  const uint64_t window = PlacementWindowBytes(memory);
   SlotPlacement placement(
       {cfg->slot, cfg->slot_count, cfg->capacity, cfg->element_count, cfg->materials.size(),
-       cfg->split, memory > window ? memory - window : 1},
+       cfg->split, ShareRoomBytes(slot_.memory_bytes())},
       [&children, &stopped](int side, wire::ElementBatch&& batch) {
         if (children[side].writer->Write(batch)) return true;
         stopped = side;

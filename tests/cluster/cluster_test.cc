@@ -508,14 +508,15 @@ TEST(ClusterCapacity, ARootThatCannotHoldItsShareIsRefusedBeforeAnythingMoves) {
 
 TEST(ClusterCapacity, SceneBeyondTheClustersMemoryFailsBeforePlacement) {
   LocalCluster cluster;
-  for (int k = 1; k <= 3; ++k) cluster.SetNodeArgs(k, {"--memory", "2M"});
+  for (int k = 1; k <= 3; ++k) cluster.SetNodeArgs(k, {"--memory", "6M"});
   ASSERT_TRUE(cluster.Start(3, 1).ok());
   ScratchDir dir;
   RunResult r = RunCli(absl::StrCat("render ", ScenePath("bunny.json"), " -o ", dir.path(),
                                     "/a.f64 --coordinator ", cluster.coordinator()));
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("does not fit the cluster"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("6291456 together"), std::string::npos) << r.output;
+  // Each node's 6M less its window (768K) and a slot's fixed 4M.
+  EXPECT_NE(r.output.find("3932160 for them together"), std::string::npos) << r.output;
   for (int k = 1; k <= 3; ++k)
     EXPECT_EQ(cluster.Log(k).find("placed:"), std::string::npos) << cluster.Log(k);
   EXPECT_TRUE(cluster.Stop());

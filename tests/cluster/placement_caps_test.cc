@@ -47,10 +47,10 @@ TEST(PlacementCaps, AMeshNoNodeCouldHoldPlacesUnderCapsAndRendersBitIdentical) {
     EXPECT_TRUE(single.Stop());
   }
   // Each of seven nodes gets two fifths of it: no node could hold the
-  // scene. (It was a quarter until one node's need fell from 101 MB to 61
-  // (its triangle covers are no longer held twice while they are made);
-  // a slot's fixed part, its threads, streams, window and frame buffers
-  // at 6-10 MB, no longer fits in a quarter of that.)
+  // scene. (Not a quarter: that leaves each node 15 MB, of which its
+  // window takes 1.9 and a slot's fixed part 4 (cluster/share_bytes.h),
+  // and the 43k elements of its share 7.7 at 180 B each. The model is then
+  // within 1 MB of the peaks, and a node went 0.1 MB past its cap.)
   const uint64_t cap = one_node * 2 / 5;
   LocalCluster cluster;
   for (int k = 1; k <= 7; ++k) cluster.SetNodeArgs(k, {"--memory", std::to_string(cap)});
