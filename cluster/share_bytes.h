@@ -17,6 +17,11 @@ namespace treeray {
 // camera) cost more than this counts.
 inline constexpr uint64_t kKeptBytesPerElement = 180;
 
+// What a slot's interval state takes per element while it is filled (an
+// edit at the slot fills it; placement keeps only a hull): the boxes by
+// id in a hash map and two ordered sets of ends.
+inline constexpr uint64_t kStateBytesPerElement = 128;
+
 // What a frame's exact sums take per pixel where they are held
 // (common/exact_sum.h: three 128-bit sums).
 inline constexpr uint64_t kFilmBytesPerPixel = 64;

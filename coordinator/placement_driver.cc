@@ -73,12 +73,11 @@ absl::Status PlacementDriver::CheckShares(const PlacementPlan& plan,
     const uint64_t share = plan.expected_share(k);
     if (share <= has / kKeptBytesPerElement) continue;
     const uint64_t need = share * kKeptBytesPerElement;
-    return absl::ResourceExhaustedError(
-        absl::StrCat("place: ", members_.Where(k), " does not fit its share: about ", share,
-                     " elements need about ", need, " bytes (", kKeptBytesPerElement,
-                     " per element); it has ", has, " for them (--memory ", memory,
-                     " less the placement window ", window, " and ", kSlotFixedBytes,
-                     " fixed): ", need - has, " bytes short"));
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "place: ", members_.Where(k), " does not fit its share: about ", share,
+        " elements need about ", need, " bytes (", kKeptBytesPerElement, " per element); it has ",
+        has, " for them (--memory ", memory, " less the placement window ", window, " and ",
+        kSlotFixedBytes, " fixed): ", need - has, " bytes short"));
   }
   return absl::OkStatus();
 }

@@ -52,7 +52,8 @@ absl::Status SlotPlacement::CheckKeeps() const {
   return absl::ResourceExhaustedError(absl::StrCat(
       "does not fit: its share reached ", count, " elements, about ", need, " bytes (",
       kKeptBytesPerElement, " per element), and it has ", limit,
-      " for its share (--memory less the placement window and a slot's fixed part): ", need - limit, " bytes short"));
+      " for its share (--memory less the placement window and a slot's fixed part): ", need - limit,
+      " bytes short"));
 }
 
 absl::Status SlotPlacement::Finish() {

@@ -17,10 +17,15 @@ std::optional<ElementId> Renumbered(ElementId id, const std::vector<IdRange>& ra
   return it->to + (id - it->first);
 }
 
+size_t SlotEdit::Fills(const SlotState& state, const SlotGeometry* own) {
+  const size_t held = own ? own->size() : 0;
+  return state.rest_count() > 0 || state.size() == 0 ? held : 0;
+}
+
 SlotEdit::SlotEdit(SlotState& state, std::shared_ptr<const SlotGeometry> own)
     : state_(state), own_(std::move(own)) {
   size_ = own_ ? own_->size() : 0;
-  if ((state_.rest_count() > 0 || state_.size() == 0) && size_ > 0) {
+  if (Fills(state_, own_.get()) > 0) {
     std::vector<TreeElement> fill;
     fill.reserve(size_);
     const ElementStore& st = own_->elements();

@@ -28,6 +28,9 @@ class SlotEdit {
   // was never filled (a tree of one slot keeps its scene whole) or holds
   // a rest by its hull (placement leaves it so) gets it filled here.
   SlotEdit(SlotState& state, std::shared_ptr<const SlotGeometry> own);
+  // Whether SlotEdit(state, own) fills the state: how many elements it
+  // then adds (0: none).
+  static size_t Fills(const SlotState& state, const SlotGeometry* own);
 
   // Takes the element out when this slot holds it.
   bool Remove(ElementId id);

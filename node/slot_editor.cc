@@ -12,7 +12,9 @@
 #include "absl/strings/str_cat.h"
 #include "cluster/grpc_status.h"
 #include "cluster/scene_wire.h"
+#include "cluster/share_bytes.h"
 #include "common/interval_rules.h"
+#include "common/status_macros.h"
 #include "node/slot_edit.h"
 
 namespace treeray {
@@ -43,10 +45,29 @@ void Summarize(const SlotState& state, wire::SlotSummary& out) {
   out.set_subtree_elements(state.SubtreeCount());
 }
 
+// An edit's next step at the slot takes about `per_element` bytes for each
+// of `elements` more than the node holds now (what the slot had before
+// the edit stays alive until it ends). It goes ahead only where --memory
+// leaves that much; a refusal fails the edit, which the coordinator then
+// places again, whole, under the same caps.
+absl::Status CheckRoom(SlotHost& slot, const std::string& where, const char* step,
+                       uint64_t per_element, uint64_t elements) {
+  const uint64_t memory = slot.memory_bytes(), used = slot.UsedBytes();
+  const uint64_t has = memory > used ? memory - used : 0;
+  const uint64_t need = per_element * elements;
+  if (need <= has) return absl::OkStatus();
+  return absl::ResourceExhaustedError(
+      absl::StrCat(where, "does not fit: ", step, " needs about ", need, " bytes (", per_element,
+                   " for each of ", elements, " elements), and --memory ", memory, " leaves ", has,
+                   " over what the node holds now: ", need - has, " bytes short"));
+}
+
 // The slot's geometry after `edit` (SlotGeometry::Edited over its store now).
 absl::StatusOr<std::shared_ptr<const SlotGeometry>> BuildFor(SlotHost& slot,
                                                              const SlotHost::EditHold& hold,
                                                              const SlotEdit& edit) {
+  TR_RETURN_IF_ERROR(CheckRoom(slot, hold.where, "building its geometry again",
+                               kKeptBytesPerElement, hold.state->size()));
   const std::shared_ptr<const SlotHost::Config>& cfg =
       hold.new_config ? hold.new_config : hold.config;
   const ShadingContext shading{&cfg->materials, &cfg->lights, RenderSettings{}};
@@ -87,6 +108,14 @@ class EditScope {
       return;
     }
     hold_.emplace(*std::move(held));
+    const size_t fills = SlotEdit::Fills(*hold_->state, hold_->geometry.get());
+    status_ =
+        CheckRoom(slot, hold_->where, "filling its interval state", kStateBytesPerElement, fills);
+    if (!status_.ok()) {
+      (void)slot.ReleaseEdit(*hold_, hold_->geometry, /*changed=*/false);  // as it was
+      hold_.reset();
+      return;
+    }
     edit_.emplace(*hold_->state, hold_->geometry);
   }
   // Not OK when the slot could not be held (nothing else may be used).

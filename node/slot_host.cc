@@ -1,8 +1,10 @@
 #include "node/slot_host.h"
 
+#include <malloc.h>
 #include <unistd.h>
 
 #include <cmath>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "cluster/scene_wire.h"
@@ -58,7 +60,7 @@ void SlotHost::WorkerLoop(int worker) {
       seen = frame_generation_;
       f = latest_;
     }
-    f->Work(worker, rays_handled_);
+    if (f) f->Work(worker, rays_handled_);
   }
 }
 
@@ -106,21 +108,41 @@ absl::Status SlotHost::Configure(const wire::NodeConfig& config) {
       return absl::InvalidArgumentError(
           absl::StrCat("configure: slot ", cfg->slot, ": ", st.message()));
   }
-  std::shared_ptr<FrameTracer> old;
+  std::shared_ptr<FrameTracer> old, last;
   {
     absl::MutexLock lock(&mu_);
     old = std::move(frame_);
   }
   if (old) CloseFrame(old);
-  absl::MutexLock lock(&mu_);
-  config_ = cfg;
-  config_slot_.store(cfg->slot);
-  placement_taken_ = false;
-  state_ = std::make_unique<SlotState>(cfg->slot, cfg->slot_count);
-  geometry_.reset();
-  copies_.reset();
-  peers_.clear();
-  peers_.resize(cfg->slot_count + 1);
+  std::unique_ptr<SlotState> old_state;
+  std::shared_ptr<const SlotGeometry> old_geometry;
+  std::shared_ptr<const SlotCopies> old_copies;
+  {
+    absl::MutexLock lock(&mu_);
+    config_ = cfg;
+    config_slot_.store(cfg->slot);
+    placement_taken_ = false;
+    old_state = std::exchange(state_, std::make_unique<SlotState>(cfg->slot, cfg->slot_count));
+    old_geometry = std::move(geometry_);
+    old_copies = std::move(copies_);
+    // Every frame started is closed by now, and every worker has left it
+    // (FrameTracer::Close waits for them): the last one, with its
+    // geometry and sums, need not outlive the tree it traced.
+    last = std::move(latest_);
+    peers_.clear();
+    peers_.resize(cfg->slot_count + 1);
+  }
+  // The tree before goes before the next one arrives, and its memory back
+  // to the system: glibc keeps what a thread's arena freed, and the next
+  // placement's handler may allocate from another (a node placed again,
+  // after an edit it had no room for, would hold both).
+  const bool held = old_geometry != nullptr;
+  old.reset();
+  last.reset();
+  old_state.reset();
+  old_geometry.reset();
+  old_copies.reset();
+  if (held) malloc_trim(0);
   if (options_.log)
     LogF("treeray-node", "slot %u of %u configured (scene version %llu)\n", cfg->slot,
          cfg->slot_count, static_cast<unsigned long long>(cfg->scene_version));

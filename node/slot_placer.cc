@@ -1,5 +1,7 @@
 #include "node/slot_placer.h"
 
+#include <malloc.h>
+
 #include <chrono>
 #include <string>
 #include <vector>
@@ -91,14 +93,13 @@ absl::Status SlotPlacer::Place(const std::function<bool(wire::ElementBatch*)>& n
                         absl::StrCat(where, "slot ", c.slot, " at ", c.address, ": ",
                                      st.ok() ? "ended the stream early" : st.error_message()));
   };
-  SlotPlacement placement(
-      {cfg->slot, cfg->slot_count, cfg->capacity, cfg->element_count, cfg->materials.size(),
-       cfg->split, ShareRoomBytes(slot_.memory_bytes())},
-      [&children, &stopped](int side, wire::ElementBatch&& batch) {
-        if (children[side].writer->Write(batch)) return true;
-        stopped = side;
-        return false;
-      });
+  SlotPlacement placement({cfg->slot, cfg->slot_count, cfg->capacity, cfg->element_count,
+                           cfg->materials.size(), cfg->split, ShareRoomBytes(slot_.memory_bytes())},
+                          [&children, &stopped](int side, wire::ElementBatch&& batch) {
+                            if (children[side].writer->Write(batch)) return true;
+                            stopped = side;
+                            return false;
+                          });
   const auto t0 = std::chrono::steady_clock::now();
   auto since = [](std::chrono::steady_clock::time_point t) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
@@ -168,6 +169,10 @@ absl::Status SlotPlacer::Place(const std::function<bool(wire::ElementBatch*)>& n
   placement.Summarize(*reply.add_slots());
   TR_RETURN_IF_ERROR(slot_.CommitPlacement(cfg, placement.TakeState(), std::move(geometry), where));
   guard.placed = true;
+  // The window's batches, the vertex map and the build's temporaries go
+  // back to the system: a frame's strips are sized by what the node holds
+  // after placement, and the next placement starts from it.
+  malloc_trim(0);
   return absl::OkStatus();
 }
 

@@ -1,7 +1,9 @@
 // treeray-node: one slot of the tree of processors, as a daemon.
 //   treeray-node --listen HOST:PORT --coordinator HOST:PORT [--slot K]
+#include <malloc.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <cstdio>
@@ -223,6 +225,12 @@ int Main() {
 
 int main(int argc, char** argv) {
   treeray::BlockTerminationSignals();
+  // A node keeps a --memory cap: glibc's default of eight arenas per core
+  // keeps what each thread freed for that thread, so a node placed again
+  // held its last tree's pages in arenas the next one did not use (3 MB
+  // more per slot of a 300k-triangle share, 8 at the root). One arena per
+  // core still lets every worker allocate beside another.
+  mallopt(M_ARENA_MAX, static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
   absl::SetProgramUsageMessage(
       "treeray-node --listen HOST:PORT --coordinator HOST:PORT [--slot K] [--advertise HOST:PORT]");
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
