@@ -35,24 +35,38 @@ void ActivityLog::RecordImage(const Image& image, int pass, int passes) {
 }
 
 void ActivityLog::RecordRows(const ImageRows& r) {
-  if (!keep_latest_image_) return;
-  if (r.first_row == 0) {
-    preview_step_ = std::max(1, (std::max(r.width, r.height) + kPreviewSide - 1) / kPreviewSide);
-    preview_ = std::make_shared<Image>((r.width + preview_step_ - 1) / preview_step_,
-                                       (r.height + preview_step_ - 1) / preview_step_);
+  const uint64_t width = static_cast<uint64_t>(r.width);
+  RecordPixels(PixelSpan{r.width, r.height, static_cast<uint64_t>(r.first_row) * width,
+                         static_cast<uint64_t>(r.rows) * width, r.pixels});
+  if (r.first_row + r.rows >= r.height) ShowPreview(1, 1);
+}
+
+void ActivityLog::RecordPixels(const PixelSpan& p) {
+  if (!keep_latest_image_ || p.width < 1 || p.height < 1) return;
+  const int step = std::max(1, (std::max(p.width, p.height) + kPreviewSide - 1) / kPreviewSide);
+  const int w = (p.width + step - 1) / step, h = (p.height + step - 1) / step;
+  // A frame of another size starts a new copy; one of the same size
+  // paints over the last (a pass's pixels over the pass before).
+  if (!preview_ || preview_step_ != step || preview_->width != w || preview_->height != h) {
+    preview_step_ = step;
+    preview_ = std::make_shared<Image>(w, h);
   }
-  if (!preview_) return;
-  for (int y = r.first_row; y < r.first_row + r.rows; ++y) {
-    if (y % preview_step_ != 0) continue;
-    const Vec3* row = r.pixels + static_cast<size_t>(y - r.first_row) * r.width;
-    for (int x = 0; x < r.width; x += preview_step_)
-      preview_->at(x / preview_step_, y / preview_step_) = row[x];
+  const uint64_t width = static_cast<uint64_t>(p.width);
+  for (uint64_t i = 0; i < p.count; ++i) {
+    const uint64_t pixel = p.first_pixel + i;
+    const uint64_t x = pixel % width, y = pixel / width;
+    if (x % step != 0 || y % step != 0) continue;
+    preview_->at(static_cast<int>(x) / step, static_cast<int>(y) / step) = p.pixels[i];
   }
-  if (r.first_row + r.rows < r.height) return;
-  std::shared_ptr<const Image> done = std::move(preview_);
+}
+
+void ActivityLog::ShowPreview(int pass, int passes) {
+  if (!keep_latest_image_ || !preview_) return;
+  auto shown = std::make_shared<const Image>(*preview_);
   absl::MutexLock lock(&mu_);
-  activity_.image = std::move(done);
-  activity_.pass = activity_.passes = 1;
+  activity_.image = std::move(shown);
+  activity_.pass = pass;
+  activity_.passes = passes;
   ++activity_.image_version;
 }
 

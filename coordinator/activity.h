@@ -44,11 +44,14 @@ class ActivityLog {
   void Record(const char* step, const absl::Status& status, double seconds,
               const FrameResult* frame = nullptr);
   void RecordImage(const Image& image, int pass, int passes);
-  // A streamed frame's rows (FrameRequest::on_rows), in order, into a copy
-  // at most kPreviewSide pixels on its longer side (every k-th pixel of
-  // every k-th row); the copy becomes the latest image with its last row.
-  // Only the frame's thread calls it.
+  // A frame's pixels as they pass (FrameRequest::on_rows, on_pixels) into
+  // a copy at most kPreviewSide pixels on its longer side (every k-th pixel
+  // of every k-th row), which ShowPreview makes the latest image; a
+  // streamed frame's rows show it with their last row. Only the frame's
+  // thread calls these.
   void RecordRows(const ImageRows& rows);
+  void RecordPixels(const PixelSpan& pixels);
+  void ShowPreview(int pass, int passes);
   static constexpr int kPreviewSide = 1024;
   Activity Get() const;
 

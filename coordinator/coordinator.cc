@@ -23,14 +23,27 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
   absl::MutexLock frame_lock(&frame_mu_);
   const auto t0 = Clock::now();
   FrameRequest recorded = request;
-  recorded.on_pass = [this, &request](const PassImage& p) {
-    activity_.RecordImage(*p.image, p.pass, p.passes);
+  // The web view's copy: the image itself, or a preview filled from the
+  // pixels as they pass and shown at each tile's and pass's end.
+  auto show = [this](const PassImage& p) {
+    if (p.image != nullptr)
+      activity_.RecordImage(*p.image, p.pass, p.passes);
+    else
+      activity_.ShowPreview(p.pass, p.passes);
+  };
+  recorded.on_pass = [&request, show](const PassImage& p) {
+    show(p);
     if (request.on_pass) request.on_pass(p);
   };
-  recorded.on_tile = [this, &request](const PassImage& p) {
-    activity_.RecordImage(*p.image, p.pass, p.passes);
+  recorded.on_tile = [&request, show](const PassImage& p) {
+    show(p);
     if (request.on_tile) request.on_tile(p);
   };
+  if (request.on_pixels)
+    recorded.on_pixels = [this, &request](const PixelSpan& p) {
+      activity_.RecordPixels(p);
+      request.on_pixels(p);
+    };
   if (request.on_rows)
     recorded.on_rows = [this, &request](const ImageRows& rows) {
       activity_.RecordRows(rows);

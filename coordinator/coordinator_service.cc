@@ -123,33 +123,29 @@ class RenderStream {
     };
     fr.passes = request.passes() > 1 ? static_cast<int>(request.passes()) : 1;
     fr.tiles = request.tiles() > 1 ? static_cast<int>(request.tiles()) : 1;
-    const int tiles = fr.tiles;
-    if (tiles > 1)
-      fr.on_tile = [this](const PassImage& p) {
-        gone_ = gone_ || !SendPixels(*p.image, p.first_pixel, p.first_pixel + p.pixel_count) ||
-                !SendDone(p);
-      };
-    // A one-pass frame's rows go out as each strip ends: the coordinator
-    // holds a strip, not the frame.
-    if (fr.passes == 1 && tiles == 1)
+    // A one-pass frame's rows go out as each strip ends, and so do the
+    // pixels of a progressive or tiled one, before the tile's or pass's
+    // end: the coordinator holds a strip, not the frame.
+    if (fr.passes == 1 && fr.tiles == 1) {
       fr.on_rows = [this](const ImageRows& r) {
         const uint32_t first = static_cast<uint32_t>(r.first_row) * static_cast<uint32_t>(r.width);
         const uint32_t count = static_cast<uint32_t>(r.rows) * static_cast<uint32_t>(r.width);
         gone_ = gone_ || !SendPixels(r.width, r.height, r.pixels, first, first + count);
         return gone_ ? absl::CancelledError("render: the client went away") : absl::OkStatus();
       };
-    if (fr.passes > 1 || tiles > 1)
-      fr.on_pass = [this, tiles](const PassImage& p) {
-        // In tiles, every pixel of the pass went already.
-        gone_ = gone_ || (tiles == 1 && !SendImage(*p.image)) || !SendDone(p);
+    } else {
+      fr.on_pixels = [this](const PixelSpan& p) {
+        const uint32_t first = static_cast<uint32_t>(p.first_pixel);
+        gone_ = gone_ || !SendPixels(p.width, p.height, p.pixels, first,
+                                     first + static_cast<uint32_t>(p.count));
       };
+      fr.on_tile = [this](const PassImage& p) { gone_ = gone_ || !SendDone(p); };
+      fr.on_pass = [this](const PassImage& p) { gone_ = gone_ || !SendDone(p); };
+    }
     return fr;
   }
   // The client stopped reading during the frame.
   bool gone() const { return gone_; }
-  bool SendImage(const Image& img) {
-    return SendPixels(img, 0, static_cast<uint32_t>(img.pixels.size()));
-  }
 
  private:
   void Progress(uint64_t issued, uint64_t total, uint64_t rays) {

@@ -11,6 +11,7 @@
 #include "common/log_line.h"
 #include "common/status_macros.h"
 #include "coordinator/node_calls.h"
+#include "coordinator/pass_sums.h"
 
 namespace treeray {
 
@@ -160,62 +161,108 @@ absl::StatusOr<FrameResult> FrameDriver::Render(const FrameRequest& request, Tre
       return absl::InvalidArgumentError("render: rows stream only from a one-pass, untiled frame");
     return RenderInStrips(request, layout);
   }
-  if (request.passes == 1 && request.tiles == 1)
+  if (request.passes == 1 && request.tiles == 1 && !request.on_pixels)
     return RenderSlice(request, FrameSlice{}, &recoveries, layout);
   // Every slice traces the scene loaded now, at the size and spp resolved now.
   uint64_t version = 0;
   TR_ASSIGN_OR_RETURN(const FrameRequest fixed, Resolve(request, &version));
-  const int spp = fixed.spp;
-  const uint64_t pixels = static_cast<uint64_t>(fixed.width) * static_cast<uint64_t>(fixed.height);
+  const int width = fixed.width, height = fixed.height, spp = fixed.spp;
+  const uint64_t pixels = static_cast<uint64_t>(width) * static_cast<uint64_t>(height);
   const auto t0 = Clock::now();
-  std::shared_ptr<Film> total;
+  // Placed first, so that each node's room for a strip is what its share
+  // leaves (as RenderInStrips).
+  (void)PlaceIfNeeded(scene_.Get(), members_.Members(), layout);
+  const double place_s = SecondsSince(t0);
+  const uint64_t strip_pixels = std::min<uint64_t>(StripPixels(), kStripPixels);
+  // The sums of the passes so far wait on disk between passes; with
+  // on_pixels nothing here holds more than a strip.
+  std::unique_ptr<PassSums> stored;
+  if (request.passes > 1) {
+    TR_ASSIGN_OR_RETURN(stored, PassSums::Create(pixels));
+  }
+  const bool whole = !request.on_pixels;
   FrameResult out;
+  out.image.width = width;
+  out.image.height = height;
+  if (whole) out.image = Image(width, height);
+  FrameRequest tracked = fixed;
+  uint64_t pixels_before = 0, rays_before = 0;
+  if (fixed.progress)
+    tracked.progress = [&](uint64_t issued, uint64_t, uint64_t rays) {
+      fixed.progress(pixels_before + issued, pixels, rays_before + rays);
+    };
+  bool first_part = true;
+  std::vector<ExactSum> sums;
+  std::vector<Vec3> values;
   const auto sample_at = [&](int k) { return static_cast<int>(int64_t{spp} * k / request.passes); };
   for (int k = 0; k < request.passes; ++k) {
     const int first = sample_at(k), end = sample_at(k + 1);
+    const bool last_pass = k + 1 == request.passes;
     for (int t = 0; t < request.tiles; ++t) {
       const uint64_t p0 = pixels * static_cast<uint64_t>(t) / static_cast<uint64_t>(request.tiles);
       const uint64_t p1 =
           pixels * static_cast<uint64_t>(t + 1) / static_cast<uint64_t>(request.tiles);
-      const FrameSlice slice{first, end - first, static_cast<uint32_t>(p0),
-                             static_cast<uint32_t>(p1 - p0), version};
-      auto part = RenderSlice(fixed, slice, &recoveries, layout);
-      if (!part.ok())
+      auto where = [&](const absl::Status& st) {
         return absl::Status(
-            part.status().code(),
+            st.code(),
             absl::StrCat(
                 "pass ", k + 1, " of ", request.passes,
                 request.tiles > 1 ? absl::StrCat(", tile ", t + 1, " of ", request.tiles) : "",
-                ": ", part.status().message()));
-      if (part->sums->pixels() != pixels)
-        return absl::InternalError(absl::StrCat("render: a slice came back with ",
-                                                part->sums->pixels(), " pixels of the frame's ",
-                                                pixels));
-      if (!total) {
-        total = std::make_shared<Film>(part->sums->pixels());
-        out.stats = part->stats;
-        out.image = Image(part->image.width, part->image.height);
-      } else {
-        AddSliceStats(part->stats, out.stats);
+                ": ", st.message()));
+      };
+      for (uint64_t s0 = p0; s0 < p1; s0 += strip_pixels) {
+        const uint64_t count = std::min<uint64_t>(strip_pixels, p1 - s0);
+        const FrameSlice slice{first, end - first, static_cast<uint32_t>(s0),
+                               static_cast<uint32_t>(count), version};
+        pixels_before = s0;
+        auto part = RenderSlice(tracked, slice, &recoveries, layout);
+        if (!part.ok()) return where(part.status());
+        if (part->sums->pixels() != pixels)
+          return absl::InternalError(absl::StrCat("render: a slice came back with ",
+                                                  part->sums->pixels(), " pixels of the frame's ",
+                                                  pixels));
+        rays_before += part->stats.counters.TotalRays();
+        if (first_part)
+          out.stats = part->stats;
+        else
+          AddSliceStats(part->stats, out.stats);
+        first_part = false;
+        // The strip's sums over the samples so far: the passes before, then this one's.
+        sums.assign(count, ExactSum());
+        part->sums->ForEachTile([&](uint32_t tile_first, const ExactSum* tile, uint32_t n) {
+          const uint64_t lo = std::max<uint64_t>(tile_first, s0);
+          const uint64_t hi = std::min<uint64_t>(uint64_t{tile_first} + n, s0 + count);
+          for (uint64_t p = lo; p < hi; ++p) sums[p - s0].Add(tile[p - tile_first]);
+        });
+        part->sums.reset();
+        if (k > 0) {
+          if (absl::Status st = stored->AddStored(s0, count, sums.data()); !st.ok())
+            return where(st);
+        }
+        if (stored && !last_pass) {
+          if (absl::Status st = stored->Store(s0, count, sums.data()); !st.ok()) return where(st);
+        }
+        // The strip's pixels now hold `end` samples; the others keep theirs.
+        values.resize(count);
+        for (uint64_t i = 0; i < count; ++i) values[i] = sums[i].Value() / static_cast<double>(end);
+        if (whole)
+          std::copy(values.begin(), values.end(), out.image.pixels.begin() + s0);
+        else
+          request.on_pixels(PixelSpan{width, height, s0, count, values.data()});
       }
-      part->sums->ForEachTile([&](uint32_t first_pixel, const ExactSum* sums, uint32_t count) {
-        total->AddRaw(first_pixel, std::vector<ExactSum>(sums, sums + count));
-      });
-      // The tile's pixels now hold `end` samples; the others keep theirs.
-      for (uint64_t i = p0; i < p1; ++i)
-        out.image.pixels[i] = total->Value(static_cast<uint32_t>(i)) / static_cast<double>(end);
       if (request.tiles > 1 && request.on_tile)
-        request.on_tile(PassImage{k + 1, request.passes, end, spp, SecondsSince(t0), &out.image,
-                                  t + 1, request.tiles, static_cast<uint32_t>(p0),
-                                  static_cast<uint32_t>(p1 - p0)});
+        request.on_tile(PassImage{k + 1, request.passes, end, spp, SecondsSince(t0),
+                                  whole ? &out.image : nullptr, t + 1, request.tiles,
+                                  static_cast<uint32_t>(p0), static_cast<uint32_t>(p1 - p0)});
     }
     if (request.on_pass)
-      request.on_pass(PassImage{k + 1, request.passes, end, spp, SecondsSince(t0), &out.image});
+      request.on_pass(PassImage{k + 1, request.passes, end, spp, SecondsSince(t0),
+                                whole ? &out.image : nullptr});
   }
+  out.stats.setup_seconds += place_s;  // the frame's setup includes its placement
   out.stats.counters = out.stats.totals.trace;
   out.stats.spp = spp;
   out.stats.passes = request.passes;
-  out.sums = std::move(total);
   return out;
 }
 

@@ -21,8 +21,10 @@ struct PassImage {
   int pass = 0, passes = 1;  // pass counts from 1
   int samples = 0;           // per pixel so far, of spp
   int spp = 0;
-  double seconds = 0;            // since the frame's start
-  const Image* image = nullptr;  // the samples so far, averaged
+  double seconds = 0;  // since the frame's start
+  // The samples so far, averaged; null when the pixels went to
+  // FrameRequest::on_pixels instead.
+  const Image* image = nullptr;
   // After a tile (FrameRequest::tiles): which, and its pixels; tile 0 = a
   // pass's end.
   int tile = 0, tiles = 1;
@@ -34,6 +36,13 @@ struct ImageRows {
   int width = 0, height = 0;  // the frame's
   int first_row = 0, rows = 0;
   const Vec3* pixels = nullptr;  // rows x width, row-major, top row first
+};
+
+// Pixels of a frame as a strip of them is finished (FrameRequest::on_pixels).
+struct PixelSpan {
+  int width = 0, height = 0;            // the frame's
+  uint64_t first_pixel = 0, count = 0;  // row-major
+  const Vec3* pixels = nullptr;         // the samples so far, averaged
 };
 
 // The part of a frame one run traces: samples [sample_first, +sample_count)
@@ -58,6 +67,13 @@ struct FrameRequest {
   // tile's pixels reach `on_tile` (with the image so far) as it ends.
   int tiles = 1;
   std::function<void(const PassImage&)> on_tile;
+  // Set: the pixels of a progressive or tiled frame go here, a strip of
+  // about kStripPixels at a time as it ends, before the on_tile or on_pass
+  // that covers them. Neither the coordinator nor a node then holds a whole
+  // frame (the sums of the passes so far wait in a temporary file,
+  // coordinator/pass_sums.h); the result's image keeps only its size and
+  // PassImage::image is null.
+  std::function<void(const PixelSpan&)> on_pixels;
   // A one-pass frame's pixels as they are finished, a strip of rows at a
   // time from the top: the frame is traced in strips of about
   // kStripPixels, and neither the coordinator nor a node holds a whole
