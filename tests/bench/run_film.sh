@@ -5,7 +5,11 @@
 # N = 1. Writes results/film.csv: the peak resident set (VmHWM) of the
 # coordinator, of every node over its own idle peak, and of the CLI, in
 # MB and in bytes per pixel; the embedded render's peak over the same
-# scene's at 16 x 16 (the start-up), per pixel; and wall times.
+# scene's at 16 x 16 (the start-up), per pixel; and wall times. Then the
+# same frame progressive and tiled (--passes 2 --tiles 2) on the same
+# daemons: results/film_progressive.csv, the same peaks after it (a
+# process's peak only grows, so the coordinator's is the larger of the two
+# frames').
 # Usage: tests/bench/run_film.sh [BUILD_DIR] [NODES] [WIDTH HEIGHT]
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -31,6 +35,29 @@ coord_kb=$(hwm "$coord_pid")
 over=()
 k=0
 for p in "${node_pids[@]}"; do over+=($(($(hwm "$p") - idle[k]))); k=$((k + 1)); done
+
+start=$(date +%s.%N)
+/usr/bin/time -f "%M" -o "$work/cli_passes.rss" "$build/bin/treeray" render "$root/scenes/bunny.json" \
+  --width "$width" --height "$height" --passes 2 --tiles 2 -o "$work/passes.pfm" \
+  --coordinator "$coord" > /dev/null
+passes_wall=$(echo "$(date +%s.%N) - $start" | bc)
+passes_coord_kb=$(hwm "$coord_pid")
+passes_over=()
+k=0
+for p in "${node_pids[@]}"; do passes_over+=($(($(hwm "$p") - idle[k]))); k=$((k + 1)); done
+python3 - "$width" "$height" "$passes_wall" "$passes_coord_kb" "$coord_idle" \
+  "$(tail -1 "$work/cli_passes.rss")" "${passes_over[@]}" > "$out/film_progressive.csv" <<'PY'
+import sys
+w, h = int(sys.argv[1]), int(sys.argv[2])
+wall = float(sys.argv[3])
+coord_kb, coord_idle, cli_kb = (int(x) for x in sys.argv[4:7])
+over = [int(x) for x in sys.argv[7:]]
+mb = lambda kb: kb / 1024
+print("width,height,passes,tiles,remote_wall_s,coordinator_peak_mb,coordinator_over_idle_mb,"
+      "node_over_idle_mb_max,node_over_idle_mb_mean,cli_peak_mb,cli_bytes_per_pixel")
+print(f"{w},{h},2,2,{wall:.1f},{mb(coord_kb):.0f},{mb(coord_kb - coord_idle):.0f},"
+      f"{mb(max(over)):.0f},{mb(sum(over) / len(over)):.0f},{mb(cli_kb):.0f},{cli_kb * 1024 / (w * h):.1f}")
+PY
 
 cat > "$work/two.json" <<'JSON'
 {"image": {"width": 16, "height": 16},
@@ -64,3 +91,4 @@ print(f"{w},{h},{px},{remote_wall:.1f},{mb(coord_kb):.0f},{mb(coord_kb - coord_i
       f"{embedded_wall:.1f},{mb(big_kb):.0f},{mb(small_kb):.0f},{(big_kb - small_kb) * 1024 / px:.1f}")
 PY
 cat "$out/film.csv"
+cat "$out/film_progressive.csv"
