@@ -6,7 +6,7 @@
 # coordinator, of every node over its own idle peak, and of the CLI, in
 # MB and in bytes per pixel; the embedded render's peak over the same
 # scene's at 16 x 16 (the start-up), per pixel; and wall times. Then the
-# same frame progressive and tiled (--passes 2 --tiles 2) on the same
+# same frame at spp 2, progressive and tiled (--passes 2 --tiles 2), on the same
 # daemons: results/film_progressive.csv, the same peaks after it (a
 # process's peak only grows, so the coordinator's is the larger of the two
 # frames').
@@ -38,7 +38,7 @@ for p in "${node_pids[@]}"; do over+=($(($(hwm "$p") - idle[k]))); k=$((k + 1));
 
 start=$(date +%s.%N)
 /usr/bin/time -f "%M" -o "$work/cli_passes.rss" "$build/bin/treeray" render "$root/scenes/bunny.json" \
-  --width "$width" --height "$height" --passes 2 --tiles 2 -o "$work/passes.pfm" \
+  --width "$width" --height "$height" --spp 2 --passes 2 --tiles 2 -o "$work/passes.pfm" \
   --coordinator "$coord" > /dev/null
 passes_wall=$(echo "$(date +%s.%N) - $start" | bc)
 passes_coord_kb=$(hwm "$coord_pid")
