@@ -2,7 +2,7 @@ add_library(treeray_common
   animation.cc
   camera.cc
   cpu_time.cc
-  element_store.cc
+  element_store.cc huge_pages.cc
   embree_device.cc
   geometry.cc
   http_server.cc

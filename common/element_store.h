@@ -12,6 +12,7 @@
 
 #include "absl/container/flat_hash_map.h"
 #include "common/element.h"
+#include "common/huge_pages.h"
 
 namespace treeray {
 
@@ -115,14 +116,17 @@ class ElementStore {
     Vec3 center;
     double radius;
   };
-  std::vector<Entry> entries_;
-  std::vector<std::array<uint32_t, 3>> faces_;
+  // The arrays a large scene's memory is (common/huge_pages.h).
+  template <typename T>
+  using Array = std::vector<T, HugePageAllocator<T>>;
+  Array<Entry> entries_;
+  Array<std::array<uint32_t, 3>> faces_;
   // Per face, its corners' normals; empty while no triangle is smooth.
-  std::vector<std::array<uint32_t, 3>> face_normals_;
-  std::vector<Vec3> verts_;
-  std::vector<Vec3> normals_;
-  std::vector<Sphere> spheres_;
-  std::vector<Box> boxes_;
+  Array<std::array<uint32_t, 3>> face_normals_;
+  Array<Vec3> verts_;
+  Array<Vec3> normals_;
+  Array<Sphere> spheres_;
+  Array<Box> boxes_;
 };
 
 // Adds elements to a store sharing vertices that are bit for bit equal,

@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "common/huge_pages.h"
 #include "common/primitives.h"
 #include "common/status_macros.h"
 #include "common/tsan_handoff.h"
@@ -94,9 +95,8 @@ class CoverFloats {
   void push_back(float f) {
     if (out_of_memory_) return;
     if (size_ % kBlock == 0) {
-      void* p = mmap(nullptr, kBlock * sizeof(float), PROT_READ | PROT_WRITE,
-                     MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
-      if (p == MAP_FAILED) {
+      void* p = MapHuge(kBlock * sizeof(float));
+      if (p == nullptr) {
         out_of_memory_ = true;
         return;
       }
@@ -370,6 +370,7 @@ struct ElementIntersector::Context {
 
 ElementIntersector::~ElementIntersector() {
   if (scene_ != nullptr) rtcReleaseScene(scene_);
+  for (const auto& [p, bytes] : cover_maps_) munmap(p, bytes);
 }
 
 // The triangles' covers (pieces along their longest edges, widened by
@@ -422,16 +423,23 @@ absl::Status ElementIntersector::AddTriangleCovers(const std::vector<uint32_t>& 
   }
   const size_t n = x->cover_owner_.size();
   if (n > 0) {
+    // Huge pages (common/huge_pages.h); Embree reads a vertex as four
+    // floats, so the last one has room past it.
+    const size_t vert_bytes = RoundedToHugePages(9 * n * sizeof(float) + 16);
+    const size_t idx_bytes = RoundedToHugePages(3 * n * sizeof(unsigned));
+    auto* verts = static_cast<float*>(MapHuge(vert_bytes));
+    if (verts != nullptr) x->cover_maps_.emplace_back(verts, vert_bytes);
+    auto* idx = static_cast<unsigned*>(MapHuge(idx_bytes));
+    if (idx != nullptr) x->cover_maps_.emplace_back(idx, idx_bytes);
+    if (verts == nullptr || idx == nullptr)
+      return absl::ResourceExhaustedError(
+          absl::StrCat("intersector: no memory for the buffers of ", n, " covers"));
     RTCGeometry g = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
-    auto* verts = static_cast<float*>(rtcSetNewGeometryBuffer(
-        g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), 3 * n));
-    auto* idx = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
-        g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), n));
-    if (verts == nullptr || idx == nullptr) {
-      rtcReleaseGeometry(g);
-      return x->device_->TakeError();
-    }
-    x->cover_verts_ = verts;  // Embree's, kept with the scene
+    rtcSetSharedGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, verts, 0,
+                               3 * sizeof(float), 3 * n);
+    rtcSetSharedGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, idx, 0,
+                               3 * sizeof(unsigned), n);
+    x->cover_verts_ = verts;  // kept with the scene
     for (CoverFloats& c : covers) verts = c.MoveTo(verts);
     for (size_t i = 0; i < 3 * n; ++i) idx[i] = static_cast<unsigned>(i);
     rtcSetGeometryIntersectFilterFunction(g, &ElementIntersector::TriangleFilter);

@@ -130,10 +130,12 @@ class ElementIntersector {
   // Embree triangle primID -> store entry. A candidate reads its owner's
   // double vertices from the store's shared buffers.
   std::vector<uint32_t> cover_owner_;
-  // The covers' float vertices (9 per cover, Embree's buffer), their
-  // largest magnitude, and their largest slack (intersector.cc): what
-  // refusal and culling allow for.
+  // The covers' float vertices (9 per cover) and indexes, shared with
+  // Embree and unmapped with the intersector; the vertices' largest
+  // magnitude, and their largest slack (intersector.cc): what refusal and
+  // culling allow for.
   const float* cover_verts_ = nullptr;
+  std::vector<std::pair<void*, size_t>> cover_maps_;
   double max_cover_mag_ = 0;
   double cover_slack_ = 0;
   // Spheres and boxes, by store entry; grouped (kAnalyticGroup) in Morton
