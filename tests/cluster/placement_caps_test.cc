@@ -132,9 +132,13 @@ TEST(PlacementCaps, AnEditANodeHasNoRoomForIsRefusedThereAndPlacedAgainUnderTheC
       "material": "grey"}]}]})");
   r = RunCli(absl::StrCat("edit --coordinator ", cluster.coordinator(), " ", edits));
   EXPECT_EQ(r.exit_code, 1) << r.output;
-  EXPECT_NE(r.output.find("slot 1: edit: does not fit: filling its interval state"),
-            std::string::npos)
+  EXPECT_NE(r.output.find("edit: does not fit: filling its interval state"), std::string::npos)
       << r.output;
+  // (Under a sanitizer, its shadow memory counts as what a node holds, and
+  // the first slot the edit reaches may be another.)
+  if (!::treeray::testing::kSanitized) {
+    EXPECT_NE(r.output.find("slot 1: edit: does not fit"), std::string::npos) << r.output;
+  }
   EXPECT_NE(r.output.find("bytes short"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("placed again"), std::string::npos) << r.output;
   ExpectPeaksWithin(cluster, 3, idle, cap, one_node);
