@@ -51,43 +51,47 @@ absl::Status PassSums::CheckRange(uint64_t first, uint64_t count) const {
   return absl::OkStatus();
 }
 
+namespace {
+
+// Reads (`write` false) or writes `bytes` at `offset` of `fd`, through
+// short transfers and interrupts.
+absl::Status TransferAll(int fd, bool write, char* at, uint64_t bytes, uint64_t offset) {
+  while (bytes > 0) {
+    const ssize_t n = write ? pwrite(fd, at, bytes, static_cast<off_t>(offset))
+                            : pread(fd, at, bytes, static_cast<off_t>(offset));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const std::string why = n < 0 ? std::strerror(errno) : (write ? "no room" : "short file");
+      return write ? absl::ResourceExhaustedError(
+                         absl::StrCat("render: writing a progressive frame's sums: ", why))
+                   : absl::InternalError(
+                         absl::StrCat("render: reading a progressive frame's sums: ", why));
+    }
+    at += n;
+    offset += static_cast<uint64_t>(n);
+    bytes -= static_cast<uint64_t>(n);
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::Status PassSums::AddStored(uint64_t first, uint64_t count, ExactSum* sums) const {
   if (absl::Status st = CheckRange(first, count); !st.ok()) return st;
   std::vector<ExactSum> stored(count);
-  char* at = reinterpret_cast<char*>(stored.data());
-  uint64_t left = count * sizeof(ExactSum);
-  off_t offset = static_cast<off_t>(first * sizeof(ExactSum));
-  while (left > 0) {
-    const ssize_t n = pread(fd_, at, left, offset);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0)
-      return absl::InternalError(absl::StrCat("render: reading a progressive frame's sums: ",
-                                              n < 0 ? std::strerror(errno) : "short file"));
-    at += n;
-    offset += n;
-    left -= static_cast<uint64_t>(n);
-  }
+  if (absl::Status st = TransferAll(fd_, /*write=*/false, reinterpret_cast<char*>(stored.data()),
+                                    count * sizeof(ExactSum), first * sizeof(ExactSum));
+      !st.ok())
+    return st;
   for (uint64_t i = 0; i < count; ++i) sums[i].Add(stored[i]);
   return absl::OkStatus();
 }
 
 absl::Status PassSums::Store(uint64_t first, uint64_t count, const ExactSum* sums) {
   if (absl::Status st = CheckRange(first, count); !st.ok()) return st;
-  const char* at = reinterpret_cast<const char*>(sums);
-  uint64_t left = count * sizeof(ExactSum);
-  off_t offset = static_cast<off_t>(first * sizeof(ExactSum));
-  while (left > 0) {
-    const ssize_t n = pwrite(fd_, at, left, offset);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0)
-      return absl::ResourceExhaustedError(
-          absl::StrCat("render: writing a progressive frame's sums: ",
-                       n < 0 ? std::strerror(errno) : "no room"));
-    at += n;
-    offset += n;
-    left -= static_cast<uint64_t>(n);
-  }
-  return absl::OkStatus();
+  // pwrite only reads the buffer.
+  return TransferAll(fd_, /*write=*/true, const_cast<char*>(reinterpret_cast<const char*>(sums)),
+                     count * sizeof(ExactSum), first * sizeof(ExactSum));
 }
 
 }  // namespace treeray

@@ -25,23 +25,42 @@ using ::treeray::testing::RunCli;
 using ::treeray::testing::RunResult;
 using ::treeray::testing::ScratchDir;
 
+// The ball scene at `width` x `height` and `spp`: mostly background (each
+// pixel still goes through every stage), with a lit sphere in the middle.
+std::string WriteBallScene(ScratchDir& dir, int width, int height, int spp) {
+  return dir.Write("ball.json",
+                   absl::StrCat(R"({"image": {"width": )", width, R"(, "height": )", height, R"(},
+    "camera": {"position": [0, 0, 6], "look_at": [0, 0, 0], "vfov_deg": 40},
+    "render": {"spp": )",
+                                spp, R"(},
+    "lights": [{"type": "point", "position": [2, 3, 4], "color": [1, 1, 1]}],
+    "materials": {"red": {"diffuse": [0.8, 0.2, 0.2]}},
+    "objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 0.4, "material": "red"}]})"));
+}
+
+// Three daemons and a coordinator, with their idle peaks.
+struct ThreeDaemons {
+  LocalCluster cluster;
+  std::vector<uint64_t> idle;  // per slot
+  uint64_t coordinator_idle = 0;
+  bool Start() {
+    if (!cluster.Start(3, 1).ok()) return false;
+    for (int k = 1; k <= 3; ++k) idle.push_back(PeakResidentBytes(cluster.Pid(k)));
+    coordinator_idle = PeakResidentBytes(cluster.CoordinatorPid());
+    return true;
+  }
+};
+
 TEST(FilmBounds, A4096SquareFrameOverDaemonsStaysWithinTheFilmBounds) {
   // Shadow memory and redzones are not the processes' own.
   if (::treeray::testing::kSanitized) GTEST_SKIP() << "peaks are not the processes' own here";
   ScratchDir dir;
-  // Mostly background (each pixel still goes through every stage), with
-  // a lit sphere in the middle.
-  const std::string scene = dir.Write("ball.json", R"({"image": {"width": 4096, "height": 4096},
-    "camera": {"position": [0, 0, 6], "look_at": [0, 0, 0], "vfov_deg": 40},
-    "render": {"spp": 1},
-    "lights": [{"type": "point", "position": [2, 3, 4], "color": [1, 1, 1]}],
-    "materials": {"red": {"diffuse": [0.8, 0.2, 0.2]}},
-    "objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 0.4, "material": "red"}]})");
-  LocalCluster cluster;
-  ASSERT_TRUE(cluster.Start(3, 1).ok());
-  std::vector<uint64_t> idle;
-  for (int k = 1; k <= 3; ++k) idle.push_back(PeakResidentBytes(cluster.Pid(k)));
-  const uint64_t coordinator_idle = PeakResidentBytes(cluster.CoordinatorPid());
+  const std::string scene = WriteBallScene(dir, 4096, 4096, 1);
+  ThreeDaemons d;
+  ASSERT_TRUE(d.Start());
+  LocalCluster& cluster = d.cluster;
+  const std::vector<uint64_t>& idle = d.idle;
+  const uint64_t coordinator_idle = d.coordinator_idle;
   const RunResult r =
       RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/ball.png --stats ", dir.path(),
                           "/stats.json --coordinator ", cluster.coordinator()));
@@ -73,17 +92,12 @@ TEST(FilmBounds, AProgressiveTiledFrameOverDaemonsKeepsNoWholeFrameAtTheCoordina
   ScratchDir dir;
   // 2048 x 1536 in two passes of two tiles: the passes' sums for the whole
   // frame would take 192 MB and its image 72 MB.
-  const std::string scene = dir.Write("ball.json", R"({"image": {"width": 2048, "height": 1536},
-    "camera": {"position": [0, 0, 6], "look_at": [0, 0, 0], "vfov_deg": 40},
-    "render": {"spp": 2},
-    "lights": [{"type": "point", "position": [2, 3, 4], "color": [1, 1, 1]}],
-    "materials": {"red": {"diffuse": [0.8, 0.2, 0.2]}},
-    "objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 0.4, "material": "red"}]})");
-  LocalCluster cluster;
-  ASSERT_TRUE(cluster.Start(3, 1).ok());
-  std::vector<uint64_t> idle;
-  for (int k = 1; k <= 3; ++k) idle.push_back(PeakResidentBytes(cluster.Pid(k)));
-  const uint64_t coordinator_idle = PeakResidentBytes(cluster.CoordinatorPid());
+  const std::string scene = WriteBallScene(dir, 2048, 1536, 2);
+  ThreeDaemons d;
+  ASSERT_TRUE(d.Start());
+  LocalCluster& cluster = d.cluster;
+  const std::vector<uint64_t>& idle = d.idle;
+  const uint64_t coordinator_idle = d.coordinator_idle;
   const RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(),
                                           "/passes.f64 --passes 2 --tiles 2 --coordinator ",
                                           cluster.coordinator()));
