@@ -32,6 +32,9 @@ ABSL_FLAG(bool, spread_primaries, true,
 ABSL_FLAG(bool, copies, true,
           "embedded N > 1: send small upper slots' elements down the tree as read-only copies, "
           "so rays test them where they are (false: only to measure what they save)");
+ABSL_FLAG(bool, whole_copies, true,
+          "embedded N > 1, with --copies: a scene whose elements take at most 10 MiB goes whole "
+          "to every slot, so rays meet no other slot (false: ancestors' sets only)");
 ABSL_FLAG(int, nodes, 0,
           "slots (nodes) of the tree to spread the scene over; 0 = the default: 1 for render (one "
           "machine's "

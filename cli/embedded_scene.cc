@@ -47,6 +47,7 @@ absl::StatusOr<std::unique_ptr<EmbeddedCluster>> EmbeddedWithScene(const std::st
   if (!capacity.ok()) return capacity.status();
   options.capacity = *capacity;
   options.copies = absl::GetFlag(FLAGS_copies);
+  options.whole_copy_bytes = absl::GetFlag(FLAGS_whole_copies) ? kWholeSceneCopyBytes : 0;
   options.spread_primaries = absl::GetFlag(FLAGS_spread_primaries);
   auto cluster = EmbeddedCluster::Start(options);
   if (!cluster.ok()) return cluster.status();

@@ -117,6 +117,7 @@ int RunRender(const std::vector<char*>& args) {
   if (!capacity.ok()) return Fail(capacity.status());
   options.capacity = *capacity;
   options.copies = absl::GetFlag(FLAGS_copies);
+  options.whole_copy_bytes = absl::GetFlag(FLAGS_whole_copies) ? kWholeSceneCopyBytes : 0;
   options.spread_primaries = absl::GetFlag(FLAGS_spread_primaries);
   options.progress = [&bar](uint64_t done, uint64_t total) { bar.Update(done, total); };
   options.passes = frame->passes;

@@ -35,8 +35,8 @@ int RunStatus(const std::vector<char*>& args) {
     uint64_t edits = 0;
     for (const wire::NodeStatus& s : slots) edits += s.edits();
     std::printf(
-        "tree invariants: %s (%llu elements; %llu slot edits since placement; %llu ancestors' "
-        "copies checked)\n",
+        "tree invariants: %s (%llu elements; %llu slot edits since placement; %llu copies "
+        "checked)\n",
         st.ok() ? "ok" : std::string(st.message()).c_str(),
         static_cast<unsigned long long>(tree->elements()), static_cast<unsigned long long>(edits),
         static_cast<unsigned long long>(tree->copies_revision() ? copies : 0));

@@ -153,8 +153,9 @@ absl::Status CheckTreeInvariants(const std::vector<wire::NodeStatus>& slots, uin
     for (const wire::HeldCopy& c : s.copies()) {
       const std::string at =
           absl::StrCat("slot ", k, " (", PathCode(k), "): copy of slot ", c.of_slot());
-      if (c.of_slot() < 1 || c.of_slot() >= k || !IsAncestorOrSelf(c.of_slot(), k))
-        return absl::InternalError(at + ", which is not an ancestor");
+      // Ancestors' sets, or (a whole scene's copies) any slot's.
+      if (c.of_slot() < 1 || c.of_slot() > n)
+        return absl::InternalError(at + ", which is not in the tree");
       const wire::NodeStatus& src = slots[c.of_slot() - 1];
       if (c.elements() != src.elements() || c.fingerprint() != src.own_fingerprint())
         return absl::InternalError(absl::StrCat(at, ": ", c.elements(),

@@ -29,7 +29,7 @@ struct SlotCounters {
   uint64_t forwards = 0;        // packets sent to another slot
   uint64_t returns = 0;         // return packets sent
   uint64_t private_starts = 0;  // routes searched from a private area, not the root
-  uint64_t copy_tests = 0;      // rays tested against ancestors' copies held here
+  uint64_t copy_tests = 0;      // rays tested against copies held here
   uint64_t peak_waiting = 0;    // most rays waiting at once (return mode)
   // Set by the node host: most packets in its inbox at once, most bytes
   // queued on its outgoing streams, and its process's CPU time in the

@@ -26,6 +26,9 @@ absl::StatusOr<Box> FromWire(const wire::Box& b, const char* what);
 
 // Elements in one ElementBatch message as placement and edits stream them.
 inline constexpr uint32_t kElementsPerBatch = 4096;
+// The fewest bytes an element's record takes: a sphere's (flags, one-byte
+// id, material and object, its centre and radius as doubles).
+inline constexpr uint64_t kMinRecordBytes = 36;
 
 // Elements as packed records, appended one by one and taken as a batch.
 class ElementBatchWriter {

@@ -75,7 +75,7 @@ class Coordinator {
   // Each slot's interval state and store check (NodeService.Inspect).
   absl::StatusOr<std::vector<wire::NodeStatus>> InspectSlots();
   uint64_t element_count() const;  // the loaded scene's, as edited
-  // The revision of the ancestors' copies frames test now (0: none).
+  // The revision of the copies frames test now (0: none).
   uint64_t CopiesRevision();
   wire::ClusterStatus Status();
   Activity activity() const { return activity_.Get(); }

@@ -11,6 +11,7 @@
 #include "cluster/channels.h"
 #include "common/element_store.h"
 #include "common/tree_slots.h"
+#include "coordinator/copies_sender.h"
 #include "proto/cluster.pb.h"
 
 namespace treeray {
@@ -36,6 +37,10 @@ struct CoordinatorOptions {
   // Send small upper sets down the tree as read-only copies before a frame
   // (node/slot_copier.h); off only to measure what they save.
   bool copies = true;
+  // With `copies`, a scene whose sets take at most this many bytes goes
+  // whole to every slot (coordinator/copies_sender.h); 0: ancestors' sets
+  // only.
+  uint64_t whole_copy_bytes = kWholeSceneCopyBytes;
   // Every slot issues primaries, pixel runs dealt in turn, instead of the
   // camera's slot alone (FrameSetup.spread_primaries); off only to measure.
   bool spread_primaries = true;

@@ -22,6 +22,7 @@ absl::StatusOr<std::unique_ptr<EmbeddedCluster>> EmbeddedCluster::Start(
   co.nodes = n;
   co.capacity = options.capacity;
   co.copies = options.copies;
+  co.whole_copy_bytes = options.whole_copy_bytes;
   co.spread_primaries = options.spread_primaries;
   co.channels = c->nodes_->channels();
   co.poll_interval = absl::Milliseconds(2);

@@ -19,10 +19,11 @@ class InProcessNodes;
 struct RenderOptions {
   int threads = 0;  // workers per node; 0 = all cores
   RecursionMode mode = RecursionMode::kAccumulate;
-  int nodes = 1;                 // slots of the tree
-  uint64_t capacity = 0;         // elements per slot before balancing; 0 = ceil(E/N)
-  bool copies = true;            // CoordinatorOptions::copies
-  bool spread_primaries = true;  // CoordinatorOptions::spread_primaries
+  int nodes = 1;          // slots of the tree
+  uint64_t capacity = 0;  // elements per slot before balancing; 0 = ceil(E/N)
+  bool copies = true;     // CoordinatorOptions::copies
+  uint64_t whole_copy_bytes = kWholeSceneCopyBytes;  // CoordinatorOptions::whole_copy_bytes
+  bool spread_primaries = true;                      // CoordinatorOptions::spread_primaries
   // Called now and then with (pixels issued, pixels in all).
   std::function<void(uint64_t, uint64_t)> progress;
   // What positions are made relative to (default: the camera's).

@@ -11,6 +11,7 @@
 #include "common/log_line.h"
 #include "common/placement_plan.h"
 #include "common/status_macros.h"
+#include "coordinator/copies_sender.h"
 #include "coordinator/node_calls.h"
 
 namespace treeray {
@@ -212,31 +213,41 @@ void PlacementDriver::EnsureCopies(const std::vector<wire::NodeService::Stub*>& 
   if (layout.copies_revision == layout.revision && layout.revision != 0) return;
   layout.copies_revision = 0;
   const auto t0 = Clock::now();
-  grpc::ClientContext ctx;
-  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
-  AddClusterKey(ctx, cluster_key_);
-  wire::CopyReply reply;
-  auto writer = stubs[0]->TakeCopies(&ctx, &reply);
-  wire::CopyBatch head;
-  head.set_revision(layout.revision);
-  (void)writer->Write(head);
-  (void)writer->WritesDone();
-  const grpc::Status st = writer->Finish();
-  if (!st.ok()) {
+  // A small scene goes whole to every slot; else ancestors' sets only.
+  std::vector<wire::CopyBatch> sets;
+  bool whole = false;
+  uint64_t elements = 0;
+  for (uint64_t c : layout.counts) elements += c;
+  // Read only what may fit: every record takes kMinRecordBytes or more.
+  if (options_.whole_copy_bytes / kMinRecordBytes >= elements) {
+    absl::StatusOr<std::vector<wire::CopyBatch>> read =
+        ReadWholeScene(stubs, layout.revision, options_.whole_copy_bytes, cluster_key_);
+    if (read.ok()) {
+      sets = *std::move(read);
+      whole = true;
+    } else if (!absl::IsOutOfRange(read.status())) {
+      LogF("treeray-coordinator", "copies: not sent, frames test no copies: %s\n",
+           std::string(read.status().message()).c_str());
+      return;
+    }
+  }
+  absl::StatusOr<wire::CopyReply> reply =
+      SendCopies(*stubs[0], layout.revision, whole, sets, cluster_key_);
+  if (!reply.ok()) {
     LogF("treeray-coordinator", "copies: not sent, frames test no copies: %s\n",
-         st.error_message().c_str());
+         std::string(reply.status().message()).c_str());
     return;
   }
   layout.copies_revision = layout.revision;
   if (options_.log) {
     uint64_t bytes = 0, holders = 0;
-    for (const wire::CopyHolder& h : reply.holders()) {
+    for (const wire::CopyHolder& h : reply->holders()) {
       bytes += h.bytes();
       holders += h.copies_of_size() > 0;
     }
-    LogF("treeray-coordinator", "copies: %llu slots hold %llu bytes of ancestors' sets (%.3f s)\n",
+    LogF("treeray-coordinator", "copies: %llu slots hold %llu bytes of %s (%.3f s)\n",
          static_cast<unsigned long long>(holders), static_cast<unsigned long long>(bytes),
-         SecondsSince(t0));
+         whole ? "the whole scene" : "ancestors' sets", SecondsSince(t0));
   }
 }
 

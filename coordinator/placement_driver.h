@@ -40,8 +40,9 @@ class PlacementDriver {
                             TreeLayout& layout);
   // Places it now, whatever the nodes hold.
   absl::Status Place(TreeLayout& layout);
-  // Sends ancestors' copies down the tree (TakeCopies into the root) when
-  // the layout changed since they were sent. The copies are a cache: a
+  // Sends copies down the tree (coordinator/copies_sender.h): the whole
+  // scene's when small, else ancestors' sets; when the layout changed
+  // since they were sent. The copies are a cache: a
   // failure is logged and leaves the frames without them (revision 0).
   void EnsureCopies(const std::vector<wire::NodeService::Stub*>& stubs, TreeLayout& layout);
 

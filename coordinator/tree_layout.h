@@ -23,7 +23,7 @@ struct TreeLayout {
   double configured_reach = 0;
   uint64_t edit_key = 0;  // the placement's (NodeConfig.edit_key)
   // Changes (to a fresh random value) with every placement and every
-  // slot's summary an edit sends: ancestors' copies (node/slot_copies.h)
+  // slot's summary an edit sends: copies (node/slot_copies.h)
   // are of one revision, and `copies_revision` is the one the nodes hold
   // (0: none).
   uint64_t revision = 0;

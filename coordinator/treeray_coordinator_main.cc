@@ -28,6 +28,9 @@ ABSL_FLAG(bool, spread_primaries, true,
 ABSL_FLAG(bool, copies, true,
           "send small upper slots' elements down the tree as read-only copies, so rays test "
           "them where they are (false: only to measure what they save)");
+ABSL_FLAG(bool, whole_copies, true,
+          "with --copies: a scene whose elements take at most 10 MiB goes whole to every slot, "
+          "so rays meet no other slot (false: ancestors' sets only)");
 ABSL_FLAG(std::string, max_upload, "8G",
           "BYTES a scene upload may hold, files together (suffix K, M, G or T for powers of 1024)");
 ABSL_FLAG(int, max_renders, 4,
@@ -54,6 +57,7 @@ absl::StatusOr<CoordinatorOptions> OptionsFromFlags() {
   options.nodes = static_cast<Slot>(nodes);
   options.capacity = absl::GetFlag(FLAGS_capacity);
   options.copies = absl::GetFlag(FLAGS_copies);
+  options.whole_copy_bytes = absl::GetFlag(FLAGS_whole_copies) ? kWholeSceneCopyBytes : 0;
   options.spread_primaries = absl::GetFlag(FLAGS_spread_primaries);
   options.poll_interval = absl::Milliseconds(5);
   options.wait_for_node = absl::GetFlag(FLAGS_wait_for_node);

@@ -10,7 +10,19 @@
 namespace treeray {
 namespace {
 
-constexpr int kPixelsPerIssue = 64;
+constexpr uint64_t kPixelsPerIssue = 64;
+// Spread over many slots, runs shrink so that each slot gets at least
+// kRunsPerSlot of them (its share of the image's work then varies less),
+// but to no fewer pixels than this.
+constexpr uint64_t kMinPixelsPerIssue = 16;
+constexpr uint64_t kRunsPerSlot = 64;
+
+uint64_t RunPixels(const FrameTracer::Setup& s) {
+  if (!s.spread_primaries) return kPixelsPerIssue;
+  const uint64_t pixels = s.settings.end_pixel() - s.settings.first_pixel();
+  return std::clamp<uint64_t>(pixels / (uint64_t{s.slot_count} * kRunsPerSlot), kMinPixelsPerIssue,
+                              kPixelsPerIssue);
+}
 constexpr size_t kPopBatch = 64;
 // The camera's node issues no primaries while this much is queued on its
 // outgoing streams.
@@ -169,6 +181,7 @@ FrameTracer::FrameTracer(Setup setup)
       pixels_total_(static_cast<uint64_t>(setup_.settings.image.width) *
                     setup_.settings.image.height),
       pixel_end_(setup_.settings.end_pixel()),
+      run_pixels_(RunPixels(setup_)),
       cpu_start_(ProcessCpuSeconds()),
       routing_(setup_.c_boxes),
       camera_(setup_.settings.camera, setup_.settings.image),
@@ -199,11 +212,20 @@ FrameTracer::FrameTracer(Setup setup)
 FrameTracer::~FrameTracer() { Close(); }
 
 uint64_t FrameTracer::RunStart(uint64_t run) const {
-  // Spread: run j of slot k is the frame's run j * N + k - 1, so that every
-  // slot's pixels are spread over the whole image.
-  const uint64_t global =
-      setup_.spread_primaries ? run * setup_.slot_count + (setup_.slot - 1) : run;
-  return setup_.settings.first_pixel() + global * kPixelsPerIssue;
+  // Spread: the frame's runs go in rounds of N, one to each slot, so every
+  // slot's pixels are spread over the whole image. Within round j slot k
+  // takes run j * N + (k - 1 + h(j)) mod N, h a hash: a fixed offset
+  // would give a slot the same column of every row whenever N is a
+  // multiple of the runs per row (N = 15 over 320 pixels: one slot's runs
+  // all background, another's all on the scene).
+  if (!setup_.spread_primaries) return setup_.settings.first_pixel() + run * run_pixels_;
+  const uint64_t n = setup_.slot_count;
+  uint64_t h = run + 0x9e3779b97f4a7c15ull;  // splitmix64's finaliser
+  h = (h ^ (h >> 30)) * 0xbf58476d1ce4e5b9ull;
+  h = (h ^ (h >> 27)) * 0x94d049bb133111ebull;
+  h ^= h >> 31;
+  const uint64_t global = run * n + (setup_.slot - 1 + h % n) % n;
+  return setup_.settings.first_pixel() + global * run_pixels_;
 }
 
 bool FrameTracer::IssuingDone() const {
@@ -249,7 +271,7 @@ bool FrameTracer::IssuePrimaries(Outbox& out, SlotCounters& c) {
     issuing_.fetch_sub(1);
     return false;
   }
-  const uint64_t last = std::min<uint64_t>(pixel_end_, first + kPixelsPerIssue);
+  const uint64_t last = std::min<uint64_t>(pixel_end_, first + run_pixels_);
   pixels_issued_.fetch_add(last - first);
   const uint64_t sent_before = sent_.load();
   if (node_->TracesRuns()) {

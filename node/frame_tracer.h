@@ -114,7 +114,8 @@ class FrameTracer {
   const double setup_cpu_start_;  // this thread's CPU as the frame began
   const Setup setup_;
   const uint64_t pixels_total_;
-  const uint64_t pixel_end_;  // the camera issues [first_pixel, pixel_end_)
+  const uint64_t pixel_end_;   // the camera issues [first_pixel, pixel_end_)
+  const uint64_t run_pixels_;  // pixels per run of primaries
   const Clock::time_point start_ = Clock::now();
   const double cpu_start_;
   RoutingTable routing_;

@@ -81,6 +81,15 @@ grpc::Status NodeServiceImpl::TakeCopies(grpc::ServerContext* context,
   return st;
 }
 
+grpc::Status NodeServiceImpl::ReadSet(grpc::ServerContext* context, const wire::SetRequest* request,
+                                      grpc::ServerWriter<wire::CopyBatch>* writer) {
+  if (grpc::Status st = Admit(*context, "read set"); !st.ok()) return st;
+  if (grpc::Status st = CheckClusterKey(*context, cluster_key_.load(), "read set"); !st.ok())
+    return st;
+  return ToGrpc(copier_.ReadSet(request->revision(),
+                                [writer](wire::CopyBatch b) { return writer->Write(b); }));
+}
+
 grpc::Status NodeServiceImpl::StartFrame(grpc::ServerContext* ctx, const wire::FrameSetup* setup,
                                          wire::Empty*) {
   if (grpc::Status st = Admit(*ctx, "start frame"); !st.ok()) return st;

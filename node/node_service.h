@@ -72,6 +72,8 @@ class NodeServiceImpl final
                                                     wire::ExchangeSummary* summary) override;
   grpc::Status TakeCopies(grpc::ServerContext*, grpc::ServerReader<wire::CopyBatch>* reader,
                           wire::CopyReply* reply) override;
+  grpc::Status ReadSet(grpc::ServerContext*, const wire::SetRequest* request,
+                       grpc::ServerWriter<wire::CopyBatch>* writer) override;
 
  private:
   // OK when the call may go on (CheckCaller with the node's token).

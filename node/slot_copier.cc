@@ -21,6 +21,37 @@ uint64_t CopiesBudgetBytes(uint64_t memory_bytes, uint64_t used_bytes) {
   return std::min({memory_bytes / 8, uint64_t{64} << 20, left / 4});
 }
 
+namespace {
+
+// `store`'s records as batches of slot `of`, into `write` until it fails.
+bool WriteSet(const ElementStore& store, Slot of, uint64_t revision,
+              const std::function<bool(wire::CopyBatch)>& write) {
+  ElementBatchWriter w;
+  auto flush = [&] {
+    wire::CopyBatch b;
+    b.set_revision(revision);
+    b.set_of_slot(of);
+    *b.mutable_elements() = w.Take();
+    return write(std::move(b));
+  };
+  for (size_t i = 0; i < store.size(); ++i) {
+    w.Add(store.id(i), store.Get(i));
+    if (w.count() == kElementsPerBatch && !flush()) return false;
+  }
+  return w.count() == 0 || flush();
+}
+
+}  // namespace
+
+absl::Status SlotCopier::ReadSet(uint64_t revision,
+                                 const std::function<bool(wire::CopyBatch)>& write) {
+  TR_ASSIGN_OR_RETURN(const SlotHost::Share share, slot_.HeldShare());
+  if (!WriteSet(share.geometry->elements(), share.config->slot, revision, write))
+    return absl::CancelledError(
+        absl::StrCat("slot ", share.config->slot, ": read set: the reader went away"));
+  return absl::OkStatus();
+}
+
 absl::Status SlotCopier::Take(const std::function<bool(wire::CopyBatch*)>& next,
                               wire::CopyReply& reply) {
   TR_ASSIGN_OR_RETURN(const SlotHost::Share share, slot_.HeldShare());
@@ -28,7 +59,7 @@ absl::Status SlotCopier::Take(const std::function<bool(wire::CopyBatch*)>& next,
   const std::string where = absl::StrCat("slot ", cfg.slot, ": copies: ");
   const uint64_t budget = CopiesBudgetBytes(slot_.memory_bytes(), slot_.UsedBytes());
   uint64_t revision = 0, bytes = 0;
-  bool over_budget = false;
+  bool over_budget = false, whole = false;
   auto store = std::make_shared<ElementStore>();
   std::map<Slot, SlotCopies::Source> sources;
   std::vector<wire::CopyBatch> onward;  // what came, sent on as it came
@@ -37,6 +68,7 @@ absl::Status SlotCopier::Take(const std::function<bool(wire::CopyBatch*)>& next,
   while (next(&msg)) {
     if (first) {
       revision = msg.revision();
+      whole = msg.whole_scene();
       if (revision == 0) return absl::InvalidArgumentError(where + "revision 0");
       first = false;
     } else if (msg.revision() != revision) {
@@ -45,19 +77,25 @@ absl::Status SlotCopier::Take(const std::function<bool(wire::CopyBatch*)>& next,
     }
     if (msg.elements().count() == 0) continue;
     const Slot of = msg.of_slot();
-    if (of == cfg.slot || !IsAncestorOrSelf(of, cfg.slot))
+    if (whole ? (of < 1 || of > cfg.slot_count)
+              : (of == cfg.slot || !IsAncestorOrSelf(of, cfg.slot)))
       return absl::InvalidArgumentError(
-          absl::StrCat(where, "a set of slot ", of, ", which is not an ancestor"));
+          absl::StrCat(where, "a set of slot ", of,
+                       whole ? ", which is not in the tree" : ", which is not an ancestor"));
     bytes += 2 * msg.ByteSizeLong();  // the store and its BVH take about twice the records
-    if (bytes > budget) {
+    if (bytes > budget && !over_budget) {
       // Kept by none here; what is held so far goes too (a partial set
-      // would miss hits), and nothing from above is passed on.
+      // would miss hits), and of ancestors' sets nothing from above is
+      // passed on. A whole scene goes on: the children may have the room.
       over_budget = true;
-      onward.clear();
+      if (!whole) onward.clear();
       store = std::make_shared<ElementStore>();
       sources.clear();
     }
-    if (over_budget) continue;
+    if (over_budget) {
+      if (whole) onward.push_back(std::move(msg));
+      continue;
+    }
     SlotCopies::Source& src = sources[of];
     src.slot = of;
     TR_RETURN_IF_ERROR(
@@ -75,24 +113,15 @@ absl::Status SlotCopier::Take(const std::function<bool(wire::CopyBatch*)>& next,
     LogF("treeray-node", "slot %u: copies: %llu bytes from above exceed its %llu; none kept\n",
          cfg.slot, static_cast<unsigned long long>(bytes), static_cast<unsigned long long>(budget));
 
-  // This slot's own set goes down too, when it is small.
+  // This slot's own set goes down too, when it is small (a whole scene
+  // has it already).
   const ElementStore& own = share.geometry->elements();
   const bool has_children = LeftSlot(cfg.slot) <= cfg.slot_count;
-  if (has_children && !own.empty() && own.HeapBytes() <= kCopySetBytes) {
-    ElementBatchWriter w;
-    auto flush = [&] {
-      wire::CopyBatch b;
-      b.set_revision(revision);
-      b.set_of_slot(cfg.slot);
-      *b.mutable_elements() = w.Take();
+  if (has_children && !whole && !own.empty() && own.HeapBytes() <= kCopySetBytes)
+    WriteSet(own, cfg.slot, revision, [&](wire::CopyBatch b) {
       onward.push_back(std::move(b));
-    };
-    for (size_t i = 0; i < own.size(); ++i) {
-      w.Add(own.id(i), own.Get(i));
-      if (w.count() == kElementsPerBatch) flush();
-    }
-    if (w.count() > 0) flush();
-  }
+      return true;
+    });
 
   struct Child {
     Slot slot = 0;
@@ -112,6 +141,7 @@ absl::Status SlotCopier::Take(const std::function<bool(wire::CopyBatch*)>& next,
     c.writer = stub->TakeCopies(&c.ctx, &c.reply);
     wire::CopyBatch head;  // the revision, even when nothing else goes
     head.set_revision(revision);
+    head.set_whole_scene(whole);
     bool ok = c.writer->Write(head);
     for (size_t i = 0; i < onward.size() && ok; ++i) ok = c.writer->Write(onward[i]);
     (void)c.writer->WritesDone();  // Finish below says how it went

@@ -1,9 +1,12 @@
-// One slot's part in sending ancestors' copies down the tree (TakeCopies):
-// it keeps what its parent sent as its copies, and sends that on to each
-// child with its own set, when its own set is small enough to copy
-// (kCopySetBytes). The copies a slot keeps are bounded by its memory
-// (CopiesBudgetBytes); a slot over it keeps none, and its children get only
-// its own set. Levels work in turn, each after its parent's stream ends.
+// One slot's part in sending copies down the tree (TakeCopies). Ancestors'
+// copies: it keeps what its parent sent as its copies, and sends that on to
+// each child with its own set, when its own set is small enough to copy
+// (kCopySetBytes). A whole scene's copies (the stream's `whole_scene`):
+// it keeps every set that came, its own too, and sends them on as they
+// are. The copies a slot keeps are bounded by its memory
+// (CopiesBudgetBytes); a slot over it keeps none, and its children get
+// only its own set (a whole scene: all of it still). Levels work in turn,
+// each after its parent's stream ends.
 #pragma once
 
 #include <cstdint>
@@ -31,6 +34,10 @@ class SlotCopier {
   // The batches come from `next` (false at the stream's end). Errors name
   // the slot; the reply lists this slot and every slot below it.
   absl::Status Take(const std::function<bool(wire::CopyBatch*)>& next, wire::CopyReply& reply);
+
+  // This slot's own set, in batches of `revision`, into `write` (false:
+  // the reader went away). Errors name the slot.
+  absl::Status ReadSet(uint64_t revision, const std::function<bool(wire::CopyBatch)>& write);
 
  private:
   SlotHost& slot_;

@@ -144,7 +144,7 @@ class SlotHost {
     std::shared_ptr<const SlotGeometry> geometry;
   };
   absl::StatusOr<Share> HeldShare();
-  // The ancestors' copies this slot holds from now on (ABORTED when
+  // The copies this slot holds from now on (ABORTED when
   // reconfigured since `cfg`); null drops them.
   absl::Status SetCopies(const std::shared_ptr<const Config>& cfg,
                          std::shared_ptr<const SlotCopies> copies, const std::string& where);

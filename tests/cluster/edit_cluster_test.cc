@@ -94,12 +94,12 @@ TEST(LiveEditsOnDaemons, SeededEditsMatchFreshRendersTheTreeHoldsAndASpareGetsTh
       r = RunCli(absl::StrCat("render -o ", out, c));
       ASSERT_EQ(r.exit_code, 0) << r.output;
       ASSERT_EQ(MaxDifference(out, Fresh(dir, seq.scene_json())), 0) << "after edit " << i;
-      // The frame sent the edited layout's copies down: every slot below
-      // the root holds one of each ancestor's set (2 + 4 * 2), each equal
-      // to its source.
+      // The frame sent the edited layout's copies down: the scene is
+      // small, so every slot holds a copy of every slot's set (7 * 7),
+      // each equal to its source.
       r = RunCli("status --check" + c);
       ASSERT_EQ(r.exit_code, 0) << r.output;
-      EXPECT_NE(r.output.find("; 10 ancestors' copies checked"), std::string::npos) << r.output;
+      EXPECT_NE(r.output.find("; 49 copies checked"), std::string::npos) << r.output;
     }
   }
   std::printf("%d edit files, %d operations\n", edits, seq.operations());

@@ -370,6 +370,28 @@ std::vector<std::pair<std::string, grpc::StatusCode>> CallEveryNodeMethod(
   {
     grpc::ClientContext ctx;
     context(ctx);
+    wire::CopyReply reply;
+    auto w = stub->TakeCopies(&ctx, &reply);
+    wire::CopyBatch head;
+    head.set_revision(1);
+    w->Write(head);
+    w->WritesDone();
+    out.emplace_back("TakeCopies", w->Finish().error_code());
+  }
+  {
+    grpc::ClientContext ctx;
+    context(ctx);
+    wire::SetRequest request;
+    request.set_revision(1);
+    auto r = stub->ReadSet(&ctx, request);
+    wire::CopyBatch b;
+    while (r->Read(&b)) {
+    }
+    out.emplace_back("ReadSet", r->Finish().error_code());
+  }
+  {
+    grpc::ClientContext ctx;
+    context(ctx);
     wire::ExchangeSummary summary;
     auto w = stub->Exchange(&ctx, &summary);
     w->WritesDone();
@@ -408,9 +430,11 @@ TEST(ClusterSecurity, NodePortsAskForTheTokenAndTheCoordinatorsKey) {
     EXPECT_EQ(code, grpc::StatusCode::UNAUTHENTICATED) << method;
   for (const auto& [method, code] : CallEveryNodeMethod(cluster.node_address(2), "wrong-" + token))
     EXPECT_EQ(code, grpc::StatusCode::UNAUTHENTICATED) << method;
-  // The token but not the key: nothing that changes the share goes through.
+  // The token but not the key: nothing that changes the share, or reads
+  // it out, goes through.
   for (const auto& [method, code] : CallEveryNodeMethod(cluster.node_address(2), token)) {
-    if (method == "Configure" || method == "Place") {
+    if (method == "Configure" || method == "Place" || method == "TakeCopies" ||
+        method == "ReadSet") {
       EXPECT_EQ(code, grpc::StatusCode::PERMISSION_DENIED) << method;
     }
     EXPECT_NE(code, grpc::StatusCode::UNAUTHENTICATED) << method;

@@ -133,8 +133,11 @@ class WebView : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     cluster_ = new LocalCluster();
-    // The coordinator and node 1 log JSON lines (--log-format json).
-    cluster_->SetCoordinatorArgs({"--http", "127.0.0.1:0", "--log-format", "json"});
+    // The coordinator and node 1 log JSON lines (--log-format json). The
+    // scene's copies are ancestors' sets only, so that rays travel between
+    // the slots and the links show.
+    cluster_->SetCoordinatorArgs(
+        {"--http", "127.0.0.1:0", "--log-format", "json", "--whole_copies=false"});
     for (int k = 1; k <= kNodes; ++k) cluster_->SetNodeArgs(k, {"--metrics", "127.0.0.1:0"});
     cluster_->SetNodeArgs(1, {"--metrics", "127.0.0.1:0", "--log-format", "json"});
     const absl::Status st = cluster_->Start(kNodes, 1);

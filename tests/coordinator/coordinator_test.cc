@@ -59,6 +59,7 @@ TEST(Admission, TheCameraHoldsItsInFlightLimit) {
   RenderOptions o;
   o.nodes = 7;
   o.threads = 2;
+  o.whole_copy_bytes = 0;  // with the whole scene at every slot no packet travels
   auto r = RenderFrame(*scene, o);
   ASSERT_TRUE(r.ok()) << r.status();
   const uint64_t limit = FrameTracer::kMaxInFlight;

@@ -1,11 +1,13 @@
-// Ancestors' copies (node/slot_copies.h) and primaries issued by every
-// slot (FrameSetup.spread_primaries): each alone and both together leave
-// the image bit for bit as it was, in both modes; the copies are tested
-// (fewer packets travel), each slot issues camera rays, and every copy
-// equals its source, which the tree check can tell when it does not.
+// Copies (node/slot_copies.h), of ancestors' sets or of the whole scene,
+// and primaries issued by every slot (FrameSetup.spread_primaries): each
+// alone and both together leave the image bit for bit as it was, in both
+// modes; the copies are tested (fewer packets travel; with the whole
+// scene's, none), each slot issues camera rays, and every copy equals its
+// source, which the tree check can tell when it does not.
 #include <gtest/gtest.h>
 
 #include "cli/tree_report.h"
+#include "cluster/scene_wire.h"
 #include "common/scene_loader.h"
 #include "coordinator/coordinator.h"
 #include "coordinator/embedded_cluster.h"
@@ -14,8 +16,10 @@
 namespace treeray {
 namespace {
 
+// `whole`: a small scene's copies are of the whole scene, else of
+// ancestors' sets only.
 absl::StatusOr<FrameResult> Render(const std::string& name, int nodes, RecursionMode mode,
-                                   bool copies, bool spread) {
+                                   bool copies, bool spread, bool whole) {
   auto scene = LoadSceneFile(::treeray::testing::ScenePath(name));
   if (!scene.ok()) return scene.status();
   scene->image.width = 96;
@@ -26,6 +30,7 @@ absl::StatusOr<FrameResult> Render(const std::string& name, int nodes, Recursion
   o.threads = 2;
   o.mode = mode;
   o.copies = copies;
+  o.whole_copy_bytes = whole ? kWholeSceneCopyBytes : 0;
   o.spread_primaries = spread;
   return RenderFrame(*std::move(scene), o);
 }
@@ -37,20 +42,31 @@ TEST(Copies, SameImageWithAndWithoutCopiesAndSpreadPrimaries) {
        {std::pair{"bunny.json", 7}, {"bunny.json", 15}, {"spheres.json", 7}}) {
     for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
       const std::string what = absl::StrCat(scene, " N=", nodes, " ", RecursionModeName(mode));
-      auto plain = Render(scene, nodes, mode, false, false);
+      auto plain = Render(scene, nodes, mode, false, false, false);
       ASSERT_TRUE(plain.ok()) << plain.status();
       EXPECT_EQ(plain->stats.totals.copy_tests, 0u) << what;
-      for (const auto& [copies, spread] : {std::pair{true, false}, {false, true}, {true, true}}) {
-        auto r = Render(scene, nodes, mode, copies, spread);
+      struct Way {
+        bool copies, spread, whole;
+      };
+      for (const Way& way :
+           {Way{true, false, false}, Way{false, true, false}, Way{true, true, false},
+            Way{true, false, true}, Way{true, true, true}}) {
+        auto r = Render(scene, nodes, mode, way.copies, way.spread, way.whole);
         ASSERT_TRUE(r.ok()) << r.status();
         const std::string how =
-            absl::StrCat(what, copies ? " copies" : "", spread ? " spread" : "");
+            absl::StrCat(what, way.copies ? " copies" : "", way.whole ? " whole" : "",
+                         way.spread ? " spread" : "");
         EXPECT_TRUE(r->image.pixels == plain->image.pixels) << how;
         EXPECT_EQ(r->stats.counters.TotalRays(), plain->stats.counters.TotalRays()) << how;
-        if (copies) {
+        if (way.copies) {
           EXPECT_GT(r->stats.totals.copy_tests, 0u) << how;
           EXPECT_LT(r->stats.totals.forwards, plain->stats.totals.forwards) << how;
         }
+        // With the whole scene at every slot a ray meets no other slot.
+        if (way.whole) {
+          EXPECT_EQ(r->stats.totals.forwards, 0u) << how;
+        }
+        const bool spread = way.spread;
         if (spread) {  // runs are dealt in turn: every slot has some
           for (size_t k = 0; k < r->stats.per_slot.size(); ++k) {
             EXPECT_GT(r->stats.per_slot[k].trace.rays[static_cast<int>(RayType::kPrimary)], 0u)
@@ -70,6 +86,7 @@ TEST(Copies, EveryCopyEqualsItsSourceAndTheCheckSeesOneThatDoesNot) {
   RenderOptions o;
   o.nodes = 7;
   o.threads = 2;
+  o.whole_copy_bytes = 0;  // ancestors' sets
   auto cluster = EmbeddedCluster::Start(o);
   ASSERT_TRUE(cluster.ok()) << cluster.status();
   Coordinator& c = (*cluster)->coordinator();
@@ -92,6 +109,63 @@ TEST(Copies, EveryCopyEqualsItsSourceAndTheCheckSeesOneThatDoesNot) {
   EXPECT_NE(st.message().find("slot 5 (LRC): copy of slot"), std::string::npos) << st;
   // Copies of another revision are tested by no frame, and not checked.
   EXPECT_TRUE(CheckTreeInvariants(bad, c.element_count(), revision + 1).ok());
+}
+
+// The coordinator reads no set for a whole scene's copies when the
+// elements' count alone shows they take more than the cap: that holds only
+// if no record is smaller than kMinRecordBytes.
+TEST(Copies, NoRecordIsSmallerThanTheLeastTheCoordinatorCounts) {
+  for (ElementKind kind : {ElementKind::kSphere, ElementKind::kBox, ElementKind::kTriangle}) {
+    Element e;
+    e.kind = kind;
+    e.radius = 1;
+    ElementBatchWriter w;
+    w.Add(0, e);
+    const size_t bytes = w.Take().records().size();
+    if (kind == ElementKind::kSphere) {
+      EXPECT_EQ(bytes, kMinRecordBytes);
+    } else {
+      EXPECT_GT(bytes, kMinRecordBytes);
+    }
+  }
+}
+
+TEST(Copies, TheWholeSceneGoesToEverySlotOnlyWhenItIsSmall) {
+  auto scene = LoadSceneFile(::treeray::testing::ScenePath("bunny.json"));
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  scene->image.width = 32;
+  scene->image.height = 24;
+  for (const uint64_t cap : {kWholeSceneCopyBytes, uint64_t{1} << 20}) {
+    RenderOptions o;
+    o.nodes = 7;
+    o.threads = 2;
+    o.whole_copy_bytes = cap;
+    auto cluster = EmbeddedCluster::Start(o);
+    ASSERT_TRUE(cluster.ok()) << cluster.status();
+    Coordinator& c = (*cluster)->coordinator();
+    c.LoadScene(*scene, std::nullopt);
+    ASSERT_TRUE((*cluster)->Render().ok());
+    const uint64_t revision = c.CopiesRevision();
+    ASSERT_NE(revision, 0u);
+    auto slots = c.InspectSlots();
+    ASSERT_TRUE(slots.ok()) << slots.status();
+    size_t copies = 0;
+    for (const wire::NodeStatus& s : *slots)
+      if (s.copies_revision() == revision) copies += s.copies_size();
+    EXPECT_TRUE(CheckTreeInvariants(*slots, c.element_count(), revision).ok());
+    if (cap == uint64_t{1} << 20) {  // the bunny's 69k triangles take more
+      EXPECT_EQ(copies, 10u) << "ancestors' sets only";
+      continue;
+    }
+    EXPECT_EQ(copies, 49u) << "each of 7 slots holds a copy of every slot's set, its own too";
+    // A copy of a slot that is not an ancestor, one element off, is found.
+    std::vector<wire::NodeStatus> bad = *slots;
+    for (wire::HeldCopy& h : *bad[1].mutable_copies())
+      if (h.of_slot() == 3) h.set_elements(h.elements() - 1);
+    const absl::Status st = CheckTreeInvariants(bad, c.element_count(), revision);
+    EXPECT_FALSE(st.ok());
+    EXPECT_NE(st.message().find("slot 2 (LC): copy of slot 3"), std::string::npos) << st;
+  }
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <filesystem>
 
+#include "absl/strings/str_cat.h"
 #include "common/image.h"
 #include "common/scene_loader.h"
 #include "tests/testing/test_support.h"
@@ -97,15 +98,24 @@ TEST_P(LayoutTest, BitIdenticalOnEveryLayoutInBothModes) {
   for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
     auto reference = RenderProjectScene(scene, 80, 60, mode, 2, 1);
     ASSERT_TRUE(reference.ok()) << reference.status();
-    for (int nodes : {2, 3, 7, 15, 63}) {
-      auto r = RenderProjectScene(scene, 80, 60, mode, 2, nodes);
+    // Rays routed between slots (ancestors' copies only) on every layout;
+    // the whole scene at every slot on two.
+    for (const auto& [nodes, whole] : {std::pair{2, false},
+                                       {3, false},
+                                       {7, false},
+                                       {15, false},
+                                       {63, false},
+                                       {7, true},
+                                       {63, true}}) {
+      auto r = RenderProjectScene(scene, 80, 60, mode, 2, nodes, whole);
       ASSERT_TRUE(r.ok()) << r.status();
+      const std::string what =
+          absl::StrCat(scene, " N=", nodes, whole ? " whole" : "", " ", RecursionModeName(mode));
       auto d = CompareImages(reference->image, r->image, 0);
       ASSERT_TRUE(d.ok());
-      EXPECT_EQ(d->max_abs, 0) << scene << " N=" << nodes << " " << RecursionModeName(mode) << ": "
-                               << d->differing_fraction * 100 << "% of pixels differ";
-      EXPECT_EQ(r->stats.counters.TotalRays(), reference->stats.counters.TotalRays())
-          << scene << " N=" << nodes << " " << RecursionModeName(mode);
+      EXPECT_EQ(d->max_abs, 0) << what << ": " << d->differing_fraction * 100
+                               << "% of pixels differ";
+      EXPECT_EQ(r->stats.counters.TotalRays(), reference->stats.counters.TotalRays()) << what;
     }
   }
 }
@@ -124,10 +134,13 @@ INSTANTIATE_TEST_SUITE_P(Scenes, LayoutTest,
 
 TEST(Invariance, RaysTravelBetweenSlotsOnlyWhenTheyMust) {
   auto one = RenderProjectScene("bunny.json", 64, 48, RecursionMode::kAccumulate, 2, 1);
-  auto seven = RenderProjectScene("bunny.json", 64, 48, RecursionMode::kAccumulate, 2, 7);
-  ASSERT_TRUE(one.ok() && seven.ok());
+  auto seven = RenderProjectScene("bunny.json", 64, 48, RecursionMode::kAccumulate, 2, 7,
+                                  /*whole_copies=*/false);
+  auto whole = RenderProjectScene("bunny.json", 64, 48, RecursionMode::kAccumulate, 2, 7);
+  ASSERT_TRUE(one.ok() && seven.ok() && whole.ok());
   EXPECT_EQ(one->stats.totals.forwards, 0u);
   EXPECT_GT(seven->stats.totals.forwards, 0u);
+  EXPECT_EQ(whole->stats.totals.forwards, 0u) << "the whole scene is at every slot";
   // Every ray visits at least one slot unless its route is empty, and on
   // average far fewer than all seven.
   const double visits =

@@ -310,6 +310,36 @@ TEST(NodeHost, ConfigureAndPlaceNeedTheCoordinatorsKey) {
   EXPECT_NE(not_ancestor.error_message().find("not an ancestor"), std::string::npos)
       << not_ancestor.error_message();
   EXPECT_TRUE(copies(kKey, {head}).ok());  // the root of a tree of one: nothing to hold
+  // A whole scene's copies may hold any slot's set, its own too, but only
+  // of slots in the tree.
+  wire::CopyBatch whole = head;
+  whole.set_whole_scene(true);
+  EXPECT_TRUE(copies(kKey, {whole, own}).ok());
+  wire::CopyBatch beyond = own;
+  beyond.set_of_slot(2);
+  const grpc::Status not_in_tree = copies(kKey, {whole, beyond});
+  EXPECT_EQ(not_in_tree.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(not_in_tree.error_message().find("slot 2, which is not in the tree"), std::string::npos)
+      << not_in_tree.error_message();
+  // Its own set read out, with the key only, in batches of the revision.
+  auto read_set = [&](std::optional<uint64_t> key, std::vector<wire::CopyBatch>* got) {
+    grpc::ClientContext ctx;
+    if (key) AddClusterKey(ctx, *key);
+    wire::SetRequest request;
+    request.set_revision(9);
+    auto reader = stub->ReadSet(&ctx, request);
+    wire::CopyBatch b;
+    while (reader->Read(&b)) got->push_back(b);
+    return reader->Finish();
+  };
+  std::vector<wire::CopyBatch> got;
+  EXPECT_EQ(read_set(std::nullopt, &got).error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_TRUE(got.empty());
+  ASSERT_TRUE(read_set(kKey, &got).ok());
+  ASSERT_EQ(got.size(), 1u);
+  EXPECT_EQ(got[0].revision(), 9u);
+  EXPECT_EQ(got[0].of_slot(), 1u);
+  EXPECT_EQ(got[0].elements().count(), 1u);
 }
 
 }  // namespace

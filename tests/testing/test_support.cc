@@ -42,7 +42,8 @@ absl::StatusOr<Scene> SceneFromJson(const std::string& json, const std::string& 
 }
 
 absl::StatusOr<FrameResult> RenderProjectScene(const std::string& name, int width, int height,
-                                               RecursionMode mode, int threads, int nodes) {
+                                               RecursionMode mode, int threads, int nodes,
+                                               bool whole_copies) {
   auto scene = LoadSceneFile(ScenePath(name));
   if (!scene.ok()) return scene.status();
   if (width > 0) scene->image.width = width;
@@ -51,6 +52,7 @@ absl::StatusOr<FrameResult> RenderProjectScene(const std::string& name, int widt
   options.mode = mode;
   options.threads = threads;
   options.nodes = nodes;
+  if (!whole_copies) options.whole_copy_bytes = 0;
   return RenderFrame(*std::move(scene), options);
 }
 

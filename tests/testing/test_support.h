@@ -32,9 +32,12 @@ class ScratchDir {
 absl::StatusOr<Scene> SceneFromJson(const std::string& json, const std::string& base_dir = ".");
 
 // Loads a project scene and renders it at the given size (0 = file's).
+// `whole_copies` false: a small scene's copies are of ancestors' sets only,
+// so that rays travel between slots as a large scene's do.
 absl::StatusOr<FrameResult> RenderProjectScene(const std::string& name, int width, int height,
                                                RecursionMode mode = RecursionMode::kAccumulate,
-                                               int threads = 0, int nodes = 1);
+                                               int threads = 0, int nodes = 1,
+                                               bool whole_copies = true);
 
 struct RunResult {
   int exit_code;
