@@ -281,13 +281,17 @@ void RayProtocol::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
   SendOn(std::move(p), out, c);
 }
 
-bool RayProtocol::TracesRuns() const { return routing_->slot_count() == 1; }
+bool RayProtocol::TracesRuns() const {
+  return routing_->slot_count() == 1 || (copies_ && copies_->covers_all());
+}
 
 void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters& c) {
   constexpr size_t kPacket = SlotIntersector::kPacket;
   constexpr uint32_t kPixel = ~0u;  // a primary's total is its pixel's sample
   const bool returns = mode_ == RecursionMode::kReturn;
-  const SlotIntersector& x = geometry_->intersector();
+  const bool on_copies = routing_->slot_count() > 1;  // TracesRuns: the whole scene's
+  const SlotGeometry& scene = on_copies ? copies_->geometry() : *geometry_;
+  const SlotIntersector& x = scene.intersector();
   // Return mode: a ray that spawned waits as a record for its children's
   // totals; parents are made before their children, so a pass over the
   // records from the last to the first sends each total up once all its
@@ -330,7 +334,7 @@ void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters
       ++c.trace.rays[static_cast<int>(wave[i].type)];
       (wave[i].type == RayType::kShadow ? shadow : radiance).push_back(i);
     }
-    c.visits += wave.size();
+    (on_copies ? c.copy_tests : c.visits) += wave.size();
     RaySegment seg[kPacket];
     for (size_t b = 0; b < radiance.size(); b += kPacket) {
       const size_t n = std::min(kPacket, radiance.size() - b);
@@ -358,7 +362,7 @@ void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters
           continue;
         }
         ++c.trace.hits;
-        const absl::StatusOr<Element> e = geometry_->element(hit[k].element);
+        const absl::StatusOr<Element> e = scene.element(hit[k].element);
         if (!e.ok()) {
           out.Fail(absl::Status(e.status().code(), absl::StrCat("slot ", slot_, ": shading a ray: ",
                                                                 e.status().message())));

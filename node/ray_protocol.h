@@ -63,15 +63,17 @@ class RayProtocol {
   // (`rays` is used up.)
   void StartRays(std::vector<RayPacket>& rays, bool coherent, Outbox& out, SlotCounters& c);
 
-  // Whether this slot traces runs: at one slot every ray starts and ends
-  // here, so camera rays can be traced breadth first, a wave at a time,
-  // in Embree packets (in return mode each ray waits for its children's
-  // totals in a record of the run, not on the stack).
+  // Whether this slot traces runs: at one slot, or at a slot that holds
+  // copies of the whole scene, every ray starts and ends here, so camera
+  // rays can be traced breadth first, a wave at a time, in Embree packets
+  // (in return mode each ray waits for its children's totals in a record
+  // of the run, not on the stack).
   bool TracesRuns() const;
   // Traces `rays` and everything they spawn that way (`rays` is used up).
-  // The counters and every pixel contribution are the ray-at-a-time
-  // path's, and pixel sums and return totals are exact, so the image is
-  // the same.
+  // The pixel contributions are the ray-at-a-time path's, and pixel sums
+  // and return totals are exact, so the image is the same; so are the
+  // counters, but that the whole scene's copies count rays as copy tests,
+  // not as visits.
   void TraceRun(std::vector<RayWork>& rays, Outbox& out, SlotCounters& c);
 
  private:

@@ -23,7 +23,8 @@ uint64_t CopiesBudgetBytes(uint64_t memory_bytes, uint64_t used_bytes) {
 
 namespace {
 
-// `store`'s records as batches of slot `of`, into `write` until it fails.
+// `store`'s records as batches of slot `of`, into `write` until it fails;
+// an empty store as one empty batch.
 bool WriteSet(const ElementStore& store, Slot of, uint64_t revision,
               const std::function<bool(wire::CopyBatch)>& write) {
   ElementBatchWriter w;
@@ -38,7 +39,7 @@ bool WriteSet(const ElementStore& store, Slot of, uint64_t revision,
     w.Add(store.id(i), store.Get(i));
     if (w.count() == kElementsPerBatch && !flush()) return false;
   }
-  return w.count() == 0 || flush();
+  return (w.count() == 0 && !store.empty()) || flush();
 }
 
 }  // namespace
@@ -75,7 +76,9 @@ absl::Status SlotCopier::Take(const std::function<bool(wire::CopyBatch*)>& next,
       return absl::InvalidArgumentError(
           absl::StrCat(where, "revision ", msg.revision(), " after ", revision, " in one stream"));
     }
-    if (msg.elements().count() == 0) continue;
+    // A whole scene's slot with no elements sends one empty batch: its set
+    // is held (empty), so rays need not visit it.
+    if (msg.elements().count() == 0 && (!whole || msg.of_slot() == 0)) continue;
     const Slot of = msg.of_slot();
     if (whole ? (of < 1 || of > cfg.slot_count)
               : (of == cfg.slot || !IsAncestorOrSelf(of, cfg.slot)))

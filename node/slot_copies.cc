@@ -39,6 +39,8 @@ SlotCopies::SlotCopies(uint64_t revision, Slot slot_count, std::vector<Source> s
       geometry_(std::move(geometry)) {
   for (const Source& s : sources_)
     if (s.slot < covered_.size()) covered_[s.slot] = true;
+  covers_all_ = true;
+  for (Slot k = 1; k <= slot_count; ++k) covers_all_ = covers_all_ && covered_[k];
 }
 
 }  // namespace treeray

@@ -37,12 +37,15 @@ class SlotCopies {
   uint64_t revision() const { return revision_; }
   // Whether slot k's whole set is held here.
   bool covers(Slot k) const { return k < covered_.size() && covered_[k]; }
+  // Whether every slot's set is held here: the whole scene.
+  bool covers_all() const { return covers_all_; }
   const SlotGeometry& geometry() const { return *geometry_; }
   const std::vector<Source>& sources() const { return sources_; }
 
  private:
   const uint64_t revision_;
   std::vector<bool> covered_;  // index = slot
+  bool covers_all_ = false;
   std::vector<Source> sources_;
   std::shared_ptr<const SlotGeometry> geometry_;
 };

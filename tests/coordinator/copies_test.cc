@@ -168,5 +168,38 @@ TEST(Copies, TheWholeSceneGoesToEverySlotOnlyWhenItIsSmall) {
   }
 }
 
+// spheres.json's leaves hold nothing of their own: their empty sets are
+// copied too (as one empty batch each), so every slot holds the whole
+// scene and traces its runs as one slot does.
+TEST(Copies, EmptySetsAreCopiedSoThatEverySlotHoldsTheWholeScene) {
+  auto scene = LoadSceneFile(::treeray::testing::ScenePath("spheres.json"));
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  scene->image.width = 32;
+  scene->image.height = 24;
+  RenderOptions o;
+  o.nodes = 7;
+  o.threads = 2;
+  auto cluster = EmbeddedCluster::Start(o);
+  ASSERT_TRUE(cluster.ok()) << cluster.status();
+  Coordinator& c = (*cluster)->coordinator();
+  c.LoadScene(*std::move(scene), std::nullopt);
+  auto frame = (*cluster)->Render();
+  ASSERT_TRUE(frame.ok()) << frame.status();
+  auto slots = c.InspectSlots();
+  ASSERT_TRUE(slots.ok()) << slots.status();
+  size_t copies = 0, empty_slots = 0;
+  for (const wire::NodeStatus& s : *slots) {
+    copies += s.copies_size();
+    empty_slots += s.elements() == 0;
+  }
+  EXPECT_GT(empty_slots, 0u) << "the test shows nothing";
+  EXPECT_EQ(copies, 49u);
+  EXPECT_TRUE(CheckTreeInvariants(*slots, c.element_count(), c.CopiesRevision()).ok());
+  // Traced as runs on the copies: no ray visits a slot's own set.
+  EXPECT_EQ(frame->stats.totals.visits, 0u);
+  EXPECT_EQ(frame->stats.totals.forwards, 0u);
+  EXPECT_GT(frame->stats.totals.copy_tests, 0u);
+}
+
 }  // namespace
 }  // namespace treeray

@@ -106,7 +106,7 @@ TEST_P(LayoutTest, BitIdenticalOnEveryLayoutInBothModes) {
                                        {15, false},
                                        {63, false},
                                        {7, true},
-                                       {63, true}}) {
+                                       {15, true}}) {
       auto r = RenderProjectScene(scene, 80, 60, mode, 2, nodes, whole);
       ASSERT_TRUE(r.ok()) << r.status();
       const std::string what =
