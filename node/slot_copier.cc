@@ -12,6 +12,7 @@
 #include "cluster/transport.h"
 #include "common/log_line.h"
 #include "common/status_macros.h"
+#include "node/copies_cache.h"
 #include "node/slot_copies.h"
 
 namespace treeray {
@@ -116,16 +117,8 @@ absl::Status SlotCopier::Take(const std::function<bool(wire::CopyBatch*)>& next,
     LogF("treeray-node", "slot %u: copies: %llu bytes from above exceed its %llu; none kept\n",
          cfg.slot, static_cast<unsigned long long>(bytes), static_cast<unsigned long long>(budget));
 
-  // This slot's own set goes down too, when it is small (a whole scene
-  // has it already).
   const ElementStore& own = share.geometry->elements();
   const bool has_children = LeftSlot(cfg.slot) <= cfg.slot_count;
-  if (has_children && !whole && !own.empty() && own.HeapBytes() <= kCopySetBytes)
-    WriteSet(own, cfg.slot, revision, [&](wire::CopyBatch b) {
-      onward.push_back(std::move(b));
-      return true;
-    });
-
   struct Child {
     Slot slot = 0;
     grpc::ClientContext ctx;
@@ -142,32 +135,52 @@ absl::Status SlotCopier::Take(const std::function<bool(wire::CopyBatch*)>& next,
       return absl::FailedPreconditionError(absl::StrCat(where, "no channel to slot ", c.slot));
     AddClusterKey(c.ctx, cluster_key_());
     c.writer = stub->TakeCopies(&c.ctx, &c.reply);
+  }
+  // What came goes to both children as it is, then this slot's own set,
+  // when it is small (a whole scene has it already), a batch at a time:
+  // no second copy of the set is held here.
+  bool writing[2] = {children[0].writer != nullptr, children[1].writer != nullptr};
+  auto to_children = [&](const wire::CopyBatch& b) {
+    for (int side = 0; side < 2; ++side)
+      if (writing[side]) writing[side] = children[side].writer->Write(b);
+    return writing[0] || writing[1];
+  };
+  if (writing[0] || writing[1]) {
     wire::CopyBatch head;  // the revision, even when nothing else goes
     head.set_revision(revision);
     head.set_whole_scene(whole);
-    bool ok = c.writer->Write(head);
-    for (size_t i = 0; i < onward.size() && ok; ++i) ok = c.writer->Write(onward[i]);
-    (void)c.writer->WritesDone();  // Finish below says how it went
+    bool ok = to_children(head);
+    for (size_t i = 0; i < onward.size() && ok; ++i) ok = to_children(onward[i]);
+    if (ok && !whole && !own.empty() && own.HeapBytes() <= kCopySetBytes)
+      WriteSet(own, cfg.slot, revision, to_children);
+    for (Child& c : children)
+      if (c.writer != nullptr) (void)c.writer->WritesDone();  // Finish below says how it went
   }
   onward.clear();
   onward.shrink_to_fit();
 
-  // The copies' geometry is built while the children build theirs.
+  // The copies' geometry is built while the children build theirs, or
+  // shared with another slot of this process that holds the same sets.
   std::shared_ptr<const SlotCopies> copies;
   if (!store->empty()) {
     store->ShrinkToFit();
+    std::vector<SlotCopies::Source> held;
+    for (const auto& [slot, src] : sources) held.push_back(src);
     TR_ASSIGN_OR_RETURN(std::shared_ptr<EmbreeDevice> device, slot_.Device());
-    auto geometry = SlotGeometry::Create(
-        device, store, ShadingContext{&cfg.materials, &cfg.lights, RenderSettings{}},
-        cfg.ray_reach);
+    // The copies' shading context is the frame's (RayProtocol's), never
+    // the geometry's: it is left empty, since a shared one may outlive
+    // the configuration of the slot that built it.
+    auto geometry = CopiesCache::GetOrBuild(
+        revision, held, [&]() -> absl::StatusOr<std::shared_ptr<const SlotGeometry>> {
+          auto g = SlotGeometry::Create(device, store, ShadingContext{}, cfg.ray_reach);
+          if (!g.ok()) return g.status();
+          return std::shared_ptr<const SlotGeometry>(*std::move(g));
+        });
     if (!geometry.ok())
       return absl::Status(geometry.status().code(),
                           where + std::string(geometry.status().message()));
-    std::vector<SlotCopies::Source> held;
-    for (const auto& [slot, src] : sources) held.push_back(src);
-    copies =
-        std::make_shared<SlotCopies>(revision, cfg.slot_count, std::move(held),
-                                     std::shared_ptr<const SlotGeometry>(*std::move(geometry)));
+    copies = std::make_shared<SlotCopies>(revision, cfg.slot_count, std::move(held),
+                                          *std::move(geometry));
   }
   absl::Status children_status;
   for (Child& c : children) {
