@@ -56,7 +56,23 @@ run_gtest() {  # DIR TEST[:FILTER]...: each test binary, its failures shown
       # "ThreadSanitizer: CHECK failed: ... ignore_sync" (both CI failures
       # of 2026-12-21/22, in LocalCluster::Stop). A failure with no
       # report, or one that repeats, fails.
-      if [ "$dir" = build-tsan ] && [ -n "$failed" ] &&
+      # LeakSanitizer's own tracer can crash as the process exits ("Tracer
+      # caught signal 11 ... LeakSanitizer has encountered a fatal error",
+      # CI of 2026-12-22, after every test of common_test had passed): no
+      # leak was reported, and none could be looked for. Every test passed
+      # and no leak report: the binary runs once more, and that run counts.
+      if [ -z "$failed" ] && grep -q "LeakSanitizer has encountered a fatal error" "$dir/$t.log" &&
+         ! grep -q "ERROR: LeakSanitizer: detected memory leaks" "$dir/$t.log" &&
+         grep -q "^\[  PASSED  \]" "$dir/$t.log"; then
+        echo "sanitizers: $t: LeakSanitizer's tracer failed after every test passed; once more:"
+        grep -E "Tracer caught|LeakSanitizer has encountered" "$dir/$t.log" || true
+        if ! "$dir/bin/$t" --gtest_brief=1 --gtest_filter="$filter" > "$dir/$t.log" 2>&1; then
+          tail -n 80 "$dir/$t.log"
+          report_heads "$dir/$t.log"
+          echo "sanitizers: $t failed in $dir (log: $dir/$t.log)"
+          exit 1
+        fi
+      elif [ "$dir" = build-tsan ] && [ -n "$failed" ] &&
          grep -qE "WARNING: ThreadSanitizer|ThreadSanitizer: CHECK failed" "$dir/$t.log" &&
          "$dir/bin/$t" --gtest_brief=1 --gtest_filter="$failed" > "$dir/$t.rerun.log" 2>&1; then
         echo "sanitizers: $t: a ThreadSanitizer report in $failed did not repeat on a rerun:"
