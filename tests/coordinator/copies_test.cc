@@ -78,37 +78,54 @@ TEST(Copies, SameImageWithAndWithoutCopiesAndSpreadPrimaries) {
   }
 }
 
-TEST(Copies, EveryCopyEqualsItsSourceAndTheCheckSeesOneThatDoesNot) {
-  auto scene = LoadSceneFile(::treeray::testing::ScenePath("bunny.json"));
-  ASSERT_TRUE(scene.ok()) << scene.status();
+// What the 7 slots hold after one 32 x 24 frame of a project scene with
+// copies of at most `whole_copy_bytes` whole (0: ancestors' sets only).
+struct Held {
+  std::vector<wire::NodeStatus> slots;
+  uint64_t revision = 0;  // the copies frames test
+  uint64_t elements = 0;
+  FrameStats stats;
+  size_t copies = 0;  // of that revision, over every slot
+};
+
+absl::StatusOr<Held> HoldCopies(const std::string& name, uint64_t whole_copy_bytes) {
+  auto scene = LoadSceneFile(::treeray::testing::ScenePath(name));
+  if (!scene.ok()) return scene.status();
   scene->image.width = 32;
   scene->image.height = 24;
   RenderOptions o;
   o.nodes = 7;
   o.threads = 2;
-  o.whole_copy_bytes = 0;  // ancestors' sets
+  o.whole_copy_bytes = whole_copy_bytes;
   auto cluster = EmbeddedCluster::Start(o);
-  ASSERT_TRUE(cluster.ok()) << cluster.status();
+  if (!cluster.ok()) return cluster.status();
   Coordinator& c = (*cluster)->coordinator();
   c.LoadScene(*std::move(scene), std::nullopt);
-  ASSERT_TRUE((*cluster)->Render().ok());
-  const uint64_t revision = c.CopiesRevision();
-  ASSERT_NE(revision, 0u);
+  auto frame = (*cluster)->Render();
+  if (!frame.ok()) return frame.status();
   auto slots = c.InspectSlots();
-  ASSERT_TRUE(slots.ok()) << slots.status();
-  size_t copies = 0;
-  for (const wire::NodeStatus& s : *slots)
-    if (s.copies_revision() == revision) copies += s.copies_size();
-  EXPECT_EQ(copies, 10u) << "each slot below the root holds a copy of each ancestor's set";
-  EXPECT_TRUE(CheckTreeInvariants(*slots, c.element_count(), revision).ok());
+  if (!slots.ok()) return slots.status();
+  Held h{*std::move(slots), c.CopiesRevision(), c.element_count(), frame->stats, 0};
+  for (const wire::NodeStatus& s : h.slots)
+    if (s.copies_revision() == h.revision) h.copies += s.copies_size();
+  return h;
+}
+
+TEST(Copies, EveryCopyEqualsItsSourceAndTheCheckSeesOneThatDoesNot) {
+  auto h = HoldCopies("bunny.json", 0);  // ancestors' sets
+  ASSERT_TRUE(h.ok()) << h.status();
+  const uint64_t revision = h->revision;
+  ASSERT_NE(revision, 0u);
+  EXPECT_EQ(h->copies, 10u) << "each slot below the root holds a copy of each ancestor's set";
+  EXPECT_TRUE(CheckTreeInvariants(h->slots, h->elements, revision).ok());
   // A copy that differs from its source by one element is found.
-  std::vector<wire::NodeStatus> bad = *slots;
+  std::vector<wire::NodeStatus> bad = h->slots;
   bad[4].mutable_copies(0)->set_fingerprint(bad[4].copies(0).fingerprint() + 1);
-  const absl::Status st = CheckTreeInvariants(bad, c.element_count(), revision);
+  const absl::Status st = CheckTreeInvariants(bad, h->elements, revision);
   EXPECT_FALSE(st.ok());
   EXPECT_NE(st.message().find("slot 5 (LRC): copy of slot"), std::string::npos) << st;
   // Copies of another revision are tested by no frame, and not checked.
-  EXPECT_TRUE(CheckTreeInvariants(bad, c.element_count(), revision + 1).ok());
+  EXPECT_TRUE(CheckTreeInvariants(bad, h->elements, revision + 1).ok());
 }
 
 // The coordinator reads no set for a whole scene's copies when the
@@ -131,38 +148,21 @@ TEST(Copies, NoRecordIsSmallerThanTheLeastTheCoordinatorCounts) {
 }
 
 TEST(Copies, TheWholeSceneGoesToEverySlotOnlyWhenItIsSmall) {
-  auto scene = LoadSceneFile(::treeray::testing::ScenePath("bunny.json"));
-  ASSERT_TRUE(scene.ok()) << scene.status();
-  scene->image.width = 32;
-  scene->image.height = 24;
   for (const uint64_t cap : {kWholeSceneCopyBytes, uint64_t{1} << 20}) {
-    RenderOptions o;
-    o.nodes = 7;
-    o.threads = 2;
-    o.whole_copy_bytes = cap;
-    auto cluster = EmbeddedCluster::Start(o);
-    ASSERT_TRUE(cluster.ok()) << cluster.status();
-    Coordinator& c = (*cluster)->coordinator();
-    c.LoadScene(*scene, std::nullopt);
-    ASSERT_TRUE((*cluster)->Render().ok());
-    const uint64_t revision = c.CopiesRevision();
-    ASSERT_NE(revision, 0u);
-    auto slots = c.InspectSlots();
-    ASSERT_TRUE(slots.ok()) << slots.status();
-    size_t copies = 0;
-    for (const wire::NodeStatus& s : *slots)
-      if (s.copies_revision() == revision) copies += s.copies_size();
-    EXPECT_TRUE(CheckTreeInvariants(*slots, c.element_count(), revision).ok());
+    auto h = HoldCopies("bunny.json", cap);
+    ASSERT_TRUE(h.ok()) << h.status();
+    ASSERT_NE(h->revision, 0u);
+    EXPECT_TRUE(CheckTreeInvariants(h->slots, h->elements, h->revision).ok());
     if (cap == uint64_t{1} << 20) {  // the bunny's 69k triangles take more
-      EXPECT_EQ(copies, 10u) << "ancestors' sets only";
+      EXPECT_EQ(h->copies, 10u) << "ancestors' sets only";
       continue;
     }
-    EXPECT_EQ(copies, 49u) << "each of 7 slots holds a copy of every slot's set, its own too";
+    EXPECT_EQ(h->copies, 49u) << "each of 7 slots holds a copy of every slot's set, its own too";
     // A copy of a slot that is not an ancestor, one element off, is found.
-    std::vector<wire::NodeStatus> bad = *slots;
-    for (wire::HeldCopy& h : *bad[1].mutable_copies())
-      if (h.of_slot() == 3) h.set_elements(h.elements() - 1);
-    const absl::Status st = CheckTreeInvariants(bad, c.element_count(), revision);
+    std::vector<wire::NodeStatus> bad = h->slots;
+    for (wire::HeldCopy& c : *bad[1].mutable_copies())
+      if (c.of_slot() == 3) c.set_elements(c.elements() - 1);
+    const absl::Status st = CheckTreeInvariants(bad, h->elements, h->revision);
     EXPECT_FALSE(st.ok());
     EXPECT_NE(st.message().find("slot 2 (LC): copy of slot 3"), std::string::npos) << st;
   }
@@ -172,33 +172,17 @@ TEST(Copies, TheWholeSceneGoesToEverySlotOnlyWhenItIsSmall) {
 // copied too (as one empty batch each), so every slot holds the whole
 // scene and traces its runs as one slot does.
 TEST(Copies, EmptySetsAreCopiedSoThatEverySlotHoldsTheWholeScene) {
-  auto scene = LoadSceneFile(::treeray::testing::ScenePath("spheres.json"));
-  ASSERT_TRUE(scene.ok()) << scene.status();
-  scene->image.width = 32;
-  scene->image.height = 24;
-  RenderOptions o;
-  o.nodes = 7;
-  o.threads = 2;
-  auto cluster = EmbeddedCluster::Start(o);
-  ASSERT_TRUE(cluster.ok()) << cluster.status();
-  Coordinator& c = (*cluster)->coordinator();
-  c.LoadScene(*std::move(scene), std::nullopt);
-  auto frame = (*cluster)->Render();
-  ASSERT_TRUE(frame.ok()) << frame.status();
-  auto slots = c.InspectSlots();
-  ASSERT_TRUE(slots.ok()) << slots.status();
-  size_t copies = 0, empty_slots = 0;
-  for (const wire::NodeStatus& s : *slots) {
-    copies += s.copies_size();
-    empty_slots += s.elements() == 0;
-  }
+  auto h = HoldCopies("spheres.json", kWholeSceneCopyBytes);
+  ASSERT_TRUE(h.ok()) << h.status();
+  size_t empty_slots = 0;
+  for (const wire::NodeStatus& s : h->slots) empty_slots += s.elements() == 0;
   EXPECT_GT(empty_slots, 0u) << "the test shows nothing";
-  EXPECT_EQ(copies, 49u);
-  EXPECT_TRUE(CheckTreeInvariants(*slots, c.element_count(), c.CopiesRevision()).ok());
+  EXPECT_EQ(h->copies, 49u);
+  EXPECT_TRUE(CheckTreeInvariants(h->slots, h->elements, h->revision).ok());
   // Traced as runs on the copies: no ray visits a slot's own set.
-  EXPECT_EQ(frame->stats.totals.visits, 0u);
-  EXPECT_EQ(frame->stats.totals.forwards, 0u);
-  EXPECT_GT(frame->stats.totals.copy_tests, 0u);
+  EXPECT_EQ(h->stats.totals.visits, 0u);
+  EXPECT_EQ(h->stats.totals.forwards, 0u);
+  EXPECT_GT(h->stats.totals.copy_tests, 0u);
 }
 
 }  // namespace
