@@ -35,6 +35,11 @@ ABSL_FLAG(bool, copies, true,
 ABSL_FLAG(bool, whole_copies, true,
           "embedded N > 1, with --copies: a scene whose elements take at most 10 MiB goes whole "
           "to every slot, so rays meet no other slot (false: ancestors' sets only)");
+ABSL_FLAG(int, balance_rounds, 0,
+          "embedded N > 1: up to this many 1-spp probe frames before the frame, each placing the "
+          "scene again with boundaries weighed by its per-slot CPU when that spreads the work "
+          "better (0..16; images do not change); with --coordinator, > 0 asks the cluster to do "
+          "so after this frame, for the frames after it");
 ABSL_FLAG(int, nodes, 0,
           "slots (nodes) of the tree to spread the scene over; 0 = the default: 1 for render (one "
           "machine's "

@@ -27,6 +27,7 @@ ABSL_DECLARE_FLAG(int, nodes);
 ABSL_DECLARE_FLAG(std::string, capacity);
 ABSL_DECLARE_FLAG(bool, copies);
 ABSL_DECLARE_FLAG(bool, whole_copies);
+ABSL_DECLARE_FLAG(int, balance_rounds);
 ABSL_DECLARE_FLAG(bool, spread_primaries);
 ABSL_DECLARE_FLAG(std::string, coordinator);
 ABSL_DECLARE_FLAG(absl::Duration, wait_for_node);

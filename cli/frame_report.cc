@@ -67,6 +67,11 @@ nlohmann::json StatsJson(const FrameResult& r, uint64_t degenerate_dropped, Recu
   j["slot_cpu_max_seconds"] = SlotCpuMax(r.stats);
   j["slot_cpu_us_per_ray"] = 1e6 * slot_cpu / total_rays;
   j["modelled_speedup"] = ModelledSpeedup(r.stats);
+  if (r.balance.probes > 0)
+    j["work_balance"] = {{"probes", r.balance.probes},
+                         {"placements", r.balance.placements},
+                         {"seconds", r.balance.seconds},
+                         {"first_modelled_speedup", r.balance.first_speedup}};
   nlohmann::json slots = nlohmann::json::array();
   for (size_t k = 0; k < r.stats.per_slot.size(); ++k) {
     const SlotCounters& s = r.stats.per_slot[k];

@@ -127,6 +127,7 @@ absl::StatusOr<RemoteRender> RenderRemote(
   req.set_wait_for_node_ms(static_cast<uint32_t>(absl::ToInt64Milliseconds(request.wait_for_node)));
   req.set_passes(static_cast<uint32_t>(std::max(1, request.passes)));
   req.set_tiles(static_cast<uint32_t>(std::max(1, request.tiles)));
+  req.set_balance_work(request.balance_work);
   grpc::ClientContext ctx;
   Authenticate(coordinator, ctx);
   auto reader = stub->Render(&ctx, req);

@@ -51,6 +51,9 @@ int RunRemoteRender(const std::string& scene_path, const std::string& out, Frame
   const bool streamed = request.passes == 1 && request.tiles == 1;
   if (streamed) request.on_rows = [&rows](const ImageRows& r) { return rows(r); };
   request.wait_for_node = absl::GetFlag(FLAGS_wait_for_node);
+  // A cluster keeps its placement between requests: this frame balances
+  // the ones after it.
+  request.balance_work = absl::GetFlag(FLAGS_balance_rounds) > 0;
   if (request.wait_for_node < absl::ZeroDuration() || request.wait_for_node > absl::Hours(24))
     return Fail(absl::InvalidArgumentError("--wait-for-node: must be 0..24h"));
   ProgressBar bar("rendering");
@@ -119,6 +122,10 @@ int RunRender(const std::vector<char*>& args) {
   options.copies = absl::GetFlag(FLAGS_copies);
   options.whole_copy_bytes = absl::GetFlag(FLAGS_whole_copies) ? kWholeSceneCopyBytes : 0;
   options.spread_primaries = absl::GetFlag(FLAGS_spread_primaries);
+  options.balance_rounds = absl::GetFlag(FLAGS_balance_rounds);
+  if (options.balance_rounds < 0 || options.balance_rounds > 16)
+    return Fail(absl::InvalidArgumentError(
+        absl::StrCat("--balance_rounds: ", options.balance_rounds, " out of range 0..16")));
   options.progress = [&bar](uint64_t done, uint64_t total) { bar.Update(done, total); };
   options.passes = frame->passes;
   if (options.passes > 1) options.on_pass = PassWriter(out);

@@ -76,13 +76,22 @@ class BoxSample {
 // much for that, one boundary that fills both sides evenly.
 class PlacementPlan {
  public:
-  static PlacementPlan FromSample(const BoxSample& sample, Slot slot_count, uint64_t capacity);
+  // `masses`: what each sampled box weighs in those shares (index = the
+  // order of sample.Boxes()), as if it stood there that many times; empty
+  // (or of another size): 1 each, the paper's element counts. Work-aware
+  // balancing (coordinator/work_balance.h) weighs boxes by the CPU their
+  // slot spent, so that slots share work rather than elements; a slot
+  // then keeps `capacity` elements' worth of mass.
+  static PlacementPlan FromSample(const BoxSample& sample, Slot slot_count, uint64_t capacity,
+                                  const std::vector<uint32_t>& masses = {});
 
   Slot slot_count() const { return static_cast<Slot>(splits_.size() - 1); }
   const SlotSplit& split(Slot k) const { return splits_[k]; }
   // Elements slot k is expected to keep (exact when the sample holds every
   // element).
   uint64_t expected_share(Slot k) const { return shares_[k]; }
+  // The slot that keeps an element whose padded box is `box`.
+  Slot SlotOf(const Box& box) const;
 
  private:
   std::vector<SlotSplit> splits_;  // index = slot; [0] unused

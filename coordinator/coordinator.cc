@@ -1,6 +1,7 @@
 #include "coordinator/coordinator.h"
 
 #include "absl/strings/str_cat.h"
+#include "common/log_line.h"
 #include "common/status_macros.h"
 #include "common/tree_slots.h"
 
@@ -50,6 +51,19 @@ absl::StatusOr<FrameResult> Coordinator::RenderFrame(const FrameRequest& request
       return request.on_rows(rows);
     };
   auto result = frames_.Render(recorded, layout_);
+  if (result.ok() && request.balance_work) {
+    const std::vector<Member> members = members_.Members();  // holds the stubs
+    std::vector<wire::NodeService::Stub*> stubs;
+    for (const Member& m : members) stubs.push_back(m.stub.get());
+    // The frame stands either way: a placement that failed is redone by
+    // the next frame.
+    if (absl::StatusOr<bool> placed = placement_.BalanceWork(result->stats, stubs, layout_);
+        placed.ok())
+      result->placed_by_work = *placed;
+    else
+      LogF("treeray-coordinator", "work balance: %s\n",
+           std::string(placed.status().message()).c_str());
+  }
   activity_.Record("frame", result.status(), SecondsSince(t0), result.ok() ? &*result : nullptr);
   if (result.ok() && request.passes == 1 && request.tiles == 1 && !request.on_rows)
     activity_.RecordImage(result->image, 1, 1);

@@ -12,6 +12,7 @@
 #include "common/element_store.h"
 #include "common/tree_slots.h"
 #include "coordinator/copies_sender.h"
+#include "coordinator/work_balance.h"
 #include "proto/cluster.pb.h"
 
 namespace treeray {
@@ -44,6 +45,10 @@ struct CoordinatorOptions {
   // Every slot issues primaries, pixel runs dealt in turn, instead of the
   // camera's slot alone (FrameSetup.spread_primaries); off only to measure.
   bool spread_primaries = true;
+  // Work-aware balancing (FrameRequest::balance_work) places the scene
+  // again when the weights say the modelled speedup gains this factor
+  // (WorkBalance::kMinGain); 0: whenever it is asked.
+  double balance_min_gain = WorkBalance::kMinGain;
   // Keep a copy of the latest image (a pass's, a tile's) in activity():
   // for the web view only, which is what asks for it.
   bool keep_latest_image = false;

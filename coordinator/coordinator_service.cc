@@ -123,6 +123,7 @@ class RenderStream {
     };
     fr.passes = request.passes() > 1 ? static_cast<int>(request.passes()) : 1;
     fr.tiles = request.tiles() > 1 ? static_cast<int>(request.tiles()) : 1;
+    fr.balance_work = request.balance_work();
     // A one-pass frame's rows go out as each strip ends, and so do the
     // pixels of a progressive or tiled one, before the tile's or pass's
     // end: the coordinator holds a strip, not the frame.

@@ -3,7 +3,9 @@
 #include <algorithm>
 
 #include "absl/strings/str_cat.h"
+#include "common/status_macros.h"
 #include "common/thread_pool.h"
+#include "coordinator/node_calls.h"
 #include "node/in_process_nodes.h"
 
 namespace treeray {
@@ -23,6 +25,7 @@ absl::StatusOr<std::unique_ptr<EmbeddedCluster>> EmbeddedCluster::Start(
   co.capacity = options.capacity;
   co.copies = options.copies;
   co.whole_copy_bytes = options.whole_copy_bytes;
+  co.balance_min_gain = options.balance_min_gain;
   co.spread_primaries = options.spread_primaries;
   co.channels = c->nodes_->channels();
   co.poll_interval = absl::Milliseconds(2);
@@ -74,7 +77,24 @@ absl::StatusOr<FrameResult> RenderFrame(Scene scene, const RenderOptions& option
   auto cluster = EmbeddedCluster::Start(options);
   if (!cluster.ok()) return cluster.status();
   (*cluster)->coordinator().LoadScene(std::move(scene), options.origin);
-  return (*cluster)->Render();
+  BalanceReport balance;
+  const auto t0 = Clock::now();
+  for (int r = 0; r < options.balance_rounds; ++r) {
+    FrameRequest probe;
+    probe.spp = 1;
+    probe.mode = options.mode;
+    probe.balance_work = true;
+    probe.on_rows = [](const ImageRows&) { return absl::OkStatus(); };  // strips, nothing kept
+    TR_ASSIGN_OR_RETURN(const FrameResult p, (*cluster)->coordinator().RenderFrame(probe));
+    if (r == 0) balance.first_speedup = ModelledSpeedup(p.stats);
+    ++balance.probes;
+    if (!p.placed_by_work) break;
+    ++balance.placements;
+  }
+  balance.seconds = SecondsSince(t0);
+  auto result = (*cluster)->Render();
+  if (result.ok()) result->balance = balance;
+  return result;
 }
 
 }  // namespace treeray

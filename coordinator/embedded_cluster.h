@@ -35,6 +35,11 @@ struct RenderOptions {
   std::function<void(const PassImage&)> on_tile;
   // A one-pass frame's rows as they finish (FrameRequest::on_rows).
   std::function<absl::Status(const ImageRows&)> on_rows;
+  // Before the frame, up to this many probe frames (1 spp, pixels not
+  // kept) whose per-slot CPU balances the placement by work
+  // (FrameRequest::balance_work); they stop when one places nothing.
+  int balance_rounds = 0;
+  double balance_min_gain = WorkBalance::kMinGain;  // CoordinatorOptions::balance_min_gain
 };
 
 // The nodes and the coordinator, kept for frames and edits one after

@@ -87,17 +87,36 @@ struct FrameRequest {
   // What the frame survived, as it happens (a lost node, its refill).
   std::function<void(const std::string&)> event;
   absl::Duration wait_for_node = absl::ZeroDuration();  // 0 = the coordinator's
+  // After the frame: its per-slot CPU weighs the boundaries, and the scene
+  // is placed again by them when that spreads the work enough better
+  // (PlacementDriver::BalanceWork). Frames after it then trace faster;
+  // none traces differently.
+  bool balance_work = false;
 };
 
 // Pixels per strip of a frame whose rows stream (FrameRequest::on_rows):
 // a strip's exact sums take 64 bytes a pixel where they are held.
 inline constexpr uint32_t kStripPixels = uint32_t{1} << 18;
 
+// What work-aware balancing did before a frame
+// (RenderOptions::balance_rounds): probe frames traced, placements they
+// caused, their seconds, and the first probe's modelled speedup (the
+// placement by counts).
+struct BalanceReport {
+  int probes = 0;
+  int placements = 0;
+  double seconds = 0;
+  double first_speedup = 0;
+};
+
 struct FrameResult {
   Image image;  // empty (its size kept) when the rows went to on_rows
   FrameStats stats;
   // The frame's exact pixel sums (passes add them up).
   std::shared_ptr<const Film> sums;
+  // balance_work placed the scene again after this frame.
+  bool placed_by_work = false;
+  BalanceReport balance;
 };
 
 }  // namespace treeray

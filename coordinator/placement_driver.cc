@@ -173,21 +173,33 @@ absl::Status PlacementDriver::TakeSummaries(const wire::PlaceReply& reply,
   return absl::OkStatus();
 }
 
-absl::Status PlacementDriver::Place(TreeLayout& layout) {
+absl::Status PlacementDriver::Place(TreeLayout& layout) { return PlaceWith(nullptr, layout); }
+
+absl::Status PlacementDriver::PlaceWith(const PlacementPlan* given, TreeLayout& layout) {
   const HeldScene::Snapshot held = scene_.Get();
   const std::vector<Member> members = members_.Members();
   const SceneSource& source = *held.source;
   const uint64_t elements = source.element_count();
   TR_RETURN_IF_ERROR(CheckFits(elements, members));
-  layout.capacity = options_.capacity > 0 ? options_.capacity
-                                          : IntervalTree::DefaultCapacity(elements, options_.nodes);
+  layout.capacity = BaseCapacity(elements);
   // A tree of one slot keeps everything: it needs no boundaries.
   std::optional<PlacementPlan> plan;
+  std::shared_ptr<const BoxSample> sample;
   if (options_.nodes > 1) {
-    TR_ASSIGN_OR_RETURN(const std::shared_ptr<const BoxSample> sample, source.Sample());
-    plan = PlacementPlan::FromSample(*sample, options_.nodes, layout.capacity);
+    TR_ASSIGN_OR_RETURN(sample, source.Sample());
+    plan = given != nullptr ? *given
+                            : PlacementPlan::FromSample(*sample, options_.nodes, layout.capacity);
     TR_RETURN_IF_ERROR(CheckShares(*plan, members));
+    // A plan weighed by work leaves more than the capacity on some slots:
+    // the nodes' balancing must not settle it back down.
+    for (Slot k = 1; given != nullptr && LeftSlot(k) <= options_.nodes; ++k)
+      layout.capacity = std::max(layout.capacity, plan->expected_share(k));
   }
+  std::vector<std::shared_ptr<wire::NodeService::Stub>> stubs;
+  for (const Member& m : members) stubs.push_back(m.stub);
+  // Until every slot has its share again, no node counts as placed: a
+  // placement that fails half way is redone by the next frame.
+  members_.MarkPlaced(stubs, 0);
   TR_RETURN_IF_ERROR(
       ConfigureSlots(source, held.version, members, plan ? &*plan : nullptr, layout));
   wire::PlaceReply reply;
@@ -197,14 +209,48 @@ absl::Status PlacementDriver::Place(TreeLayout& layout) {
     TR_RETURN_IF_ERROR(StreamToRoot(source, *members[0].stub, reply));
   }
   TR_RETURN_IF_ERROR(TakeSummaries(reply, layout));
-  std::vector<std::shared_ptr<wire::NodeService::Stub>> stubs;
-  for (const Member& m : members) stubs.push_back(m.stub);
+  if (plan)
+    balance_.Placed(sample, *plan, source.scene().camera.position, held.version, layout.revision);
   members_.MarkPlaced(stubs, held.version);
   if (options_.log)
-    LogF("treeray-coordinator", "placed %zu elements over %u slots (capacity %llu)\n",
+    LogF("treeray-coordinator", "placed %zu elements over %u slots (capacity %llu%s)\n",
          static_cast<size_t>(elements), options_.nodes,
-         static_cast<unsigned long long>(layout.capacity));
+         static_cast<unsigned long long>(layout.capacity),
+         given != nullptr ? ", boundaries weighed by work" : "");
   return absl::OkStatus();
+}
+
+uint64_t PlacementDriver::BaseCapacity(uint64_t elements) const {
+  return options_.capacity > 0 ? options_.capacity
+                               : IntervalTree::DefaultCapacity(elements, options_.nodes);
+}
+
+absl::StatusOr<bool> PlacementDriver::BalanceWork(
+    const FrameStats& stats, const std::vector<wire::NodeService::Stub*>& stubs,
+    TreeLayout& layout) {
+  const HeldScene::Snapshot held = scene_.Get();
+  if (!held.source) return false;
+  std::optional<WorkBalance::Proposal> p =
+      balance_.AfterFrame(stats, held.version, layout.revision,
+                          BaseCapacity(held.source->element_count()), options_.balance_min_gain);
+  if (!p) return false;
+  if (absl::Status fits = CheckShares(p->plan, members_.Members()); !fits.ok()) {
+    // Memory comes first: the placement in force stays.
+    if (options_.log)
+      LogF("treeray-coordinator", "work balance: kept the placement: %s\n",
+           std::string(fits.message()).c_str());
+    return false;
+  }
+  const auto t0 = Clock::now();
+  const absl::Status placed = PlaceWith(&p->plan, layout);
+  activity_.Record("placement", placed, SecondsSince(t0));
+  TR_RETURN_IF_ERROR(placed);
+  if (options_.log)
+    LogF("treeray-coordinator",
+         "work balance: placed again (%.3f s): modelled speedup %.2f -> %.2f by the weights\n",
+         SecondsSince(t0), p->speedup_now, p->speedup_new);
+  EnsureCopies(stubs, layout);
+  return true;
 }
 
 void PlacementDriver::EnsureCopies(const std::vector<wire::NodeService::Stub*>& stubs,

@@ -11,12 +11,15 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "cluster/frame_stats.h"
 #include "common/placement_plan.h"
 #include "coordinator/activity.h"
 #include "coordinator/coordinator_options.h"
 #include "coordinator/held_scene.h"
 #include "coordinator/membership.h"
 #include "coordinator/tree_layout.h"
+#include "coordinator/work_balance.h"
 #include "proto/cluster.grpc.pb.h"
 
 namespace treeray {
@@ -40,6 +43,13 @@ class PlacementDriver {
                             TreeLayout& layout);
   // Places it now, whatever the nodes hold.
   absl::Status Place(TreeLayout& layout);
+  // Work-aware balancing (coordinator/work_balance.h): fits the weights to
+  // a frame's per-slot CPU and, when boundaries weighed by them would
+  // spread the work enough better and fit every node's --memory, places
+  // the scene again with them (and sends its copies). True when it did.
+  absl::StatusOr<bool> BalanceWork(const FrameStats& stats,
+                                   const std::vector<wire::NodeService::Stub*>& stubs,
+                                   TreeLayout& layout);
   // Sends copies down the tree (coordinator/copies_sender.h): the whole
   // scene's when small, else ancestors' sets; when the layout changed
   // since they were sent. The copies are a cache: a
@@ -53,6 +63,10 @@ class PlacementDriver {
   // Fails before anything moves when a slot's expected share does not fit
   // its node's --memory, naming the slot and the bytes.
   absl::Status CheckShares(const PlacementPlan& plan, const std::vector<Member>& members) const;
+  // `given`: the plan to place by (null: the paper's, by counts).
+  absl::Status PlaceWith(const PlacementPlan* given, TreeLayout& layout);
+  // The capacity a placement by counts gives each slot.
+  uint64_t BaseCapacity(uint64_t elements) const;
   // `plan`: null for a tree of one slot.
   absl::Status ConfigureSlots(const SceneSource& source, uint64_t version,
                               const std::vector<Member>& members, const PlacementPlan* plan,
@@ -68,6 +82,7 @@ class PlacementDriver {
   Membership& members_;
   HeldScene& scene_;
   ActivityLog& activity_;
+  WorkBalance balance_;
 };
 
 }  // namespace treeray

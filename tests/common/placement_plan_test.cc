@@ -129,5 +129,62 @@ TEST(PlacementPlan, StraddlersStayAndTheRestSplitsEvenly) {
   EXPECT_NEAR(static_cast<double>(got[2]), static_cast<double>(got[3]), 0.1 * got[2]);
 }
 
+TEST(PlacementPlan, UnitMassesAreThePlainCounts) {
+  const std::vector<Box> boxes = UniformBoxes(3000, 11);
+  BoxSample sample;
+  for (size_t i = 0; i < boxes.size(); ++i) sample.Add(static_cast<ElementId>(i), boxes[i]);
+  for (Slot n : {2u, 7u, 15u}) {
+    const uint64_t capacity = IntervalTree::DefaultCapacity(boxes.size(), n);
+    const PlacementPlan counts = PlacementPlan::FromSample(sample, n, capacity);
+    const PlacementPlan ones =
+        PlacementPlan::FromSample(sample, n, capacity, std::vector<uint32_t>(sample.size(), 1));
+    for (Slot k = 1; k <= n; ++k) {
+      EXPECT_EQ(counts.split(k).left_below, ones.split(k).left_below) << "slot " << k;
+      EXPECT_EQ(counts.split(k).right_above, ones.split(k).right_above) << "slot " << k;
+      EXPECT_EQ(counts.expected_share(k), ones.expected_share(k)) << "slot " << k;
+    }
+  }
+}
+
+TEST(PlacementPlan, SlotOfIsWhereTheSplitsSendABox) {
+  const std::vector<Box> boxes = UniformBoxes(2000, 12, 6.0);
+  BoxSample sample;
+  for (size_t i = 0; i < boxes.size(); ++i) sample.Add(static_cast<ElementId>(i), boxes[i]);
+  const PlacementPlan plan =
+      PlacementPlan::FromSample(sample, 15, IntervalTree::DefaultCapacity(boxes.size(), 15));
+  std::vector<uint64_t> by_slot_of(16, 0);
+  for (const Box& b : boxes) ++by_slot_of[plan.SlotOf(b)];
+  EXPECT_EQ(by_slot_of, Route(plan, boxes));
+}
+
+// Boxes in one corner weigh 20 times the rest: their slots get fewer of
+// them, so that the mass, not the count, comes out even, and every split
+// still keeps the interval rules.
+TEST(PlacementPlan, MassesEvenTheMassNotTheCount) {
+  const std::vector<Box> boxes = UniformBoxes(6000, 13);
+  BoxSample sample;
+  for (size_t i = 0; i < boxes.size(); ++i) sample.Add(static_cast<ElementId>(i), boxes[i]);
+  const std::vector<Box> sampled = sample.Boxes();
+  std::vector<uint32_t> masses(sampled.size());
+  for (size_t i = 0; i < sampled.size(); ++i) masses[i] = sampled[i].lo.x < 30 ? 20 : 1;
+  const Slot n = 7;
+  const uint64_t capacity = IntervalTree::DefaultCapacity(boxes.size(), n);
+  auto spread = [&](const PlacementPlan& plan, bool by_mass) {
+    std::vector<double> per_slot(n + 1, 0);
+    for (size_t i = 0; i < sampled.size(); ++i)
+      per_slot[plan.SlotOf(sampled[i])] += by_mass ? masses[i] : 1;
+    const double max = *std::max_element(per_slot.begin() + 1, per_slot.end());
+    double sum = 0;
+    for (Slot k = 1; k <= n; ++k) sum += per_slot[k];
+    return max / (sum / n);  // busiest over the mean
+  };
+  const PlacementPlan counts = PlacementPlan::FromSample(sample, n, capacity);
+  const PlacementPlan weighed = PlacementPlan::FromSample(sample, n, capacity, masses);
+  for (Slot k = 1; k <= n; ++k) EXPECT_TRUE(CheckSplit(weighed.split(k)).ok()) << "slot " << k;
+  EXPECT_GT(spread(counts, true), 1.8);    // the corner's slots carry most of the mass
+  EXPECT_LT(spread(weighed, true), 1.3);   // now the mass is even
+  EXPECT_GT(spread(weighed, false), 1.5);  // and the counts are not
+}
+
 }  // namespace
 }  // namespace treeray
