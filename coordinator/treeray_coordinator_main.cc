@@ -15,6 +15,7 @@
 #include "common/log_line.h"
 #include "coordinator/coordinator_service.h"
 #include "coordinator/web_view.h"
+#include "coordinator/work_balance.h"
 
 ABSL_FLAG(std::string, listen, "0.0.0.0:7100",
           "HOST:PORT to serve the coordinator service on (port 0 = any free one)");
@@ -31,6 +32,9 @@ ABSL_FLAG(bool, copies, true,
 ABSL_FLAG(bool, whole_copies, true,
           "with --copies: a scene whose elements take at most 10 MiB goes whole to every slot, "
           "so rays meet no other slot (false: ancestors' sets only)");
+ABSL_FLAG(double, balance_min_gain, treeray::WorkBalance::kMinGain,
+          "a frame that asks for work balance (RenderRequest.balance_work) places the scene again "
+          "when the weights say the modelled speedup gains this factor (0: whenever one asks)");
 ABSL_FLAG(std::string, max_upload, "8G",
           "BYTES a scene upload may hold, files together (suffix K, M, G or T for powers of 1024)");
 ABSL_FLAG(int, max_renders, 4,
@@ -59,6 +63,9 @@ absl::StatusOr<CoordinatorOptions> OptionsFromFlags() {
   options.copies = absl::GetFlag(FLAGS_copies);
   options.whole_copy_bytes = absl::GetFlag(FLAGS_whole_copies) ? kWholeSceneCopyBytes : 0;
   options.spread_primaries = absl::GetFlag(FLAGS_spread_primaries);
+  options.balance_min_gain = absl::GetFlag(FLAGS_balance_min_gain);
+  if (!(options.balance_min_gain >= 0 && options.balance_min_gain <= 100))
+    return absl::InvalidArgumentError("--balance_min_gain: must be 0..100");
   options.poll_interval = absl::Milliseconds(5);
   options.wait_for_node = absl::GetFlag(FLAGS_wait_for_node);
   if (options.wait_for_node < absl::ZeroDuration() || options.wait_for_node > absl::Hours(24))

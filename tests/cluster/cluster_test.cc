@@ -461,6 +461,43 @@ TEST(ClusterFailure, RestartedNodeIsRefilledFromTheKeptScene) {
   EXPECT_TRUE(cluster.Stop());
 }
 
+// Frames that ask for work balance (`--balance_rounds` against a cluster
+// sets RenderRequest.balance_work) place the scene again over the daemons
+// after them; every frame is the one-slot frame bit for bit, and the tree
+// still holds every element once with its copies equal to their sources.
+TEST(ClusterBalance, FramesThatBalanceWorkPlaceAgainAndChangeNoImage) {
+  LocalCluster cluster;
+  // Rays cross slots (ancestors' copies), and each asking frame places.
+  cluster.SetCoordinatorArgs({"--whole_copies=false", "--balance_min_gain=0"});
+  ASSERT_TRUE(cluster.Start(3, 1).ok());
+  ScratchDir dir;
+  const std::string args = absl::StrCat("render ", ScenePath("spheres.json"),
+                                        " --width 64 --height 48 --balance_rounds 1 --coordinator ",
+                                        cluster.coordinator());
+  auto local = ::treeray::testing::RenderProjectScene("spheres.json", 64, 48,
+                                                      RecursionMode::kAccumulate, 0, 1);
+  ASSERT_TRUE(local.ok()) << local.status();
+  ASSERT_TRUE(WriteImage(local->image, dir.path() + "/local.f64").ok());
+  auto embedded = ReadImage(dir.path() + "/local.f64");
+  ASSERT_TRUE(embedded.ok()) << embedded.status();
+  for (int frame = 0; frame < 3; ++frame) {
+    SCOPED_TRACE(frame);
+    const std::string out = absl::StrCat(dir.path(), "/", frame, ".f64");
+    const RunResult r = RunCli(args + " -o " + out);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    auto remote = ReadImage(out);
+    ASSERT_TRUE(remote.ok()) << remote.status();
+    auto diff = CompareImages(*remote, *embedded, 0);
+    ASSERT_TRUE(diff.ok()) << diff.status();
+    EXPECT_EQ(diff->max_abs, 0);
+  }
+  EXPECT_NE(cluster.Log(0).find("work balance: placed again"), std::string::npos) << cluster.Log(0);
+  const RunResult check =
+      RunCli(absl::StrCat("status --check --coordinator ", cluster.coordinator()));
+  EXPECT_EQ(check.exit_code, 0) << check.output;
+  EXPECT_TRUE(cluster.Stop());
+}
+
 // Capacity is memory: a node that cannot hold its share fails placement
 // naming its slot and the shortfall, before any frame and leaving nothing
 // placed (the same node with room then renders the scene); a cluster that
