@@ -93,6 +93,8 @@ absl::StatusOr<FrameResult> FrameDriver::TrySlice(const FrameRequest& request,
   setup.set_element_count(static_cast<uint32_t>(source.element_count()));
   if (layout.copies_revision == layout.revision) setup.set_copies_revision(layout.copies_revision);
   setup.set_spread_primaries(options_.spread_primaries && n > 1);
+  if (setup.spread_primaries() && layout.issue_shares.size() == n)
+    for (double s : layout.issue_shares) setup.add_issue_shares(s);
   auto abort = [&](absl::Status why) {
     wire::FrameQuery q;
     q.set_frame(frame);

@@ -99,9 +99,9 @@ struct FrameRequest {
 inline constexpr uint32_t kStripPixels = uint32_t{1} << 18;
 
 // What work-aware balancing did before a frame
-// (RenderOptions::balance_rounds): probe frames traced, placements they
-// caused, their seconds, and the first probe's modelled speedup (the
-// placement by counts).
+// (RenderOptions::balance_rounds): probe frames traced, how many of them
+// placed again or dealt the primaries anew, their seconds, and the first
+// probe's modelled speedup (the placement by counts, even dealing).
 struct BalanceReport {
   int probes = 0;
   int placements = 0;
@@ -114,7 +114,8 @@ struct FrameResult {
   FrameStats stats;
   // The frame's exact pixel sums (passes add them up).
   std::shared_ptr<const Film> sums;
-  // balance_work placed the scene again after this frame.
+  // balance_work placed the scene again after this frame, or dealt the
+  // next frames' primaries anew.
   bool placed_by_work = false;
   BalanceReport balance;
 };

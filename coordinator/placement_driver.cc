@@ -1,6 +1,7 @@
 #include "coordinator/placement_driver.h"
 
 #include <algorithm>
+#include <cmath>
 #include <optional>
 
 #include "absl/strings/str_cat.h"
@@ -209,6 +210,9 @@ absl::Status PlacementDriver::PlaceWith(const PlacementPlan* given, TreeLayout& 
     TR_RETURN_IF_ERROR(StreamToRoot(source, *members[0].stub, reply));
   }
   TR_RETURN_IF_ERROR(TakeSummaries(reply, layout));
+  // A placement by counts deals its primaries evenly; one by work keeps
+  // the dealing its frames tuned, which the next frames correct.
+  if (given == nullptr) layout.issue_shares.clear();
   if (plan)
     balance_.Placed(sample, *plan, source.scene().camera.position, held.version, layout.revision);
   members_.MarkPlaced(stubs, held.version);
@@ -233,13 +237,31 @@ absl::StatusOr<bool> PlacementDriver::BalanceWork(
   std::optional<WorkBalance::Proposal> p =
       balance_.AfterFrame(stats, held.version, layout.revision,
                           BaseCapacity(held.source->element_count()), options_.balance_min_gain);
-  if (!p) return false;
+  // The primaries' dealing follows the CPU too, whether or not the
+  // placement moves.
+  double moved = 0;
+  if (stats.per_slot.size() == options_.nodes && options_.spread_primaries) {
+    std::vector<double> shares = WorkBalance::IssueShares(stats, layout.issue_shares);
+    for (size_t k = 0; k < shares.size(); ++k)
+      moved = std::max(moved, std::abs(shares[k] - (layout.issue_shares.size() == shares.size()
+                                                        ? layout.issue_shares[k]
+                                                        : 1.0 / shares.size())));
+    if (!shares.empty()) layout.issue_shares = std::move(shares);
+  }
+  // Small moves are noise: the dealing has settled.
+  const bool dealt = moved > 0.05 / static_cast<double>(options_.nodes);
+  if (!p) {
+    if (dealt && options_.log)
+      LogF("treeray-coordinator", "work balance: primaries dealt by CPU (a share moved %.4f)\n",
+           moved);
+    return dealt;
+  }
   if (absl::Status fits = CheckShares(p->plan, members_.Members()); !fits.ok()) {
     // Memory comes first: the placement in force stays.
     if (options_.log)
       LogF("treeray-coordinator", "work balance: kept the placement: %s\n",
            std::string(fits.message()).c_str());
-    return false;
+    return dealt;
   }
   const auto t0 = Clock::now();
   const absl::Status placed = PlaceWith(&p->plan, layout);

@@ -46,7 +46,9 @@ class PlacementDriver {
   // Work-aware balancing (coordinator/work_balance.h): fits the weights to
   // a frame's per-slot CPU and, when boundaries weighed by them would
   // spread the work enough better and fit every node's --memory, places
-  // the scene again with them (and sends its copies). True when it did.
+  // the scene again with them (and sends its copies); else deals the next
+  // frames' primaries by that CPU (layout.issue_shares). True when either
+  // changed.
   absl::StatusOr<bool> BalanceWork(const FrameStats& stats,
                                    const std::vector<wire::NodeService::Stub*>& stubs,
                                    TreeLayout& layout);

@@ -28,6 +28,9 @@ struct TreeLayout {
   // (0: none).
   uint64_t revision = 0;
   uint64_t copies_revision = 0;
+  // Each slot's share of the runs of primaries (index = slot - 1), set by
+  // work-aware balancing for this placement; empty = even.
+  std::vector<double> issue_shares;
 
   // Empty boxes and counts for `n` slots.
   void Reset(Slot n);

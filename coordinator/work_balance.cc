@@ -69,6 +69,25 @@ double WorkBalance::Speedup(const std::vector<Slot>& slot_of) const {
   return max > 0 ? sum / max : 1.0;
 }
 
+std::vector<double> WorkBalance::IssueShares(const FrameStats& stats,
+                                             const std::vector<double>& now) {
+  const size_t n = stats.per_slot.size();
+  const double free_cpu = ElementFreeCpu(stats);
+  if (n < 2 || !(free_cpu > 0)) return {};
+  std::vector<double> shares = now.size() == n ? now : std::vector<double>(n, 1.0 / n);
+  double mean = 0;
+  for (const SlotCounters& s : stats.per_slot) mean += s.slot_cpu_seconds / n;
+  double sum = 0;
+  for (size_t k = 0; k < n; ++k) {
+    const double shed = stats.per_slot[k].slot_cpu_seconds - mean;
+    shares[k] = std::max(0.0, shares[k] - 0.5 * shed / (free_cpu * n));
+    sum += shares[k];
+  }
+  if (!(sum > 0)) return {};
+  for (double& s : shares) s /= sum;
+  return shares;
+}
+
 double WorkBalance::ElementFreeCpu(const FrameStats& stats) {
   // Least squares of CPU on hits shaded over the slots; its intercept is
   // what a slot spends with no hit.

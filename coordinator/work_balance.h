@@ -44,6 +44,12 @@ class WorkBalance {
   // measured nothing, or the gain is under kMinGain. When the frame
   // measured clearly worse than the best plan so far, that plan, and no
   // proposal after it for this sample.
+  // Each slot's next share of the runs of primaries (index = slot - 1),
+  // from a frame traced with shares `now` (empty: even): a slot that spent
+  // more than the mean issues fewer. Issuing at an even share costs about
+  // ElementFreeCpu, so a share moves by the CPU to shed over that, halfway;
+  // empty when the frame tells nothing.
+  static std::vector<double> IssueShares(const FrameStats& stats, const std::vector<double>& now);
   // The CPU a slot spends whatever elements it holds (its share of the
   // primaries, their tests against the copies, its streams), from how the
   // frame's CPU went with the hits each slot shaded; 0 when the fit says

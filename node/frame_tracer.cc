@@ -1,6 +1,7 @@
 #include "node/frame_tracer.h"
 
 #include <algorithm>
+#include <cmath>
 #include <deque>
 #include <variant>
 
@@ -23,6 +24,11 @@ uint64_t RunPixels(const FrameTracer::Setup& s) {
   return std::clamp<uint64_t>(pixels / (uint64_t{s.slot_count} * kRunsPerSlot), kMinPixelsPerIssue,
                               kPixelsPerIssue);
 }
+std::vector<uint64_t> OwnRuns(const FrameTracer::Setup& s, uint64_t run_pixels) {
+  const uint64_t pixels = s.settings.end_pixel() - s.settings.first_pixel();
+  return DealtRuns(s.issue_shares, s.slot, (pixels + run_pixels - 1) / run_pixels);
+}
+
 constexpr size_t kPopBatch = 64;
 // The camera's node issues no primaries while this much is queued on its
 // outgoing streams.
@@ -175,6 +181,25 @@ class WorkerOutbox : public Outbox {
 
 }  // namespace
 
+std::vector<uint64_t> DealtRuns(const std::vector<double>& shares, Slot slot, uint64_t runs) {
+  // Run g goes to the slot whose share holds u(g) = frac(g * φ): the
+  // golden-ratio sequence spreads every slot's runs over the image as
+  // evenly as its share allows, and every slot computes the same owner.
+  std::vector<double> cum(shares.size());
+  double sum = 0;
+  for (size_t k = 0; k < cum.size(); ++k) cum[k] = sum += shares[k];
+  std::vector<uint64_t> own;
+  if (cum.empty()) return own;
+  constexpr double kPhi = 0.6180339887498949;
+  for (uint64_t g = 0; g < runs; ++g) {
+    const double u = std::fmod(static_cast<double>(g) * kPhi, 1.0) * sum;
+    const size_t k =
+        std::min<size_t>(std::upper_bound(cum.begin(), cum.end(), u) - cum.begin(), cum.size() - 1);
+    if (k + 1 == slot) own.push_back(g);
+  }
+  return own;
+}
+
 FrameTracer::FrameTracer(Setup setup)
     : setup_cpu_start_(ThreadCpuSeconds()),
       setup_(std::move(setup)),
@@ -182,6 +207,9 @@ FrameTracer::FrameTracer(Setup setup)
                     setup_.settings.image.height),
       pixel_end_(setup_.settings.end_pixel()),
       run_pixels_(RunPixels(setup_)),
+      own_runs_(setup_.spread_primaries && !setup_.issue_shares.empty()
+                    ? OwnRuns(setup_, run_pixels_)
+                    : std::vector<uint64_t>{}),
       cpu_start_(ProcessCpuSeconds()),
       routing_(setup_.c_boxes),
       camera_(setup_.settings.camera, setup_.settings.image),
@@ -212,6 +240,9 @@ FrameTracer::FrameTracer(Setup setup)
 FrameTracer::~FrameTracer() { Close(); }
 
 uint64_t FrameTracer::RunStart(uint64_t run) const {
+  if (setup_.spread_primaries && !setup_.issue_shares.empty())
+    return run < own_runs_.size() ? setup_.settings.first_pixel() + own_runs_[run] * run_pixels_
+                                  : pixel_end_;
   // Spread: the frame's runs go in rounds of N, one to each slot, so every
   // slot's pixels are spread over the whole image. Within round j slot k
   // takes run j * N + (k - 1 + h(j)) mod N, h a hash: a fixed offset

@@ -29,6 +29,11 @@ namespace treeray {
 
 class Inbox;
 
+// Runs of primaries dealt by shares (index = slot - 1): the runs among
+// [0, runs) that `slot` issues, in order. Every run goes to exactly one
+// slot, each slot's spread over [0, runs), in proportion to its share.
+std::vector<uint64_t> DealtRuns(const std::vector<double>& shares, Slot slot, uint64_t runs);
+
 class FrameTracer {
  public:
   struct Setup {
@@ -51,6 +56,9 @@ class FrameTracer {
     // first poll on (when every slot has started); else the camera's
     // slot issues them all, from the start.
     bool spread_primaries = false;
+    // Spread: each slot's share of the runs (index = slot - 1); empty =
+    // even (rounds of N runs, one to each slot).
+    std::vector<double> issue_shares;
   };
   explicit FrameTracer(Setup setup);
   ~FrameTracer();
@@ -116,6 +124,8 @@ class FrameTracer {
   const uint64_t pixels_total_;
   const uint64_t pixel_end_;   // the camera issues [first_pixel, pixel_end_)
   const uint64_t run_pixels_;  // pixels per run of primaries
+  // Spread by shares: the runs this slot issues, in order.
+  std::vector<uint64_t> own_runs_;
   const Clock::time_point start_ = Clock::now();
   const double cpu_start_;
   RoutingTable routing_;

@@ -198,6 +198,19 @@ absl::Status SlotHost::StartFrame(const wire::FrameSetup& setup_msg) {
   fs.peers = [this](Slot k) { return Peer(k); };
   fs.workers = threads_;
   fs.spread_primaries = setup->spread_primaries() && cfg->slot_count > 1;
+  if (setup->issue_shares_size() > 0) {
+    double sum = 0;
+    bool valid = setup->issue_shares_size() == static_cast<int>(cfg->slot_count);
+    for (double s : setup->issue_shares()) {
+      valid &= std::isfinite(s) && s >= 0;
+      sum += s;
+    }
+    if (!valid || !(sum > 0))
+      return absl::InvalidArgumentError(absl::StrCat(
+          where, "frame setup: issue_shares must be ", cfg->slot_count,
+          " finite shares >= 0 with a positive sum; got ", setup->issue_shares_size()));
+    fs.issue_shares.assign(setup->issue_shares().begin(), setup->issue_shares().end());
+  }
   auto f = std::make_shared<FrameTracer>(std::move(fs));
   // The frame before goes after the lock is let go: its last reference
   // closes its links, which waits on their streams (and a worker sending on

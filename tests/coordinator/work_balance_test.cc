@@ -63,6 +63,29 @@ TEST(WorkBalance, WhatASlotSpendsWithoutElementsIsTheFitsIntercept) {
   EXPECT_EQ(WorkBalance::ElementFreeCpu(s), 0);
 }
 
+// A slot busier than the mean issues fewer primaries next frame, one
+// idler more; the shares add up to 1, and a frame whose CPU does not grow
+// with its hits tells nothing.
+TEST(WorkBalance, BusierSlotsAreDealtFewerPrimaries) {
+  FrameStats s;
+  s.per_slot.resize(4);
+  const uint64_t hits[] = {1000, 2000, 3000, 6000};
+  for (int k = 0; k < 4; ++k) {
+    s.per_slot[k].trace.hits = hits[k];
+    s.per_slot[k].slot_cpu_seconds = 0.01 + 2e-6 * hits[k];
+  }
+  const std::vector<double> shares = WorkBalance::IssueShares(s, {});
+  ASSERT_EQ(shares.size(), 4u);
+  double sum = 0;
+  for (double x : shares) sum += x;
+  EXPECT_NEAR(sum, 1.0, 1e-12);
+  EXPECT_LT(shares[3], 0.25);  // the busiest
+  EXPECT_GT(shares[0], 0.25);  // the idlest
+  EXPECT_LT(shares[3], shares[2]);
+  for (SlotCounters& c : s.per_slot) c.slot_cpu_seconds = 0.05;
+  EXPECT_TRUE(WorkBalance::IssueShares(s, {}).empty());
+}
+
 TEST(WorkBalance, FramesMoveTheBoundariesUntilTheWorkIsSpread) {
   const Synthetic scene;
   WorkBalance balance;
