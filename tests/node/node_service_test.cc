@@ -9,6 +9,7 @@
 #include <optional>
 #include <thread>
 
+#include "cluster/frame_settings.h"
 #include "cluster/scene_wire.h"
 #include "cluster/transport.h"
 #include "common/placement_plan.h"
@@ -201,6 +202,55 @@ TEST(NodeHost, BadElementsAreRejectedNamingSlotAndElement) {
   wire::FrameSetup setup;
   st = stub->StartFrame(&fctx, setup, &empty);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << st.error_message();
+}
+
+// A raw client's frame setup whose shares of the primaries are not one
+// finite, non-negative share per slot with a positive sum is refused,
+// naming the field, and starts no frame; good shares start one.
+TEST(NodeHost, AFrameSetupWithBadIssueSharesIsRefused) {
+  auto scene = ::treeray::testing::SceneFromJson(R"({"image": {"width": 8, "height": 8},
+    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "vfov_deg": 40},
+    "objects": [{"type": "sphere", "center": [0, 0, -3], "radius": 1}]})");
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  auto nodes = StartNodes(1);
+  ASSERT_TRUE(nodes.ok());
+  auto stub = wire::NodeService::NewStub((*nodes)->channels()(InProcessNodes::Address(1)));
+  {
+    grpc::ClientContext ctx;
+    AddClusterKey(ctx, kKey);
+    wire::Empty empty;
+    ASSERT_TRUE(stub->Configure(&ctx, Config(*scene, 1, 1, 1), &empty).ok());
+  }
+  ElementBatchWriter w;
+  w.Add(0, scene->elements[0]);
+  wire::PlaceReply reply;
+  ASSERT_TRUE(Place(*stub, w.Take(), &reply).ok());
+  FrameSettings settings;
+  settings.image = scene->image;
+  settings.camera = scene->camera;
+  settings.render = scene->render;
+  wire::FrameSetup setup;
+  setup.set_frame(1);
+  ToWire(settings, *setup.mutable_settings());
+  setup.set_camera_slot(1);
+  ToWire(PaddedBox(scene->elements[0].Bounds()), *setup.add_c_boxes());
+  setup.set_element_count(1);
+  auto start = [&](std::vector<double> shares) {
+    wire::FrameSetup s = setup;
+    for (double x : shares) s.add_issue_shares(x);
+    grpc::ClientContext ctx;
+    AddClusterKey(ctx, kKey);
+    wire::Empty empty;
+    return stub->StartFrame(&ctx, s, &empty);
+  };
+  for (const std::vector<double>& bad :
+       {std::vector<double>{0.5, 0.5}, {NAN}, {-1.0}, {0.0}, {INFINITY}}) {
+    const grpc::Status st = start(bad);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+    EXPECT_NE(st.error_message().find("issue_shares"), std::string::npos) << st.error_message();
+  }
+  const grpc::Status good = start({1.0});
+  EXPECT_TRUE(good.ok()) << good.error_message();
 }
 
 // A placement stream that ends short of the configured count, or that its
