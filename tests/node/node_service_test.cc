@@ -153,26 +153,37 @@ TEST(NodeHost, AShareThatOutgrowsItsMemoryIsRefusedAsItArrives) {
   }
 }
 
-TEST(NodeHost, BadElementsAreRejectedNamingSlotAndElement) {
-  auto scene = ::treeray::testing::SceneFromJson(R"({"image": {"width": 8, "height": 8},
-    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "vfov_deg": 40},
+// One in-process node and a one-sphere scene to configure it with.
+struct OneSphereNode {
+  absl::StatusOr<Scene> scene = ::treeray::testing::SceneFromJson(R"({"image": {"width": 8,
+    "height": 8}, "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "vfov_deg": 40},
     "objects": [{"type": "sphere", "center": [0, 0, -3], "radius": 1}]})");
-  ASSERT_TRUE(scene.ok()) << scene.status();
-  auto nodes = StartNodes(1);
-  ASSERT_TRUE(nodes.ok());
-  auto stub = wire::NodeService::NewStub((*nodes)->channels()(InProcessNodes::Address(1)));
-  {
+  absl::StatusOr<std::unique_ptr<InProcessNodes>> nodes = StartNodes(1);
+  std::unique_ptr<wire::NodeService::Stub> stub =
+      nodes.ok() ? wire::NodeService::NewStub((*nodes)->channels()(InProcessNodes::Address(1)))
+                 : nullptr;
+  // Configure as slot `slot` of a one-slot tree, with the coordinator's key.
+  grpc::Status Configure(Slot slot) {
     grpc::ClientContext ctx;
     AddClusterKey(ctx, kKey);
     wire::Empty empty;
-    const grpc::Status st = stub->Configure(&ctx, Config(*scene, 2, 1, 1), &empty);
+    return stub->Configure(&ctx, Config(*scene, slot, 1, 1), &empty);
+  }
+};
+
+TEST(NodeHost, BadElementsAreRejectedNamingSlotAndElement) {
+  OneSphereNode node;
+  ASSERT_TRUE(node.scene.ok()) << node.scene.status();
+  ASSERT_TRUE(node.nodes.ok());
+  auto& scene = node.scene;
+  auto& stub = node.stub;
+  {
+    const grpc::Status st = node.Configure(2);
     EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
     EXPECT_NE(st.error_message().find("slot 2 of 1"), std::string::npos) << st.error_message();
   }
-  grpc::ClientContext ctx;
-  AddClusterKey(ctx, kKey);
+  ASSERT_TRUE(node.Configure(1).ok());
   wire::Empty empty;
-  ASSERT_TRUE(stub->Configure(&ctx, Config(*scene, 1, 1, 1), &empty).ok());
   auto batch_of = [](ElementId id, Element e) {
     ElementBatchWriter w;
     w.Add(id, e);
@@ -208,19 +219,12 @@ TEST(NodeHost, BadElementsAreRejectedNamingSlotAndElement) {
 // finite, non-negative share per slot with a positive sum is refused,
 // naming the field, and starts no frame; good shares start one.
 TEST(NodeHost, AFrameSetupWithBadIssueSharesIsRefused) {
-  auto scene = ::treeray::testing::SceneFromJson(R"({"image": {"width": 8, "height": 8},
-    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "vfov_deg": 40},
-    "objects": [{"type": "sphere", "center": [0, 0, -3], "radius": 1}]})");
-  ASSERT_TRUE(scene.ok()) << scene.status();
-  auto nodes = StartNodes(1);
-  ASSERT_TRUE(nodes.ok());
-  auto stub = wire::NodeService::NewStub((*nodes)->channels()(InProcessNodes::Address(1)));
-  {
-    grpc::ClientContext ctx;
-    AddClusterKey(ctx, kKey);
-    wire::Empty empty;
-    ASSERT_TRUE(stub->Configure(&ctx, Config(*scene, 1, 1, 1), &empty).ok());
-  }
+  OneSphereNode node;
+  ASSERT_TRUE(node.scene.ok()) << node.scene.status();
+  ASSERT_TRUE(node.nodes.ok());
+  auto& scene = node.scene;
+  auto& stub = node.stub;
+  ASSERT_TRUE(node.Configure(1).ok());
   ElementBatchWriter w;
   w.Add(0, scene->elements[0]);
   wire::PlaceReply reply;
