@@ -3,7 +3,9 @@
 //   treeray_bench error-time SCENE OUT.csv [--spps 1,2,...] [--ref 256]
 //   treeray_bench embree-raw SCENE OUT.csv [--repeat R]
 //   treeray_bench frame-raw SCENE OUT.csv [--threads T] [--repeat R] [--image RAW.pfm] [--width W
-//   --height H] treeray_bench export-pov SCENE OUT.pov treeray_bench compare A.png B.png
+//   --height H] [--raw_compact 0|1] [--raw_filter 0|1]
+//   treeray_bench export-pov SCENE OUT.pov
+//   treeray_bench compare A.png B.png
 //   treeray_bench tree CSV_PREFIX [--elements N] [SCENE...]
 //   treeray_bench routing SCENE OUT.csv [--nodes 7,63,255,1023]
 #include <embree3/rtcore.h>
@@ -663,7 +665,7 @@ int ReadBench(const std::string& path, int repeat) {
 // Embree tracer of raw_frame.h, same scene, size and threads, alternating
 // `repeat` times in this process; the medians of each one's trace phase.
 int FrameRaw(const std::string& scene_path, const std::string& csv, int threads, int repeat,
-             const std::string& raw_image, int width, int height) {
+             const std::string& raw_image, int width, int height, RawEmbreeSettings raw_settings) {
   auto scene = LoadSceneFile(scene_path);
   if (!scene.ok()) return Die(scene.status());
   if (width > 0) scene->image.width = width;
@@ -678,7 +680,7 @@ int FrameRaw(const std::string& scene_path, const std::string& csv, int threads,
     if (!r.ok()) return Die(r.status());
     ours_s.push_back(r->stats.trace_seconds);
     ours = std::move(*r);
-    auto x = RenderRawFrame(*scene, threads);
+    auto x = RenderRawFrame(*scene, threads, raw_settings);
     if (!x.ok()) return Die(x.status());
     raw_s.push_back(x->trace_seconds);
     raw = std::move(*x);
@@ -699,13 +701,15 @@ int FrameRaw(const std::string& scene_path, const std::string& csv, int threads,
   if (out.tellp() == 0)
     out << "scene,width,height,spp,threads,treeray_rays,raw_rays,treeray_primary,treeray_shadow,"
            "treeray_reflected,treeray_refracted,raw_primary,raw_shadow,raw_reflected,raw_refracted,"
-           "treeray_trace_s,raw_trace_s,treeray_mrays_s,raw_mrays_s,ratio,rmse_vs_raw\n";
+           "treeray_trace_s,raw_trace_s,treeray_mrays_s,raw_mrays_s,ratio,rmse_vs_raw,raw_compact,"
+           "raw_filter\n";
   const double om = ours_rays / ot / 1e6, rm = raw_rays / rt / 1e6;
   out << absl::StrFormat(
-      "%s,%d,%d,%d,%d,%.0f,%.0f,%d,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f,%.3f,%.3f,%.3f,%.5f\n",
+      "%s,%d,%d,%d,%d,%.0f,%.0f,%d,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f,%.3f,%.3f,%.3f,%.5f,%d,%d\n",
       std::filesystem::path(scene_path).stem().string(), scene->image.width, scene->image.height,
       scene->render.spp, threads, ours_rays, raw_rays, c.rays[0], c.rays[1], c.rays[2], c.rays[3],
-      raw.rays[0], raw.rays[1], raw.rays[2], raw.rays[3], ot, rt, om, rm, om / rm, diff->rmse);
+      raw.rays[0], raw.rays[1], raw.rays[2], raw.rays[3], ot, rt, om, rm, om / rm, diff->rmse,
+      raw_settings.compact ? 1 : 0, raw_settings.filter ? 1 : 0);
   std::printf(
       "%s: treeray %.2f Mrays/s (%.0f rays, %.3f s), raw Embree %.2f Mrays/s (%.0f rays, %.3f s): "
       "%.3fx; RMSE between the images %.5f\n",
@@ -738,7 +742,7 @@ int main(int argc, char** argv) {
     return treeray::EmbreeRaw(a[1], a[2], repeat);
   }
   if (a.size() >= 3 && a[0] == "frame-raw") {
-    int threads = 2, repeat = 3, width = 0, height = 0;
+    int threads = 2, repeat = 3, width = 0, height = 0, compact = 0, filter = 0;
     std::string image;
     for (size_t i = 3; i + 1 < a.size(); i += 2) {
       if (a[i] == "--threads") (void)absl::SimpleAtoi(a[i + 1], &threads);
@@ -746,8 +750,11 @@ int main(int argc, char** argv) {
       if (a[i] == "--image") image = a[i + 1];
       if (a[i] == "--width") (void)absl::SimpleAtoi(a[i + 1], &width);
       if (a[i] == "--height") (void)absl::SimpleAtoi(a[i + 1], &height);
+      if (a[i] == "--raw_compact") (void)absl::SimpleAtoi(a[i + 1], &compact);
+      if (a[i] == "--raw_filter") (void)absl::SimpleAtoi(a[i + 1], &filter);
     }
-    return treeray::FrameRaw(a[1], a[2], threads, std::max(1, repeat), image, width, height);
+    return treeray::FrameRaw(a[1], a[2], threads, std::max(1, repeat), image, width, height,
+                             {.compact = compact != 0, .filter = filter != 0});
   }
   if (a.size() >= 2 && a[0] == "tree") {
     size_t big = 1000000;

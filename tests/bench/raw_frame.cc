@@ -250,7 +250,8 @@ class Tracer {
   std::vector<Shadow> shadows_;
 };
 
-absl::StatusOr<Geometry> BuildGeometry(RTCDevice device, const Scene& s) {
+absl::StatusOr<Geometry> BuildGeometry(RTCDevice device, const Scene& s,
+                                       RawEmbreeSettings settings) {
   Geometry g;
   std::vector<std::array<Vec3, 3>> tris;
   std::vector<std::array<Vec3, 3>> normals;
@@ -289,9 +290,17 @@ absl::StatusOr<Geometry> BuildGeometry(RTCDevice device, const Scene& s) {
     }
   }
   g.scene = rtcNewScene(device);
-  rtcSetSceneFlags(g.scene, RTC_SCENE_FLAG_ROBUST);
+  rtcSetSceneFlags(g.scene, settings.compact ? RTC_SCENE_FLAG_ROBUST | RTC_SCENE_FLAG_COMPACT
+                                             : RTC_SCENE_FLAG_ROBUST);
   rtcSetSceneBuildQuality(g.scene, RTC_BUILD_QUALITY_HIGH);
   RTCGeometry tg = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  if (settings.filter) {
+    // Accepts every hit: what a callback per candidate costs Embree's
+    // traversal, without the node's exact test in it.
+    auto accept = [](const RTCFilterFunctionNArguments*) {};
+    rtcSetGeometryIntersectFilterFunction(tg, accept);
+    rtcSetGeometryOccludedFilterFunction(tg, accept);
+  }
   auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(
       tg, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), 3 * tris.size()));
   auto* ix = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
@@ -325,13 +334,13 @@ absl::StatusOr<Geometry> BuildGeometry(RTCDevice device, const Scene& s) {
 
 }  // namespace
 
-absl::StatusOr<RawFrame> RenderRawFrame(Scene scene, int threads) {
+absl::StatusOr<RawFrame> RenderRawFrame(Scene scene, int threads, RawEmbreeSettings settings) {
   Recenter(scene, scene.camera.position);
   auto device = EmbreeDevice::Create(absl::StrCat("threads=", threads));
   if (!device.ok()) return device.status();
   RawFrame out;
   auto t = Clock::now();
-  auto geometry = BuildGeometry((*device)->get(), scene);
+  auto geometry = BuildGeometry((*device)->get(), scene, settings);
   if (!geometry.ok()) return geometry.status();
   out.build_seconds = Since(t);
 

@@ -26,8 +26,16 @@ struct RawFrame {
   uint64_t total_rays() const { return rays[0] + rays[1] + rays[2] + rays[3]; }
 };
 
+// Two of the Embree settings the node's intersector (common/intersector.cc)
+// uses, to be given to the raw tracer one at a time: what each costs
+// Embree itself, apart from what the node's own code does.
+struct RawEmbreeSettings {
+  bool compact = false;  // RTC_SCENE_FLAG_COMPACT, as the node builds
+  bool filter = false;   // a filter function on the triangles that accepts every hit
+};
+
 // Renders `scene` (triangles, spheres and boxes; recentered at the camera
 // as the nodes do) on `threads` threads.
-absl::StatusOr<RawFrame> RenderRawFrame(Scene scene, int threads);
+absl::StatusOr<RawFrame> RenderRawFrame(Scene scene, int threads, RawEmbreeSettings settings = {});
 
 }  // namespace treeray
