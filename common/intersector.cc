@@ -385,19 +385,26 @@ absl::Status ElementIntersector::AddTriangleCovers(const std::vector<uint32_t>& 
   // in order, they are the one-pass covers exactly.
   const size_t parts = std::clamp<size_t>(std::thread::hardware_concurrency(), 1,
                                           std::max<size_t>(1, entries.size() / 65536));
-  std::vector<CoverFloats> covers(parts);
-  std::vector<CoverExtent> extents(parts);
-  std::vector<std::vector<uint32_t>> owners(parts);
+  // Each core's covers, extent and owners on cache lines of their own:
+  // they change with every cover, and sharing a line with the other
+  // core's made two cores slower than one (the 1M mesh's covers: 0.17 s
+  // on two, 0.115 s on one).
+  struct alignas(64) Part {
+    CoverFloats covers;
+    CoverExtent extent;
+    std::vector<uint32_t> owners;
+  };
+  std::vector<Part> part_of(parts);
   auto make = [&](size_t part) {
     const size_t begin = entries.size() * part / parts, end = entries.size() * (part + 1) / parts;
-    owners[part].reserve(end - begin);
+    Part& p = part_of[part];
+    p.owners.reserve(end - begin);
     for (size_t k = begin; k < end; ++k) {
       const uint32_t entry = entries[k];
       if (elements.kind(entry) != ElementKind::kTriangle) continue;
-      for (int i = AppendPieces(elements.TriangleVerts(entry), x->ray_reach_, covers[part],
-                                extents[part]);
+      for (int i = AppendPieces(elements.TriangleVerts(entry), x->ray_reach_, p.covers, p.extent);
            i > 0; --i)
-        owners[part].push_back(entry);
+        p.owners.push_back(entry);
     }
   };
   {
@@ -406,20 +413,18 @@ absl::Status ElementIntersector::AddTriangleCovers(const std::vector<uint32_t>& 
     make(0);
     for (std::thread& t : helpers) t.join();
   }
-  for (const CoverFloats& c : covers)
-    if (c.out_of_memory())
+  for (const Part& p : part_of)
+    if (p.covers.out_of_memory())
       return absl::ResourceExhaustedError(
           absl::StrCat("intersector: no memory for the covers of ", entries.size(), " elements"));
   size_t total = 0;
-  for (const std::vector<uint32_t>& o : owners) total += o.size();
+  for (const Part& p : part_of) total += p.owners.size();
   x->cover_owner_.reserve(total);
-  for (std::vector<uint32_t>& o : owners) {
-    x->cover_owner_.insert(x->cover_owner_.end(), o.begin(), o.end());
-    std::vector<uint32_t>().swap(o);
-  }
-  for (const CoverExtent& e : extents) {
-    x->max_cover_mag_ = std::max(x->max_cover_mag_, e.magnitude);
-    x->cover_slack_ = std::max(x->cover_slack_, e.slack);
+  for (Part& p : part_of) {
+    x->cover_owner_.insert(x->cover_owner_.end(), p.owners.begin(), p.owners.end());
+    std::vector<uint32_t>().swap(p.owners);
+    x->max_cover_mag_ = std::max(x->max_cover_mag_, p.extent.magnitude);
+    x->cover_slack_ = std::max(x->cover_slack_, p.extent.slack);
   }
   const size_t n = x->cover_owner_.size();
   if (n > 0) {
@@ -440,7 +445,7 @@ absl::Status ElementIntersector::AddTriangleCovers(const std::vector<uint32_t>& 
     rtcSetSharedGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, idx, 0,
                                3 * sizeof(unsigned), n);
     x->cover_verts_ = verts;  // kept with the scene
-    for (CoverFloats& c : covers) verts = c.MoveTo(verts);
+    for (Part& p : part_of) verts = p.covers.MoveTo(verts);
     for (size_t i = 0; i < 3 * n; ++i) idx[i] = static_cast<unsigned>(i);
     rtcSetGeometryIntersectFilterFunction(g, &ElementIntersector::TriangleFilter);
     rtcSetGeometryOccludedFilterFunction(g, &ElementIntersector::TriangleOccludedFilter);
