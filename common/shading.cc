@@ -21,19 +21,29 @@ std::optional<Vec3> LightSampleTarget(const Light& light, size_t li, int s, uint
       return light.position;
     case Light::Type::kDirectional:
       return std::nullopt;
-    case Light::Type::kQuad: {
-      const glm::dvec2 ab =
-          StratifiedSample(s, light.samples, HashKey(seed, pixel, sample, path, li));
-      return light.corner + ab.x * light.edge1 + ab.y * light.edge2;
-    }
+    case Light::Type::kQuad:
+      return QuadSampleTarget(light, QuadSamples(light, li, seed, pixel, sample, path), s);
   }
   return std::nullopt;
 }
 
+StratifiedSet QuadSamples(const Light& light, size_t li, uint32_t seed, uint32_t pixel,
+                          uint32_t sample, uint64_t path) {
+  return StratifiedSet(light.samples, HashKey(seed, pixel, sample, path, li));
+}
+
+Vec3 QuadSampleTarget(const Light& light, const StratifiedSet& samples, int s) {
+  const glm::dvec2 ab = samples.At(s);
+  return light.corner + ab.x * light.edge1 + ab.y * light.edge2;
+}
+
 void AimShadowRay(RayWork& r, const std::vector<Light>& lights, uint32_t seed) {
   const Light& light = lights[r.light];
-  const auto target =
-      LightSampleTarget(light, r.light, r.light_sample, seed, r.pixel, r.sample, r.path);
+  AimShadowRayAt(
+      r, light, LightSampleTarget(light, r.light, r.light_sample, seed, r.pixel, r.sample, r.path));
+}
+
+void AimShadowRayAt(RayWork& r, const Light& light, const std::optional<Vec3>& target) {
   r.tmin = 0;
   if (!target) {
     r.dir = -light.direction;
@@ -57,8 +67,10 @@ struct HitShader {
             const SurfacePoint& sp, std::vector<RayWork>& spawned)
       : ctx(ctx), ray(ray), m(m), rs(ctx.settings), id(id), sp(sp), v(-ray.dir), spawned(spawned) {}
 
-  // A shadow ray towards light `li`'s sample `sample`, carrying `term`.
-  void SpawnShadow(const Vec3& to_light, size_t li, int sample, const Vec3& term) {
+  // A shadow ray towards light `li`'s sample `sample` at `target`
+  // (nullopt: a directional light), carrying `term`.
+  void SpawnShadow(const Vec3& to_light, size_t li, int sample, const std::optional<Vec3>& target,
+                   const Vec3& term) {
     RayWork s;
     s.type = RayType::kShadow;
     s.depth = ray.depth;
@@ -70,15 +82,15 @@ struct HitShader {
     s.origin = OffsetOrigin(sp, to_light);
     s.light = static_cast<uint32_t>(li);
     s.light_sample = static_cast<uint16_t>(sample);
-    AimShadowRay(s, *ctx.lights, rs.seed);
+    AimShadowRayAt(s, (*ctx.lights)[li], target);  // the target found once, not again
     s.factor = term;
     s.weight = ray.weight * term;
     spawned.push_back(s);
   }
   // Light from one point (or direction) sample; contributes only when in
   // front of the surface and non-zero.
-  void LightSample(const Vec3& l, double dist, const Vec3& color, Falloff falloff, size_t li,
-                   int s) {
+  void LightSample(const Vec3& l, double dist, const Vec3& color, Falloff falloff, size_t li, int s,
+                   const std::optional<Vec3>& target) {
     const double ndotl = glm::dot(sp.n, l);
     if (ndotl <= 0) return;
     const double att =
@@ -90,7 +102,7 @@ struct HitShader {
     }
     const Vec3 term = color * att * brdf;
     if (term == Vec3(0) || ray.weight * term == Vec3(0)) return;
-    SpawnShadow(l, li, s, term);
+    SpawnShadow(l, li, s, target, term);
   }
   // Every light's samples.
   void DirectLight() {
@@ -100,19 +112,23 @@ struct HitShader {
         case Light::Type::kPoint: {
           const Vec3 to = light.position - sp.p;
           const double dist = glm::length(to);
-          if (dist > 0) LightSample(to / dist, dist, light.color, light.falloff, li, 0);
+          if (dist > 0)
+            LightSample(to / dist, dist, light.color, light.falloff, li, 0, light.position);
           break;
         }
         case Light::Type::kDirectional:
-          LightSample(-light.direction, kInfinity, light.color, Falloff::kNone, li, 0);
+          LightSample(-light.direction, kInfinity, light.color, Falloff::kNone, li, 0,
+                      std::nullopt);
           break;
         case Light::Type::kQuad: {
           const Vec3 color = light.color / static_cast<double>(light.samples);
+          const StratifiedSet samples =
+              QuadSamples(light, li, rs.seed, ray.pixel, ray.sample, ray.path);
           for (int s = 0; s < light.samples; ++s) {
-            const Vec3 to =
-                *LightSampleTarget(light, li, s, rs.seed, ray.pixel, ray.sample, ray.path) - sp.p;
+            const Vec3 target = QuadSampleTarget(light, samples, s);
+            const Vec3 to = target - sp.p;
             const double dist = glm::length(to);
-            if (dist > 0) LightSample(to / dist, dist, color, light.falloff, li, s);
+            if (dist > 0) LightSample(to / dist, dist, color, light.falloff, li, s, target);
           }
           break;
         }

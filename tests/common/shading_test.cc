@@ -266,5 +266,57 @@ TEST(Shading, ReflectedRayLeavesOnTheSideItTravelsTo) {
   EXPECT_FALSE(IntersectElement(e, 7, SegmentOf(r)).has_value());
 }
 
+// A hit aims its shadow rays at light samples it works out once per light;
+// a node that receives one decodes only the light and sample index and aims
+// it again (AimShadowRay, cluster/ray_wire.cc). Both must give the same
+// bits, or an image would depend on where its rays were shaded.
+TEST(Shading, ShadowRaysAimedAtAHitAreAimedAlikeWhereTheyArrive) {
+  std::vector<Material> materials(1);
+  materials[0].diffuse = Vec3(0.8);
+  std::vector<Light> lights(5);
+  lights[0].type = Light::Type::kPoint;
+  lights[0].position = Vec3(0.3, 4, -0.2);
+  lights[1].type = Light::Type::kDirectional;
+  lights[1].direction = glm::normalize(Vec3(0.2, -1, 0.1));
+  for (int i : {2, 3, 4}) {
+    lights[i].type = Light::Type::kQuad;
+    lights[i].corner = Vec3(-0.5 + 0.1 * i, 3, -0.5);
+    lights[i].edge1 = Vec3(1, 0, 0);
+    lights[i].edge2 = Vec3(0, 0.1, 1);
+  }
+  lights[2].samples = 16;  // a jittered grid
+  lights[3].samples = 10;  // a rotated lattice
+  lights[4].samples = 1;
+  RenderSettings settings;
+  settings.seed = 12345;
+  ShadingContext ctx{&materials, &lights, settings};
+  Element e;
+  e.kind = ElementKind::kTriangle;
+  e.v = {Vec3(-2, 0, -2), Vec3(0, 0, 2), Vec3(2, 0, -2)};  // n_g = +y, lit from above
+  int shadow_rays = 0;
+  for (uint32_t pixel : {0u, 77u, 4095u}) {
+    RayWork ray;
+    ray.pixel = pixel;
+    ray.sample = pixel % 3;
+    ray.path = 5 * pixel + 1;
+    ray.dir = glm::normalize(Vec3(0.1, -1, 0.05));
+    ray.origin = Vec3(0.2, 0, 0.1) - 3.0 * ray.dir;
+    std::vector<RayWork> spawned;
+    Shade(ctx, ray, e, 7, 3.0, spawned);
+    for (const RayWork& r : spawned) {
+      if (r.type != RayType::kShadow) continue;
+      ++shadow_rays;
+      RayWork again = r;
+      again.dir = Vec3(0);
+      again.tmin = again.tmax = -1;
+      AimShadowRay(again, lights, settings.seed);
+      EXPECT_EQ(again.dir, r.dir) << "light " << r.light << " sample " << r.light_sample;
+      EXPECT_EQ(again.tmin, r.tmin);
+      EXPECT_EQ(again.tmax, r.tmax) << "light " << r.light << " sample " << r.light_sample;
+    }
+  }
+  EXPECT_EQ(shadow_rays, 3 * (1 + 1 + 16 + 10 + 1));
+}
+
 }  // namespace
 }  // namespace treeray
