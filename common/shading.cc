@@ -67,6 +67,15 @@ struct HitShader {
             const SurfacePoint& sp, std::vector<RayWork>& spawned)
       : ctx(ctx), ray(ray), m(m), rs(ctx.settings), id(id), sp(sp), v(-ray.dir), spawned(spawned) {}
 
+  // Where a ray leaving into (inward) or out of the element starts: the
+  // same for all of a hit's light samples on that side, so worked out once.
+  const Vec3& OriginOnSide(bool inward) {
+    if (!side_known[inward]) {
+      side_origin[inward] = OffsetOriginOnSide(sp, inward);
+      side_known[inward] = true;
+    }
+    return side_origin[inward];
+  }
   // A shadow ray towards light `li`'s sample `sample` at `target`
   // (nullopt: a directional light), carrying `term`.
   void SpawnShadow(const Vec3& to_light, size_t li, int sample, const std::optional<Vec3>& target,
@@ -79,7 +88,7 @@ struct HitShader {
     s.path = ray.path;
     s.skip = id;
     s.inward = GoesInward(sp, to_light);
-    s.origin = OffsetOrigin(sp, to_light);
+    s.origin = OriginOnSide(s.inward);
     s.light = static_cast<uint32_t>(li);
     s.light_sample = static_cast<uint16_t>(sample);
     AimShadowRayAt(s, (*ctx.lights)[li], target);  // the target found once, not again
@@ -172,6 +181,8 @@ struct HitShader {
   const SurfacePoint& sp;
   const Vec3 v;
   std::vector<RayWork>& spawned;
+  Vec3 side_origin[2];  // index: inward
+  bool side_known[2] = {false, false};
 };
 
 }  // namespace

@@ -102,13 +102,17 @@ SurfacePoint MakeSurfacePoint(const Element& e, const Vec3& origin, const Vec3& 
 }
 
 Vec3 OffsetOrigin(const SurfacePoint& sp, const Vec3& dir) {
+  return OffsetOriginOnSide(sp, GoesInward(sp, dir));
+}
+
+Vec3 OffsetOriginOnSide(const SurfacePoint& sp, bool inward) {
   // At least the smallest normal double: where the bound is zero (a point
   // exactly on an axis-aligned plane) the rounding step below still moves
   // the origin off the surface.
   const double d =
       std::max(glm::dot(glm::abs(sp.ng), sp.p_error), std::numeric_limits<double>::min());
   Vec3 offset = d * sp.ng;
-  if (glm::dot(dir, sp.ng) < 0) offset = -offset;
+  if (inward) offset = -offset;
   Vec3 po = sp.p + offset;
   // One rounding further, away from p, so that rounding the sum cannot
   // leave it on the surface.

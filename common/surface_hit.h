@@ -59,6 +59,9 @@ SurfacePoint MakeSurfacePoint(const Element& e, const Vec3& origin, const Vec3& 
 // pbrt-v4's OffsetRayOrigin does), then one rounding further, so that it
 // lies strictly on that side of the true surface.
 Vec3 OffsetOrigin(const SurfacePoint& sp, const Vec3& dir);
+// The same for any ray that goes into the element (`inward`) or out of it:
+// the origin depends on no more than that side.
+Vec3 OffsetOriginOnSide(const SurfacePoint& sp, bool inward);
 
 // Whether a ray leaving `sp` in direction `dir` goes into the element
 // (the side OffsetOrigin puts its origin on).
