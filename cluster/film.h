@@ -45,12 +45,15 @@ class Film {
     }
     return st;
   }
-  // Adds raw sums for pixels [first, first + count), as sent by a node.
-  void AddRaw(uint32_t first, const std::vector<ExactSum>& sums) {
+  // Adds raw sums for pixels [first, first + count), as sent by a node:
+  // raw(i, c) is pixel first + i's channel c, read as it is added.
+  template <typename F>
+  void AddRawEach(uint32_t first, size_t count, F raw) {
     absl::MutexLock lock(&mu_);
-    for (size_t i = 0; i < sums.size(); ++i) {
+    for (size_t i = 0; i < count; ++i) {
       const uint32_t p = first + static_cast<uint32_t>(i);
-      Tile(p / kTilePixels)[p % kTilePixels].Add(sums[i]);
+      ExactSum& sum = Tile(p / kTilePixels)[p % kTilePixels];
+      for (int c = 0; c < 3; ++c) sum.AddRaw(c, raw(i, c));
     }
   }
   // Calls f(first_pixel, sums, count) for every allocated tile; not while

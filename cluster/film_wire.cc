@@ -6,6 +6,8 @@ namespace treeray {
 
 void ToWire(uint32_t first_pixel, const ExactSum* sums, uint32_t count, wire::FilmTile& out) {
   out.set_first_pixel(first_pixel);
+  out.mutable_hi()->Reserve(out.hi_size() + 3 * static_cast<int>(count));
+  out.mutable_lo()->Reserve(out.lo_size() + 3 * static_cast<int>(count));
   for (uint32_t i = 0; i < count; ++i)
     for (int ch = 0; ch < 3; ++ch) {
       const absl::int128 v = sums[i].raw(ch);
@@ -18,11 +20,11 @@ absl::Status AddFromWire(const wire::FilmTile& t, uint64_t pixels, Film& film) {
   const size_t count = static_cast<size_t>(t.hi_size()) / 3;
   if (t.hi_size() != t.lo_size() || t.hi_size() % 3 != 0 || t.first_pixel() + count > pixels)
     return absl::InternalError("a film tile outside the image");
-  std::vector<ExactSum> sums(count);
-  for (size_t i = 0; i < count; ++i)
-    for (int c = 0; c < 3; ++c)
-      sums[i].AddRaw(c, absl::MakeInt128(t.hi(3 * i + c), t.lo(3 * i + c)));
-  film.AddRaw(t.first_pixel(), sums);
+  // Straight into the film: a tile's sums copied out first cost a fresh
+  // quarter-megabyte allocation (and its page faults) per tile.
+  film.AddRawEach(t.first_pixel(), count, [&t](size_t i, int c) {
+    return absl::MakeInt128(t.hi(static_cast<int>(3 * i) + c), t.lo(static_cast<int>(3 * i) + c));
+  });
   return absl::OkStatus();
 }
 
