@@ -28,7 +28,13 @@ class ExactSum {
       invalid_ = true;
       return;
     }
-    for (int c = 0; c < 3; ++c) sum_[c] += absl::int128(v[c] * kScale);
+    for (int c = 0; c < 3; ++c) {
+      // Both conversions truncate towards zero; below 2^63 (values below
+      // 8, nearly every contribution) the 64-bit one is a single
+      // instruction instead of a library call.
+      const double x = v[c] * kScale;
+      sum_[c] += std::abs(x) < 0x1p63 ? absl::int128(static_cast<int64_t>(x)) : absl::int128(x);
+    }
   }
   void Add(const ExactSum& o) {
     for (int c = 0; c < 3; ++c) sum_[c] += o.sum_[c];

@@ -161,6 +161,42 @@ TEST(RayProtocol, RaysStartedInPacketsLeaveTheSlotAsRaysOneAtATimeDo) {
   }
 }
 
+// An addend is its value times 2^60 truncated towards zero, whichever of
+// the two conversions ExactSum takes (64-bit below 2^63, 128-bit above).
+TEST(ExactSum, EveryAddendIsItsFixedPointTruncatedTowardsZero) {
+  std::vector<double> values = {0.0,
+                                -0.0,
+                                0x1p-61,
+                                -0x1p-61,
+                                0.1,
+                                -0.1,
+                                1.0 / 3,
+                                -3.3,
+                                7.999999999,
+                                std::nextafter(8.0, 0.0),
+                                8.0,
+                                -8.0,
+                                std::nextafter(8.0, 16.0),
+                                -std::nextafter(8.0, 16.0),
+                                1e5,
+                                -1e5,
+                                0x1.fffffffffffffp65};
+  for (uint64_t i = 0, h = 12345; i < 1000; ++i) {
+    h = h * 6364136223846793005ull + 1442695040888963407ull;
+    values.push_back(
+        std::ldexp(static_cast<double>(h >> 11) * 0x1p-53, static_cast<int>(h % 130) - 64) *
+        ((h >> 7) % 2 ? 1 : -1));
+  }
+  for (double v : values) {
+    ExactSum s;
+    s.Add(Vec3(v, -v, v));
+    const absl::int128 want = static_cast<absl::int128>(v * 0x1p60);
+    EXPECT_EQ(s.raw(0), want) << v;
+    EXPECT_EQ(s.raw(1), -want) << v;
+    EXPECT_EQ(s.raw(2), want) << v;
+  }
+}
+
 // Pixel sums hold finite values below 2^66 exactly; anything else fails
 // the frame, naming the pixel, instead of converting with undefined
 // behaviour or vanishing from the sum.
