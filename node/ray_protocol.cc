@@ -304,7 +304,7 @@ void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters
     uint32_t pixel;
   };
   thread_local std::vector<Open> open;
-  thread_local std::vector<RayWork> next, spawned;
+  thread_local std::vector<RayWork> next;
   thread_local std::vector<uint32_t> radiance, shadow;     // indexes into the wave
   thread_local std::vector<uint32_t> parent, next_parent;  // per ray of the wave (return mode)
   open.clear();
@@ -368,11 +368,13 @@ void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters
                                                                 e.status().message())));
           return;
         }
-        spawned.clear();
-        const Vec3 local = treeray::Shade(shading_, r, *e, hit[k].element, hit[k].t, spawned);
+        // What the hit spawns goes straight into the next wave.
+        const size_t before = next.size();
+        const Vec3 local = treeray::Shade(shading_, r, *e, hit[k].element, hit[k].t, next);
+        const size_t spawned = next.size() - before;
         if (!returns) {
           out.AddToPixel({r.pixel, r.weight * local});
-        } else if (spawned.empty()) {
+        } else if (spawned == 0) {
           finish(parent[i], r.pixel, primary ? local : r.factor * local);
         } else {
           Open& o = open.emplace_back();
@@ -380,10 +382,8 @@ void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters
           o.factor = primary ? Vec3(1) : r.factor;
           o.parent = parent[i];
           o.pixel = r.pixel;
-          next_parent.insert(next_parent.end(), spawned.size(),
-                             static_cast<uint32_t>(open.size() - 1));
+          next_parent.insert(next_parent.end(), spawned, static_cast<uint32_t>(open.size() - 1));
         }
-        next.insert(next.end(), spawned.begin(), spawned.end());
       }
     }
     for (size_t b = 0; b < shadow.size(); b += kPacket) {
