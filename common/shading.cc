@@ -68,7 +68,8 @@ struct HitShader {
       : ctx(ctx), ray(ray), m(m), rs(ctx.settings), id(id), sp(sp), v(-ray.dir), spawned(spawned) {}
 
   // Where a ray leaving into (inward) or out of the element starts: the
-  // same for all of a hit's light samples on that side, so worked out once.
+  // same for every ray a hit spawns on that side (its shadow rays, its
+  // reflected or refracted ray), so worked out once.
   const Vec3& OriginOnSide(bool inward) {
     if (!side_known[inward]) {
       side_origin[inward] = OffsetOriginOnSide(sp, inward);
@@ -158,7 +159,7 @@ struct HitShader {
     r.path = ray.path * 3 + branch;
     r.skip = id;
     r.inward = GoesInward(sp, dir);
-    r.origin = OffsetOrigin(sp, dir);
+    r.origin = OriginOnSide(r.inward);
     r.dir = dir;
     r.factor = factor;
     r.weight = weight;
