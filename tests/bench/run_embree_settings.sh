@@ -14,11 +14,8 @@ root="$(cd "$here/../.." && pwd)"
 build="${1:-$root/build}"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
-mesh="${MESH:-}"
-if [ -z "$mesh" ]; then
-  python3 "$root/../shared/scenes/gen_displaced.py" "$work/displaced-1m.ply" > /dev/null
-  mesh="$work/displaced-1m.json"
-fi
+source "$here/bench_mesh.sh"
+mesh="$(bench_mesh "$work")"
 out="$here/results/embree_settings.csv"
 rm -f "$out"
 run() {  # SCENE W H

@@ -13,11 +13,8 @@ new="$2"
 rounds="${3:-7}"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
-mesh="${MESH:-}"
-if [ -z "$mesh" ]; then
-  python3 "$root/../shared/scenes/gen_displaced.py" "$work/displaced-1m.ply" > /dev/null
-  mesh="$work/displaced-1m.json"
-fi
+source "$here/bench_mesh.sh"
+mesh="$(bench_mesh "$work")"
 runs="$here/results/setup_runs.csv"
 echo "build,round,load_s,setup_s,wall_s,peak_resident_bytes" > "$runs"
 for r in $(seq "$rounds"); do

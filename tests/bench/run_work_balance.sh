@@ -19,11 +19,8 @@ balance="${BALANCE:-8}"
 layouts="${LAYOUTS:-7 15 63}"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
-mesh="${MESH:-}"
-if [ -z "$mesh" ]; then
-  python3 "$root/../shared/scenes/gen_displaced.py" "$work/displaced-1m.ply" --width 512 --height 512 > /dev/null
-  mesh="$work/displaced-1m.json"
-fi
+source "$here/bench_mesh.sh"
+mesh="$(bench_mesh "$work" --width 512 --height 512)"
 out="$here/results"
 mkdir -p "$out"
 runs="$out/work_balance_runs.csv"
