@@ -27,6 +27,8 @@ find_package(embree 3 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
 find_package(assimp CONFIG REQUIRED)
 find_package(tinyobjloader CONFIG REQUIRED)
+# tinygltf: its header only (common/tiny_gltf_impl.cc compiles its code).
+find_path(TINYGLTF_INCLUDE_DIR tiny_gltf.h REQUIRED)
 # civetweb (the /metrics endpoints and the coordinator's web view): its
 # CMake package in Debian 12 names a civetweb executable the -dev package
 # does not ship, so the header and library are found directly.

@@ -73,7 +73,7 @@ struct FrameMaker {
   }
   absl::StatusOr<FrameResult> Render() {
     if (!remote) return embedded->Render(frame);
-    auto r = RenderRemote(cluster, "", frame, nullptr);
+    auto r = RenderRemote(cluster, nullptr, frame, nullptr);
     if (!r.ok()) return r.status();
     return std::move(r->result);
   }
@@ -154,7 +154,7 @@ int RunAnimate(const std::vector<char*>& args) {
     auto c = RemoteFromFlags();
     if (!c.ok()) return Fail(c.status());
     maker.cluster = *std::move(c);
-    auto info = UploadRemote(maker.cluster, args[2]);
+    auto info = UploadRemote(maker.cluster, SceneToSend::File(args[2]));
     if (!info.ok()) return Fail(info.status());
   } else {
     auto c = EmbeddedWithScene(args[2], frame->mode);

@@ -10,8 +10,10 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "cluster/grpc_status.h"
+#include "common/model_loader.h"
 #include "common/scene_edits.h"
 #include "common/scene_loader.h"
+#include "common/status_macros.h"
 #include "coordinator/upload_rules.h"
 #include "proto/health.grpc.pb.h"
 
@@ -61,42 +63,82 @@ absl::Status SendFile(grpc::ClientWriter<wire::FileChunk>& writer, const std::st
   return absl::OkStatus();
 }
 
+// `text` as the chunks of a file named `name`.
+absl::Status SendText(grpc::ClientWriter<wire::FileChunk>& writer, const std::string& text,
+                      const std::string& name, bool is_scene) {
+  size_t at = 0;
+  do {
+    const size_t n = std::min(kChunkBytes, text.size() - at);
+    wire::FileChunk chunk;
+    chunk.set_path(name);
+    chunk.set_is_scene(is_scene);
+    chunk.set_data(text.data() + at, n);
+    if (!writer.Write(chunk)) return absl::UnavailableError("upload stream broke");
+    at += n;
+  } while (at < text.size());
+  return absl::OkStatus();
+}
+
 }  // namespace
 
+SceneToSend SceneToSend::File(const std::string& path) {
+  return {path, "", std::filesystem::path(path).parent_path().string(), path};
+}
+
 absl::StatusOr<wire::SceneInfo> UploadRemote(const RemoteCluster& coordinator,
-                                             const std::string& scene_path) {
-  std::ifstream in(scene_path, std::ios::binary);
-  if (!in) return absl::NotFoundError(absl::StrCat(scene_path, ": cannot open scene file"));
-  // Only the mesh file names are read here; the coordinator parses and
-  // checks the scene (errors come back with their JSON path).
-  auto refs = SceneMeshReferences(in);
+                                             const SceneToSend& scene) {
+  const std::string& where = scene.name;
+  // Only the file names are read here; the coordinator parses and checks
+  // the scene (errors come back with their JSON path).
+  absl::StatusOr<std::vector<MeshReference>> refs;
+  if (!scene.path.empty()) {
+    std::ifstream in(scene.path, std::ios::binary);
+    if (!in) return absl::NotFoundError(absl::StrCat(scene.path, ": cannot open scene file"));
+    refs = SceneMeshReferences(in);
+  } else {
+    std::istringstream in(scene.text);
+    refs = SceneMeshReferences(in);
+  }
   if (!refs.ok()) return refs.status();
-  std::vector<std::string> meshes;
+  const std::filesystem::path base = scene.base_dir;
+  std::vector<std::string> files;
   // The coordinator reads only what the upload carries, by names it
   // accepts (coordinator/upload_rules.h): said here before anything is sent.
-  for (const MeshReference& r : *refs) {
-    if (absl::Status named = CheckUploadName(r.file); !named.ok())
-      return absl::InvalidArgumentError(absl::StrCat(scene_path, ": ", r.json_path, ": ",
-                                                     QuotedName(r.file),
+  auto add = [&](const std::string& file, const std::string& json_path) -> absl::Status {
+    if (absl::Status named = CheckUploadName(file); !named.ok())
+      return absl::InvalidArgumentError(absl::StrCat(where, ": ", json_path, ": ", QuotedName(file),
                                                      " cannot be sent: ", named.message()));
-    if (std::find(meshes.begin(), meshes.end(), r.file) == meshes.end()) meshes.push_back(r.file);
-  }
-  if (meshes.size() > kMaxUploadFiles)
-    return absl::InvalidArgumentError(absl::StrCat(scene_path, ": ", meshes.size(),
-                                                   " mesh files (an upload carries at most ",
-                                                   kMaxUploadFiles, ")"));
-  const std::filesystem::path base = std::filesystem::path(scene_path).parent_path();
-  for (const std::string& m : meshes)
-    if (!std::filesystem::exists(base / m))
+    if (!std::filesystem::exists(base / file))
       return absl::NotFoundError(
-          absl::StrCat(scene_path, ": mesh file not found: ", (base / m).string()));
+          absl::StrCat(where, ": ", json_path, ": file not found: ", (base / file).string()));
+    if (std::find(files.begin(), files.end(), file) == files.end()) files.push_back(file);
+    return absl::OkStatus();
+  };
+  for (const MeshReference& r : *refs) {
+    TR_RETURN_IF_ERROR(add(r.file, r.json_path));
+    if (!r.model) continue;
+    TR_ASSIGN_OR_RETURN(std::vector<std::string> side, ModelSideFiles((base / r.file).string()));
+    for (const std::string& uri : side) {
+      absl::StatusOr<std::string> name = SideFileName(r.file, uri);
+      if (!name.ok())
+        return absl::InvalidArgumentError(
+            absl::StrCat(where, ": ", r.json_path, ": ", r.file, ": ", name.status().message()));
+      TR_RETURN_IF_ERROR(add(*name, absl::StrCat(r.json_path, " (", r.file, ")")));
+    }
+  }
+  if (files.size() > kMaxUploadFiles)
+    return absl::InvalidArgumentError(absl::StrCat(where, ": ", files.size(),
+                                                   " mesh and model files (an upload carries at "
+                                                   "most ",
+                                                   kMaxUploadFiles, ")"));
   auto stub = Connect(coordinator);
   grpc::ClientContext ctx;
   Authenticate(coordinator, ctx);
   wire::SceneInfo info;
   auto writer = stub->UploadScene(&ctx, &info);
-  absl::Status st = SendFile(*writer, scene_path, "scene.json", true);
-  for (const std::string& m : meshes)
+  absl::Status st = scene.path.empty() ? SendText(*writer, scene.text, "scene.json", true)
+                                       : SendFile(*writer, scene.path, "scene.json", true);
+  for (const std::string& m : files)
     if (st.ok()) st = SendFile(*writer, (base / m).string(), m, false);
   writer->WritesDone();
   const grpc::Status done = writer->Finish();
@@ -106,12 +148,12 @@ absl::StatusOr<wire::SceneInfo> UploadRemote(const RemoteCluster& coordinator,
 }
 
 absl::StatusOr<RemoteRender> RenderRemote(
-    const RemoteCluster& coordinator, const std::string& scene_path, const FrameRequest& request,
+    const RemoteCluster& coordinator, const SceneToSend* scene, const FrameRequest& request,
     const std::function<void(uint64_t, uint64_t, uint64_t)>& progress) {
   const auto t0 = std::chrono::steady_clock::now();
   RemoteRender out;
-  if (!scene_path.empty()) {
-    auto info = UploadRemote(coordinator, scene_path);
+  if (scene != nullptr) {
+    auto info = UploadRemote(coordinator, *scene);
     if (!info.ok()) return info.status();
     out.degenerate_dropped = info->degenerate_dropped();
   }

@@ -26,19 +26,31 @@ struct RemoteRender {
   double upload_seconds = 0;
 };
 
+// A scene to upload: the JSON file at `path`, or (path empty) the JSON
+// `text` made here, as for a model rendered directly. Its file names are
+// relative to `base_dir`; `name` names it in messages.
+struct SceneToSend {
+  std::string path;
+  std::string text;
+  std::string base_dir;
+  std::string name;
+  static SceneToSend File(const std::string& path);
+};
+
 // `progress(pixels_issued, pixels_total, rays_traced)` is called as updates
 // come, `request.event` with what the frame survived (a lost node), and
 // `request.on_pass` after each pass of a progressive frame.
-// An empty `scene_path` renders what the coordinator has loaded (as
-// edited), uploading nothing.
+// A null `scene` renders what the coordinator has loaded (as edited),
+// uploading nothing.
 absl::StatusOr<RemoteRender> RenderRemote(
-    const RemoteCluster& coordinator, const std::string& scene_path, const FrameRequest& request,
+    const RemoteCluster& coordinator, const SceneToSend* scene, const FrameRequest& request,
     const std::function<void(uint64_t, uint64_t, uint64_t)>& progress);
 
-// Uploads a scene file and the mesh files it names; loaded (and
-// placed at the next frame) unless the coordinator holds those bytes.
+// Uploads a scene and the mesh and model files it names, with each model's
+// side files (a .gltf's buffers, an OBJ's MTL); loaded (and placed at the
+// next frame) unless the coordinator holds those bytes.
 absl::StatusOr<wire::SceneInfo> UploadRemote(const RemoteCluster& coordinator,
-                                             const std::string& scene_path);
+                                             const SceneToSend& scene);
 
 // Sends an edit file (its text; inserted objects' mesh files are read
 // relative to `base_dir`) to the loaded scene.

@@ -2,7 +2,9 @@
 // cluster of --nodes), or uploaded to a running cluster (--coordinator).
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 
@@ -13,10 +15,12 @@
 #include "cli/cli_flags.h"
 #include "cli/commands.h"
 #include "cli/frame_report.h"
+#include "cli/model_scene.h"
 #include "cli/progress_bar.h"
 #include "cli/remote_client.h"
 #include "common/image.h"
 #include "common/image_rows.h"
+#include "common/model_loader.h"
 #include "common/scene_loader.h"
 #include "common/status_macros.h"
 #include "coordinator/embedded_cluster.h"
@@ -43,7 +47,7 @@ struct RowsToFile {
 };
 
 // The scene and its meshes go to a running cluster; the image comes back.
-int RunRemoteRender(const std::string& scene_path, const std::string& out, FrameRequest request,
+int RunRemoteRender(const SceneToSend* scene, const std::string& out, FrameRequest request,
                     std::chrono::steady_clock::time_point t0) {
   if (request.passes > 1) request.on_pass = PassWriter(out);
   if (request.tiles > 1) request.on_tile = TileWriter(out);
@@ -61,7 +65,7 @@ int RunRemoteRender(const std::string& scene_path, const std::string& out, Frame
   auto cluster = RemoteFromFlags();
   if (!cluster.ok()) return Fail(cluster.status());
   auto remote = RenderRemote(
-      *cluster, scene_path, request,
+      *cluster, scene, request,
       [&bar](uint64_t issued, uint64_t total, uint64_t rays) { bar.Update(issued, total, rays); });
   bar.Finish();
   if (!remote.ok()) return Fail(remote.status());
@@ -80,6 +84,7 @@ int RunRender(const std::vector<char*>& args) {
   if (args.size() != 3 && !loaded) {
     std::fprintf(stderr,
                  "usage: treeray render SCENE.json -o OUT.png [flags]\n"
+                 "       treeray render MODEL.glb|MODEL.gltf|MODEL.obj -o OUT.png [flags]\n"
                  "       treeray render -o OUT.png --coordinator HOST:PORT   (what the cluster has "
                  "loaded)\n");
     return kExitBadInput;
@@ -97,9 +102,28 @@ int RunRender(const std::vector<char*>& args) {
   if (!frame.ok()) return Fail(frame.status());
 
   const auto t0 = std::chrono::steady_clock::now();
+  // A model file is rendered in the scene its file gives (cli/model_scene.h).
+  std::optional<SceneToSend> send;
+  if (!loaded) {
+    const std::string path = args[2];
+    if (IsModelFile(path)) {
+      auto model = ModelSceneJson(path, frame->width, frame->height);
+      if (!model.ok()) return Fail(model.status());
+      for (const std::string& d : model->dropped)
+        std::fprintf(stderr, "treeray: %s: left out: %s\n", path.c_str(), d.c_str());
+      send = SceneToSend{"", std::move(model->json),
+                         std::filesystem::path(path).parent_path().string(), path};
+    } else {
+      send = SceneToSend::File(path);
+    }
+  }
   if (!absl::GetFlag(FLAGS_coordinator).empty())
-    return RunRemoteRender(loaded ? "" : args[2], out, *frame, t0);
-  auto scene = LoadSceneFile(args[2]);
+    return RunRemoteRender(send ? &*send : nullptr, out, *frame, t0);
+  auto scene =
+      send->path.empty() ? ParseScene(send->text, send->base_dir) : LoadSceneFile(send->path);
+  if (!scene.ok() && send->path.empty())
+    scene = absl::Status(scene.status().code(),
+                         absl::StrCat(send->name, ": ", scene.status().message()));
   if (!scene.ok()) return Fail(scene.status());
   if (frame->width) scene->image.width = frame->width;
   if (frame->height) scene->image.height = frame->height;

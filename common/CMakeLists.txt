@@ -15,6 +15,7 @@ add_library(treeray_common
   intersector.cc
   slot_intersector.cc
   mesh_loader.cc
+  model_loader.cc tiny_gltf_impl.cc
   optics.cc
   primitives.cc
   process_memory.cc
@@ -36,6 +37,11 @@ target_link_libraries(treeray_common
          absl::flat_hash_map absl::flat_hash_set absl::btree glm::glm embree Threads::Threads
   PRIVATE treeray_warnings nlohmann_json::nlohmann_json assimp::assimp tinyobjloader::tinyobjloader
           ${CMAKE_DL_LIBS} PNG::PNG civetweb::civetweb)
+
+# Third-party code compiled in, with its own warnings left to its authors.
+set_source_files_properties(tiny_gltf_impl.cc PROPERTIES COMPILE_OPTIONS "-w")
+target_compile_definitions(treeray_common PRIVATE TINYGLTF_NO_STB_IMAGE TINYGLTF_NO_STB_IMAGE_WRITE
+                                                  TINYGLTF_NO_EXTERNAL_IMAGE)
 
 # OpenImageIO and the 300-odd libraries it pulls in live in a module that
 # common/image.cc loads on first use, beside the executables.

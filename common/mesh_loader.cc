@@ -10,6 +10,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <optional>
 #include <sstream>
 
@@ -695,18 +696,77 @@ absl::StatusOr<MeshData> LoadPlyWithAssimp(const std::string& path) {
 
 namespace {
 
-absl::StatusOr<MeshData> LoadObj(const std::string& path) {
+// Reads an OBJ's `mtllib` files where `resolve_` says: a missing one is an
+// error naming it, where tinyobjloader would only warn and leave faces
+// without their material.
+class ResolvedMtlReader final : public tinyobj::MaterialReader {
+ public:
+  ResolvedMtlReader(const std::string& obj_path, const SideFileResolver& resolve)
+      : obj_path_(obj_path), resolve_(resolve) {}
+  bool operator()(const std::string& name, std::vector<tinyobj::material_t>* materials,
+                  std::map<std::string, int>* by_name, std::string* warn,
+                  std::string* err) override {
+    absl::StatusOr<std::string> where = resolve_(name);
+    if (!where.ok()) {
+      status_ = absl::Status(where.status().code(), absl::StrCat(obj_path_, ": mtllib ", name, ": ",
+                                                                 where.status().message()));
+      return false;
+    }
+    std::ifstream in(*where, std::ios::binary);
+    if (!in) {
+      status_ = absl::NotFoundError(
+          absl::StrCat(obj_path_, ": mtllib ", name, ": material file not found: ", *where));
+      return false;
+    }
+    tinyobj::LoadMtl(by_name, materials, &in, warn, err);
+    return true;
+  }
+  const absl::Status& status() const { return status_; }
+
+ private:
+  const std::string& obj_path_;
+  const SideFileResolver& resolve_;
+  absl::Status status_;
+};
+
+// `mtl`: also read the MTL files (through `resolve`) and each triangle's
+// material; null: .mtl files are not read.
+absl::StatusOr<MeshData> LoadObj(const std::string& path, ObjMaterials* mtl,
+                                 const SideFileResolver* resolve) {
   std::ifstream probe(path);
   if (!probe) return absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file"));
   if (auto st = CheckObjStatements(path); !st.ok()) return st;
-  tinyobj::ObjReaderConfig config;
-  config.triangulate = false;  // we fan faces ourselves, in file order
-  config.vertex_color = false;
-  config.mtl_search_path = "/nonexistent/";  // .mtl files are not read
-  tinyobj::ObjReader reader;
-  if (!reader.ParseFromFile(path, config))
-    return absl::InvalidArgumentError(absl::StrCat(path, ": malformed OBJ: ", reader.Error()));
-  const tinyobj::attrib_t& attrib = reader.GetAttrib();
+  tinyobj::attrib_t attrib;
+  std::vector<tinyobj::shape_t> shapes;
+  std::vector<tinyobj::material_t> materials;
+  std::string warn, err;
+  std::ifstream in(path, std::ios::binary);
+  std::optional<ResolvedMtlReader> mtl_reader;
+  if (mtl != nullptr) mtl_reader.emplace(path, *resolve);
+  // No reader: `mtllib` statements are skipped. Faces are fanned here, in file order.
+  tinyobj::MaterialReader* reader =
+      mtl_reader ? static_cast<tinyobj::MaterialReader*>(&*mtl_reader) : nullptr;
+  const bool parsed = tinyobj::LoadObj(&attrib, &shapes, &materials, &warn, &err, &in, reader,
+                                       /*triangulate=*/false, /*default_vcols_fallback=*/false);
+  if (mtl_reader && !mtl_reader->status().ok()) return mtl_reader->status();
+  if (!parsed) return absl::InvalidArgumentError(absl::StrCat(path, ": malformed OBJ: ", err));
+  if (mtl != nullptr) {
+    mtl->materials.clear();
+    for (const tinyobj::material_t& m : materials) {
+      MtlMaterial out;
+      out.name = m.name;
+      out.kd = Vec3(m.diffuse[0], m.diffuse[1], m.diffuse[2]);
+      out.ks = Vec3(m.specular[0], m.specular[1], m.specular[2]);
+      out.ke = Vec3(m.emission[0], m.emission[1], m.emission[2]);
+      out.tf = Vec3(m.transmittance[0], m.transmittance[1], m.transmittance[2]);
+      out.ns = m.shininess;
+      out.ni = m.ior;
+      out.d = m.dissolve;
+      out.illum = m.illum;
+      mtl->materials.push_back(std::move(out));
+    }
+    mtl->triangle_material.clear();
+  }
   MeshData out;
   const size_t nv = attrib.vertices.size() / 3;
   const size_t nn = attrib.normals.size() / 3;
@@ -723,10 +783,11 @@ absl::StatusOr<MeshData> LoadObj(const std::string& path) {
   std::vector<uint32_t> v;
   std::vector<int32_t> n;
   size_t face_number = 0;
-  for (const tinyobj::shape_t& shape : reader.GetShapes()) {
+  for (const tinyobj::shape_t& shape : shapes) {
     size_t offset = 0;
     out.triangles.reserve(out.triangles.size() + shape.mesh.num_face_vertices.size());
-    for (unsigned char count : shape.mesh.num_face_vertices) {
+    for (size_t f = 0; f < shape.mesh.num_face_vertices.size(); ++f) {
+      const unsigned char count = shape.mesh.num_face_vertices[f];
       ++face_number;
       v.clear();
       n.clear();
@@ -741,7 +802,14 @@ absl::StatusOr<MeshData> LoadObj(const std::string& path) {
           n.push_back(idx.normal_index);
       }
       offset += count;
+      const size_t before = out.triangles.size();
       if (auto st = AddFan(path, face_number, v, n, out.triangles); !st.ok()) return st;
+      if (mtl != nullptr) {
+        const int id = f < shape.mesh.material_ids.size() ? shape.mesh.material_ids[f] : -1;
+        mtl->triangle_material.insert(
+            mtl->triangle_material.end(), out.triangles.size() - before,
+            id >= 0 && static_cast<size_t>(id) < materials.size() ? id : -1);
+      }
     }
   }
   return out;
@@ -750,7 +818,7 @@ absl::StatusOr<MeshData> LoadObj(const std::string& path) {
 // An OBJ file read whole.
 absl::StatusOr<MeshData> LoadMeshWhole(const std::string& path) {
   std::string lower = absl::AsciiStrToLower(path);
-  if (absl::EndsWith(lower, ".obj")) return LoadObj(path);
+  if (absl::EndsWith(lower, ".obj")) return LoadObj(path, nullptr, nullptr);
   return absl::InvalidArgumentError(
       absl::StrCat(path, ": unsupported mesh format (expected .ply or .obj)"));
 }
@@ -801,6 +869,26 @@ absl::StatusOr<MeshData> LoadMesh(const std::string& path) {
   });
   if (!st.ok()) return st;
   return out;
+}
+
+absl::StatusOr<MeshData> LoadObjWithMaterials(const std::string& path,
+                                              const SideFileResolver& resolve, ObjMaterials& out) {
+  return LoadObj(path, &out, &resolve);
+}
+
+absl::StatusOr<std::vector<std::string>> ObjMaterialFiles(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open mesh file"));
+  std::vector<std::string> names;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> tok =
+        absl::StrSplit(absl::StripAsciiWhitespace(line), absl::ByAnyChar(" \t"), absl::SkipEmpty());
+    if (tok.size() < 2 || tok[0] != "mtllib") continue;
+    for (size_t k = 1; k < tok.size(); ++k)
+      if (std::find(names.begin(), names.end(), tok[k]) == names.end()) names.push_back(tok[k]);
+  }
+  return names;
 }
 
 }  // namespace treeray

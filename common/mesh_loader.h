@@ -73,6 +73,34 @@ absl::Status ReadMesh(const std::string& path, const MeshBlockFn& block);
 // Errors name the file and the face or vertex (counted from 1).
 absl::StatusOr<MeshData> LoadMesh(const std::string& path);
 
+// A material of an OBJ's MTL file as the file gives it; a field the file
+// leaves out keeps tinyobjloader's default (black colours, Ns 1, Ni 1,
+// d 1, illum 0). Models map it to the Whitted model (common/model_loader.h).
+struct MtlMaterial {
+  std::string name;
+  Vec3 kd{0}, ks{0}, ke{0}, tf{0};
+  double ns = 1, ni = 1, d = 1;
+  int illum = 0;
+};
+
+// Where a model's side file (an OBJ's `mtllib`, a glTF's buffer), named as
+// the model names it, is to be read from, or why it may not be.
+using SideFileResolver = std::function<absl::StatusOr<std::string>(const std::string& name)>;
+
+// An OBJ's materials and which of them each triangle has.
+struct ObjMaterials {
+  std::vector<MtlMaterial> materials;
+  std::vector<int32_t> triangle_material;  // per triangle; -1: none (no usemtl, or an unknown name)
+};
+
+// An OBJ file whole, with the MTL files its `mtllib` statements name read
+// through `resolve`; a missing one is an error naming it.
+absl::StatusOr<MeshData> LoadObjWithMaterials(const std::string& path,
+                                              const SideFileResolver& resolve, ObjMaterials& out);
+
+// The names an OBJ's `mtllib` statements give, in order, without repeats.
+absl::StatusOr<std::vector<std::string>> ObjMaterialFiles(const std::string& path);
+
 // A PLY file through assimp, as LoadMesh reads ASCII bodies; binary ones
 // LoadMesh reads itself. For tests that compare the two.
 absl::StatusOr<MeshData> LoadPlyWithAssimp(const std::string& path);

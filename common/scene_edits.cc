@@ -158,6 +158,13 @@ absl::Status OnlyKeys(const Json& op, std::initializer_list<const char*> keys,
   return absl::OkStatus();
 }
 
+// A glTF or OBJ model object: it brings materials of its own.
+bool IsModel(const Json& object) {
+  if (!object.is_object() || !object.contains("type") || !object["type"].is_string()) return false;
+  const std::string type = object["type"].get<std::string>();
+  return type == "gltf" || type == "obj";
+}
+
 class Editor {
  public:
   Editor(Json scene, const MeshResolver& resolve) : scene_(std::move(scene)), resolve_(resolve) {
@@ -241,6 +248,11 @@ class Editor {
     if (!op.contains("objects") || !op["objects"].is_array() || op["objects"].empty())
       return Error(path + ".objects", "expected a non-empty array of objects");
     const Json& add = op["objects"];
+    for (size_t i = 0; i < add.size(); ++i)
+      if (IsModel(add[i]))
+        return Error(absl::StrCat(path, ".objects[", i, "].type"),
+                     "a gltf or obj model cannot be inserted by an edit yet (its materials "
+                     "would shift the ids of every model after it)");
     TR_RETURN_IF_ERROR(Probe(add, path));
     const auto& names = Names();
     for (size_t i = 0; i < add.size(); ++i)
@@ -264,6 +276,10 @@ class Editor {
   absl::Status Remove(const Json& op, const std::string& path) {
     TR_RETURN_IF_ERROR(OnlyKeys(op, {"op", "name"}, path));
     TR_ASSIGN_OR_RETURN(const size_t at, Find(op, path));
+    if (IsModel(objects()[at]))
+      return Error(path + ".name",
+                   "a gltf or obj model cannot be removed by an edit yet (its "
+                   "materials would shift the ids of every model after it)");
     objects().erase(objects().begin() + static_cast<std::ptrdiff_t>(at));
     origin_.erase(origin_.begin() + static_cast<std::ptrdiff_t>(at));
     reshaped_.erase(reshaped_.begin() + static_cast<std::ptrdiff_t>(at));

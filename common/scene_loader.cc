@@ -15,8 +15,11 @@
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/container/flat_hash_set.h"
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "common/mesh_loader.h"
+#include "common/model_loader.h"
 #include "common/status_macros.h"
 
 namespace treeray {
@@ -529,6 +532,8 @@ class ObjectsReader {
                            ObjectInfo& obj);
   absl::Status AddMesh(const ObjectReader& r, MaterialId mat, uint32_t object_index,
                        ObjectInfo& obj);
+  absl::Status AddModel(const ObjectReader& r, const std::string& type, MaterialId fallback,
+                        uint32_t object_index, ObjectInfo& obj);
   uint64_t elements() const { return elements_; }
   uint64_t degenerate_dropped() const { return degenerate_dropped_; }
 
@@ -667,6 +672,68 @@ absl::Status ObjectsReader::AddMesh(const ObjectReader& r, MaterialId mat, uint3
   return absl::OkStatus();
 }
 
+// A model's triangles (common/model_loader.h), each instance transformed
+// by the object's transform after its own, with the model's materials
+// added to the scene's after the file's own.
+absl::Status ObjectsReader::AddModel(const ObjectReader& r, const std::string& type,
+                                     MaterialId fallback, uint32_t object_index, ObjectInfo& obj) {
+  TR_RETURN_IF_ERROR(r.Require("file"));
+  TR_ASSIGN_OR_RETURN(std::string file, r.String("file", ""));
+  const std::string lower = absl::AsciiStrToLower(file);
+  if (type == "gltf" ? !(absl::EndsWith(lower, ".gltf") || absl::EndsWith(lower, ".glb"))
+                     : !absl::EndsWith(lower, ".obj"))
+    return PathError(r.PathOf("file"), type == "gltf" ? "a gltf object's file must be .gltf or .glb"
+                                                      : "an obj object's file must be .obj");
+  TR_ASSIGN_OR_RETURN(glm::dmat4 xf, ReadTransform(r));
+  absl::StatusOr<std::string> resolved = resolve_(file);
+  if (!resolved.ok())
+    return absl::Status(resolved.status().code(),
+                        absl::StrCat(r.PathOf("file"), ": ", resolved.status().message()));
+  if (!std::filesystem::exists(*resolved))
+    return absl::NotFoundError(
+        absl::StrCat(r.PathOf("file"), ": model file not found: ", *resolved));
+  const SideFileResolver side = [&](const std::string& uri) -> absl::StatusOr<std::string> {
+    TR_ASSIGN_OR_RETURN(std::string name, SideFileName(file, uri));
+    return resolve_(name);
+  };
+  absl::StatusOr<Model> model = LoadModel(*resolved, side);
+  if (!model.ok())
+    return absl::Status(model.status().code(),
+                        absl::StrCat(r.PathOf("file"), ": ", model.status().message()));
+  const MaterialId first_material = static_cast<MaterialId>(s_.materials.size());
+  for (Material& m : model->materials) {
+    m.name = absl::StrCat(file, "#", m.name);
+    s_.materials.push_back(std::move(m));
+  }
+  for (const ModelInstance& inst : model->instances) {
+    const ModelMesh& mesh = model->meshes[inst.mesh];
+    const glm::dmat4 m = xf * inst.transform;
+    const glm::dmat3 lin(m);
+    const glm::dmat3 normal_xf = glm::transpose(glm::inverse(lin));
+    const bool flip = glm::determinant(lin) < 0;
+    sink_.BeginMesh(mesh.data.positions.size(), mesh.data.normals.size());
+    for (size_t t = 0; t < mesh.data.triangles.size(); ++t) {
+      const MeshTriangle& tri = mesh.data.triangles[t];
+      std::array<Vec3, 3> p, nv;
+      for (int k = 0; k < 3; ++k) p[k] = Vec3(m * glm::dvec4(mesh.data.positions[tri.v[k]], 1.0));
+      if (tri.has_normals())
+        for (int k = 0; k < 3; ++k)
+          nv[k] = normal_xf * mesh.data.normals[static_cast<size_t>(tri.n[k])];
+      const MaterialId mat =
+          mesh.material[t] == kNoModelMaterial ? fallback : first_material + mesh.material[t];
+      auto e = TriangleElement(mat, object_index, p, tri.has_normals() ? &nv : nullptr, flip);
+      if (!e) {
+        ++obj.degenerate_dropped;
+        continue;
+      }
+      TR_RETURN_IF_ERROR(Count());
+      TR_RETURN_IF_ERROR(sink_.AddMeshTriangle(*e, tri.v, tri.n));
+      ++obj.count;
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::Status ObjectsReader::Add(const Json& j, size_t i) {
   Scene& s = s_;
   const absl::flat_hash_map<std::string, MaterialId>& materials = materials_;
@@ -684,11 +751,14 @@ absl::Status ObjectsReader::Add(const Json& j, size_t i) {
       keys = {"type", "name", "material", "vertices", "normals"};
     else if (type == "box")
       keys = {"type", "name", "material", "min", "max"};
-    else if (type == "mesh")
+    else if (type == "mesh" || type == "obj")
       keys = {"type", "name", "material", "file", "transform"};
+    else if (type == "gltf")
+      keys = {"type", "name", "file", "transform"};
     else
-      return PathError(path + ".type", absl::StrCat("unknown object type '", type,
-                                                    "' (sphere, triangle, box or mesh)"));
+      return PathError(path + ".type",
+                       absl::StrCat("unknown object type '", type,
+                                    "' (sphere, triangle, box, mesh, gltf or obj)"));
     TR_ASSIGN_OR_RETURN(ObjectReader r, ObjectReader::Make(j, path, keys));
 
     ObjectInfo obj;
@@ -718,6 +788,8 @@ absl::Status ObjectsReader::Add(const Json& j, size_t i) {
       TR_RETURN_IF_ERROR(AddBox(r, mat, object_index, obj));
     } else if (type == "triangle") {
       TR_RETURN_IF_ERROR(AddTriangle(r, mat, object_index, obj));
+    } else if (type == "gltf" || type == "obj") {
+      TR_RETURN_IF_ERROR(AddModel(r, type, mat, object_index, obj));
     } else {
       TR_RETURN_IF_ERROR(AddMesh(r, mat, object_index, obj));
     }
@@ -762,7 +834,10 @@ class MeshFileLister : public nlohmann::json_sax<Json> {
   bool number_float(number_float_t, const string_t&) override { return Value(); }
   bool string(string_t& v) override {
     if (depth_ == 3 && in_objects_) {
-      if (key_ == "type") is_mesh_ = v == "mesh";
+      if (key_ == "type") {
+        is_model_ = v == "gltf" || v == "obj";
+        is_mesh_ = v == "mesh" || is_model_;
+      }
       if (key_ == "file") file_ = v, has_file_ = true;
     }
     return Value();
@@ -770,7 +845,7 @@ class MeshFileLister : public nlohmann::json_sax<Json> {
   bool binary(binary_t&) override { return Value(); }
   bool start_object(std::size_t) override {
     ++depth_;
-    if (depth_ == 3 && in_objects_) is_mesh_ = false, has_file_ = false, file_.clear();
+    if (depth_ == 3 && in_objects_) is_mesh_ = is_model_ = false, has_file_ = false, file_.clear();
     key_.clear();
     return true;
   }
@@ -782,7 +857,7 @@ class MeshFileLister : public nlohmann::json_sax<Json> {
   bool end_object() override {
     if (depth_ == 3 && in_objects_) {
       if (is_mesh_ && has_file_)
-        references.push_back({file_, absl::StrCat("objects[", object_, "].file")});
+        references.push_back({file_, absl::StrCat("objects[", object_, "].file"), is_model_});
       ++object_;
     }
     --depth_;
@@ -809,7 +884,7 @@ class MeshFileLister : public nlohmann::json_sax<Json> {
     return true;
   }
   int depth_ = 0;  // 1 = the top object, 2 = the objects array, 3 = one object
-  bool in_objects_ = false, is_mesh_ = false, has_file_ = false;
+  bool in_objects_ = false, is_mesh_ = false, is_model_ = false, has_file_ = false;
   size_t object_ = 0;  // the index of the object being read in "objects"
   std::string key_, top_key_, file_;
 };

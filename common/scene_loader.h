@@ -55,13 +55,14 @@ absl::StatusOr<Scene> ParseScene(const std::string& json_text, const std::string
 // The same, with mesh files where `resolve` says (an uploaded scene's).
 absl::StatusOr<Scene> ParseScene(const std::string& json_text, const MeshResolver& resolve);
 
-// A mesh object's "file" string and where it stands ("objects[3].file").
+// A mesh or model object's "file" string and where it stands ("objects[3].file").
 struct MeshReference {
   std::string file;
   std::string json_path;
+  bool model = false;  // a gltf or obj object, whose side files (buffers, MTL) go with it
 };
-// Every mesh object's reference, in file order (a file named twice is
-// listed twice). Validates nothing else.
+// Every mesh and model object's reference, in file order (a file named
+// twice is listed twice). Validates nothing else.
 absl::StatusOr<std::vector<MeshReference>> SceneMeshReferences(std::istream& json);
 
 // The "file" strings of the scene's mesh objects, in order and without

@@ -14,8 +14,8 @@ daemon_packages=(
   protobuf-compiler libprotobuf-dev libgrpc++-dev protobuf-compiler-grpc
   # core libraries
   libabsl-dev libglm-dev libembree-dev libpng-dev
-  # scene loading: JSON, PLY (assimp), OBJ (tinyobjloader)
-  nlohmann-json3-dev libassimp-dev libtinyobjloader-dev
+  # scene loading: JSON, PLY (assimp), OBJ and MTL (tinyobjloader), glTF (tinygltf)
+  nlohmann-json3-dev libassimp-dev libtinyobjloader-dev libtinygltf-dev
   # HTTP: /metrics and the coordinator's web view
   libcivetweb-dev
 )
@@ -25,6 +25,8 @@ packages=(
   libopenimageio-dev openimageio-tools
   # tests; fuzzing (tests/fuzz: clang with libFuzzer and the sanitizers)
   libgtest-dev libgmock-dev clang-14 libclang-rt-14-dev
+  # real glTF 2.0 and OBJ files, valid and broken, for the model tests
+  assimp-testmodels
   # the format check (.ci/format.sh)
   clang-format-14
   # benchmarks and reports

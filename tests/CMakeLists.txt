@@ -26,6 +26,7 @@ treeray_test(common_test
   common/interval_tree_test.cc
   common/placement_plan_test.cc
   common/mesh_loader_test.cc
+  common/model_loader_test.cc
   common/optics_test.cc
   common/primitives_test.cc
   common/sampling_test.cc
