@@ -56,7 +56,10 @@ TEST_F(SevenNodeCluster, RemoteRenderIsBitIdenticalToEmbeddedOneSlot) {
                         Case{"cornell.json", RecursionMode::kReturn},
                         Case{"stiff-glass.json", RecursionMode::kReturn},
                         Case{"stiff-far.json", RecursionMode::kAccumulate},
-                        Case{"stiff-grazing.json", RecursionMode::kReturn}}) {
+                        Case{"stiff-grazing.json", RecursionMode::kReturn},
+                        // Models: a glTF with its buffer beside it, an OBJ with its MTL.
+                        Case{"gltf-shelf.json", RecursionMode::kAccumulate},
+                        Case{"cornell-mtl.json", RecursionMode::kReturn}}) {
     SCOPED_TRACE(c.scene);
     const std::string out = dir.path() + "/remote.f64", stats = dir.path() + "/stats.json";
     const RunResult r = RunCli(absl::StrCat(
@@ -79,6 +82,29 @@ TEST_F(SevenNodeCluster, RemoteRenderIsBitIdenticalToEmbeddedOneSlot) {
     const nlohmann::json j = nlohmann::json::parse(sf);
     EXPECT_EQ(j["nodes"], 7);
     EXPECT_EQ(j["rays"]["primary"], 96 * 72);
+  }
+}
+
+// A model file given to `render` directly: the CLI makes its scene, the
+// upload carries the model and its buffer, and the image equals the
+// embedded render's bit for bit, in both modes.
+TEST_F(SevenNodeCluster, AModelRenderedDirectlyIsBitIdenticalToEmbedded) {
+  ScratchDir dir;
+  for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
+    SCOPED_TRACE(RecursionModeName(mode));
+    const std::string remote = dir.path() + "/remote.f64", local = dir.path() + "/local.f64";
+    const std::string common = absl::StrCat(" --width 64 --height 48 --mode ",
+                                            RecursionModeName(mode));
+    RunResult r = RunCli(absl::StrCat("render ", ScenePath("meshes/shelf.gltf"), " -o ", remote,
+                                      common, " --coordinator ", cluster_->coordinator()));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    r = RunCli(absl::StrCat("render ", ScenePath("meshes/shelf.gltf"), " -o ", local, common));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    auto a = ReadImage(remote), b = ReadImage(local);
+    ASSERT_TRUE(a.ok() && b.ok());
+    auto diff = CompareImages(*a, *b, 0);
+    ASSERT_TRUE(diff.ok()) << diff.status();
+    EXPECT_EQ(diff->max_abs, 0);
   }
 }
 

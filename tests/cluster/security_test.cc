@@ -180,6 +180,67 @@ TEST(ClusterSecurity, AnUploadReadsOnlyWhatItCarried) {
   EXPECT_TRUE(cluster.Stop());
 }
 
+// A glTF of one triangle whose buffer is the file `uri`, and its bytes.
+std::string TriangleGltf(const std::string& uri) {
+  return absl::StrCat(R"({"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+    "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+    "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"}],
+    "bufferViews": [{"buffer": 0, "byteLength": 36}],
+    "buffers": [{"byteLength": 36, "uri": ")",
+                      uri, R"("}]})");
+}
+std::string TriangleBuffer() {
+  const float p[9] = {0, 0, -1, 1, 0, -1, 0, 1, -1};
+  return std::string(reinterpret_cast<const char*>(p), sizeof p);
+}
+
+std::string ModelScene(const std::string& file) {
+  return absl::StrCat(
+      R"({"image": {"width": 16, "height": 16}, "camera": {"position": [0, 0, 1], "look_at": [0, 0, 0], "vfov_deg": 40},
+    "lights": [{"type": "point", "position": [0, 1, 1], "color": [1, 1, 1]}],
+    "objects": [{"type": "sphere", "center": [0, 0, -5], "radius": 1},
+                {"type": "gltf", "file": ")",
+      file, R"("}]})");
+}
+
+// A model's side files go by the same rules as meshes, from a raw gRPC
+// client: a buffer named by an absolute path or a path out of the scene's
+// folder is refused, one the upload did not carry is not read from the
+// coordinator's disk, and one it carried renders.
+TEST(ClusterSecurity, AModelReadsOnlyTheSideFilesItsUploadCarried) {
+  LocalCluster cluster;
+  ASSERT_TRUE(cluster.Start(1, 1).ok()) << cluster.Log(0);
+  const std::string tmp = std::filesystem::temp_directory_path().string();
+  const std::string buffer = TriangleBuffer();
+  auto refused = [&](const std::string& uri, const std::vector<UploadFile>& extra,
+                     const std::string& says) {
+    std::vector<UploadFile> files = {{"m/model.gltf", TriangleGltf(uri)}};
+    files.insert(files.end(), extra.begin(), extra.end());
+    const grpc::Status st = RawUpload(cluster.coordinator(), ModelScene("m/model.gltf"), files);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << uri << ": " << st.error_message();
+    EXPECT_NE(st.error_message().find("objects[1].file"), std::string::npos) << st.error_message();
+    EXPECT_NE(st.error_message().find(says), std::string::npos) << st.error_message();
+    EXPECT_EQ(st.error_message().find(tmp + "/"), std::string::npos) << st.error_message();
+  };
+  // The coordinator's own files, by absolute name or out of the folder.
+  refused("/etc/passwd", {}, "must be a relative name");
+  refused("../../etc/passwd", {}, "leaves the scene's folder");
+  refused("../../x.bin", {{"x.bin", buffer}}, "leaves the scene's folder");
+  // Plain and relative, but not sent.
+  refused("b.bin", {}, "\"m/b.bin\" was not sent with the upload");
+  // Carried beside the model: it renders.
+  const grpc::Status carried = RawUpload(cluster.coordinator(), ModelScene("m/model.gltf"),
+                                         {{"m/model.gltf", TriangleGltf("b.bin")},
+                                          {"m/b.bin", buffer}});
+  EXPECT_TRUE(carried.ok()) << carried.error_code() << " " << carried.error_message();
+  ScratchDir dir;
+  const RunResult r = RunCli(absl::StrCat("render -o ", dir.path(), "/m.f64 --coordinator ",
+                                          cluster.coordinator()));
+  EXPECT_EQ(r.exit_code, 0) << r.output << cluster.Log(0);
+  EXPECT_NE(r.output.find("2 elements"), std::string::npos) << r.output;
+  EXPECT_TRUE(cluster.Stop());
+}
+
 TEST(ClusterSecurity, TlsAndTokenOnEveryPort) {
   ScratchDir dir;
   const std::string certs = dir.path() + "/certs";

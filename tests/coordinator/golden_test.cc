@@ -55,7 +55,8 @@ INSTANTIATE_TEST_SUITE_P(
                       GoldenCase{"spheres", 96, 72}, GoldenCase{"suzanne", 96, 72},
                       GoldenCase{"stiff-base", 96, 72}, GoldenCase{"stiff-grazing", 96, 72},
                       GoldenCase{"stiff-samebox", 96, 72}, GoldenCase{"stiff-degenerate", 96, 72},
-                      GoldenCase{"spot", 96, 72}),
+                      GoldenCase{"spot", 96, 72}, GoldenCase{"cornell-mtl", 96, 96},
+                      GoldenCase{"gltf-shelf", 96, 72}),
     [](const ::testing::TestParamInfo<GoldenCase>& i) {
       std::string n = i.param.scene;
       std::replace(n.begin(), n.end(), '-', '_');
@@ -122,6 +123,7 @@ TEST_P(LayoutTest, BitIdenticalOnEveryLayoutInBothModes) {
 
 INSTANTIATE_TEST_SUITE_P(Scenes, LayoutTest,
                          ::testing::Values("bunny", "bunny-lod", "cornell", "cornell-obj",
+                                           "cornell-mtl", "gltf-shelf",
                                            "spheres", "spot", "stanford-dragon", "suzanne",
                                            "xyzrgb-dragon", "stiff-base", "stiff-degenerate",
                                            "stiff-far", "stiff-glass", "stiff-grazing",
