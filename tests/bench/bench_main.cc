@@ -37,6 +37,7 @@
 #include "coordinator/embedded_cluster.h"
 #include "node/routing.h"
 #include "node/slot_geometry.h"
+#include "tests/bench/model_load.h"
 #include "tests/bench/raw_frame.h"
 
 namespace treeray {
@@ -786,8 +787,13 @@ int main(int argc, char** argv) {
     return treeray::ReadBench(a[1], repeat);
   }
   if (a.size() == 3 && a[0] == "export-pov") return treeray::ExportPov(a[1], a[2]);
+  if (a.size() >= 4 && a[0] == "model-load") {
+    int repeat = 5;
+    if (a.size() >= 6 && a[4] == "--repeat") (void)absl::SimpleAtoi(a[5], &repeat);
+    return treeray::ModelLoadBench(a[1], a[2], a[3], repeat);
+  }
   std::fprintf(stderr,
                "usage: treeray_bench error-time|embree-raw|frame-raw|export-pov SCENE OUT [...] | "
-               "read FILE\n");
+               "read FILE | model-load MODEL PLY_OUT CSV [--repeat N]\n");
   return 2;
 }
