@@ -21,7 +21,7 @@ FROM debian:12-slim AS runtime
 RUN apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
       libabsl20220623 libassimp5 libembree3-3 libgrpc++1.51 libgrpc29 \
-      libpng16-16 libprotobuf32 libtinyobjloader2rc10 libtinygltf2d libcivetweb1 \
+      libpng16-16 libprotobuf32 libtinyobjloader2rc10 libcivetweb1 \
  && apt-get clean \
  && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin \
  && useradd --system --uid 10001 --home-dir /var/lib/treeray --create-home treeray

@@ -93,8 +93,8 @@ TEST_F(SevenNodeCluster, AModelRenderedDirectlyIsBitIdenticalToEmbedded) {
   for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
     SCOPED_TRACE(RecursionModeName(mode));
     const std::string remote = dir.path() + "/remote.f64", local = dir.path() + "/local.f64";
-    const std::string common = absl::StrCat(" --width 64 --height 48 --mode ",
-                                            RecursionModeName(mode));
+    const std::string common =
+        absl::StrCat(" --width 64 --height 48 --mode ", RecursionModeName(mode));
     RunResult r = RunCli(absl::StrCat("render ", ScenePath("meshes/shelf.gltf"), " -o ", remote,
                                       common, " --coordinator ", cluster_->coordinator()));
     ASSERT_EQ(r.exit_code, 0) << r.output;

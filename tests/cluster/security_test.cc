@@ -182,12 +182,13 @@ TEST(ClusterSecurity, AnUploadReadsOnlyWhatItCarried) {
 
 // A glTF of one triangle whose buffer is the file `uri`, and its bytes.
 std::string TriangleGltf(const std::string& uri) {
-  return absl::StrCat(R"({"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+  return absl::StrCat(
+      R"({"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
     "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
     "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"}],
     "bufferViews": [{"buffer": 0, "byteLength": 36}],
     "buffers": [{"byteLength": 36, "uri": ")",
-                      uri, R"("}]})");
+      uri, R"("}]})");
 }
 std::string TriangleBuffer() {
   const float p[9] = {0, 0, -1, 1, 0, -1, 0, 1, -1};
@@ -217,7 +218,8 @@ TEST(ClusterSecurity, AModelReadsOnlyTheSideFilesItsUploadCarried) {
     std::vector<UploadFile> files = {{"m/model.gltf", TriangleGltf(uri)}};
     files.insert(files.end(), extra.begin(), extra.end());
     const grpc::Status st = RawUpload(cluster.coordinator(), ModelScene("m/model.gltf"), files);
-    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << uri << ": " << st.error_message();
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+        << uri << ": " << st.error_message();
     EXPECT_NE(st.error_message().find("objects[1].file"), std::string::npos) << st.error_message();
     EXPECT_NE(st.error_message().find(says), std::string::npos) << st.error_message();
     EXPECT_EQ(st.error_message().find(tmp + "/"), std::string::npos) << st.error_message();
@@ -229,13 +231,13 @@ TEST(ClusterSecurity, AModelReadsOnlyTheSideFilesItsUploadCarried) {
   // Plain and relative, but not sent.
   refused("b.bin", {}, "\"m/b.bin\" was not sent with the upload");
   // Carried beside the model: it renders.
-  const grpc::Status carried = RawUpload(cluster.coordinator(), ModelScene("m/model.gltf"),
-                                         {{"m/model.gltf", TriangleGltf("b.bin")},
-                                          {"m/b.bin", buffer}});
+  const grpc::Status carried =
+      RawUpload(cluster.coordinator(), ModelScene("m/model.gltf"),
+                {{"m/model.gltf", TriangleGltf("b.bin")}, {"m/b.bin", buffer}});
   EXPECT_TRUE(carried.ok()) << carried.error_code() << " " << carried.error_message();
   ScratchDir dir;
-  const RunResult r = RunCli(absl::StrCat("render -o ", dir.path(), "/m.f64 --coordinator ",
-                                          cluster.coordinator()));
+  const RunResult r = RunCli(
+      absl::StrCat("render -o ", dir.path(), "/m.f64 --coordinator ", cluster.coordinator()));
   EXPECT_EQ(r.exit_code, 0) << r.output << cluster.Log(0);
   EXPECT_NE(r.output.find("2 elements"), std::string::npos) << r.output;
   EXPECT_TRUE(cluster.Stop());

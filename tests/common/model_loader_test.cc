@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <string>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "common/scene_loader.h"
 #include "tests/testing/test_support.h"
@@ -156,6 +157,214 @@ TEST(ModelLoader, TheTestModelsValidFilesLoad) {
     ASSERT_TRUE(m.ok()) << file << ": " << m.status();
     EXPECT_GT(Triangles(*m), 0u) << file;
   }
+}
+
+// One buffer of raw bytes as a data URI, and a glTF around `body` (its
+// top-level fields after "asset") with that buffer.
+template <typename T>
+void Append(std::string& bytes, const std::vector<T>& values) {
+  bytes.append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T));
+  while (bytes.size() % 4) bytes.push_back('\0');
+}
+std::string GltfWith(const std::string& body, const std::string& bytes) {
+  return absl::StrCat(R"({"asset": {"version": "2.0"}, )", body, R"(, "buffers": [{"byteLength": )",
+                      bytes.size(), R"(, "uri": "data:application/octet-stream;base64,)",
+                      absl::Base64Escape(bytes), R"("}]})");
+}
+
+// Strips and fans unroll in glTF's order (triangle i of a strip is
+// (i, i+1+i%2, i+2-i%2), of a fan (i+1, i+2, 0)), so that ids and
+// windings follow the file.
+TEST(ModelLoader, StripsAndFansUnrollInTheSpecsOrder) {
+  ScratchDir dir;
+  std::string bytes;
+  std::vector<float> p;
+  for (int i = 0; i < 5; ++i) p.insert(p.end(), {float(i), float(i % 2), 0});
+  Append(bytes, p);
+  const std::string body = R"("scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+    "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "mode": 5},
+                               {"attributes": {"POSITION": 0}, "mode": 6},
+                               {"attributes": {"POSITION": 0}, "mode": 1}]}],
+    "accessors": [{"bufferView": 0, "componentType": 5126, "count": 5, "type": "VEC3"}],
+    "bufferViews": [{"buffer": 0, "byteLength": 60}])";
+  auto m = Load(dir.Write("s.gltf", GltfWith(body, bytes)));
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->meshes.size(), 2u);  // the lines are left out
+  const auto tri = [&](size_t mesh, size_t t) { return m->meshes[mesh].data.triangles[t].v; };
+  ASSERT_EQ(m->meshes[0].data.triangles.size(), 3u);
+  EXPECT_EQ(tri(0, 0), (std::array<uint32_t, 3>{0, 1, 2}));
+  EXPECT_EQ(tri(0, 1), (std::array<uint32_t, 3>{1, 3, 2}));
+  EXPECT_EQ(tri(0, 2), (std::array<uint32_t, 3>{2, 3, 4}));
+  ASSERT_EQ(m->meshes[1].data.triangles.size(), 3u);
+  EXPECT_EQ(tri(1, 0), (std::array<uint32_t, 3>{1, 2, 0}));
+  EXPECT_EQ(tri(1, 2), (std::array<uint32_t, 3>{3, 4, 0}));
+  ASSERT_EQ(m->dropped.size(), 1u);
+  EXPECT_NE(m->dropped[0].find("meshes[0].primitives[2]: mode 1"), std::string::npos);
+}
+
+// Quantized positions (KHR_mesh_quantization: normalized shorts), an
+// interleaved stride, and a sparse accessor that replaces one vertex.
+TEST(ModelLoader, QuantizedInterleavedAndSparseAccessorsAreRead) {
+  ScratchDir dir;
+  std::string bytes;
+  // 3 vertices of (x, y, z, pad) normalized int16: stride 8.
+  Append(bytes, std::vector<int16_t>{0, 0, 0, 0, 32767, 0, 0, 0, 0, 32767, 0, 0});
+  const size_t sparse_at = bytes.size();
+  Append(bytes, std::vector<uint8_t>{2});                     // which vertex
+  Append(bytes, std::vector<int16_t>{-32767, 32767, 16384});  // its new value
+  const std::string body = absl::StrCat(
+      R"("extensionsUsed": ["KHR_mesh_quantization"], "extensionsRequired": ["KHR_mesh_quantization"],
+    "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+    "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+    "accessors": [{"bufferView": 0, "componentType": 5122, "normalized": true, "count": 3, "type": "VEC3",
+                   "sparse": {"count": 1, "indices": {"bufferView": 1, "componentType": 5121},
+                              "values": {"bufferView": 2}}}],
+    "bufferViews": [{"buffer": 0, "byteLength": 24, "byteStride": 8},
+                    {"buffer": 0, "byteOffset": )",
+      sparse_at, R"(, "byteLength": 1}, {"buffer": 0, "byteOffset": )", sparse_at + 4,
+      R"(, "byteLength": 6}])");
+  auto m = Load(dir.Write("q.gltf", GltfWith(body, bytes)));
+  ASSERT_TRUE(m.ok()) << m.status();
+  const auto& pos = m->meshes[0].data.positions;
+  ASSERT_EQ(pos.size(), 3u);
+  EXPECT_EQ(pos[1], Vec3(1, 0, 0));
+  EXPECT_EQ(pos[2], Vec3(-1, 1, 16384 / 32767.0));
+}
+
+// The README's material table for glTF.
+TEST(ModelLoader, GltfMaterialsMapToTheWhittedModelByTheTable) {
+  ScratchDir dir;
+  const std::string materials = R"("materials": [
+    {"name": "gold", "pbrMetallicRoughness": {"baseColorFactor": [1, 0.5, 0.25, 1], "metallicFactor": 1, "roughnessFactor": 0.5}},
+    {"name": "glass", "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1], "metallicFactor": 0, "roughnessFactor": 0},
+     "extensions": {"KHR_materials_transmission": {"transmissionFactor": 0.75}, "KHR_materials_ior": {"ior": 1.33}}},
+    {"name": "lamp", "emissiveFactor": [1, 0.5, 0], "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 4}, "KHR_materials_clearcoat": {}}},
+    {"name": "flat", "pbrMetallicRoughness": {"baseColorFactor": [0.5, 0.5, 0.5, 1]}, "extensions": {"KHR_materials_unlit": {}}},
+    {"name": "bad", "pbrMetallicRoughness": {"metallicFactor": 1.5}}])";
+  // The first four load; the fifth is refused naming its field.
+  auto good = Load(dir.Write(
+      "g.gltf",
+      absl::StrCat(R"({"asset": {"version": "2.0"}, )",
+                   materials.substr(0, materials.rfind(",\n    {\"name\": \"bad\"")), "]}")));
+  ASSERT_TRUE(good.ok()) << good.status();
+  ASSERT_EQ(good->materials.size(), 4u);
+  const Material& gold = good->materials[0];
+  EXPECT_EQ(gold.diffuse, Vec3(0));
+  EXPECT_EQ(gold.reflect, Vec3(1, 0.5, 0.25));
+  EXPECT_EQ(gold.specular, Vec3(0));
+  EXPECT_EQ(gold.shininess, 2 / 0.0625 - 2);  // roughness 0.5: still smooth
+  const Material& glass = good->materials[1];
+  EXPECT_EQ(glass.transmit, Vec3(0.75));
+  EXPECT_EQ(glass.diffuse, Vec3(0.25));
+  EXPECT_TRUE(glass.fresnel);
+  EXPECT_EQ(glass.ior, 1.33);
+  EXPECT_EQ(glass.shininess, 10000);
+  EXPECT_EQ(glass.specular, Vec3(0.04));
+  const Material& lamp = good->materials[2];
+  EXPECT_EQ(lamp.emission, Vec3(4, 2, 0));
+  EXPECT_EQ(lamp.diffuse, Vec3(1));  // glTF's defaults: base 1, metallic 1, roughness 1 (rough)
+  EXPECT_EQ(lamp.reflect, Vec3(0));
+  EXPECT_EQ(good->materials[3].emission, Vec3(0.5));
+  EXPECT_EQ(good->materials[3].diffuse, Vec3(0));
+  ASSERT_EQ(good->dropped.size(), 1u);
+  EXPECT_NE(good->dropped[0].find("materials[2]: KHR_materials_clearcoat"), std::string::npos);
+  auto bad =
+      Load(dir.Write("b.gltf", absl::StrCat(R"({"asset": {"version": "2.0"}, )", materials, "}")));
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("materials[4].pbrMetallicRoughness.metallicFactor"),
+            std::string::npos)
+      << bad.status();
+}
+
+// The README's material table for MTL.
+TEST(ModelLoader, MtlMaterialsMapToTheWhittedModelByTheTable) {
+  MtlMaterial m;
+  m.kd = Vec3(0.5);
+  m.ks = Vec3(0.25);
+  m.ke = Vec3(0.1);
+  m.tf = Vec3(1, 0.5, 1);
+  m.ns = 20;
+  m.ni = 1.4;
+  m.d = 0.25;
+  for (int illum : {0, 1, 2, 3, 4, 5, 6, 7, 8, 9}) {
+    m.illum = illum;
+    const Material w = MaterialFromMtl(m);
+    SCOPED_TRACE(illum);
+    EXPECT_EQ(w.diffuse, Vec3(0.5));
+    EXPECT_EQ(w.emission, Vec3(0.1));
+    EXPECT_EQ(w.specular, illum >= 2 ? Vec3(0.25) : Vec3(0));
+    EXPECT_EQ(w.reflect, illum >= 3 && illum <= 7 ? Vec3(0.25) : Vec3(0));
+    const bool refracts = illum == 4 || illum == 6 || illum == 7 || illum == 9;
+    EXPECT_EQ(w.transmit, refracts ? Vec3(0.75, 0.375, 0.75) : Vec3(0));
+    EXPECT_EQ(w.fresnel, illum == 5 || illum == 7);
+    EXPECT_EQ(w.ior, 1.4);
+    EXPECT_EQ(w.shininess, 20);
+  }
+}
+
+// An OBJ's faces take their MTL material; a missing MTL is an error
+// naming it, and one the resolver refuses is too.
+TEST(ModelLoader, ObjFacesTakeTheirMtlMaterials) {
+  ScratchDir dir;
+  dir.Write("m.mtl",
+            "newmtl red\nKd 1 0 0\nillum 1\nnewmtl shiny\nKd 0 0 1\nKs 1 1 1\nNs 50\n"
+            "illum 3\n");
+  const std::string obj =
+      dir.Write("m.obj",
+                "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nusemtl red\n"
+                "f 1 2 3 4\nusemtl shiny\nf 1 3 4\n");
+  auto m = Load(obj);
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->materials.size(), 2u);
+  const ModelMesh& mesh = m->meshes[0];
+  ASSERT_EQ(mesh.material.size(), 4u);  // the quad is fanned into two
+  EXPECT_EQ(mesh.material[0], kNoModelMaterial);
+  EXPECT_EQ(mesh.material[1], 0u);
+  EXPECT_EQ(mesh.material[2], 0u);
+  EXPECT_EQ(mesh.material[3], 1u);
+  EXPECT_EQ(m->materials[1].reflect, Vec3(1));
+  const std::string missing =
+      dir.Write("n.obj", "mtllib none.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+  auto n = Load(missing);
+  ASSERT_FALSE(n.ok());
+  EXPECT_NE(n.status().message().find("mtllib none.mtl: material file not found"),
+            std::string::npos)
+      << n.status();
+  auto refused = LoadModel(obj, [](const std::string& name) -> absl::StatusOr<std::string> {
+    return absl::InvalidArgumentError(absl::StrCat("'", name, "' was not sent"));
+  });
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.status().message().find("'m.mtl' was not sent"), std::string::npos)
+      << refused.status();
+}
+
+// In a scene: a model's elements follow the JSON's, in node order, its
+// materials come after the file's own, the object's transform applies
+// after the node's, and a mirrored instance keeps its outside.
+TEST(ModelLoader, AModelInASceneIsPlacedByItsObjectsTransform) {
+  ScratchDir dir;
+  dir.Write("t.gltf", TriangleGltf(R"("nodes": [{"children": [1, 2]}, {"mesh": 0},
+      {"mesh": 0, "scale": [-1, 1, 1]}])"));
+  auto scene = ::treeray::testing::SceneFromJson(
+      R"({"image": {"width": 8, "height": 8}, "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "vfov_deg": 40},
+          "materials": {"red": {"diffuse": [1, 0, 0]}},
+          "objects": [{"type": "sphere", "center": [0, 0, -3], "radius": 1, "material": "red"},
+                      {"type": "gltf", "file": "t.gltf", "name": "model",
+                       "transform": [2, 0, 0, 10, 0, 2, 0, 0, 0, 0, 2, 0, 0, 0, 0, 1]}]})",
+      dir.path());
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  ASSERT_EQ(scene->elements.size(), 3u);
+  ASSERT_EQ(scene->objects.size(), 2u);
+  EXPECT_EQ(scene->objects[1].first, 1u);
+  EXPECT_EQ(scene->objects[1].count, 2u);
+  ASSERT_EQ(scene->materials.size(), 3u);  // the default, red, then the model's one
+  EXPECT_EQ(scene->materials[2].name, "t.gltf#materials[0]");
+  const Element a = scene->elements[1], b = scene->elements[2];
+  EXPECT_EQ(a.material, 2u);
+  EXPECT_EQ(a.v[1], Vec3(12, 0, 0));  // (1,0,0) scaled by 2, moved by 10
+  EXPECT_FALSE(a.flip_normal);
+  EXPECT_EQ(b.v[1], Vec3(8, 0, 0));  // mirrored first
+  EXPECT_TRUE(b.flip_normal);
 }
 
 }  // namespace

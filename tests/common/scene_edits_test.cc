@@ -174,6 +174,31 @@ TEST(SceneEdits, BadEditsFailWholeNamingTheOperationAndField) {
 
 // A seeded sequence of random moves and removes and re-inserts: every
 // step's result loads, and objects are neither lost nor doubled.
+// A model brings materials of its own, whose ids the models after it
+// follow: an edit may not insert, remove or move one (README, "Models"),
+// and says so naming the operation.
+TEST(SceneEdits, ModelsAreNeitherInsertedRemovedNorMovedByAnEdit) {
+  Json scene = Json::parse(kScene);
+  scene["objects"].push_back({{"type", "gltf"}, {"file", "m.glb"}, {"name", "model"}});
+  const std::string text = scene.dump();
+  auto insert = Edit(R"({"edits": [{"op": "move", "name": "ball", "translate": [1, 0, 0]},
+      {"op": "insert", "objects": [{"type": "obj", "file": "x.obj"}]}]})",
+                     text);
+  ASSERT_FALSE(insert.ok());
+  EXPECT_NE(insert.status().message().find("edits[1].objects[0].type: a gltf or obj model cannot "
+                                           "be inserted"),
+            std::string::npos)
+      << insert.status();
+  auto remove = Edit(R"({"edits": [{"op": "remove", "name": "model"}]})", text);
+  ASSERT_FALSE(remove.ok());
+  EXPECT_NE(remove.status().message().find("edits[0].name: a gltf or obj model cannot be removed"),
+            std::string::npos)
+      << remove.status();
+  auto move = Edit(R"({"edits": [{"op": "move", "name": "model", "translate": [1, 0, 0]}]})", text);
+  ASSERT_FALSE(move.ok());
+  EXPECT_NE(move.status().message().find("cannot be moved"), std::string::npos) << move.status();
+}
+
 TEST(SceneEdits, RandomSequencesKeepEveryObjectOnce) {
   Json scene = Json::parse(kScene);
   scene["objects"] = Json::array();

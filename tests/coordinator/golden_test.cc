@@ -123,11 +123,11 @@ TEST_P(LayoutTest, BitIdenticalOnEveryLayoutInBothModes) {
 
 INSTANTIATE_TEST_SUITE_P(Scenes, LayoutTest,
                          ::testing::Values("bunny", "bunny-lod", "cornell", "cornell-obj",
-                                           "cornell-mtl", "gltf-shelf",
-                                           "spheres", "spot", "stanford-dragon", "suzanne",
-                                           "xyzrgb-dragon", "stiff-base", "stiff-degenerate",
-                                           "stiff-far", "stiff-glass", "stiff-grazing",
-                                           "stiff-samebox", "stiff-tiny"),
+                                           "cornell-mtl", "gltf-shelf", "spheres", "spot",
+                                           "stanford-dragon", "suzanne", "xyzrgb-dragon",
+                                           "stiff-base", "stiff-degenerate", "stiff-far",
+                                           "stiff-glass", "stiff-grazing", "stiff-samebox",
+                                           "stiff-tiny"),
                          [](const ::testing::TestParamInfo<std::string>& i) {
                            std::string n = i.param;
                            std::replace(n.begin(), n.end(), '-', '_');

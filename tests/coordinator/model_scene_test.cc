@@ -104,9 +104,9 @@ TEST(ModelScene, BrokenModelFilesExitTwoNamingTheFileAndWriteNothing) {
   if (!std::filesystem::exists(kModels + "/glTF2"))
     GTEST_SKIP() << "assimp-testmodels is not installed";
   ScratchDir dir;
-  const std::string ext = dir.Write(
-      "ext.gltf",
-      R"({"asset": {"version": "2.0"}, "extensionsUsed": ["EXT_meshopt_compression"],
+  const std::string ext =
+      dir.Write("ext.gltf",
+                R"({"asset": {"version": "2.0"}, "extensionsUsed": ["EXT_meshopt_compression"],
           "extensionsRequired": ["EXT_meshopt_compression"], "nodes": []})");
   struct Case {
     std::string file, reason;

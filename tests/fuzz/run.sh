@@ -8,7 +8,7 @@ root="$(cd "$(dirname "$0")/../.." && pwd)"
 seconds="${1:-60}"
 shift || true
 names=("$@")
-[ ${#names[@]} -gt 0 ] || names=(scene_json mesh_ply mesh_obj ray_batch scene_wire)
+[ ${#names[@]} -gt 0 ] || names=(scene_json mesh_ply mesh_obj model_gltf ray_batch scene_wire)
 build="$root/build-fuzz"
 command -v clang++-14 > /dev/null || { echo "fuzz: clang++-14 is not installed (deploy/install-deps.sh)" >&2; exit 1; }
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++-14 \

@@ -1,0 +1,27 @@
+// The glTF reader (our shape check, tinygltf, and our accessor, index and
+// node-graph checks) on arbitrary bytes, as an upload may carry them: as
+// .gltf, or as .glb when the input starts with glTF's binary magic. Side
+// files are refused, as an upload's that were not sent; every triangle's
+// indices must be in range.
+#include <cstdint>
+#include <cstring>
+
+#include "common/model_loader.h"
+#include "tests/fuzz/fuzz_support.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  const bool binary = size >= 4 && std::memcmp(data, "glTF", 4) == 0;
+  const std::string path = treeray::fuzz::WriteInput(data, size, binary ? ".glb" : ".gltf");
+  auto m = treeray::LoadModel(path, [](const std::string&) -> absl::StatusOr<std::string> {
+    return absl::InvalidArgumentError("not sent");
+  });
+  if (m.ok())
+    for (const treeray::ModelMesh& mesh : m->meshes) {
+      treeray::fuzz::CheckIndexes(mesh.data.triangles, mesh.data.positions.size(),
+                                  mesh.data.normals.size());
+      if (mesh.material.size() != mesh.data.triangles.size()) __builtin_trap();
+      for (uint32_t k : mesh.material)
+        if (k != treeray::kNoModelMaterial && k >= m->materials.size()) __builtin_trap();
+    }
+  return 0;
+}
