@@ -52,6 +52,10 @@ absl::StatusOr<std::string> GltfJsonText(const std::string& path, const std::str
   if (bytes.size() < sizeof(header) || bytes.compare(0, 4, "glTF") != 0)
     return FileError(path, "", "not a binary glTF file (no 'glTF' header)");
   std::memcpy(header, bytes.data(), sizeof(header));
+  if (header[1] != 2)
+    return FileError(
+        path, "",
+        absl::StrCat("binary glTF version ", header[1], " is not supported (glTF 2.0 only)"));
   const uint64_t json_length = header[3];
   if (header[4] != 0x4E4F534Au || 20 + json_length > bytes.size())
     return FileError(path, "", "binary glTF: the first chunk is not a whole JSON chunk");
@@ -75,6 +79,19 @@ std::string UriDecoded(const std::string& uri) {
   return out;
 }
 
+// The extensions the reader honours, or may pass over without changing
+// the geometry (KHR_texture_transform only moves textures, which are not
+// read yet).
+bool ExtensionRead(const std::string& name) {
+  static const std::set<std::string> kRead = {
+      "KHR_lights_punctual",   "KHR_materials_transmission",
+      "KHR_materials_ior",     "KHR_materials_emissive_strength",
+      "KHR_materials_unlit",   "KHR_mesh_quantization",
+      "KHR_texture_transform",
+  };
+  return kRead.contains(name);
+}
+
 // The shape of the glTF JSON that the reader relies on, checked before
 // tinygltf reads it: tinygltf passes over a field of the wrong type (a
 // mesh's "primitives" as an object, a "scene" as a string) as if it were
@@ -85,6 +102,15 @@ class GltfShape {
 
   absl::Status Check(const nlohmann::json& j) {
     if (!j.is_object()) return Fail("", "expected a JSON object");
+    // glTF 1.0 differs throughout (its "scene" is a name): said as such.
+    const nlohmann::json* version = nullptr;
+    if (j.contains("asset") && j["asset"].is_object() && j["asset"].contains("version"))
+      version = &j["asset"]["version"];
+    if (version == nullptr || !version->is_string())
+      return Fail("asset.version", "required (a glTF 2.0 file says \"2.0\")");
+    if (!absl::StartsWith(version->get<std::string>(), "2."))
+      return Fail("asset.version", absl::StrCat("glTF ", version->get<std::string>(),
+                                                " is not supported (glTF 2.0 only)"));
     TR_RETURN_IF_ERROR(Index(j, "scene", ""));
     TR_RETURN_IF_ERROR(Objects(
         j, "scenes", "",
@@ -159,6 +185,16 @@ class GltfShape {
         if (!j[k].is_array()) return Fail(k, "expected an array of strings");
         for (size_t i = 0; i < j[k].size(); ++i)
           if (!j[k][i].is_string()) return Fail(absl::StrCat(k, "[", i, "]"), "expected a string");
+      }
+    // Before tinygltf reads the file: one it cannot read without the
+    // extension (a Draco mesh has accessors with no buffer view) is named
+    // by the extension, not by what tinygltf trips over.
+    if (j.contains("extensionsRequired"))
+      for (size_t i = 0; i < j["extensionsRequired"].size(); ++i) {
+        const std::string e = j["extensionsRequired"][i].get<std::string>();
+        if (!ExtensionRead(e))
+          return Fail(absl::StrCat("extensionsRequired[", i, "]"),
+                      absl::StrCat("required extension ", e, " is not supported"));
       }
     return absl::OkStatus();
   }
@@ -320,14 +356,8 @@ class GltfReader {
 
  private:
   absl::Status CheckExtensions() {
-    static const std::set<std::string> kRead = {
-        "KHR_lights_punctual",   "KHR_materials_transmission",
-        "KHR_materials_ior",     "KHR_materials_emissive_strength",
-        "KHR_materials_unlit",   "KHR_mesh_quantization",
-        "KHR_texture_transform",  // only moves textures, which are not read yet
-    };
     for (size_t i = 0; i < m_.extensionsRequired.size(); ++i)
-      if (!kRead.contains(m_.extensionsRequired[i]))
+      if (!ExtensionRead(m_.extensionsRequired[i]))
         return FileError(
             path_, absl::StrCat("extensionsRequired[", i, "]"),
             absl::StrCat("required extension ", m_.extensionsRequired[i], " is not supported"));
@@ -928,11 +958,14 @@ absl::StatusOr<Model> LoadObjModel(const std::string& path, const SideFileResolv
                            absl::StrCat(what, " components must be >= 0"));
     if (!(m.ns >= 0) || !std::isfinite(m.ns))
       return FileError(path, absl::StrCat("material '", m.name, "'"), "Ns must be >= 0");
-    if (!(m.ni > 0) || !std::isfinite(m.ni))
+    if (!(m.ni >= 0) || !std::isfinite(m.ni))
       return FileError(path, absl::StrCat("material '", m.name, "'"), "Ni must be > 0");
     if (!(m.d >= 0 && m.d <= 1))
       return FileError(path, absl::StrCat("material '", m.name, "'"), "d must be in 0..1");
     out.materials.push_back(MaterialFromMtl(m));
+    if (m.ni == 0)
+      out.dropped.push_back(absl::StrCat("material '", m.name, "': Ni 0, read as not set (ior ",
+                                         out.materials.back().ior, ")"));
   }
   ModelMesh part;
   part.material.reserve(mesh.triangles.size());
@@ -982,7 +1015,8 @@ Material MaterialFromMtl(const MtlMaterial& m) {
   out.reflect = traced_reflection ? m.ks : Vec3(0);
   out.transmit = refraction ? m.tf * (1 - m.d) : Vec3(0);
   out.fresnel = illum == 5 || illum == 7;
-  out.ior = m.ni;
+  // Ni 0 is what many exporters write for "not set": the format's default.
+  out.ior = m.ni == 0 ? Material().ior : m.ni;
   return out;
 }
 

@@ -134,6 +134,10 @@ TEST(ModelLoader, TheTestModelsBrokenFilesAreRefusedWithTheirReason) {
       {"glTF2/IndexOutOfRange/IndexOutOfRange.gltf", "out of range"},
       {"glTF2/IndexOutOfRange/AllIndicesOutOfRange.gltf", "out of range"},
       {"glTF2/BoxWithInfinites-glTF-Binary/BoxWithInfinites.glb", "non-finite"},
+      {"glTF2/draco/2CylinderEngine.gltf",
+       "required extension KHR_draco_mesh_compression is not supported"},
+      {"glTF/TwoBoxes/TwoBoxes.gltf", "is not supported (glTF 2.0 only)"},
+      {"glTF/BoxTextured-glTF-Binary/BoxTextured.glb", "binary glTF version 1 is not supported"},
       {"glTF2/wrongTypes/badArray.gltf", "meshes[0].primitives: expected a non-empty array"},
       {"glTF2/SchemaFailures/sceneWrongType.gltf", "scene: expected a non-negative integer"},
   };
@@ -300,6 +304,8 @@ TEST(ModelLoader, MtlMaterialsMapToTheWhittedModelByTheTable) {
     EXPECT_EQ(w.ior, 1.4);
     EXPECT_EQ(w.shininess, 20);
   }
+  m.ni = 0;  // "not set", as many exporters write it
+  EXPECT_EQ(MaterialFromMtl(m).ior, 1.5);
 }
 
 // An OBJ's faces take their MTL material; a missing MTL is an error
