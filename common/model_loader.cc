@@ -500,6 +500,7 @@ class GltfReader {
           absl::StrCat("the node graph names more than ", kMaxNodeVisits, " node instances"));
     const tinygltf::Node& n = m_.nodes[i];
     const std::string here = absl::StrCat("nodes[", i, "]");
+    if (n.skin >= 0) out_.dropped.push_back(here + ": its skin (the mesh is placed unposed)");
     TR_ASSIGN_OR_RETURN(const glm::dmat4 local, LocalTransform(n, here));
     const glm::dmat4 world = parent * local;
     if (n.camera >= 0) TR_RETURN_IF_ERROR(TakeCamera(n, world, here));
@@ -808,6 +809,8 @@ class GltfReader {
         out_.dropped.push_back(absl::StrCat(at, ": mode ", mode, " (points or lines)"));
         continue;
       }
+      if (!p.targets.empty())
+        out_.dropped.push_back(at + ": morph targets (the base shape is placed)");
       auto pos = p.attributes.find("POSITION");
       if (pos == p.attributes.end())
         return FileError(path_, at + ".attributes", "POSITION is required");
