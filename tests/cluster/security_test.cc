@@ -87,14 +87,18 @@ grpc::Status RawUpload(const std::string& coordinator, const std::string& scene_
   return SendChunks(*stub->UploadScene(&ctx, &info), "scene.json", scene_json, files);
 }
 
-std::string MeshScene(const std::string& file) {
+// A small scene of a sphere and, as objects[1], an object of `type`
+// ("mesh", "gltf") naming `file`.
+std::string SceneNaming(const std::string& type, const std::string& file) {
   return absl::StrCat(
       R"({"image": {"width": 16, "height": 16}, "camera": {"position": [0, 0.1, 0.3], "look_at": [0, 0.1, 0], "vfov_deg": 40},
     "lights": [{"type": "point", "position": [0, 1, 1], "color": [1, 1, 1]}],
     "objects": [{"type": "sphere", "center": [0, 0, -5], "radius": 1},
-                {"type": "mesh", "file": ")",
-      file, R"("}]})");
+                {"type": ")",
+      type, R"(", "file": ")", file, R"("}]})");
 }
+std::string MeshScene(const std::string& file) { return SceneNaming("mesh", file); }
+std::string ModelScene(const std::string& file) { return SceneNaming("gltf", file); }
 
 // An upload reads only what it carried (issue 27): an existing absolute
 // PLY on the coordinator's disk, ".." names and names it never sent are
@@ -193,15 +197,6 @@ std::string TriangleGltf(const std::string& uri) {
 std::string TriangleBuffer() {
   const float p[9] = {0, 0, -1, 1, 0, -1, 0, 1, -1};
   return std::string(reinterpret_cast<const char*>(p), sizeof p);
-}
-
-std::string ModelScene(const std::string& file) {
-  return absl::StrCat(
-      R"({"image": {"width": 16, "height": 16}, "camera": {"position": [0, 0, 1], "look_at": [0, 0, 0], "vfov_deg": 40},
-    "lights": [{"type": "point", "position": [0, 1, 1], "color": [1, 1, 1]}],
-    "objects": [{"type": "sphere", "center": [0, 0, -5], "radius": 1},
-                {"type": "gltf", "file": ")",
-      file, R"("}]})");
 }
 
 // A model's side files go by the same rules as meshes, from a raw gRPC
