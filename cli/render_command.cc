@@ -109,8 +109,10 @@ int RunRender(const std::vector<char*>& args) {
     if (IsModelFile(path)) {
       auto model = ModelSceneJson(path, frame->width, frame->height);
       if (!model.ok()) return Fail(model.status());
-      for (const std::string& d : model->dropped)
-        std::fprintf(stderr, "treeray: %s: left out: %s\n", path.c_str(), d.c_str());
+      // Embedded, the scene's own notes say the same below.
+      if (!absl::GetFlag(FLAGS_coordinator).empty())
+        for (const std::string& d : model->dropped)
+          std::fprintf(stderr, "treeray: %s: left out: %s\n", path.c_str(), d.c_str());
       send = SceneToSend{"", std::move(model->json),
                          std::filesystem::path(path).parent_path().string(), path};
     } else {
@@ -125,6 +127,8 @@ int RunRender(const std::vector<char*>& args) {
     scene = absl::Status(scene.status().code(),
                          absl::StrCat(send->name, ": ", scene.status().message()));
   if (!scene.ok()) return Fail(scene.status());
+  for (const std::string& note : scene->notes)
+    std::fprintf(stderr, "treeray: %s: left out: %s\n", send->name.c_str(), note.c_str());
   if (frame->width) scene->image.width = frame->width;
   if (frame->height) scene->image.height = frame->height;
   if (frame->spp) scene->render.spp = frame->spp;

@@ -83,6 +83,10 @@ struct Scene {
   // would cost 32 bytes each.
   absl::flat_hash_map<uint32_t, std::string> object_names;
   ElementStore elements;  // index = element id (file order)
+  // What the file's models have that treeray leaves out (a texture, a
+  // spot light's cone), one line each with the object's JSON path: for
+  // the load report.
+  std::vector<std::string> notes;
 
   // The name of objects[i], empty when it has none.
   std::string_view ObjectName(size_t i) const;

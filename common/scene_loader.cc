@@ -700,6 +700,8 @@ absl::Status ObjectsReader::AddModel(const ObjectReader& r, const std::string& t
   if (!model.ok())
     return absl::Status(model.status().code(),
                         absl::StrCat(r.PathOf("file"), ": ", model.status().message()));
+  for (const std::string& d : model->dropped)
+    s_.notes.push_back(absl::StrCat(r.PathOf("file"), " (", file, "): ", d));
   const MaterialId first_material = static_cast<MaterialId>(s_.materials.size());
   for (Material& m : model->materials) {
     m.name = absl::StrCat(file, "#", m.name);

@@ -145,7 +145,20 @@ TEST(ModelScene, ModelsRenderDirectlyAndSayWhatIsLeftOut) {
   r = RunCli(absl::StrCat("render ", kModels, "/glTF2/BoxTextured-glTF/BoxTextured.gltf -o ",
                           dir.path(), "/box.png --width 32 --height 32"));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(r.output.find("left out: materials[0]: textures"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("left out: objects[0].file (BoxTextured.gltf): materials[0]: textures"),
+            std::string::npos)
+      << r.output;
+  // The same said for a model that is an object of a scene file.
+  const std::string scene =
+      dir.Write("s.json", absl::StrCat(R"({"image": {"width": 16, "height": 16},
+        "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "vfov_deg": 40},
+        "objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 0.1},
+                    {"type": "gltf", "file": ")",
+                                       kModels, R"(/glTF2/BoxTextured-glTF/BoxTextured.gltf"}]})"));
+  r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/s.png"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("s.json: left out: objects[1].file"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("materials[0]: textures (not read yet)"), std::string::npos) << r.output;
 }
 
 }  // namespace
