@@ -31,6 +31,9 @@ constexpr double kSmoothestShininess = 10000;
 // Bounds on the node graph's walk: a graph that shares nodes can name
 // exponentially many instances.
 constexpr size_t kMaxNodeVisits = size_t{1} << 22;
+// The most elements an accessor with no buffer view (zeros, but for its
+// sparse values) may have: 400 MB of decoded numbers at most.
+constexpr size_t kMaxZeroAccessorElements = size_t{1} << 24;
 
 absl::Status FileError(const std::string& file, const std::string& where, const std::string& what) {
   return absl::InvalidArgumentError(where.empty() ? absl::StrCat(file, ": ", what)
@@ -721,10 +724,20 @@ class GltfReader {
                        absl::StrCat("unknown component type ", a.componentType));
     const size_t comps = static_cast<size_t>(want_type == TINYGLTF_TYPE_SCALAR ? 1 : want_type);
     const size_t element_bytes = comps * static_cast<size_t>(bytes);
+    // Bounded before anything is allocated: by the buffer view it reads,
+    // or, for one of zeros (sparse values only), by a cap, so that a
+    // hostile count cannot ask for terabytes.
+    View v;
+    if (a.bufferView >= 0) {
+      TR_ASSIGN_OR_RETURN(
+          v, BufferSlice(a.bufferView, a.byteOffset, element_bytes, a.count, element_bytes, a_at));
+    } else if (a.count > kMaxZeroAccessorElements) {
+      return FileError(path_, a_at + ".count",
+                       absl::StrCat(a.count, " elements with no buffer view (at most ",
+                                    kMaxZeroAccessorElements, ")"));
+    }
     std::vector<double> out(a.count * comps, 0.0);
     if (a.bufferView >= 0) {
-      TR_ASSIGN_OR_RETURN(View v, BufferSlice(a.bufferView, a.byteOffset, element_bytes, a.count,
-                                              element_bytes, a_at));
       for (size_t e = 0; e < a.count; ++e)
         for (size_t k = 0; k < comps; ++k)
           out[e * comps + k] = Component(v.data + e * v.stride + k * static_cast<size_t>(bytes),

@@ -123,6 +123,30 @@ TEST(ModelLoader, BrokenGltfFilesAreRefusedWithTheirReason) {
   }
 }
 
+// Counts far beyond what the buffers hold are refused before anything is
+// allocated (a hostile upload's 10^12 vertices would otherwise abort the
+// coordinator): one that reads a buffer view, and one of zeros.
+TEST(ModelLoader, HugeAccessorCountsAreRefusedBeforeAnythingIsAllocated) {
+  ScratchDir dir;
+  std::string huge = TriangleGltf(R"("nodes": [{"mesh": 0}])");
+  const std::string count = R"("count": 3, "type": "VEC3")";
+  ASSERT_NE(huge.find(count), std::string::npos);
+  huge.replace(huge.find(count), count.size(), R"("count": 1000000000000, "type": "VEC3")");
+  auto m = Load(dir.Write("huge.gltf", huge));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("lie beyond bufferViews[0]"), std::string::npos)
+      << m.status();
+  std::string zeros = huge;
+  const std::string view = R"({"bufferView": 0, "componentType": 5126)";
+  ASSERT_NE(zeros.find(view), std::string::npos);
+  zeros.replace(zeros.find(view), view.size(), R"({"componentType": 5126)");
+  m = Load(dir.Write("zeros.gltf", zeros));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("1000000000000 elements with no buffer view"),
+            std::string::npos)
+      << m.status();
+}
+
 TEST(ModelLoader, TheTestModelsBrokenFilesAreRefusedWithTheirReason) {
   if (!HaveTestModels()) GTEST_SKIP() << "assimp-testmodels is not installed";
   struct Case {
