@@ -74,7 +74,11 @@ run_gtest() {  # DIR TEST[:FILTER]...: each test binary, its failures shown
         fi
       elif [ "$dir" = build-tsan ] && [ -n "$failed" ] &&
          grep -qE "WARNING: ThreadSanitizer|ThreadSanitizer: CHECK failed" "$dir/$t.log" &&
-         "$dir/bin/$t" --gtest_brief=1 --gtest_filter="$failed" > "$dir/$t.rerun.log" 2>&1; then
+         # Up to three reruns: TSan's own runtime CHECK (two Abseil copies
+         # in the daemons) has struck a first rerun too.
+         { "$dir/bin/$t" --gtest_brief=1 --gtest_filter="$failed" > "$dir/$t.rerun.log" 2>&1 ||
+           "$dir/bin/$t" --gtest_brief=1 --gtest_filter="$failed" > "$dir/$t.rerun.log" 2>&1 ||
+           "$dir/bin/$t" --gtest_brief=1 --gtest_filter="$failed" > "$dir/$t.rerun.log" 2>&1; }; then
         echo "sanitizers: $t: a ThreadSanitizer report in $failed did not repeat on a rerun:"
         report_heads "$dir/$t.log"
         echo "sanitizers: (the report above is kept in $dir/$t.log; the rerun passed)"
