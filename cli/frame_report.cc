@@ -84,6 +84,7 @@ nlohmann::json StatsJson(const FrameResult& r, uint64_t degenerate_dropped, Recu
                      {"busy_seconds", s.busy_seconds},
                      {"cpu_seconds", s.slot_cpu_seconds},
                      {"cpu_share", slot_cpu > 0 ? s.slot_cpu_seconds / slot_cpu : 0.0}});
+    if (k < r.stats.texture_bytes.size()) slots.back()["texture_bytes"] = r.stats.texture_bytes[k];
   }
   j["slots"] = slots;
   uint64_t ray_packets = 0, ray_bytes = 0, return_packets = 0, return_bytes = 0;

@@ -39,6 +39,7 @@ void ToWire(const FrameStats& s, wire::FrameSummary& out) {
     wire::NodeFrameStats& ns = *out.add_slots();
     ns.set_slot(static_cast<uint32_t>(k + 1));
     ToWire(s.per_slot[k], *ns.mutable_counters());
+    if (k < s.texture_bytes.size()) ns.set_texture_bytes(s.texture_bytes[k]);
     for (size_t to = 0; to < n1 && (k + 1) * n1 + to < s.links.size(); ++to) {
       const LinkTraffic& t = s.links[(k + 1) * n1 + to];
       if (!t.Empty()) ToWire(static_cast<Slot>(k + 1), static_cast<Slot>(to), t, *ns.add_links());
@@ -68,6 +69,10 @@ FrameStats FromWire(const wire::FrameSummary& in) {
       s.links[l.from() * (n + 1) + l.to()] = FromWire(l);
     }
   }
+  for (size_t k = 0; k < n; ++k)
+    if (in.slots(k).texture_bytes() > 0) s.texture_bytes.resize(n);
+  for (size_t k = 0; k < s.texture_bytes.size(); ++k)
+    s.texture_bytes[k] = in.slots(k).texture_bytes();
   for (const SlotCounters& c : s.per_slot) s.totals.Add(c);
   s.counters = s.totals.trace;
   s.cpu_seconds = s.totals.cpu_seconds;

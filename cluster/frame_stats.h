@@ -34,6 +34,9 @@ struct FrameStats {
   // The most packets in flight anywhere the coordinator's polls counted:
   // the camera issues only below FrameTracer::kMaxInFlight.
   uint64_t peak_in_flight = 0;
+  // The bytes of texture each slot held for the frame (index = slot - 1);
+  // empty for a scene without textures.
+  std::vector<uint64_t> texture_bytes;
 };
 
 // The slots' own CPU in the frame (SlotCounters::slot_cpu_seconds), summed

@@ -52,17 +52,20 @@ absl::StatusOr<Box> FromWire(const wire::Box& b, const char* what) {
 }
 
 // Element record (little-endian, varint = protobuf base-128):
-//   u8 flags   bits 0-1 kind (triangle, sphere, box), 2 smooth, 3 flipped
+//   u8 flags   bits 0-1 kind (triangle, sphere, box), 2 smooth, 3 flipped,
+//              4 textured (triangles only)
 //   varint id, varint material, varint object
 //   f64 x3 per point: triangle 3, sphere 1 (the centre), box 2 (min, max)
 //   sphere: f64 radius
 //   smooth: f64 x9, the corners' normals
+//   textured: f32 x6, the corners' texture coordinates (u, v)
 namespace {
 enum ElementFlag : uint8_t {
   kKindMask = 0x3,
   kSmooth = 1 << 2,
   kFlipped = 1 << 3,
-  kElementKnown = 0xF
+  kTextured = 1 << 4,
+  kElementKnown = 0x1F
 };
 int Points(ElementKind k) {
   return k == ElementKind::kTriangle ? 3 : k == ElementKind::kBox ? 2 : 1;
@@ -70,8 +73,9 @@ int Points(ElementKind k) {
 }  // namespace
 
 void ElementBatchWriter::Add(ElementId id, const Element& e) {
-  const uint8_t flags = static_cast<uint8_t>(
-      static_cast<uint8_t>(e.kind) | (e.smooth ? kSmooth : 0) | (e.flip_normal ? kFlipped : 0));
+  const uint8_t flags =
+      static_cast<uint8_t>(static_cast<uint8_t>(e.kind) | (e.smooth ? kSmooth : 0) |
+                           (e.flip_normal ? kFlipped : 0) | (e.has_uv ? kTextured : 0));
   records_.push_back(static_cast<char>(flags));
   PutVarint(records_, id);
   PutVarint(records_, e.material);
@@ -80,6 +84,9 @@ void ElementBatchWriter::Add(ElementId id, const Element& e) {
   if (e.kind == ElementKind::kSphere) PutRaw<double>(records_, e.radius);
   if (e.smooth)
     for (int k = 0; k < 3; ++k) PutVec3(records_, e.n[k], /*wide=*/true);
+  if (e.has_uv)
+    for (const TexCoord& c : e.uv)
+      for (float x : c) PutRaw<float>(records_, x);
   ++count_;
 }
 
@@ -143,6 +150,13 @@ absl::Status DecodeElements(
       for (int k = 0; k < 3; ++k)
         if (!Finite(e.n[k])) return Bad(absl::StrCat(std::string(where), ": n: not finite"));
     }
+    e.has_uv = (flags & kTextured) != 0;
+    if (e.has_uv)
+      for (TexCoord& c : e.uv)
+        for (float& x : c) {
+          if (!in.Raw(x)) return Bad(absl::StrCat(std::string(where), ": record is truncated"));
+          if (!std::isfinite(x)) return Bad(absl::StrCat(std::string(where), ": uv: not finite"));
+        }
     if (absl::Status st =
             add(id, e, absl::string_view(start, static_cast<size_t>(in.position() - start)));
         !st.ok())
@@ -162,6 +176,8 @@ void ToWire(const Material& m, wire::Material& out) {
   out.set_ior(m.ior);
   out.set_fresnel(m.fresnel);
   ToWire(m.emission, *out.mutable_emission());
+  out.set_base_map(m.base_map == kNoTexture ? 0 : m.base_map + 1);
+  out.set_emission_map(m.emission_map == kNoTexture ? 0 : m.emission_map + 1);
 }
 
 absl::StatusOr<Material> FromWire(const wire::Material& in, int index) {
@@ -177,6 +193,9 @@ absl::StatusOr<Material> FromWire(const wire::Material& in, int index) {
   m.fresnel = in.fresnel();
   if (!std::isfinite(m.shininess) || !(std::isfinite(m.ior) && m.ior > 0))
     return Bad(where + ": shininess and ior must be finite, ior > 0");
+  // Bounded by the configuration's texture count where it is read.
+  m.base_map = in.base_map() == 0 ? kNoTexture : in.base_map() - 1;
+  m.emission_map = in.emission_map() == 0 ? kNoTexture : in.emission_map() - 1;
   return m;
 }
 

@@ -29,6 +29,7 @@ add_library(treeray_common
   scene_tree.cc
   shading.cc
   thread_pool.cc
+  texture.cc
   tree_slots.cc
 )
 target_include_directories(treeray_common PUBLIC ${PROJECT_SOURCE_DIR})

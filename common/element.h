@@ -13,6 +13,9 @@ namespace treeray {
 
 using ElementId = uint32_t;
 using MaterialId = uint32_t;
+// A texture coordinate as a model stores it (glTF TEXCOORD_0: floats;
+// (0, 0) is the image's top-left corner).
+using TexCoord = std::array<float, 2>;
 // No element: a ray that leaves no surface, or a search with no hit yet.
 inline constexpr ElementId kNoElement = 0xFFFFFFFFu;
 
@@ -30,6 +33,9 @@ struct Element {
   std::array<Vec3, 3> v{};  // triangle: vertices; sphere: v[0] centre; box: v[0] min, v[1] max
   double radius = 0;        // sphere
   std::array<Vec3, 3> n{};  // smooth triangle: unit vertex normals (zero = none)
+  // Triangle of a textured model: its corners' texture coordinates.
+  bool has_uv = false;
+  std::array<TexCoord, 3> uv{};
 
   Box Bounds() const;
   // Every position moved by `offset` (as ElementStore::Translate moves them).

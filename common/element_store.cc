@@ -5,9 +5,13 @@
 namespace treeray {
 
 void ElementStore::AddTriangle(ElementId id, MaterialId material, uint32_t object, bool flip,
-                               std::array<uint32_t, 3> verts, std::array<uint32_t, 3> normals) {
-  entries_.push_back(
-      {id, material, object, static_cast<uint32_t>(faces_.size()), ElementKind::kTriangle, flip});
+                               std::array<uint32_t, 3> verts, std::array<uint32_t, 3> normals,
+                               const std::array<TexCoord, 3>* uv) {
+  entries_.push_back({id, material, object, static_cast<uint32_t>(faces_.size()),
+                      ElementKind::kTriangle, flip, uv != nullptr});
+  if (uv != nullptr && face_uvs_.empty()) face_uvs_.resize(faces_.size());
+  if (uv != nullptr || !face_uvs_.empty())
+    face_uvs_.push_back(uv != nullptr ? *uv : std::array<TexCoord, 3>{});
   faces_.push_back(verts);
   const bool smooth = normals[0] != kNoNormal;
   if (smooth && face_normals_.empty())
@@ -22,7 +26,7 @@ void ElementStore::Add(ElementId id, const Element& e) {
       for (int k = 0; k < 3; ++k) v[k] = AddVertex(e.v[k]);
       if (e.smooth)
         for (int k = 0; k < 3; ++k) n[k] = AddNormal(e.n[k]);
-      AddTriangle(id, e.material, e.object, e.flip_normal, v, n);
+      AddTriangle(id, e.material, e.object, e.flip_normal, v, n, e.has_uv ? &e.uv : nullptr);
       return;
     }
     case ElementKind::kSphere:
@@ -49,6 +53,7 @@ ElementStore ElementStore::Without(const std::vector<char>& drop,
   }
   out.faces_ = faces_;
   out.face_normals_ = face_normals_;
+  out.face_uvs_ = face_uvs_;
   out.verts_ = verts_;
   out.normals_ = normals_;
   out.spheres_ = spheres_;
@@ -76,6 +81,10 @@ Element ElementStore::Get(size_t i) const {
       if (!face_normals_.empty() && face_normals_[en.index][0] != kNoNormal) {
         e.smooth = true;
         for (int k = 0; k < 3; ++k) e.n[k] = normals_[face_normals_[en.index][k]];
+      }
+      if (en.uv) {
+        e.has_uv = true;
+        e.uv = face_uvs_[en.index];
       }
       break;
     }
@@ -113,6 +122,7 @@ void ElementStore::ShrinkToFit() {
   entries_.shrink_to_fit();
   faces_.shrink_to_fit();
   face_normals_.shrink_to_fit();
+  face_uvs_.shrink_to_fit();
   verts_.shrink_to_fit();
   normals_.shrink_to_fit();
   spheres_.shrink_to_fit();
@@ -121,7 +131,8 @@ void ElementStore::ShrinkToFit() {
 
 size_t ElementStore::HeapBytes() const {
   return entries_.capacity() * sizeof(Entry) + faces_.capacity() * sizeof(faces_[0]) +
-         face_normals_.capacity() * sizeof(face_normals_[0]) + verts_.capacity() * sizeof(Vec3) +
+         face_normals_.capacity() * sizeof(face_normals_[0]) +
+         face_uvs_.capacity() * sizeof(face_uvs_[0]) + verts_.capacity() * sizeof(Vec3) +
          normals_.capacity() * sizeof(Vec3) + spheres_.capacity() * sizeof(Sphere) +
          boxes_.capacity() * sizeof(Box);
 }
@@ -168,7 +179,7 @@ void VertexSharingBuilder::Add(ElementId id, const Element& e) {
   for (int k = 0; k < 3; ++k) v[k] = Vertex(e.v[k], verts_, false);
   if (e.smooth)
     for (int k = 0; k < 3; ++k) n[k] = Vertex(e.n[k], normals_, true);
-  store_.AddTriangle(id, e.material, e.object, e.flip_normal, v, n);
+  store_.AddTriangle(id, e.material, e.object, e.flip_normal, v, n, e.has_uv ? &e.uv : nullptr);
 }
 
 }  // namespace treeray

@@ -57,9 +57,11 @@ class ElementStore {
     return static_cast<uint32_t>(normals_.size() - 1);
   }
   // `normals` kNoNormal (each) for a flat triangle; else unit normals.
+  // `uv`: the corners' texture coordinates, for a textured triangle.
   void AddTriangle(ElementId id, MaterialId material, uint32_t object, bool flip,
                    std::array<uint32_t, 3> verts,
-                   std::array<uint32_t, 3> normals = {kNoNormal, kNoNormal, kNoNormal});
+                   std::array<uint32_t, 3> normals = {kNoNormal, kNoNormal, kNoNormal},
+                   const std::array<TexCoord, 3>* uv = nullptr);
   void Add(ElementId id, const Element& e);
   // Frees what building reserved beyond the elements.
   void ShrinkToFit();
@@ -110,7 +112,8 @@ class ElementStore {
     uint32_t object;
     uint32_t index;  // into faces_, spheres_ or boxes_ by kind
     ElementKind kind;
-    bool flip;  // triangle: the mesh's transform mirrors it
+    bool flip;        // triangle: the mesh's transform mirrors it
+    bool uv = false;  // triangle: face_uvs_[index] holds its texture coordinates
   };
   struct Sphere {
     Vec3 center;
@@ -123,6 +126,9 @@ class ElementStore {
   Array<std::array<uint32_t, 3>> faces_;
   // Per face, its corners' normals; empty while no triangle is smooth.
   Array<std::array<uint32_t, 3>> face_normals_;
+  // Per face, its corners' texture coordinates; empty while no triangle
+  // is textured (untextured scenes pay nothing for them).
+  Array<std::array<TexCoord, 3>> face_uvs_;
   Array<Vec3> verts_;
   Array<Vec3> normals_;
   Array<Sphere> spheres_;

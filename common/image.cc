@@ -33,7 +33,8 @@ struct ImageIo {
   decltype(&treeray_image_open_rows) open_rows = nullptr;
   decltype(&treeray_image_write_rows) write_rows = nullptr;
   decltype(&treeray_image_close_rows) close_rows = nullptr;
-  std::string error;  // why it could not be loaded
+  decltype(&treeray_image_decode_rgb8) decode_rgb8 = nullptr;  // null in an older module
+  std::string error;                                           // why it could not be loaded
 };
 
 const ImageIo& LoadImageIo() {
@@ -70,6 +71,8 @@ const ImageIo& LoadImageIo() {
         dlsym(handle, "treeray_image_write_rows"));
     io.close_rows = reinterpret_cast<decltype(&treeray_image_close_rows)>(
         dlsym(handle, "treeray_image_close_rows"));
+    io.decode_rgb8 = reinterpret_cast<decltype(&treeray_image_decode_rgb8)>(
+        dlsym(handle, "treeray_image_decode_rgb8"));
     if (io.write == nullptr || io.read == nullptr || io.release == nullptr ||
         io.open_rows == nullptr || io.write_rows == nullptr || io.close_rows == nullptr) {
       io.write = nullptr;
@@ -125,10 +128,6 @@ absl::StatusOr<Image> ReadF64(const std::string& path) {
       p[c] = v;
     }
   return img;
-}
-
-double SrgbToLinear(double s) {
-  return s <= 0.04045 ? s / 12.92 : std::pow((s + 0.055) / 1.055, 2.4);
 }
 
 // OpenImageIO 2.4 reads PFM but has no PFM writer, so this one is ours:
@@ -342,6 +341,68 @@ absl::StatusOr<Image> ReadImage(const std::string& path) {
       img.pixels[i][c] = eight_bit ? SrgbToLinear(x) : x;
     }
   return img;
+}
+
+namespace {
+
+absl::StatusOr<Rgb8Image> DecodePng(std::string_view bytes, uint64_t max_texels) {
+  png_image png;
+  std::memset(&png, 0, sizeof png);
+  png.version = PNG_IMAGE_VERSION;
+  if (png_image_begin_read_from_memory(&png, bytes.data(), bytes.size()) == 0)
+    return absl::InvalidArgumentError(absl::StrCat("PNG: ", png.message));
+  struct Free {
+    png_image* p;
+    ~Free() { png_image_free(p); }
+  } free_png{&png};
+  if (static_cast<uint64_t>(png.width) * png.height > max_texels)
+    return absl::InvalidArgumentError(absl::StrCat("PNG: ", png.width, " x ", png.height,
+                                                   " texels: more than the ", max_texels,
+                                                   " a texture may have"));
+  // Read with alpha and drop it: without, libpng would composite onto a
+  // background, where an opaque material ignores alpha.
+  png.format = PNG_FORMAT_RGBA;
+  std::vector<uint8_t> rgba(PNG_IMAGE_SIZE(png));
+  if (png_image_finish_read(&png, nullptr, rgba.data(), 0, nullptr) == 0)
+    return absl::InvalidArgumentError(absl::StrCat("PNG: ", png.message));
+  Rgb8Image out;
+  out.width = static_cast<int>(png.width);
+  out.height = static_cast<int>(png.height);
+  const size_t texels = static_cast<size_t>(png.width) * png.height;
+  out.rgb.resize(texels * 3);
+  for (size_t i = 0; i < texels; ++i)
+    for (int c = 0; c < 3; ++c) out.rgb[3 * i + c] = rgba[4 * i + c];
+  return out;
+}
+
+absl::StatusOr<Rgb8Image> DecodeJpeg(std::string_view bytes, uint64_t max_texels) {
+  const ImageIo& io = LoadImageIo();
+  if (io.decode_rgb8 == nullptr)
+    return absl::InternalError(absl::StrCat(
+        "JPEG: ", io.error.empty() ? "the image-file module cannot decode" : io.error));
+  int width = 0, height = 0;
+  unsigned char* rgb = nullptr;
+  char error[512] = "";
+  if (io.decode_rgb8(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(), "jpg",
+                     max_texels, &width, &height, &rgb, error, sizeof error) != 0)
+    return absl::InvalidArgumentError(absl::StrCat("JPEG: ", error));
+  Rgb8Image out;
+  out.width = width;
+  out.height = height;
+  out.rgb.assign(rgb, rgb + static_cast<size_t>(width) * height * 3);
+  std::free(rgb);
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<Rgb8Image> DecodeRgb8(std::string_view bytes, uint64_t max_texels) {
+  if (bytes.size() >= 8 && bytes.substr(0, 8) == std::string_view("\x89PNG\r\n\x1a\n", 8))
+    return DecodePng(bytes, max_texels);
+  if (bytes.size() >= 3 && static_cast<uint8_t>(bytes[0]) == 0xFF &&
+      static_cast<uint8_t>(bytes[1]) == 0xD8 && static_cast<uint8_t>(bytes[2]) == 0xFF)
+    return DecodeJpeg(bytes, max_texels);
+  return absl::InvalidArgumentError("not a PNG or JPEG image");
 }
 
 namespace {

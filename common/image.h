@@ -6,6 +6,7 @@
 
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -66,6 +67,18 @@ void PreloadImageIo();
 void AwaitImageIo();
 // Reads an image back as linear RGB (8-bit files are decoded from sRGB).
 absl::StatusOr<Image> ReadImage(const std::string& path);
+
+// An image file's 8-bit RGB values as stored, top row first.
+struct Rgb8Image {
+  int width = 0;
+  int height = 0;
+  std::vector<uint8_t> rgb;  // width x height x 3
+};
+// Decodes a PNG or JPEG file held in memory (told apart by their
+// signatures): PNG through libpng, JPEG through the image-file module.
+// Alpha is dropped and grey replicated. An image of more than
+// `max_texels` texels is refused before its pixels are read.
+absl::StatusOr<Rgb8Image> DecodeRgb8(std::string_view bytes, uint64_t max_texels);
 
 struct ImageDifference {
   double rmse = 0;                // over all channels, linear

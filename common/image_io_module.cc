@@ -3,6 +3,7 @@
 // are alone.
 #include "common/image_io_module.h"
 
+#include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
 
 #include <cstdlib>
@@ -74,6 +75,39 @@ __attribute__((visibility("default"))) int treeray_image_read(const char* path, 
 }
 
 __attribute__((visibility("default"))) void treeray_image_free(float* pixels) { std::free(pixels); }
+
+__attribute__((visibility("default"))) int treeray_image_decode_rgb8(
+    const unsigned char* data, size_t size, const char* format, unsigned long long max_texels,
+    int* width, int* height, unsigned char** rgb8, char* error, size_t error_size) {
+  OIIO::Filesystem::IOMemReader reader(const_cast<unsigned char*>(data), size);
+  auto in = OIIO::ImageInput::open(std::string("texture.") + format, nullptr, &reader);
+  if (!in) return Fail(OIIO::geterror(), error, error_size);
+  const OIIO::ImageSpec& spec = in->spec();
+  if (spec.width < 1 || spec.height < 1 || spec.nchannels < 1 ||
+      static_cast<unsigned long long>(spec.width) * static_cast<unsigned long long>(spec.height) >
+          max_texels)
+    return Fail(std::to_string(spec.width) + " x " + std::to_string(spec.height) +
+                    " texels: more than the " + std::to_string(max_texels) + " a texture may have",
+                error, error_size);
+  const size_t texels = static_cast<size_t>(spec.width) * static_cast<size_t>(spec.height);
+  const int nc = spec.nchannels;
+  std::unique_ptr<unsigned char[]> all(new (std::nothrow) unsigned char[texels * nc]);
+  auto* out = static_cast<unsigned char*>(std::malloc(texels * 3 + 1));
+  if (!all || out == nullptr) {
+    std::free(out);
+    return Fail("out of memory", error, error_size);
+  }
+  if (!in->read_image(0, 0, 0, nc, OIIO::TypeDesc::UINT8, all.get())) {
+    std::free(out);
+    return Fail(in->geterror(), error, error_size);
+  }
+  for (size_t i = 0; i < texels; ++i)
+    for (int c = 0; c < 3; ++c) out[3 * i + c] = all[i * nc + (nc >= 3 ? c : 0)];
+  *width = spec.width;
+  *height = spec.height;
+  *rgb8 = out;
+  return 0;
+}
 
 __attribute__((visibility("default"))) void* treeray_image_open_rows(const char* path, int width,
                                                                      int height, int eight_bit,

@@ -22,6 +22,14 @@ int treeray_image_read(const char* path, int* width, int* height, int* channels,
                        float** pixels, char* error, size_t error_size);
 void treeray_image_free(float* pixels);
 
+// Decodes an image file held in memory (`format`: its extension, "jpg")
+// to 8-bit RGB as stored (grey replicated, alpha dropped): `*rgb8` holds
+// width x height x 3 bytes, released with free(). An image of more than
+// `max_texels` texels is refused before its pixels are read. 0 on success.
+int treeray_image_decode_rgb8(const unsigned char* data, size_t size, const char* format,
+                              unsigned long long max_texels, int* width, int* height,
+                              unsigned char** rgb8, char* error, size_t error_size);
+
 // A file written a block of rows at a time, top row first, where the
 // format allows it (OpenEXR scanlines, JPEG rows): the writer never holds
 // the whole image. `eight_bit` as treeray_image_write's srgb8. Opening

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <set>
 
@@ -15,6 +16,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
+#include "common/image.h"
 #include "common/status_macros.h"
 #include "glm/gtc/matrix_transform.hpp"
 #include "glm/gtc/quaternion.hpp"
@@ -250,25 +252,61 @@ class GltfShape {
 };
 
 // The buffers a glTF names by URI (not data: URIs), decoded.
-absl::StatusOr<std::vector<std::string>> GltfBufferFiles(const std::string& path,
-                                                         const std::string& json_text) {
+// The texture a material's map names where treeray reads it (TEXCOORD_0),
+// else -1: JSON `info` is a textureInfo object.
+int64_t ReadMapTexture(const nlohmann::json& info) {
+  if (!info.is_object() || !info.contains("index") || !info["index"].is_number_integer()) return -1;
+  if (info.contains("texCoord") &&
+      !(info["texCoord"].is_number_integer() && info["texCoord"].get<int64_t>() == 0))
+    return -1;
+  return info["index"].get<int64_t>();
+}
+
+// The side files of a glTF: buffers, and the image files of the maps
+// that are read (an image no read map names is not sent).
+struct GltfSideFiles {
+  std::vector<std::string> buffers;
+  std::vector<std::string> images;
+};
+absl::StatusOr<GltfSideFiles> GltfSideFileNames(const std::string& path,
+                                                const std::string& json_text) {
   nlohmann::json j = nlohmann::json::parse(json_text, nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded() || !j.is_object()) return FileError(path, "", "malformed glTF JSON");
   TR_RETURN_IF_ERROR(GltfShape(path).Check(j));
-  std::vector<std::string> out;
-  if (!j.contains("buffers")) return out;
-  for (const auto& b : j["buffers"]) {
-    if (!b.is_object() || !b.contains("uri") || !b["uri"].is_string()) continue;
-    const std::string uri = b["uri"].get<std::string>();
-    if (absl::StartsWith(uri, "data:")) continue;
+  GltfSideFiles out;
+  auto add = [](std::vector<std::string>& to, const nlohmann::json& o) {
+    if (!o.is_object() || !o.contains("uri") || !o["uri"].is_string()) return;
+    const std::string uri = o["uri"].get<std::string>();
+    if (absl::StartsWith(uri, "data:")) return;
     std::string name = UriDecoded(uri);
-    if (std::find(out.begin(), out.end(), name) == out.end()) out.push_back(std::move(name));
-  }
+    if (std::find(to.begin(), to.end(), name) == to.end()) to.push_back(std::move(name));
+  };
+  if (j.contains("buffers"))
+    for (const auto& b : j["buffers"]) add(out.buffers, b);
+  if (j.contains("materials") && j.contains("textures") && j["textures"].is_array() &&
+      j.contains("images") && j["images"].is_array())
+    for (const auto& m : j["materials"]) {
+      if (!m.is_object()) continue;
+      std::vector<int64_t> used;
+      if (m.contains("pbrMetallicRoughness") && m["pbrMetallicRoughness"].is_object() &&
+          m["pbrMetallicRoughness"].contains("baseColorTexture"))
+        used.push_back(ReadMapTexture(m["pbrMetallicRoughness"]["baseColorTexture"]));
+      if (m.contains("emissiveTexture")) used.push_back(ReadMapTexture(m["emissiveTexture"]));
+      for (int64_t t : used) {
+        if (t < 0 || static_cast<size_t>(t) >= j["textures"].size()) continue;
+        const auto& tex = j["textures"][static_cast<size_t>(t)];
+        if (!tex.is_object() || !tex.contains("source") || !tex["source"].is_number_integer())
+          continue;
+        const int64_t src = tex["source"].get<int64_t>();
+        if (src < 0 || static_cast<size_t>(src) >= j["images"].size()) continue;
+        add(out.images, j["images"][static_cast<size_t>(src)]);
+      }
+    }
   return out;
 }
 
 // tinygltf's file access, routed through the model's resolver and to its
-// buffers alone: images are not read, since no texture is used yet.
+// buffers alone: image files are read by the reader, for the maps it uses.
 struct GltfFiles {
   const SideFileResolver* resolve = nullptr;
   std::set<std::string> buffers;
@@ -312,8 +350,12 @@ struct GltfFiles {
   }
 };
 
-bool SkipImage(tinygltf::Image*, const int, std::string*, std::string*, int, int,
-               const unsigned char*, int, void*) {
+// An image embedded in the file (a buffer view or a data URI), kept
+// encoded: it is decoded only if a map that is read names it.
+bool KeepEncodedImage(tinygltf::Image* image, const int, std::string*, std::string*, int, int,
+                      const unsigned char* bytes, int size, void*) {
+  image->image.assign(bytes, bytes + size);
+  image->as_is = true;
   return true;
 }
 
@@ -321,8 +363,9 @@ bool SkipImage(tinygltf::Image*, const int, std::string*, std::string*, int, int
 // walk of the node graph.
 class GltfReader {
  public:
-  GltfReader(const std::string& path, const tinygltf::Model& m, Model& out)
-      : path_(path), m_(m), out_(out) {}
+  GltfReader(const std::string& path, const tinygltf::Model& m, const SideFileResolver& resolve,
+             Model& out)
+      : path_(path), m_(m), resolve_(resolve), out_(out) {}
 
   absl::Status Read() {
     TR_RETURN_IF_ERROR(CheckExtensions());
@@ -430,6 +473,8 @@ class GltfReader {
     if (g.extensions.contains("KHR_materials_unlit")) {
       out.diffuse = Vec3(0);
       out.emission += base;
+      if (pbr.baseColorTexture.index >= 0)
+        out_.dropped.push_back(at + ": an unlit material's baseColorTexture");
       return out;
     }
     const Vec3 dielectric = base * (1 - metal);
@@ -452,11 +497,103 @@ class GltfReader {
                              "KHR_materials_emissive_strength KHR_materials_unlit",
                              name))
         out_.dropped.push_back(absl::StrCat(at, ": ", name));
-    if (pbr.baseColorTexture.index >= 0 || g.emissiveTexture.index >= 0)
-      out_.dropped.push_back(absl::StrCat(at, ": textures (not read yet)"));
+    TR_ASSIGN_OR_RETURN(out.base_map, MapTexture(pbr.baseColorTexture,
+                                                 at + ".pbrMetallicRoughness.baseColorTexture"));
+    TR_ASSIGN_OR_RETURN(out.emission_map, MapTexture(g.emissiveTexture, at + ".emissiveTexture"));
+    for (const auto& [what, index] :
+         {std::pair{"normalTexture", g.normalTexture.index},
+          std::pair{"occlusionTexture", g.occlusionTexture.index},
+          std::pair{"metallicRoughnessTexture", pbr.metallicRoughnessTexture.index}})
+      if (index >= 0) out_.dropped.push_back(absl::StrCat(at, ": ", what));
     if (g.alphaMode != "OPAQUE")
       out_.dropped.push_back(absl::StrCat(at, ": alphaMode ", g.alphaMode));
     return out;
+  }
+
+  // The Model::textures index of a map (kNoTexture: none, or one that is
+  // not read, which is said).
+  template <typename Info>
+  absl::StatusOr<uint32_t> MapTexture(const Info& info, const std::string& at) {
+    if (info.index < 0) return kNoTexture;
+    if (info.texCoord != 0) {
+      out_.dropped.push_back(
+          absl::StrCat(at, ": TEXCOORD_", info.texCoord, " (only TEXCOORD_0 is read)"));
+      return kNoTexture;
+    }
+    if (info.extensions.contains("KHR_texture_transform"))
+      out_.dropped.push_back(at + ": KHR_texture_transform");
+    if (static_cast<size_t>(info.index) >= m_.textures.size())
+      return FileError(path_, at + ".index",
+                       absl::StrCat("texture ", info.index, " out of range (", m_.textures.size(),
+                                    " textures)"));
+    if (auto it = texture_of_.find(info.index); it != texture_of_.end()) return it->second;
+    TR_ASSIGN_OR_RETURN(Texture t, TextureAt(info.index));
+    const auto k = static_cast<uint32_t>(out_.textures.size());
+    out_.textures.push_back(std::make_shared<const Texture>(std::move(t)));
+    texture_of_[info.index] = k;
+    return k;
+  }
+
+  // glTF texture `ti` decoded, with its sampler's wrap modes.
+  absl::StatusOr<Texture> TextureAt(int ti) {
+    const tinygltf::Texture& gt = m_.textures[static_cast<size_t>(ti)];
+    const std::string at = absl::StrCat("textures[", ti, "]");
+    if (gt.source < 0 || static_cast<size_t>(gt.source) >= m_.images.size())
+      return FileError(
+          path_, at + ".source",
+          absl::StrCat("image ", gt.source, " out of range (", m_.images.size(), " images)"));
+    Texture t;
+    t.name = absl::StrCat(std::filesystem::path(path_).filename().string(), "#", at);
+    if (gt.sampler >= 0) {
+      if (static_cast<size_t>(gt.sampler) >= m_.samplers.size())
+        return FileError(path_, at + ".sampler",
+                         absl::StrCat("sampler ", gt.sampler, " out of range (", m_.samplers.size(),
+                                      " samplers)"));
+      const tinygltf::Sampler& s = m_.samplers[static_cast<size_t>(gt.sampler)];
+      const std::string s_at = absl::StrCat("samplers[", gt.sampler, "]");
+      TR_ASSIGN_OR_RETURN(t.wrap_u, WrapOf(s.wrapS, s_at + ".wrapS"));
+      TR_ASSIGN_OR_RETURN(t.wrap_v, WrapOf(s.wrapT, s_at + ".wrapT"));
+    }
+    const tinygltf::Image& img = m_.images[static_cast<size_t>(gt.source)];
+    const std::string i_at = absl::StrCat("images[", gt.source, "]");
+    std::string bytes;
+    if (!img.image.empty()) {
+      bytes.assign(img.image.begin(), img.image.end());
+    } else if (!img.uri.empty() && !absl::StartsWith(img.uri, "data:")) {
+      const std::string name = GltfFiles::Name(UriDecoded(img.uri));
+      absl::StatusOr<std::string> where = resolve_(name);
+      if (!where.ok())
+        return absl::Status(
+            where.status().code(),
+            absl::StrCat(path_, ": ", i_at, ": image '", img.uri, "': ", where.status().message()));
+      absl::StatusOr<std::string> file = ReadWhole(*where);
+      if (!file.ok())
+        return absl::NotFoundError(absl::StrCat(path_, ": ", i_at, ": missing image file '",
+                                                img.uri, "' (looked for ", *where, ")"));
+      bytes = *std::move(file);
+    } else {
+      return FileError(path_, i_at, "no image data");
+    }
+    absl::StatusOr<Rgb8Image> rgb = DecodeRgb8(bytes, kMaxTextureTexels);
+    if (!rgb.ok()) return FileError(path_, i_at, std::string(rgb.status().message()));
+    t.width = static_cast<uint32_t>(rgb->width);
+    t.height = static_cast<uint32_t>(rgb->height);
+    t.texels = std::move(rgb->rgb);
+    TR_RETURN_IF_ERROR(CheckTexture(t, absl::StrCat(path_, ": ", i_at)));
+    return t;
+  }
+
+  absl::StatusOr<TextureWrap> WrapOf(int mode, const std::string& at) {
+    switch (mode) {
+      case -1:  // absent: glTF's default
+      case TINYGLTF_TEXTURE_WRAP_REPEAT:
+        return TextureWrap::kRepeat;
+      case TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE:
+        return TextureWrap::kClampToEdge;
+      case TINYGLTF_TEXTURE_WRAP_MIRRORED_REPEAT:
+        return TextureWrap::kMirroredRepeat;
+    }
+    return FileError(path_, at, absl::StrCat("unknown wrap mode ", mode));
   }
 
   // A node's transform of its children: its matrix, or T·R·S.
@@ -850,6 +987,31 @@ class GltfReader {
         for (size_t i = 0; i < nv; ++i)
           part.data.normals.emplace_back(n[3 * i], n[3 * i + 1], n[3 * i + 2]);
       }
+      if (const uint32_t mat =
+              p.material >= 0 && static_cast<size_t>(p.material) < out_.materials.size()
+                  ? static_cast<uint32_t>(p.material)
+                  : kNoModelMaterial;
+          mat != kNoModelMaterial && out_.materials[mat].HasMaps()) {
+        auto uv = p.attributes.find("TEXCOORD_0");
+        if (uv == p.attributes.end()) {
+          out_.dropped.push_back(at + ": its material's maps (it has no TEXCOORD_0)");
+        } else {
+          TR_ASSIGN_OR_RETURN(std::vector<double> st, Numbers(uv->second, TINYGLTF_TYPE_VEC2,
+                                                              at + ".attributes.TEXCOORD_0"));
+          if (st.size() != 2 * nv)
+            return FileError(
+                path_, at + ".attributes.TEXCOORD_0",
+                absl::StrCat(st.size() / 2, " texture coordinates for ", nv, " vertices"));
+          part.uvs.reserve(nv);
+          for (size_t i = 0; i < nv; ++i) {
+            const TexCoord c{static_cast<float>(st[2 * i]), static_cast<float>(st[2 * i + 1])};
+            if (!std::isfinite(c[0]) || !std::isfinite(c[1]))
+              return FileError(path_, at + ".attributes.TEXCOORD_0",
+                               absl::StrCat("vertex ", i, ": non-finite texture coordinate"));
+            part.uvs.push_back(c);
+          }
+        }
+      }
       TR_ASSIGN_OR_RETURN(std::vector<uint32_t> c, Corners(p, nv, at));
       auto add = [&](uint32_t a, uint32_t b, uint32_t d) {
         MeshTriangle t;
@@ -909,7 +1071,10 @@ class GltfReader {
 
   const std::string& path_;
   const tinygltf::Model& m_;
+  const SideFileResolver& resolve_;
   Model& out_;
+  // glTF texture index -> Model::textures index, for those read so far.
+  std::map<int, uint32_t> texture_of_;
   std::string root_path_;
   std::vector<std::vector<uint32_t>> mesh_parts_;
   std::vector<bool> mesh_read_, on_path_;
@@ -922,8 +1087,8 @@ absl::StatusOr<Model> LoadGltf(const std::string& path, const SideFileResolver& 
   TR_ASSIGN_OR_RETURN(std::string json_text, GltfJsonText(path, bytes));
   GltfFiles files;
   files.resolve = &resolve;
-  TR_ASSIGN_OR_RETURN(std::vector<std::string> buffers, GltfBufferFiles(path, json_text));
-  for (std::string& b : buffers) {
+  TR_ASSIGN_OR_RETURN(GltfSideFiles side, GltfSideFileNames(path, json_text));
+  for (std::string& b : side.buffers) {
     // A missing buffer named as such, where tinygltf would say only "File not found".
     const std::string name = GltfFiles::Name(b);
     absl::StatusOr<std::string> where = resolve(name);
@@ -938,7 +1103,7 @@ absl::StatusOr<Model> LoadGltf(const std::string& path, const SideFileResolver& 
   tinygltf::TinyGLTF loader;
   loader.SetFsCallbacks(
       {&GltfFiles::Exists, &GltfFiles::Expand, &GltfFiles::Read, &GltfFiles::Write, &files});
-  loader.SetImageLoader(&SkipImage, nullptr);
+  loader.SetImageLoader(&KeepEncodedImage, nullptr);
   tinygltf::Model m;
   std::string err, warn;
   const bool ok = IsGlb(path)
@@ -956,7 +1121,7 @@ absl::StatusOr<Model> LoadGltf(const std::string& path, const SideFileResolver& 
                      absl::StrCat("malformed glTF: ", what.empty() ? "unreadable" : what));
   }
   Model out;
-  GltfReader reader(path, m, out);
+  GltfReader reader(path, m, resolve, out);
   TR_RETURN_IF_ERROR(reader.Read());
   return out;
 }
@@ -1014,7 +1179,11 @@ absl::StatusOr<std::vector<std::string>> ModelSideFiles(const std::string& path)
   if (absl::EndsWith(absl::AsciiStrToLower(path), ".obj")) return ObjMaterialFiles(path);
   TR_ASSIGN_OR_RETURN(std::string bytes, ReadWhole(path));
   TR_ASSIGN_OR_RETURN(std::string json_text, GltfJsonText(path, bytes));
-  return GltfBufferFiles(path, json_text);
+  TR_ASSIGN_OR_RETURN(GltfSideFiles side, GltfSideFileNames(path, json_text));
+  std::vector<std::string> all = std::move(side.buffers);
+  for (std::string& i : side.images)
+    if (std::find(all.begin(), all.end(), i) == all.end()) all.push_back(std::move(i));
+  return all;
 }
 
 Material MaterialFromMtl(const MtlMaterial& m) {

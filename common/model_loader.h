@@ -31,6 +31,9 @@ inline constexpr uint32_t kNoModelMaterial = 0xFFFFFFFFu;
 struct ModelMesh {
   MeshData data;
   std::vector<uint32_t> material;  // per triangle: Model::materials index, or kNoModelMaterial
+  // Per position, its texture coordinate (glTF TEXCOORD_0); read only
+  // where the mesh's material has a map, else empty.
+  std::vector<TexCoord> uvs;
 };
 
 // A mesh placed in the model: glTF instances a mesh by naming it from
@@ -46,7 +49,8 @@ struct ModelCamera {
 };
 
 struct Model {
-  std::vector<Material> materials;
+  std::vector<Material> materials;  // maps index `textures`
+  TextureSet textures;              // the base-colour and emission maps the materials use
   std::vector<ModelMesh> meshes;
   std::vector<ModelInstance> instances;  // in element order
   std::optional<ModelCamera> camera;     // glTF: the first camera of the node graph
@@ -64,10 +68,10 @@ bool IsModelFile(const std::string& name);
 // common/mesh_loader.h).
 absl::StatusOr<Model> LoadModel(const std::string& path, const SideFileResolver& resolve);
 
-// The side files a model names (a .gltf's buffers that are not data URIs,
-// an OBJ's `mtllib` files), as it names them, decoded from URI form: what
-// an upload must carry beside the model. Images are not listed, since no
-// texture is read yet.
+// The side files a model names (a .gltf's buffers that are not data URIs
+// and the image files of the maps its materials use, an OBJ's `mtllib`
+// files), as it names them, decoded from URI form: what an upload must
+// carry beside the model, and no more.
 absl::StatusOr<std::vector<std::string>> ModelSideFiles(const std::string& path);
 
 // The README's table, as functions: what the scene loader gives each

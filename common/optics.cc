@@ -40,6 +40,10 @@ SplitWeights SplitReflectTransmit(const Vec3& reflect, const Vec3& transmit, boo
   return w;
 }
 
+double SrgbToLinear(double s) {
+  return s <= 0.04045 ? s / 12.92 : std::pow((s + 0.055) / 1.055, 2.4);
+}
+
 double LinearToSrgb(double x) {
   return x <= 0.0031308 ? 12.92 * x : 1.055 * std::pow(x, 1 / 2.4) - 0.055;
 }

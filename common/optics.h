@@ -32,5 +32,7 @@ SplitWeights SplitReflectTransmit(const Vec3& reflect, const Vec3& transmit, boo
 
 // sRGB transfer of a linear value in [0, 1].
 double LinearToSrgb(double x);
+// The sRGB decoding: an encoded value in [0, 1] to linear.
+double SrgbToLinear(double s);
 
 }  // namespace treeray

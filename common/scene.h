@@ -12,6 +12,7 @@
 #include "common/element.h"
 #include "common/element_store.h"
 #include "common/geometry.h"
+#include "common/texture.h"
 
 namespace treeray {
 
@@ -46,7 +47,14 @@ struct Material {
   double ior = 1.5;
   bool fresnel = false;
   Vec3 emission{0};
+  // Texture maps (Scene::textures index, kNoTexture = none), sampled at a
+  // textured triangle's hit. The base map's linear colour multiplies
+  // diffuse, reflect and transmit (glTF's base colour feeds all three);
+  // the emission map's multiplies emission.
+  uint32_t base_map = kNoTexture;
+  uint32_t emission_map = kNoTexture;
 
+  bool HasMaps() const { return base_map != kNoTexture || emission_map != kNoTexture; }
   bool HasDirectLighting() const { return diffuse != Vec3(0) || specular != Vec3(0); }
 };
 
@@ -77,6 +85,7 @@ struct Scene {
   RenderSettings render;
   std::vector<Material> materials;  // index 0 is the default material
   std::vector<Light> lights;
+  TextureSet textures;  // what materials' maps name; shared, never changed once loaded
   std::vector<ObjectInfo> objects;
   // The names the file gave, by object index. A big scene's objects mostly
   // have none (a million spheres), and a name field in every ObjectInfo

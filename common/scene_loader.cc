@@ -503,7 +503,7 @@ class StoreSink final : public ElementSink {
       }
     }
     store_.AddTriangle(static_cast<ElementId>(store_.size()), e.material, e.object, e.flip_normal,
-                       vi, ni);
+                       vi, ni, e.has_uv ? &e.uv : nullptr);
     return absl::OkStatus();
   }
 
@@ -703,10 +703,14 @@ absl::Status ObjectsReader::AddModel(const ObjectReader& r, const std::string& t
   for (const std::string& d : model->dropped)
     s_.notes.push_back(absl::StrCat(r.PathOf("file"), " (", file, "): ", d));
   const MaterialId first_material = static_cast<MaterialId>(s_.materials.size());
+  const auto first_texture = static_cast<uint32_t>(s_.textures.size());
   for (Material& m : model->materials) {
     m.name = absl::StrCat(file, "#", m.name);
+    for (uint32_t* map : {&m.base_map, &m.emission_map})
+      if (*map != kNoTexture) *map += first_texture;
     s_.materials.push_back(std::move(m));
   }
+  for (std::shared_ptr<const Texture>& t : model->textures) s_.textures.push_back(std::move(t));
   for (const ModelInstance& inst : model->instances) {
     const ModelMesh& mesh = model->meshes[inst.mesh];
     const glm::dmat4 m = xf * inst.transform;
@@ -727,6 +731,10 @@ absl::Status ObjectsReader::AddModel(const ObjectReader& r, const std::string& t
       if (!e) {
         ++obj.degenerate_dropped;
         continue;
+      }
+      if (!mesh.uvs.empty()) {
+        e->has_uv = true;
+        for (int k = 0; k < 3; ++k) e->uv[k] = mesh.uvs[tri.v[k]];
       }
       TR_RETURN_IF_ERROR(Count());
       TR_RETURN_IF_ERROR(sink_.AddMeshTriangle(*e, tri.v, tri.n));

@@ -188,9 +188,43 @@ struct HitShader {
 
 }  // namespace
 
+namespace {
+
+// `base` with its maps sampled at a textured triangle's hit. The name is
+// left out, so that nothing is allocated per hit.
+Material Textured(const ShadingContext& ctx, const Material& base, const Element& e,
+                  const ElementHit& hit) {
+  Material m;
+  m.diffuse = base.diffuse;
+  m.specular = base.specular;
+  m.shininess = base.shininess;
+  m.reflect = base.reflect;
+  m.transmit = base.transmit;
+  m.ior = base.ior;
+  m.fresnel = base.fresnel;
+  m.emission = base.emission;
+  const auto [u, v] = InterpolateUv(e.uv, hit.b1, hit.b2);
+  // A node holds every texture its elements' maps name before a frame
+  // starts (SlotHost::StartFrame), so none is missing here.
+  auto held = [&](uint32_t k) -> const Texture* {
+    return ctx.textures != nullptr && k < ctx.textures->size() ? (*ctx.textures)[k].get() : nullptr;
+  };
+  if (const Texture* t = base.base_map != kNoTexture ? held(base.base_map) : nullptr) {
+    const Vec3 c = SampleTexture(*t, u, v);
+    m.diffuse *= c;
+    m.reflect *= c;
+    m.transmit *= c;
+  }
+  if (const Texture* t = base.emission_map != kNoTexture ? held(base.emission_map) : nullptr)
+    m.emission *= SampleTexture(*t, u, v);
+  return m;
+}
+
+}  // namespace
+
 Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, ElementId id, double t,
            std::vector<RayWork>& spawned) {
-  const Material& m = (*ctx.materials)[e.material];
+  const Material& stored = (*ctx.materials)[e.material];
   const RenderSettings& rs = ctx.settings;
   // The search found this hit with the same test, so it is found again;
   // the details (barycentrics, face) are recomputed rather than carried.
@@ -198,6 +232,10 @@ Vec3 Shade(const ShadingContext& ctx, const RayWork& ray, const Element& e, Elem
   seg.tmax = t;
   const ElementHit hit = IntersectElement(e, id, seg).value_or(ElementHit{t, 1.0 / 3, 1.0 / 3});
   const SurfacePoint sp = MakeSurfacePoint(e, ray.origin, ray.dir, hit);
+  Material textured;
+  const bool maps = stored.HasMaps() && e.has_uv;
+  if (maps) textured = Textured(ctx, stored, e, hit);
+  const Material& m = maps ? textured : stored;
   const Vec3 local = m.emission + rs.ambient * m.diffuse;
   HitShader shader(ctx, ray, m, id, sp, spawned);
   if (m.HasDirectLighting()) shader.DirectLight();

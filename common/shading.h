@@ -18,6 +18,9 @@ struct ShadingContext {
   const std::vector<Material>* materials = nullptr;
   const std::vector<Light>* lights = nullptr;
   RenderSettings settings;
+  // The textures materials' maps name, as this node holds them: every one
+  // its elements use (SlotHost::StartFrame checks), the rest null.
+  const TextureSet* textures = nullptr;
 };
 
 // Where sample `s` of light `li` lies for the ray of (pixel, sample, path):

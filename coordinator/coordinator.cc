@@ -154,6 +154,7 @@ wire::ClusterStatus Coordinator::Status() {
     h.set_rays_handled(st.rays_handled());
     h.set_resident_bytes(st.resident_bytes());
     h.set_heap_in_use_bytes(st.heap_in_use_bytes());
+    h.set_texture_bytes(st.texture_bytes());
     // Answering but not registering: it would not find the coordinator
     // again (a wrong --coordinator after a move, say).
     const absl::Duration quiet = now - members[i].last_seen;  // since its last heartbeat

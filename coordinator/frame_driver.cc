@@ -29,6 +29,7 @@ void AddSliceStats(FrameStats& part, FrameStats& s) {
   for (size_t i = 0; i < s.links.size() && i < part.links.size(); ++i)
     s.links[i].Add(part.links[i]);
   for (std::string& e : part.events) s.events.push_back(std::move(e));
+  if (!part.texture_bytes.empty()) s.texture_bytes = std::move(part.texture_bytes);
 }
 
 FrameSettings SettingsFor(const Scene& scene, const FrameRequest& request,
@@ -105,9 +106,12 @@ absl::StatusOr<FrameResult> FrameDriver::TrySlice(const FrameRequest& request,
     }
     return why;
   };
+  TR_ASSIGN_OR_RETURN(std::vector<uint64_t> texture_bytes,
+                      placement_.EnsureTextures(stubs, source.scene().textures, held.version));
   if (absl::Status st = StartEverywhere(stubs, setup, camera_slot); !st.ok()) return abort(st);
   FrameResult result;
   result.stats.setup_seconds = SecondsSince(t0);
+  result.stats.texture_bytes = std::move(texture_bytes);
   const auto t1 = Clock::now();
 
   const uint64_t pixels_total = static_cast<uint64_t>(settings.image.width) * settings.image.height;

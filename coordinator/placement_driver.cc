@@ -14,6 +14,7 @@
 #include "common/status_macros.h"
 #include "coordinator/copies_sender.h"
 #include "coordinator/node_calls.h"
+#include "coordinator/texture_sender.h"
 
 namespace treeray {
 
@@ -98,6 +99,7 @@ absl::Status PlacementDriver::ConfigureSlots(const SceneSource& source, uint64_t
   for (const Light& l : scene.lights) ToWire(l, *config.add_lights());
   config.set_element_count(static_cast<uint32_t>(elements));
   config.set_scene_version(version);
+  config.set_texture_count(static_cast<uint32_t>(scene.textures.size()));
   // Twice the scene's reach: edits that move geometry a little further
   // out (or the camera) keep the nodes' float margins valid without a
   // placement (Edit places again past it).
@@ -317,6 +319,22 @@ void PlacementDriver::EnsureCopies(const std::vector<wire::NodeService::Stub*>& 
          static_cast<unsigned long long>(holders), static_cast<unsigned long long>(bytes),
          whole ? "the whole scene" : "ancestors' sets", SecondsSince(t0));
   }
+}
+
+absl::StatusOr<std::vector<uint64_t>> PlacementDriver::EnsureTextures(
+    const std::vector<wire::NodeService::Stub*>& stubs, const TextureSet& textures,
+    uint64_t scene_version) {
+  if (textures.empty()) return std::vector<uint64_t>{};  // a scene without textures asks nothing
+  auto sent =
+      SendNeededTextures(stubs, textures, scene_version, cluster_key_, options_.rpc_deadline,
+                         [this](Slot k, const std::string& step, const grpc::Status& st) {
+                           return members_.NodeError(k, step, st);
+                         });
+  if (!sent.ok()) return sent.status();
+  if (sent->textures > 0 && options_.log)
+    LogF("treeray-coordinator", "textures: %u sent, %llu bytes\n", sent->textures,
+         static_cast<unsigned long long>(sent->bytes));
+  return sent->held_bytes;
 }
 
 }  // namespace treeray

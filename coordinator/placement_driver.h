@@ -57,6 +57,12 @@ class PlacementDriver {
   // since they were sent. The copies are a cache: a
   // failure is logged and leaves the frames without them (revision 0).
   void EnsureCopies(const std::vector<wire::NodeService::Stub*>& stubs, TreeLayout& layout);
+  // Before a frame of a textured scene: each slot gets the textures its
+  // elements use and it lacks (coordinator/texture_sender.h).
+  // Returns the bytes each slot holds then (empty: the scene has none).
+  absl::StatusOr<std::vector<uint64_t>> EnsureTextures(
+      const std::vector<wire::NodeService::Stub*>& stubs, const TextureSet& textures,
+      uint64_t scene_version);
 
  private:
   // Fails before anything moves when the nodes together cannot keep the

@@ -215,7 +215,8 @@ FrameTracer::FrameTracer(Setup setup)
       camera_(setup_.settings.camera, setup_.settings.image),
       links_(setup_.slot, setup_.slot_count, setup_.peers),
       rays_by_worker_(setup_.workers) {
-  const ShadingContext shading{setup_.materials, setup_.lights, setup_.settings.render};
+  const ShadingContext shading{setup_.materials, setup_.lights, setup_.settings.render,
+                               setup_.textures.get()};
   node_ = std::make_unique<RayProtocol>(setup_.slot, setup_.geometry, &routing_, shading,
                                         setup_.settings.mode, setup_.copies);
   film_ = std::make_unique<Film>(static_cast<uint32_t>(pixels_total_));

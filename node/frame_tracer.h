@@ -49,6 +49,7 @@ class FrameTracer {
     const std::vector<Material>* materials = nullptr;
     const std::vector<Light>* lights = nullptr;
     std::shared_ptr<const void> owner;
+    std::shared_ptr<const TextureSet> textures;  // null: the scene has none
     uint32_t element_count = 0;
     std::function<wire::NodeService::Stub*(Slot)> peers;
     int workers = 1;  // how many will call Work

@@ -90,6 +90,77 @@ grpc::Status NodeServiceImpl::ReadSet(grpc::ServerContext* context, const wire::
                                 [writer](wire::CopyBatch b) { return writer->Write(b); }));
 }
 
+grpc::Status NodeServiceImpl::NeedTextures(grpc::ServerContext* ctx,
+                                           const wire::TextureQuery* query,
+                                           wire::TextureNeeds* needs) {
+  if (grpc::Status st = Admit(*ctx, "need textures"); !st.ok()) return st;
+  if (grpc::Status st = CheckClusterKey(*ctx, cluster_key_.load(), "need textures"); !st.ok())
+    return st;
+  auto missing = slot_.NeedTextures(query->scene_version());
+  if (!missing.ok()) return ToGrpc(missing.status());
+  for (uint32_t k : *missing) needs->add_missing(k);
+  needs->set_held(slot_.textures().held());
+  needs->set_held_bytes(slot_.textures().bytes());
+  return grpc::Status::OK;
+}
+
+grpc::Status NodeServiceImpl::PutTextures(grpc::ServerContext* ctx,
+                                          grpc::ServerReader<wire::TextureChunk>* reader,
+                                          wire::TextureNeeds* needs) {
+  if (grpc::Status st = Admit(*ctx, "put textures"); !st.ok()) return st;
+  if (grpc::Status st = CheckClusterKey(*ctx, cluster_key_.load(), "put textures"); !st.ok())
+    return st;
+  const std::string where = absl::StrCat("slot ", slot_.slot(), ": put textures: ");
+  auto bad = [&](const std::string& what) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, where + what);
+  };
+  SlotTextures& held = slot_.textures();
+  // The texture being assembled: only one the slot said it lacks is
+  // allocated, so a caller cannot make a slot hold what it does not use.
+  uint32_t id = 0;
+  std::shared_ptr<Texture> open;
+  wire::TextureChunk chunk;
+  while (reader->Read(&chunk)) {
+    const std::string of = absl::StrCat("texture ", chunk.id(), ": ");
+    if (chunk.offset() == 0) {
+      if (open) return bad(absl::StrCat("texture ", id, ": cut short"));
+      if (!held.Wanted(chunk.id())) return bad(of + "not one this slot's elements use and lack");
+      auto t = std::make_shared<Texture>();
+      t->name = absl::StrCat("texture ", chunk.id());
+      t->width = chunk.width();
+      t->height = chunk.height();
+      if (chunk.wrap_u() < 0 || chunk.wrap_u() > wire::WRAP_MIRRORED_REPEAT || chunk.wrap_v() < 0 ||
+          chunk.wrap_v() > wire::WRAP_MIRRORED_REPEAT)
+        return bad(of + "unknown wrap mode");
+      t->wrap_u = static_cast<TextureWrap>(chunk.wrap_u());
+      t->wrap_v = static_cast<TextureWrap>(chunk.wrap_v());
+      if (t->width < 1 || t->height < 1 ||
+          static_cast<uint64_t>(t->width) * t->height > kMaxTextureTexels)
+        return bad(absl::StrCat(of, t->width, " x ", t->height, " texels; 1 to ", kMaxTextureTexels,
+                                " are allowed"));
+      t->texels.reserve(static_cast<size_t>(t->width) * t->height * 3);
+      id = chunk.id();
+      open = std::move(t);
+    } else if (!open || chunk.id() != id || chunk.offset() != open->texels.size()) {
+      return bad(of + absl::StrCat("piece at ", chunk.offset(), " out of order"));
+    }
+    const size_t total = static_cast<size_t>(open->width) * open->height * 3;
+    if (chunk.texels().size() > total - open->texels.size())
+      return bad(of + absl::StrCat("more than its ", total, " bytes of texels"));
+    open->texels.insert(open->texels.end(), chunk.texels().begin(), chunk.texels().end());
+    if (open->texels.size() == total) {
+      if (absl::Status st = held.Put(id, std::move(open)); !st.ok())
+        return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
+                            where + std::string(st.message()));
+      open.reset();
+    }
+  }
+  if (open) return bad(absl::StrCat("texture ", id, ": cut short"));
+  needs->set_held(held.held());
+  needs->set_held_bytes(held.bytes());
+  return grpc::Status::OK;
+}
+
 grpc::Status NodeServiceImpl::StartFrame(grpc::ServerContext* ctx, const wire::FrameSetup* setup,
                                          wire::Empty*) {
   if (grpc::Status st = Admit(*ctx, "start frame"); !st.ok()) return st;

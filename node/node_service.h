@@ -74,6 +74,10 @@ class NodeServiceImpl final
                           wire::CopyReply* reply) override;
   grpc::Status ReadSet(grpc::ServerContext*, const wire::SetRequest* request,
                        grpc::ServerWriter<wire::CopyBatch>* writer) override;
+  grpc::Status NeedTextures(grpc::ServerContext*, const wire::TextureQuery* query,
+                            wire::TextureNeeds* needs) override;
+  grpc::Status PutTextures(grpc::ServerContext*, grpc::ServerReader<wire::TextureChunk>* reader,
+                           wire::TextureNeeds* needs) override;
 
  private:
   // OK when the call may go on (CheckCaller with the node's token).

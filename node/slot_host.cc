@@ -92,6 +92,13 @@ absl::Status SlotHost::Configure(const wire::NodeConfig& config) {
     if (!l.ok()) return l.status();
     cfg->lights.push_back(*l);
   }
+  cfg->texture_count = in->texture_count();
+  for (size_t i = 0; i < cfg->materials.size(); ++i)
+    for (uint32_t t : {cfg->materials[i].base_map, cfg->materials[i].emission_map})
+      if (t != kNoTexture && t >= cfg->texture_count)
+        return absl::InvalidArgumentError(absl::StrCat("configure: materials[", i, "]: texture ", t,
+                                                       " out of range (", cfg->texture_count,
+                                                       " textures)"));
   cfg->element_count = in->element_count();
   cfg->scene_version = in->scene_version();
   if (!std::isfinite(in->ray_reach()) || in->ray_reach() < 0)
@@ -142,6 +149,7 @@ absl::Status SlotHost::Configure(const wire::NodeConfig& config) {
   old_state.reset();
   old_geometry.reset();
   old_copies.reset();
+  textures_.Configure(cfg->scene_version, cfg->texture_count);
   if (held) malloc_trim(0);
   if (options_.log)
     LogF("treeray-node", "slot %u of %u configured (scene version %llu)\n", cfg->slot,
@@ -183,6 +191,12 @@ absl::Status SlotHost::StartFrame(const wire::FrameSetup& setup_msg) {
     boxes[i + 1] = *b;
   }
   FrameTracer::Setup fs;
+  if (cfg->texture_count > 0) {
+    auto set = textures_.ForFrame(UsedTextures());
+    if (!set.ok())
+      return absl::FailedPreconditionError(where + std::string(set.status().message()));
+    fs.textures = *std::move(set);
+  }
   fs.id = setup->frame();
   fs.slot = cfg->slot;
   fs.slot_count = cfg->slot_count;
@@ -226,6 +240,47 @@ absl::Status SlotHost::StartFrame(const wire::FrameSetup& setup_msg) {
     LogF("treeray-node", "slot %u: frame %llu started\n", cfg->slot,
          static_cast<unsigned long long>(f->id()));
   return absl::OkStatus();
+}
+
+std::vector<uint32_t> SlotHost::UsedTextures() {
+  std::shared_ptr<const Config> cfg;
+  std::shared_ptr<const SlotGeometry> geometry;
+  std::shared_ptr<const SlotCopies> copies;
+  {
+    absl::MutexLock lock(&mu_);
+    cfg = config_;
+    geometry = geometry_;
+    copies = copies_;
+    const UsedTexturesCache& c = used_textures_;
+    if (c.config == cfg.get() && c.geometry == geometry.get() && c.copies == copies.get())
+      return c.used;
+  }
+  if (!cfg || cfg->texture_count == 0) return {};
+  std::vector<uint32_t> used =
+      SlotTextures::Used(cfg->materials, {geometry ? &geometry->elements() : nullptr,
+                                          copies ? &copies->geometry().elements() : nullptr});
+  absl::MutexLock lock(&mu_);
+  // Kept only while what it was made from is still what the slot holds
+  // (the pointers cannot be reused while these references live).
+  if (config_ == cfg && geometry_ == geometry && copies_ == copies)
+    used_textures_ = {cfg.get(), geometry.get(), copies.get(), used};
+  return used;
+}
+
+absl::StatusOr<std::vector<uint32_t>> SlotHost::NeedTextures(uint64_t version) {
+  uint64_t held_version = 0;
+  Slot slot = 0;
+  {
+    absl::MutexLock lock(&mu_);
+    if (!config_) return absl::FailedPreconditionError("need textures: node holds no scene");
+    held_version = config_->scene_version;
+    slot = config_->slot;
+  }
+  if (version != held_version)
+    return absl::FailedPreconditionError(absl::StrCat("slot ", slot,
+                                                      ": need textures: scene version ", version,
+                                                      ", the slot holds ", held_version));
+  return textures_.Settle(UsedTextures());
 }
 
 absl::StatusOr<std::shared_ptr<FrameTracer>> SlotHost::Frame(uint64_t id) {
@@ -309,6 +364,8 @@ void SlotHost::FillStatus(const ProcessMemory& memory, wire::NodeStatus& status)
   }
   status.set_elements(geometry_ ? geometry_->size() : 0);
   status.set_rays_handled(rays_handled_.load());
+  status.set_textures_held(textures_.held());
+  status.set_texture_bytes(textures_.bytes());
 }
 
 void SlotHost::FillInspection(wire::NodeStatus& out) {

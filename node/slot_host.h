@@ -25,6 +25,7 @@
 #include "node/node_metrics.h"
 #include "node/slot_copies.h"
 #include "node/slot_geometry.h"
+#include "node/slot_textures.h"
 #include "proto/cluster.grpc.pb.h"
 
 namespace treeray {
@@ -63,6 +64,7 @@ class SlotHost {
     double ray_reach = 0;
     uint64_t edit_key = 0;
     SlotSplit split;  // keeps all at a slot with no children
+    uint32_t texture_count = 0;
   };
 
   explicit SlotHost(NodeOptions options);
@@ -95,6 +97,11 @@ class SlotHost {
   static void CloseFrame(const std::shared_ptr<FrameTracer>& f) { f->Close(); }
   // Ends frame `id` if it is the one running.
   void AbortFrame(uint64_t id);
+
+  // Textures (node/slot_textures.h): what the slot's elements use and it
+  // lacks, for scene version `version` (FAILED_PRECONDITION for another).
+  absl::StatusOr<std::vector<uint32_t>> NeedTextures(uint64_t version);
+  SlotTextures& textures() { return textures_; }
 
   // What the slot holds and has done, for status, /metrics and Inspect.
   void FillStatus(const ProcessMemory& memory, wire::NodeStatus& status);
@@ -152,6 +159,9 @@ class SlotHost {
  private:
   // Joins every frame started, in turn, until Stop().
   void WorkerLoop(int worker);
+  // The textures the slot's share and copies use (cached while they stay
+  // the same); empty for a scene without textures.
+  std::vector<uint32_t> UsedTextures();
 
   const NodeOptions options_;
   const int threads_;
@@ -183,6 +193,14 @@ class SlotHost {
   // still point at their materials and lights.
   std::vector<std::shared_ptr<const Config>> retired_configs_ ABSL_GUARDED_BY(mu_);
   std::vector<std::thread> workers_;
+  SlotTextures textures_;
+  struct UsedTexturesCache {
+    const void* config = nullptr;
+    const void* geometry = nullptr;
+    const void* copies = nullptr;
+    std::vector<uint32_t> used;
+  };
+  UsedTexturesCache used_textures_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace treeray
