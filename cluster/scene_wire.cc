@@ -118,6 +118,9 @@ absl::Status DecodeElements(
     if ((flags & ~kElementKnown) != 0 ||
         (flags & kKindMask) > static_cast<uint8_t>(ElementKind::kBox))
       return Bad(absl::StrCat(std::string(where), ": unknown flags ", static_cast<int>(flags)));
+    if ((flags & kTextured) != 0 &&
+        (flags & kKindMask) != static_cast<uint8_t>(ElementKind::kTriangle))
+      return Bad(absl::StrCat(std::string(where), ": only a triangle has texture coordinates"));
     if (id >= element_count)
       return Bad(
           absl::StrCat(std::string(where), ": id out of range (", element_count, " elements)"));

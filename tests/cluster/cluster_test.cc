@@ -59,6 +59,7 @@ TEST_F(SevenNodeCluster, RemoteRenderIsBitIdenticalToEmbeddedOneSlot) {
                         Case{"stiff-grazing.json", RecursionMode::kReturn},
                         // Models: a glTF with its buffer beside it, an OBJ with its MTL.
                         Case{"gltf-shelf.json", RecursionMode::kAccumulate},
+                        Case{"gltf-textured.json", RecursionMode::kReturn},
                         Case{"cornell-mtl.json", RecursionMode::kReturn}}) {
     SCOPED_TRACE(c.scene);
     const std::string out = dir.path() + "/remote.f64", stats = dir.path() + "/stats.json";
@@ -90,22 +91,24 @@ TEST_F(SevenNodeCluster, RemoteRenderIsBitIdenticalToEmbeddedOneSlot) {
 // embedded render's bit for bit, in both modes.
 TEST_F(SevenNodeCluster, AModelRenderedDirectlyIsBitIdenticalToEmbedded) {
   ScratchDir dir;
-  for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
-    SCOPED_TRACE(RecursionModeName(mode));
-    const std::string remote = dir.path() + "/remote.f64", local = dir.path() + "/local.f64";
-    const std::string common =
-        absl::StrCat(" --width 64 --height 48 --mode ", RecursionModeName(mode));
-    RunResult r = RunCli(absl::StrCat("render ", ScenePath("meshes/shelf.gltf"), " -o ", remote,
-                                      common, " --coordinator ", cluster_->coordinator()));
-    ASSERT_EQ(r.exit_code, 0) << r.output;
-    r = RunCli(absl::StrCat("render ", ScenePath("meshes/shelf.gltf"), " -o ", local, common));
-    ASSERT_EQ(r.exit_code, 0) << r.output;
-    auto a = ReadImage(remote), b = ReadImage(local);
-    ASSERT_TRUE(a.ok() && b.ok());
-    auto diff = CompareImages(*a, *b, 0);
-    ASSERT_TRUE(diff.ok()) << diff.status();
-    EXPECT_EQ(diff->max_abs, 0);
-  }
+  // The second is textured: its image file goes with the upload.
+  for (const char* model : {"meshes/shelf.gltf", "meshes/tiles.gltf"})
+    for (RecursionMode mode : {RecursionMode::kAccumulate, RecursionMode::kReturn}) {
+      SCOPED_TRACE(absl::StrCat(model, " ", RecursionModeName(mode)));
+      const std::string remote = dir.path() + "/remote.f64", local = dir.path() + "/local.f64";
+      const std::string common =
+          absl::StrCat(" --width 64 --height 48 --mode ", RecursionModeName(mode));
+      RunResult r = RunCli(absl::StrCat("render ", ScenePath(model), " -o ", remote, common,
+                                        " --coordinator ", cluster_->coordinator()));
+      ASSERT_EQ(r.exit_code, 0) << r.output;
+      r = RunCli(absl::StrCat("render ", ScenePath(model), " -o ", local, common));
+      ASSERT_EQ(r.exit_code, 0) << r.output;
+      auto a = ReadImage(remote), b = ReadImage(local);
+      ASSERT_TRUE(a.ok() && b.ok());
+      auto diff = CompareImages(*a, *b, 0);
+      ASSERT_TRUE(diff.ok()) << diff.status();
+      EXPECT_EQ(diff->max_abs, 0);
+    }
 }
 
 // `--passes` and `--tiles` against daemons: the image after each tile and

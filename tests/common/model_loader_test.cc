@@ -397,5 +397,76 @@ TEST(ModelLoader, AModelInASceneIsPlacedByItsObjectsTransform) {
   EXPECT_TRUE(b.flip_normal);
 }
 
+// treeray's textured model (scenes/gen_textured_gltf.py): an image beside
+// it, one in its buffer, one in a data URI, each with its sampler's wraps.
+TEST(ModelLoader, MapsReadTheirImagesWrapsAndTextureCoordinates) {
+  const std::string path = ::treeray::testing::ScenePath("meshes/tiles.gltf");
+  auto m = Load(path);
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->textures.size(), 3u);
+  const Texture& floor = *m->textures[m->materials[0].base_map];
+  EXPECT_EQ(floor.width, 16u);
+  EXPECT_EQ(floor.height, 16u);
+  EXPECT_EQ(floor.wrap_u, TextureWrap::kRepeat);
+  const Texture& label = *m->textures[m->materials[1].base_map];
+  EXPECT_EQ(label.wrap_u, TextureWrap::kMirroredRepeat);
+  EXPECT_EQ(label.wrap_v, TextureWrap::kClampToEdge);
+  // The label's top-left texel is its dark border; the next one in is red.
+  EXPECT_EQ(label.texels[0], 20);
+  EXPECT_EQ(label.texels[3 * (16 + 1)], 220);
+  EXPECT_EQ(m->materials[2].base_map, kNoTexture);
+  const Texture& glow = *m->textures[m->materials[2].emission_map];
+  EXPECT_EQ(glow.width, 4u);
+  EXPECT_EQ(m->materials[3].base_map, kNoTexture);
+  // TEXCOORD_0 read where a map needs it, and only there.
+  ASSERT_EQ(m->meshes.size(), 4u);
+  EXPECT_EQ(m->meshes[0].uvs.size(), 4u);
+  EXPECT_EQ(m->meshes[0].uvs[2], (TexCoord{3, 3}));
+  EXPECT_TRUE(m->meshes[3].uvs.empty());
+  // An upload carries the buffer and the image file, not the data URI.
+  auto side = ModelSideFiles(path);
+  ASSERT_TRUE(side.ok()) << side.status();
+  EXPECT_EQ(*side, (std::vector<std::string>{"tiles.bin", "tiles-checker.png"}));
+}
+
+TEST(ModelLoader, AModelsTexturesJoinTheScenesAndItsTrianglesCarryTheirUvs) {
+  auto scene = ::treeray::testing::SceneFromJson(
+      R"({"image": {"width": 8, "height": 8}, "camera": {"position": [0, 2, 5], "look_at": [0, 0, 0], "vfov_deg": 40},
+          "objects": [{"type": "gltf", "file": "meshes/tiles.gltf"},
+                      {"type": "gltf", "file": "meshes/tiles.gltf", "transform": [1, 0, 0, 9, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]}]})",
+      ::treeray::testing::SceneDir());
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  ASSERT_EQ(scene->textures.size(), 6u);
+  // The second model's maps name its own copies of the textures.
+  const Material& second_floor = scene->materials[1 + 4];
+  EXPECT_EQ(second_floor.base_map, 3u);
+  const Element floor = scene->elements[0];
+  ASSERT_TRUE(floor.has_uv);
+  EXPECT_EQ(floor.uv[0], (TexCoord{0, 0}));
+  EXPECT_EQ(floor.uv[1], (TexCoord{3, 3}));  // the file's second index is vertex 2
+  bool ball_textured = false;
+  for (const Element& e : scene->elements)
+    if (e.material == 4) ball_textured |= e.has_uv;
+  EXPECT_FALSE(ball_textured);
+}
+
+TEST(ModelLoader, MissingAndUndecodableImagesAreRefusedNamingThem) {
+  ScratchDir dir;
+  const std::string src = ::treeray::testing::SceneDir() + "/meshes/";
+  std::filesystem::copy_file(src + "tiles.gltf", dir.path() + "/tiles.gltf");
+  std::filesystem::copy_file(src + "tiles.bin", dir.path() + "/tiles.bin");
+  auto missing = Load(dir.path() + "/tiles.gltf");
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.status().message().find("images[0]: missing image file 'tiles-checker.png'"),
+            std::string::npos)
+      << missing.status();
+  dir.Write("tiles-checker.png", "GIF89a not a png");
+  auto bad = Load(dir.path() + "/tiles.gltf");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("images[0]: not a PNG or JPEG image"), std::string::npos)
+      << bad.status();
+}
+
 }  // namespace
 }  // namespace treeray

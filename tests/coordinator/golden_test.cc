@@ -56,7 +56,7 @@ INSTANTIATE_TEST_SUITE_P(
                       GoldenCase{"stiff-base", 96, 72}, GoldenCase{"stiff-grazing", 96, 72},
                       GoldenCase{"stiff-samebox", 96, 72}, GoldenCase{"stiff-degenerate", 96, 72},
                       GoldenCase{"spot", 96, 72}, GoldenCase{"cornell-mtl", 96, 96},
-                      GoldenCase{"gltf-shelf", 96, 72}),
+                      GoldenCase{"gltf-shelf", 96, 72}, GoldenCase{"gltf-textured", 96, 72}),
     [](const ::testing::TestParamInfo<GoldenCase>& i) {
       std::string n = i.param.scene;
       std::replace(n.begin(), n.end(), '-', '_');
@@ -123,8 +123,8 @@ TEST_P(LayoutTest, BitIdenticalOnEveryLayoutInBothModes) {
 
 INSTANTIATE_TEST_SUITE_P(Scenes, LayoutTest,
                          ::testing::Values("bunny", "bunny-lod", "cornell", "cornell-obj",
-                                           "cornell-mtl", "gltf-shelf", "spheres", "spot",
-                                           "stanford-dragon", "suzanne", "xyzrgb-dragon",
+                                           "cornell-mtl", "gltf-shelf", "gltf-textured", "spheres",
+                                           "spot", "stanford-dragon", "suzanne", "xyzrgb-dragon",
                                            "stiff-base", "stiff-degenerate", "stiff-far",
                                            "stiff-glass", "stiff-grazing", "stiff-samebox",
                                            "stiff-tiny"),
@@ -133,6 +133,59 @@ INSTANTIATE_TEST_SUITE_P(Scenes, LayoutTest,
                            std::replace(n.begin(), n.end(), '-', '_');
                            return n;
                          });
+
+// A textured model in one corner of a field of plain spheres: a slot
+// holds texture bytes only where its share or copies have a textured
+// element. A slot that held too few could not start the frame (its
+// StartFrame checks), so the render succeeding and slots holding none
+// show both sides; the image is the one slot's, bit for bit.
+TEST(Invariance, TextureBytesFollowTheElements) {
+  std::string objects = R"({"type": "gltf", "file": "meshes/tiles.gltf", "name": "model",
+      "transform": [0.25, 0, 0, 8, 0, 0.25, 0, 0, 0, 0, 0.25, 8, 0, 0, 0, 1]})";
+  // Four times the model's elements, so that the tree's cuts fall mostly
+  // among the spheres.
+  for (int i = 0; i < 45; ++i)
+    for (int j = 0; j < 45; ++j)
+      objects += absl::StrCat(R"(, {"type": "sphere", "radius": 0.15, "center": [)", -9 + 0.4 * i,
+                              ", 0.15, ", -9 + 0.4 * j, "]}");
+  const std::string json = absl::StrCat(
+      R"({"image": {"width": 64, "height": 48},
+          "camera": {"position": [0, 14, 16], "look_at": [0, 0, 0], "vfov_deg": 50},
+          "lights": [{"type": "directional", "direction": [-0.3, -1, -0.4], "color": [1, 1, 1]}],
+          "objects": [)",
+      objects, "]}");
+  auto scene = ::treeray::testing::SceneFromJson(json, ::treeray::testing::SceneDir());
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  uint64_t all_bytes = 0;
+  for (const auto& t : scene->textures) all_bytes += t->bytes();
+  RenderOptions one;
+  one.threads = 2;
+  auto reference = RenderFrame(*scene, one);
+  ASSERT_TRUE(reference.ok()) << reference.status();
+  ASSERT_EQ(reference->stats.texture_bytes, std::vector<uint64_t>{all_bytes});
+  for (int nodes : {7, 15}) {
+    RenderOptions o = one;
+    o.nodes = nodes;
+    o.whole_copy_bytes = 0;  // ancestors' copies only, as a large scene has
+    auto r = RenderFrame(*scene, o);
+    ASSERT_TRUE(r.ok()) << r.status();
+    auto d = CompareImages(reference->image, r->image, 0);
+    ASSERT_TRUE(d.ok());
+    EXPECT_EQ(d->max_abs, 0) << "N=" << nodes;
+    ASSERT_EQ(r->stats.texture_bytes.size(), static_cast<size_t>(nodes));
+    int none = 0, some = 0;
+    for (uint64_t b : r->stats.texture_bytes) {
+      EXPECT_LE(b, all_bytes);
+      (b == 0 ? none : some) += 1;
+    }
+    EXPECT_GT(some, 0) << "N=" << nodes;
+    EXPECT_GE(none, nodes / 2) << "N=" << nodes << ": most slots hold no textured element";
+  }
+  // A scene without textures asks no slot for any.
+  auto plain = RenderProjectScene("spheres.json", 32, 24, RecursionMode::kAccumulate, 2, 7);
+  ASSERT_TRUE(plain.ok()) << plain.status();
+  EXPECT_TRUE(plain->stats.texture_bytes.empty());
+}
 
 TEST(Invariance, RaysTravelBetweenSlotsOnlyWhenTheyMust) {
   auto one = RenderProjectScene("bunny.json", 64, 48, RecursionMode::kAccumulate, 2, 1);

@@ -142,10 +142,13 @@ TEST(ModelScene, ModelsRenderDirectlyAndSayWhatIsLeftOut) {
   EXPECT_NE(r.output.find("984 elements"), std::string::npos) << r.output;
   EXPECT_TRUE(std::filesystem::exists(out));
   if (!std::filesystem::exists(kModels + "/glTF2")) return;
-  r = RunCli(absl::StrCat("render ", kModels, "/glTF2/BoxTextured-glTF/BoxTextured.gltf -o ",
-                          dir.path(), "/box.png --width 32 --height 32"));
+  // Its textures are read; its material's extension is not.
+  const std::string box =
+      kModels + "/glTF2/BoxTextured-glTF-pbrSpecularGlossiness/BoxTextured.gltf";
+  r = RunCli(absl::StrCat("render ", box, " -o ", dir.path(), "/box.png --width 32 --height 32"));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(r.output.find("left out: objects[0].file (BoxTextured.gltf): materials[0]: textures"),
+  EXPECT_NE(r.output.find("left out: objects[0].file (BoxTextured.gltf): materials[0]: "
+                          "KHR_materials_pbrSpecularGlossiness"),
             std::string::npos)
       << r.output;
   // The same said for a model that is an object of a scene file.
@@ -154,11 +157,12 @@ TEST(ModelScene, ModelsRenderDirectlyAndSayWhatIsLeftOut) {
         "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "vfov_deg": 40},
         "objects": [{"type": "sphere", "center": [0, 0, 0], "radius": 0.1},
                     {"type": "gltf", "file": ")",
-                                       kModels, R"(/glTF2/BoxTextured-glTF/BoxTextured.gltf"}]})"));
+                                       box, R"("}]})"));
   r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/s.png"));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("s.json: left out: objects[1].file"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("materials[0]: textures (not read yet)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("materials[0]: KHR_materials_pbrSpecularGlossiness"), std::string::npos)
+      << r.output;
 }
 
 }  // namespace

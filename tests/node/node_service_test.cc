@@ -40,6 +40,7 @@ wire::NodeConfig Config(const Scene& scene, Slot slot, Slot n, uint64_t capacity
   for (const Light& l : scene.lights) ToWire(l, *c.add_lights());
   c.set_element_count(static_cast<uint32_t>(scene.elements.size()));
   c.set_scene_version(1);
+  c.set_texture_count(static_cast<uint32_t>(scene.textures.size()));
   if (LeftSlot(slot) <= n) {
     // The coordinator's boundaries: from a sample of the padded boxes.
     BoxSample sample;
@@ -213,6 +214,127 @@ TEST(NodeHost, BadElementsAreRejectedNamingSlotAndElement) {
   wire::FrameSetup setup;
   st = stub->StartFrame(&fctx, setup, &empty);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << st.error_message();
+}
+
+// A raw client sending textures: only what the slot's elements use and it
+// lacks is taken, in order and of the size it says, and a frame cannot
+// start while one it uses is missing.
+TEST(NodeHost, TexturesAreTakenOnlyAsTheSlotNeedsThem) {
+  auto scene = ::treeray::testing::SceneFromJson(
+      R"({"image": {"width": 8, "height": 8}, "camera": {"position": [0, 2, 5], "look_at": [0, 0, 0], "vfov_deg": 40},
+          "objects": [{"type": "gltf", "file": "meshes/tiles.gltf"}]})",
+      ::treeray::testing::SceneDir());
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  ASSERT_EQ(scene->textures.size(), 3u);
+  auto nodes = StartNodes(1);
+  ASSERT_TRUE(nodes.ok());
+  auto stub = wire::NodeService::NewStub((*nodes)->channels()(InProcessNodes::Address(1)));
+  {
+    wire::NodeConfig bad = Config(*scene, 1, 1, scene->elements.size());
+    bad.set_texture_count(2);  // a material names texture 2
+    grpc::ClientContext ctx;
+    AddClusterKey(ctx, kKey);
+    wire::Empty empty;
+    const grpc::Status st = stub->Configure(&ctx, bad, &empty);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(st.error_message().find("texture 2 out of range"), std::string::npos)
+        << st.error_message();
+  }
+  auto stubs = ConfiguredTree(**nodes, *scene, 1, scene->elements.size());
+  ElementBatchWriter w;
+  for (ElementId id = 0; id < scene->elements.size(); ++id) w.Add(id, scene->elements[id]);
+  wire::PlaceReply placed;
+  ASSERT_TRUE(Place(*stubs[0], w.Take(), &placed).ok());
+  auto start_frame = [&] {
+    FrameSettings settings;
+    settings.image = scene->image;
+    settings.camera = scene->camera;
+    settings.render = scene->render;
+    wire::FrameSetup setup;
+    setup.set_frame(1);
+    ToWire(settings, *setup.mutable_settings());
+    setup.set_camera_slot(1);
+    ToWire(scene->Bounds(), *setup.add_c_boxes());
+    setup.set_element_count(static_cast<uint32_t>(scene->elements.size()));
+    grpc::ClientContext ctx;
+    AddClusterKey(ctx, kKey);
+    wire::Empty empty;
+    return stub->StartFrame(&ctx, setup, &empty);
+  };
+  {
+    const grpc::Status st = start_frame();
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+    EXPECT_NE(st.error_message().find("texture 0 is used by this slot's elements and was not sent"),
+              std::string::npos)
+        << st.error_message();
+  }
+
+  auto need = [&](uint64_t version, bool key, wire::TextureNeeds* out) {
+    grpc::ClientContext ctx;
+    if (key) AddClusterKey(ctx, kKey);
+    wire::TextureQuery q;
+    q.set_scene_version(version);
+    return stub->NeedTextures(&ctx, q, out);
+  };
+  wire::TextureNeeds needs;
+  EXPECT_FALSE(need(1, false, &needs).ok());  // not the coordinator
+  EXPECT_EQ(need(2, true, &needs).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  ASSERT_TRUE(need(1, true, &needs).ok());
+  ASSERT_EQ(needs.missing_size(), 3);
+  EXPECT_EQ(needs.held_bytes(), 0u);
+
+  auto put = [&](const std::vector<wire::TextureChunk>& chunks) {
+    grpc::ClientContext ctx;
+    AddClusterKey(ctx, kKey);
+    wire::TextureNeeds reply;
+    auto writer = stub->PutTextures(&ctx, &reply);
+    for (const wire::TextureChunk& c : chunks) writer->Write(c);
+    writer->WritesDone();
+    grpc::Status st = writer->Finish();
+    return std::pair{st, reply};
+  };
+  auto chunk = [](uint32_t id, uint32_t w, uint32_t h, uint64_t offset, size_t bytes) {
+    wire::TextureChunk c;
+    c.set_scene_version(1);
+    c.set_id(id);
+    c.set_width(w);
+    c.set_height(h);
+    c.set_offset(offset);
+    c.set_texels(std::string(bytes, '\x40'));
+    return c;
+  };
+  auto refused = [&](const std::vector<wire::TextureChunk>& chunks, const std::string& why) {
+    const auto [st, reply] = put(chunks);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << why;
+    EXPECT_NE(st.error_message().find(why), std::string::npos) << st.error_message();
+  };
+  refused({chunk(7, 1, 1, 0, 3)}, "texture 7: not one this slot's elements use and lack");
+  refused({chunk(0, 1u << 15, 1u << 15, 0, 3)}, "texels; 1 to 67108864 are allowed");
+  refused({chunk(0, 16, 16, 0, 769)}, "more than its 768 bytes");
+  refused({chunk(0, 16, 16, 0, 700)}, "texture 0: cut short");
+  refused({chunk(0, 16, 16, 0, 300), chunk(0, 16, 16, 301, 468)}, "piece at 301 out of order");
+  wire::TextureChunk wrap = chunk(0, 16, 16, 0, 768);
+  wrap.set_wrap_u(static_cast<wire::TextureWrap>(9));
+  refused({wrap}, "unknown wrap mode");
+  EXPECT_EQ((*nodes)->host(1).slot().textures().held(), 0u);  // nothing kept of the above
+
+  // What the coordinator sends: each in pieces, each as big as it says.
+  std::vector<wire::TextureChunk> good;
+  for (int k = 0; k < needs.missing_size(); ++k) {
+    const Texture& t = *scene->textures[needs.missing(k)];
+    const size_t half = t.texels.size() / 2;
+    good.push_back(chunk(needs.missing(k), t.width, t.height, 0, half));
+    good.push_back(chunk(needs.missing(k), t.width, t.height, half, t.texels.size() - half));
+  }
+  const auto [st, reply] = put(good);
+  ASSERT_TRUE(st.ok()) << st.error_message();
+  EXPECT_EQ(reply.held(), 3u);
+  EXPECT_EQ(reply.held_bytes(), 2 * 768u + 48u);
+  // Held now: asked again, the slot lacks nothing, and a second copy is refused.
+  ASSERT_TRUE(need(1, true, &needs).ok());
+  EXPECT_EQ(needs.missing_size(), 0);
+  refused({chunk(0, 16, 16, 0, 768)}, "not one this slot's elements use and lack");
+  EXPECT_TRUE(start_frame().ok());
 }
 
 // A raw client's frame setup whose shares of the primaries are not one

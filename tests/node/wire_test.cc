@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "cluster/ray_wire.h"
+#include "cluster/scene_wire.h"
 
 namespace treeray {
 namespace {
@@ -301,6 +302,58 @@ TEST(Wire, ShadowRayIsAimedAgainFromItsLightSample) {
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.status().message().find("ray.light 2 is no light"), std::string::npos)
       << bad.status();
+}
+
+}  // namespace
+}  // namespace treeray
+
+namespace treeray {
+namespace {
+
+// A textured triangle's corners' texture coordinates travel with it, bit
+// for bit; a record that gives them to a sphere, or gives one that is not
+// finite, is refused naming the element.
+TEST(Wire, TexturedTrianglesCarryTheirUvsExactly) {
+  Element t;
+  t.v = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0)};
+  t.has_uv = true;
+  t.uv = {TexCoord{0.1f, -3.5f}, TexCoord{1e-30f, 2.0f}, TexCoord{-0.0f, 7.25f}};
+  Element plain = t;
+  plain.has_uv = false;
+  ElementBatchWriter w;
+  w.Add(0, t);
+  const size_t textured_bytes = w.bytes();
+  w.Add(1, plain);
+  EXPECT_EQ(textured_bytes - (w.bytes() - textured_bytes), 24u);  // six floats, no more
+  std::vector<Element> got;
+  ASSERT_TRUE(DecodeElements(w.Take(), 2, 1, [&](ElementId, const Element& e, absl::string_view) {
+                got.push_back(e);
+                return absl::OkStatus();
+              }).ok());
+  ASSERT_EQ(got.size(), 2u);
+  EXPECT_TRUE(got[0].has_uv);
+  for (int k = 0; k < 3; ++k)
+    for (int c = 0; c < 2; ++c)
+      EXPECT_EQ(std::memcmp(&got[0].uv[k][c], &t.uv[k][c], sizeof(float)), 0) << k << c;
+  EXPECT_FALSE(got[1].has_uv);
+
+  auto refused = [](const wire::ElementBatch& b) {
+    return DecodeElements(
+        b, 2, 1, [](ElementId, const Element&, absl::string_view) { return absl::OkStatus(); });
+  };
+  Element nan_uv = t;
+  nan_uv.uv[1][0] = std::nanf("");
+  w.Add(0, nan_uv);
+  absl::Status st = refused(w.Take());
+  EXPECT_NE(st.message().find("element 0: uv: not finite"), std::string::npos) << st;
+  Element sphere;
+  sphere.kind = ElementKind::kSphere;
+  sphere.radius = 1;
+  w.Add(1, sphere);
+  wire::ElementBatch b = w.Take();
+  (*b.mutable_records())[0] = static_cast<char>((*b.mutable_records())[0] | (1 << 4));
+  st = refused(b);
+  EXPECT_NE(st.message().find("only a triangle has texture coordinates"), std::string::npos) << st;
 }
 
 }  // namespace
