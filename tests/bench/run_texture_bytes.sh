@@ -79,7 +79,7 @@ for round in 1 2 3 4 5; do
   done
   python3 -c "
 import json, sys
-t, p = (json.load(open('$work/' + k + '.json'))['seconds'] for k in ('textured', 'plain'))
+t, p = (json.load(open('$work/' + k + '.json'))['seconds']['trace'] for k in ('textured', 'plain'))
 print('$round,%.4f,%.4f' % (t, p))" >> "$cost"
 done
 echo "maps against none: $("$build/bin/treeray_bench" compare "$work/textured.f64" "$work/plain.f64")"
