@@ -156,6 +156,7 @@ absl::StatusOr<RemoteRender> RenderRemote(
     auto info = UploadRemote(coordinator, *scene);
     if (!info.ok()) return info.status();
     out.degenerate_dropped = info->degenerate_dropped();
+    out.notes.assign(info->notes().begin(), info->notes().end());
   }
   out.upload_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   auto stub = Connect(coordinator);

@@ -23,6 +23,8 @@ struct RemoteCluster {
 struct RemoteRender {
   FrameResult result;
   uint64_t degenerate_dropped = 0;
+  std::vector<std::string>
+      notes;  // what the scene's models leave out, as the coordinator read them
   double upload_seconds = 0;
 };
 

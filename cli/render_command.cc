@@ -69,6 +69,9 @@ int RunRemoteRender(const SceneToSend* scene, const std::string& out, FrameReque
       [&bar](uint64_t issued, uint64_t total, uint64_t rays) { bar.Update(issued, total, rays); });
   bar.Finish();
   if (!remote.ok()) return Fail(remote.status());
+  for (const std::string& note : remote->notes)
+    std::fprintf(stderr, "treeray: %s: left out: %s\n", scene ? scene->name.c_str() : "scene",
+                 note.c_str());
   if (auto st = streamed ? rows.Close() : WriteImage(remote->result.image, out); !st.ok())
     return Fail(st);
   const double wall_s =
@@ -109,10 +112,7 @@ int RunRender(const std::vector<char*>& args) {
     if (IsModelFile(path)) {
       auto model = ModelSceneJson(path, frame->width, frame->height);
       if (!model.ok()) return Fail(model.status());
-      // Embedded, the scene's own notes say the same below.
-      if (!absl::GetFlag(FLAGS_coordinator).empty())
-        for (const std::string& d : model->dropped)
-          std::fprintf(stderr, "treeray: %s: left out: %s\n", path.c_str(), d.c_str());
+      // What it leaves out is said as the scene's notes, embedded or remote.
       send = SceneToSend{"", std::move(model->json),
                          std::filesystem::path(path).parent_path().string(), path};
     } else {

@@ -181,6 +181,7 @@ void ToWire(const Material& m, wire::Material& out) {
   ToWire(m.emission, *out.mutable_emission());
   out.set_base_map(m.base_map == kNoTexture ? 0 : m.base_map + 1);
   out.set_emission_map(m.emission_map == kNoTexture ? 0 : m.emission_map + 1);
+  out.set_base_map_diffuse_only(m.base_map_diffuse_only);
 }
 
 absl::StatusOr<Material> FromWire(const wire::Material& in, int index) {
@@ -199,6 +200,7 @@ absl::StatusOr<Material> FromWire(const wire::Material& in, int index) {
   // Bounded by the configuration's texture count where it is read.
   m.base_map = in.base_map() == 0 ? kNoTexture : in.base_map() - 1;
   m.emission_map = in.emission_map() == 0 ? kNoTexture : in.emission_map() - 1;
+  m.base_map_diffuse_only = in.base_map_diffuse_only();
   return m;
 }
 

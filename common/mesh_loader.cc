@@ -18,6 +18,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_replace.h"
 #include "absl/strings/str_split.h"
 #include "common/status_macros.h"
 
@@ -763,10 +764,19 @@ absl::StatusOr<MeshData> LoadObj(const std::string& path, ObjMaterials* mtl,
       out.ni = m.ior;
       out.d = m.dissolve;
       out.illum = m.illum;
+      out.map_kd = absl::StrReplaceAll(m.diffuse_texname, {{"\\", "/"}});
+      out.map_ke = absl::StrReplaceAll(m.emissive_texname, {{"\\", "/"}});
       mtl->materials.push_back(std::move(out));
     }
     mtl->triangle_material.clear();
+    mtl->triangle_uv.clear();
   }
+  const bool maps = mtl != nullptr && std::any_of(mtl->materials.begin(), mtl->materials.end(),
+                                                  [](const MtlMaterial& m) {
+                                                    return !m.map_kd.empty() || !m.map_ke.empty();
+                                                  });
+  const size_t nt = attrib.texcoords.size() / 2;
+  std::vector<TexCoord> corner_uv;
   MeshData out;
   const size_t nv = attrib.vertices.size() / 3;
   const size_t nn = attrib.normals.size() / 3;
@@ -791,12 +801,24 @@ absl::StatusOr<MeshData> LoadObj(const std::string& path, ObjMaterials* mtl,
       ++face_number;
       v.clear();
       n.clear();
+      corner_uv.clear();
       for (size_t k = 0; k < count; ++k) {
         const tinyobj::index_t& idx = shape.mesh.indices[offset + k];
         if (idx.vertex_index < 0 || static_cast<size_t>(idx.vertex_index) >= nv)
           return absl::InvalidArgumentError(
               absl::StrCat(path, ": face ", face_number, ": vertex index out of range"));
         v.push_back(static_cast<uint32_t>(idx.vertex_index));
+        if (maps) {
+          const int t = idx.texcoord_index;
+          TexCoord c{std::nanf(""), std::nanf("")};
+          if (t >= 0 && static_cast<size_t>(t) < nt) {
+            c = {attrib.texcoords[2 * t], 1.0f - attrib.texcoords[2 * t + 1]};
+            if (!std::isfinite(c[0]) || !std::isfinite(c[1]))
+              return absl::InvalidArgumentError(
+                  absl::StrCat(path, ": face ", face_number, ": non-finite texture coordinate"));
+          }
+          corner_uv.push_back(c);
+        }
         if (idx.normal_index >= 0 && static_cast<size_t>(idx.normal_index) < nn &&
             IsFinite(out.normals[idx.normal_index]))
           n.push_back(idx.normal_index);
@@ -804,6 +826,9 @@ absl::StatusOr<MeshData> LoadObj(const std::string& path, ObjMaterials* mtl,
       offset += count;
       const size_t before = out.triangles.size();
       if (auto st = AddFan(path, face_number, v, n, out.triangles); !st.ok()) return st;
+      if (maps)  // AddFan's order: (0, k, k + 1)
+        for (size_t k = 1; k + 1 < corner_uv.size(); ++k)
+          mtl->triangle_uv.push_back({corner_uv[0], corner_uv[k], corner_uv[k + 1]});
       if (mtl != nullptr) {
         const int id = f < shape.mesh.material_ids.size() ? shape.mesh.material_ids[f] : -1;
         mtl->triangle_material.insert(
@@ -874,6 +899,22 @@ absl::StatusOr<MeshData> LoadMesh(const std::string& path) {
 absl::StatusOr<MeshData> LoadObjWithMaterials(const std::string& path,
                                               const SideFileResolver& resolve, ObjMaterials& out) {
   return LoadObj(path, &out, &resolve);
+}
+
+absl::StatusOr<std::vector<std::string>> MtlMapFiles(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open material file"));
+  std::vector<std::string> names;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> tok =
+        absl::StrSplit(absl::StripAsciiWhitespace(line), absl::ByAnyChar(" \t"), absl::SkipEmpty());
+    // Options (-clamp on, -s 1 1 1) come before the file name, which is last.
+    if (tok.size() < 2 || (tok[0] != "map_Kd" && tok[0] != "map_Ke")) continue;
+    std::string name = absl::StrReplaceAll(tok.back(), {{"\\", "/"}});
+    if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
+  }
+  return names;
 }
 
 absl::StatusOr<std::vector<std::string>> ObjMaterialFiles(const std::string& path) {

@@ -10,6 +10,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
+#include "common/element.h"
 #include "common/geometry.h"
 
 namespace treeray {
@@ -81,6 +82,8 @@ struct MtlMaterial {
   Vec3 kd{0}, ks{0}, ke{0}, tf{0};
   double ns = 1, ni = 1, d = 1;
   int illum = 0;
+  // map_Kd and map_Ke image files as named (backslashes made slashes); empty: none.
+  std::string map_kd, map_ke;
 };
 
 // Where a model's side file (an OBJ's `mtllib`, a glTF's buffer), named as
@@ -91,6 +94,10 @@ using SideFileResolver = std::function<absl::StatusOr<std::string>(const std::st
 struct ObjMaterials {
   std::vector<MtlMaterial> materials;
   std::vector<int32_t> triangle_material;  // per triangle; -1: none (no usemtl, or an unknown name)
+  // Per triangle, its corners' texture coordinates as glTF places them
+  // ((0, 0) top-left: OBJ's v is flipped, 1 − v), when a material has a
+  // map; a corner without `vt` is NaN. Empty when no material has one.
+  std::vector<std::array<TexCoord, 3>> triangle_uv;
 };
 
 // An OBJ file whole, with the MTL files its `mtllib` statements name read
@@ -100,6 +107,9 @@ absl::StatusOr<MeshData> LoadObjWithMaterials(const std::string& path,
 
 // The names an OBJ's `mtllib` statements give, in order, without repeats.
 absl::StatusOr<std::vector<std::string>> ObjMaterialFiles(const std::string& path);
+// The image files an MTL file's `map_Kd` and `map_Ke` statements name (the
+// maps treeray reads), as MtlMaterial names them, without repeats.
+absl::StatusOr<std::vector<std::string>> MtlMapFiles(const std::string& path);
 
 // A PLY file through assimp, as LoadMesh reads ASCII bodies; binary ones
 // LoadMesh reads itself. For tests that compare the two.

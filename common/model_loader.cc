@@ -359,6 +359,33 @@ bool KeepEncodedImage(tinygltf::Image* image, const int, std::string*, std::stri
   return true;
 }
 
+// An image side file's bytes, by the name the model gives it; errors name
+// the model and `at`.
+absl::StatusOr<std::string> ReadImageFile(const std::string& path, const std::string& at,
+                                          const std::string& name,
+                                          const SideFileResolver& resolve) {
+  absl::StatusOr<std::string> where = resolve(name);
+  if (!where.ok())
+    return absl::Status(where.status().code(), absl::StrCat(path, ": ", at, ": image '", name,
+                                                            "': ", where.status().message()));
+  absl::StatusOr<std::string> file = ReadWhole(*where);
+  if (!file.ok())
+    return absl::NotFoundError(absl::StrCat(path, ": ", at, ": missing image file '", name,
+                                            "' (looked for ", *where, ")"));
+  return file;
+}
+
+// `bytes` (PNG or JPEG) decoded into `t`'s size and texels.
+absl::Status DecodeTextureInto(const std::string& path, const std::string& at,
+                               const std::string& bytes, Texture& t) {
+  absl::StatusOr<Rgb8Image> rgb = DecodeRgb8(bytes, kMaxTextureTexels);
+  if (!rgb.ok()) return FileError(path, at, std::string(rgb.status().message()));
+  t.width = static_cast<uint32_t>(rgb->width);
+  t.height = static_cast<uint32_t>(rgb->height);
+  t.texels = std::move(rgb->rgb);
+  return CheckTexture(t, absl::StrCat(path, ": ", at));
+}
+
 // Reads one glTF file: the checks tinygltf leaves to its caller, and the
 // walk of the node graph.
 class GltfReader {
@@ -560,26 +587,12 @@ class GltfReader {
     if (!img.image.empty()) {
       bytes.assign(img.image.begin(), img.image.end());
     } else if (!img.uri.empty() && !absl::StartsWith(img.uri, "data:")) {
-      const std::string name = GltfFiles::Name(UriDecoded(img.uri));
-      absl::StatusOr<std::string> where = resolve_(name);
-      if (!where.ok())
-        return absl::Status(
-            where.status().code(),
-            absl::StrCat(path_, ": ", i_at, ": image '", img.uri, "': ", where.status().message()));
-      absl::StatusOr<std::string> file = ReadWhole(*where);
-      if (!file.ok())
-        return absl::NotFoundError(absl::StrCat(path_, ": ", i_at, ": missing image file '",
-                                                img.uri, "' (looked for ", *where, ")"));
-      bytes = *std::move(file);
+      TR_ASSIGN_OR_RETURN(
+          bytes, ReadImageFile(path_, i_at, GltfFiles::Name(UriDecoded(img.uri)), resolve_));
     } else {
       return FileError(path_, i_at, "no image data");
     }
-    absl::StatusOr<Rgb8Image> rgb = DecodeRgb8(bytes, kMaxTextureTexels);
-    if (!rgb.ok()) return FileError(path_, i_at, std::string(rgb.status().message()));
-    t.width = static_cast<uint32_t>(rgb->width);
-    t.height = static_cast<uint32_t>(rgb->height);
-    t.texels = std::move(rgb->rgb);
-    TR_RETURN_IF_ERROR(CheckTexture(t, absl::StrCat(path_, ": ", i_at)));
+    TR_RETURN_IF_ERROR(DecodeTextureInto(path_, i_at, bytes, t));
     return t;
   }
 
@@ -987,6 +1000,7 @@ class GltfReader {
         for (size_t i = 0; i < nv; ++i)
           part.data.normals.emplace_back(n[3 * i], n[3 * i + 1], n[3 * i + 2]);
       }
+      std::vector<TexCoord> vertex_uvs;  // per position, where a map needs them
       if (const uint32_t mat =
               p.material >= 0 && static_cast<size_t>(p.material) < out_.materials.size()
                   ? static_cast<uint32_t>(p.material)
@@ -1002,13 +1016,13 @@ class GltfReader {
             return FileError(
                 path_, at + ".attributes.TEXCOORD_0",
                 absl::StrCat(st.size() / 2, " texture coordinates for ", nv, " vertices"));
-          part.uvs.reserve(nv);
+          vertex_uvs.reserve(nv);
           for (size_t i = 0; i < nv; ++i) {
             const TexCoord c{static_cast<float>(st[2 * i]), static_cast<float>(st[2 * i + 1])};
             if (!std::isfinite(c[0]) || !std::isfinite(c[1]))
               return FileError(path_, at + ".attributes.TEXCOORD_0",
                                absl::StrCat("vertex ", i, ": non-finite texture coordinate"));
-            part.uvs.push_back(c);
+            vertex_uvs.push_back(c);
           }
         }
       }
@@ -1049,6 +1063,9 @@ class GltfReader {
         material = DefaultMaterial();
       }
       part.material.assign(part.data.triangles.size(), material);
+      if (!vertex_uvs.empty())
+        for (const MeshTriangle& t : part.data.triangles)
+          part.uvs.push_back({vertex_uvs[t.v[0]], vertex_uvs[t.v[1]], vertex_uvs[t.v[2]]});
       mesh_parts_[m].push_back(static_cast<uint32_t>(out_.meshes.size()));
       out_.meshes.push_back(std::move(part));
     }
@@ -1130,6 +1147,7 @@ absl::StatusOr<Model> LoadObjModel(const std::string& path, const SideFileResolv
   ObjMaterials mtl;
   TR_ASSIGN_OR_RETURN(MeshData mesh, LoadObjWithMaterials(path, resolve, mtl));
   Model out;
+  std::map<std::string, uint32_t> texture_of;  // image name -> out.textures index
   for (const MtlMaterial& m : mtl.materials) {
     for (const auto& [what, c] : {std::pair{"Kd", m.kd}, std::pair{"Ks", m.ks},
                                   std::pair{"Ke", m.ke}, std::pair{"Tf", m.tf}})
@@ -1144,6 +1162,25 @@ absl::StatusOr<Model> LoadObjModel(const std::string& path, const SideFileResolv
     if (!(m.d >= 0 && m.d <= 1))
       return FileError(path, absl::StrCat("material '", m.name, "'"), "d must be in 0..1");
     out.materials.push_back(MaterialFromMtl(m));
+    // Its maps, each image read once however many materials name it;
+    // MTL's default is to repeat.
+    for (const auto& [file, map] : {std::pair{&m.map_kd, &out.materials.back().base_map},
+                                    std::pair{&m.map_ke, &out.materials.back().emission_map}}) {
+      if (file->empty()) continue;
+      const std::string at = absl::StrCat("material '", m.name, "'");
+      if (auto it = texture_of.find(*file); it != texture_of.end()) {
+        *map = it->second;
+        continue;
+      }
+      Texture t;
+      t.name = absl::StrCat(std::filesystem::path(path).filename().string(), "#", *file);
+      TR_ASSIGN_OR_RETURN(const std::string bytes, ReadImageFile(path, at, *file, resolve));
+      TR_RETURN_IF_ERROR(DecodeTextureInto(path, at, bytes, t));
+      *map = static_cast<uint32_t>(out.textures.size());
+      texture_of[*file] = *map;
+      out.textures.push_back(std::make_shared<const Texture>(std::move(t)));
+    }
+    out.materials.back().base_map_diffuse_only = true;
     if (m.ni == 0)
       out.dropped.push_back(absl::StrCat("material '", m.name, "': Ni 0, read as not set (ior ",
                                          out.materials.back().ior, ")"));
@@ -1152,6 +1189,7 @@ absl::StatusOr<Model> LoadObjModel(const std::string& path, const SideFileResolv
   part.material.reserve(mesh.triangles.size());
   for (int32_t id : mtl.triangle_material)
     part.material.push_back(id < 0 ? kNoModelMaterial : static_cast<uint32_t>(id));
+  part.uvs = std::move(mtl.triangle_uv);
   part.data = std::move(mesh);
   out.meshes.push_back(std::move(part));
   out.instances.push_back({0, glm::dmat4(1.0)});
@@ -1176,7 +1214,19 @@ absl::StatusOr<Model> LoadModel(const std::string& path, const SideFileResolver&
 }
 
 absl::StatusOr<std::vector<std::string>> ModelSideFiles(const std::string& path) {
-  if (absl::EndsWith(absl::AsciiStrToLower(path), ".obj")) return ObjMaterialFiles(path);
+  if (absl::EndsWith(absl::AsciiStrToLower(path), ".obj")) {
+    TR_ASSIGN_OR_RETURN(std::vector<std::string> all, ObjMaterialFiles(path));
+    // The images their maps name, read beside the model as the loader reads them.
+    const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+    const size_t mtls = all.size();
+    for (size_t k = 0; k < mtls; ++k) {
+      absl::StatusOr<std::vector<std::string>> maps = MtlMapFiles((dir / all[k]).string());
+      if (!maps.ok()) continue;  // a missing MTL is the loader's to report
+      for (std::string& i : *maps)
+        if (std::find(all.begin(), all.end(), i) == all.end()) all.push_back(std::move(i));
+    }
+    return all;
+  }
   TR_ASSIGN_OR_RETURN(std::string bytes, ReadWhole(path));
   TR_ASSIGN_OR_RETURN(std::string json_text, GltfJsonText(path, bytes));
   TR_ASSIGN_OR_RETURN(GltfSideFiles side, GltfSideFileNames(path, json_text));

@@ -31,9 +31,10 @@ inline constexpr uint32_t kNoModelMaterial = 0xFFFFFFFFu;
 struct ModelMesh {
   MeshData data;
   std::vector<uint32_t> material;  // per triangle: Model::materials index, or kNoModelMaterial
-  // Per position, its texture coordinate (glTF TEXCOORD_0); read only
-  // where the mesh's material has a map, else empty.
-  std::vector<TexCoord> uvs;
+  // Per triangle, its corners' texture coordinates ((0, 0) the image's
+  // top-left; a NaN corner: none), read only where a material has a map,
+  // else empty.
+  std::vector<std::array<TexCoord, 3>> uvs;
 };
 
 // A mesh placed in the model: glTF instances a mesh by naming it from

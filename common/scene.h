@@ -53,6 +53,8 @@ struct Material {
   // the emission map's multiplies emission.
   uint32_t base_map = kNoTexture;
   uint32_t emission_map = kNoTexture;
+  // MTL's map_Kd tints Kd alone: its reflect and transmit come from Ks and Tf.
+  bool base_map_diffuse_only = false;
 
   bool HasMaps() const { return base_map != kNoTexture || emission_map != kNoTexture; }
   bool HasDirectLighting() const { return diffuse != Vec3(0) || specular != Vec3(0); }

@@ -733,8 +733,9 @@ absl::Status ObjectsReader::AddModel(const ObjectReader& r, const std::string& t
         continue;
       }
       if (!mesh.uvs.empty()) {
-        e->has_uv = true;
-        for (int k = 0; k < 3; ++k) e->uv[k] = mesh.uvs[tri.v[k]];
+        const std::array<TexCoord, 3>& uv = mesh.uvs[t];
+        e->has_uv = !std::isnan(uv[0][0]) && !std::isnan(uv[1][0]) && !std::isnan(uv[2][0]);
+        if (e->has_uv) e->uv = uv;
       }
       TR_RETURN_IF_ERROR(Count());
       TR_RETURN_IF_ERROR(sink_.AddMeshTriangle(*e, tri.v, tri.n));

@@ -212,8 +212,10 @@ Material Textured(const ShadingContext& ctx, const Material& base, const Element
   if (const Texture* t = base.base_map != kNoTexture ? held(base.base_map) : nullptr) {
     const Vec3 c = SampleTexture(*t, u, v);
     m.diffuse *= c;
-    m.reflect *= c;
-    m.transmit *= c;
+    if (!base.base_map_diffuse_only) {
+      m.reflect *= c;
+      m.transmit *= c;
+    }
   }
   if (const Texture* t = base.emission_map != kNoTexture ? held(base.emission_map) : nullptr)
     m.emission *= SampleTexture(*t, u, v);

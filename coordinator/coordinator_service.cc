@@ -268,6 +268,7 @@ grpc::Status CoordinatorServiceImpl::UploadScene(grpc::ServerContext* ctx,
   if (!scene.ok()) return ToGrpc(scene.status());
   info->set_elements((*scene)->element_count());
   info->set_degenerate_dropped((*scene)->degenerate_dropped());
+  for (const std::string& note : (*scene)->scene().notes) info->add_notes(note);
   coordinator_->LoadScene(*std::move(scene), fingerprint, *info);
   return grpc::Status::OK;
 }

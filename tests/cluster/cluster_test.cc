@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <future>
@@ -109,6 +110,30 @@ TEST_F(SevenNodeCluster, AModelRenderedDirectlyIsBitIdenticalToEmbedded) {
       ASSERT_TRUE(diff.ok()) << diff.status();
       EXPECT_EQ(diff->max_abs, 0);
     }
+}
+
+// What a scene file's models leave out is said for a remote render as
+// for an embedded one: the coordinator reads the models and says it.
+TEST_F(SevenNodeCluster, ARemoteRenderSaysWhatItsModelsLeaveOut) {
+  const std::string box =
+      "/usr/share/assimp/models/glTF2/BoxTextured-glTF-pbrSpecularGlossiness/BoxTextured.gltf";
+  if (!std::filesystem::exists(box)) GTEST_SKIP() << "assimp-testmodels not installed";
+  ScratchDir dir;
+  const std::string scene = dir.path() + "/s.json";
+  std::filesystem::copy_file(box, dir.path() + "/box.gltf");
+  for (const char* side : {"BoxTextured0.bin", "CesiumLogoFlat.png"})
+    std::filesystem::copy_file(std::filesystem::path(box).parent_path() / side,
+                               std::filesystem::path(dir.path()) / side);
+  dir.Write("s.json", R"({"image": {"width": 16, "height": 16},
+      "camera": {"position": [0, 0, 5], "look_at": [0, 0, 0], "vfov_deg": 40},
+      "objects": [{"type": "gltf", "file": "box.gltf"}]})");
+  const RunResult r = RunCli(absl::StrCat("render ", scene, " -o ", dir.path(), "/s.png",
+                                          " --coordinator ", cluster_->coordinator()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("s.json: left out: objects[0].file (box.gltf): materials[0]: "
+                          "KHR_materials_pbrSpecularGlossiness"),
+            std::string::npos)
+      << r.output;
 }
 
 // `--passes` and `--tiles` against daemons: the image after each tile and

@@ -8,6 +8,7 @@
 
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
+#include "common/image.h"
 #include "common/scene_loader.h"
 #include "tests/testing/test_support.h"
 
@@ -420,8 +421,8 @@ TEST(ModelLoader, MapsReadTheirImagesWrapsAndTextureCoordinates) {
   EXPECT_EQ(m->materials[3].base_map, kNoTexture);
   // TEXCOORD_0 read where a map needs it, and only there.
   ASSERT_EQ(m->meshes.size(), 4u);
-  EXPECT_EQ(m->meshes[0].uvs.size(), 4u);
-  EXPECT_EQ(m->meshes[0].uvs[2], (TexCoord{3, 3}));
+  ASSERT_EQ(m->meshes[0].uvs.size(), 2u);               // per triangle
+  EXPECT_EQ(m->meshes[0].uvs[0][1], (TexCoord{3, 3}));  // the first triangle is (0, 2, 1)
   EXPECT_TRUE(m->meshes[3].uvs.empty());
   // An upload carries the buffer and the image file, not the data URI.
   auto side = ModelSideFiles(path);
@@ -466,6 +467,42 @@ TEST(ModelLoader, MissingAndUndecodableImagesAreRefusedNamingThem) {
   EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(bad.status().message().find("images[0]: not a PNG or JPEG image"), std::string::npos)
       << bad.status();
+}
+
+// An OBJ's map_Kd and map_Ke: images beside it (named with Windows
+// backslashes, as exporters write), OBJ's v flipped to glTF's, and map_Kd
+// tinting Kd alone.
+TEST(ModelLoader, ObjMapsReadTheirImagesAndFlipV) {
+  ScratchDir dir;
+  std::filesystem::create_directory(dir.path() + "/tex");
+  ASSERT_TRUE(WriteImage(Image(4, 2), dir.path() + "/tex/kd.png").ok());
+  ASSERT_TRUE(WriteImage(Image(2, 2), dir.path() + "/tex/ke.png").ok());
+  dir.Write("m.mtl",
+            "newmtl a\nKd 1 0.5 0.25\nKs 0.2 0.2 0.2\nillum 3\nmap_Kd -s 1 1 1 tex\\kd.png\n"
+            "newmtl b\nKe 1 1 1\nmap_Ke tex/ke.png\nmap_Kd tex\\kd.png\n");
+  dir.Write("m.obj",
+            "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
+            "usemtl a\nf 1/1 2/2 3/3 4/4\nusemtl b\nf 1/1 3/3 4\n");
+  auto m = Load(dir.path() + "/m.obj");
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->textures.size(), 2u);  // kd.png read once for both materials
+  EXPECT_EQ(m->materials[0].base_map, m->materials[1].base_map);
+  EXPECT_TRUE(m->materials[0].base_map_diffuse_only);
+  EXPECT_EQ(m->textures[m->materials[0].base_map]->width, 4u);
+  EXPECT_EQ(m->textures[m->materials[1].emission_map]->width, 2u);
+  ASSERT_EQ(m->meshes[0].uvs.size(), 3u);
+  EXPECT_EQ(m->meshes[0].uvs[0][1], (TexCoord{1, 1}));  // vt 1 0: v flipped
+  EXPECT_EQ(m->meshes[0].uvs[1][2], (TexCoord{0, 0}));  // vt 0 1
+  EXPECT_TRUE(std::isnan(m->meshes[0].uvs[2][2][0]));   // `4` has no vt
+  auto side = ModelSideFiles(dir.path() + "/m.obj");
+  ASSERT_TRUE(side.ok()) << side.status();
+  EXPECT_EQ(*side, (std::vector<std::string>{"m.mtl", "tex/kd.png", "tex/ke.png"}));
+  std::filesystem::remove(dir.path() + "/tex/ke.png");
+  auto missing = Load(dir.path() + "/m.obj");
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.status().message().find("material 'b': missing image file 'tex/ke.png'"),
+            std::string::npos)
+      << missing.status();
 }
 
 }  // namespace
