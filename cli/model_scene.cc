@@ -35,9 +35,13 @@ absl::StatusOr<ModelScene> ModelSceneJson(const std::string& path, int width, in
   const std::filesystem::path file(path);
   const std::string dir = file.parent_path().string();
   TR_ASSIGN_OR_RETURN(
-      Model model, LoadModel(path, [&dir](const std::string& name) -> absl::StatusOr<std::string> {
-        return (std::filesystem::path(dir) / name).string();
-      }));
+      Model model,
+      LoadModel(
+          path,
+          [&dir](const std::string& name) -> absl::StatusOr<std::string> {
+            return (std::filesystem::path(dir) / name).string();
+          },
+          ModelReadOptions{.maps = false}));  // framing needs no image: the scene reads them
   const Box bounds = ModelBounds(model);
   if (bounds.Empty())
     return absl::InvalidArgumentError(absl::StrCat(path, ": the model has no triangles to render"));
@@ -99,7 +103,7 @@ absl::StatusOr<ModelScene> ModelSceneJson(const std::string& path, int width, in
   const bool obj = absl::EndsWith(absl::AsciiStrToLower(path), ".obj");
   scene["objects"] =
       Json::array({{{"type", obj ? "obj" : "gltf"}, {"file", file.filename().string()}}});
-  return ModelScene{scene.dump(2), std::move(model.dropped)};
+  return ModelScene{scene.dump(2)};
 }
 
 }  // namespace treeray

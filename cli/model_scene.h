@@ -19,9 +19,10 @@ inline constexpr int kModelImageWidth = 640;
 inline constexpr double kDefaultLightColor = 1.0;
 inline constexpr double kDefaultAmbient = 0.1;
 
+// What the scene leaves out of the model is said by the scene loader's
+// notes (Scene::notes), when the scene is read.
 struct ModelScene {
   std::string json;
-  std::vector<std::string> dropped;  // what of the file is left out (common/model_loader.h)
 };
 
 // The scene JSON for the model at `path` (its file name relative to the

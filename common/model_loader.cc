@@ -391,8 +391,8 @@ absl::Status DecodeTextureInto(const std::string& path, const std::string& at,
 class GltfReader {
  public:
   GltfReader(const std::string& path, const tinygltf::Model& m, const SideFileResolver& resolve,
-             Model& out)
-      : path_(path), m_(m), resolve_(resolve), out_(out) {}
+             const ModelReadOptions& options, Model& out)
+      : path_(path), m_(m), resolve_(resolve), options_(options), out_(out) {}
 
   absl::Status Read() {
     TR_RETURN_IF_ERROR(CheckExtensions());
@@ -541,7 +541,7 @@ class GltfReader {
   // not read, which is said).
   template <typename Info>
   absl::StatusOr<uint32_t> MapTexture(const Info& info, const std::string& at) {
-    if (info.index < 0) return kNoTexture;
+    if (info.index < 0 || !options_.maps) return kNoTexture;
     if (info.texCoord != 0) {
       out_.dropped.push_back(
           absl::StrCat(at, ": TEXCOORD_", info.texCoord, " (only TEXCOORD_0 is read)"));
@@ -1089,6 +1089,7 @@ class GltfReader {
   const std::string& path_;
   const tinygltf::Model& m_;
   const SideFileResolver& resolve_;
+  const ModelReadOptions& options_;
   Model& out_;
   // glTF texture index -> Model::textures index, for those read so far.
   std::map<int, uint32_t> texture_of_;
@@ -1099,7 +1100,8 @@ class GltfReader {
   int64_t default_material_ = -1;
 };
 
-absl::StatusOr<Model> LoadGltf(const std::string& path, const SideFileResolver& resolve) {
+absl::StatusOr<Model> LoadGltf(const std::string& path, const SideFileResolver& resolve,
+                               const ModelReadOptions& options) {
   TR_ASSIGN_OR_RETURN(std::string bytes, ReadWhole(path));
   TR_ASSIGN_OR_RETURN(std::string json_text, GltfJsonText(path, bytes));
   GltfFiles files;
@@ -1138,12 +1140,13 @@ absl::StatusOr<Model> LoadGltf(const std::string& path, const SideFileResolver& 
                      absl::StrCat("malformed glTF: ", what.empty() ? "unreadable" : what));
   }
   Model out;
-  GltfReader reader(path, m, resolve, out);
+  GltfReader reader(path, m, resolve, options, out);
   TR_RETURN_IF_ERROR(reader.Read());
   return out;
 }
 
-absl::StatusOr<Model> LoadObjModel(const std::string& path, const SideFileResolver& resolve) {
+absl::StatusOr<Model> LoadObjModel(const std::string& path, const SideFileResolver& resolve,
+                                   const ModelReadOptions& options) {
   ObjMaterials mtl;
   TR_ASSIGN_OR_RETURN(MeshData mesh, LoadObjWithMaterials(path, resolve, mtl));
   Model out;
@@ -1166,7 +1169,7 @@ absl::StatusOr<Model> LoadObjModel(const std::string& path, const SideFileResolv
     // MTL's default is to repeat.
     for (const auto& [file, map] : {std::pair{&m.map_kd, &out.materials.back().base_map},
                                     std::pair{&m.map_ke, &out.materials.back().emission_map}}) {
-      if (file->empty()) continue;
+      if (file->empty() || !options.maps) continue;
       const std::string at = absl::StrCat("material '", m.name, "'");
       if (auto it = texture_of.find(*file); it != texture_of.end()) {
         *map = it->second;
@@ -1204,11 +1207,12 @@ bool IsModelFile(const std::string& name) {
          absl::EndsWith(lower, ".obj");
 }
 
-absl::StatusOr<Model> LoadModel(const std::string& path, const SideFileResolver& resolve) {
+absl::StatusOr<Model> LoadModel(const std::string& path, const SideFileResolver& resolve,
+                                const ModelReadOptions& options) {
   const std::string lower = absl::AsciiStrToLower(path);
-  if (absl::EndsWith(lower, ".obj")) return LoadObjModel(path, resolve);
+  if (absl::EndsWith(lower, ".obj")) return LoadObjModel(path, resolve, options);
   if (absl::EndsWith(lower, ".gltf") || absl::EndsWith(lower, ".glb"))
-    return LoadGltf(path, resolve);
+    return LoadGltf(path, resolve, options);
   return absl::InvalidArgumentError(
       absl::StrCat(path, ": unsupported model format (expected .gltf, .glb or .obj)"));
 }

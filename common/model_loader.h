@@ -67,7 +67,14 @@ bool IsModelFile(const std::string& name);
 // Reads the model at `path`; side files through `resolve`, by the names
 // the model gives them (a "mesh" object's OBJ is read without its MTL, by
 // common/mesh_loader.h).
-absl::StatusOr<Model> LoadModel(const std::string& path, const SideFileResolver& resolve);
+// `maps` false: the materials' maps are not read (no image decoded, no
+// texture coordinate), for a caller that needs only the model's shape,
+// camera and lights (cli/model_scene.h frames a model so).
+struct ModelReadOptions {
+  bool maps = true;
+};
+absl::StatusOr<Model> LoadModel(const std::string& path, const SideFileResolver& resolve,
+                                const ModelReadOptions& options = {});
 
 // The side files a model names (a .gltf's buffers that are not data URIs
 // and the image files of the maps its materials use, an OBJ's `mtllib`

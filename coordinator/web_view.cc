@@ -144,7 +144,8 @@ std::string TreeJson(const wire::ClusterStatus& status, const Activity& activity
          {"fill", s.fill()},
          {"health", s.health()},
          {"rays_handled", s.rays_handled()},
-         {"resident_mb", static_cast<double>(s.resident_bytes()) / 1048576.0}});
+         {"resident_mb", static_cast<double>(s.resident_bytes()) / 1048576.0},
+         {"texture_bytes", s.texture_bytes()}});
   j["slots"] = std::move(slots);
   nlohmann::json links = nlohmann::json::array();
   if (activity.last) {
@@ -185,6 +186,10 @@ std::string CoordinatorMetrics(const wire::ClusterStatus& status, const Activity
   for (const wire::SlotHealth& s : status.slots())
     m.Add("treeray_slot_resident_bytes", "gauge", "Resident set of each slot's daemon.",
           static_cast<double>(s.resident_bytes()), {{"slot", std::to_string(s.slot())}});
+  for (const wire::SlotHealth& s : status.slots())
+    m.Add("treeray_slot_texture_bytes", "gauge",
+          "Bytes of texture each slot holds: only what its elements use.",
+          static_cast<double>(s.texture_bytes()), {{"slot", std::to_string(s.slot())}});
   for (const wire::SlotHealth& s : status.slots())
     m.Add("treeray_slot_up", "gauge", "1 when the slot's node answers and is healthy.",
           s.health() == "ok" ? 1 : 0, {{"slot", std::to_string(s.slot())}});

@@ -39,6 +39,9 @@ std::string NodeMetrics::Text(const Gauges& now) const {
         static_cast<double>(now.capacity), {{"slot", slot}});
   m.Add("treeray_node_store_bytes", "gauge", "Bytes of the slot's element store.",
         static_cast<double>(now.store_bytes), {{"slot", slot}});
+  m.Add("treeray_node_texture_bytes", "gauge",
+        "Bytes of the textures the slot holds (those its elements use).",
+        static_cast<double>(now.texture_bytes), {{"slot", slot}});
   m.Add("treeray_process_resident_bytes", "gauge", "Resident set of the daemon.",
         static_cast<double>(now.memory.resident_bytes));
   m.Add("treeray_process_peak_resident_bytes", "gauge", "Peak resident set of the daemon.",

@@ -37,6 +37,7 @@ class NodeMetrics {
     uint64_t elements = 0;
     uint64_t capacity = 0;
     uint64_t store_bytes = 0;
+    uint64_t texture_bytes = 0;  // of the textures the slot holds
     uint64_t rays_handled = 0;
     ProcessMemory memory;
   };

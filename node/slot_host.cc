@@ -347,6 +347,7 @@ NodeMetrics::Gauges SlotHost::Gauges() {
     }
   }
   g.rays_handled = rays_handled_.load();
+  g.texture_bytes = textures_.bytes();
   g.memory = RecentProcessMemory();
   return g;
 }
