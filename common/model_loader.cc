@@ -386,6 +386,17 @@ absl::Status DecodeTextureInto(const std::string& path, const std::string& at,
   return CheckTexture(t, absl::StrCat(path, ": ", at));
 }
 
+// Fails when `next` would take the model's textures past kMaxSceneTextureBytes.
+absl::Status CheckTextureBytes(const std::string& path, const std::string& at,
+                               const TextureSet& held, const Texture& next) {
+  uint64_t bytes = next.bytes();
+  for (const auto& t : held) bytes += t->bytes();
+  if (bytes > kMaxSceneTextureBytes)
+    return FileError(path, at,
+                     absl::StrCat("textures of more than ", kMaxSceneTextureBytes, " bytes"));
+  return absl::OkStatus();
+}
+
 // Reads one glTF file: the checks tinygltf leaves to its caller, and the
 // walk of the node graph.
 class GltfReader {
@@ -555,6 +566,7 @@ class GltfReader {
                                     " textures)"));
     if (auto it = texture_of_.find(info.index); it != texture_of_.end()) return it->second;
     TR_ASSIGN_OR_RETURN(Texture t, TextureAt(info.index));
+    TR_RETURN_IF_ERROR(CheckTextureBytes(path_, at, out_.textures, t));
     const auto k = static_cast<uint32_t>(out_.textures.size());
     out_.textures.push_back(std::make_shared<const Texture>(std::move(t)));
     texture_of_[info.index] = k;
@@ -1179,6 +1191,7 @@ absl::StatusOr<Model> LoadObjModel(const std::string& path, const SideFileResolv
       t.name = absl::StrCat(std::filesystem::path(path).filename().string(), "#", *file);
       TR_ASSIGN_OR_RETURN(const std::string bytes, ReadImageFile(path, at, *file, resolve));
       TR_RETURN_IF_ERROR(DecodeTextureInto(path, at, bytes, t));
+      TR_RETURN_IF_ERROR(CheckTextureBytes(path, at, out.textures, t));
       *map = static_cast<uint32_t>(out.textures.size());
       texture_of[*file] = *map;
       out.textures.push_back(std::make_shared<const Texture>(std::move(t)));

@@ -554,6 +554,9 @@ class ObjectsReader {
   ElementSink& sink_;
   const bool keep_objects_;
   absl::flat_hash_map<std::string, size_t> names_;
+  // Each model file's textures, where they start in Scene::textures: the
+  // same model placed again shares them (checked texel for texel).
+  absl::flat_hash_map<std::string, uint32_t> model_textures_;
   uint64_t elements_ = 0, objects_ = 0, degenerate_dropped_ = 0;
 };
 
@@ -703,14 +706,34 @@ absl::Status ObjectsReader::AddModel(const ObjectReader& r, const std::string& t
   for (const std::string& d : model->dropped)
     s_.notes.push_back(absl::StrCat(r.PathOf("file"), " (", file, "): ", d));
   const MaterialId first_material = static_cast<MaterialId>(s_.materials.size());
-  const auto first_texture = static_cast<uint32_t>(s_.textures.size());
+  auto first_texture = static_cast<uint32_t>(s_.textures.size());
+  bool shared = false;
+  if (auto it = model_textures_.find(*resolved);
+      it != model_textures_.end() && it->second + model->textures.size() <= s_.textures.size()) {
+    shared = true;
+    for (size_t k = 0; k < model->textures.size() && shared; ++k) {
+      const Texture &a = *s_.textures[it->second + k], &b = *model->textures[k];
+      shared = a.width == b.width && a.height == b.height && a.wrap_u == b.wrap_u &&
+               a.wrap_v == b.wrap_v && a.texels == b.texels;
+    }
+    if (shared) first_texture = it->second;
+  }
+  if (!shared && !model->textures.empty()) model_textures_[*resolved] = first_texture;
   for (Material& m : model->materials) {
     m.name = absl::StrCat(file, "#", m.name);
     for (uint32_t* map : {&m.base_map, &m.emission_map})
       if (*map != kNoTexture) *map += first_texture;
     s_.materials.push_back(std::move(m));
   }
-  for (std::shared_ptr<const Texture>& t : model->textures) s_.textures.push_back(std::move(t));
+  if (!shared) {
+    uint64_t texture_bytes = 0;
+    for (const auto& t : s_.textures) texture_bytes += t->bytes();
+    for (const auto& t : model->textures) texture_bytes += t->bytes();
+    if (texture_bytes > kMaxSceneTextureBytes)
+      return PathError(r.PathOf("file"), absl::StrCat("the scene's textures take more than ",
+                                                      kMaxSceneTextureBytes, " bytes"));
+    for (std::shared_ptr<const Texture>& t : model->textures) s_.textures.push_back(std::move(t));
+  }
   for (const ModelInstance& inst : model->instances) {
     const ModelMesh& mesh = model->meshes[inst.mesh];
     const glm::dmat4 m = xf * inst.transform;

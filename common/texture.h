@@ -19,6 +19,10 @@ inline constexpr uint32_t kNoTexture = 0xFFFFFFFFu;
 // The most texels a texture may have (8192 x 8192): an image header that
 // claims more is refused before its pixels are allocated.
 inline constexpr uint64_t kMaxTextureTexels = uint64_t{1} << 26;
+// The most bytes of texels a scene's textures may take together (the
+// coordinator holds them all): a file of many large images is refused
+// once it passes this, not when memory runs out.
+inline constexpr uint64_t kMaxSceneTextureBytes = uint64_t{1} << 30;
 
 // glTF's sampler wrap modes (OpenGL's values there).
 enum class TextureWrap : uint8_t { kRepeat, kClampToEdge, kMirroredRepeat };

@@ -437,10 +437,10 @@ TEST(ModelLoader, AModelsTexturesJoinTheScenesAndItsTrianglesCarryTheirUvs) {
                       {"type": "gltf", "file": "meshes/tiles.gltf", "transform": [1, 0, 0, 9, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]}]})",
       ::treeray::testing::SceneDir());
   ASSERT_TRUE(scene.ok()) << scene.status();
-  ASSERT_EQ(scene->textures.size(), 6u);
-  // The second model's maps name its own copies of the textures.
+  // The same model placed twice shares its textures: held once.
+  ASSERT_EQ(scene->textures.size(), 3u);
   const Material& second_floor = scene->materials[1 + 4];
-  EXPECT_EQ(second_floor.base_map, 3u);
+  EXPECT_EQ(second_floor.base_map, scene->materials[1].base_map);
   const Element floor = scene->elements[0];
   ASSERT_TRUE(floor.has_uv);
   EXPECT_EQ(floor.uv[0], (TexCoord{0, 0}));
