@@ -22,6 +22,15 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       if (mesh.material.size() != mesh.data.triangles.size()) __builtin_trap();
       for (uint32_t k : mesh.material)
         if (k != treeray::kNoModelMaterial && k >= m->materials.size()) __builtin_trap();
+      if (!mesh.uvs.empty() && mesh.uvs.size() != mesh.data.triangles.size()) __builtin_trap();
     }
+  if (m.ok()) {
+    // Every map names a texture of the model, each of the size it says.
+    for (const treeray::Material& mat : m->materials)
+      for (uint32_t t : {mat.base_map, mat.emission_map})
+        if (t != treeray::kNoTexture && t >= m->textures.size()) __builtin_trap();
+    for (const auto& t : m->textures)
+      if (!t || !treeray::CheckTexture(*t, "fuzz").ok()) __builtin_trap();
+  }
   return 0;
 }

@@ -216,6 +216,21 @@ TEST(NodeHost, BadElementsAreRejectedNamingSlotAndElement) {
   EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << st.error_message();
 }
 
+// Frame 1 of `scene` on a tree of one slot whose C box is `box`.
+wire::FrameSetup OneSlotFrame(const Scene& scene, const Box& box) {
+  FrameSettings settings;
+  settings.image = scene.image;
+  settings.camera = scene.camera;
+  settings.render = scene.render;
+  wire::FrameSetup setup;
+  setup.set_frame(1);
+  ToWire(settings, *setup.mutable_settings());
+  setup.set_camera_slot(1);
+  ToWire(box, *setup.add_c_boxes());
+  setup.set_element_count(static_cast<uint32_t>(scene.elements.size()));
+  return setup;
+}
+
 // A raw client sending textures: only what the slot's elements use and it
 // lacks is taken, in order and of the size it says, and a frame cannot
 // start while one it uses is missing.
@@ -246,16 +261,7 @@ TEST(NodeHost, TexturesAreTakenOnlyAsTheSlotNeedsThem) {
   wire::PlaceReply placed;
   ASSERT_TRUE(Place(*stubs[0], w.Take(), &placed).ok());
   auto start_frame = [&] {
-    FrameSettings settings;
-    settings.image = scene->image;
-    settings.camera = scene->camera;
-    settings.render = scene->render;
-    wire::FrameSetup setup;
-    setup.set_frame(1);
-    ToWire(settings, *setup.mutable_settings());
-    setup.set_camera_slot(1);
-    ToWire(scene->Bounds(), *setup.add_c_boxes());
-    setup.set_element_count(static_cast<uint32_t>(scene->elements.size()));
+    const wire::FrameSetup setup = OneSlotFrame(*scene, scene->Bounds());
     grpc::ClientContext ctx;
     AddClusterKey(ctx, kKey);
     wire::Empty empty;
@@ -351,16 +357,7 @@ TEST(NodeHost, AFrameSetupWithBadIssueSharesIsRefused) {
   w.Add(0, scene->elements[0]);
   wire::PlaceReply reply;
   ASSERT_TRUE(Place(*stub, w.Take(), &reply).ok());
-  FrameSettings settings;
-  settings.image = scene->image;
-  settings.camera = scene->camera;
-  settings.render = scene->render;
-  wire::FrameSetup setup;
-  setup.set_frame(1);
-  ToWire(settings, *setup.mutable_settings());
-  setup.set_camera_slot(1);
-  ToWire(PaddedBox(scene->elements[0].Bounds()), *setup.add_c_boxes());
-  setup.set_element_count(1);
+  const wire::FrameSetup setup = OneSlotFrame(*scene, PaddedBox(scene->elements[0].Bounds()));
   auto start = [&](std::vector<double> shares) {
     wire::FrameSetup s = setup;
     for (double x : shares) s.add_issue_shares(x);
