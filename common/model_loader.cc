@@ -416,10 +416,7 @@ class GltfReader {
     std::vector<int> roots;
     if (!m_.scenes.empty()) {
       const int scene = m_.defaultScene >= 0 ? m_.defaultScene : 0;
-      if (static_cast<size_t>(scene) >= m_.scenes.size())
-        return FileError(
-            path_, "scene",
-            absl::StrCat("scene ", scene, " out of range (", m_.scenes.size(), " scenes)"));
+      TR_RETURN_IF_ERROR(InRange(scene, m_.scenes.size(), "scene", "scene", "scenes"));
       roots = m_.scenes[static_cast<size_t>(scene)].nodes;
       root_path_ = absl::StrCat("scenes[", scene, "].nodes");
     } else {
@@ -439,6 +436,15 @@ class GltfReader {
   }
 
  private:
+  // OK when 0 <= index < count; else "<what> <index> out of range (<count>
+  // <plural>)" at `at`.
+  absl::Status InRange(int64_t index, size_t count, const std::string& at, const char* what,
+                       const char* plural) const {
+    if (index >= 0 && static_cast<uint64_t>(index) < count) return absl::OkStatus();
+    return FileError(path_, at,
+                     absl::StrCat(what, " ", index, " out of range (", count, " ", plural, ")"));
+  }
+
   absl::Status CheckExtensions() {
     for (size_t i = 0; i < m_.extensionsRequired.size(); ++i)
       if (!ExtensionRead(m_.extensionsRequired[i]))
@@ -560,10 +566,8 @@ class GltfReader {
     }
     if (info.extensions.contains("KHR_texture_transform"))
       out_.dropped.push_back(at + ": KHR_texture_transform");
-    if (static_cast<size_t>(info.index) >= m_.textures.size())
-      return FileError(path_, at + ".index",
-                       absl::StrCat("texture ", info.index, " out of range (", m_.textures.size(),
-                                    " textures)"));
+    TR_RETURN_IF_ERROR(
+        InRange(info.index, m_.textures.size(), at + ".index", "texture", "textures"));
     if (auto it = texture_of_.find(info.index); it != texture_of_.end()) return it->second;
     TR_ASSIGN_OR_RETURN(Texture t, TextureAt(info.index));
     TR_RETURN_IF_ERROR(CheckTextureBytes(path_, at, out_.textures, t));
@@ -577,17 +581,12 @@ class GltfReader {
   absl::StatusOr<Texture> TextureAt(int ti) {
     const tinygltf::Texture& gt = m_.textures[static_cast<size_t>(ti)];
     const std::string at = absl::StrCat("textures[", ti, "]");
-    if (gt.source < 0 || static_cast<size_t>(gt.source) >= m_.images.size())
-      return FileError(
-          path_, at + ".source",
-          absl::StrCat("image ", gt.source, " out of range (", m_.images.size(), " images)"));
+    TR_RETURN_IF_ERROR(InRange(gt.source, m_.images.size(), at + ".source", "image", "images"));
     Texture t;
     t.name = absl::StrCat(std::filesystem::path(path_).filename().string(), "#", at);
     if (gt.sampler >= 0) {
-      if (static_cast<size_t>(gt.sampler) >= m_.samplers.size())
-        return FileError(path_, at + ".sampler",
-                         absl::StrCat("sampler ", gt.sampler, " out of range (", m_.samplers.size(),
-                                      " samplers)"));
+      TR_RETURN_IF_ERROR(
+          InRange(gt.sampler, m_.samplers.size(), at + ".sampler", "sampler", "samplers"));
       const tinygltf::Sampler& s = m_.samplers[static_cast<size_t>(gt.sampler)];
       const std::string s_at = absl::StrCat("samplers[", gt.sampler, "]");
       TR_ASSIGN_OR_RETURN(t.wrap_u, WrapOf(s.wrapS, s_at + ".wrapS"));
@@ -652,9 +651,7 @@ class GltfReader {
   }
 
   absl::Status Visit(int index, const glm::dmat4& parent, const std::string& at) {
-    if (index < 0 || static_cast<size_t>(index) >= m_.nodes.size())
-      return FileError(path_, at,
-                       absl::StrCat("node ", index, " out of range (", m_.nodes.size(), " nodes)"));
+    TR_RETURN_IF_ERROR(InRange(index, m_.nodes.size(), at, "node", "nodes"));
     const size_t i = static_cast<size_t>(index);
     if (on_path_[i])
       return FileError(path_, absl::StrCat("nodes[", i, "]"),
@@ -671,10 +668,7 @@ class GltfReader {
     if (n.camera >= 0) TR_RETURN_IF_ERROR(TakeCamera(n, world, here));
     TR_RETURN_IF_ERROR(TakeLight(n, world, here));
     if (n.mesh >= 0) {
-      if (static_cast<size_t>(n.mesh) >= m_.meshes.size())
-        return FileError(
-            path_, here + ".mesh",
-            absl::StrCat("mesh ", n.mesh, " out of range (", m_.meshes.size(), " meshes)"));
+      TR_RETURN_IF_ERROR(InRange(n.mesh, m_.meshes.size(), here + ".mesh", "mesh", "meshes"));
       TR_RETURN_IF_ERROR(ReadMesh(static_cast<size_t>(n.mesh)));
       if (glm::determinant(glm::dmat3(world)) == 0)
         return FileError(path_, here, "transform has a zero determinant");
@@ -690,10 +684,7 @@ class GltfReader {
 
   absl::Status TakeCamera(const tinygltf::Node& n, const glm::dmat4& world, const std::string& at) {
     if (out_.camera) return absl::OkStatus();
-    if (static_cast<size_t>(n.camera) >= m_.cameras.size())
-      return FileError(
-          path_, at + ".camera",
-          absl::StrCat("camera ", n.camera, " out of range (", m_.cameras.size(), " cameras)"));
+    TR_RETURN_IF_ERROR(InRange(n.camera, m_.cameras.size(), at + ".camera", "camera", "cameras"));
     const tinygltf::Camera& c = m_.cameras[static_cast<size_t>(n.camera)];
     const std::string where = absl::StrCat("cameras[", n.camera, "]");
     if (c.type != "perspective") {
@@ -802,16 +793,12 @@ class GltfReader {
 
   absl::StatusOr<View> BufferSlice(int view_index, size_t offset, size_t stride_default,
                                    size_t count, size_t element_bytes, const std::string& at) {
-    if (view_index < 0 || static_cast<size_t>(view_index) >= m_.bufferViews.size())
-      return FileError(path_, at,
-                       absl::StrCat("bufferView ", view_index, " out of range (",
-                                    m_.bufferViews.size(), " buffer views)"));
+    TR_RETURN_IF_ERROR(
+        InRange(view_index, m_.bufferViews.size(), at, "bufferView", "buffer views"));
     const tinygltf::BufferView& bv = m_.bufferViews[static_cast<size_t>(view_index)];
     const std::string bv_at = absl::StrCat("bufferViews[", view_index, "]");
-    if (bv.buffer < 0 || static_cast<size_t>(bv.buffer) >= m_.buffers.size())
-      return FileError(
-          path_, bv_at + ".buffer",
-          absl::StrCat("buffer ", bv.buffer, " out of range (", m_.buffers.size(), " buffers)"));
+    TR_RETURN_IF_ERROR(
+        InRange(bv.buffer, m_.buffers.size(), bv_at + ".buffer", "buffer", "buffers"));
     const tinygltf::Buffer& b = m_.buffers[static_cast<size_t>(bv.buffer)];
     if (bv.byteOffset > b.data.size() || bv.byteLength > b.data.size() - bv.byteOffset)
       return FileError(
@@ -870,10 +857,7 @@ class GltfReader {
   // Accessor `index` as `components` numbers per element, with its sparse
   // substitutions; `want_type` its glTF type.
   absl::StatusOr<std::vector<double>> Numbers(int index, int want_type, const std::string& at) {
-    if (index < 0 || static_cast<size_t>(index) >= m_.accessors.size())
-      return FileError(
-          path_, at,
-          absl::StrCat("accessor ", index, " out of range (", m_.accessors.size(), " accessors)"));
+    TR_RETURN_IF_ERROR(InRange(index, m_.accessors.size(), at, "accessor", "accessors"));
     const tinygltf::Accessor& a = m_.accessors[static_cast<size_t>(index)];
     const std::string a_at = absl::StrCat("accessors[", index, "]");
     if (a.type != want_type)
@@ -1066,10 +1050,8 @@ class GltfReader {
       }
       uint32_t material;
       if (p.material >= 0) {
-        if (static_cast<size_t>(p.material) >= m_.materials.size())
-          return FileError(path_, at + ".material",
-                           absl::StrCat("material ", p.material, " out of range (",
-                                        m_.materials.size(), " materials)"));
+        TR_RETURN_IF_ERROR(
+            InRange(p.material, m_.materials.size(), at + ".material", "material", "materials"));
         material = static_cast<uint32_t>(p.material);
       } else {
         material = DefaultMaterial();
