@@ -108,7 +108,12 @@ for w in "${which[@]}"; do
       # the gRPC-heavy tests leaks are checked by hand (detect_leaks=1),
       # not in CI; address and undefined-behaviour errors still fail them.
       export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1
-      run_gtest build-asan node_test render_test cluster_test
+      # The two 100k-triangle dragons' layout tests run the bunny's code
+      # paths at eight times its triangles (a minute here under ASan): they
+      # run in CTest, so that the whole of .ci/run stays within its hour.
+      run_gtest build-asan node_test \
+        "render_test:-Scenes/LayoutTest.*/stanford_dragon:Scenes/LayoutTest.*/xyzrgb_dragon" \
+        cluster_test
       unset ASAN_OPTIONS UBSAN_OPTIONS
       ;;
     tsan)
