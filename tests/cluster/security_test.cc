@@ -455,6 +455,23 @@ std::vector<std::pair<std::string, grpc::StatusCode>> CallEveryNodeMethod(
     w->WritesDone();
     out.emplace_back("Exchange", w->Finish().error_code());
   }
+  unary("NeedTextures", [&](grpc::ClientContext& c) {
+    wire::TextureNeeds needs;
+    return stub->NeedTextures(&c, wire::TextureQuery(), &needs);
+  });
+  {
+    grpc::ClientContext ctx;
+    context(ctx);
+    wire::TextureNeeds needs;
+    auto w = stub->PutTextures(&ctx, &needs);
+    wire::TextureChunk chunk;  // one texel of texture 0
+    chunk.set_width(1);
+    chunk.set_height(1);
+    chunk.set_texels(std::string(3, '\x7f'));
+    w->Write(chunk);
+    w->WritesDone();
+    out.emplace_back("PutTextures", w->Finish().error_code());
+  }
   return out;
 }
 
@@ -492,7 +509,7 @@ TEST(ClusterSecurity, NodePortsAskForTheTokenAndTheCoordinatorsKey) {
   // it out, goes through.
   for (const auto& [method, code] : CallEveryNodeMethod(cluster.node_address(2), token)) {
     if (method == "Configure" || method == "Place" || method == "TakeCopies" ||
-        method == "ReadSet") {
+        method == "ReadSet" || method == "NeedTextures" || method == "PutTextures") {
       EXPECT_EQ(code, grpc::StatusCode::PERMISSION_DENIED) << method;
     }
     EXPECT_NE(code, grpc::StatusCode::UNAUTHENTICATED) << method;
