@@ -83,7 +83,11 @@ if(TREERAY_SANITIZE MATCHES "thread" AND TREERAY_ABSL_SOURCE)
   add_library(treeray_tsan_absl_sync STATIC ${sync}/barrier.cc ${sync}/blocking_counter.cc
     ${sync}/internal/create_thread_identity.cc ${sync}/internal/per_thread_sem.cc ${sync}/internal/waiter.cc
     ${sync}/internal/graphcycles.cc ${sync}/notification.cc ${sync}/mutex.cc
-    ${TREERAY_ABSL_SOURCE}/absl/base/internal/spinlock.cc)
+    tests/tsan/spinlock_for_mixed_callers.cc)
+  # The wrapper includes spinlock.cc by its full path: that tree's headers
+  # must not stand in for Debian's installed (patched) ones.
+  set_source_files_properties(tests/tsan/spinlock_for_mixed_callers.cc PROPERTIES
+    COMPILE_DEFINITIONS "TREERAY_ABSL_SPINLOCK_CC=\"${TREERAY_ABSL_SOURCE}/absl/base/internal/spinlock.cc\"")
   # What that code calls in the rest of Abseil comes after it on a link line.
   target_link_libraries(treeray_tsan_absl_sync PUBLIC absl::base absl::spinlock_wait absl::raw_logging_internal
     absl::malloc_internal absl::stacktrace absl::symbolize absl::time absl::int128)

@@ -50,12 +50,11 @@ run_gtest() {  # DIR TEST[:FILTER]...: each test binary, its failures shown
       # repeat is shown in full and counted, not fatal: gRPC's core is
       # Debian's uninstrumented build, and its hand-offs are invisible to
       # TSan (.ci/tsan.supp), so a rare interleaving inside it can be
-      # flagged. So can TSan's own runtime: Debian's uninstrumented
-      # libabsl_time, called by gRPC as a daemon shuts its server down,
-      # takes a SpinLock of our instrumented Abseil and now and then trips
-      # "ThreadSanitizer: CHECK failed: ... ignore_sync" (both CI failures
-      # of 2026-12-21/22, in LocalCluster::Stop). A failure with no
-      # report, or one that repeats, fails.
+      # flagged. (TSan's own "CHECK failed: ... ignore_sync", which struck
+      # daemons in every CI run from 2026-12-21 to 12-24 and failed the
+      # one of 12-24 through three reruns, came from Debian's Abseil
+      # calling our SpinLock's slow path: tests/tsan/ says why it is gone.)
+      # A failure with no report, or one that repeats, fails.
       # LeakSanitizer's own tracer can crash as the process exits ("Tracer
       # caught signal 11 ... LeakSanitizer has encountered a fatal error",
       # CI of 2026-12-22, after every test of common_test had passed): no
@@ -74,8 +73,7 @@ run_gtest() {  # DIR TEST[:FILTER]...: each test binary, its failures shown
         fi
       elif [ "$dir" = build-tsan ] && [ -n "$failed" ] &&
          grep -qE "WARNING: ThreadSanitizer|ThreadSanitizer: CHECK failed" "$dir/$t.log" &&
-         # Up to three reruns: TSan's own runtime CHECK (two Abseil copies
-         # in the daemons) has struck a first rerun too.
+         # Up to three reruns of the failed tests.
          { "$dir/bin/$t" --gtest_brief=1 --gtest_filter="$failed" > "$dir/$t.rerun.log" 2>&1 ||
            "$dir/bin/$t" --gtest_brief=1 --gtest_filter="$failed" > "$dir/$t.rerun.log" 2>&1 ||
            "$dir/bin/$t" --gtest_brief=1 --gtest_filter="$failed" > "$dir/$t.rerun.log" 2>&1; }; then
