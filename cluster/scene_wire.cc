@@ -182,7 +182,25 @@ void ToWire(const Material& m, wire::Material& out) {
   out.set_base_map(m.base_map == kNoTexture ? 0 : m.base_map + 1);
   out.set_emission_map(m.emission_map == kNoTexture ? 0 : m.emission_map + 1);
   out.set_base_map_diffuse_only(m.base_map_diffuse_only);
+  for (const auto& [x, to] : {std::pair{&m.base_uv, out.mutable_base_uv()},
+                              std::pair{&m.emission_uv, out.mutable_emission_uv()}})
+    if (!x->identity()) to->Add(x->m.begin(), x->m.end());
 }
+
+namespace {
+absl::StatusOr<UvTransform> UvFromWire(const google::protobuf::RepeatedField<double>& in,
+                                       const std::string& where) {
+  UvTransform x;
+  if (in.empty()) return x;
+  if (in.size() != 6) return Bad(absl::StrCat(where, ": ", in.size(), " numbers, not 6"));
+  for (int i = 0; i < 6; ++i) {
+    if (!(std::abs(in[i]) <= UvTransform::kLimit))
+      return Bad(absl::StrCat(where, "[", i, "] is not finite or beyond 2^32"));
+    x.m[static_cast<size_t>(i)] = in[i];
+  }
+  return x;
+}
+}  // namespace
 
 absl::StatusOr<Material> FromWire(const wire::Material& in, int index) {
   const std::string where = absl::StrCat("materials[", index, "]");
@@ -201,6 +219,8 @@ absl::StatusOr<Material> FromWire(const wire::Material& in, int index) {
   m.base_map = in.base_map() == 0 ? kNoTexture : in.base_map() - 1;
   m.emission_map = in.emission_map() == 0 ? kNoTexture : in.emission_map() - 1;
   m.base_map_diffuse_only = in.base_map_diffuse_only();
+  TR_ASSIGN_OR_RETURN(m.base_uv, UvFromWire(in.base_uv(), where + ".base_uv"));
+  TR_ASSIGN_OR_RETURN(m.emission_uv, UvFromWire(in.emission_uv(), where + ".emission_uv"));
   return m;
 }
 

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -84,9 +85,7 @@ std::string UriDecoded(const std::string& uri) {
   return out;
 }
 
-// The extensions the reader honours, or may pass over without changing
-// the geometry (KHR_texture_transform only moves textures, which are not
-// read yet).
+// The extensions the reader honours.
 bool ExtensionRead(const std::string& name) {
   static const std::set<std::string> kRead = {
       "KHR_lights_punctual",   "KHR_materials_transmission",
@@ -541,9 +540,15 @@ class GltfReader {
                              "KHR_materials_emissive_strength KHR_materials_unlit",
                              name))
         out_.dropped.push_back(absl::StrCat(at, ": ", name));
-    TR_ASSIGN_OR_RETURN(out.base_map, MapTexture(pbr.baseColorTexture,
-                                                 at + ".pbrMetallicRoughness.baseColorTexture"));
-    TR_ASSIGN_OR_RETURN(out.emission_map, MapTexture(g.emissiveTexture, at + ".emissiveTexture"));
+    TR_ASSIGN_OR_RETURN(
+        const Map base_map,
+        MapTexture(pbr.baseColorTexture, at + ".pbrMetallicRoughness.baseColorTexture"));
+    TR_ASSIGN_OR_RETURN(const Map emission_map,
+                        MapTexture(g.emissiveTexture, at + ".emissiveTexture"));
+    out.base_map = base_map.texture;
+    out.base_uv = base_map.uv;
+    out.emission_map = emission_map.texture;
+    out.emission_uv = emission_map.uv;
     for (const auto& [what, index] :
          {std::pair{"normalTexture", g.normalTexture.index},
           std::pair{"occlusionTexture", g.occlusionTexture.index},
@@ -554,27 +559,80 @@ class GltfReader {
     return out;
   }
 
-  // The Model::textures index of a map (kNoTexture: none, or one that is
-  // not read, which is said).
+  // A material's map: the Model::textures index (kNoTexture: none, or one
+  // that is not read, which is said) and its coordinates' transform.
+  struct Map {
+    uint32_t texture = kNoTexture;
+    UvTransform uv;
+  };
   template <typename Info>
-  absl::StatusOr<uint32_t> MapTexture(const Info& info, const std::string& at) {
-    if (info.index < 0 || !options_.maps) return kNoTexture;
-    if (info.texCoord != 0) {
-      out_.dropped.push_back(
-          absl::StrCat(at, ": TEXCOORD_", info.texCoord, " (only TEXCOORD_0 is read)"));
-      return kNoTexture;
+  absl::StatusOr<Map> MapTexture(const Info& info, const std::string& at) {
+    if (info.index < 0 || !options_.maps) return Map{};
+    Map map;
+    int tex_coord = info.texCoord;
+    if (auto it = info.extensions.find("KHR_texture_transform"); it != info.extensions.end()) {
+      TR_ASSIGN_OR_RETURN(
+          map.uv,
+          TextureTransform(it->second, at + ".extensions.KHR_texture_transform", tex_coord));
     }
-    if (info.extensions.contains("KHR_texture_transform"))
-      out_.dropped.push_back(at + ": KHR_texture_transform");
+    if (tex_coord != 0) {
+      out_.dropped.push_back(
+          absl::StrCat(at, ": TEXCOORD_", tex_coord, " (only TEXCOORD_0 is read)"));
+      return Map{};
+    }
     TR_RETURN_IF_ERROR(
         InRange(info.index, m_.textures.size(), at + ".index", "texture", "textures"));
-    if (auto it = texture_of_.find(info.index); it != texture_of_.end()) return it->second;
+    if (auto it = texture_of_.find(info.index); it != texture_of_.end()) {
+      map.texture = it->second;
+      return map;
+    }
     TR_ASSIGN_OR_RETURN(Texture t, TextureAt(info.index));
     TR_RETURN_IF_ERROR(CheckTextureBytes(path_, at, out_.textures, t));
-    const auto k = static_cast<uint32_t>(out_.textures.size());
+    map.texture = static_cast<uint32_t>(out_.textures.size());
     out_.textures.push_back(std::make_shared<const Texture>(std::move(t)));
-    texture_of_[info.index] = k;
-    return k;
+    texture_of_[info.index] = map.texture;
+    return map;
+  }
+
+  // KHR_texture_transform's offset, rotation and scale as one transform;
+  // its texCoord, where given, replaces the map's in `tex_coord`.
+  absl::StatusOr<UvTransform> TextureTransform(const tinygltf::Value& x, const std::string& at,
+                                               int& tex_coord) {
+    if (!x.IsObject()) return FileError(path_, at, "expected an object");
+    // Offsets and scales are bounded (UvTransform::kLimit), rotations only finite.
+    auto number = [&](const tinygltf::Value& v, const std::string& where,
+                      double limit = UvTransform::kLimit) -> absl::StatusOr<double> {
+      const double d = v.IsNumber() || v.IsInt() ? v.GetNumberAsDouble() : std::nan("");
+      if (!(std::abs(d) <= limit))
+        return FileError(path_, where, "expected a finite number of magnitude at most 2^32");
+      return d;
+    };
+    auto pair = [&](const char* field, double fallback) -> absl::StatusOr<std::array<double, 2>> {
+      if (!x.Has(field)) return std::array<double, 2>{fallback, fallback};
+      const tinygltf::Value& v = x.Get(field);
+      const std::string where = absl::StrCat(at, ".", field);
+      if (!v.IsArray() || v.ArrayLen() != 2) return FileError(path_, where, "expected 2 numbers");
+      std::array<double, 2> out;
+      for (int k = 0; k < 2; ++k) {
+        TR_ASSIGN_OR_RETURN(out[static_cast<size_t>(k)],
+                            number(v.Get(k), absl::StrCat(where, "[", k, "]")));
+      }
+      return out;
+    };
+    TR_ASSIGN_OR_RETURN(const auto offset, pair("offset", 0));
+    TR_ASSIGN_OR_RETURN(const auto scale, pair("scale", 1));
+    double rotation = 0;
+    if (x.Has("rotation")) {
+      TR_ASSIGN_OR_RETURN(rotation, number(x.Get("rotation"), at + ".rotation",
+                                           std::numeric_limits<double>::max()));
+    }
+    if (x.Has("texCoord")) {
+      const tinygltf::Value& v = x.Get("texCoord");
+      if (!v.IsInt() || v.GetNumberAsInt() < 0)
+        return FileError(path_, at + ".texCoord", "expected an integer >= 0");
+      tex_coord = v.GetNumberAsInt();
+    }
+    return UvTransform::FromOffsetRotationScale(offset[0], offset[1], rotation, scale[0], scale[1]);
   }
 
   // glTF texture `ti` decoded, with its sampler's wrap modes.

@@ -55,6 +55,10 @@ struct Material {
   uint32_t emission_map = kNoTexture;
   // MTL's map_Kd tints Kd alone: its reflect and transmit come from Ks and Tf.
   bool base_map_diffuse_only = false;
+  // Each map's change of the triangle's texture coordinates before it is
+  // sampled (glTF's KHR_texture_transform; identity: none).
+  UvTransform base_uv{};
+  UvTransform emission_uv{};
 
   bool HasMaps() const { return base_map != kNoTexture || emission_map != kNoTexture; }
   bool HasDirectLighting() const { return diffuse != Vec3(0) || specular != Vec3(0); }

@@ -203,13 +203,17 @@ Material Textured(const ShadingContext& ctx, const Material& base, const Element
   m.ior = base.ior;
   m.fresnel = base.fresnel;
   m.emission = base.emission;
-  const auto [u, v] = InterpolateUv(e.uv, hit.b1, hit.b2);
+  const std::array<double, 2> uv = InterpolateUv(e.uv, hit.b1, hit.b2);
+  // A map's transform moves the coordinate it samples at; without one the
+  // coordinate is used as it is, not multiplied by 1 and added 0.
+  auto at = [&uv](const UvTransform& x) { return x.identity() ? uv : x.Apply(uv); };
   // A node holds every texture its elements' maps name before a frame
   // starts (SlotHost::StartFrame), so none is missing here.
   auto held = [&](uint32_t k) -> const Texture* {
     return ctx.textures != nullptr && k < ctx.textures->size() ? (*ctx.textures)[k].get() : nullptr;
   };
   if (const Texture* t = base.base_map != kNoTexture ? held(base.base_map) : nullptr) {
+    const auto [u, v] = at(base.base_uv);
     const Vec3 c = SampleTexture(*t, u, v);
     m.diffuse *= c;
     if (!base.base_map_diffuse_only) {
@@ -217,8 +221,10 @@ Material Textured(const ShadingContext& ctx, const Material& base, const Element
       m.transmit *= c;
     }
   }
-  if (const Texture* t = base.emission_map != kNoTexture ? held(base.emission_map) : nullptr)
+  if (const Texture* t = base.emission_map != kNoTexture ? held(base.emission_map) : nullptr) {
+    const auto [u, v] = at(base.emission_uv);
     m.emission *= SampleTexture(*t, u, v);
+  }
   return m;
 }
 

@@ -87,4 +87,14 @@ Vec3 SampleTexture(const Texture& t, double u, double v) {
   return sum;
 }
 
+UvTransform UvTransform::FromOffsetRotationScale(double ou, double ov, double r, double su,
+                                                 double sv) {
+  // Rotation x scale is [cos su, sin sv; -sin su, cos sv]: the rotation
+  // as the extension's GLSL lists its numbers, read by rows. (Read as GLSL
+  // does, by columns, it turns the other way, and the Khronos sample
+  // TextureTransformTest.gltf shows its red "opposite direction" marker.)
+  const double c = std::cos(r), s = std::sin(r);
+  return UvTransform{{c * su, s * sv, ou, -s * su, c * sv, ov}};
+}
+
 }  // namespace treeray

@@ -3,6 +3,7 @@
 // the one bilinear lookup every node runs at a textured hit.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -49,6 +50,27 @@ absl::Status CheckTexture(const Texture& t, const std::string& where);
 // decoded from sRGB, weighted bilinearly, with each axis wrapped by its
 // mode. The same numbers on every node for the same (u, v).
 Vec3 SampleTexture(const Texture& t, double u, double v);
+
+// A map's affine change of texture coordinates (glTF's KHR_texture_transform):
+// (u, v) -> (a u + b v + c, d u + e v + f), as m = {a, b, c, d, e, f}. It
+// travels as these six doubles, so every node moves a coordinate to the
+// same bits.
+struct UvTransform {
+  // The largest |number| a transform may hold, so that any finite texture
+  // coordinate it moves stays finite (SampleTexture takes any finite one).
+  static constexpr double kLimit = 0x1p32;
+
+  std::array<double, 6> m = {1, 0, 0, 0, 1, 0};
+
+  // The extension's matrix, translation x rotation x scale: offset (ou,
+  // ov), rotation r in radians, scale (su, sv).
+  static UvTransform FromOffsetRotationScale(double ou, double ov, double r, double su, double sv);
+  bool identity() const { return m == UvTransform{}.m; }
+  std::array<double, 2> Apply(const std::array<double, 2>& uv) const {
+    return {m[0] * uv[0] + m[1] * uv[1] + m[2], m[3] * uv[0] + m[4] * uv[1] + m[5]};
+  }
+  bool operator==(const UvTransform&) const = default;
+};
 
 // The texture coordinate at a triangle hit with barycentric weights b1,
 // b2 of corners 1 and 2.

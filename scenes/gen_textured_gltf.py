@@ -5,7 +5,8 @@ library only; the same bytes on every run).
 
 What it holds, so that one small file exercises every texture rule:
 - a floor whose base-colour map is an external PNG (a side file), its
-  texture coordinates running 0..3 with REPEAT;
+  texture coordinates running 0..3 with REPEAT, moved by
+  KHR_texture_transform (offset, rotation and scale);
 - a box whose map is a PNG in the buffer (a buffer view), with
   MIRRORED_REPEAT across u in -1..1 and CLAMP_TO_EDGE across v in
   -0.25..1.25;
@@ -173,9 +174,12 @@ def main():
                                                              "TEXCOORD_0": ball_uv},
                                               "indices": ball_tris, "material": 3}]},
         ],
+        "extensionsUsed": ["KHR_texture_transform"],
         "materials": [
             {"name": "tiles", "pbrMetallicRoughness": {
-                "baseColorTexture": {"index": 0}, "metallicFactor": 0, "roughnessFactor": 0.9}},
+                "baseColorTexture": {"index": 0, "extensions": {"KHR_texture_transform": {
+                    "offset": [0.125, -0.25], "rotation": 0.3, "scale": [1.25, 0.75]}}},
+                "metallicFactor": 0, "roughnessFactor": 0.9}},
             {"name": "label", "pbrMetallicRoughness": {
                 "baseColorTexture": {"index": 1}, "baseColorFactor": [1, 1, 1, 1],
                 "metallicFactor": 0.3, "roughnessFactor": 0.3}},

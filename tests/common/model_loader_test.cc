@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <string>
 
 #include "absl/strings/escaping.h"
@@ -409,6 +410,12 @@ TEST(ModelLoader, MapsReadTheirImagesWrapsAndTextureCoordinates) {
   EXPECT_EQ(floor.width, 16u);
   EXPECT_EQ(floor.height, 16u);
   EXPECT_EQ(floor.wrap_u, TextureWrap::kRepeat);
+  // The floor's map is moved by KHR_texture_transform; the others are not.
+  EXPECT_EQ(m->materials[0].base_uv,
+            UvTransform::FromOffsetRotationScale(0.125, -0.25, 0.3, 1.25, 0.75));
+  EXPECT_TRUE(m->materials[1].base_uv.identity());
+  EXPECT_TRUE(m->materials[2].emission_uv.identity());
+  EXPECT_TRUE(m->dropped.empty()) << m->dropped[0];
   const Texture& label = *m->textures[m->materials[1].base_map];
   EXPECT_EQ(label.wrap_u, TextureWrap::kMirroredRepeat);
   EXPECT_EQ(label.wrap_v, TextureWrap::kClampToEdge);
@@ -449,6 +456,64 @@ TEST(ModelLoader, AModelsTexturesJoinTheScenesAndItsTrianglesCarryTheirUvs) {
   for (const Element& e : scene->elements)
     if (e.material == 4) ball_textured |= e.has_uv;
   EXPECT_FALSE(ball_textured);
+}
+
+// KHR_texture_transform is read on both maps, with glTF's defaults for
+// what it leaves out; its texCoord replaces the map's; a malformed one is
+// refused naming its field.
+TEST(ModelLoader, TextureTransformsAreReadOnEveryMap) {
+  const std::string sample = kModels + "/glTF2/textureTransform/TextureTransformTest.gltf";
+  if (std::filesystem::exists(sample)) {
+    auto m = Load(sample);
+    ASSERT_TRUE(m.ok()) << m.status();
+    EXPECT_TRUE(m->dropped.empty()) << m->dropped[0];
+    std::map<std::string, UvTransform> by_name;
+    for (const Material& mat : m->materials) by_name[mat.name] = mat.base_uv;
+    EXPECT_EQ(by_name["Offset U"], UvTransform::FromOffsetRotationScale(0.5, 0, 0, 1, 1));
+    EXPECT_EQ(by_name["Rotation"],
+              UvTransform::FromOffsetRotationScale(0, 0, 0.39269908169872414, 1, 1));
+    EXPECT_EQ(by_name["All"], UvTransform::FromOffsetRotationScale(-0.2, -0.1, 0.3, 1.5, 1.5));
+    EXPECT_TRUE(by_name["Correct"].identity());
+  }
+  ScratchDir dir;
+  std::filesystem::copy_file(::treeray::testing::ScenePath("meshes/tiles-checker.png"),
+                             dir.path() + "/c.png");
+  auto with = [&](const std::string& base, const std::string& emissive) {
+    return Load(dir.Write("t.gltf", absl::StrCat(R"({"asset": {"version": "2.0"},
+            "materials": [{"pbrMetallicRoughness": {"baseColorTexture": )",
+                                                 base, R"(}, "emissiveTexture": )", emissive, R"(}],
+            "textures": [{"source": 0}], "images": [{"uri": "c.png"}]})")));
+  };
+  auto m = with(R"({"index": 0, "extensions": {"KHR_texture_transform": {"scale": [2, 0.5]}}})",
+                R"({"index": 0, "extensions": {"KHR_texture_transform": {"offset": [0.5, 0]}}})");
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(m->materials[0].base_uv, UvTransform::FromOffsetRotationScale(0, 0, 0, 2, 0.5));
+  EXPECT_EQ(m->materials[0].emission_uv, UvTransform::FromOffsetRotationScale(0.5, 0, 0, 1, 1));
+  EXPECT_EQ(m->materials[0].base_map, m->materials[0].emission_map);  // one image, held once
+  m = with(
+      R"({"index": 0, "extensions": {"KHR_texture_transform": {"texCoord": 1}}})",
+      R"({"index": 0, "texCoord": 1, "extensions": {"KHR_texture_transform": {"texCoord": 0}}})");
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(m->materials[0].base_map, kNoTexture);
+  ASSERT_EQ(m->dropped.size(), 1u);
+  EXPECT_NE(m->dropped[0].find("baseColorTexture: TEXCOORD_1"), std::string::npos) << m->dropped[0];
+  EXPECT_NE(m->materials[0].emission_map, kNoTexture);
+  for (const auto& [ext, field] :
+       {std::pair{R"({"offset": [1, 2, 3]})", "KHR_texture_transform.offset: expected 2 numbers"},
+        std::pair{R"({"scale": [1, "x"]})", "KHR_texture_transform.scale[1]: expected a finite"},
+        std::pair{R"({"rotation": "x"})", "KHR_texture_transform.rotation: expected a finite"},
+        std::pair{R"({"offset": [1e300, 0]})",
+                  "KHR_texture_transform.offset[0]: expected a finite"},
+        std::pair{R"({"texCoord": -1})", "KHR_texture_transform.texCoord: expected an integer"}}) {
+    auto bad =
+        with(absl::StrCat(R"({"index": 0, "extensions": {"KHR_texture_transform": )", ext, "}}"),
+             R"({"index": 0})");
+    ASSERT_FALSE(bad.ok()) << ext;
+    EXPECT_NE(bad.status().message().find(absl::StrCat(
+                  "materials[0].pbrMetallicRoughness.baseColorTexture.extensions.", field)),
+              std::string::npos)
+        << bad.status();
+  }
 }
 
 TEST(ModelLoader, MissingAndUndecodableImagesAreRefusedNamingThem) {

@@ -157,5 +157,30 @@ TEST(Texture, HostileImagesAreRefusedBeforeTheirPixelsAreRead) {
   EXPECT_FALSE(DecodeRgb8(bytes.substr(0, 40), kMaxTextureTexels).ok());
 }
 
+// KHR_texture_transform's matrix: scale first, then rotation, then offset,
+// the rotation turning as the Khronos sample TextureTransformTest.gltf
+// shows it (its arrows point at the green markers with this sign).
+TEST(UvTransform, OffsetRotationAndScaleComposeAsTheExtensionSays) {
+  EXPECT_TRUE(UvTransform{}.identity());
+  EXPECT_TRUE(UvTransform::FromOffsetRotationScale(0, 0, 0, 1, 1).identity());
+  using UV = std::array<double, 2>;
+  const UvTransform offset = UvTransform::FromOffsetRotationScale(0.5, 0.25, 0, 1, 1);
+  EXPECT_EQ(offset.Apply(UV{0.25, 0.5}), (UV{0.75, 0.75}));
+  const UvTransform scale_then_offset = UvTransform::FromOffsetRotationScale(0.5, 0.25, 0, 2, 3);
+  EXPECT_EQ(scale_then_offset.Apply(UV{1, 1}), (UV{2.5, 3.25}));
+  // A quarter turn takes u's axis to -v's and v's to u's.
+  const UvTransform quarter = UvTransform::FromOffsetRotationScale(0, 0, M_PI / 2, 1, 1);
+  const UV u = quarter.Apply(UV{1, 0}), v = quarter.Apply(UV{0, 1});
+  EXPECT_NEAR(u[0], 0, 1e-15);
+  EXPECT_EQ(u[1], -1);
+  EXPECT_EQ(v[0], 1);
+  EXPECT_NEAR(v[1], 0, 1e-15);
+  // Scale is applied before the turn: (2, 0) scaled by (0.5, 4) is (1, 0).
+  const UvTransform turned = UvTransform::FromOffsetRotationScale(0, 0, M_PI / 2, 0.5, 4);
+  const UV w = turned.Apply(UV{2, 0});
+  EXPECT_NEAR(w[0], 0, 1e-15);
+  EXPECT_EQ(w[1], -1);
+}
+
 }  // namespace
 }  // namespace treeray

@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
+#include "cli/model_scene.h"
 #include "common/image.h"
 #include "common/scene_loader.h"
 #include "tests/testing/test_support.h"
@@ -19,6 +20,22 @@ std::string GoldenPath(const std::string& name) {
   return std::string(TREERAY_SOURCE_DIR) + "/tests/golden/" + name + ".png";
 }
 
+// `image` against tests/golden/NAME.png; TREERAY_UPDATE_GOLDEN=1 rewrites it.
+void ExpectMatchesGolden(const Image& image, const std::string& name) {
+  const std::string golden = GoldenPath(name);
+  if (std::getenv("TREERAY_UPDATE_GOLDEN") != nullptr) {
+    ASSERT_TRUE(WriteImage(image, golden).ok());
+    GTEST_SKIP() << "rewrote " << golden;
+  }
+  auto want = ReadImage(golden);
+  ASSERT_TRUE(want.ok()) << want.status();
+  auto d = CompareImagesClamped(image, *want, 2.0 / 255);
+  ASSERT_TRUE(d.ok()) << d.status();
+  // 8-bit quantisation alone gives RMSE ~1e-3; edges may flip by a pixel.
+  EXPECT_LT(d->rmse, 0.01) << name;
+  EXPECT_LT(d->differing_fraction, 0.01) << name;
+}
+
 struct GoldenCase {
   std::string scene;
   int width, height;
@@ -30,23 +47,11 @@ void PrintTo(const GoldenCase& c, std::ostream* os) {
 
 class GoldenTest : public ::testing::TestWithParam<GoldenCase> {};
 
-// Golden PNGs live in tests/golden; TREERAY_UPDATE_GOLDEN=1 rewrites them.
 TEST_P(GoldenTest, MatchesGoldenWithinTolerance) {
   const GoldenCase& c = GetParam();
   auto r = RenderProjectScene(c.scene + ".json", c.width, c.height);
   ASSERT_TRUE(r.ok()) << r.status();
-  const std::string golden = GoldenPath(c.scene);
-  if (std::getenv("TREERAY_UPDATE_GOLDEN") != nullptr) {
-    ASSERT_TRUE(WriteImage(r->image, golden).ok());
-    GTEST_SKIP() << "rewrote " << golden;
-  }
-  auto want = ReadImage(golden);
-  ASSERT_TRUE(want.ok()) << want.status();
-  auto d = CompareImagesClamped(r->image, *want, 2.0 / 255);
-  ASSERT_TRUE(d.ok()) << d.status();
-  // 8-bit quantisation alone gives RMSE ~1e-3; edges may flip by a pixel.
-  EXPECT_LT(d->rmse, 0.01) << c.scene;
-  EXPECT_LT(d->differing_fraction, 0.01) << c.scene;
+  ExpectMatchesGolden(r->image, c.scene);
 }
 
 INSTANTIATE_TEST_SUITE_P(
@@ -62,6 +67,28 @@ INSTANTIATE_TEST_SUITE_P(
       std::replace(n.begin(), n.end(), '-', '_');
       return n;
     });
+
+// The Khronos sample for KHR_texture_transform (assimp-testmodels), framed
+// as `treeray render` frames a model: each offset quad shows its check
+// mark and each arrow points at its green marker (README: "Models"). A map
+// turned the other way points the arrows at the red markers, and a
+// transform left out shows yellow ones: either moves many pixels.
+TEST(GoldenModel, TheKhronosTextureTransformSampleMatchesGolden) {
+  const std::string sample =
+      "/usr/share/assimp/models/glTF2/textureTransform/TextureTransformTest.gltf";
+  if (!std::filesystem::exists(sample)) GTEST_SKIP() << "assimp-testmodels is not installed";
+  auto json = ModelSceneJson(sample, 120, 80);
+  ASSERT_TRUE(json.ok()) << json.status();
+  auto scene = ::treeray::testing::SceneFromJson(
+      json->json, std::filesystem::path(sample).parent_path().string());
+  ASSERT_TRUE(scene.ok()) << scene.status();
+  EXPECT_TRUE(scene->notes.empty()) << scene->notes[0];
+  RenderOptions o;
+  o.threads = 2;
+  auto r = RenderFrame(*std::move(scene), o);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ExpectMatchesGolden(r->image, "texture-transform-test");
+}
 
 // stiff-far and stiff-tiny must render like stiff-base.
 TEST(Invariance, FarAndTinyRenderLikeBase) {

@@ -3,6 +3,7 @@
 // .gltf, or as .glb when the input starts with glTF's binary magic. Side
 // files are refused, as an upload's that were not sent; every triangle's
 // indices must be in range.
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 
@@ -25,10 +26,15 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       if (!mesh.uvs.empty() && mesh.uvs.size() != mesh.data.triangles.size()) __builtin_trap();
     }
   if (m.ok()) {
-    // Every map names a texture of the model, each of the size it says.
-    for (const treeray::Material& mat : m->materials)
+    // Every map names a texture of the model, each of the size it says,
+    // and moves its coordinates by finite numbers (the wire refuses others).
+    for (const treeray::Material& mat : m->materials) {
       for (uint32_t t : {mat.base_map, mat.emission_map})
         if (t != treeray::kNoTexture && t >= m->textures.size()) __builtin_trap();
+      for (const treeray::UvTransform* x : {&mat.base_uv, &mat.emission_uv})
+        for (double v : x->m)
+          if (!std::isfinite(v)) __builtin_trap();
+    }
     for (const auto& t : m->textures)
       if (!t || !treeray::CheckTexture(*t, "fuzz").ok()) __builtin_trap();
   }

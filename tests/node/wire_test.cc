@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "cluster/ray_wire.h"
 #include "cluster/scene_wire.h"
@@ -354,6 +355,39 @@ TEST(Wire, TexturedTrianglesCarryTheirUvsExactly) {
   (*b.mutable_records())[0] = static_cast<char>((*b.mutable_records())[0] | (1 << 4));
   st = refused(b);
   EXPECT_NE(st.message().find("only a triangle has texture coordinates"), std::string::npos) << st;
+}
+
+// A map's texture-coordinate transform travels as its six doubles, bit for
+// bit, and not at all when it is the identity; a malformed one is refused.
+TEST(Wire, MapTransformsTravelExactlyAndOnlyWhereThereAreSome) {
+  Material m;
+  m.base_map = 0;
+  m.emission_map = 1;
+  m.base_uv = UvTransform::FromOffsetRotationScale(0.125, -0.25, 0.3, 1.25, 0.75);
+  wire::Material w;
+  ToWire(m, w);
+  EXPECT_EQ(w.base_uv_size(), 6);
+  EXPECT_EQ(w.emission_uv_size(), 0);
+  auto back = FromWire(w, 3);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(std::memcmp(back->base_uv.m.data(), m.base_uv.m.data(), sizeof m.base_uv.m), 0);
+  EXPECT_TRUE(back->emission_uv.identity());
+
+  wire::Material five = w;
+  five.mutable_base_uv()->RemoveLast();
+  absl::StatusOr<Material> bad = FromWire(five, 3);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("materials[3].base_uv: 5 numbers, not 6"),
+            std::string::npos)
+      << bad.status();
+  wire::Material inf = w;
+  inf.mutable_emission_uv()->Add(w.base_uv().begin(), w.base_uv().end());
+  inf.mutable_emission_uv()->Set(4, std::numeric_limits<double>::infinity());
+  bad = FromWire(inf, 3);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("materials[3].emission_uv[4] is not finite or beyond 2^32"),
+            std::string::npos)
+      << bad.status();
 }
 
 }  // namespace
