@@ -516,8 +516,17 @@ class GltfReader {
     if (g.extensions.contains("KHR_materials_unlit")) {
       out.diffuse = Vec3(0);
       out.emission += base;
-      if (pbr.baseColorTexture.index >= 0)
-        out_.dropped.push_back(at + ": an unlit material's baseColorTexture");
+      if (pbr.baseColorTexture.index < 0) return out;
+      // Its colour is the base colour times the map: an emission map, where
+      // no emissive part is added that the map must not multiply.
+      if (emissive != Vec3(0) || g.emissiveTexture.index >= 0) {
+        out_.dropped.push_back(at + ": an unlit material's baseColorTexture beside its emissive");
+        return out;
+      }
+      TR_ASSIGN_OR_RETURN(const Map map, MapTexture(pbr.baseColorTexture,
+                                                    at + ".pbrMetallicRoughness.baseColorTexture"));
+      out.emission_map = map.texture;
+      out.emission_uv = map.uv;
       return out;
     }
     const Vec3 dielectric = base * (1 - metal);

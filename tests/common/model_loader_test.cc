@@ -490,6 +490,32 @@ TEST(ModelLoader, TextureTransformsAreReadOnEveryMap) {
   EXPECT_EQ(m->materials[0].base_uv, UvTransform::FromOffsetRotationScale(0, 0, 0, 2, 0.5));
   EXPECT_EQ(m->materials[0].emission_uv, UvTransform::FromOffsetRotationScale(0.5, 0, 0, 1, 1));
   EXPECT_EQ(m->materials[0].base_map, m->materials[0].emission_map);  // one image, held once
+  // An unlit material's colour is its base colour times its map: an
+  // emission map, transformed as the map says. Beside an emissive part,
+  // which the map must not multiply, the map is left out and said.
+  auto unlit = [&](const std::string& emissive) {
+    return Load(dir.Write("u.gltf", absl::StrCat(R"({"asset": {"version": "2.0"},
+            "materials": [{"pbrMetallicRoughness": {"baseColorFactor": [0.5, 0.25, 1, 1],
+                "baseColorTexture": {"index": 0, "extensions": {"KHR_texture_transform": {"offset": [0.5, 0]}}}},
+              "extensions": {"KHR_materials_unlit": {}})",
+                                                 emissive, R"(}],
+            "textures": [{"source": 0}], "images": [{"uri": "c.png"}]})")));
+  };
+  m = unlit("");
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_TRUE(m->dropped.empty()) << m->dropped[0];
+  EXPECT_EQ(m->materials[0].emission, Vec3(0.5, 0.25, 1));
+  EXPECT_EQ(m->materials[0].diffuse, Vec3(0));
+  EXPECT_EQ(m->materials[0].base_map, kNoTexture);
+  ASSERT_NE(m->materials[0].emission_map, kNoTexture);
+  EXPECT_EQ(m->materials[0].emission_uv, UvTransform::FromOffsetRotationScale(0.5, 0, 0, 1, 1));
+  m = unlit(R"(, "emissiveFactor": [0.125, 0, 0])");
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(m->materials[0].emission_map, kNoTexture);
+  ASSERT_EQ(m->dropped.size(), 1u);
+  EXPECT_NE(m->dropped[0].find("materials[0]: an unlit material's baseColorTexture beside"),
+            std::string::npos)
+      << m->dropped[0];
   m = with(
       R"({"index": 0, "extensions": {"KHR_texture_transform": {"texCoord": 1}}})",
       R"({"index": 0, "texCoord": 1, "extensions": {"KHR_texture_transform": {"texCoord": 0}}})");
