@@ -613,7 +613,10 @@ class GltfReader {
                       double limit = UvTransform::kLimit) -> absl::StatusOr<double> {
       const double d = v.IsNumber() || v.IsInt() ? v.GetNumberAsDouble() : std::nan("");
       if (!(std::abs(d) <= limit))
-        return FileError(path_, where, "expected a finite number of magnitude at most 2^32");
+        return FileError(path_, where,
+                         limit == UvTransform::kLimit
+                             ? "expected a finite number of magnitude at most 2^32"
+                             : "expected a finite number");
       return d;
     };
     auto pair = [&](const char* field, double fallback) -> absl::StatusOr<std::array<double, 2>> {
