@@ -425,17 +425,21 @@ std::vector<std::pair<std::string, grpc::StatusCode>> CallEveryNodeMethod(
     wire::NodeStatus st;
     return stub->Inspect(&c, wire::Empty(), &st);
   });
-  {
+  // A client stream of one message: `open` starts it, its reply kept by the caller.
+  auto writes_one = [&](const std::string& name, auto open, const auto& message) {
     grpc::ClientContext ctx;
     context(ctx);
-    wire::CopyReply reply;
-    auto w = stub->TakeCopies(&ctx, &reply);
-    wire::CopyBatch head;
-    head.set_revision(1);
-    w->Write(head);
+    auto w = open(ctx);
+    w->Write(message);
     w->WritesDone();
-    out.emplace_back("TakeCopies", w->Finish().error_code());
-  }
+    out.emplace_back(name, w->Finish().error_code());
+  };
+  wire::CopyReply copy_reply;
+  wire::CopyBatch head;
+  head.set_revision(1);
+  writes_one(
+      "TakeCopies", [&](grpc::ClientContext& c) { return stub->TakeCopies(&c, &copy_reply); },
+      head);
   {
     grpc::ClientContext ctx;
     context(ctx);
@@ -459,19 +463,14 @@ std::vector<std::pair<std::string, grpc::StatusCode>> CallEveryNodeMethod(
     wire::TextureNeeds needs;
     return stub->NeedTextures(&c, wire::TextureQuery(), &needs);
   });
-  {
-    grpc::ClientContext ctx;
-    context(ctx);
-    wire::TextureNeeds needs;
-    auto w = stub->PutTextures(&ctx, &needs);
-    wire::TextureChunk chunk;  // one texel of texture 0
-    chunk.set_width(1);
-    chunk.set_height(1);
-    chunk.set_texels(std::string(3, '\x7f'));
-    w->Write(chunk);
-    w->WritesDone();
-    out.emplace_back("PutTextures", w->Finish().error_code());
-  }
+  wire::TextureNeeds put_reply;
+  wire::TextureChunk chunk;  // one texel of texture 0
+  chunk.set_width(1);
+  chunk.set_height(1);
+  chunk.set_texels(std::string(3, '\x7f'));
+  writes_one(
+      "PutTextures", [&](grpc::ClientContext& c) { return stub->PutTextures(&c, &put_reply); },
+      chunk);
   return out;
 }
 
