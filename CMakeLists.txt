@@ -59,8 +59,12 @@ endif()
 # Sanitizer builds of the tests (CI: "address,undefined", and "thread"):
 # every target is built with them; UB aborts so that a test fails.
 set(TREERAY_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined or thread")
+# Line tables (-g1) are all a report needs: its stacks, inlined frames
+# included, and the suppressions' function names. Full debug info made
+# these builds take a third longer (one test file: 38 s at -g, 29 s at
+# -g1), and they are most of CI's sanitizer step.
 if(TREERAY_SANITIZE)
-  add_compile_options(-fsanitize=${TREERAY_SANITIZE} -fno-omit-frame-pointer -g)
+  add_compile_options(-fsanitize=${TREERAY_SANITIZE} -fno-omit-frame-pointer -g1)
   if(TREERAY_SANITIZE MATCHES "undefined")
     add_compile_options(-fno-sanitize-recover=undefined)
   endif()

@@ -1,5 +1,6 @@
 include(GoogleTest)
 
+
 # Shared fixtures: paths to the project's scenes, scratch files, renders.
 add_library(treeray_testing testing/edit_sequences.cc testing/local_cluster.cc testing/reference_render.cc testing/test_support.cc)
 target_include_directories(treeray_testing PUBLIC ${PROJECT_SOURCE_DIR})
@@ -7,8 +8,15 @@ target_compile_definitions(treeray_testing PUBLIC TREERAY_SOURCE_DIR="${PROJECT_
   TREERAY_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
 target_link_libraries(treeray_testing PUBLIC treeray_cli treeray_coordinator GTest::gtest PRIVATE treeray_warnings)
 
+# A test file does little work at run time but is most of a sanitizer
+# build's compile time (gtest and gRPC templates): there it is built at
+# -O1, which halves that time. The code it tests, and the shared fixtures
+# (the reference renderer among them), keep -O2.
 function(treeray_test name)
   add_executable(${name} ${ARGN})
+  if(TREERAY_SANITIZE)
+    target_compile_options(${name} PRIVATE -O1)
+  endif()
   target_link_libraries(${name} PRIVATE treeray_testing GTest::gtest_main treeray_warnings)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endfunction()
