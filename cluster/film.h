@@ -7,11 +7,13 @@
 
 #include <cstdint>
 #include <memory>
+#include <type_traits>
 #include <vector>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
+#include "cluster/film_tile_pool.h"
 #include "cluster/packets.h"
 #include "cluster/share_bytes.h"
 #include "common/exact_sum.h"
@@ -19,6 +21,8 @@
 namespace treeray {
 
 static_assert(sizeof(ExactSum) <= kFilmBytesPerPixel, "a pixel's sums outgrew the memory model");
+static_assert(std::is_trivially_destructible_v<ExactSum> && alignof(ExactSum) <= 64,
+              "film tiles are pooled memory (cluster/film_tile_pool.h)");
 
 class Film {
  public:
@@ -72,14 +76,27 @@ class Film {
   }
 
  private:
+  static constexpr size_t kTileBytes = kTilePixels * sizeof(ExactSum);
+  static_assert(kTileBytes == FilmTilePool::kTileBytes, "the pool's tiles are a film's");
+  struct GiveBack {
+    void operator()(ExactSum* sums) const { FilmTilePool::Release(sums); }
+  };
+  using TileMemory = std::unique_ptr<ExactSum[], GiveBack>;
+
   ExactSum* Tile(size_t t) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (!tiles_[t]) tiles_[t] = std::make_unique<ExactSum[]>(kTilePixels);
+    if (!tiles_[t]) {
+      // ExactSum is trivially destructible: a tile given back needs no
+      // destructor calls, and one taken is zeroed here.
+      ExactSum* sums = static_cast<ExactSum*>(FilmTilePool::Acquire());
+      std::uninitialized_value_construct_n(sums, kTilePixels);
+      tiles_[t] = TileMemory(sums);
+    }
     return tiles_[t].get();
   }
 
   const uint32_t pixels_;
   absl::Mutex mu_;
-  std::vector<std::unique_ptr<ExactSum[]>> tiles_;
+  std::vector<TileMemory> tiles_;
 };
 
 }  // namespace treeray

@@ -22,8 +22,10 @@ absl::Status AddFromWire(const wire::FilmTile& t, uint64_t pixels, Film& film) {
     return absl::InternalError("a film tile outside the image");
   // Straight into the film: a tile's sums copied out first cost a fresh
   // quarter-megabyte allocation (and its page faults) per tile.
-  film.AddRawEach(t.first_pixel(), count, [&t](size_t i, int c) {
-    return absl::MakeInt128(t.hi(static_cast<int>(3 * i) + c), t.lo(static_cast<int>(3 * i) + c));
+  const int64_t* hi = t.hi().data();
+  const uint64_t* lo = t.lo().data();
+  film.AddRawEach(t.first_pixel(), count, [hi, lo](size_t i, int c) {
+    return absl::MakeInt128(hi[3 * i + c], lo[3 * i + c]);
   });
   return absl::OkStatus();
 }

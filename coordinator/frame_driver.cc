@@ -291,16 +291,16 @@ uint64_t FrameDriver::StripPixels() const {
   // A strip's sums on a node take kFilmBytesPerPixel for each pixel it
   // touches (any node may touch any); they get half of what the node's
   // --memory leaves over what it holds now (its resident set over its
-  // start-up one) and the placement window, the rest being the frame's
-  // packets and buffers.
+  // start-up one, less the film tiles it keeps for the next films) and the
+  // placement window, the rest being the frame's packets and buffers.
   uint64_t room = uint64_t{kStripPixels} * kFilmBytesPerPixel;
   for (const Member& m : members_.Members()) {
     if (m.memory_bytes == 0 || !m.stub) continue;
     wire::NodeStatus st;
     auto ctx = CallContext(options_.rpc_deadline);
     if (!m.stub->GetStatus(ctx.get(), wire::Empty(), &st).ok()) continue;  // the frame will say
-    const uint64_t used =
-        st.resident_bytes() - std::min(st.resident_bytes(), st.start_resident_bytes());
+    const uint64_t counted = st.start_resident_bytes() + st.idle_film_bytes();
+    const uint64_t used = st.resident_bytes() - std::min(st.resident_bytes(), counted);
     const uint64_t held = used + PlacementWindowBytes(m.memory_bytes);
     room = std::min(room, m.memory_bytes > held ? (m.memory_bytes - held) / 2 : 0);
   }

@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "cluster/film_tile_pool.h"
 #include "cluster/scene_wire.h"
 #include "common/log_line.h"
 #include "common/thread_pool.h"
@@ -324,8 +325,10 @@ absl::StatusOr<std::shared_ptr<EmbreeDevice>> SlotHost::Device() {
 }
 
 uint64_t SlotHost::UsedBytes() const {
-  const uint64_t now = ReadProcessMemory().resident_bytes, start = start_resident_bytes_.load();
-  return now > start ? now - start : 0;
+  // Tiles kept for the next films are memory those films will use.
+  const uint64_t now = ReadProcessMemory().resident_bytes, start = start_resident_bytes_.load(),
+                 idle = FilmTilePool::IdleBytes();
+  return now > start + idle ? now - start - idle : 0;
 }
 
 uint64_t SlotHost::memory_bytes() const {
@@ -357,6 +360,7 @@ void SlotHost::FillStatus(const ProcessMemory& memory, wire::NodeStatus& status)
   status.set_heap_in_use_bytes(memory.heap_in_use_bytes);
   status.set_heap_free_bytes(memory.heap_free_bytes);
   status.set_start_resident_bytes(start_resident_bytes_.load());
+  status.set_idle_film_bytes(FilmTilePool::IdleBytes());
   absl::MutexLock lock(&mu_);
   if (config_) {
     status.set_slot(config_->slot);

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# One scene's trace phase, two builds alternating: one `treeray render`
-# process each (embedded N = 1, the scene's own spp), ROUNDS rounds.
-# Writes results/trace_ab_<scene>.csv: every run's trace and wall seconds,
-# then the medians, and whether the two builds' images are the same bytes.
+# One scene's trace phase and whole process, two builds alternating: one
+# `treeray render` process each (embedded N = 1, the scene's own spp),
+# ROUNDS rounds. Writes results/trace_ab_<scene>.csv: every run's trace and
+# wall seconds, then the medians of both, and whether the two builds'
+# images are the same bytes.
 # Usage: tests/bench/run_trace_ab.sh OLD_BUILD NEW_BUILD SCENE.json WIDTH HEIGHT [ROUNDS]
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -32,8 +33,11 @@ cmp -s "$work/old.pfm" "$work/new.pfm" && same=1
 python3 - "$out" "$same" <<'PY'
 import csv, statistics, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
-med = {b: statistics.median(float(r["trace_s"]) for r in rows if r["build"] == b) for b in ("old", "new")}
-line = f"median trace s: old {med['old']:.3f}, new {med['new']:.3f}, new/old {med['new'] / med['old']:.3f}; same image: {sys.argv[2]}"
+med = {(b, k): statistics.median(float(r[k]) for r in rows if r["build"] == b)
+       for b in ("old", "new") for k in ("trace_s", "wall_s")}
+line = "; ".join(
+    f"median {k[:-2]} s: old {med['old', k]:.3f}, new {med['new', k]:.3f}, new/old {med['new', k] / med['old', k]:.3f}"
+    for k in ("trace_s", "wall_s")) + f"; same image: {sys.argv[2]}"
 open(sys.argv[1], "a").write("# " + line + "\n")
 print(line)
 PY

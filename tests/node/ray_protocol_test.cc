@@ -14,6 +14,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "cluster/film.h"
+#include "cluster/film_tile_pool.h"
 #include "common/embree_device.h"
 #include "node/routing.h"
 #include "node/slot_geometry.h"
@@ -220,6 +221,37 @@ TEST(Film, ContributionsPixelSumsCannotHoldAreErrorsNamingThePixel) {
   EXPECT_EQ(film.Value(3), Vec3(0.25));
   EXPECT_EQ(film.Value(5), Vec3(0));
   EXPECT_EQ(film.Value(7), Vec3(0.5));
+}
+
+// A film's tiles come from those of films that are gone (the pool keeps
+// their pages from faulting in anew): a reused tile starts at zero in
+// every pixel, and the pool keeps no more than its bound.
+TEST(Film, ReusedTilesStartAtZeroAndThePoolKeepsItsBound) {
+  constexpr uint32_t kTile = Film::kTilePixels;
+  constexpr uint64_t kMost = FilmTilePool::kKeepTiles * FilmTilePool::kTileBytes;
+  const uint64_t idle_before = FilmTilePool::IdleBytes();
+  {
+    Film dirty(4 * kTile);
+    std::vector<PixelContribution> all;
+    for (uint32_t p = 0; p < 4 * kTile; ++p) all.push_back({p, Vec3(0.5, -0.25, 3)});
+    ASSERT_TRUE(dirty.AddAll(all).ok());
+    EXPECT_EQ(dirty.Value(kTile + 7), Vec3(0.5, -0.25, 3));
+  }
+  // Its 4 tiles, taken first from those kept before it.
+  EXPECT_EQ(FilmTilePool::IdleBytes(), std::max(idle_before, 4 * FilmTilePool::kTileBytes));
+  Film clean(4 * kTile);
+  ASSERT_TRUE(
+      clean.AddAll({{0, Vec3(0)}, {kTile, Vec3(0)}, {2 * kTile, Vec3(0)}, {3 * kTile, Vec3(0)}})
+          .ok());
+  for (uint32_t p = 0; p < 4 * kTile; ++p) ASSERT_EQ(clean.Value(p), Vec3(0)) << "pixel " << p;
+  {
+    const uint32_t tiles = FilmTilePool::kKeepTiles + 10;
+    Film big(tiles * kTile);
+    std::vector<PixelContribution> one_per_tile;
+    for (uint32_t t = 0; t < tiles; ++t) one_per_tile.push_back({t * kTile, Vec3(1)});
+    ASSERT_TRUE(big.AddAll(one_per_tile).ok());
+  }
+  EXPECT_EQ(FilmTilePool::IdleBytes(), kMost);
 }
 
 }  // namespace

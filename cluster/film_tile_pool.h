@@ -1,0 +1,32 @@
+// Where a film's tiles come from: tiles of films that are gone, kept for
+// the next films up to a bound. A fresh tile's 64 pages fault in one by
+// one as it is zeroed; with strips of 2^18 pixels every strip's films on
+// a node and on the coordinator fault in anew, which cost embedded frames
+// of about a million pixels 8-25 % of their whole-process time here
+// (tests/bench/README.md). What the pool keeps is memory the next strip's
+// films will use: a node counts it as free (SlotHost::UsedBytes,
+// NodeStatus.idle_film_bytes).
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+namespace treeray {
+
+class FilmTilePool {
+ public:
+  // Every tile has this many bytes (Film::kTileBytes).
+  static constexpr size_t kTileBytes = size_t{4096} * 64;
+  // Two strips' tiles (a node's film and the coordinator's, in one
+  // process): 32 MiB at most.
+  static constexpr size_t kKeepTiles = 128;
+
+  // A tile's memory, not zeroed; throws std::bad_alloc as operator new does.
+  static void* Acquire();
+  // Gives back what Acquire returned: kept, or freed beyond kKeepTiles.
+  static void Release(void* tile);
+  // The bytes kept now, held by no film.
+  static uint64_t IdleBytes();
+};
+
+}  // namespace treeray
