@@ -6,10 +6,31 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
 
+#if defined(__SANITIZE_ADDRESS__)
+#include <sanitizer/asan_interface.h>
+#endif
+
 namespace treeray {
 namespace {
 
 constexpr std::align_val_t kAlign{64};
+
+// A kept tile is poisoned under AddressSanitizer, so that a film's tile
+// read after the film is gone is still reported as a use after free.
+void Poison(void* tile) {
+#if defined(__SANITIZE_ADDRESS__)
+  ASAN_POISON_MEMORY_REGION(tile, FilmTilePool::kTileBytes);
+#else
+  (void)tile;
+#endif
+}
+void Unpoison(void* tile) {
+#if defined(__SANITIZE_ADDRESS__)
+  ASAN_UNPOISON_MEMORY_REGION(tile, FilmTilePool::kTileBytes);
+#else
+  (void)tile;
+#endif
+}
 
 struct Kept {
   absl::Mutex mu;
@@ -30,6 +51,7 @@ void* FilmTilePool::Acquire() {
     if (!k.tiles.empty()) {
       void* tile = k.tiles.back();
       k.tiles.pop_back();
+      Unpoison(tile);
       return tile;
     }
   }
@@ -42,6 +64,7 @@ void FilmTilePool::Release(void* tile) {
   {
     absl::MutexLock lock(&k.mu);
     if (k.tiles.size() < kKeepTiles) {
+      Poison(tile);
       k.tiles.push_back(tile);
       return;
     }
@@ -53,6 +76,20 @@ uint64_t FilmTilePool::IdleBytes() {
   Kept& k = kept();
   absl::MutexLock lock(&k.mu);
   return uint64_t{k.tiles.size()} * kTileBytes;
+}
+
+uint64_t FilmTilePool::Trim() {
+  std::vector<void*> tiles;
+  {
+    Kept& k = kept();
+    absl::MutexLock lock(&k.mu);
+    tiles.swap(k.tiles);
+  }
+  for (void* tile : tiles) {
+    Unpoison(tile);
+    ::operator delete(tile, kAlign);
+  }
+  return uint64_t{tiles.size()} * kTileBytes;
 }
 
 }  // namespace treeray

@@ -4,8 +4,9 @@
 // a node and on the coordinator fault in anew, which cost embedded frames
 // of about a million pixels 8-25 % of their whole-process time here
 // (tests/bench/README.md). What the pool keeps is memory the next strip's
-// films will use: a node counts it as free (SlotHost::UsedBytes,
-// NodeStatus.idle_film_bytes).
+// films will use, so the strip's size counts it as free
+// (NodeStatus.idle_film_bytes); what a slot's edits and copies may take
+// is measured with the pool emptied (SlotHost::UsedBytes).
 #pragma once
 
 #include <cstddef>
@@ -27,6 +28,8 @@ class FilmTilePool {
   static void Release(void* tile);
   // The bytes kept now, held by no film.
   static uint64_t IdleBytes();
+  // Frees every tile kept; returns the bytes it freed.
+  static uint64_t Trim();
 };
 
 }  // namespace treeray

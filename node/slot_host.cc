@@ -3,6 +3,7 @@
 #include <malloc.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <utility>
 
@@ -67,8 +68,12 @@ void SlotHost::WorkerLoop(int worker) {
 
 absl::Status SlotHost::Configure(const wire::NodeConfig& config) {
   const wire::NodeConfig* in = &config;
-  if (start_resident_bytes_.load() == 0)
+  if (start_resident_bytes_.load() == 0) {
+    // Film tiles that earlier frames in this process left are no part of
+    // the idle node that --memory is counted over.
+    if (FilmTilePool::Trim() > 0) malloc_trim(0);
     start_resident_bytes_.store(ReadProcessMemory().resident_bytes);
+  }
   auto cfg = std::make_shared<Config>();
   if (in->slot_count() < 1 || in->slot() < 1 || in->slot() > in->slot_count())
     return absl::InvalidArgumentError(absl::StrCat("configure: slot ", in->slot(), " of ",
@@ -325,10 +330,11 @@ absl::StatusOr<std::shared_ptr<EmbreeDevice>> SlotHost::Device() {
 }
 
 uint64_t SlotHost::UsedBytes() const {
-  // Tiles kept for the next films are memory those films will use.
-  const uint64_t now = ReadProcessMemory().resident_bytes, start = start_resident_bytes_.load(),
-                 idle = FilmTilePool::IdleBytes();
-  return now > start + idle ? now - start - idle : 0;
+  // Film tiles kept for the next frames are freed first: what an edit or
+  // copies take must fit beside what the node holds for its share.
+  if (FilmTilePool::Trim() > 0) malloc_trim(0);
+  const uint64_t now = ReadProcessMemory().resident_bytes, start = start_resident_bytes_.load();
+  return now > start ? now - start : 0;
 }
 
 uint64_t SlotHost::memory_bytes() const {
@@ -360,7 +366,12 @@ void SlotHost::FillStatus(const ProcessMemory& memory, wire::NodeStatus& status)
   status.set_heap_in_use_bytes(memory.heap_in_use_bytes);
   status.set_heap_free_bytes(memory.heap_free_bytes);
   status.set_start_resident_bytes(start_resident_bytes_.load());
-  status.set_idle_film_bytes(FilmTilePool::IdleBytes());
+  // At most what the (up to a second old) resident set holds over the
+  // start: the strip's size never counts more as free than was counted.
+  const uint64_t start = start_resident_bytes_.load();
+  status.set_idle_film_bytes(std::min(FilmTilePool::IdleBytes(), memory.resident_bytes > start
+                                                                     ? memory.resident_bytes - start
+                                                                     : 0));
   absl::MutexLock lock(&mu_);
   if (config_) {
     status.set_slot(config_->slot);

@@ -1,6 +1,5 @@
 include(GoogleTest)
 
-
 # Shared fixtures: paths to the project's scenes, scratch files, renders.
 add_library(treeray_testing testing/edit_sequences.cc testing/local_cluster.cc testing/reference_render.cc testing/test_support.cc)
 target_include_directories(treeray_testing PUBLIC ${PROJECT_SOURCE_DIR})

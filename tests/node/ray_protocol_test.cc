@@ -252,6 +252,9 @@ TEST(Film, ReusedTilesStartAtZeroAndThePoolKeepsItsBound) {
     ASSERT_TRUE(big.AddAll(one_per_tile).ok());
   }
   EXPECT_EQ(FilmTilePool::IdleBytes(), kMost);
+  // What a node's edits and copies are measured against frees them all.
+  EXPECT_EQ(FilmTilePool::Trim(), kMost);
+  EXPECT_EQ(FilmTilePool::IdleBytes(), 0u);
 }
 
 }  // namespace
