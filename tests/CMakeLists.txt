@@ -8,12 +8,16 @@ target_compile_definitions(treeray_testing PUBLIC TREERAY_SOURCE_DIR="${PROJECT_
 target_link_libraries(treeray_testing PUBLIC treeray_cli treeray_coordinator GTest::gtest PRIVATE treeray_warnings)
 
 # A test file does little work at run time but is most of a sanitizer
-# build's compile time (gtest and gRPC templates): there it is built at
-# -O1, which halves that time. The code it tests, and the shared fixtures
-# (the reference renderer among them), keep -O2.
+# build's compile time (gtest and gRPC templates): under ASan it is built
+# at -O1, which halves that time. The code it tests, and the shared
+# fixtures (the reference renderer among them), keep -O2. Not under TSan:
+# there -O1 left instantiations out of line (std::string::compare) that
+# the executable exports (-rdynamic), Embree's uninstrumented code then
+# called the instrumented copy, and TSan reported a race inside Embree's
+# device set-up that it could not see the lock of (CI of 2026-12-25).
 function(treeray_test name)
   add_executable(${name} ${ARGN})
-  if(TREERAY_SANITIZE)
+  if(TREERAY_SANITIZE AND NOT TREERAY_SANITIZE MATCHES "thread")
     target_compile_options(${name} PRIVATE -O1)
   endif()
   target_link_libraries(${name} PRIVATE treeray_testing GTest::gtest_main treeray_warnings)
