@@ -1,36 +1,17 @@
 #include "cluster/film_tile_pool.h"
 
+#include <sanitizer/asan_interface.h>  // its macros are no-ops without ASan
+
 #include <new>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
 
-#if defined(__SANITIZE_ADDRESS__)
-#include <sanitizer/asan_interface.h>
-#endif
-
 namespace treeray {
 namespace {
 
 constexpr std::align_val_t kAlign{64};
-
-// A kept tile is poisoned under AddressSanitizer, so that a film's tile
-// read after the film is gone is still reported as a use after free.
-void Poison(void* tile) {
-#if defined(__SANITIZE_ADDRESS__)
-  ASAN_POISON_MEMORY_REGION(tile, FilmTilePool::kTileBytes);
-#else
-  (void)tile;
-#endif
-}
-void Unpoison(void* tile) {
-#if defined(__SANITIZE_ADDRESS__)
-  ASAN_UNPOISON_MEMORY_REGION(tile, FilmTilePool::kTileBytes);
-#else
-  (void)tile;
-#endif
-}
 
 struct Kept {
   absl::Mutex mu;
@@ -51,7 +32,7 @@ void* FilmTilePool::Acquire() {
     if (!k.tiles.empty()) {
       void* tile = k.tiles.back();
       k.tiles.pop_back();
-      Unpoison(tile);
+      ASAN_UNPOISON_MEMORY_REGION(tile, kTileBytes);
       return tile;
     }
   }
@@ -64,7 +45,9 @@ void FilmTilePool::Release(void* tile) {
   {
     absl::MutexLock lock(&k.mu);
     if (k.tiles.size() < kKeepTiles) {
-      Poison(tile);
+      // Poisoned while kept: a film's tile read after the film is gone is
+      // still reported as a use after free.
+      ASAN_POISON_MEMORY_REGION(tile, kTileBytes);
       k.tiles.push_back(tile);
       return;
     }
@@ -86,7 +69,7 @@ uint64_t FilmTilePool::Trim() {
     tiles.swap(k.tiles);
   }
   for (void* tile : tiles) {
-    Unpoison(tile);
+    ASAN_UNPOISON_MEMORY_REGION(tile, kTileBytes);
     ::operator delete(tile, kAlign);
   }
   return uint64_t{tiles.size()} * kTileBytes;
