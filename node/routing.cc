@@ -13,6 +13,12 @@ namespace {
 // magnitudes: far above that rounding, far below any modelling precision.
 constexpr double kSlack = 0x1p-40;
 
+// Up to this many non-empty C boxes a route is planned by one pass over
+// all of them: a pass has no stack and no branch per box to mispredict,
+// and costs less than the descent's pruning saves (treeray_bench routing,
+// tests/bench/README.md, "Routes planned by one pass").
+constexpr size_t kScanUpTo = 64;
+
 }  // namespace
 
 RoutingTable::RoutingTable(std::vector<Box> c_boxes) : c_boxes_(std::move(c_boxes)) {
@@ -25,6 +31,15 @@ RoutingTable::RoutingTable(std::vector<Box> c_boxes) : c_boxes_(std::move(c_boxe
     b.hi += Vec3(m);
   }
   // Children have larger slot numbers: fold them in from the bottom up.
+  for (Slot k = 1; k < c_boxes_.size(); ++k) {
+    const Box& b = c_boxes_[k];
+    if (b.Empty()) continue;
+    for (int a = 0; a < 3; ++a) {
+      flat_[a].push_back(b.lo[a]);
+      flat_[3 + a].push_back(b.hi[a]);
+    }
+    flat_slots_.push_back(k);
+  }
   subtree_boxes_ = c_boxes_;
   for (Slot k = slot_count(); k > kRootSlot; --k)
     subtree_boxes_[ParentSlot(k)].Extend(subtree_boxes_[k]);
@@ -146,6 +161,35 @@ std::optional<double> RoutingTable::BoxEntry(const Box& b, const Query& q) {
   return std::max(t0, q.tmin);
 }
 
+void RoutingTable::ScanInto(const Query& q, std::vector<std::pair<double, Slot>>& met) const {
+  // Two passes: the entries of all boxes, with no branch, so that the
+  // compiler can test several boxes at once; then the boxes met.
+  constexpr size_t kMax = kScanUpTo;
+  double entry[kMax], exit[kMax];
+  const size_t m = flat_slots_.size();
+  const double *lx = flat_[0].data(), *ly = flat_[1].data(), *lz = flat_[2].data();
+  const double *hx = flat_[3].data(), *hy = flat_[4].data(), *hz = flat_[5].data();
+  const double ox = q.o.x, oy = q.o.y, oz = q.o.z;
+  const double ix = q.inv.x, iy = q.inv.y, iz = q.inv.z;
+  for (size_t i = 0; i < m; ++i) {
+    // BoxEntry's arithmetic, operation for operation, so that the entries
+    // and therefore the route's order are the same bits.
+    const double ax = (lx[i] - ox) * ix, bx = (hx[i] - ox) * ix;
+    const double ay = (ly[i] - oy) * iy, by = (hy[i] - oy) * iy;
+    const double az = (lz[i] - oz) * iz, bz = (hz[i] - oz) * iz;
+    double t0 = std::max(q.lo, std::min(ax, bx));
+    double t1 = std::min(q.hi, std::max(ax, bx));
+    t0 = std::max(t0, std::min(ay, by));
+    t1 = std::min(t1, std::max(ay, by));
+    t0 = std::max(t0, std::min(az, bz));
+    t1 = std::min(t1, std::max(az, bz));
+    entry[i] = t0;
+    exit[i] = t1;
+  }
+  for (size_t i = 0; i < m; ++i)
+    if (entry[i] <= exit[i]) met.emplace_back(std::max(entry[i], q.tmin), flat_slots_[i]);
+}
+
 std::optional<double> RoutingTable::Entry(Slot k, const Vec3& o, const Vec3& d, double tmin,
                                           double t_limit) const {
   return BoxEntry(c_boxes_[k], MakeQuery(o, d, tmin, t_limit));
@@ -246,8 +290,15 @@ Slot RoutingTable::Plan(const Vec3& o, const Vec3& d, double tmin, double t_limi
       }
     }
   }
-  tests += Descend(
-      from, q, [](double) { return false; }, [](Slot k, double t) { met.emplace_back(t, k); });
+  const bool scan = from == kRootSlot && flat_slots_.size() <= kScanUpTo && !q.exact &&
+                    q.d.x != 0 && q.d.y != 0 && q.d.z != 0;
+  if (scan) {
+    ScanInto(q, met);
+    tests += flat_slots_.size();
+  } else {
+    tests += Descend(
+        from, q, [](double) { return false; }, [](Slot k, double t) { met.emplace_back(t, k); });
+  }
   // Mostly a handful of stops, for which an insertion sort beats
   // std::sort's set-up.
   if (met.size() <= 16) {

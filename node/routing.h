@@ -83,8 +83,16 @@ class RoutingTable {
   // for each C box met. Returns the boxes tested.
   template <typename Skip, typename Visit>
   uint64_t Descend(Slot from, const Query& q, Skip skip, Visit visit) const;
+  // Every C box the segment meets, as (entry, slot), by one pass over the
+  // non-empty ones; only for a query with no zero or subnormal direction
+  // component, where it computes exactly what BoxEntry computes.
+  void ScanInto(const Query& q, std::vector<std::pair<double, Slot>>& met) const;
   void ComputePrivateBoxes();
   std::vector<Box> c_boxes_{Box()};
+  // The non-empty C boxes again, by axis and bound (lo x, y, z, hi x, y,
+  // z), for the pass of ScanInto, and their slots.
+  std::array<std::vector<double>, 6> flat_;
+  std::vector<Slot> flat_slots_;
   std::vector<Box> subtree_boxes_{Box()};
   std::vector<Box> private_boxes_{Box()};
 };
