@@ -89,6 +89,9 @@ struct RayPacket {
   double t_best = kInfinity;
   ElementId best = kNoElement;
   Slot best_slot = 0;
+  // Not on the wire: where best_slot's store holds `best`, as the
+  // intersector found it (Hit::entry); shading checks it before use.
+  uint32_t best_entry = 0xFFFFFFFFu;
   Route route;        // the stops still to come (search phase)
   ReturnAddress ret;  // return mode
 };

@@ -294,6 +294,7 @@ struct ElementIntersector::Lane {
   double base;                // Embree's t' = t - base
   double best_t;
   ElementId best;
+  uint32_t best_entry;  // best's store entry, once this query found it
   bool found;
   // The largest float t' a candidate with double t may have on a cover of
   // magnitude `m` (a function of the ray and the element alone, so the
@@ -322,6 +323,7 @@ struct ElementIntersector::Lane {
     base = FloatBase(r);
     best_t = kInfinity;
     best = kNoElement;
+    best_entry = Hit::kNoEntry;
     found = false;
   }
   // The store entry of built entry `built`; kGone when it was removed.
@@ -559,6 +561,7 @@ void ElementIntersector::TriangleFilter(const RTCFilterFunctionNArguments* args)
     }
     lane.best_t = *t;
     lane.best = id;
+    lane.best_entry = entry;
     lane.found = true;
     tfar = lane.CullLimit(*t);  // kept: Embree culls by it from now on
   }
@@ -616,6 +619,7 @@ void ElementIntersector::AnalyticIntersect(const RTCIntersectFunctionNArguments*
       if (!h || !lane.Beats(h->t, id)) continue;
       lane.best_t = h->t;
       lane.best = id;
+      lane.best_entry = entry;
       lane.found = true;
       RTCRayN_tfar(ray, args->N, i) = lane.CullLimit(h->t);
       RTCHitN_geomID(hit, args->N, i) = args->geomID;
@@ -675,7 +679,7 @@ Hit ElementIntersector::Nearest(const RaySegment& r, double best_t, ElementId be
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
   rtcIntersect1(scene_, &ctx.rtc, &rh);
   if (!lane.found) return Hit{};
-  return Hit{lane.best_t, lane.best};
+  return Hit{lane.best_t, lane.best, lane.best_entry};
 }
 
 bool ElementIntersector::Occluded(const RaySegment& r, EntryView view) const {
@@ -743,7 +747,8 @@ void ElementIntersector::NearestPacket(const RaySegment* rays, size_t n, const d
       coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
   rtcIntersect8(valid, scene_, &ctx.rtc, &rh);
   for (size_t k = 0; k < n; ++k)
-    if (valid[k] != 0 && lanes[k].found) out[k] = Hit{lanes[k].best_t, lanes[k].best};
+    if (valid[k] != 0 && lanes[k].found)
+      out[k] = Hit{lanes[k].best_t, lanes[k].best, lanes[k].best_entry};
 }
 
 void ElementIntersector::OccludedPacket(const RaySegment* rays, size_t n, bool* blocked,

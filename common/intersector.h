@@ -42,8 +42,12 @@
 namespace treeray {
 
 struct Hit {
+  static constexpr uint32_t kNoEntry = 0xFFFFFFFFu;
   double t = kInfinity;
   ElementId element = kNoElement;
+  // Where the element is in the store the query read, so that shading
+  // finds it without a search by id.
+  uint32_t entry = kNoEntry;
   bool valid() const { return element != kNoElement; }
 };
 

@@ -54,14 +54,20 @@ void RayProtocol::Record(RayPacket& p, const Hit& h) const {
   if (!h.valid()) return;
   p.t_best = h.t;
   p.best = h.element;
+  p.best_entry = h.entry;
   p.best_slot = slot_;  // shaded here (from a copy, when the copies found it)
 }
 
-absl::StatusOr<Element> RayProtocol::ElementAt(ElementId id) const {
-  if (!copies_) return geometry_->element(id);
-  if (const std::optional<size_t> entry = geometry_->EntryOf(id))
+absl::StatusOr<Element> RayProtocol::ElementAt(const RayPacket& p) const {
+  // The hit's entry, when it is still where the search left it, saves a
+  // search by id in each store (some twenty cache misses in a large one).
+  const Hit h{p.t_best, p.best, p.best_entry};
+  if (!copies_) return geometry_->element(h);
+  if (geometry_->Holds(h)) return geometry_->elements().Get(h.entry);
+  if (copies_->geometry().Holds(h)) return copies_->geometry().elements().Get(h.entry);
+  if (const std::optional<size_t> entry = geometry_->EntryOf(h.element))
     return geometry_->elements().Get(*entry);
-  return copies_->geometry().element(id);  // its error names the id
+  return copies_->geometry().element(h.element);  // its error names the id
 }
 
 RayProtocol::Step RayProtocol::Advance(RayPacket& p, Outbox& out, SlotCounters& c) {
@@ -244,6 +250,7 @@ void RayProtocol::Begin(RayPacket& p, SlotCounters& c) const {
   p.phase = RayPacket::Phase::kSearch;
   p.t_best = kInfinity;
   p.best = kNoElement;
+  p.best_entry = Hit::kNoEntry;
   p.best_slot = 0;
   if (routing_->slot_count() == 1) {
     // One slot: its C box is the scene's hull, which Embree's root test
@@ -272,11 +279,7 @@ void RayProtocol::HandleRay(RayPacket p, Outbox& out, SlotCounters& c) {
   } else {
     // Only a hit that beats the packet's best in (t, id) order comes back.
     const Hit h = x.Nearest(SegmentOf(r), p.t_best, p.best);
-    if (h.valid()) {
-      p.t_best = h.t;
-      p.best = h.element;
-      p.best_slot = slot_;
-    }
+    Record(p, h);
   }
   SendOn(std::move(p), out, c);
 }
@@ -362,7 +365,7 @@ void RayProtocol::TraceRun(std::vector<RayWork>& wave, Outbox& out, SlotCounters
           continue;
         }
         ++c.trace.hits;
-        const absl::StatusOr<Element> e = scene.element(hit[k].element);
+        const absl::StatusOr<Element> e = scene.element(hit[k]);
         if (!e.ok()) {
           out.Fail(absl::Status(e.status().code(), absl::StrCat("slot ", slot_, ": shading a ray: ",
                                                                 e.status().message())));
@@ -427,7 +430,7 @@ void RayProtocol::Shade(RayPacket p, Outbox& out, SlotCounters& c) {
     explicit DepthGuard(size_t& x) : d(++x) {}
     ~DepthGuard() { --d; }
   } guard(depth);
-  const absl::StatusOr<Element> hit = ElementAt(p.best);
+  const absl::StatusOr<Element> hit = ElementAt(p);
   if (!hit.ok()) {
     out.Fail(absl::Status(hit.status().code(), absl::StrCat("slot ", slot_, ": shading a ray: ",
                                                             hit.status().message())));

@@ -119,8 +119,8 @@ class RayProtocol {
   // Runs rays whose steps are given in `steps` until each has left or ended.
   void RunWave(std::vector<RayPacket>& rays, std::vector<Step>& steps, bool coherent, Outbox& out,
                SlotCounters& c);
-  // An element this slot holds, or holds a copy of.
-  absl::StatusOr<Element> ElementAt(ElementId id) const;
+  // The element of p's best hit, which this slot holds or holds a copy of.
+  absl::StatusOr<Element> ElementAt(const RayPacket& p) const;
 
   struct Waiting {
     ExactSum total;  // order-independent: children return in any order

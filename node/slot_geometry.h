@@ -36,6 +36,16 @@ class SlotGeometry {
   // The element with scene id `id`; an error names the id when this slot
   // does not hold it.
   absl::StatusOr<Element> element(ElementId id) const;
+  // The same for a hit this slot's intersector found: read at the hit's
+  // entry when that holds the id, else searched by id.
+  absl::StatusOr<Element> element(const Hit& h) const {
+    if (Holds(h)) return elements_->Get(h.entry);
+    return element(h.element);
+  }
+  // Whether store entry h.entry holds h's element.
+  bool Holds(const Hit& h) const {
+    return h.entry < elements_->size() && elements_->id(h.entry) == h.element;
+  }
   // The store entry holding scene id `id`, if this slot holds it.
   std::optional<size_t> EntryOf(ElementId id) const;
   size_t size() const { return elements_->size(); }
