@@ -62,15 +62,19 @@ class Inbox final : public PacketSink {
   void Deliver(DecodedBatch b) override {
     absl::MutexLock lock(&mu_);
     if (closed_) return;
-    for (RayPacket& r : b.rays) items_.push_back(std::move(r));
-    for (ReturnPacket& r : b.returns) items_.push_back(r);
-    peak_ = std::max<uint64_t>(peak_, items_.size());
+    const size_t n = b.rays.size() + b.returns.size();
+    if (n == 0) return;
+    // Kept as the batch it came in: a queue of packets would allocate a
+    // block every few packets here and free it in the worker that pops them.
+    batches_.push_back({std::move(b), 0});
+    queued_ += n;
+    peak_ = std::max<uint64_t>(peak_, queued_);
   }
   void Reject(size_t packets, const absl::Status& why) override { reject_(packets, why); }
   bool RoomOrWait(std::function<void()> resume) override {
     {
       absl::MutexLock lock(&mu_);
-      if (closed_ || items_.size() < kInboxPackets) return true;
+      if (closed_ || queued_ < kInboxPackets) return true;
       paused_.push_back(std::move(resume));
     }
     return false;
@@ -86,12 +90,19 @@ class Inbox final : public PacketSink {
         mu_.Await(absl::Condition(this, &Inbox::Ready));
         woken_ = false;
       }
-      const size_t n = std::min(kPopBatch, items_.size());
-      for (size_t i = 0; i < n; ++i) {
-        out.push_back(std::move(items_.front()));
-        items_.pop_front();
+      // In the order delivered: each batch's rays, then its returns.
+      while (out.size() < kPopBatch && !batches_.empty()) {
+        Queued& q = batches_.front();
+        const size_t rays = q.b.rays.size(), all = rays + q.b.returns.size();
+        for (; q.next < all && out.size() < kPopBatch; ++q.next, --queued_) {
+          if (q.next < rays)
+            out.push_back(std::move(q.b.rays[q.next]));
+          else
+            out.push_back(q.b.returns[q.next - rays]);
+        }
+        if (q.next == all) batches_.pop_front();
       }
-      if (!paused_.empty() && items_.size() < kInboxPackets / 2) resume.swap(paused_);
+      if (!paused_.empty() && queued_ < kInboxPackets / 2) resume.swap(paused_);
     }
     for (auto& r : resume) r();
     return !out.empty();
@@ -117,12 +128,16 @@ class Inbox final : public PacketSink {
   }
 
  private:
-  bool Ready() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    return !items_.empty() || woken_ || closed_;
-  }
+  bool Ready() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return queued_ > 0 || woken_ || closed_; }
   std::function<void(size_t, const absl::Status&)> reject_;
   absl::Mutex mu_;
-  std::deque<Message> items_ ABSL_GUARDED_BY(mu_);
+  // A delivered batch and how many of its packets were taken.
+  struct Queued {
+    DecodedBatch b;
+    size_t next = 0;
+  };
+  std::deque<Queued> batches_ ABSL_GUARDED_BY(mu_);
+  size_t queued_ ABSL_GUARDED_BY(mu_) = 0;  // packets not yet taken
   std::vector<std::function<void()>> paused_ ABSL_GUARDED_BY(mu_);
   bool woken_ ABSL_GUARDED_BY(mu_) = false;
   bool closed_ ABSL_GUARDED_BY(mu_) = false;
