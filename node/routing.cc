@@ -271,9 +271,19 @@ std::optional<RouteStop> RoutingTable::Next(const Vec3& o, const Vec3& d, double
 
 Slot RoutingTable::Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route,
                         Slot start, uint64_t* box_tests) const {
-  // Every C box the segment meets, collected in one descent that skips
-  // only the subtrees it misses, then sorted by (entry, slot) as Next
-  // orders them. A segment inside a private area meets nothing outside
+  return PlanWith(/*may_scan=*/true, o, d, tmin, t_limit, route, start, box_tests);
+}
+
+Slot RoutingTable::PlanByDescent(const Vec3& o, const Vec3& d, double tmin, double t_limit,
+                                 Route& route, Slot start, uint64_t* box_tests) const {
+  return PlanWith(/*may_scan=*/false, o, d, tmin, t_limit, route, start, box_tests);
+}
+
+Slot RoutingTable::PlanWith(bool may_scan, const Vec3& o, const Vec3& d, double tmin,
+                            double t_limit, Route& route, Slot start, uint64_t* box_tests) const {
+  // Every C box the segment meets, collected by one pass over them all or
+  // in one descent that skips only the subtrees it misses, then sorted by
+  // (entry, slot) as Next orders them. A segment inside a private area meets nothing outside
   // that subtree, so the descent starts there and the slots above and
   // beside it are never tested (the paper's early stop of the upward search).
   thread_local std::vector<std::pair<double, Slot>> met;
@@ -290,7 +300,7 @@ Slot RoutingTable::Plan(const Vec3& o, const Vec3& d, double tmin, double t_limi
       }
     }
   }
-  const bool scan = from == kRootSlot && flat_slots_.size() <= kScanUpTo && !q.exact &&
+  const bool scan = may_scan && from == kRootSlot && flat_slots_.size() <= kScanUpTo && !q.exact &&
                     q.d.x != 0 && q.d.y != 0 && q.d.z != 0;
   if (scan) {
     ScanInto(q, met);

@@ -59,6 +59,11 @@ class RoutingTable {
   // Returns the slot the search began at.
   Slot Plan(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route,
             Slot start = kRootSlot, uint64_t* box_tests = nullptr) const;
+  // The same route by the tree descent alone, which Plan uses above 64
+  // non-empty slots (below, one pass over every C box is faster): for the
+  // tests and the routing bench.
+  Slot PlanByDescent(const Vec3& o, const Vec3& d, double tmin, double t_limit, Route& route,
+                     Slot start = kRootSlot, uint64_t* box_tests = nullptr) const;
   // Whether slot k's C box meets the segment: the one test a stop makes.
   bool Meets(Slot k, const Vec3& o, const Vec3& d, double tmin, double t_limit) const {
     return Entry(k, o, d, tmin, t_limit).has_value();
@@ -87,6 +92,8 @@ class RoutingTable {
   // non-empty ones; only for a query with no zero or subnormal direction
   // component, where it computes exactly what BoxEntry computes.
   void ScanInto(const Query& q, std::vector<std::pair<double, Slot>>& met) const;
+  Slot PlanWith(bool may_scan, const Vec3& o, const Vec3& d, double tmin, double t_limit,
+                Route& route, Slot start, uint64_t* box_tests) const;
   void ComputePrivateBoxes();
   std::vector<Box> c_boxes_{Box()};
   // The non-empty C boxes again, by axis and bound (lo x, y, z, hi x, y,

@@ -492,10 +492,12 @@ int TreeBench(const std::string& csv_prefix, const std::vector<std::string>& sce
 namespace treeray {
 // Routing cost per stop: every route of the camera's primary rays and of
 // rays from element centres in random directions, walked to its end (no
-// hit shortens it), three ways, alternating: planned once where the ray
-// starts and walked (what the nodes do, node/ray_protocol.cc), by the tree
-// search from the root at every stop, and by the scan of every slot; on the
-// scene placed over N slots by the tree's rules.
+// hit shortens it), four ways, alternating: planned once where the ray
+// starts and walked (what the nodes do, node/ray_protocol.cc), planned by
+// the tree descent alone (which Plan leaves for one pass over every box at
+// up to 64 slots), by the tree search from the root at every stop, and by
+// the scan of every slot at every stop; on the scene placed over N slots by
+// the tree's rules.
 int RoutingBench(const std::string& scene_path, const std::string& csv,
                  const std::vector<int>& slot_counts) {
   auto loaded = LoadSceneFile(scene_path);
@@ -515,7 +517,7 @@ int RoutingBench(const std::string& scene_path, const std::string& csv,
   out << "scene,slots,rays,stops,plan_ns_per_stop,tree_ns_per_stop,scan_ns_per_stop,plan_boxes_per_"
          "stop,"
          "tree_boxes_per_stop,short_rays,short_private_share,short_plan_ns_private,short_plan_ns_"
-         "root\n";
+         "root,descent_ns_per_stop,descent_boxes_per_stop\n";
   // Short segments from element centres (2 % of the scene's size, as a
   // shadow ray to a near light), planned from the element's slot with its
   // private areas and from the root without.
@@ -536,16 +538,22 @@ int RoutingBench(const std::string& scene_path, const std::string& csv,
     for (Slot k = 1; k <= static_cast<Slot>(n); ++k)
       if (st.tree().slot(k).size() > 0) boxes[k] = st.tree().slot(k).CBox();
     const RoutingTable table(boxes);
-    uint64_t stops = 0, tests = 0, plan_tests = 0, check = 0;
-    double plan_s = 0, tree_s = 0, scan_s = 0;
+    uint64_t stops = 0, tests = 0, plan_tests = 0, descent_tests = 0, check = 0, by_descent = 0;
+    double plan_s = 0, descent_s = 0, tree_s = 0, scan_s = 0;
     Route route;
     for (int rep = 0; rep < 3; ++rep) {
       auto t = Clock::now();
       for (const auto& [o, d] : rays) {
         table.Plan(o, d, 0, kInfinity, route, kRootSlot, &plan_tests);
-        while (!route.empty()) check += route.back(), route.pop_back();
+        while (!route.empty()) check += route.back(), by_descent += route.back(), route.pop_back();
       }
       plan_s += Since(t);
+      t = Clock::now();
+      for (const auto& [o, d] : rays) {
+        table.PlanByDescent(o, d, 0, kInfinity, route, kRootSlot, &descent_tests);
+        while (!route.empty()) by_descent -= route.back(), route.pop_back();
+      }
+      descent_s += Since(t);
       t = Clock::now();
       for (const auto& [o, d] : rays) {
         double at = -kInfinity;
@@ -586,28 +594,32 @@ int RoutingBench(const std::string& scene_path, const std::string& csv,
       }
       short_root_s += Since(t);
     }
-    if (check != 0)
+    if (check != 0 || by_descent != 0)
       return Die(
           absl::InternalError("routing: the planned routes and the scan gave different slots"));
     const double short_per = static_cast<double>(std::max<uint64_t>(short_stops, 1));
     const double per = static_cast<double>(stops);
-    out << absl::StrFormat(
-        "%s,%d,%d,%llu,%.1f,%.1f,%.1f,%.1f,%.1f,%d,%.3f,%.1f,%.1f\n", scene_path, n, rays.size(),
-        static_cast<unsigned long long>(stops / 3), 1e9 * plan_s / per, 1e9 * tree_s / per,
-        1e9 * scan_s / per, static_cast<double>(plan_tests) / per, static_cast<double>(tests) / per,
-        shorts.size(), static_cast<double>(short_private) / (3.0 * shorts.size()),
-        1e9 * short_private_s / short_per, 1e9 * short_root_s / short_per);
+    out << absl::StrFormat("%s,%d,%d,%llu,%.1f,%.1f,%.1f,%.1f,%.1f,%d,%.3f,%.1f,%.1f,%.1f,%.1f\n",
+                           scene_path, n, rays.size(), static_cast<unsigned long long>(stops / 3),
+                           1e9 * plan_s / per, 1e9 * tree_s / per, 1e9 * scan_s / per,
+                           static_cast<double>(plan_tests) / per, static_cast<double>(tests) / per,
+                           shorts.size(),
+                           static_cast<double>(short_private) / (3.0 * shorts.size()),
+                           1e9 * short_private_s / short_per, 1e9 * short_root_s / short_per,
+                           1e9 * descent_s / per, static_cast<double>(descent_tests) / per);
     std::printf(
         "%s N=%d short rays: %.1f%% searched from a private area, planned %.1f ns/stop (from the "
         "root %.1f)\n",
         scene_path.c_str(), n, 100.0 * short_private / (3.0 * shorts.size()),
         1e9 * short_private_s / short_per, 1e9 * short_root_s / short_per);
     std::printf(
-        "%s N=%d: %.2f stops/ray, planned %.1f ns/stop (%.1f boxes), tree %.1f ns/stop (%.1f "
-        "boxes), scan %.1f ns/stop\n",
+        "%s N=%d: %.2f stops/ray, planned %.1f ns/stop (%.1f boxes; by the descent alone %.1f, "
+        "%.1f "
+        "boxes), tree %.1f ns/stop (%.1f boxes), scan %.1f ns/stop\n",
         scene_path.c_str(), n, per / 3 / rays.size(), 1e9 * plan_s / per,
-        static_cast<double>(plan_tests) / per, 1e9 * tree_s / per, static_cast<double>(tests) / per,
-        1e9 * scan_s / per);
+        static_cast<double>(plan_tests) / per, 1e9 * descent_s / per,
+        static_cast<double>(descent_tests) / per, 1e9 * tree_s / per,
+        static_cast<double>(tests) / per, 1e9 * scan_s / per);
   }
   return 0;
 }

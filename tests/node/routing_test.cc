@@ -42,9 +42,12 @@ TEST(RoutingTable, TreeSearchEqualsTheScanOfEverySlot) {
         after_t = a->t_entry;
         after = a->slot;
       }
-      // The planned route is every stop of the scan, in its order.
-      Route route;
+      // The planned route is every stop of the scan, in its order, whether
+      // planned by one pass over every box or by the descent.
+      Route route, by_descent;
       table.Plan(o, d, 0, limit, route);
+      table.PlanByDescent(o, d, 0, limit, by_descent);
+      ASSERT_TRUE(route == by_descent) << "n " << n << " ray " << r;
       after_t = -kInfinity;
       after = 0;
       for (size_t i = route.size(); i-- > 0;) {
