@@ -1,78 +1,125 @@
 #include "cluster/film_tile_pool.h"
 
 #include <sanitizer/asan_interface.h>  // its macros are no-ops without ASan
+#include <sys/mman.h>
 
+#include <cstdint>
 #include <new>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/container/flat_hash_map.h"
 #include "absl/synchronization/mutex.h"
+#include "common/huge_pages.h"
 
 namespace treeray {
 namespace {
 
 constexpr std::align_val_t kAlign{64};
+constexpr size_t kChunkBytes = size_t{2} << 20;  // one huge page
+constexpr int kTilesPerChunk = static_cast<int>(kChunkBytes / FilmTilePool::kTileBytes);
+static_assert(kChunkBytes % FilmTilePool::kTileBytes == 0);
 
-struct Kept {
+uintptr_t ChunkOf(const void* tile) {
+  return reinterpret_cast<uintptr_t>(tile) / kChunkBytes * kChunkBytes;
+}
+
+struct Pool {
   absl::Mutex mu;
-  std::vector<void*> tiles ABSL_GUARDED_BY(mu);
+  std::vector<void*> kept ABSL_GUARDED_BY(mu);
+  // The chunk tiles are cut from, and where its next tile begins; the
+  // chunk's tiles past `next` are mapped but handed out to no film yet.
+  char* next ABSL_GUARDED_BY(mu) = nullptr;
+  int left ABSL_GUARDED_BY(mu) = 0;
+  // Per chunk, its tiles not yet given back to the system: handed out,
+  // kept, or not handed out yet.
+  absl::flat_hash_map<uintptr_t, int> live ABSL_GUARDED_BY(mu);
+
+  // Gives one tile's memory back: the whole chunk once none of its tiles
+  // is live, else the tile's pages (the address is then never used again).
+  void Free(void* tile) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu) {
+    auto it = live.find(ChunkOf(tile));
+    if (it == live.end()) {  // from operator new: no chunk could be mapped
+      ::operator delete(tile, kAlign);
+      return;
+    }
+    if (--it->second == 0) {
+      void* chunk = reinterpret_cast<void*>(it->first);
+      live.erase(it);
+      ASAN_UNPOISON_MEMORY_REGION(chunk, kChunkBytes);  // the range may be mapped again
+      munmap(chunk, kChunkBytes);
+      return;
+    }
+    (void)madvise(tile, FilmTilePool::kTileBytes, MADV_DONTNEED);
+    ASAN_POISON_MEMORY_REGION(tile, FilmTilePool::kTileBytes);  // a film's tile read after it went
+  }
+  // The current chunk's tiles not handed out, given back.
+  void DropChunk() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu) {
+    for (; left > 0; --left, next += FilmTilePool::kTileBytes) Free(next);
+    next = nullptr;
+  }
 };
 
-Kept& kept() {
-  static Kept* k = new Kept();  // never destroyed: films may outlive static teardown
-  return *k;
+Pool& pool() {
+  static Pool* p = new Pool();  // never destroyed: films may outlive static teardown
+  return *p;
 }
 
 }  // namespace
 
 void* FilmTilePool::Acquire() {
-  Kept& k = kept();
-  {
-    absl::MutexLock lock(&k.mu);
-    if (!k.tiles.empty()) {
-      void* tile = k.tiles.back();
-      k.tiles.pop_back();
-      ASAN_UNPOISON_MEMORY_REGION(tile, kTileBytes);
-      return tile;
-    }
+  Pool& p = pool();
+  absl::MutexLock lock(&p.mu);
+  if (!p.kept.empty()) {
+    void* tile = p.kept.back();
+    p.kept.pop_back();
+    ASAN_UNPOISON_MEMORY_REGION(tile, kTileBytes);
+    return tile;
   }
-  return ::operator new(kTileBytes, kAlign);
+  if (p.left == 0) {
+    void* chunk = MapHuge(kChunkBytes);
+    if (chunk == nullptr) return ::operator new(kTileBytes, kAlign);
+    p.next = static_cast<char*>(chunk);
+    p.left = kTilesPerChunk;
+    p.live[ChunkOf(chunk)] = kTilesPerChunk;
+  }
+  void* tile = p.next;
+  p.next += kTileBytes;
+  --p.left;
+  return tile;
 }
 
 void FilmTilePool::Release(void* tile) {
   if (tile == nullptr) return;
-  Kept& k = kept();
-  {
-    absl::MutexLock lock(&k.mu);
-    if (k.tiles.size() < kKeepTiles) {
-      // Poisoned while kept: a film's tile read after the film is gone is
-      // still reported as a use after free.
-      ASAN_POISON_MEMORY_REGION(tile, kTileBytes);
-      k.tiles.push_back(tile);
-      return;
-    }
+  Pool& p = pool();
+  absl::MutexLock lock(&p.mu);
+  if (p.kept.size() < kKeepTiles) {
+    // Poisoned while kept: a film's tile read after the film is gone is
+    // still reported as a use after free.
+    ASAN_POISON_MEMORY_REGION(tile, kTileBytes);
+    p.kept.push_back(tile);
+    return;
   }
-  ::operator delete(tile, kAlign);
+  p.Free(tile);
 }
 
 uint64_t FilmTilePool::IdleBytes() {
-  Kept& k = kept();
-  absl::MutexLock lock(&k.mu);
-  return uint64_t{k.tiles.size()} * kTileBytes;
+  Pool& p = pool();
+  absl::MutexLock lock(&p.mu);
+  return uint64_t{p.kept.size()} * kTileBytes;
 }
 
 uint64_t FilmTilePool::Trim() {
-  std::vector<void*> tiles;
-  {
-    Kept& k = kept();
-    absl::MutexLock lock(&k.mu);
-    tiles.swap(k.tiles);
-  }
-  for (void* tile : tiles) {
+  Pool& p = pool();
+  absl::MutexLock lock(&p.mu);
+  const uint64_t freed = (uint64_t{p.kept.size()} + static_cast<uint64_t>(p.left)) * kTileBytes;
+  for (void* tile : p.kept) {
     ASAN_UNPOISON_MEMORY_REGION(tile, kTileBytes);
-    ::operator delete(tile, kAlign);
+    p.Free(tile);
   }
-  return uint64_t{tiles.size()} * kTileBytes;
+  p.kept.clear();
+  p.DropChunk();
+  return freed;
 }
 
 }  // namespace treeray

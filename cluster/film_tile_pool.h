@@ -7,6 +7,13 @@
 // films will use, so the strip's size counts it as free
 // (NodeStatus.idle_film_bytes); what a slot's edits and copies may take
 // is measured with the pool emptied (SlotHost::UsedBytes).
+//
+// Tiles are cut, eight at a time, from 2 MiB chunks mapped for transparent
+// huge pages (common/huge_pages.h): a chunk faults in once, not 512 times,
+// and contributions that land at scattered pixels miss the TLB less. The
+// 1M mesh at N = 7, whose slots' films each span the image, spent 12 %
+// less slot CPU so (tests/bench/README.md). A tile freed beyond the bound
+// gives its pages back at once; its chunk is unmapped once all eight are.
 #pragma once
 
 #include <cstddef>
@@ -28,7 +35,8 @@ class FilmTilePool {
   static void Release(void* tile);
   // The bytes kept now, held by no film.
   static uint64_t IdleBytes();
-  // Frees every tile kept; returns the bytes it freed.
+  // Frees every tile kept, and the tiles of the chunk being cut that no
+  // film took yet; returns the bytes it freed.
   static uint64_t Trim();
 };
 

@@ -252,9 +252,32 @@ TEST(Film, ReusedTilesStartAtZeroAndThePoolKeepsItsBound) {
     ASSERT_TRUE(big.AddAll(one_per_tile).ok());
   }
   EXPECT_EQ(FilmTilePool::IdleBytes(), kMost);
-  // What a node's edits and copies are measured against frees them all.
-  EXPECT_EQ(FilmTilePool::Trim(), kMost);
+  // What a node's edits and copies are measured against frees them all,
+  // and the rest of the 2 MiB chunk tiles are being cut from.
+  const uint64_t trimmed = FilmTilePool::Trim();
+  EXPECT_GE(trimmed, kMost);
+  EXPECT_LT(trimmed, kMost + (uint64_t{2} << 20));
+  EXPECT_EQ(trimmed % FilmTilePool::kTileBytes, 0u);
   EXPECT_EQ(FilmTilePool::IdleBytes(), 0u);
+  // Tiles cut after a trim start at zero too, and a film that outlives
+  // the chunks its neighbours' tiles came from keeps its sums.
+  {
+    Film keeps(2 * kTile);
+    ASSERT_TRUE(keeps.AddAll({{5, Vec3(2)}, {kTile + 5, Vec3(3)}}).ok());
+    {
+      const uint32_t tiles = FilmTilePool::kKeepTiles + 20;
+      Film gone(tiles * kTile);
+      std::vector<PixelContribution> one_per_tile;
+      for (uint32_t t = 0; t < tiles; ++t) one_per_tile.push_back({t * kTile + 1, Vec3(1)});
+      ASSERT_TRUE(gone.AddAll(one_per_tile).ok());
+      for (uint32_t t = 0; t < tiles; ++t) ASSERT_EQ(gone.Value(t * kTile), Vec3(0));
+    }
+    FilmTilePool::Trim();
+    EXPECT_EQ(keeps.Value(5), Vec3(2));
+    EXPECT_EQ(keeps.Value(kTile + 5), Vec3(3));
+    EXPECT_EQ(keeps.Value(6), Vec3(0));
+  }
+  FilmTilePool::Trim();
 }
 
 }  // namespace
