@@ -16,7 +16,7 @@ namespace treeray {
 namespace {
 
 constexpr std::align_val_t kAlign{64};
-constexpr size_t kChunkBytes = size_t{2} << 20;  // one huge page
+constexpr size_t kChunkBytes = FilmTilePool::kChunkBytes;
 constexpr int kTilesPerChunk = static_cast<int>(kChunkBytes / FilmTilePool::kTileBytes);
 static_assert(kChunkBytes % FilmTilePool::kTileBytes == 0);
 
@@ -50,6 +50,9 @@ struct Pool {
       munmap(chunk, kChunkBytes);
       return;
     }
+    // Out of huge pages first: else khugepaged may fill the chunk's freed
+    // tiles again to make it one huge page, while a kept tile holds it.
+    (void)madvise(tile, FilmTilePool::kTileBytes, MADV_NOHUGEPAGE);
     (void)madvise(tile, FilmTilePool::kTileBytes, MADV_DONTNEED);
     ASAN_POISON_MEMORY_REGION(tile, FilmTilePool::kTileBytes);  // a film's tile read after it went
   }
@@ -79,9 +82,15 @@ void* FilmTilePool::Acquire() {
   if (p.left == 0) {
     void* chunk = MapHuge(kChunkBytes);
     if (chunk == nullptr) return ::operator new(kTileBytes, kAlign);
+    // Counted before a tile is cut: Free tells chunk tiles by their count.
+    try {
+      p.live[ChunkOf(chunk)] = kTilesPerChunk;
+    } catch (...) {
+      munmap(chunk, kChunkBytes);
+      throw;
+    }
     p.next = static_cast<char*>(chunk);
     p.left = kTilesPerChunk;
-    p.live[ChunkOf(chunk)] = kTilesPerChunk;
   }
   void* tile = p.next;
   p.next += kTileBytes;

@@ -28,6 +28,10 @@ class FilmTilePool {
   // Two strips' tiles (a node's film and the coordinator's, in one
   // process): 32 MiB at most.
   static constexpr size_t kKeepTiles = 128;
+  // Tiles are cut from chunks of this many bytes (one huge page), in turn:
+  // a process holds at most this much more than its tiles, the part of
+  // the chunk being cut that no film took yet.
+  static constexpr size_t kChunkBytes = size_t{2} << 20;
 
   // A tile's memory, not zeroed; throws std::bad_alloc as operator new does.
   static void* Acquire();

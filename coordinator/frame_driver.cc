@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "cluster/film_tile_pool.h"
 #include "cluster/film_wire.h"
 #include "cluster/scene_wire.h"
 #include "cluster/share_bytes.h"
@@ -292,7 +293,8 @@ uint64_t FrameDriver::StripPixels() const {
   // touches (any node may touch any); they get half of what the node's
   // --memory leaves over what it holds now (its resident set over its
   // start-up one, less the film tiles it keeps for the next films) and the
-  // placement window, the rest being the frame's packets and buffers.
+  // placement window, the rest being the frame's packets and buffers, less
+  // the chunk film tiles are being cut from (cluster/film_tile_pool.h).
   uint64_t room = uint64_t{kStripPixels} * kFilmBytesPerPixel;
   for (const Member& m : members_.Members()) {
     if (m.memory_bytes == 0 || !m.stub) continue;
@@ -302,7 +304,9 @@ uint64_t FrameDriver::StripPixels() const {
     const uint64_t counted = st.start_resident_bytes() + st.idle_film_bytes();
     const uint64_t used = st.resident_bytes() - std::min(st.resident_bytes(), counted);
     const uint64_t held = used + PlacementWindowBytes(m.memory_bytes);
-    room = std::min(room, m.memory_bytes > held ? (m.memory_bytes - held) / 2 : 0);
+    const uint64_t half = m.memory_bytes > held ? (m.memory_bytes - held) / 2 : 0;
+    // The film tiles' chunk being cut is resident beyond the tiles in use.
+    room = std::min(room, half > FilmTilePool::kChunkBytes ? half - FilmTilePool::kChunkBytes : 0);
   }
   return std::max<uint64_t>(4096, room / kFilmBytesPerPixel);
 }

@@ -30,7 +30,6 @@ RoutingTable::RoutingTable(std::vector<Box> c_boxes) : c_boxes_(std::move(c_boxe
     b.lo -= Vec3(m);
     b.hi += Vec3(m);
   }
-  // Children have larger slot numbers: fold them in from the bottom up.
   for (Slot k = 1; k < c_boxes_.size(); ++k) {
     const Box& b = c_boxes_[k];
     if (b.Empty()) continue;
@@ -40,6 +39,7 @@ RoutingTable::RoutingTable(std::vector<Box> c_boxes) : c_boxes_(std::move(c_boxe
     }
     flat_slots_.push_back(k);
   }
+  // Children have larger slot numbers: fold them in from the bottom up.
   subtree_boxes_ = c_boxes_;
   for (Slot k = slot_count(); k > kRootSlot; --k)
     subtree_boxes_[ParentSlot(k)].Extend(subtree_boxes_[k]);

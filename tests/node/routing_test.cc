@@ -15,10 +15,21 @@ namespace {
 TEST(RoutingTable, TreeSearchEqualsTheScanOfEverySlot) {
   std::mt19937 rng(17);
   std::uniform_real_distribution<double> u(-1, 1);
-  for (Slot n : {1u, 2u, 3u, 7u, 15u, 63u, 255u, 1000u}) {
+  // (Sparse: a big tree with few slots holding elements, which Plan plans
+  // by the pass over its non-empty boxes.)
+  for (const auto& [n, sparse] : std::vector<std::pair<Slot, bool>>{{1, false},
+                                                                    {2, false},
+                                                                    {3, false},
+                                                                    {7, false},
+                                                                    {15, false},
+                                                                    {63, false},
+                                                                    {255, false},
+                                                                    {1000, false},
+                                                                    {255, true}}) {
     std::vector<Box> boxes(n + 1);
     for (Slot k = 1; k <= n; ++k) {
-      if (rng() % 5 == 0) continue;  // holds nothing
+      const bool holds_nothing = sparse ? rng() % 8 != 0 : rng() % 5 == 0;
+      if (holds_nothing) continue;
       const Vec3 c(5 * u(rng), 5 * u(rng), 5 * u(rng));
       const Vec3 h = glm::abs(Vec3(u(rng), u(rng), u(rng)));
       boxes[k] = Box{c - h, c + h};
@@ -96,6 +107,9 @@ TEST(RoutingTable, PrivateAreaStartsGiveTheScansRoute) {
       const double limit = 2 * u(rng);
       Route route;
       const Slot from = table.Plan(o, d, 1e-6, limit, route, slot_of[e.id]);
+      Route by_descent;
+      EXPECT_EQ(table.PlanByDescent(o, d, 1e-6, limit, by_descent, slot_of[e.id]), from);
+      ASSERT_TRUE(route == by_descent) << "n " << n << " element " << e.id;
       if (from != kRootSlot) {
         ++private_starts;
         // The early start is right only if nothing outside its subtree is met.
