@@ -16,7 +16,7 @@ constexpr double kSlack = 0x1p-40;
 // Up to this many non-empty C boxes a route is planned by one pass over
 // all of them: a pass has no stack and no branch per box to mispredict,
 // and costs less than the descent's pruning saves (treeray_bench routing,
-// tests/bench/README.md, "Routes planned by one pass").
+// tests/bench/README.md, "Routes planned by one pass, ...").
 constexpr size_t kScanUpTo = 64;
 
 }  // namespace
