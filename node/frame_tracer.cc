@@ -95,10 +95,12 @@ class Inbox final : public PacketSink {
         Queued& q = batches_.front();
         const size_t rays = q.b.rays.size(), all = rays + q.b.returns.size();
         for (; q.next < all && out.size() < kPopBatch; ++q.next, --queued_) {
+          // Built in place: through a temporary variant, GCC's TSan build
+          // warns that its copy may be uninitialized.
           if (q.next < rays)
-            out.push_back(std::move(q.b.rays[q.next]));
+            out.emplace_back(std::in_place_index<0>, std::move(q.b.rays[q.next]));
           else
-            out.push_back(q.b.returns[q.next - rays]);
+            out.emplace_back(std::in_place_index<1>, q.b.returns[q.next - rays]);
         }
         if (q.next == all) batches_.pop_front();
       }
