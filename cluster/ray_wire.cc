@@ -171,12 +171,14 @@ absl::Status ReadSearchState(RecordReader& in, const WireLimits& lim, uint8_t fl
 
 }  // namespace
 
-absl::StatusOr<RayPacket> ReadRay(RecordReader& in, const WireLimits& lim) {
+// Decodes one ray record into `p`, a packet as default-constructed: in
+// place in the batch's list, since a packet is some 200 bytes and every
+// ray that crosses a link is decoded once.
+absl::Status ReadRay(RecordReader& in, const WireLimits& lim, RayPacket& p) {
   uint8_t flags = 0, ext = 0;
   if (!in.U8(flags)) return Truncated();
   if ((flags & kHasExt) && !in.U8(ext)) return Truncated();
   if (ext & ~kExtKnown) return Bad(absl::StrCat("ray: unknown flags ", ext & ~kExtKnown));
-  RayPacket p;
   RayWork& r = p.ray;
   r.type = static_cast<RayType>(flags & kTypeMask);
   uint32_t pixel = 0, sample = 0;
@@ -197,8 +199,7 @@ absl::StatusOr<RayPacket> ReadRay(RecordReader& in, const WireLimits& lim) {
     TR_RETURN_IF_ERROR(ReadSecondary(in, lim, flags, ext, r));
   }
   p.phase = (flags & kShade) ? RayPacket::Phase::kShade : RayPacket::Phase::kSearch;
-  TR_RETURN_IF_ERROR(ReadSearchState(in, lim, flags, p));
-  return p;
+  return ReadSearchState(in, lim, flags, p);
 }
 
 absl::StatusOr<ReturnPacket> ReadReturn(RecordReader& in, Slot self, const WireLimits& lim) {
@@ -303,33 +304,33 @@ wire::RayBatch BatchWriter::Take() {
 
 absl::StatusOr<DecodedBatch> DecodeBatch(const wire::RayBatch& b, Slot self,
                                          const WireLimits& lim) {
-  const std::string peer = absl::StrCat("batch from slot ", b.from_slot());
+  // Named only when a check fails: a batch is decoded every few hundred rays.
+  auto peer = [&b] { return absl::StrCat("batch from slot ", b.from_slot()); };
   if (b.from_slot() < 1 || b.from_slot() > lim.slot_count)
-    return Bad(absl::StrCat(peer, ": unknown sender slot"));
+    return Bad(absl::StrCat(peer(), ": unknown sender slot"));
   if (b.to_slot() != self)
-    return Bad(absl::StrCat(peer, ": addressed to slot ", b.to_slot(), ", this is ", self));
+    return Bad(absl::StrCat(peer(), ": addressed to slot ", b.to_slot(), ", this is ", self));
   const uint64_t packets = static_cast<uint64_t>(b.ray_count()) + b.return_count();
   if (packets > lim.max_batch)
-    return Bad(absl::StrCat(peer, ": ", packets, " packets, more than ", lim.max_batch));
+    return Bad(absl::StrCat(peer(), ": ", packets, " packets, more than ", lim.max_batch));
   // Every record takes at least 3 bytes: a count beyond that is a lie.
   if (packets * 3 > b.records().size())
-    return Bad(absl::StrCat(peer, ": ", packets, " packets in ", b.records().size(), " bytes"));
+    return Bad(absl::StrCat(peer(), ": ", packets, " packets in ", b.records().size(), " bytes"));
   DecodedBatch out;
   out.from = b.from_slot();
-  out.rays.reserve(b.ray_count());
+  out.rays.resize(b.ray_count());
   out.returns.reserve(b.return_count());
   RecordReader in(b.records());
   for (uint32_t i = 0; i < b.ray_count(); ++i) {
-    auto p = ReadRay(in, lim);
-    if (!p.ok()) return Bad(absl::StrCat(peer, ": rays[", i, "]: ", p.status().message()));
-    out.rays.push_back(*std::move(p));
+    if (absl::Status st = ReadRay(in, lim, out.rays[i]); !st.ok())
+      return Bad(absl::StrCat(peer(), ": rays[", i, "]: ", st.message()));
   }
   for (uint32_t i = 0; i < b.return_count(); ++i) {
     auto p = ReadReturn(in, self, lim);
-    if (!p.ok()) return Bad(absl::StrCat(peer, ": returns[", i, "]: ", p.status().message()));
+    if (!p.ok()) return Bad(absl::StrCat(peer(), ": returns[", i, "]: ", p.status().message()));
     out.returns.push_back(*p);
   }
-  if (!in.done()) return Bad(absl::StrCat(peer, ": bytes left after the last record"));
+  if (!in.done()) return Bad(absl::StrCat(peer(), ": bytes left after the last record"));
   return out;
 }
 
