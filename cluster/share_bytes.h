@@ -17,10 +17,14 @@ namespace treeray {
 // camera) cost more than this counts.
 inline constexpr uint64_t kKeptBytesPerElement = 180;
 
-// What a slot's interval state takes per element while it is filled (an
-// edit at the slot fills it; placement keeps only a hull): the boxes by
-// id in a hash map and two ordered sets of ends.
-inline constexpr uint64_t kStateBytesPerElement = 128;
+// What a slot's interval state takes per element at the peak of its
+// filling (an edit at the slot fills it; placement keeps only a hull):
+// the list it is filled from (56 B), the boxes by id in a hash map (74 B
+// at its load), the ends sorted for the two ordered sets (32 B) and those
+// sets (36 B). The filled state keeps some 110 B; counting only that
+// (128 B) let a capped daemon take an edit with 0.4 MB to spare and go
+// 6.7 MB past its --memory while filling 100k elements.
+inline constexpr uint64_t kStateBytesPerElement = 208;
 
 // What a frame's exact sums take per pixel where they are held
 // (common/exact_sum.h: three 128-bit sums).
