@@ -18,6 +18,13 @@ constexpr double kMaxWeight = 1e6;
 constexpr double kMinWeight = 1e-3;
 // A frame's modelled speedup varies by a few per cent from run to run.
 constexpr double kNoise = 0.95;
+// How far a frame moves the weights towards fitting its CPU, in log: part
+// of a slot's CPU does not move with its boxes (its copies' tests, its
+// hops), so a full step overshoots and the plans swing from frame to frame.
+// On the 1M mesh at N = 15 (tests/bench/README.md), 0.7 against 1 left the
+// busiest slot 0.73x the CPU; 0.5 and below stop early, every step too
+// small to promise kMinGain.
+constexpr double kWeightStep = 0.7;
 
 }  // namespace
 
@@ -143,13 +150,13 @@ std::optional<WorkBalance::Proposal> WorkBalance::AfterFrame(const FrameStats& s
   // down the same path would not move its work. Each slot's CPU is
   // spread over its boxes in proportion to their weights so far: the
   // weights keep what earlier frames (and the view) told about where in
-  // a slot the work lies, and now add up to it.
+  // a slot the work lies, and move towards adding up to it (kWeightStep).
   double cpu = 0;
   for (Slot k = 1; k <= slots_; ++k) cpu += held[k] > 0 ? spent[k] : 0;
   if (!(cpu > 0)) return std::nullopt;
   for (size_t i = 0; i < boxes_.size(); ++i) {
     const Slot k = slot_of_[i];
-    weights_[i] *= spent[k] / held[k];
+    weights_[i] *= std::pow(spent[k] / held[k], kWeightStep);
   }
   // Mean 1 again (the masses' scale). A box whose slot spent nothing on
   // its elements keeps a little weight, so that a later frame can still

@@ -4,7 +4,9 @@
 # Writes results/slot_cpu_ab_<scene>_n<N>.csv: every run's slot CPU per ray,
 # busiest slot's CPU, summed slot CPU, modelled speedup and trace seconds;
 # prints the medians and whether the two builds' images are the same bytes.
-# Usage: tests/bench/run_slot_cpu_ab.sh OLD_BUILD NEW_BUILD SCENE.json N [ROUNDS]
+# ARGS, when set, goes to every render (e.g. "--whole_copies=false
+# --balance_rounds 8"), and TAG then names the CSV apart.
+# Usage: [ARGS=... TAG=...] tests/bench/run_slot_cpu_ab.sh OLD_BUILD NEW_BUILD SCENE.json N [ROUNDS]
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 old="$1"
@@ -15,14 +17,14 @@ rounds="${5:-3}"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 name="$(basename "$scene" .json)"
-out="$here/results/slot_cpu_ab_${name}_n$n.csv"
+out="$here/results/slot_cpu_ab_${name}${TAG:+_$TAG}_n$n.csv"
 echo "build,round,slot_cpu_us_per_ray,max_slot_cpu_s,sum_slot_cpu_s,modelled_speedup,trace_s" > "$out"
 for r in $(seq "$rounds"); do
   for b in old new; do
     dir="$old"
     [ "$b" = new ] && dir="$new"
     "$dir/bin/treeray" render "$scene" -o "$work/$b.pfm" --spp 4 --nodes "$n" \
-      --stats "$work/s.json" > /dev/null 2>&1
+      --stats "$work/s.json" ${ARGS:-} > /dev/null 2>&1
     python3 - "$work/s.json" "$b" "$r" >> "$out" <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1]))
