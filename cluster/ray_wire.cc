@@ -318,11 +318,13 @@ absl::StatusOr<DecodedBatch> DecodeBatch(const wire::RayBatch& b, Slot self,
     return Bad(absl::StrCat(peer(), ": ", packets, " packets in ", b.records().size(), " bytes"));
   DecodedBatch out;
   out.from = b.from_slot();
-  out.rays.resize(b.ray_count());
+  out.rays.reserve(b.ray_count());
   out.returns.reserve(b.return_count());
   RecordReader in(b.records());
   for (uint32_t i = 0; i < b.ray_count(); ++i) {
-    if (absl::Status st = ReadRay(in, lim, out.rays[i]); !st.ok())
+    // Each packet is made as its record is read: a batch that fails early
+    // touches no more than it read.
+    if (absl::Status st = ReadRay(in, lim, out.rays.emplace_back()); !st.ok())
       return Bad(absl::StrCat(peer(), ": rays[", i, "]: ", st.message()));
   }
   for (uint32_t i = 0; i < b.return_count(); ++i) {

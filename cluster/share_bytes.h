@@ -21,7 +21,8 @@ inline constexpr uint64_t kKeptBytesPerElement = 180;
 // filling (an edit at the slot fills it; placement keeps only a hull):
 // the list it is filled from (56 B), the boxes by id in a hash map (74 B
 // at its load), the ends sorted for the two ordered sets (32 B) and those
-// sets (36 B). The filled state keeps some 110 B; counting only that
+// sets (36 B), 198 B, and 10 B more for malloc's rounding of the many
+// small blocks. The filled state keeps some 110 B; counting only that
 // (128 B) let a capped daemon take an edit with 0.4 MB to spare and go
 // 6.7 MB past its --memory while filling 100k elements.
 inline constexpr uint64_t kStateBytesPerElement = 208;

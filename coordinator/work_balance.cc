@@ -22,8 +22,8 @@ constexpr double kNoise = 0.95;
 // of a slot's CPU does not move with its boxes (its copies' tests, its
 // hops), so a full step overshoots and the plans swing from frame to frame.
 // On the 1M mesh at N = 15 (tests/bench/README.md), 0.7 against 1 left the
-// busiest slot 0.73x the CPU; 0.5 and below stop early, every step too
-// small to promise kMinGain.
+// busiest slot 0.80x the CPU (0.94x at N = 63, 1.07x at N = 7); 0.5 and
+// below stop early, every step too small to promise kMinGain.
 constexpr double kWeightStep = 0.7;
 
 }  // namespace
