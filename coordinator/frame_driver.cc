@@ -290,11 +290,14 @@ absl::Status FrameDriver::PlaceIfNeeded(const HeldScene::Snapshot& held,
 
 uint64_t FrameDriver::StripPixels() const {
   // A strip's sums on a node take kFilmBytesPerPixel for each pixel it
-  // touches (any node may touch any); they get half of what the node's
+  // touches (any node may touch any); they get a third of what the node's
   // --memory leaves over what it holds now (its resident set over its
   // start-up one, less the film tiles it keeps for the next films) and the
   // placement window, the rest being the frame's packets and buffers, less
   // the chunk film tiles are being cut from (cluster/film_tile_pool.h).
+  // (A half left the packets too little: a slot's inbox alone may hold
+  // some 7 MB of decoded rays, and a capped daemon's frame went 0.07 MB
+  // past its --memory in PlacementCaps.AnEdit... on a loaded machine.)
   uint64_t room = uint64_t{kStripPixels} * kFilmBytesPerPixel;
   for (const Member& m : members_.Members()) {
     if (m.memory_bytes == 0 || !m.stub) continue;
@@ -304,9 +307,9 @@ uint64_t FrameDriver::StripPixels() const {
     const uint64_t counted = st.start_resident_bytes() + st.idle_film_bytes();
     const uint64_t used = st.resident_bytes() - std::min(st.resident_bytes(), counted);
     const uint64_t held = used + PlacementWindowBytes(m.memory_bytes);
-    const uint64_t half = m.memory_bytes > held ? (m.memory_bytes - held) / 2 : 0;
+    const uint64_t part = m.memory_bytes > held ? (m.memory_bytes - held) / 3 : 0;
     // The film tiles' chunk being cut is resident beyond the tiles in use.
-    room = std::min(room, half > FilmTilePool::kChunkBytes ? half - FilmTilePool::kChunkBytes : 0);
+    room = std::min(room, part > FilmTilePool::kChunkBytes ? part - FilmTilePool::kChunkBytes : 0);
   }
   return std::max<uint64_t>(4096, room / kFilmBytesPerPixel);
 }
