@@ -236,10 +236,8 @@ absl::StatusOr<FrameResult> FrameDriver::Render(const FrameRequest& request, Tre
         first_part = false;
         // The strip's sums over the samples so far: the passes before, then this one's.
         sums.assign(count, ExactSum());
-        part->sums->ForEachTile([&](uint32_t tile_first, const ExactSum* tile, uint32_t n) {
-          const uint64_t lo = std::max<uint64_t>(tile_first, s0);
-          const uint64_t hi = std::min<uint64_t>(uint64_t{tile_first} + n, s0 + count);
-          for (uint64_t p = lo; p < hi; ++p) sums[p - s0].Add(tile[p - tile_first]);
+        part->sums->ForEachPixel([&](uint32_t p, const ExactSum& sum) {
+          if (p >= s0 && p < s0 + count) sums[p - s0].Add(sum);
         });
         part->sums.reset();
         if (k > 0) {

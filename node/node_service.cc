@@ -196,10 +196,10 @@ grpc::Status NodeServiceImpl::CollectFrame(grpc::ServerContext* ctx, const wire:
   SlotCounters counters = f->counters();
   const double cpu_from = ThreadCpuSeconds();
   bool ok = true;
-  f->film().ForEachTile([&](uint32_t first, const ExactSum* sums, uint32_t count) {
+  f->film().ForEachTile([&](const Film::TileView& tile) {
     if (!ok) return;
     wire::FrameOutput out;
-    ToWire(first, sums, count, *out.mutable_tile());
+    ToWire(tile, *out.mutable_tile());
     ok = writer->Write(out);
   });
   wire::FrameOutput out;

@@ -48,7 +48,7 @@ treeray_test(common_test
   common/texture_test.cc
   common/tree_slots_test.cc
 )
-treeray_test(node_test node/copies_cache_test.cc node/frame_tracer_test.cc node/node_service_test.cc node/peer_links_test.cc node/placement_test.cc node/routing_test.cc node/ray_protocol_test.cc node/slot_textures_test.cc
+treeray_test(node_test node/copies_cache_test.cc node/frame_tracer_test.cc node/node_service_test.cc node/peer_links_test.cc node/placement_test.cc node/routing_test.cc node/ray_protocol_test.cc node/slot_textures_test.cc node/film_test.cc
              node/wire_test.cc)
 treeray_test(render_test coordinator/cli_test.cc coordinator/coordinator_test.cc coordinator/copies_test.cc coordinator/edit_test.cc coordinator/golden_test.cc coordinator/scene_document_test.cc
   coordinator/memory_test.cc coordinator/model_scene_test.cc coordinator/progressive_test.cc coordinator/stiff_scene_test.cc

@@ -1,5 +1,5 @@
-// The ray protocol at one slot and its pixel sums, driven directly: what
-// they do with packets and values that no correct peer sends.
+// The ray protocol at one slot, driven directly: what it does with
+// packets and values that no correct peer sends.
 #include "node/ray_protocol.h"
 
 #include <gtest/gtest.h>
@@ -13,8 +13,6 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "cluster/film.h"
-#include "cluster/film_tile_pool.h"
 #include "common/embree_device.h"
 #include "node/routing.h"
 #include "node/slot_geometry.h"
@@ -196,88 +194,6 @@ TEST(ExactSum, EveryAddendIsItsFixedPointTruncatedTowardsZero) {
     EXPECT_EQ(s.raw(1), -want) << v;
     EXPECT_EQ(s.raw(2), want) << v;
   }
-}
-
-// Pixel sums hold finite values below 2^66 exactly; anything else fails
-// the frame, naming the pixel, instead of converting with undefined
-// behaviour or vanishing from the sum.
-TEST(Film, ContributionsPixelSumsCannotHoldAreErrorsNamingThePixel) {
-  for (const Vec3& bad :
-       {Vec3(std::nan(""), 0, 0), Vec3(0, INFINITY, 0), Vec3(0, 0, -0x1p66), Vec3(1e30)}) {
-    EXPECT_FALSE(ExactSum::Summable(bad));
-    ExactSum s;
-    s.Add(Vec3(1));
-    s.Add(bad);
-    EXPECT_TRUE(std::isnan(s.Value().x)) << "an invalid sum must not look valid";
-    ExactSum t;
-    t.Add(s);
-    EXPECT_TRUE(std::isnan(t.Value().y)) << "invalid travels through sums of sums";
-  }
-  EXPECT_TRUE(ExactSum::Summable(Vec3(0x1p65, -0x1p65, 0)));
-  Film film(64);
-  const absl::Status st = film.AddAll({{3, Vec3(0.25)}, {5, Vec3(INFINITY, 0, 0)}, {7, Vec3(0.5)}});
-  EXPECT_EQ(st.code(), absl::StatusCode::kOutOfRange);
-  EXPECT_TRUE(absl::StrContains(st.message(), "pixel 5")) << st;
-  EXPECT_EQ(film.Value(3), Vec3(0.25));
-  EXPECT_EQ(film.Value(5), Vec3(0));
-  EXPECT_EQ(film.Value(7), Vec3(0.5));
-}
-
-// A film's tiles come from those of films that are gone (the pool keeps
-// their pages from faulting in anew): a reused tile starts at zero in
-// every pixel, and the pool keeps no more than its bound.
-TEST(Film, ReusedTilesStartAtZeroAndThePoolKeepsItsBound) {
-  constexpr uint32_t kTile = Film::kTilePixels;
-  constexpr uint64_t kMost = FilmTilePool::kKeepTiles * FilmTilePool::kTileBytes;
-  const uint64_t idle_before = FilmTilePool::IdleBytes();
-  {
-    Film dirty(4 * kTile);
-    std::vector<PixelContribution> all;
-    for (uint32_t p = 0; p < 4 * kTile; ++p) all.push_back({p, Vec3(0.5, -0.25, 3)});
-    ASSERT_TRUE(dirty.AddAll(all).ok());
-    EXPECT_EQ(dirty.Value(kTile + 7), Vec3(0.5, -0.25, 3));
-  }
-  // Its 4 tiles, taken first from those kept before it.
-  EXPECT_EQ(FilmTilePool::IdleBytes(), std::max(idle_before, 4 * FilmTilePool::kTileBytes));
-  Film clean(4 * kTile);
-  ASSERT_TRUE(
-      clean.AddAll({{0, Vec3(0)}, {kTile, Vec3(0)}, {2 * kTile, Vec3(0)}, {3 * kTile, Vec3(0)}})
-          .ok());
-  for (uint32_t p = 0; p < 4 * kTile; ++p) ASSERT_EQ(clean.Value(p), Vec3(0)) << "pixel " << p;
-  {
-    const uint32_t tiles = FilmTilePool::kKeepTiles + 10;
-    Film big(tiles * kTile);
-    std::vector<PixelContribution> one_per_tile;
-    for (uint32_t t = 0; t < tiles; ++t) one_per_tile.push_back({t * kTile, Vec3(1)});
-    ASSERT_TRUE(big.AddAll(one_per_tile).ok());
-  }
-  EXPECT_EQ(FilmTilePool::IdleBytes(), kMost);
-  // What a node's edits and copies are measured against frees them all,
-  // and the rest of the 2 MiB chunk tiles are being cut from.
-  const uint64_t trimmed = FilmTilePool::Trim();
-  EXPECT_GE(trimmed, kMost);
-  EXPECT_LT(trimmed, kMost + (uint64_t{2} << 20));
-  EXPECT_EQ(trimmed % FilmTilePool::kTileBytes, 0u);
-  EXPECT_EQ(FilmTilePool::IdleBytes(), 0u);
-  // Tiles cut after a trim start at zero too, and a film that outlives
-  // the chunks its neighbours' tiles came from keeps its sums.
-  {
-    Film keeps(2 * kTile);
-    ASSERT_TRUE(keeps.AddAll({{5, Vec3(2)}, {kTile + 5, Vec3(3)}}).ok());
-    {
-      const uint32_t tiles = FilmTilePool::kKeepTiles + 20;
-      Film gone(tiles * kTile);
-      std::vector<PixelContribution> one_per_tile;
-      for (uint32_t t = 0; t < tiles; ++t) one_per_tile.push_back({t * kTile + 1, Vec3(1)});
-      ASSERT_TRUE(gone.AddAll(one_per_tile).ok());
-      for (uint32_t t = 0; t < tiles; ++t) ASSERT_EQ(gone.Value(t * kTile), Vec3(0));
-    }
-    FilmTilePool::Trim();
-    EXPECT_EQ(keeps.Value(5), Vec3(2));
-    EXPECT_EQ(keeps.Value(kTile + 5), Vec3(3));
-    EXPECT_EQ(keeps.Value(6), Vec3(0));
-  }
-  FilmTilePool::Trim();
 }
 
 }  // namespace
