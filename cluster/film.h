@@ -72,6 +72,22 @@ class Film {
       for (int c = 0; c < 3; ++c) sum.AddRaw(c, raw(i, c));
     }
   }
+  // The same for pixels [first, first + count), one after another (a
+  // node's dense tile): a tile that many reach turns dense at once.
+  template <typename F>
+  void AddRawRun(uint32_t first, size_t count, F raw) {
+    absl::MutexLock lock(&mu_);
+    for (size_t i = 0; i < count;) {
+      const uint32_t p = first + static_cast<uint32_t>(i);
+      const size_t in_tile = std::min<size_t>(count - i, kTilePixels - p % kTilePixels);
+      TileSlot& t = tiles_[p / kTilePixels];
+      if (!t.dense && in_tile > kSparsePixels) MakeDense(t);
+      for (size_t j = 0; j < in_tile; ++j, ++i) {
+        ExactSum& sum = At(first + static_cast<uint32_t>(i));
+        for (int c = 0; c < 3; ++c) sum.AddRaw(c, raw(i, c));
+      }
+    }
+  }
   // Calls f(const TileView&) for every tile that holds sums, in pixel
   // order; not while contributions are still being added.
   template <typename F>
@@ -139,6 +155,8 @@ class Film {
 
   const uint32_t pixels_;
   absl::Mutex mu_;
+  // Written under mu_; read without it only once the adds are over (a
+  // read beside an add could see a sparse tile freed as it turns dense).
   std::vector<TileSlot> tiles_;
 };
 

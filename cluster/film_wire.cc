@@ -1,5 +1,7 @@
 #include "cluster/film_wire.h"
 
+#include <algorithm>
+
 #include "absl/numeric/int128.h"
 #include "absl/strings/str_cat.h"
 
@@ -22,6 +24,7 @@ void ToWire(const Film::TileView& tile, wire::FilmTile& out) {
 }
 
 absl::Status AddFromWire(const wire::FilmTile& t, uint64_t pixels, Film& film) {
+  pixels = std::min<uint64_t>(pixels, film.pixels());
   const size_t count = static_cast<size_t>(t.hi_size()) / 3;
   if (t.hi_size() != t.lo_size() || t.hi_size() % 3 != 0)
     return absl::InternalError(absl::StrCat("a film tile at pixel ", t.first_pixel(), " with ",
@@ -36,8 +39,7 @@ absl::Status AddFromWire(const wire::FilmTile& t, uint64_t pixels, Film& film) {
                                               t.first_pixel(), " outside the image's ", pixels));
     // Straight into the film: a tile's sums copied out first cost a fresh
     // quarter-megabyte allocation (and its page faults) per tile.
-    film.AddRawEach(
-        t.first_pixel(), count, [](size_t i) { return static_cast<uint32_t>(i); }, raw);
+    film.AddRawRun(t.first_pixel(), count, raw);
     return absl::OkStatus();
   }
   if (static_cast<size_t>(t.offsets_size()) != count)

@@ -70,8 +70,10 @@ absl::Status SlotHost::Configure(const wire::NodeConfig& config) {
   const wire::NodeConfig* in = &config;
   if (start_resident_bytes_.load() == 0) {
     // Film tiles that earlier frames in this process left are no part of
-    // the idle node that --memory is counted over.
-    if (FilmTilePool::Trim() > 0) malloc_trim(0);
+    // the idle node that --memory is counted over (sparse ones were
+    // malloc's, so its free pages go back too).
+    FilmTilePool::Trim();
+    malloc_trim(0);
     start_resident_bytes_.store(ReadProcessMemory().resident_bytes);
   }
   auto cfg = std::make_shared<Config>();
@@ -330,9 +332,11 @@ absl::StatusOr<std::shared_ptr<EmbreeDevice>> SlotHost::Device() {
 }
 
 uint64_t SlotHost::UsedBytes() const {
-  // Film tiles kept for the next frames are freed first: what an edit or
-  // copies take must fit beside what the node holds for its share.
-  if (FilmTilePool::Trim() > 0) malloc_trim(0);
+  // Film tiles kept for the next frames are freed first, and malloc's
+  // free pages (sparse tiles' among them): what an edit or copies take
+  // must fit beside what the node holds for its share.
+  FilmTilePool::Trim();
+  malloc_trim(0);
   const uint64_t now = ReadProcessMemory().resident_bytes, start = start_resident_bytes_.load();
   return now > start ? now - start : 0;
 }

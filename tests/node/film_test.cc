@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <random>
@@ -146,9 +147,13 @@ TEST(Film, SparseTilesHoldWhatDenseOnesWouldAndTurnDenseKeepingTheirSums) {
       {0, false}, {kTile, false}, {2 * kTile, true}, {4 * kTile, false}};
   EXPECT_EQ(tiles, expected);
   EXPECT_EQ(held, 10 + Film::kSparsePixels + kTile + 7);
-  std::vector<uint32_t> seen;
+  std::vector<uint32_t> seen, held_pixels;
   film.ForEachPixel([&](uint32_t p, const ExactSum&) { seen.push_back(p); });
-  EXPECT_TRUE(std::is_sorted(seen.begin(), seen.end())) << "pixels come in order";
+  for (const auto& [p, sum] : want)
+    if (p / kTile != 2) held_pixels.push_back(p);
+  for (uint32_t p = 2 * kTile; p < 3 * kTile; ++p) held_pixels.push_back(p);  // dense: all
+  std::sort(held_pixels.begin(), held_pixels.end());
+  EXPECT_EQ(seen, held_pixels) << "each pixel held once, in order";
 }
 
 // A node's film through the wire into the coordinator's: sparse tiles go
@@ -172,6 +177,11 @@ TEST(FilmWire, ANodesFilmSentAndAddedGivesTheSameSums) {
     ASSERT_TRUE(AddFromWire(w, pixels, coordinator).ok());
   });
   EXPECT_EQ(offsets_sent, (std::vector<int>{2, 0, 1}));
+  // The node's dense tile made the coordinator's dense at once; the
+  // others stay sparse there too.
+  std::vector<bool> dense;
+  coordinator.ForEachTile([&](const Film::TileView& t) { dense.push_back(t.dense()); });
+  EXPECT_EQ(dense, (std::vector<bool>{false, true, false}));
   ExactSum five;
   five.Add(Vec3(1));
   five.Add(Vec3(0.25, 1, 2));
@@ -202,6 +212,7 @@ TEST(FilmWire, MalformedTilesAreRefusedWhole) {
   std::vector<Case> cases = {
       {tile(0, {1, 1}, 6), "do not ascend"},
       {tile(0, {9, 3}, 6), "do not ascend"},
+      {tile(0, {1, 2, 0}, 9), "do not ascend at 2"},
       {tile(kTile, {0, kTile}, 6), "outside the image"},
       {tile(0, {1, 2}, 3), "offsets for 1 pixels"},
       {tile(pixels - 1, {}, 6), "outside the image"},
@@ -221,6 +232,14 @@ TEST(FilmWire, MalformedTilesAreRefusedWhole) {
   EXPECT_FALSE(any) << "a refused tile added something";
   ASSERT_TRUE(AddFromWire(tile(kTile, {0, kTile - 1}, 6), pixels, film).ok());
   EXPECT_EQ(film.Value(2 * kTile - 1), Vec3(1));
+  // Offsets may reach past the tile they start in.
+  ASSERT_TRUE(AddFromWire(tile(0, {3, kTile + 5}, 6), pixels, film).ok());
+  EXPECT_EQ(film.Value(3), Vec3(1));
+  EXPECT_EQ(film.Value(kTile + 5), Vec3(1));
+  // A film smaller than the image it is told of takes nothing beyond itself.
+  Film small(kTile);
+  EXPECT_FALSE(AddFromWire(tile(0, {kTile}, 3), pixels, small).ok());
+  EXPECT_FALSE(AddFromWire(tile(kTile - 1, {}, 6), pixels, small).ok());
 }
 
 }  // namespace
