@@ -9,13 +9,13 @@ namespace treeray {
 namespace {
 
 constexpr size_t kHuge = size_t{2} << 20;
-constexpr size_t kLargeFrom = size_t{4} << 20;
+constexpr size_t kLargeFrom = kHugeArrayFrom;
 
 size_t Rounded(size_t bytes) { return RoundedToHugePages(bytes); }
 
 }  // namespace
 
-void* MapHuge(size_t bytes) {
+void* MapHuge(size_t bytes, bool huge) {
   // Mapped a huge page larger, then trimmed to a 2 MiB boundary: only an
   // aligned range can be backed by huge pages.
   const size_t size = Rounded(bytes);
@@ -28,7 +28,7 @@ void* MapHuge(size_t bytes) {
   const uintptr_t end = aligned + size, raw_end = start + size + kHuge;
   if (raw_end > end) munmap(reinterpret_cast<void*>(end), raw_end - end);
   void* p = reinterpret_cast<void*>(aligned);
-  (void)madvise(p, size, MADV_HUGEPAGE);  // a hint: without it, 4 KiB pages
+  if (huge) (void)madvise(p, size, MADV_HUGEPAGE);  // a hint: without it, 4 KiB pages
   return p;
 }
 

@@ -78,6 +78,8 @@ double FloatBase(const RaySegment& r) {
   return r.tmin - kFloatBase * (MaxAbsComponent(r.origin) + r.tmin);
 }
 
+constexpr size_t kFloatsPerCover = 9;  // a cover triangle's three vertices
+
 // Covers as they are made: 9 floats per cover triangle, in blocks of 4
 // MiB mapped on their own. How many covers a triangle gets is known only
 // once it is made, and a vector grown past its reserve would hold twice
@@ -92,10 +94,13 @@ class CoverFloats {
   CoverFloats& operator=(const CoverFloats&) = delete;
   ~CoverFloats() { Release(); }
 
+  // Whether blocks go on huge pages: only for covers expected to fill
+  // kHugeArrayFrom (a small set's first block would fault in 2 MiB).
+  void set_huge(bool huge) { huge_ = huge; }
   void push_back(float f) {
     if (out_of_memory_) return;
     if (size_ % kBlock == 0) {
-      void* p = MapHuge(kBlock * sizeof(float));
+      void* p = MapHuge(kBlock * sizeof(float), huge_);
       if (p == nullptr) {
         out_of_memory_ = true;
         return;
@@ -131,6 +136,7 @@ class CoverFloats {
   }
   std::vector<float*> blocks_;
   size_t size_ = 0;
+  bool huge_ = true;
   bool out_of_memory_ = false;
 };
 
@@ -400,6 +406,7 @@ absl::Status ElementIntersector::AddTriangleCovers(const std::vector<uint32_t>& 
   auto make = [&](size_t part) {
     const size_t begin = entries.size() * part / parts, end = entries.size() * (part + 1) / parts;
     Part& p = part_of[part];
+    p.covers.set_huge((end - begin) * kFloatsPerCover * sizeof(float) >= kHugeArrayFrom);
     p.owners.reserve(end - begin);
     for (size_t k = begin; k < end; ++k) {
       const uint32_t entry = entries[k];
@@ -432,11 +439,14 @@ absl::Status ElementIntersector::AddTriangleCovers(const std::vector<uint32_t>& 
   if (n > 0) {
     // Huge pages (common/huge_pages.h); Embree reads a vertex as four
     // floats, so the last one has room past it.
-    const size_t vert_bytes = RoundedToHugePages(9 * n * sizeof(float) + 16);
+    const size_t vert_used = kFloatsPerCover * n * sizeof(float) + 16;
+    const size_t vert_bytes = RoundedToHugePages(vert_used);
     const size_t idx_bytes = RoundedToHugePages(3 * n * sizeof(unsigned));
-    auto* verts = static_cast<float*>(MapHuge(vert_bytes));
+    // The indices are read with the vertices: on huge pages when they are.
+    const bool huge = vert_used >= kHugeArrayFrom;
+    auto* verts = static_cast<float*>(MapHuge(vert_bytes, huge));
     if (verts != nullptr) x->cover_maps_.emplace_back(verts, vert_bytes);
-    auto* idx = static_cast<unsigned*>(MapHuge(idx_bytes));
+    auto* idx = static_cast<unsigned*>(MapHuge(idx_bytes, huge));
     if (idx != nullptr) x->cover_maps_.emplace_back(idx, idx_bytes);
     if (verts == nullptr || idx == nullptr)
       return absl::ResourceExhaustedError(
