@@ -28,7 +28,9 @@ void* MapHuge(size_t bytes, bool huge) {
   const uintptr_t end = aligned + size, raw_end = start + size + kHuge;
   if (raw_end > end) munmap(reinterpret_cast<void*>(end), raw_end - end);
   void* p = reinterpret_cast<void*>(aligned);
-  if (huge) (void)madvise(p, size, MADV_HUGEPAGE);  // a hint: without it, 4 KiB pages
+  // A hint either way: where the kernel gives huge pages to every aligned
+  // mapping (THP "always"), a small array must say it wants none.
+  (void)madvise(p, size, huge ? MADV_HUGEPAGE : MADV_NOHUGEPAGE);
   return p;
 }
 

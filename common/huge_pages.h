@@ -21,9 +21,10 @@ void FreeLarge(void* p, size_t bytes, size_t align);
 // N = 63 the 1M mesh's slots built some 400 small cover buffers and cover
 // blocks, each faulting in 2 MiB for kilobytes of data.
 inline constexpr size_t kHugeArrayFrom = size_t{4} << 20;
-// Maps `bytes` rounded up to RoundedToHugePages, aligned to 2 MiB and,
-// when `huge`, marked for huge pages (else its 4 KiB pages fault in as
-// touched), or returns nullptr; munmap frees it (with the rounded size).
+// Maps `bytes` rounded up to RoundedToHugePages, aligned to 2 MiB and
+// marked for huge pages when `huge`, for none when not (its 4 KiB pages
+// then fault in as touched), or returns nullptr; munmap frees it (with
+// the rounded size).
 void* MapHuge(size_t bytes, bool huge = true);
 inline size_t RoundedToHugePages(size_t bytes) {
   constexpr size_t kHuge = size_t{2} << 20;

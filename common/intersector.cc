@@ -94,13 +94,14 @@ class CoverFloats {
   CoverFloats& operator=(const CoverFloats&) = delete;
   ~CoverFloats() { Release(); }
 
-  // Whether blocks go on huge pages: only for covers expected to fill
-  // kHugeArrayFrom (a small set's first block would fault in 2 MiB).
+  // Whether the first block goes on huge pages: only for a set expected
+  // to fill kHugeArrayFrom (a small set's block would fault in 2 MiB for
+  // kilobytes). Every later block does: covers past one block fill it.
   void set_huge(bool huge) { huge_ = huge; }
   void push_back(float f) {
     if (out_of_memory_) return;
     if (size_ % kBlock == 0) {
-      void* p = MapHuge(kBlock * sizeof(float), huge_);
+      void* p = MapHuge(kBlock * sizeof(float), huge_ || !blocks_.empty());
       if (p == nullptr) {
         out_of_memory_ = true;
         return;
@@ -406,7 +407,9 @@ absl::Status ElementIntersector::AddTriangleCovers(const std::vector<uint32_t>& 
   auto make = [&](size_t part) {
     const size_t begin = entries.size() * part / parts, end = entries.size() * (part + 1) / parts;
     Part& p = part_of[part];
-    p.covers.set_huge((end - begin) * kFloatsPerCover * sizeof(float) >= kHugeArrayFrom);
+    // By the whole set's size: with many cores the parts are small even
+    // when the set is large.
+    p.covers.set_huge(entries.size() * kFloatsPerCover * sizeof(float) >= kHugeArrayFrom);
     p.owners.reserve(end - begin);
     for (size_t k = begin; k < end; ++k) {
       const uint32_t entry = entries[k];
@@ -437,8 +440,9 @@ absl::Status ElementIntersector::AddTriangleCovers(const std::vector<uint32_t>& 
   }
   const size_t n = x->cover_owner_.size();
   if (n > 0) {
-    // Huge pages (common/huge_pages.h); Embree reads a vertex as four
-    // floats, so the last one has room past it.
+    // 2 MiB-aligned maps (MapHuge), on huge pages when the vertices reach
+    // kHugeArrayFrom; Embree reads a vertex as four floats, so the last
+    // one has room past it.
     const size_t vert_used = kFloatsPerCover * n * sizeof(float) + 16;
     const size_t vert_bytes = RoundedToHugePages(vert_used);
     const size_t idx_bytes = RoundedToHugePages(3 * n * sizeof(unsigned));
