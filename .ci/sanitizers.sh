@@ -99,7 +99,15 @@ for w in "${which[@]}"; do
         -DTREERAY_SANITIZE=address,undefined > /dev/null
       cmake --build build-asan -j"$jobs" --target common_test node_test render_test cluster_test "${bins[@]}"
       export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
+      # The tracer also crashed at the exit of the whole common_test, in
+      # every run here on 2026-12-25 ("Tracer caught signal 11: addr=0x27f8"
+      # after all 255 tests passed; each suite alone passed): in scanning
+      # threads' dynamic TLS, which the image-file module's plugins grow.
+      # Without the TLS scan the leak check runs; what only TLS reaches
+      # (glibc's and GLib's, .ci/lsan.supp) is suppressed.
+      export LSAN_OPTIONS="use_tls=0:suppressions=$PWD/.ci/lsan.supp"
       run_gtest build-asan common_test
+      unset LSAN_OPTIONS
       # LeakSanitizer's exit-time tracer crashed ("Tracer caught signal
       # 11") in CI's sandbox in processes with gRPC's many threads, the
       # cluster test and a daemon it started, and failed a clean run: in
